@@ -1,0 +1,618 @@
+//! Launch files: the serde shape (kebab-case keys, unknown keys rejected) and
+//! its validation into typed [`Settings`], before anything is spawned.
+//!
+//! Every default is written once, here, in the `Default` impls; `docs/model.md`
+//! lists them with the paper's numbers. colro does no file IO: callers read
+//! the text and pass the file name for error messages.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::linalg::Vec2;
+use crate::model::{ConstantAcceleration, ConstantVelocity, Motion};
+use crate::sensor::SensorModel;
+
+/// Most agents one run supports: link requests travel as a `u64` bitmask.
+pub const MAX_AGENTS: usize = 64;
+/// Most targets one run supports (fixed-size wire payloads).
+pub const MAX_TARGETS: usize = 16;
+/// Longest horizon a planner accepts (fixed-size plan buffers).
+pub const MAX_HORIZON: usize = 32;
+
+/// A launch file that could not be turned into settings.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: key `{key}`: {reason}")]
+    Invalid {
+        file: String,
+        key: String,
+        reason: String,
+    },
+    #[error("--set {arg}: {reason}")]
+    Override { arg: String, reason: String },
+}
+
+/// Run mode (paper III-A): COLRO, or the two baselines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Links and centroid from the NBO planner (eq. 4).
+    Colro,
+    /// Every UAV gets every measurement; motion planned for tracking alone.
+    Centralized,
+    /// No links at all.
+    NoComm,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "colro" => Ok(Mode::Colro),
+            "centralized" => Ok(Mode::Centralized),
+            "no-comm" => Ok(Mode::NoComm),
+            _ => Err(format!("unknown mode `{s}` (colro, centralized, no-comm)")),
+        }
+    }
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Colro => "colro",
+            Mode::Centralized => "centralized",
+            Mode::NoComm => "no-comm",
+        }
+    }
+}
+
+/// When an undirected link (i, j) is active at step k.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinkRule {
+    /// Both i and j requested it (default).
+    Both,
+    /// Either requested it.
+    Either,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelKind {
+    Ca,
+    Cv,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Solver {
+    /// Dynamic-programming beam search over links + centroid pattern search.
+    Dp,
+}
+
+impl Solver {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Solver::Dp => "dp",
+        }
+    }
+}
+
+/// The launch file as written (TOML). Every section has defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct Launch {
+    pub scenario: String,
+    pub seed: u64,
+    pub steps: u64,
+    /// Step length, s.
+    pub dt: f64,
+    pub mode: Mode,
+    pub target_model: TargetModelCfg,
+    pub sensor: SensorCfg,
+    pub uav: UavCfg,
+    pub controller: ControllerCfg,
+    pub planner: PlannerCfg,
+    pub filter: FilterCfg,
+    pub protocol: ProtocolCfg,
+    pub targets: Vec<TargetCfg>,
+    pub uavs: Vec<UavStartCfg>,
+}
+
+impl Default for Launch {
+    fn default() -> Self {
+        Launch {
+            scenario: "unnamed".into(),
+            seed: 1,
+            steps: 150,
+            dt: 1.0,
+            mode: Mode::Colro,
+            target_model: TargetModelCfg::default(),
+            sensor: SensorCfg::default(),
+            uav: UavCfg::default(),
+            controller: ControllerCfg::default(),
+            planner: PlannerCfg::default(),
+            filter: FilterCfg::default(),
+            protocol: ProtocolCfg::default(),
+            targets: Vec::new(),
+            uavs: Vec::new(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct TargetModelCfg {
+    /// `ca` (white jerk) or `cv` (white acceleration).
+    pub kind: ModelKind,
+    /// Process-noise intensity q: m²/s⁵ for ca, m²/s³ for cv. Used by truth and
+    /// by every filter (matched model).
+    pub q: f64,
+}
+
+impl Default for TargetModelCfg {
+    fn default() -> Self {
+        TargetModelCfg {
+            kind: ModelKind::Ca,
+            q: 1e-4,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct SensorCfg {
+    /// Range error per metre of range, σr = eta-r · r.
+    pub eta_r: f64,
+    /// Angular error, rad: cross-range σc = sigma-theta · r.
+    pub sigma_theta: f64,
+    /// Minimum effective range r0, m.
+    pub r0: f64,
+    /// Optional sensing range, m (no measurement beyond it).
+    pub max_range: Option<f64>,
+}
+
+impl Default for SensorCfg {
+    fn default() -> Self {
+        let d = SensorModel::default();
+        SensorCfg {
+            eta_r: d.eta_r,
+            sigma_theta: d.sigma_theta,
+            r0: d.r0,
+            max_range: d.max_range,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct UavCfg {
+    /// m/s.
+    pub v_max: f64,
+    /// m/s².
+    pub a_max: f64,
+    /// Minimum separation the collision field enforces, m.
+    pub d_safe: f64,
+    /// Communication range: a link is possible only inside it, m.
+    pub r_comm: f64,
+    /// Battery E0 in link-cost units.
+    pub battery: f64,
+}
+
+impl Default for UavCfg {
+    fn default() -> Self {
+        UavCfg {
+            v_max: 35.0,
+            a_max: 6.0,
+            d_safe: 20.0,
+            r_comm: 2000.0,
+            battery: 1000.0,
+        }
+    }
+}
+
+/// Gains of the potential field (paper II-A2); see `control.rs`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct ControllerCfg {
+    /// Attraction to the centroid, 1/s².
+    pub k_centroid: f64,
+    /// Velocity matching to the centroid's velocity, 1/s.
+    pub k_velocity: f64,
+    /// Attraction between linked UAVs beyond `link-distance`, 1/s².
+    pub k_link: f64,
+    /// Linked UAVs are pulled together only beyond this distance, m.
+    pub link_distance: f64,
+    /// Repulsion between unlinked UAVs inside `spread-distance`, m/s².
+    pub k_unlink: f64,
+    pub spread_distance: f64,
+    /// Short-range collision repulsion (inside 2·d-safe), m/s².
+    pub k_collision: f64,
+}
+
+impl Default for ControllerCfg {
+    fn default() -> Self {
+        ControllerCfg {
+            k_centroid: 0.08,
+            k_velocity: 0.6,
+            k_link: 0.02,
+            link_distance: 100.0,
+            k_unlink: 0.5,
+            spread_distance: 60.0,
+            k_collision: 4.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct PlannerCfg {
+    pub solver: Solver,
+    /// Weight p of eq. 4: p·f̃track + (1−p)·f̃energy.
+    pub p: f64,
+    /// Horizon H, steps.
+    pub horizon: usize,
+    /// linkcost(i, j) of eq. 2 per message sent (single target: constant).
+    pub link_cost: f64,
+    pub link_rule: LinkRule,
+    /// dp: beam width of the link search.
+    pub beam_width: usize,
+    /// dp: pattern-search rounds over the centroid offsets.
+    pub centroid_rounds: usize,
+    /// dp: first pattern-search step, m.
+    pub centroid_step: f64,
+}
+
+impl Default for PlannerCfg {
+    fn default() -> Self {
+        PlannerCfg {
+            solver: Solver::Dp,
+            p: 0.2,
+            horizon: 6,
+            link_cost: 0.5,
+            link_rule: LinkRule::Both,
+            beam_width: 8,
+            centroid_rounds: 6,
+            centroid_step: 40.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct FilterCfg {
+    /// Prior sd of velocity at initialization (position from the first fix), m/s.
+    pub init_velocity_sd: f64,
+    /// Prior sd of acceleration at initialization, m/s².
+    pub init_acceleration_sd: f64,
+}
+
+impl Default for FilterCfg {
+    fn default() -> Self {
+        FilterCfg {
+            init_velocity_sd: 30.0,
+            init_acceleration_sd: 1.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct ProtocolCfg {
+    /// How long an agent waits for a peer's beacon or measurement, ms.
+    pub peer_timeout_ms: u64,
+    /// How long an agent waits for target-sim, and target-sim for agents, ms.
+    pub step_timeout_ms: u64,
+    /// How long the orchestrator waits for processes to come up, ms.
+    pub startup_timeout_ms: u64,
+}
+
+impl Default for ProtocolCfg {
+    fn default() -> Self {
+        ProtocolCfg {
+            peer_timeout_ms: 2000,
+            step_timeout_ms: 10_000,
+            startup_timeout_ms: 30_000,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct TargetCfg {
+    pub id: u32,
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
+    #[serde(default)]
+    pub acceleration: [f64; 2],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct UavStartCfg {
+    pub id: u32,
+    pub position: [f64; 2],
+    #[serde(default)]
+    pub velocity: [f64; 2],
+}
+
+/// Validated settings: what every process runs on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    pub launch: Launch,
+    pub motion: Motion,
+    pub sensor: SensorModel,
+}
+
+impl Settings {
+    pub fn n(&self) -> usize {
+        self.launch.uavs.len()
+    }
+    pub fn m(&self) -> usize {
+        self.launch.targets.len()
+    }
+    pub fn uav_start(&self, i: usize) -> (Vec2, Vec2) {
+        let u = &self.launch.uavs[i];
+        (Vec2::from(u.position), Vec2::from(u.velocity))
+    }
+    /// The resolved launch file, as TOML (saved into the run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(&self.launch).expect("a validated launch serializes")
+    }
+}
+
+/// Parse and validate a launch file's text; `file` names it in errors.
+pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, ConfigError> {
+    let mut value: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        file: file.into(),
+        message: e.to_string(),
+    })?;
+    for arg in overrides {
+        apply_override(&mut value, arg)?;
+    }
+    let launch: Launch = value.try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+        file: file.into(),
+        message: e.to_string(),
+    })?;
+    validate(file, launch)
+}
+
+/// `--set key.path=value`: the value is parsed as a TOML value (so `0.01`,
+/// `"dp"`, `[1, 2]` and `true` all work), falling back to a bare string.
+pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
+    let err = |reason: &str| ConfigError::Override {
+        arg: arg.into(),
+        reason: reason.into(),
+    };
+    let (key, raw) = arg.split_once('=').ok_or_else(|| err("expected key=value"))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(err("empty key"));
+    }
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").expect("parsed table has v"),
+        Err(_) => toml::Value::String(raw.trim().to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut cur = table;
+    for part in &parts[..parts.len() - 1] {
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = entry
+            .as_table_mut()
+            .ok_or_else(|| err(&format!("`{part}` is not a table")))?;
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
+    let bad = |key: &str, reason: String| ConfigError::Invalid {
+        file: file.into(),
+        key: key.into(),
+        reason,
+    };
+    let finite_pos = |key: &str, v: f64| -> Result<(), ConfigError> {
+        if !v.is_finite() || v <= 0.0 {
+            Err(bad(key, format!("must be a finite number > 0, got {v}")))
+        } else {
+            Ok(())
+        }
+    };
+    let finite_nonneg = |key: &str, v: f64| -> Result<(), ConfigError> {
+        if !v.is_finite() || v < 0.0 {
+            Err(bad(key, format!("must be a finite number >= 0, got {v}")))
+        } else {
+            Ok(())
+        }
+    };
+    let l = &launch;
+    if l.steps == 0 {
+        return Err(bad("steps", "must be at least 1".into()));
+    }
+    finite_pos("dt", l.dt)?;
+    finite_nonneg("target-model.q", l.target_model.q)?;
+    finite_pos("sensor.eta-r", l.sensor.eta_r)?;
+    finite_pos("sensor.sigma-theta", l.sensor.sigma_theta)?;
+    finite_pos("sensor.r0", l.sensor.r0)?;
+    if let Some(r) = l.sensor.max_range {
+        finite_pos("sensor.max-range", r)?;
+    }
+    finite_pos("uav.v-max", l.uav.v_max)?;
+    finite_pos("uav.a-max", l.uav.a_max)?;
+    finite_nonneg("uav.d-safe", l.uav.d_safe)?;
+    finite_pos("uav.r-comm", l.uav.r_comm)?;
+    finite_nonneg("uav.battery", l.uav.battery)?;
+    let c = &l.controller;
+    for (k, v) in [
+        ("controller.k-centroid", c.k_centroid),
+        ("controller.k-velocity", c.k_velocity),
+        ("controller.k-link", c.k_link),
+        ("controller.link-distance", c.link_distance),
+        ("controller.k-unlink", c.k_unlink),
+        ("controller.spread-distance", c.spread_distance),
+        ("controller.k-collision", c.k_collision),
+    ] {
+        finite_nonneg(k, v)?;
+    }
+    let p = &l.planner;
+    if !(p.p.is_finite() && (0.0..=1.0).contains(&p.p)) {
+        return Err(bad("planner.p", format!("must lie in [0, 1], got {}", p.p)));
+    }
+    if p.horizon == 0 || p.horizon > MAX_HORIZON {
+        return Err(bad(
+            "planner.horizon",
+            format!("must be 1..={MAX_HORIZON}, got {}", p.horizon),
+        ));
+    }
+    finite_nonneg("planner.link-cost", p.link_cost)?;
+    if p.beam_width == 0 {
+        return Err(bad("planner.beam-width", "must be at least 1".into()));
+    }
+    finite_pos("planner.centroid-step", p.centroid_step)?;
+    finite_pos("filter.init-velocity-sd", l.filter.init_velocity_sd)?;
+    finite_pos("filter.init-acceleration-sd", l.filter.init_acceleration_sd)?;
+    for (k, v) in [
+        ("protocol.peer-timeout-ms", l.protocol.peer_timeout_ms),
+        ("protocol.step-timeout-ms", l.protocol.step_timeout_ms),
+        ("protocol.startup-timeout-ms", l.protocol.startup_timeout_ms),
+    ] {
+        if v == 0 {
+            return Err(bad(k, "must be at least 1".into()));
+        }
+    }
+    let n = l.uavs.len();
+    if n == 0 {
+        return Err(bad("uavs", "at least one [[uavs]] entry is required".into()));
+    }
+    if n > MAX_AGENTS {
+        return Err(bad(
+            "uavs",
+            format!("{n} UAVs; at most {MAX_AGENTS} are supported"),
+        ));
+    }
+    for (i, u) in l.uavs.iter().enumerate() {
+        if u.id as usize != i {
+            return Err(bad(
+                &format!("uavs[{i}].id"),
+                format!("ids must be 0..{n} in order (unique), got {}", u.id),
+            ));
+        }
+        for (j, v) in u.position.iter().chain(u.velocity.iter()).enumerate() {
+            if !v.is_finite() {
+                return Err(bad(&format!("uavs[{i}]"), format!("component {j} is not finite")));
+            }
+        }
+    }
+    let m = l.targets.len();
+    if m == 0 {
+        return Err(bad("targets", "at least one [[targets]] entry is required".into()));
+    }
+    if m > MAX_TARGETS {
+        return Err(bad(
+            "targets",
+            format!("{m} targets; at most {MAX_TARGETS} are supported"),
+        ));
+    }
+    if m > 1 {
+        return Err(bad(
+            "targets",
+            format!("{m} targets: this build tracks one target per run (multi-target, paper II-B, is not implemented yet)"),
+        ));
+    }
+    for (i, t) in l.targets.iter().enumerate() {
+        if t.id as usize != i {
+            return Err(bad(
+                &format!("targets[{i}].id"),
+                format!("ids must be 0..{m} in order (unique), got {}", t.id),
+            ));
+        }
+        let all = t.position.iter().chain(&t.velocity).chain(&t.acceleration);
+        if all.clone().any(|v| !v.is_finite()) {
+            return Err(bad(&format!("targets[{i}]"), "a component is not finite".into()));
+        }
+    }
+    let motion = match l.target_model.kind {
+        ModelKind::Ca => Motion::Ca(ConstantAcceleration {
+            q: l.target_model.q,
+        }),
+        ModelKind::Cv => Motion::Cv(ConstantVelocity {
+            q: l.target_model.q,
+        }),
+    };
+    let sensor = SensorModel {
+        eta_r: l.sensor.eta_r,
+        sigma_theta: l.sensor.sigma_theta,
+        r0: l.sensor.r0,
+        max_range: l.sensor.max_range,
+    };
+    Ok(Settings {
+        launch,
+        motion,
+        sensor,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+        [[targets]]
+        id = 0
+        position = [0.0, 0.0]
+        velocity = [10.0, 0.0]
+        [[uavs]]
+        id = 0
+        position = [-100.0, 0.0]
+    "#;
+
+    #[test]
+    fn minimal_file_gets_defaults() {
+        let s = parse("t.toml", MINIMAL, &[]).unwrap();
+        assert_eq!(s.launch.steps, 150);
+        assert_eq!(s.launch.planner.horizon, 6);
+        assert_eq!(s.n(), 1);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = parse("t.toml", &format!("bogus = 1\n{MINIMAL}"), &[]).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("t.toml") && msg.contains("bogus"), "{msg}");
+    }
+
+    #[test]
+    fn override_sets_nested_keys_and_is_validated() {
+        let s = parse("t.toml", MINIMAL, &["planner.p=0.01".into()]).unwrap();
+        assert_eq!(s.launch.planner.p, 0.01);
+        let e = parse("t.toml", MINIMAL, &["planner.p=1.5".into()]).unwrap_err();
+        assert!(e.to_string().contains("planner.p"), "{e}");
+        let e = parse("t.toml", MINIMAL, &["planner.nope=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("nope"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected() {
+        for (set, key) in [
+            ("dt=0", "dt"),
+            ("dt=-1.0", "dt"),
+            ("planner.horizon=0", "planner.horizon"),
+            ("sensor.eta-r=-0.1", "sensor.eta-r"),
+            ("sensor.r0=nan", "sensor.r0"),
+        ] {
+            let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
+            assert!(e.to_string().contains(key), "{set}: {e}");
+        }
+    }
+
+    #[test]
+    fn resolved_toml_round_trips() {
+        let s = parse("t.toml", MINIMAL, &[]).unwrap();
+        let again = parse("resolved.toml", &s.to_toml(), &[]).unwrap();
+        assert_eq!(s, again);
+    }
+}

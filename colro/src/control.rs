@@ -1,0 +1,208 @@
+//! UAV motion: the potential field of paper II-A2 over a planar point mass.
+//!
+//! One motion model serves planning and flying: the NBO planner calls
+//! [`step_swarm`] to predict where the UAVs will be, and the agent calls
+//! [`step_one`] (the same per-UAV law) to fly.
+//!
+//! Acceleration command of UAV i toward centroid C (velocity v_C):
+//!
+//! ```text
+//! a_i = k_c (C − s_i) + k_v (v_C − v_i)                        attraction to C*
+//!     + Σ_{j: G(i,j)=1} k_l (|d| − d_l)⁺ d̂                     linked: pull together
+//!     − Σ_{j: G(i,j)=0} k_u (1 − |d|/d_s)⁺ d̂                   unlinked: push apart
+//!     − Σ_j k_col ((2 d_safe/|d|)² − 1)⁺ d̂                     collisions (all pairs)
+//! ```
+//! with d = s_j − s_i and d̂ = d/|d|; |a| ≤ a_max, |v| ≤ v_max, then
+//! semi-implicit Euler (v first, then s). Pairs closer than 1 mm are separated
+//! along a direction fixed by their ids, so the law stays deterministic.
+
+use crate::config::{ControllerCfg, UavCfg};
+use crate::linalg::Vec2;
+
+/// Kinematic state of one UAV.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UavState {
+    pub position: Vec2,
+    pub velocity: Vec2,
+}
+
+/// Gains and limits, copied out of the settings once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Field {
+    pub k_centroid: f64,
+    pub k_velocity: f64,
+    pub k_link: f64,
+    pub link_distance: f64,
+    pub k_unlink: f64,
+    pub spread_distance: f64,
+    pub k_collision: f64,
+    pub d_safe: f64,
+    pub v_max: f64,
+    pub a_max: f64,
+}
+
+impl Field {
+    pub fn new(c: &ControllerCfg, u: &UavCfg) -> Self {
+        Field {
+            k_centroid: c.k_centroid,
+            k_velocity: c.k_velocity,
+            k_link: c.k_link,
+            link_distance: c.link_distance,
+            k_unlink: c.k_unlink,
+            spread_distance: c.spread_distance,
+            k_collision: c.k_collision,
+            d_safe: u.d_safe,
+            v_max: u.v_max,
+            a_max: u.a_max,
+        }
+    }
+}
+
+fn clamp_norm(v: Vec2, max: f64) -> Vec2 {
+    let n = v.norm();
+    if n > max { v * (max / n) } else { v }
+}
+
+/// The command for UAV `i` given everyone's state; `linked(j)` says whether
+/// G(i, j) = 1.
+pub fn acceleration(
+    f: &Field,
+    swarm: &[UavState],
+    i: usize,
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    linked: impl Fn(usize) -> bool,
+) -> Vec2 {
+    let me = swarm[i];
+    let mut a = f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity);
+    for (j, other) in swarm.iter().enumerate() {
+        if j == i {
+            continue;
+        }
+        let d = other.position - me.position;
+        let dist = d.norm();
+        let dir = if dist > 1e-3 {
+            d / dist
+        } else {
+            // Coincident: a fixed direction by id order, opposite for the pair.
+            let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
+            let u = Vec2::new(ang.cos(), ang.sin());
+            if i < j { u } else { -u }
+        };
+        if linked(j) {
+            a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
+        } else if f.spread_distance > 0.0 {
+            a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
+        }
+        if f.d_safe > 0.0 {
+            let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
+            if r > 0.0 {
+                a -= f.k_collision * r.min(1e3) * dir;
+            }
+        }
+    }
+    clamp_norm(a, f.a_max)
+}
+
+/// Integrate one UAV over `dt` under command `a`.
+pub fn integrate(f: &Field, s: UavState, a: Vec2, dt: f64) -> UavState {
+    let velocity = clamp_norm(s.velocity + a * dt, f.v_max);
+    UavState {
+        position: s.position + velocity * dt,
+        velocity,
+    }
+}
+
+/// One step of UAV `i` alone (what the agent flies).
+pub fn step_one(
+    f: &Field,
+    swarm: &[UavState],
+    i: usize,
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    linked: impl Fn(usize) -> bool,
+    dt: f64,
+) -> UavState {
+    let a = acceleration(f, swarm, i, centroid, centroid_velocity, linked);
+    integrate(f, swarm[i], a, dt)
+}
+
+/// One synchronous step of the whole swarm, every UAV flying the same law
+/// toward the same centroid (the planner's prediction). `linked(i, j)` is the
+/// planned graph. Writes into `out` (no allocation).
+pub fn step_swarm(
+    f: &Field,
+    swarm: &[UavState],
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    linked: impl Fn(usize, usize) -> bool,
+    dt: f64,
+    out: &mut [UavState],
+) {
+    for i in 0..swarm.len() {
+        out[i] = step_one(f, swarm, i, centroid, centroid_velocity, |j| linked(i, j), dt);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field() -> Field {
+        Field::new(&ControllerCfg::default(), &UavCfg::default())
+    }
+
+    fn at(x: f64, y: f64) -> UavState {
+        UavState {
+            position: Vec2::new(x, y),
+            velocity: Vec2::zeros(),
+        }
+    }
+
+    #[test]
+    fn limits_hold() {
+        let f = field();
+        let swarm = [at(0.0, 0.0)];
+        let far = Vec2::new(1e6, 0.0);
+        let a = acceleration(&f, &swarm, 0, far, Vec2::zeros(), |_| false);
+        assert!((a.norm() - f.a_max).abs() < 1e-9);
+        let mut s = swarm[0];
+        for _ in 0..100 {
+            s = step_one(&f, &[s], 0, far, Vec2::zeros(), |_| false, 1.0);
+            assert!(s.velocity.norm() <= f.v_max + 1e-9);
+        }
+    }
+
+    #[test]
+    fn converges_to_a_moving_centroid() {
+        // A lone UAV following a centroid moving at 20 m/s ends up on it: the
+        // PD law with velocity feed-forward has no steady-state lag.
+        let f = field();
+        let v = Vec2::new(20.0, 0.0);
+        let mut s = at(-300.0, 100.0);
+        for k in 0..200 {
+            let c = v * k as f64;
+            s = step_one(&f, &[s], 0, c, v, |_| false, 1.0);
+        }
+        let c = v * 200.0;
+        assert!((s.position - c).norm() < 25.0, "{:?}", s.position - c);
+    }
+
+    #[test]
+    fn collision_field_keeps_uavs_apart() {
+        // Three UAVs sent to one point settle no closer than d_safe.
+        let f = field();
+        let mut swarm = vec![at(0.0, 0.0), at(5.0, 0.0), at(0.0, 5.0)];
+        let mut next = swarm.clone();
+        for _ in 0..300 {
+            step_swarm(&f, &swarm, Vec2::new(100.0, 100.0), Vec2::zeros(), |_, _| false, 1.0, &mut next);
+            std::mem::swap(&mut swarm, &mut next);
+        }
+        for i in 0..3 {
+            for j in i + 1..3 {
+                let d = (swarm[i].position - swarm[j].position).norm();
+                assert!(d >= f.d_safe, "pair {i},{j} at {d} m");
+            }
+        }
+    }
+}

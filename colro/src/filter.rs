@@ -1,0 +1,545 @@
+//! Kalman filter on the 6-state `[px, py, vx, vy, ax, ay]`, paper Sec. II:
+//! prediction through `χ_{k+1} = F χ_k + v_k` and updates with the position
+//! measurements of eq. (1), `z = H_pos χ + w`, `w ~ N(0, R)`.
+//!
+//! The covariance update is the Joseph form
+//! `P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ`, a sum of two PSD terms, so round-off
+//! cannot push `P` indefinite the way `(I − KH) P` can. `H = [I₂ 0]` picks
+//! states 0 and 1, so every product with `H` is a column or row slice and
+//! the update costs a few 6×2 products rather than 6×6 ones. All matrices
+//! are static-size; `predict_cov` and `update_cov` (the NBO planner's hot
+//! loop, eq. 4) never allocate.
+//!
+//! A Cv covariance is singular on the acceleration block (rows and columns
+//! exactly zero). Nothing here inverts `P`: only the 2×2 innovation
+//! covariance `S = P_pos + R` is inverted, which is SPD whenever `R` is, and
+//! the zero rows of `P` give zero rows of `K`, so they stay exactly zero.
+
+use crate::linalg::{Cov, Mat2, NX, State, Vec2};
+use nalgebra::SMatrix;
+
+/// 6×2 matrices: `P Hᵀ` and the gain `K`.
+type Gain = SMatrix<f64, 6, 2>;
+
+/// A Gaussian belief over the target state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gaussian {
+    /// Mean `ξ`.
+    pub mean: State,
+    /// Error covariance `P`.
+    pub cov: Cov,
+}
+
+/// Why a measurement was rejected.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FilterError {
+    /// `z` or `R` contains a NaN or an infinity.
+    #[error("measurement or its covariance is not finite")]
+    NonFinite,
+    /// `R` is not symmetric (within 1e-9 relative) or not positive definite.
+    #[error("measurement covariance is not symmetric positive definite")]
+    NotSpd,
+}
+
+/// Checks a measurement before it can touch a filter: `z` and `R` finite,
+/// `R` symmetric within 1e-9 of its largest entry, and positive definite
+/// (both leading minors positive). Also the gate for measurements received
+/// from other UAVs, which must not be able to corrupt a filter.
+pub fn validate_measurement(z: &Vec2, r: &Mat2) -> Result<(), FilterError> {
+    if !z.iter().chain(r.iter()).all(|v| v.is_finite()) {
+        return Err(FilterError::NonFinite);
+    }
+    let scale = r.abs().max();
+    if (r[(0, 1)] - r[(1, 0)]).abs() > 1e-9 * scale {
+        return Err(FilterError::NotSpd);
+    }
+    let off = 0.5 * (r[(0, 1)] + r[(1, 0)]);
+    if !(r[(0, 0)] > 0.0 && r[(0, 0)] * r[(1, 1)] - off * off > 0.0) {
+        return Err(FilterError::NotSpd);
+    }
+    Ok(())
+}
+
+/// `(P + Pᵀ)/2`. Floating-point addition commutes, so the result is
+/// symmetric bit for bit.
+fn symmetrize(p: &Cov) -> Cov {
+    (p + p.transpose()) * 0.5
+}
+
+/// Exact symmetry; NaN entries count as matching so that a NaN input shows
+/// up as NaN output (and a failed [`is_spd`]) rather than a debug panic.
+fn is_symmetric(p: &Cov) -> bool {
+    (0..NX).all(|i| {
+        (0..i).all(|j| {
+            let (a, b) = (p[(i, j)], p[(j, i)]);
+            a == b || (a.is_nan() && b.is_nan())
+        })
+    })
+}
+
+/// Prediction covariance `F P Fᵀ + Q`, symmetrized.
+pub fn predict_cov(p: &Cov, f: &Cov, q: &Cov) -> Cov {
+    let out = symmetrize(&(f * p * f.transpose() + q));
+    debug_assert!(is_symmetric(&out));
+    out
+}
+
+/// Prediction step: `ξ = F ξ`, `P = F P Fᵀ + Q`.
+pub fn predict(g: &Gaussian, f: &Cov, q: &Cov) -> Gaussian {
+    Gaussian {
+        mean: f * g.mean,
+        cov: predict_cov(&g.cov, f, q),
+    }
+}
+
+/// The shared core of [`update`] and [`update_cov`]: the gain and the
+/// Joseph-form covariance for a position measurement with covariance `r`.
+fn joseph(p: &Cov, r: &Mat2) -> (Gain, Cov) {
+    let r = (r + r.transpose()) * 0.5;
+    // P Hᵀ is the first two columns of P; H P Hᵀ its top 2×2 block.
+    let c: Gain = p.fixed_columns::<2>(0).into_owned();
+    let mut s: Mat2 = c.fixed_rows::<2>(0).into_owned() + r;
+    let off = 0.5 * (s[(0, 1)] + s[(1, 0)]);
+    s[(0, 1)] = off;
+    s[(1, 0)] = off;
+    // Closed-form 2×2 inverse; det > 0 because S = P_pos + R with R SPD.
+    let det = s[(0, 0)] * s[(1, 1)] - off * off;
+    let s_inv = Mat2::new(s[(1, 1)], -off, -off, s[(0, 0)]) / det;
+    let k: Gain = c * s_inv;
+    // (I − KH) P = P − K (H P), with H P the first two rows of P; then
+    // ((I − KH) P)(I − KH)ᵀ = A − (A Hᵀ) Kᵀ with A Hᵀ the first two columns.
+    let a: Cov = p - k * p.fixed_rows::<2>(0);
+    let apa: Cov = a - a.fixed_columns::<2>(0) * k.transpose();
+    let out = symmetrize(&(apa + k * r * k.transpose()));
+    debug_assert!(is_symmetric(&out));
+    (k, out)
+}
+
+/// Measurement update with a position measurement `z`, covariance `r`.
+/// The measurement is validated first ([`validate_measurement`]); a
+/// rejected one leaves the caller's belief untouched.
+pub fn update(g: &Gaussian, z: &Vec2, r: &Mat2) -> Result<Gaussian, FilterError> {
+    validate_measurement(z, r)?;
+    let (k, cov) = joseph(&g.cov, r);
+    let innovation = z - g.mean.fixed_rows::<2>(0);
+    Ok(Gaussian {
+        mean: g.mean + k * innovation,
+        cov,
+    })
+}
+
+/// The covariance of [`update`] without a mean, for the NBO planner's
+/// nominal belief. No validation: the caller guarantees `r` is SPD (it comes
+/// from [`crate::sensor::SensorModel::covariance`]). Identical, bit for
+/// bit, to the covariance [`update`] returns.
+pub fn update_cov(p: &Cov, r: &Mat2) -> Cov {
+    joseph(p, r).1
+}
+
+/// `P[0,0] + P[1,1]`: the position part of the tracking cost (eq. 4).
+pub fn position_trace(p: &Cov) -> f64 {
+    p[(0, 0)] + p[(1, 1)]
+}
+
+/// Lower Cholesky factor of the leading `dims×dims` block of `p`, or `None`
+/// unless every pivot is strictly positive and finite. Written here rather
+/// than taken from nalgebra because nalgebra accepts a zero pivot (and then
+/// divides by it), while here a zero pivot must mean "not positive definite".
+fn cholesky_leading(p: &Cov, dims: usize) -> Option<Cov> {
+    let mut l = Cov::zeros();
+    for j in 0..dims {
+        let mut d = p[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        // `!(d > 0)` also catches NaN.
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[(j, j)] = ljj;
+        for i in (j + 1)..dims {
+            let mut s = p[(i, j)];
+            for k in 0..j {
+                s -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = s / ljj;
+        }
+    }
+    Some(l)
+}
+
+/// Whether `p` is symmetric positive definite (strict Cholesky succeeds;
+/// symmetry is exact equality, which [`predict`] and [`update`] maintain).
+pub fn is_spd(p: &Cov) -> bool {
+    is_symmetric(p) && cholesky_leading(p, NX).is_some()
+}
+
+/// Detects and repairs a covariance that lost positive definiteness through
+/// round-off; returns `true` when it changed `p` beyond symmetrization, so
+/// the caller can count repairs (a non-zero count is a numerical warning).
+///
+/// Policy:
+/// 1. `p` is symmetrized (not counted as a repair).
+/// 2. States whose row and column are exactly zero are *degenerate*: the Cv
+///    model's accelerations. Such a singular `P` is a correct PSD covariance,
+///    not damage, so these states are excluded from the check and kept
+///    exactly zero. A Cv covariance that is fine otherwise returns `false`.
+/// 3. The remaining states must be SPD (strict Cholesky). If not, they are
+///    replaced by the eigen-reconstruction `V max(Λ, ε) Vᵀ` with
+///    `ε = 1e-9·max(1, trace/6)`: negative or zero eigenvalues are lifted to
+///    a floor that is negligible next to the covariance's own scale, and the
+///    result passes Cholesky again.
+/// 4. A non-finite `p` cannot be repaired meaningfully: it is left as is
+///    (symmetrized) and `true` is returned so the count still flags it.
+pub fn repair_spd(p: &mut Cov) -> bool {
+    *p = symmetrize(p);
+    if !p.iter().all(|v| v.is_finite()) {
+        return true;
+    }
+    // Degenerate states get a unit placeholder variance: their zero rows
+    // decouple them, so the check and the eigenproblem see only the rest.
+    let mut degenerate = [false; NX];
+    let mut m = *p;
+    for (i, deg) in degenerate.iter_mut().enumerate() {
+        *deg = p.row(i).iter().all(|&v| v == 0.0);
+        if *deg {
+            m[(i, i)] = 1.0;
+        }
+    }
+    if cholesky_leading(&m, NX).is_some() {
+        return false;
+    }
+    let floor = 1e-9 * f64::max(1.0, p.trace() / NX as f64);
+    let eig = m.symmetric_eigen();
+    let lambda = eig.eigenvalues.map(|l| l.max(floor));
+    let v = eig.eigenvectors;
+    let mut out = symmetrize(&(v * Cov::from_diagonal(&lambda) * v.transpose()));
+    for (i, &deg) in degenerate.iter().enumerate() {
+        if deg {
+            out.row_mut(i).fill(0.0);
+            out.column_mut(i).fill(0.0);
+        }
+    }
+    *p = out;
+    true
+}
+
+/// Normalized estimation error squared `(ξ − x)ᵀ P⁻¹ (ξ − x)` over the
+/// leading `dims` states (`Motion::state_dim_used`: 6 for Ca, 4 for Cv,
+/// whose non-degenerate states are indices 0..4). For a consistent filter it
+/// is χ²-distributed with `dims` degrees of freedom. Returns NaN when that
+/// block of `P` is not positive definite. Panics unless `1 ≤ dims ≤ 6`.
+pub fn nees(g: &Gaussian, truth: &State, dims: usize) -> f64 {
+    assert!((1..=NX).contains(&dims), "nees: dims {dims} not in 1..=6");
+    let Some(l) = cholesky_leading(&g.cov, dims) else {
+        return f64::NAN;
+    };
+    let e = g.mean - truth;
+    // eᵀ P⁻¹ e = |L⁻¹ e|², by forward substitution.
+    let mut y = State::zeros();
+    let mut sum = 0.0;
+    for i in 0..dims {
+        let mut s = e[i];
+        for k in 0..i {
+            s -= l[(i, k)] * y[k];
+        }
+        y[i] = s / l[(i, i)];
+        sum += y[i] * y[i];
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{
+        ConstantAcceleration, ConstantVelocity, Motion, TransitionModel, sample_process_noise,
+    };
+    use crate::rng::{standard_normal, stream};
+    use crate::sensor::SensorModel;
+    use nalgebra::SMatrix;
+
+    fn max_abs(m: &Cov) -> f64 {
+        m.abs().max()
+    }
+
+    #[test]
+    fn hand_derived_update() {
+        // P = diag(4,4,1,1,0.1,0.1) with cov(px,vx) = 1; R = diag(1,2).
+        let mut p = Cov::from_diagonal(&State::new(4.0, 4.0, 1.0, 1.0, 0.1, 0.1));
+        p[(0, 2)] = 1.0;
+        p[(2, 0)] = 1.0;
+        let g = Gaussian {
+            mean: State::new(1.0, -1.0, 2.0, 0.5, 0.0, 0.0),
+            cov: p,
+        };
+        let r = Mat2::new(1.0, 0.0, 0.0, 2.0);
+        let z = Vec2::new(3.5, 2.0);
+        // S = P_pos + R = diag(5, 6). P Hᵀ columns: [4,0,1,0,0,0], [0,4,0,0,0,0],
+        // so K = [[0.8,0],[0,2/3],[0.2,0],[0,0],[0,0],[0,0]].
+        // Innovation z − Hx = (2.5, 3): px = 1 + 0.8·2.5 = 3, py = −1 + 2/3·3 = 1,
+        // vx = 2 + 0.2·2.5 = 2.5, the rest unchanged.
+        // With the optimal gain Joseph equals P − K (HP): K (HP) has
+        // (0,0) = 0.8·4 = 3.2, (0,2) = (2,0) = 0.8·1 = 0.8, (2,2) = 0.2·1 = 0.2,
+        // (1,1) = 2/3·4 = 8/3, so P⁺(0,0) = 0.8, P⁺(0,2) = 0.2, P⁺(2,2) = 0.8,
+        // P⁺(1,1) = 4/3, and the rest of P is unchanged.
+        let out = update(&g, &z, &r).unwrap();
+        let mean = State::new(3.0, 1.0, 2.5, 0.5, 0.0, 0.0);
+        let mut cov = Cov::from_diagonal(&State::new(0.8, 4.0 / 3.0, 0.8, 1.0, 0.1, 0.1));
+        cov[(0, 2)] = 0.2;
+        cov[(2, 0)] = 0.2;
+        assert!((out.mean - mean).abs().max() < 1e-12, "{}", out.mean);
+        assert!(max_abs(&(out.cov - cov)) < 1e-12, "{}", out.cov);
+        // NEES of the error (2, 0, 3, 0, 0, 0) against the prior diagonal
+        // 4, 4, 1 without the cross term: 4/4 + 9/1 = 10; 1 state: 4/4 = 1.
+        let g = Gaussian {
+            mean: State::new(2.0, 0.0, 3.0, 0.0, 0.0, 0.0),
+            cov: Cov::from_diagonal(&State::new(4.0, 4.0, 1.0, 1.0, 0.1, 0.1)),
+        };
+        assert!((nees(&g, &State::zeros(), 6) - 10.0).abs() < 1e-12);
+        assert!((nees(&g, &State::zeros(), 1) - 1.0).abs() < 1e-15);
+    }
+
+    /// A random, well-conditioned SPD covariance `A Aᵀ + I`.
+    fn random_spd(seed: u64) -> Cov {
+        let mut rng = stream(seed, "filter-test", 0);
+        let a = Cov::from_fn(|_, _| standard_normal(&mut rng));
+        a * a.transpose() + Cov::identity()
+    }
+
+    #[test]
+    fn joseph_matches_standard_form_and_update_cov() {
+        let sensor = SensorModel::default();
+        for seed in 0..20 {
+            let p = random_spd(seed);
+            let r =
+                sensor.covariance(Vec2::new(1.0, 2.0), Vec2::new(9.0 + seed as f64, -3.0)) * 0.05;
+            // Independent, unstructured implementation with the full H.
+            let mut h = SMatrix::<f64, 2, 6>::zeros();
+            h[(0, 0)] = 1.0;
+            h[(1, 1)] = 1.0;
+            let s = h * p * h.transpose() + r;
+            let k = p * h.transpose() * s.try_inverse().unwrap();
+            let a = Cov::identity() - k * h;
+            let standard = a * p;
+            let joseph_full = a * p * a.transpose() + k * r * k.transpose();
+            let g = Gaussian {
+                mean: State::zeros(),
+                cov: p,
+            };
+            let out = update(&g, &Vec2::new(0.3, -0.2), &r).unwrap();
+            let tol = 1e-12 * max_abs(&p);
+            assert!(max_abs(&(out.cov - standard)) < tol, "seed {seed}");
+            assert!(max_abs(&(out.cov - joseph_full)) < tol, "seed {seed}");
+            assert!(is_spd(&out.cov));
+            // Same code path: bit for bit.
+            assert_eq!(update_cov(&p, &r), out.cov);
+        }
+    }
+
+    #[test]
+    fn cv_singular_covariance_updates_cleanly() {
+        let m = Motion::Cv(ConstantVelocity { q: 0.1 });
+        let (f, q) = (m.transition(1.0), m.process_noise(1.0));
+        let prior = Gaussian {
+            mean: State::new(0.0, 0.0, 1.0, 1.0, 0.5, 0.5),
+            cov: Cov::from_diagonal(&State::new(25.0, 25.0, 4.0, 4.0, 1.0, 1.0)),
+        };
+        let mut g = predict(&prior, &f, &q);
+        let r = SensorModel::default().covariance(Vec2::new(100.0, 0.0), Vec2::zeros());
+        for _ in 0..5 {
+            g = update(&g, &Vec2::new(0.5, -0.5), &r).unwrap();
+            g = predict(&g, &f, &q);
+        }
+        g = update(&g, &Vec2::new(0.5, -0.5), &r).unwrap();
+        for i in 4..NX {
+            assert_eq!(g.mean[i], 0.0);
+            assert!(g.cov.row(i).iter().all(|&v| v == 0.0));
+            assert!(g.cov.column(i).iter().all(|&v| v == 0.0));
+        }
+        let mut p = g.cov;
+        assert!(!repair_spd(&mut p), "a Cv covariance is not damage");
+        assert_eq!(p, g.cov);
+        let truth = State::zeros();
+        assert!(nees(&g, &truth, m.state_dim_used()).is_finite());
+        assert!(nees(&g, &truth, 6).is_nan());
+    }
+
+    /// Two-sided 95 % band for the mean of `n` NEES values of `d` degrees of
+    /// freedom: the sum is χ²(k), k = n·d. Wilson–Hilferty:
+    /// χ²_α(k) ≈ k·(1 − 2/(9k) ± z·√(2/(9k)))³ with z = 1.959964.
+    fn chi2_band(n: usize, d: usize) -> (f64, f64) {
+        let k = (n * d) as f64;
+        let (c, z) = (2.0 / (9.0 * k), 1.959964);
+        let q = |sign: f64| k * (1.0 - c + sign * z * c.sqrt()).powi(3) / n as f64;
+        (q(-1.0), q(1.0))
+    }
+
+    #[derive(Clone, Copy, Debug)]
+    enum RAt {
+        Measurement,
+        Truth,
+        Predicted,
+    }
+
+    /// Average NEES over `runs` seeded runs at the last step and over the
+    /// last 10 steps; also asserts no step needed an SPD repair.
+    fn monte_carlo(motion: Motion, runs: usize, r_at: RAt) -> (f64, f64) {
+        let steps = 30;
+        let dims = motion.state_dim_used();
+        let (f, q) = (motion.transition(1.0), motion.process_noise(1.0));
+        let sensor = SensorModel::default();
+        let sensors = [
+            Vec2::new(200.0, 0.0),
+            Vec2::new(-150.0, 150.0),
+            Vec2::new(0.0, -250.0),
+        ];
+        let mut p0 = Cov::from_diagonal(&State::new(100.0, 100.0, 4.0, 4.0, 0.04, 0.04));
+        if dims == 4 {
+            p0.fixed_view_mut::<2, 2>(4, 4).fill(0.0);
+        }
+        let (mut last, mut tail) = (0.0, 0.0);
+        for run in 0..runs {
+            let mut rng = stream(2024, "nees-test", run as u64);
+            let mut x = State::new(0.0, 0.0, 3.0, -2.0, 0.0, 0.0);
+            let mut g = Gaussian {
+                mean: x + sample_process_noise(&p0, &mut rng),
+                cov: p0,
+            };
+            for k in 0..steps {
+                x = f * x + sample_process_noise(&q, &mut rng);
+                g = predict(&g, &f, &q);
+                let truth_pos = Vec2::new(x[0], x[1]);
+                let predicted_pos = Vec2::new(g.mean[0], g.mean[1]);
+                for s in sensors {
+                    let z = sensor.sample(s, truth_pos, &mut rng);
+                    let at = match r_at {
+                        RAt::Measurement => z,
+                        RAt::Truth => truth_pos,
+                        RAt::Predicted => predicted_pos,
+                    };
+                    g = update(&g, &z, &sensor.covariance(s, at)).unwrap();
+                }
+                let mut p = g.cov;
+                assert!(!repair_spd(&mut p), "run {run} step {k}");
+                let e = nees(&g, &x, dims);
+                if k == steps - 1 {
+                    last += e;
+                }
+                if k >= steps - 10 {
+                    tail += e;
+                }
+            }
+        }
+        (last / runs as f64, tail / (10 * runs) as f64)
+    }
+
+    #[test]
+    fn nees_is_consistent() {
+        // 200 runs, d = 6: k = 1200, band ≈ [5.53, 6.49] (d = 4: [3.61, 4.41]).
+        // The 10-step average is a mean of 10 equally distributed, positively
+        // correlated step averages, so its spread is at most a single step's:
+        // same band.
+        //
+        // R is evaluated at the *predicted* position. R at the measured
+        // position (what a naive agent would do) is biased: a measurement
+        // that falls short of the target gets a smaller R and too much
+        // weight, so errors towards the sensor are under-covered. With 2000
+        // runs (seed 2024) the last-step NEES was, at z / predicted / truth:
+        // Ca 6.72 / 6.02 / 5.99 (band [5.85, 6.15]); Cv 4.34 / 3.91 / 3.90
+        // (band [3.88, 4.13]). The R(z) figure is printed but not asserted.
+        let runs = 200;
+        for motion in [
+            Motion::Ca(ConstantAcceleration { q: 0.01 }),
+            Motion::Cv(ConstantVelocity { q: 0.01 }),
+        ] {
+            let (lo, hi) = chi2_band(runs, motion.state_dim_used());
+            for r_at in [RAt::Predicted, RAt::Truth, RAt::Measurement] {
+                let (last, tail) = monte_carlo(motion, runs, r_at);
+                println!(
+                    "{motion:?} R at {r_at:?}: NEES last {last:.3}, last-10 {tail:.3}, \
+                     band [{lo:.3}, {hi:.3}]"
+                );
+                if let RAt::Measurement = r_at {
+                    continue;
+                }
+                assert!(
+                    lo < last && last < hi,
+                    "{r_at:?}: {last} not in [{lo}, {hi}]"
+                );
+                assert!(
+                    lo < tail && tail < hi,
+                    "{r_at:?}: {tail} not in [{lo}, {hi}]"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn repair_spd_policy() {
+        // SPD (and asymmetric by round-off): symmetrized only, false.
+        let spd = random_spd(99);
+        let mut p = spd;
+        p[(0, 1)] += 1e-15;
+        assert!(!repair_spd(&mut p));
+        assert!(max_abs(&(p - spd)) <= 1e-15 && is_spd(&p));
+        // Top block [[1, 1+δ],[1+δ, 1]] has eigenvalue −δ: slightly indefinite.
+        let delta = 1e-7;
+        let mut bad = Cov::identity();
+        bad[(0, 1)] = 1.0 + delta;
+        bad[(1, 0)] = 1.0 + delta;
+        assert!(!is_spd(&bad));
+        let mut p = bad;
+        assert!(repair_spd(&mut p));
+        assert!(is_spd(&p));
+        // The repair moves P by about δ (the eigenvalue lifted to the floor).
+        assert!(max_abs(&(p - bad)) < 2.0 * delta);
+        // Cv-like: degenerate zero rows are kept, the rest repaired.
+        let mut cv = bad;
+        for i in 4..NX {
+            cv[(i, i)] = 0.0;
+        }
+        let mut p = cv;
+        assert!(repair_spd(&mut p));
+        assert!((4..NX).all(|i| p.row(i).iter().all(|&v| v == 0.0)));
+        assert!(cholesky_leading(&p, 4).is_some());
+        // Non-finite: flagged, not hidden.
+        let mut p = spd;
+        p[(2, 2)] = f64::NAN;
+        assert!(repair_spd(&mut p));
+        assert!(!is_spd(&p));
+    }
+
+    #[test]
+    fn update_rejects_bad_measurements() {
+        let g = Gaussian {
+            mean: State::zeros(),
+            cov: Cov::identity(),
+        };
+        let z = Vec2::new(1.0, 2.0);
+        let r = Mat2::new(2.0, 0.5, 0.5, 1.0);
+        assert!(update(&g, &z, &r).is_ok());
+        let nan_z = Vec2::new(f64::NAN, 0.0);
+        assert_eq!(update(&g, &nan_z, &r), Err(FilterError::NonFinite));
+        let inf_r = Mat2::new(f64::INFINITY, 0.0, 0.0, 1.0);
+        assert_eq!(update(&g, &z, &inf_r), Err(FilterError::NonFinite));
+        let asym = Mat2::new(2.0, 0.5, 0.5 + 1e-6, 1.0);
+        assert_eq!(update(&g, &z, &asym), Err(FilterError::NotSpd));
+        // Within 1e-9 relative is accepted as round-off.
+        let nearly = Mat2::new(2.0, 0.5, 0.5 + 1e-12, 1.0);
+        assert!(update(&g, &z, &nearly).is_ok());
+        // Eigenvalues 3 and −1; then a negative and a zero variance.
+        let indefinite = Mat2::new(1.0, 2.0, 2.0, 1.0);
+        assert_eq!(update(&g, &z, &indefinite), Err(FilterError::NotSpd));
+        let negative = Mat2::new(-1.0, 0.0, 0.0, 1.0);
+        assert_eq!(
+            validate_measurement(&z, &negative),
+            Err(FilterError::NotSpd)
+        );
+        assert_eq!(
+            validate_measurement(&z, &Mat2::zeros()),
+            Err(FilterError::NotSpd)
+        );
+    }
+}

@@ -1,0 +1,65 @@
+//! In-process mode: the whole run in one thread, messages moved in memory.
+//!
+//! This is not a second process model: it calls the same [`crate::step`]
+//! functions, in the same order, as the `target-sim` and `agent` binaries do
+//! over iceoryx2, so the same launch file and seed give byte-identical traces.
+//! It exists for Monte Carlo speed and as the reference the multi-process
+//! runs are tested against.
+
+use crate::config::Settings;
+use crate::step::{Agent, Beacon, Share, TargetSim};
+use crate::trace::{AgentRecord, TruthRecord};
+
+/// Where the records go (files, memory, a summary).
+pub trait Sink {
+    fn truth(&mut self, record: &TruthRecord);
+    fn agent(&mut self, id: usize, record: &AgentRecord);
+    /// Wall-clock planner time of agent `id` at step `k`, in ns.
+    fn timing(&mut self, id: usize, k: u64, planner_ns: u64);
+}
+
+/// colro reads no clock: the caller measures, here the planner's call.
+pub trait Timer {
+    fn time(&mut self, f: &mut dyn FnMut()) -> u64;
+}
+
+/// A timer for tests and batch studies that need no wall time.
+pub struct NoTimer;
+
+impl Timer for NoTimer {
+    fn time(&mut self, f: &mut dyn FnMut()) -> u64 {
+        f();
+        0
+    }
+}
+
+/// Run `settings` with `seed` to the end; `share_bytes` is the wire size of
+/// one measurement message (for the byte counters).
+pub fn run(settings: &Settings, seed: u64, share_bytes: u64, sink: &mut dyn Sink, timer: &mut dyn Timer) {
+    let n = settings.n();
+    let mut sim = TargetSim::new(settings, seed);
+    let mut agents: Vec<Agent> = (0..n).map(|i| Agent::new(settings, i, seed)).collect();
+    for k in 0..settings.launch.steps {
+        sink.truth(&sim.truth_record());
+        let senses: Vec<_> = agents.iter().map(|a| sim.sense(a.id(), a.state().position)).collect();
+        let beacons: Vec<Option<Beacon>> = agents.iter().map(|a| Some(a.beacon(k))).collect();
+        for (a, sense) in agents.iter_mut().zip(senses) {
+            a.links(k, sense, &beacons);
+        }
+        let mut inbox: Vec<Vec<Share>> = vec![Vec::new(); n];
+        for a in agents.iter_mut() {
+            let (share, to) = a.outgoing();
+            for j in to {
+                inbox[j].push(share.clone());
+            }
+        }
+        for (i, a) in agents.iter_mut().enumerate() {
+            a.fuse(&inbox[i]);
+            let ns = timer.time(&mut || a.plan());
+            let (record, _done) = a.conclude(share_bytes);
+            sink.agent(i, &record);
+            sink.timing(i, k, ns);
+        }
+        sim.advance();
+    }
+}

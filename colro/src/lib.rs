@@ -1,0 +1,21 @@
+//! colro — the pure core of the decentralized UAV-swarm tracker.
+//!
+//! Everything here is math and step logic: no IPC, no files, no clocks. The
+//! `agent` and `target-sim` binaries and the orchestrator's in-process mode all
+//! drive the same functions in [`step`], so both modes give identical traces.
+//!
+//! Paper: "Decentralized collaborative sensing ... COLRO" (shared/paper.txt).
+//! Equation numbers in module docs refer to it.
+
+pub mod filter;
+pub mod linalg;
+pub mod model;
+pub mod rng;
+pub mod sensor;
+pub mod config;
+pub mod control;
+pub mod nbo;
+pub mod planner;
+pub mod trace;
+pub mod step;
+pub mod inproc;

@@ -1,0 +1,206 @@
+//! Run metrics: the traces joined with truth (what `summary.json` holds).
+//!
+//! * `rmse_position_m` = sqrt(mean over steps of |p̂ − p|²), over the steps at
+//!   which the agent had an estimate (pooled over agents in `totals`).
+//! * `mean_trace_position_m2` = mean of trace(P_pos) after fusion.
+//! * `link_duty` = active link-steps / possible link-steps: per agent over its
+//!   n−1 links, in `totals` over the n(n−1)/2 undirected links.
+//! * `energy_used` = battery spent on messages (link-cost units).
+//! * planner `median_us` / `p99_us`: wall time of the planner call (from the
+//!   timing files — the only nondeterministic numbers of a run).
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::Settings;
+use crate::trace::{AgentRecord, TruthRecord};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannerStats {
+    pub name: String,
+    pub median_us: f64,
+    pub p99_us: f64,
+    pub mean_evaluations: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentStats {
+    pub id: u32,
+    pub steps: u64,
+    pub rmse_position_m: f64,
+    pub mean_trace_position_m2: f64,
+    pub messages_sent: u64,
+    pub messages_received: u64,
+    pub energy_used: f64,
+    pub link_duty: f64,
+    pub rejected: u64,
+    pub missed: u64,
+    pub planner: PlannerStats,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Totals {
+    pub rmse_position_m: f64,
+    pub mean_trace_position_m2: f64,
+    pub messages_sent: u64,
+    pub energy_used: f64,
+    pub link_duty: f64,
+    pub rejected: u64,
+    pub missed: u64,
+    pub planner: PlannerStats,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub seed: u64,
+    pub mode: String,
+    pub steps: u64,
+    pub n: usize,
+    pub in_process: bool,
+    pub wall_s: f64,
+    /// Agents whose trace is short of `steps` records or whose process failed.
+    pub lost_agents: Vec<u32>,
+    pub agents: Vec<AgentStats>,
+    pub totals: Totals,
+}
+
+/// The q-quantile (nearest rank) of `xs` (sorted in place); 0 if empty.
+pub fn quantile(xs: &mut [f64], q: f64) -> f64 {
+    if xs.is_empty() {
+        return 0.0;
+    }
+    xs.sort_by(f64::total_cmp);
+    let rank = ((q * xs.len() as f64).ceil() as usize).clamp(1, xs.len());
+    xs[rank - 1]
+}
+
+struct Acc {
+    sq_err: f64,
+    est_steps: u64,
+    trace: f64,
+}
+
+fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
+    let mut a = Acc {
+        sq_err: 0.0,
+        est_steps: 0,
+        trace: 0.0,
+    };
+    for r in records {
+        let Some(t) = truth.get(r.k as usize) else { continue };
+        for tr in &r.targets {
+            let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else { continue };
+            let Some(x) = t.targets.iter().find(|x| x.id == tr.id) else { continue };
+            a.sq_err += (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
+            a.trace += cov[0] + cov[7];
+            a.est_steps += 1;
+        }
+    }
+    a
+}
+
+fn planner_stats(name: &str, us: &[f64], records: &[&AgentRecord]) -> PlannerStats {
+    let mut v = us.to_vec();
+    let evals: u64 = records.iter().map(|r| r.planner.evaluations).sum();
+    PlannerStats {
+        name: name.into(),
+        median_us: quantile(&mut v, 0.5),
+        p99_us: quantile(&mut v, 0.99),
+        mean_evaluations: if records.is_empty() { 0.0 } else { evals as f64 / records.len() as f64 },
+    }
+}
+
+/// Summarize a run. `agents[i]` are agent i's records, `timing_us[i]` its
+/// planner times.
+pub fn summarize(
+    settings: &Settings,
+    in_process: bool,
+    wall_s: f64,
+    truth: &[TruthRecord],
+    agents: &[Vec<AgentRecord>],
+    timing_us: &[Vec<f64>],
+    failed: &[u32],
+) -> Summary {
+    let l = &settings.launch;
+    let n = settings.n();
+    let solver = l.planner.solver.as_str();
+    let mut stats = Vec::new();
+    let (mut sq, mut cnt, mut tr) = (0.0, 0u64, 0.0);
+    let (mut active_sum, mut msgs, mut energy, mut rej, mut missed) = (0u64, 0u64, 0.0, 0u64, 0u64);
+    let mut lost: Vec<u32> = failed.to_vec();
+    for (i, recs) in agents.iter().enumerate() {
+        let a = accumulate(recs, truth);
+        sq += a.sq_err;
+        cnt += a.est_steps;
+        tr += a.trace;
+        let active: u64 = recs.iter().map(|r| r.links_active.len() as u64).sum();
+        active_sum += active;
+        let sent: u64 = recs.iter().map(|r| r.sent).sum();
+        let received: u64 = recs.iter().map(|r| r.received).sum();
+        let used = l.planner.link_cost * sent as f64;
+        let r_total: u64 = recs.iter().map(|r| r.rejected.total).sum();
+        let m_total: u64 = recs.iter().map(|r| r.missed.len() as u64).sum();
+        msgs += sent;
+        energy += used;
+        rej += r_total;
+        missed += m_total;
+        if (recs.len() as u64) < l.steps && !lost.contains(&(i as u32)) {
+            lost.push(i as u32);
+        }
+        let possible = ((n.max(2) - 1) as u64 * l.steps) as f64;
+        let refs: Vec<&AgentRecord> = recs.iter().collect();
+        stats.push(AgentStats {
+            id: i as u32,
+            steps: recs.len() as u64,
+            rmse_position_m: if a.est_steps > 0 { (a.sq_err / a.est_steps as f64).sqrt() } else { f64::NAN },
+            mean_trace_position_m2: if a.est_steps > 0 { a.trace / a.est_steps as f64 } else { f64::NAN },
+            messages_sent: sent,
+            messages_received: received,
+            energy_used: used,
+            link_duty: if n > 1 { active as f64 / possible } else { 0.0 },
+            rejected: r_total,
+            missed: m_total,
+            planner: planner_stats(solver, timing_us.get(i).map(|v| v.as_slice()).unwrap_or(&[]), &refs),
+        });
+    }
+    lost.sort_unstable();
+    let all_us: Vec<f64> = timing_us.iter().flatten().copied().collect();
+    let all_recs: Vec<&AgentRecord> = agents.iter().flatten().collect();
+    let pairs = (n * n.saturating_sub(1) / 2) as f64;
+    Summary {
+        scenario: l.scenario.clone(),
+        seed: l.seed,
+        mode: l.mode.as_str().into(),
+        steps: l.steps,
+        n,
+        in_process,
+        wall_s,
+        lost_agents: lost,
+        agents: stats,
+        totals: Totals {
+            rmse_position_m: if cnt > 0 { (sq / cnt as f64).sqrt() } else { f64::NAN },
+            mean_trace_position_m2: if cnt > 0 { tr / cnt as f64 } else { f64::NAN },
+            messages_sent: msgs,
+            energy_used: energy,
+            // Each active undirected link appears in both ends' records.
+            link_duty: if pairs > 0.0 { active_sum as f64 / 2.0 / (pairs * l.steps as f64) } else { 0.0 },
+            rejected: rej,
+            missed,
+            planner: planner_stats(solver, &all_us, &all_recs),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantile_is_nearest_rank() {
+        let mut v = vec![5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        assert_eq!(quantile(&mut v, 0.99), 5.0);
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut [], 0.5), 0.0);
+    }
+}

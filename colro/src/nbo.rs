@@ -1,0 +1,349 @@
+//! The NBO objective of eq. 4, from one UAV's perspective.
+//!
+//! Nominal belief-state optimization (paper II-A1) replaces the future noise
+//! by its mean (zero): the target mean is propagated by F alone, and the
+//! covariance by the Kalman recursion — predict, then one Joseph update per
+//! measurement that the planned graph G_t would bring to UAV i, taken from
+//! where the potential field (the same law the UAVs fly, `control.rs`) would
+//! put the UAVs. Nothing here allocates: the planners call [`Problem::evaluate`]
+//! thousands of times per decision.
+//!
+//! Horizon step t = 0..H−1 stands for time k+t+1 after a decision at k:
+//! the swarm moves toward C_t, then measures, with links G_t.
+//!
+//! * f̃track(t) = Σ_l w_l · trace(P_l,pos) — the position block (m²); the
+//!   velocity and acceleration blocks are in other units and would swamp it.
+//! * f̃energy(t) = Σ_j G_t(i,j) · 2 · linkcost(i,j) — eq. 2 sums over ordered
+//!   pairs, so an active link costs the two messages it carries.
+//! * objective = Σ_t p·f̃track(t) + (1−p)·f̃energy(t).
+//!
+//! A link counts (for measurements and for energy) only if the peer is
+//! available (alive, battery left, allowed by the mode) and inside r_comm at
+//! the predicted positions; i assumes the peer will grant what i requests.
+
+use crate::config::{MAX_AGENTS, MAX_HORIZON, MAX_TARGETS};
+use crate::control::{self, Field, UavState};
+use crate::filter;
+use crate::linalg::{Cov, State, Vec2};
+use crate::sensor::SensorModel;
+
+/// One target's belief at the decision time and its weight in f̃track
+/// (1 for a single target; eq. 13's 1/s_c for clusters).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetBelief {
+    pub mean: State,
+    pub cov: Cov,
+    pub weight: f64,
+}
+
+/// What a planner decides: for each horizon step the set of peers UAV i
+/// requests links with (bit j), and the centroid's offset from the predicted
+/// (weighted) target position.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plan {
+    pub links: [u64; MAX_HORIZON],
+    pub offsets: [Vec2; MAX_HORIZON],
+}
+
+impl Plan {
+    pub fn empty() -> Self {
+        Plan {
+            links: [0; MAX_HORIZON],
+            offsets: [Vec2::zeros(); MAX_HORIZON],
+        }
+    }
+    /// The same centroid offsets with every step's links set to `mask`.
+    pub fn with_links(mut self, horizon: usize, mask: u64) -> Self {
+        self.links[..horizon].fill(mask);
+        self
+    }
+    /// The plan for the next decision: drop step 0, repeat the last step.
+    pub fn shifted(&self, horizon: usize) -> Self {
+        let mut p = *self;
+        if horizon > 1 {
+            p.links.copy_within(1..horizon, 0);
+            p.offsets.copy_within(1..horizon, 0);
+        }
+        p
+    }
+}
+
+/// Objective and its two terms (already weighted by p and 1−p in `objective`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Eval {
+    pub objective: f64,
+    /// Σ_t f̃track(t), m².
+    pub track: f64,
+    /// Σ_t f̃energy(t), link-cost units.
+    pub energy: f64,
+}
+
+/// The planning problem of UAV `me` at one decision (eq. 4, one target group).
+#[derive(Clone, Debug)]
+pub struct Problem {
+    pub me: usize,
+    /// Every UAV's state at the decision time (from the beacons).
+    pub swarm: Vec<UavState>,
+    pub beliefs: Vec<TargetBelief>,
+    /// Transition F and process noise Q for one step.
+    pub f: Cov,
+    pub q: Cov,
+    pub sensor: SensorModel,
+    pub field: Field,
+    pub dt: f64,
+    pub horizon: usize,
+    /// Weight p of eq. 4.
+    pub p: f64,
+    pub link_cost: f64,
+    pub r_comm: f64,
+    /// Peers that may be linked (bit j); never includes `me`.
+    pub available: u64,
+}
+
+/// Scratch of one nominal roll-out: predicted target means and centroids, and
+/// UAV positions after each step. Fixed size, on the stack.
+#[derive(Clone, Copy)]
+pub struct Rollout {
+    pub centroid: [Vec2; MAX_HORIZON],
+    pub centroid_velocity: [Vec2; MAX_HORIZON],
+    /// Predicted target means at k+t+1.
+    pub means: [[State; MAX_TARGETS]; MAX_HORIZON],
+    /// Positions at k+t+1 of every UAV.
+    pub positions: [[Vec2; MAX_AGENTS]; MAX_HORIZON],
+}
+
+impl Problem {
+    pub fn n(&self) -> usize {
+        self.swarm.len()
+    }
+
+    /// The target means along the horizon and the reference centroid (the
+    /// weighted predicted position) and its velocity, before any offset.
+    fn predicted_means(&self, out: &mut Rollout) {
+        let mut means = [State::zeros(); MAX_TARGETS];
+        for (l, b) in self.beliefs.iter().enumerate() {
+            means[l] = b.mean;
+        }
+        let wsum: f64 = self.beliefs.iter().map(|b| b.weight).sum::<f64>().max(1e-12);
+        for t in 0..self.horizon {
+            let mut c = Vec2::zeros();
+            let mut v = Vec2::zeros();
+            for (l, b) in self.beliefs.iter().enumerate() {
+                means[l] = self.f * means[l];
+                c += b.weight * Vec2::new(means[l][0], means[l][1]);
+                v += b.weight * Vec2::new(means[l][2], means[l][3]);
+            }
+            out.means[t] = means;
+            out.centroid[t] = c / wsum;
+            out.centroid_velocity[t] = v / wsum;
+        }
+    }
+
+    /// Simulate the swarm under `plan`: positions at every horizon step.
+    pub fn rollout(&self, plan: &Plan) -> Rollout {
+        let n = self.n();
+        let mut r = Rollout {
+            centroid: [Vec2::zeros(); MAX_HORIZON],
+            centroid_velocity: [Vec2::zeros(); MAX_HORIZON],
+            means: [[State::zeros(); MAX_TARGETS]; MAX_HORIZON],
+            positions: [[Vec2::zeros(); MAX_AGENTS]; MAX_HORIZON],
+        };
+        self.predicted_means(&mut r);
+        let mut cur = [UavState {
+            position: Vec2::zeros(),
+            velocity: Vec2::zeros(),
+        }; MAX_AGENTS];
+        cur[..n].copy_from_slice(&self.swarm);
+        let mut next = cur;
+        let me = self.me;
+        for t in 0..self.horizon {
+            r.centroid[t] += plan.offsets[t];
+            let links = plan.links[t] & self.available;
+            // Only i's links are planned; the peers' other links are unknown
+            // and taken as off.
+            let linked = |a: usize, b: usize| {
+                (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
+            };
+            control::step_swarm(
+                &self.field,
+                &cur[..n],
+                r.centroid[t],
+                r.centroid_velocity[t],
+                linked,
+                self.dt,
+                &mut next[..n],
+            );
+            cur = next;
+            for j in 0..n {
+                r.positions[t][j] = cur[j].position;
+            }
+        }
+        r
+    }
+
+    /// Peers whose links at horizon step t would be active (requested,
+    /// available, inside r_comm).
+    pub fn effective_links(&self, r: &Rollout, t: usize, links: u64) -> u64 {
+        let mut eff = 0u64;
+        let mut bits = links & self.available;
+        let me = r.positions[t][self.me];
+        while bits != 0 {
+            let j = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            if (r.positions[t][j] - me).norm() <= self.r_comm {
+                eff |= 1 << j;
+            }
+        }
+        eff
+    }
+
+    /// One stage of the covariance recursion: predict, then fuse own and
+    /// linked measurements at step t. Returns the stage's f̃track.
+    pub fn stage(&self, r: &Rollout, t: usize, eff_links: u64, covs: &mut [Cov; MAX_TARGETS]) -> f64 {
+        let mut track = 0.0;
+        for (l, b) in self.beliefs.iter().enumerate() {
+            let mut p = filter::predict_cov(&covs[l], &self.f, &self.q);
+            let m = &r.means[t][l];
+            let target = Vec2::new(m[0], m[1]);
+            let mut fuse = |j: usize| {
+                let s = r.positions[t][j];
+                if self.sensor.in_range(s, target) {
+                    p = filter::update_cov(&p, &self.sensor.covariance(s, target));
+                }
+            };
+            fuse(self.me);
+            let mut bits = eff_links;
+            while bits != 0 {
+                let j = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                fuse(j);
+            }
+            covs[l] = p;
+            track += b.weight * filter::position_trace(&p);
+        }
+        track
+    }
+
+    pub fn initial_covs(&self) -> [Cov; MAX_TARGETS] {
+        let mut covs = [Cov::zeros(); MAX_TARGETS];
+        for (l, b) in self.beliefs.iter().enumerate() {
+            covs[l] = b.cov;
+        }
+        covs
+    }
+
+    /// Energy of one stage's effective links (two messages each).
+    pub fn stage_energy(&self, eff_links: u64) -> f64 {
+        2.0 * self.link_cost * eff_links.count_ones() as f64
+    }
+
+    /// Combine the terms as eq. 4 does.
+    pub fn weigh(&self, track: f64, energy: f64) -> f64 {
+        self.p * track + (1.0 - self.p) * energy
+    }
+
+    /// The objective of eq. 4 for `plan`.
+    pub fn evaluate(&self, plan: &Plan) -> Eval {
+        let r = self.rollout(plan);
+        self.evaluate_on(&r, plan)
+    }
+
+    /// The objective for `plan`'s links along an already simulated roll-out.
+    pub fn evaluate_on(&self, r: &Rollout, plan: &Plan) -> Eval {
+        let mut covs = self.initial_covs();
+        let (mut track, mut energy) = (0.0, 0.0);
+        for t in 0..self.horizon {
+            let eff = self.effective_links(r, t, plan.links[t]);
+            track += self.stage(r, t, eff, &mut covs);
+            energy += self.stage_energy(eff);
+        }
+        Eval {
+            objective: self.weigh(track, energy),
+            track,
+            energy,
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::config::{ControllerCfg, UavCfg};
+    use crate::model::{ConstantAcceleration, TransitionModel};
+
+    /// Three UAVs 150–400 m from a target moving at 20 m/s along x.
+    pub(crate) fn three_uav_problem(p: f64) -> Problem {
+        let model = ConstantAcceleration { q: 1e-3 };
+        let mut mean = State::zeros();
+        mean[2] = 20.0;
+        let cov = Cov::from_diagonal(&State::from([25.0, 25.0, 4.0, 4.0, 0.1, 0.1]));
+        let at = |x: f64, y: f64| UavState {
+            position: Vec2::new(x, y),
+            velocity: Vec2::new(15.0, 0.0),
+        };
+        Problem {
+            me: 0,
+            swarm: vec![at(-150.0, -50.0), at(-200.0, 120.0), at(-400.0, 0.0)],
+            beliefs: vec![TargetBelief { mean, cov, weight: 1.0 }],
+            f: model.transition(1.0),
+            q: model.process_noise(1.0),
+            sensor: SensorModel::default(),
+            field: Field::new(&ControllerCfg::default(), &UavCfg::default()),
+            dt: 1.0,
+            horizon: 6,
+            p,
+            link_cost: 0.5,
+            r_comm: 2000.0,
+            available: 0b110,
+        }
+    }
+
+    #[test]
+    fn adding_a_link_never_increases_track() {
+        // Fusing one more measurement can only shrink P in the PSD order, and
+        // the trace is monotone in that order. Check every single-step link
+        // addition over every link pattern of a 3-UAV horizon, with the
+        // positions held at one roll-out so that only the information changes.
+        let prob = three_uav_problem(0.2);
+        let base = Plan::empty();
+        let r = prob.rollout(&base);
+        let patterns = 1u32 << (2 * prob.horizon);
+        for code in 0..patterns {
+            let mut plan = base;
+            for t in 0..prob.horizon {
+                plan.links[t] = (((code >> (2 * t)) & 0b11) as u64) << 1;
+            }
+            let e = prob.evaluate_on(&r, &plan);
+            for t in 0..prob.horizon {
+                for j in [1u64, 2] {
+                    if plan.links[t] >> j & 1 == 0 {
+                        let mut more = plan;
+                        more.links[t] |= 1 << j;
+                        let e2 = prob.evaluate_on(&r, &more);
+                        assert!(e2.track <= e.track + 1e-9, "code {code} t {t} j {j}: {} > {}", e2.track, e.track);
+                        assert!(e2.energy > e.energy);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn objective_is_the_weighted_sum_of_its_terms() {
+        let prob = three_uav_problem(0.3);
+        let plan = Plan::empty().with_links(prob.horizon, 0b110);
+        let e = prob.evaluate(&plan);
+        assert!((e.objective - (0.3 * e.track + 0.7 * e.energy)).abs() < 1e-9);
+        // All links in range: 2 links × 2 messages × 0.5 × 6 steps = 12.
+        assert!((e.energy - 12.0).abs() < 1e-12, "{}", e.energy);
+    }
+
+    #[test]
+    fn unavailable_peers_bring_nothing_and_cost_nothing() {
+        let mut prob = three_uav_problem(0.2);
+        let off = prob.evaluate(&Plan::empty());
+        prob.available = 0;
+        let on = prob.evaluate(&Plan::empty().with_links(prob.horizon, 0b110));
+        assert_eq!(on, off);
+    }
+}

@@ -1,0 +1,641 @@
+//! The step logic of target-sim and of one agent (DESIGN.md, "Protocol"),
+//! free of any transport. The `target-sim` and `agent` binaries move these
+//! messages over iceoryx2; [`crate::inproc`] moves them in memory. Both call
+//! exactly these functions in the same order, so one seed gives one trace.
+//!
+//! Step k of agent i:
+//! 1. [`Agent::beacon`]: position at k, energy, links requested for k.
+//! 2. [`Agent::links`]: from every beacon of k, the active links at k.
+//! 3. [`Agent::outgoing`]: the measurement share for each active link.
+//! 4. [`Agent::fuse`]: predict to k, validate and fuse own + received.
+//! 5. [`Agent::plan`]: solve eq. 4 for k+1..k+H (the caller times this).
+//! 6. [`Agent::conclude`]: fly toward C*, write the record, report done.
+
+use crate::config::{LinkRule, Mode, Settings};
+use crate::control::{self, Field, UavState};
+use crate::filter::{self, Gaussian};
+use crate::linalg::{Cov, Mat2, State, Vec2};
+use crate::model::{TransitionModel, sample_process_noise};
+use crate::nbo::{Plan, Problem, TargetBelief};
+use crate::planner::{Dp, LinkPolicy, Planner, Solution};
+use crate::rng::{self, Stream};
+use crate::trace::{AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord, TruthRecord, TruthTarget};
+
+/// One position fix of one target.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fix {
+    pub target: u32,
+    pub z: Vec2,
+}
+
+/// What target-sim sends UAV i at step k.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sense {
+    pub k: u64,
+    pub fixes: Vec<Fix>,
+}
+
+/// What every UAV broadcasts at step k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Beacon {
+    pub sender: u32,
+    pub k: u64,
+    pub position: Vec2,
+    pub velocity: Vec2,
+    pub energy_left: f64,
+    /// Bit j: link with j requested for step k.
+    pub requests: u64,
+}
+
+/// One measurement inside a share: the sender's fix and the R it computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SharedFix {
+    pub target: u32,
+    pub z: Vec2,
+    pub r: Mat2,
+}
+
+/// A measurement message over one active link.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Share {
+    pub sender: u32,
+    pub k: u64,
+    pub fixes: Vec<SharedFix>,
+}
+
+/// What an agent reports when step k is over: where it will be at k+1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Done {
+    pub sender: u32,
+    pub k: u64,
+    pub position: Vec2,
+    pub velocity: Vec2,
+}
+
+/// Ground truth and sensing.
+pub struct TargetSim {
+    settings: Settings,
+    seed: u64,
+    k: u64,
+    truth: Vec<State>,
+    truth_rng: Stream,
+    f: Cov,
+    q: Cov,
+}
+
+impl TargetSim {
+    pub fn new(settings: &Settings, seed: u64) -> Self {
+        let truth = settings
+            .launch
+            .targets
+            .iter()
+            .map(|t| {
+                State::from([t.position[0], t.position[1], t.velocity[0], t.velocity[1], t.acceleration[0], t.acceleration[1]])
+            })
+            .collect();
+        let dt = settings.launch.dt;
+        TargetSim {
+            settings: settings.clone(),
+            seed,
+            k: 0,
+            truth,
+            truth_rng: rng::stream(seed, "truth", 0),
+            f: settings.motion.transition(dt),
+            q: settings.motion.process_noise(dt),
+        }
+    }
+
+    pub fn k(&self) -> u64 {
+        self.k
+    }
+
+    pub fn truth_record(&self) -> TruthRecord {
+        TruthRecord {
+            k: self.k,
+            targets: self
+                .truth
+                .iter()
+                .enumerate()
+                .map(|(l, x)| TruthTarget {
+                    id: l as u32,
+                    state: (*x).into(),
+                })
+                .collect(),
+        }
+    }
+
+    /// UAV i's measurements at the current step from `position`. Each UAV's
+    /// noise comes from its own stream, drawn at step k afresh from
+    /// (seed, "sensor", i·2^20 + k), so that a UAV missing a step (a fault)
+    /// does not shift anybody's later draws.
+    pub fn sense(&self, i: usize, position: Vec2) -> Sense {
+        let mut r = rng::stream(self.seed, "sensor", ((i as u64) << 20) + self.k);
+        let fixes = self
+            .truth
+            .iter()
+            .enumerate()
+            .filter_map(|(l, x)| {
+                let p = Vec2::new(x[0], x[1]);
+                self.settings.sensor.in_range(position, p).then(|| Fix {
+                    target: l as u32,
+                    z: self.settings.sensor.sample(position, p, &mut r),
+                })
+            })
+            .collect();
+        Sense { k: self.k, fixes }
+    }
+
+    /// Truth to the next step, through the motion model with process noise.
+    pub fn advance(&mut self) {
+        for x in &mut self.truth {
+            let v = sample_process_noise(&self.q, &mut self.truth_rng);
+            *x = self.f * *x + v;
+        }
+        self.k += 1;
+    }
+}
+
+/// What [`Agent::links`] decided for step k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkState {
+    /// Peers with an active link at k (bit j).
+    pub active: u64,
+    /// Peers whose beacon for k was missing.
+    pub lost: u64,
+}
+
+/// One UAV: its filter, its planner, its battery and its motion.
+pub struct Agent {
+    id: usize,
+    n: usize,
+    settings: Settings,
+    field: Field,
+    f: Cov,
+    q: Cov,
+    me: UavState,
+    energy: f64,
+    /// Last known state of every UAV (own entry unused).
+    peers: Vec<UavState>,
+    /// Peer's energy at its last beacon.
+    peer_energy: Vec<f64>,
+    /// Links requested for the current step.
+    requests: u64,
+    beliefs: Vec<Option<Gaussian>>,
+    plan: Option<Plan>,
+    planner: Dp,
+    planner_rng: Stream,
+    // Per-step scratch, reset by `links`.
+    k: u64,
+    links: LinkState,
+    own: Sense,
+    priors: Vec<Option<Gaussian>>,
+    fused: Vec<FusedRecord>,
+    rejected: Rejected,
+    received: u64,
+    missed: u64,
+    sent: u64,
+    repairs: u64,
+    solution: Option<Solution>,
+}
+
+fn bits(mask: u64) -> Vec<u32> {
+    (0..64).filter(|j| mask >> j & 1 == 1).collect()
+}
+
+fn mat_vec(m: &Cov) -> Vec<f64> {
+    // Row-major, as documented in traces.md (nalgebra stores column-major).
+    let mut v = Vec::with_capacity(36);
+    for r in 0..6 {
+        for c in 0..6 {
+            v.push(m[(r, c)]);
+        }
+    }
+    v
+}
+
+impl Agent {
+    pub fn new(settings: &Settings, id: usize, seed: u64) -> Self {
+        let n = settings.n();
+        let l = &settings.launch;
+        let starts: Vec<UavState> = (0..n)
+            .map(|j| {
+                let (position, velocity) = settings.uav_start(j);
+                UavState { position, velocity }
+            })
+            .collect();
+        let p = &l.planner;
+        Agent {
+            id,
+            n,
+            settings: settings.clone(),
+            field: Field::new(&l.controller, &l.uav),
+            f: settings.motion.transition(l.dt),
+            q: settings.motion.process_noise(l.dt),
+            me: starts[id],
+            energy: l.uav.battery,
+            peers: starts,
+            peer_energy: vec![l.uav.battery; n],
+            requests: 0,
+            beliefs: vec![None; settings.m()],
+            plan: None,
+            planner: Dp::new(p.beam_width, p.centroid_rounds, p.centroid_step),
+            planner_rng: rng::stream(seed, "planner", id as u64),
+            k: 0,
+            links: LinkState { active: 0, lost: 0 },
+            own: Sense { k: 0, fixes: Vec::new() },
+            priors: vec![None; settings.m()],
+            fused: Vec::new(),
+            rejected: Rejected::default(),
+            received: 0,
+            missed: 0,
+            sent: 0,
+            repairs: 0,
+            solution: None,
+        }
+    }
+
+    pub fn id(&self) -> usize {
+        self.id
+    }
+
+    pub fn state(&self) -> UavState {
+        self.me
+    }
+
+    fn mode(&self) -> Mode {
+        self.settings.launch.mode
+    }
+
+    fn link_cost(&self) -> f64 {
+        self.settings.launch.planner.link_cost
+    }
+
+    /// A UAV can take part in a link only if it can pay for its message;
+    /// the centralized benchmark ignores energy.
+    fn can_pay(&self, energy: f64) -> bool {
+        self.mode() == Mode::Centralized || energy >= self.link_cost()
+    }
+
+    fn all_peers(&self) -> u64 {
+        let all = if self.n == 64 { u64::MAX } else { (1u64 << self.n) - 1 };
+        all & !(1u64 << self.id)
+    }
+
+    /// Step 1: the beacon of step k.
+    pub fn beacon(&self, k: u64) -> Beacon {
+        let requests = match self.mode() {
+            Mode::Centralized => self.all_peers(),
+            Mode::NoComm => 0,
+            Mode::Colro if !self.can_pay(self.energy) => 0,
+            Mode::Colro => self.requests,
+        };
+        Beacon {
+            sender: self.id as u32,
+            k,
+            position: self.me.position,
+            velocity: self.me.velocity,
+            energy_left: self.energy,
+            requests,
+        }
+    }
+
+    /// Step 2: the active links at k from the beacons received for k
+    /// (`beacons[j]` is j's beacon, `None` if it did not arrive; our own slot
+    /// is ignored). Also the start of step k: per-step counters reset and the
+    /// filter predicted to k here.
+    pub fn links(&mut self, k: u64, own: Sense, beacons: &[Option<Beacon>]) -> LinkState {
+        self.k = k;
+        self.own = own;
+        self.fused.clear();
+        self.rejected = Rejected::default();
+        self.received = 0;
+        self.missed = 0;
+        self.sent = 0;
+        self.repairs = 0;
+        self.solution = None;
+        for l in 0..self.beliefs.len() {
+            self.priors[l] = self.beliefs[l].map(|g| filter::predict(&g, &self.f, &self.q));
+        }
+        let mine = self.beacon(k);
+        let dt = self.settings.launch.dt;
+        let (mut active, mut lost) = (0u64, 0u64);
+        for j in 0..self.n {
+            if j == self.id {
+                continue;
+            }
+            let Some(b) = beacons.get(j).copied().flatten() else {
+                lost |= 1 << j;
+                // Dead reckoning keeps the planner's picture of a silent peer.
+                let v = self.peers[j].velocity;
+                self.peers[j].position += v * dt;
+                continue;
+            };
+            self.peers[j] = UavState {
+                position: b.position,
+                velocity: b.velocity,
+            };
+            self.peer_energy[j] = b.energy_left;
+            let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
+            let requested = match self.mode() {
+                Mode::Centralized => true,
+                Mode::NoComm => false,
+                Mode::Colro => match self.settings.launch.planner.link_rule {
+                    LinkRule::Both => mine_req && theirs,
+                    LinkRule::Either => mine_req || theirs,
+                },
+            };
+            let in_range = self.mode() == Mode::Centralized
+                || (b.position - self.me.position).norm() <= self.settings.launch.uav.r_comm;
+            if requested && in_range && self.can_pay(self.energy) && self.can_pay(b.energy_left) {
+                active |= 1 << j;
+            }
+        }
+        self.links = LinkState { active, lost };
+        self.links
+    }
+
+    /// R of one of our own fixes. The agent never knows the true target
+    /// position, so R(s, x) of eq. 1 is evaluated at its own predicted mean
+    /// (at the fix itself only before the filter has a prior). Evaluating it
+    /// at the fix would be biased: a fix that falls short of the target gets
+    /// a smaller R and too much weight — measured in filter.rs's NEES test,
+    /// where it leaves the 95 % band. The share carries this R, so a receiver
+    /// fuses what the sender's sensor reported.
+    fn own_fixes(&self) -> Vec<SharedFix> {
+        let s = self.me.position;
+        self.own
+            .fixes
+            .iter()
+            .map(|f| {
+                let at = match self.priors.get(f.target as usize).copied().flatten() {
+                    Some(g) => Vec2::new(g.mean[0], g.mean[1]),
+                    None => f.z,
+                };
+                SharedFix {
+                    target: f.target,
+                    z: f.z,
+                    r: self.settings.sensor.covariance(s, at),
+                }
+            })
+            .collect()
+    }
+
+    /// Step 3: the share to send to each active peer (the same share to
+    /// each); pays for each message.
+    pub fn outgoing(&mut self) -> (Share, Vec<usize>) {
+        let share = Share {
+            sender: self.id as u32,
+            k: self.k,
+            fixes: self.own_fixes(),
+        };
+        let to: Vec<usize> = (0..self.n).filter(|j| self.links.active >> j & 1 == 1).collect();
+        self.sent = to.len() as u64;
+        self.energy -= self.link_cost() * to.len() as f64;
+        if self.mode() != Mode::Centralized {
+            self.energy = self.energy.max(0.0);
+        }
+        (share, to)
+    }
+
+    /// Peers that owe us a measurement at this step.
+    pub fn expected(&self) -> u64 {
+        self.links.active
+    }
+
+    /// Check one received share; `None` if it is acceptable.
+    fn check(&self, s: &Share, seen: u64) -> Option<Reason> {
+        let j = s.sender as usize;
+        if s.k != self.k {
+            return Some(Reason::WrongStep);
+        }
+        if j >= self.n || j == self.id || self.links.active >> j & 1 == 0 {
+            return Some(Reason::UnexpectedSender);
+        }
+        if seen >> j & 1 == 1 {
+            return Some(Reason::Duplicate);
+        }
+        for f in &s.fixes {
+            if f.target as usize >= self.settings.m() {
+                return Some(Reason::UnknownTarget);
+            }
+            match filter::validate_measurement(&f.z, &f.r) {
+                Ok(()) => {}
+                Err(filter::FilterError::NonFinite) => return Some(Reason::NonFinite),
+                Err(_) => return Some(Reason::BadCovariance),
+            }
+        }
+        None
+    }
+
+    /// Count a message that the transport itself rejected (e.g. malformed).
+    pub fn reject(&mut self, reason: Reason) {
+        self.rejected.add(reason);
+    }
+
+    /// Step 4: fuse (onto the prior predicted in `links`) our own fixes and every valid share,
+    /// in sender order. Invalid shares are counted, never fused.
+    pub fn fuse(&mut self, shares: &[Share]) {
+        let mut accepted: Vec<&Share> = Vec::new();
+        let mut seen = 0u64;
+        for s in shares {
+            match self.check(s, seen) {
+                None => {
+                    seen |= 1 << s.sender;
+                    accepted.push(s);
+                }
+                Some(r) => self.rejected.add(r),
+            }
+        }
+        accepted.sort_by_key(|s| s.sender);
+        self.received = accepted.len() as u64;
+        self.missed = self.links.active & !seen;
+        let own = Share {
+            sender: self.id as u32,
+            k: self.k,
+            fixes: self.own_fixes(),
+        };
+        let fcfg = self.settings.launch.filter.clone();
+        for l in 0..self.beliefs.len() {
+            let mut g = self.priors[l];
+            for s in std::iter::once(&own).chain(accepted.iter().copied()) {
+                for fx in s.fixes.iter().filter(|f| f.target as usize == l) {
+                    g = Some(match g {
+                        // First fix ever: position from it, R as its
+                        // uncertainty; velocity and acceleration from the
+                        // configured priors.
+                        None => {
+                            let mut mean = State::zeros();
+                            mean[0] = fx.z[0];
+                            mean[1] = fx.z[1];
+                            let mut cov = Cov::zeros();
+                            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&fx.r);
+                            let (sv, sa) = (fcfg.init_velocity_sd.powi(2), fcfg.init_acceleration_sd.powi(2));
+                            let acc = if self.settings.motion.state_dim_used() == 6 { sa } else { 0.0 };
+                            for (i, v) in [(2, sv), (3, sv), (4, acc), (5, acc)] {
+                                cov[(i, i)] = v;
+                            }
+                            Gaussian { mean, cov }
+                        }
+                        Some(prev) => filter::update(&prev, &fx.z, &fx.r).expect("validated measurement fuses"),
+                    });
+                    self.fused.push(FusedRecord {
+                        sender: s.sender,
+                        target: fx.target,
+                        z: fx.z.into(),
+                        r: [fx.r[(0, 0)], fx.r[(0, 1)], fx.r[(1, 0)], fx.r[(1, 1)]],
+                    });
+                }
+            }
+            if let Some(g) = g.as_mut() {
+                if filter::repair_spd(&mut g.cov) {
+                    self.repairs += 1;
+                }
+            }
+            self.beliefs[l] = g;
+        }
+    }
+
+    /// The planning problem at this step, from our own estimate.
+    pub fn problem(&self) -> Option<Problem> {
+        let l = &self.settings.launch;
+        let beliefs: Vec<TargetBelief> = self
+            .beliefs
+            .iter()
+            .flatten()
+            .map(|g| TargetBelief {
+                mean: g.mean,
+                cov: g.cov,
+                weight: 1.0,
+            })
+            .collect();
+        if beliefs.is_empty() {
+            return None;
+        }
+        let mut swarm = self.peers.clone();
+        swarm[self.id] = self.me;
+        let mut available = 0u64;
+        if self.can_pay(self.energy) {
+            for j in 0..self.n {
+                if j != self.id && self.links.lost >> j & 1 == 0 && self.can_pay(self.peer_energy[j]) {
+                    available |= 1 << j;
+                }
+            }
+        }
+        let (p, r_comm) = match l.mode {
+            Mode::Colro => (l.planner.p, l.uav.r_comm),
+            // The baselines plan motion for tracking alone.
+            Mode::Centralized => (1.0, f64::INFINITY),
+            Mode::NoComm => (1.0, l.uav.r_comm),
+        };
+        Some(Problem {
+            me: self.id,
+            swarm,
+            beliefs,
+            f: self.f,
+            q: self.q,
+            sensor: self.settings.sensor,
+            field: self.field,
+            dt: l.dt,
+            horizon: l.planner.horizon,
+            p,
+            link_cost: l.planner.link_cost,
+            r_comm,
+            available,
+        })
+    }
+
+    /// Step 5: solve eq. 4 (the caller times this call).
+    pub fn plan(&mut self) {
+        let Some(prob) = self.problem() else {
+            self.solution = None;
+            return;
+        };
+        let policy = match self.mode() {
+            Mode::Colro => LinkPolicy::Free,
+            Mode::Centralized => LinkPolicy::AllOn,
+            Mode::NoComm => LinkPolicy::AllOff,
+        };
+        let warm = self.plan.map(|p| p.shifted(prob.horizon));
+        let sol = self.planner.plan(&prob, policy, &mut self.planner_rng, warm.as_ref());
+        self.plan = Some(sol.plan);
+        self.solution = Some(sol);
+    }
+
+    /// Step 6: fly toward C*_{k+1}, keep the links requested for k+1, and
+    /// return the step's record and the done message (position at k+1).
+    /// `share_bytes` is the wire size of one measurement message.
+    pub fn conclude(&mut self, share_bytes: u64) -> (AgentRecord, Done) {
+        let dt = self.settings.launch.dt;
+        let k = self.k;
+        let here = self.me;
+        let requested_now = self.beacon(k).requests;
+        let mut swarm = self.peers.clone();
+        swarm[self.id] = self.me;
+        let prob = self.problem();
+        let (centroid, cvel, next_links) = match (&self.solution, &prob) {
+            (Some(sol), Some(prob)) => {
+                let r = prob.rollout(&sol.plan);
+                (r.centroid[0], r.centroid_velocity[0], sol.plan.links[0] & prob.available)
+            }
+            // No estimate yet: hold position.
+            _ => (self.me.position, Vec2::zeros(), 0),
+        };
+        self.requests = next_links;
+        self.me = control::step_one(&self.field, &swarm, self.id, centroid, cvel, |j| next_links >> j & 1 == 1, dt);
+        let planner = match &self.solution {
+            Some(sol) => PlannerRecord {
+                solver: self.planner.name().into(),
+                objective: sol.eval.objective,
+                track: sol.eval.track,
+                energy: sol.eval.energy,
+                evaluations: sol.evaluations,
+                centroid: centroid.into(),
+                next_links: bits(next_links),
+            },
+            None => PlannerRecord {
+                solver: self.planner.name().into(),
+                objective: 0.0,
+                track: 0.0,
+                energy: 0.0,
+                evaluations: 0,
+                centroid: centroid.into(),
+                next_links: Vec::new(),
+            },
+        };
+        let targets = (0..self.beliefs.len())
+            .map(|l| TargetRecord {
+                id: l as u32,
+                prior_mean: self.priors[l].map(|g| g.mean.iter().copied().collect()),
+                prior_cov: self.priors[l].map(|g| mat_vec(&g.cov)),
+                mean: self.beliefs[l].map(|g| g.mean.iter().copied().collect()),
+                cov: self.beliefs[l].map(|g| mat_vec(&g.cov)),
+            })
+            .collect();
+        let record = AgentRecord {
+            k,
+            position: here.position.into(),
+            velocity: here.velocity.into(),
+            targets,
+            fused: std::mem::take(&mut self.fused),
+            links_requested: bits(requested_now),
+            links_active: bits(self.links.active),
+            peers_lost: bits(self.links.lost),
+            missed: bits(self.missed),
+            sent: self.sent,
+            received: self.received,
+            bytes_sent: self.sent * share_bytes,
+            bytes_received: self.received * share_bytes,
+            energy_left: self.energy,
+            planner,
+            rejected: self.rejected.clone(),
+            repairs: self.repairs,
+        };
+        let done = Done {
+            sender: self.id as u32,
+            k,
+            position: self.me.position,
+            velocity: self.me.velocity,
+        };
+        (record, done)
+    }
+}

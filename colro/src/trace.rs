@@ -1,0 +1,137 @@
+//! Trace records: one JSON object per agent per step, and one per step of
+//! ground truth. The schema is documented in `docs/traces.md`; field names
+//! here are the schema. Serialization lives here so that the multi-process
+//! agents and the in-process mode write the same bytes.
+
+use serde::{Deserialize, Serialize};
+
+/// Per-target part of an agent record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetRecord {
+    pub id: u32,
+    /// Predicted mean and covariance (before fusion); null before the filter
+    /// was initialized.
+    pub prior_mean: Option<Vec<f64>>,
+    pub prior_cov: Option<Vec<f64>>,
+    /// After fusion (6 and 36 numbers, row-major); null while no measurement
+    /// has ever been received.
+    pub mean: Option<Vec<f64>>,
+    pub cov: Option<Vec<f64>>,
+}
+
+/// A measurement fused this step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FusedRecord {
+    pub sender: u32,
+    pub target: u32,
+    pub z: [f64; 2],
+    #[serde(rename = "R")]
+    pub r: [f64; 4],
+}
+
+/// The planner's result at this step (wall time goes to the timing file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannerRecord {
+    pub solver: String,
+    pub objective: f64,
+    pub track: f64,
+    pub energy: f64,
+    pub evaluations: u64,
+    /// Centroid C*_{k+1} the UAV flies toward.
+    pub centroid: [f64; 2],
+    /// Links requested for the next step.
+    pub next_links: Vec<u32>,
+}
+
+/// Messages rejected this step, by reason (a hostile or broken peer).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejected {
+    pub total: u64,
+    /// NaN or infinite z or R.
+    pub non_finite: u64,
+    /// R not symmetric or not positive definite.
+    pub bad_covariance: u64,
+    /// A step other than the current one (late, early or replayed).
+    pub wrong_step: u64,
+    /// A sender that has no active link to us, is unknown, or is ourselves.
+    pub unexpected_sender: u64,
+    /// A second message from the same sender for the same step.
+    pub duplicate: u64,
+    /// A target id outside the run's targets.
+    pub unknown_target: u64,
+}
+
+impl Rejected {
+    pub fn add(&mut self, reason: Reason) {
+        self.total += 1;
+        match reason {
+            Reason::NonFinite => self.non_finite += 1,
+            Reason::BadCovariance => self.bad_covariance += 1,
+            Reason::WrongStep => self.wrong_step += 1,
+            Reason::UnexpectedSender => self.unexpected_sender += 1,
+            Reason::Duplicate => self.duplicate += 1,
+            Reason::UnknownTarget => self.unknown_target += 1,
+        }
+    }
+}
+
+/// Why a message was rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reason {
+    NonFinite,
+    BadCovariance,
+    WrongStep,
+    UnexpectedSender,
+    Duplicate,
+    UnknownTarget,
+}
+
+/// One agent, one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentRecord {
+    pub k: u64,
+    /// Where the UAV measured at step k, and its velocity there.
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
+    pub targets: Vec<TargetRecord>,
+    pub fused: Vec<FusedRecord>,
+    /// Peers this UAV requested links with for step k (in its beacon).
+    pub links_requested: Vec<u32>,
+    /// Peers with an active link at step k.
+    pub links_active: Vec<u32>,
+    /// Peers whose beacon did not arrive in time this step.
+    pub peers_lost: Vec<u32>,
+    /// Peers that owed a measurement this step and did not deliver it.
+    pub missed: Vec<u32>,
+    /// Measurement messages sent and received (accepted) this step.
+    pub sent: u64,
+    pub received: u64,
+    pub bytes_sent: u64,
+    pub bytes_received: u64,
+    /// Battery after this step's messages.
+    pub energy_left: f64,
+    pub planner: PlannerRecord,
+    pub rejected: Rejected,
+    /// Covariances repaired after losing positive definiteness.
+    pub repairs: u64,
+}
+
+/// Ground truth at one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TruthRecord {
+    pub k: u64,
+    pub targets: Vec<TruthTarget>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TruthTarget {
+    pub id: u32,
+    /// `[px, py, vx, vy, ax, ay]`.
+    pub state: [f64; 6],
+}
+
+/// One JSON line, without the newline. The same function serves both modes,
+/// which is what makes their traces compare byte for byte.
+pub fn to_line<T: Serialize>(record: &T) -> String {
+    serde_json::to_string(record).expect("trace records always serialize")
+}

@@ -1,0 +1,411 @@
+//! The wire contract of colro, in one place: the `#[repr(C)]` zero-copy
+//! payloads, the service names under a run id, and the one function per
+//! service that opens it with limits sized for the swarm — so every process
+//! of a run agrees on them (iceoryx2 fixes a service's limits when it is
+//! first created).
+//!
+//! Services of run `R` with `n` UAVs (DESIGN.md, "Protocol"):
+//!
+//! | service             | payload       | publishers      | subscribers |
+//! |---------------------|---------------|-----------------|-------------|
+//! | `colro/R/sense/i`   | [`SenseMsg`]  | target-sim      | agent i     |
+//! | `colro/R/beacon`    | [`BeaconMsg`] | every agent     | every agent |
+//! | `colro/R/share/i`   | [`ShareMsg`]  | agents linked to i | agent i  |
+//! | `colro/R/done`      | [`DoneMsg`]   | every agent     | target-sim  |
+//! | `colro/R/wake/i`    | event         | anyone sending to i | agent i |
+//! | `colro/R/wake/sim`  | event         | every agent     | target-sim  |
+//!
+//! `share/i` is agent i's inbox: a measurement is published only on the
+//! inbox of a peer with an active link, so an inactive link carries nothing.
+//! Each process has one listener (`wake/…`) and blocks on it; a sender
+//! publishes, then notifies the receiver's wake service.
+
+use core::time::Duration;
+
+use colro::config::{MAX_AGENTS, MAX_TARGETS};
+use colro::linalg::{Mat2, Vec2};
+use colro::step::{Beacon, Done, Fix, Sense, Share, SharedFix};
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+/// Ports beyond the swarm's own on every service: room for a monitor or a
+/// test's rogue publisher, so that one never takes a legitimate slot.
+pub const SPARE_PORTS: usize = 2;
+
+/// Samples a subscriber keeps per publisher connection. A step delivers one
+/// message per connection; the rest absorbs early messages of the next step
+/// and VM stalls (DEVELOPERS.md measured tens of ms), with the oldest
+/// overwritten only after 16 unread messages from one sender.
+pub const SUBSCRIBER_BUFFER: usize = 16;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro::WireFix")]
+pub struct WireFix {
+    pub target: u32,
+    pub _pad: u32,
+    pub z: [f64; 2],
+    /// Row-major R (unused in a [`SenseMsg`]).
+    pub r: [f64; 4],
+}
+
+/// target-sim → agent i: its measurements at step k.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro::SenseMsg")]
+pub struct SenseMsg {
+    pub k: u64,
+    pub count: u32,
+    pub _pad: u32,
+    pub fixes: [WireFix; MAX_TARGETS],
+}
+
+/// Every agent → every agent, once per step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro::BeaconMsg")]
+pub struct BeaconMsg {
+    pub sender: u32,
+    pub _pad: u32,
+    pub k: u64,
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
+    pub energy_left: f64,
+    /// Bit j: a link with j requested for step k.
+    pub requests: u64,
+}
+
+/// Agent → a linked peer's inbox: the sender's measurements at step k.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro::ShareMsg")]
+pub struct ShareMsg {
+    pub sender: u32,
+    pub count: u32,
+    pub k: u64,
+    pub fixes: [WireFix; MAX_TARGETS],
+}
+
+/// What a [`DoneMsg`] reports.
+pub mod done_kind {
+    /// Ports are up; `position` is the start position.
+    pub const READY: u32 = 1;
+    /// Step `k` is over; `position` is where the UAV is at k+1.
+    pub const DONE: u32 = 2;
+}
+
+/// Agent → target-sim.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro::DoneMsg")]
+pub struct DoneMsg {
+    pub sender: u32,
+    pub kind: u32,
+    pub k: u64,
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
+}
+
+/// Wire size of one measurement message, for the byte counters.
+pub const SHARE_BYTES: u64 = core::mem::size_of::<ShareMsg>() as u64;
+
+// ---- conversions between the wire and colro's step types -------------------
+
+fn mat_from(r: &[f64; 4]) -> Mat2 {
+    Mat2::new(r[0], r[1], r[2], r[3])
+}
+
+fn mat_to(r: &Mat2) -> [f64; 4] {
+    [r[(0, 0)], r[(0, 1)], r[(1, 0)], r[(1, 1)]]
+}
+
+/// A payload whose fixed-size fields do not describe a valid message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    #[error("count {0} exceeds the {MAX_TARGETS} slots")]
+    Count(u32),
+}
+
+impl SenseMsg {
+    pub fn from_sense(s: &Sense) -> Self {
+        let mut fixes = [WireFix::default(); MAX_TARGETS];
+        for (w, f) in fixes.iter_mut().zip(&s.fixes) {
+            *w = WireFix {
+                target: f.target,
+                _pad: 0,
+                z: f.z.into(),
+                r: [0.0; 4],
+            };
+        }
+        SenseMsg {
+            k: s.k,
+            count: s.fixes.len().min(MAX_TARGETS) as u32,
+            _pad: 0,
+            fixes,
+        }
+    }
+    pub fn to_sense(&self) -> Result<Sense, WireError> {
+        let n = self.count as usize;
+        if n > MAX_TARGETS {
+            return Err(WireError::Count(self.count));
+        }
+        Ok(Sense {
+            k: self.k,
+            fixes: self.fixes[..n]
+                .iter()
+                .map(|w| Fix {
+                    target: w.target,
+                    z: Vec2::from(w.z),
+                })
+                .collect(),
+        })
+    }
+}
+
+impl BeaconMsg {
+    pub fn from_beacon(b: &Beacon) -> Self {
+        BeaconMsg {
+            sender: b.sender,
+            _pad: 0,
+            k: b.k,
+            position: b.position.into(),
+            velocity: b.velocity.into(),
+            energy_left: b.energy_left,
+            requests: b.requests,
+        }
+    }
+    pub fn to_beacon(&self) -> Beacon {
+        Beacon {
+            sender: self.sender,
+            k: self.k,
+            position: Vec2::from(self.position),
+            velocity: Vec2::from(self.velocity),
+            energy_left: self.energy_left,
+            requests: self.requests,
+        }
+    }
+}
+
+impl ShareMsg {
+    pub fn from_share(s: &Share) -> Self {
+        let mut fixes = [WireFix::default(); MAX_TARGETS];
+        for (w, f) in fixes.iter_mut().zip(&s.fixes) {
+            *w = WireFix {
+                target: f.target,
+                _pad: 0,
+                z: f.z.into(),
+                r: mat_to(&f.r),
+            };
+        }
+        ShareMsg {
+            sender: s.sender,
+            count: s.fixes.len().min(MAX_TARGETS) as u32,
+            k: s.k,
+            fixes,
+        }
+    }
+    pub fn to_share(&self) -> Result<Share, WireError> {
+        let n = self.count as usize;
+        if n > MAX_TARGETS {
+            return Err(WireError::Count(self.count));
+        }
+        Ok(Share {
+            sender: self.sender,
+            k: self.k,
+            fixes: self.fixes[..n]
+                .iter()
+                .map(|w| SharedFix {
+                    target: w.target,
+                    z: Vec2::from(w.z),
+                    r: mat_from(&w.r),
+                })
+                .collect(),
+        })
+    }
+}
+
+impl DoneMsg {
+    pub fn from_done(d: &Done) -> Self {
+        DoneMsg {
+            sender: d.sender,
+            kind: done_kind::DONE,
+            k: d.k,
+            position: d.position.into(),
+            velocity: d.velocity.into(),
+        }
+    }
+}
+
+// ---- services --------------------------------------------------------------
+
+/// Errors opening the run's services.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("run id `{0}` must be 1–24 characters of [a-z0-9-]")]
+    RunId(String),
+    #[error("{what}: {detail}")]
+    Ipc { what: String, detail: String },
+}
+
+fn ipc<E: core::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusError {
+    let what = what.into();
+    move |e| BusError::Ipc {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// Check a run id: it becomes part of file and service names.
+pub fn check_run_id(run: &str) -> Result<(), BusError> {
+    let ok = !run.is_empty()
+        && run.len() <= 24
+        && run.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
+    if ok { Ok(()) } else { Err(BusError::RunId(run.into())) }
+}
+
+/// The iceoryx2 file prefix of a run: every shared-memory file of the run
+/// starts with it, which isolates runs and lets `colro clean` find them.
+pub fn prefix(run: &str) -> String {
+    format!("colro_{run}_")
+}
+
+/// The node of one process of run `run` (its own iceoryx2 prefix).
+pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, BusError> {
+    check_run_id(run)?;
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(prefix(run).as_bytes()).map_err(ipc("iceoryx2 prefix"))?;
+    let node_name = NodeName::new(name).map_err(ipc("node name"))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        // Our processes handle SIGINT/SIGTERM themselves (they end the run).
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(ipc("iceoryx2 node"))
+}
+
+fn name(run: &str, suffix: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(&format!("colro/{run}/{suffix}")).map_err(ipc(format!("service name {suffix}")))
+}
+
+/// Nodes that may attach to any one service: the swarm, target-sim, the
+/// orchestrator and the spares.
+fn max_nodes(n: usize) -> usize {
+    n + 2 + SPARE_PORTS
+}
+
+type Pubsub<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type Event = event::PortFactory<ipc::Service>;
+
+fn pubsub<T: core::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    run: &str,
+    suffix: &str,
+    n: usize,
+    publishers: usize,
+    subscribers: usize,
+) -> Result<Pubsub<T>, BusError> {
+    node.service_builder(&name(run, suffix)?)
+        .publish_subscribe::<T>()
+        .max_publishers(publishers + SPARE_PORTS)
+        .max_subscribers(subscribers + SPARE_PORTS)
+        .max_nodes(max_nodes(n))
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(ipc(format!("service {suffix}")))
+}
+
+/// `sense/i`: target-sim → agent i.
+pub fn sense_service(node: &Node<ipc::Service>, run: &str, n: usize, i: usize) -> Result<Pubsub<SenseMsg>, BusError> {
+    pubsub(node, run, &format!("sense/{i}"), n, 1, 1)
+}
+
+/// `beacon`: every agent → every agent.
+pub fn beacon_service(node: &Node<ipc::Service>, run: &str, n: usize) -> Result<Pubsub<BeaconMsg>, BusError> {
+    pubsub(node, run, "beacon", n, n, n)
+}
+
+/// `share/i`: agent i's measurement inbox.
+pub fn share_service(node: &Node<ipc::Service>, run: &str, n: usize, i: usize) -> Result<Pubsub<ShareMsg>, BusError> {
+    pubsub(node, run, &format!("share/{i}"), n, n, 1)
+}
+
+/// `done`: agents → target-sim.
+pub fn done_service(node: &Node<ipc::Service>, run: &str, n: usize) -> Result<Pubsub<DoneMsg>, BusError> {
+    pubsub(node, run, "done", n, n, 1)
+}
+
+/// Who a wake service belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wake {
+    Agent(usize),
+    Sim,
+}
+
+/// `wake/i` or `wake/sim`: the one event a process blocks on.
+pub fn wake_service(node: &Node<ipc::Service>, run: &str, n: usize, who: Wake) -> Result<Event, BusError> {
+    let suffix = match who {
+        Wake::Agent(i) => format!("wake/{i}"),
+        Wake::Sim => "wake/sim".to_string(),
+    };
+    node.service_builder(&name(run, &suffix)?)
+        .event()
+        .max_notifiers(max_nodes(n))
+        .max_listeners(1 + SPARE_PORTS)
+        .max_nodes(max_nodes(n))
+        .open_or_create()
+        .map_err(ipc(format!("service {suffix}")))
+}
+
+/// Block until the listener is notified or `timeout` passes; returns whether
+/// anything arrived (notifications are coalesced: drain every subscriber
+/// after a wake-up).
+pub fn wait(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> Result<bool, BusError> {
+    let mut any = false;
+    listener
+        .timed_wait(|_| any = true, timeout)
+        .map_err(ipc("waiting on the wake event"))?;
+    Ok(any)
+}
+
+const _: () = assert!(MAX_AGENTS <= 64, "link requests travel as a u64 bitmask");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn share_round_trips_through_the_wire_type() {
+        let s = Share {
+            sender: 2,
+            k: 17,
+            fixes: vec![SharedFix {
+                target: 0,
+                z: Vec2::new(1.5, -2.25),
+                r: Mat2::new(4.0, 0.5, 0.5, 1.0),
+            }],
+        };
+        assert_eq!(ShareMsg::from_share(&s).to_share().unwrap(), s);
+    }
+
+    #[test]
+    fn a_count_beyond_the_slots_is_rejected() {
+        let mut m = ShareMsg::from_share(&Share {
+            sender: 0,
+            k: 0,
+            fixes: vec![],
+        });
+        m.count = MAX_TARGETS as u32 + 1;
+        assert_eq!(m.to_share(), Err(WireError::Count(m.count)));
+    }
+
+    #[test]
+    fn run_ids_are_checked() {
+        assert!(check_run_id("t-01").is_ok());
+        for bad in ["", "UPPER", "a/b", "x".repeat(25).as_str()] {
+            assert!(check_run_id(bad).is_err(), "{bad}");
+        }
+    }
+}
