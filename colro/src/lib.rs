@@ -19,3 +19,4 @@ pub mod planner;
 pub mod trace;
 pub mod step;
 pub mod inproc;
+pub mod metrics;

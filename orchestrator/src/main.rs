@@ -1,1 +1,65 @@
-fn main() {}
+//! `colro`: runs a swarm from a launch file and reports on it.
+//!
+//! Exit codes (also in docs/protocol.md):
+//! * 0 — the run finished and every process exited cleanly;
+//! * 1 — an error (I/O, iceoryx2, a process that could not start);
+//! * 2 — bad arguments or a bad launch file (nothing was started);
+//! * 3 — the run finished but an agent was lost or a process failed.
+
+mod files;
+mod report;
+mod run;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+pub const EXIT_ERROR: u8 = 1;
+pub const EXIT_BAD_INPUT: u8 = 2;
+pub const EXIT_DEGRADED: u8 = 3;
+
+#[derive(Parser)]
+#[command(name = "colro", version, about = "Decentralized UAV-swarm target tracking (COLRO / NBO)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario: target-sim and one agent process per UAV over iceoryx2.
+    Run(run::RunArgs),
+    /// Remove the shared-memory files a killed run left behind.
+    Clean {
+        /// Only this run id (default: every colro run's files).
+        #[arg(long)]
+        run_id: Option<String>,
+    },
+    /// Recompute and print the summary of an existing run directory.
+    Summary { dir: PathBuf },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result: Result<ExitCode> = match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Clean { run_id } => files::clean(run_id.as_deref()).map(|removed| {
+            println!("removed {removed} file(s)");
+            ExitCode::SUCCESS
+        }),
+        Command::Summary { dir } => report::print_existing(&dir).map(|_| ExitCode::SUCCESS),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("colro: error: {e:#}");
+            if e.downcast_ref::<colro::config::ConfigError>().is_some() {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::from(EXIT_ERROR)
+            }
+        }
+    }
+}
