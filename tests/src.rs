@@ -1,0 +1,91 @@
+//! Helpers for the end-to-end tests: build the real binaries once, run
+//! `colro` in a fresh directory with a run id of the test's own.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The directory holding `colro`, `agent` and `target-sim`, built for the
+/// profile these tests were built with. `cargo test` builds only the
+/// binaries of the package under test, so the others are built here, once.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable");
+        // target/<profile>/deps/<test> → target/<profile>
+        let dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target dir")
+            .to_path_buf();
+        let release = dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args([
+            "build",
+            "--quiet",
+            "-p",
+            "agent",
+            "-p",
+            "target-sim",
+            "-p",
+            "orchestrator",
+        ]);
+        if release {
+            cmd.arg("--release");
+        }
+        cmd.current_dir(workspace());
+        let status = cmd.status().expect("running cargo build");
+        assert!(status.success(), "building the binaries failed");
+        dir
+    })
+}
+
+/// The workspace root (for launch/).
+pub fn workspace() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace")
+        .to_path_buf()
+}
+
+/// A fresh, empty directory for one test's run.
+pub fn fresh_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("colro-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("creating test dir");
+    d
+}
+
+/// Run `colro` with `args`.
+pub fn colro(args: &[&str]) -> Output {
+    Command::new(bin_dir().join("colro"))
+        .args(args)
+        .current_dir(workspace())
+        .output()
+        .expect("running colro")
+}
+
+/// A run id unique to this test process and `name`.
+pub fn run_id(name: &str) -> String {
+    format!("t{:x}-{name}", std::process::id())
+}
+
+/// Lines of a JSONL file parsed as JSON values.
+pub fn jsonl(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .collect()
+}
+
+pub fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "colro failed: {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -63,7 +63,9 @@ fn run() -> Result<ExitCode> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
         .init();
     let (n, id, run) = (settings.n(), args.id, args.run_id.as_str());
     if id >= n {
@@ -76,11 +78,23 @@ fn run() -> Result<ExitCode> {
     );
 
     let node = msgs::node(run, &format!("agent-{id}"))?;
-    let sense_sub = msgs::sense_service(&node, run, n, id)?.subscriber_builder().create().context("sense subscriber")?;
+    let sense_sub = msgs::sense_service(&node, run, n, id)?
+        .subscriber_builder()
+        .create()
+        .context("sense subscriber")?;
     let beacon_svc = msgs::beacon_service(&node, run, n)?;
-    let beacon_pub = beacon_svc.publisher_builder().create().context("beacon publisher")?;
-    let beacon_sub = beacon_svc.subscriber_builder().create().context("beacon subscriber")?;
-    let inbox = msgs::share_service(&node, run, n, id)?.subscriber_builder().create().context("inbox")?;
+    let beacon_pub = beacon_svc
+        .publisher_builder()
+        .create()
+        .context("beacon publisher")?;
+    let beacon_sub = beacon_svc
+        .subscriber_builder()
+        .create()
+        .context("beacon subscriber")?;
+    let inbox = msgs::share_service(&node, run, n, id)?
+        .subscriber_builder()
+        .create()
+        .context("inbox")?;
     let mut share_pubs = Vec::with_capacity(n);
     let mut wake_peers = Vec::with_capacity(n);
     for j in 0..n {
@@ -89,16 +103,37 @@ fn run() -> Result<ExitCode> {
             wake_peers.push(None);
             continue;
         }
-        share_pubs.push(Some(msgs::share_service(&node, run, n, j)?.publisher_builder().create().context("share publisher")?));
-        wake_peers.push(Some(msgs::wake_service(&node, run, n, Wake::Agent(j))?.notifier_builder().create().context("peer notifier")?));
+        share_pubs.push(Some(
+            msgs::share_service(&node, run, n, j)?
+                .publisher_builder()
+                .create()
+                .context("share publisher")?,
+        ));
+        wake_peers.push(Some(
+            msgs::wake_service(&node, run, n, Wake::Agent(j))?
+                .notifier_builder()
+                .create()
+                .context("peer notifier")?,
+        ));
     }
-    let done_pub = msgs::done_service(&node, run, n)?.publisher_builder().create().context("done publisher")?;
-    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?.notifier_builder().create().context("sim notifier")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?.listener_builder().create().context("listener")?;
+    let done_pub = msgs::done_service(&node, run, n)?
+        .publisher_builder()
+        .create()
+        .context("done publisher")?;
+    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?
+        .notifier_builder()
+        .create()
+        .context("sim notifier")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?
+        .listener_builder()
+        .create()
+        .context("listener")?;
 
     let create = |name: String| -> Result<BufWriter<File>> {
         let p = args.out.join(name);
-        Ok(BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?))
+        Ok(BufWriter::new(
+            File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+        ))
     };
     let mut trace = create(format!("agent-{id}.jsonl"))?;
     let mut timing = create(format!("agent-{id}.timing.jsonl"))?;
@@ -137,7 +172,10 @@ fn run() -> Result<ExitCode> {
         Ok(())
     };
     // Block until `ready(mail)` or the deadline; Err(Silent) on timeout.
-    let wait_for = |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<Result<(), Silent>> {
+    let wait_for = |mail: &mut Mailbox,
+                    timeout: Duration,
+                    ready: &dyn Fn(&Mailbox) -> bool|
+     -> Result<Result<(), Silent>> {
         let deadline = Instant::now() + timeout;
         loop {
             drain(mail)?;
@@ -155,8 +193,15 @@ fn run() -> Result<ExitCode> {
     let mut lost: u64 = 0;
     for k in 0..settings.launch.steps {
         // 1. our measurement from target-sim.
-        if wait_for(&mut mail, step_timeout, &|m| m.senses.iter().any(|s| s.k == k))?.is_err() {
-            tracing::error!(k, "target-sim sent no measurement within {step_timeout:?}; ending");
+        if wait_for(&mut mail, step_timeout, &|m| {
+            m.senses.iter().any(|s| s.k == k)
+        })?
+        .is_err()
+        {
+            tracing::error!(
+                k,
+                "target-sim sent no measurement within {step_timeout:?}; ending"
+            );
             trace.flush()?;
             timing.flush()?;
             return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
@@ -170,7 +215,11 @@ fn run() -> Result<ExitCode> {
         for w in wake_peers.iter().flatten() {
             w.notify()?;
         }
-        let want = |m: &Mailbox| (0..n).filter(|&j| j != id && lost >> j & 1 == 0).all(|j| m.beacons.iter().any(|b| b.k == k && b.sender as usize == j));
+        let want = |m: &Mailbox| {
+            (0..n)
+                .filter(|&j| j != id && lost >> j & 1 == 0)
+                .all(|j| m.beacons.iter().any(|b| b.k == k && b.sender as usize == j))
+        };
         let _ = wait_for(&mut mail, peer_timeout, &want)?;
         let mut beacons: Vec<Option<Beacon>> = vec![None; n];
         for b in mail.beacons.iter().filter(|b| b.k == k) {
@@ -181,7 +230,11 @@ fn run() -> Result<ExitCode> {
         mail.beacons.retain(|b| b.k > k);
         let links = agent.links(k, sense, &beacons);
         if links.lost & !lost != 0 {
-            tracing::warn!(k, lost = links.lost, "peers silent; not waiting for them until they return");
+            tracing::warn!(
+                k,
+                lost = links.lost,
+                "peers silent; not waiting for them until they return"
+            );
         }
         lost = links.lost;
         for _ in 0..std::mem::take(&mut mail.malformed) {
@@ -200,7 +253,11 @@ fn run() -> Result<ExitCode> {
 
         // 4. the measurements we are owed, then fuse.
         let expected = agent.expected();
-        let got = |m: &Mailbox| (0..n).filter(|j| expected >> j & 1 == 1).all(|j| m.shares.iter().any(|s| s.k == k && s.sender as usize == j));
+        let got = |m: &Mailbox| {
+            (0..n)
+                .filter(|j| expected >> j & 1 == 1)
+                .all(|j| m.shares.iter().any(|s| s.k == k && s.sender as usize == j))
+        };
         let _ = wait_for(&mut mail, peer_timeout, &got)?;
         let (now, later): (Vec<Share>, Vec<Share>) = mail.shares.drain(..).partition(|s| s.k <= k);
         mail.shares = later;
@@ -222,6 +279,11 @@ fn run() -> Result<ExitCode> {
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro::config::Settings> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(colro::config::parse(&path.display().to_string(), &text, &[])?)
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(colro::config::parse(
+        &path.display().to_string(),
+        &text,
+        &[],
+    )?)
 }

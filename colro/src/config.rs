@@ -263,6 +263,8 @@ pub struct PlannerCfg {
     pub centroid_rounds: usize,
     /// dp: first pattern-search step, m.
     pub centroid_step: f64,
+    /// Largest centroid offset from the predicted target position, m.
+    pub max_offset: f64,
 }
 
 impl Default for PlannerCfg {
@@ -276,6 +278,7 @@ impl Default for PlannerCfg {
             beam_width: 8,
             centroid_rounds: 6,
             centroid_step: 40.0,
+            max_offset: 150.0,
         }
     }
 }
@@ -372,10 +375,12 @@ pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, C
     for arg in overrides {
         apply_override(&mut value, arg)?;
     }
-    let launch: Launch = value.try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-        file: file.into(),
-        message: e.to_string(),
-    })?;
+    let launch: Launch = value
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Parse {
+            file: file.into(),
+            message: e.to_string(),
+        })?;
     validate(file, launch)
 }
 
@@ -386,7 +391,9 @@ pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigEr
         arg: arg.into(),
         reason: reason.into(),
     };
-    let (key, raw) = arg.split_once('=').ok_or_else(|| err("expected key=value"))?;
+    let (key, raw) = arg
+        .split_once('=')
+        .ok_or_else(|| err("expected key=value"))?;
     let key = key.trim();
     if key.is_empty() {
         return Err(err("empty key"));
@@ -473,6 +480,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         return Err(bad("planner.beam-width", "must be at least 1".into()));
     }
     finite_pos("planner.centroid-step", p.centroid_step)?;
+    finite_nonneg("planner.max-offset", p.max_offset)?;
     finite_pos("filter.init-velocity-sd", l.filter.init_velocity_sd)?;
     finite_pos("filter.init-acceleration-sd", l.filter.init_acceleration_sd)?;
     for (k, v) in [
@@ -486,7 +494,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     }
     let n = l.uavs.len();
     if n == 0 {
-        return Err(bad("uavs", "at least one [[uavs]] entry is required".into()));
+        return Err(bad(
+            "uavs",
+            "at least one [[uavs]] entry is required".into(),
+        ));
     }
     if n > MAX_AGENTS {
         return Err(bad(
@@ -503,13 +514,19 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         }
         for (j, v) in u.position.iter().chain(u.velocity.iter()).enumerate() {
             if !v.is_finite() {
-                return Err(bad(&format!("uavs[{i}]"), format!("component {j} is not finite")));
+                return Err(bad(
+                    &format!("uavs[{i}]"),
+                    format!("component {j} is not finite"),
+                ));
             }
         }
     }
     let m = l.targets.len();
     if m == 0 {
-        return Err(bad("targets", "at least one [[targets]] entry is required".into()));
+        return Err(bad(
+            "targets",
+            "at least one [[targets]] entry is required".into(),
+        ));
     }
     if m > MAX_TARGETS {
         return Err(bad(
@@ -520,7 +537,9 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     if m > 1 {
         return Err(bad(
             "targets",
-            format!("{m} targets: this build tracks one target per run (multi-target, paper II-B, is not implemented yet)"),
+            format!(
+                "{m} targets: this build tracks one target per run (multi-target, paper II-B, is not implemented yet)"
+            ),
         ));
     }
     for (i, t) in l.targets.iter().enumerate() {
@@ -532,7 +551,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         }
         let all = t.position.iter().chain(&t.velocity).chain(&t.acceleration);
         if all.clone().any(|v| !v.is_finite()) {
-            return Err(bad(&format!("targets[{i}]"), "a component is not finite".into()));
+            return Err(bad(
+                &format!("targets[{i}]"),
+                "a component is not finite".into(),
+            ));
         }
     }
     let motion = match l.target_model.kind {

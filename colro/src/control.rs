@@ -74,7 +74,8 @@ pub fn acceleration(
     linked: impl Fn(usize) -> bool,
 ) -> Vec2 {
     let me = swarm[i];
-    let mut a = f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity);
+    let mut a =
+        f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity);
     for (j, other) in swarm.iter().enumerate() {
         if j == i {
             continue;
@@ -140,7 +141,15 @@ pub fn step_swarm(
     out: &mut [UavState],
 ) {
     for i in 0..swarm.len() {
-        out[i] = step_one(f, swarm, i, centroid, centroid_velocity, |j| linked(i, j), dt);
+        out[i] = step_one(
+            f,
+            swarm,
+            i,
+            centroid,
+            centroid_velocity,
+            |j| linked(i, j),
+            dt,
+        );
     }
 }
 
@@ -195,7 +204,15 @@ mod tests {
         let mut swarm = vec![at(0.0, 0.0), at(5.0, 0.0), at(0.0, 5.0)];
         let mut next = swarm.clone();
         for _ in 0..300 {
-            step_swarm(&f, &swarm, Vec2::new(100.0, 100.0), Vec2::zeros(), |_, _| false, 1.0, &mut next);
+            step_swarm(
+                &f,
+                &swarm,
+                Vec2::new(100.0, 100.0),
+                Vec2::zeros(),
+                |_, _| false,
+                1.0,
+                &mut next,
+            );
             std::mem::swap(&mut swarm, &mut next);
         }
         for i in 0..3 {

@@ -35,13 +35,22 @@ impl Timer for NoTimer {
 
 /// Run `settings` with `seed` to the end; `share_bytes` is the wire size of
 /// one measurement message (for the byte counters).
-pub fn run(settings: &Settings, seed: u64, share_bytes: u64, sink: &mut dyn Sink, timer: &mut dyn Timer) {
+pub fn run(
+    settings: &Settings,
+    seed: u64,
+    share_bytes: u64,
+    sink: &mut dyn Sink,
+    timer: &mut dyn Timer,
+) {
     let n = settings.n();
     let mut sim = TargetSim::new(settings, seed);
     let mut agents: Vec<Agent> = (0..n).map(|i| Agent::new(settings, i, seed)).collect();
     for k in 0..settings.launch.steps {
         sink.truth(&sim.truth_record());
-        let senses: Vec<_> = agents.iter().map(|a| sim.sense(a.id(), a.state().position)).collect();
+        let senses: Vec<_> = agents
+            .iter()
+            .map(|a| sim.sense(a.id(), a.state().position))
+            .collect();
         let beacons: Vec<Option<Beacon>> = agents.iter().map(|a| Some(a.beacon(k))).collect();
         for (a, sense) in agents.iter_mut().zip(senses) {
             a.links(k, sense, &beacons);

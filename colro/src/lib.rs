@@ -7,16 +7,16 @@
 //! Paper: "Decentralized collaborative sensing ... COLRO" (shared/paper.txt).
 //! Equation numbers in module docs refer to it.
 
-pub mod filter;
-pub mod linalg;
-pub mod model;
-pub mod rng;
-pub mod sensor;
 pub mod config;
 pub mod control;
+pub mod filter;
+pub mod inproc;
+pub mod linalg;
+pub mod metrics;
+pub mod model;
 pub mod nbo;
 pub mod planner;
-pub mod trace;
+pub mod rng;
+pub mod sensor;
 pub mod step;
-pub mod inproc;
-pub mod metrics;
+pub mod trace;

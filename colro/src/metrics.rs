@@ -87,10 +87,16 @@ fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
         trace: 0.0,
     };
     for r in records {
-        let Some(t) = truth.get(r.k as usize) else { continue };
+        let Some(t) = truth.get(r.k as usize) else {
+            continue;
+        };
         for tr in &r.targets {
-            let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else { continue };
-            let Some(x) = t.targets.iter().find(|x| x.id == tr.id) else { continue };
+            let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else {
+                continue;
+            };
+            let Some(x) = t.targets.iter().find(|x| x.id == tr.id) else {
+                continue;
+            };
             a.sq_err += (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
             a.trace += cov[0] + cov[7];
             a.est_steps += 1;
@@ -106,7 +112,11 @@ fn planner_stats(name: &str, us: &[f64], records: &[&AgentRecord]) -> PlannerSta
         name: name.into(),
         median_us: quantile(&mut v, 0.5),
         p99_us: quantile(&mut v, 0.99),
-        mean_evaluations: if records.is_empty() { 0.0 } else { evals as f64 / records.len() as f64 },
+        mean_evaluations: if records.is_empty() {
+            0.0
+        } else {
+            evals as f64 / records.len() as f64
+        },
     }
 }
 
@@ -152,15 +162,27 @@ pub fn summarize(
         stats.push(AgentStats {
             id: i as u32,
             steps: recs.len() as u64,
-            rmse_position_m: if a.est_steps > 0 { (a.sq_err / a.est_steps as f64).sqrt() } else { f64::NAN },
-            mean_trace_position_m2: if a.est_steps > 0 { a.trace / a.est_steps as f64 } else { f64::NAN },
+            rmse_position_m: if a.est_steps > 0 {
+                (a.sq_err / a.est_steps as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            mean_trace_position_m2: if a.est_steps > 0 {
+                a.trace / a.est_steps as f64
+            } else {
+                f64::NAN
+            },
             messages_sent: sent,
             messages_received: received,
             energy_used: used,
             link_duty: if n > 1 { active as f64 / possible } else { 0.0 },
             rejected: r_total,
             missed: m_total,
-            planner: planner_stats(solver, timing_us.get(i).map(|v| v.as_slice()).unwrap_or(&[]), &refs),
+            planner: planner_stats(
+                solver,
+                timing_us.get(i).map(|v| v.as_slice()).unwrap_or(&[]),
+                &refs,
+            ),
         });
     }
     lost.sort_unstable();
@@ -178,12 +200,20 @@ pub fn summarize(
         lost_agents: lost,
         agents: stats,
         totals: Totals {
-            rmse_position_m: if cnt > 0 { (sq / cnt as f64).sqrt() } else { f64::NAN },
+            rmse_position_m: if cnt > 0 {
+                (sq / cnt as f64).sqrt()
+            } else {
+                f64::NAN
+            },
             mean_trace_position_m2: if cnt > 0 { tr / cnt as f64 } else { f64::NAN },
             messages_sent: msgs,
             energy_used: energy,
             // Each active undirected link appears in both ends' records.
-            link_duty: if pairs > 0.0 { active_sum as f64 / 2.0 / (pairs * l.steps as f64) } else { 0.0 },
+            link_duty: if pairs > 0.0 {
+                active_sum as f64 / 2.0 / (pairs * l.steps as f64)
+            } else {
+                0.0
+            },
             rejected: rej,
             missed,
             planner: planner_stats(solver, &all_us, &all_recs),

@@ -124,7 +124,12 @@ impl Problem {
         for (l, b) in self.beliefs.iter().enumerate() {
             means[l] = b.mean;
         }
-        let wsum: f64 = self.beliefs.iter().map(|b| b.weight).sum::<f64>().max(1e-12);
+        let wsum: f64 = self
+            .beliefs
+            .iter()
+            .map(|b| b.weight)
+            .sum::<f64>()
+            .max(1e-12);
         for t in 0..self.horizon {
             let mut c = Vec2::zeros();
             let mut v = Vec2::zeros();
@@ -199,7 +204,13 @@ impl Problem {
 
     /// One stage of the covariance recursion: predict, then fuse own and
     /// linked measurements at step t. Returns the stage's f̃track.
-    pub fn stage(&self, r: &Rollout, t: usize, eff_links: u64, covs: &mut [Cov; MAX_TARGETS]) -> f64 {
+    pub fn stage(
+        &self,
+        r: &Rollout,
+        t: usize,
+        eff_links: u64,
+        covs: &mut [Cov; MAX_TARGETS],
+    ) -> f64 {
         let mut track = 0.0;
         for (l, b) in self.beliefs.iter().enumerate() {
             let mut p = filter::predict_cov(&covs[l], &self.f, &self.q);
@@ -284,7 +295,11 @@ pub(crate) mod tests {
         Problem {
             me: 0,
             swarm: vec![at(-150.0, -50.0), at(-200.0, 120.0), at(-400.0, 0.0)],
-            beliefs: vec![TargetBelief { mean, cov, weight: 1.0 }],
+            beliefs: vec![TargetBelief {
+                mean,
+                cov,
+                weight: 1.0,
+            }],
             f: model.transition(1.0),
             q: model.process_noise(1.0),
             sensor: SensorModel::default(),
@@ -320,7 +335,12 @@ pub(crate) mod tests {
                         let mut more = plan;
                         more.links[t] |= 1 << j;
                         let e2 = prob.evaluate_on(&r, &more);
-                        assert!(e2.track <= e.track + 1e-9, "code {code} t {t} j {j}: {} > {}", e2.track, e.track);
+                        assert!(
+                            e2.track <= e.track + 1e-9,
+                            "code {code} t {t} j {j}: {} > {}",
+                            e2.track,
+                            e.track
+                        );
                         assert!(e2.energy > e.energy);
                     }
                 }

@@ -43,7 +43,13 @@ pub enum LinkPolicy {
 
 pub trait Planner {
     fn name(&self) -> &'static str;
-    fn plan(&mut self, problem: &Problem, policy: LinkPolicy, rng: &mut Stream, warm: Option<&Plan>) -> Solution;
+    fn plan(
+        &mut self,
+        problem: &Problem,
+        policy: LinkPolicy,
+        rng: &mut Stream,
+        warm: Option<&Plan>,
+    ) -> Solution;
 }
 
 /// The dynamic-programming solver (see module docs).
@@ -52,6 +58,11 @@ pub struct Dp {
     pub beam_width: usize,
     pub centroid_rounds: usize,
     pub centroid_step: f64,
+    /// Largest centroid offset from the predicted target, m. Without a bound
+    /// the search exploits the controller's saturation: a far centroid is
+    /// "full throttle" over a short horizon, and warm starts let the offsets
+    /// run away (seen at thousands of metres before this bound).
+    pub max_offset: f64,
 }
 
 /// Link subsets the DP expands at a stage: every subset of the available
@@ -96,11 +107,17 @@ struct Node {
 }
 
 impl Dp {
-    pub fn new(beam_width: usize, centroid_rounds: usize, centroid_step: f64) -> Self {
+    pub fn new(
+        beam_width: usize,
+        centroid_rounds: usize,
+        centroid_step: f64,
+        max_offset: f64,
+    ) -> Self {
         Dp {
             beam_width: beam_width.max(1),
             centroid_rounds,
             centroid_step,
+            max_offset,
         }
     }
 
@@ -155,16 +172,30 @@ impl Dp {
     /// Pattern search over the centroid offsets with the links fixed: per
     /// step and axis ±step, then a common shift of all steps; the step halves
     /// when a round finds nothing better.
-    fn centroid_pass(&self, prob: &Problem, mut best: Plan, mut best_e: Eval, evals: &mut u64) -> (Plan, Eval) {
+    fn centroid_pass(
+        &self,
+        prob: &Problem,
+        mut best: Plan,
+        mut best_e: Eval,
+        evals: &mut u64,
+    ) -> (Plan, Eval) {
         let h = prob.horizon;
         let mut step = self.centroid_step;
-        let dirs = [Vec2::new(1.0, 0.0), Vec2::new(-1.0, 0.0), Vec2::new(0.0, 1.0), Vec2::new(0.0, -1.0)];
+        let dirs = [
+            Vec2::new(1.0, 0.0),
+            Vec2::new(-1.0, 0.0),
+            Vec2::new(0.0, 1.0),
+            Vec2::new(0.0, -1.0),
+        ];
         for _ in 0..self.centroid_rounds {
             let mut improved = false;
             for d in dirs {
                 let mut cand = best;
                 for t in 0..h {
-                    cand.offsets[t] += d * step;
+                    cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, self.max_offset);
+                }
+                if cand == best {
+                    continue;
                 }
                 let e = prob.evaluate(&cand);
                 *evals += 1;
@@ -175,7 +206,10 @@ impl Dp {
             for t in 0..h {
                 for d in dirs {
                     let mut cand = best;
-                    cand.offsets[t] += d * step;
+                    cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, self.max_offset);
+                    if cand == best {
+                        continue;
+                    }
                     let e = prob.evaluate(&cand);
                     *evals += 1;
                     if e.objective < best_e.objective {
@@ -189,6 +223,11 @@ impl Dp {
         }
         (best, best_e)
     }
+}
+
+fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
+    let n = v.norm();
+    if n > max { v * (max / n) } else { v }
 }
 
 /// Keep the non-dominated nodes on (cost so far, covariance), at most `width`
@@ -210,7 +249,13 @@ fn prune(nodes: &mut Vec<Node>, width: usize) -> Vec<Node> {
     }
     let last = front.len() - 1;
     (0..width)
-        .map(|k| front[if width == 1 { 0 } else { k * last / (width - 1) }])
+        .map(|k| {
+            front[if width == 1 {
+                0
+            } else {
+                k * last / (width - 1)
+            }]
+        })
         .collect()
 }
 
@@ -219,7 +264,13 @@ impl Planner for Dp {
         "dp"
     }
 
-    fn plan(&mut self, prob: &Problem, policy: LinkPolicy, _rng: &mut Stream, warm: Option<&Plan>) -> Solution {
+    fn plan(
+        &mut self,
+        prob: &Problem,
+        policy: LinkPolicy,
+        _rng: &mut Stream,
+        warm: Option<&Plan>,
+    ) -> Solution {
         let h = prob.horizon;
         let mut evals = 0u64;
         let mut expansions = 0u64;
@@ -275,7 +326,7 @@ mod tests {
     use crate::rng::stream;
 
     fn dp() -> Dp {
-        Dp::new(8, 6, 40.0)
+        Dp::new(8, 6, 40.0, 150.0)
     }
 
     #[test]
@@ -290,10 +341,19 @@ mod tests {
                 // with the nominal (zero-offset) ones.
                 for base in [sol.plan, Plan::empty()] {
                     let e = prob.evaluate(&base.with_links(h, mask));
-                    assert!(sol.eval.objective <= e.objective + 1e-9, "p {p} mask {mask:b}: {} > {}", sol.eval.objective, e.objective);
+                    assert!(
+                        sol.eval.objective <= e.objective + 1e-9,
+                        "p {p} mask {mask:b}: {} > {}",
+                        sol.eval.objective,
+                        e.objective
+                    );
                 }
             }
-            assert_eq!(sol.eval, prob.evaluate(&sol.plan), "reported objective is the plan's");
+            assert_eq!(
+                sol.eval,
+                prob.evaluate(&sol.plan),
+                "reported objective is the plan's"
+            );
         }
     }
 
@@ -304,7 +364,7 @@ mod tests {
         let prob = three_uav_problem(0.2);
         let plan = Plan::empty();
         let r = prob.rollout(&plan);
-        let (best, _) = Dp::new(64, 0, 1.0).link_pass(&prob, &r, &plan);
+        let (best, _) = Dp::new(64, 0, 1.0, 150.0).link_pass(&prob, &r, &plan);
         let got = prob.evaluate_on(&r, &best).objective;
         let mut opt = f64::INFINITY;
         for code in 0..(1u32 << 12) {
@@ -314,7 +374,10 @@ mod tests {
             }
             opt = opt.min(prob.evaluate_on(&r, &p).objective);
         }
-        assert!((got - opt).abs() <= 1e-9 * opt.abs().max(1.0), "dp {got} vs optimum {opt}");
+        assert!(
+            (got - opt).abs() <= 1e-9 * opt.abs().max(1.0),
+            "dp {got} vs optimum {opt}"
+        );
     }
 
     #[test]

@@ -19,7 +19,10 @@ use crate::model::{TransitionModel, sample_process_noise};
 use crate::nbo::{Plan, Problem, TargetBelief};
 use crate::planner::{Dp, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
-use crate::trace::{AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord, TruthRecord, TruthTarget};
+use crate::trace::{
+    AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord, TruthRecord,
+    TruthTarget,
+};
 
 /// One position fix of one target.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -90,7 +93,14 @@ impl TargetSim {
             .targets
             .iter()
             .map(|t| {
-                State::from([t.position[0], t.position[1], t.velocity[0], t.velocity[1], t.acceleration[0], t.acceleration[1]])
+                State::from([
+                    t.position[0],
+                    t.position[1],
+                    t.velocity[0],
+                    t.velocity[1],
+                    t.acceleration[0],
+                    t.acceleration[1],
+                ])
             })
             .collect();
         let dt = settings.launch.dt;
@@ -238,11 +248,19 @@ impl Agent {
             requests: 0,
             beliefs: vec![None; settings.m()],
             plan: None,
-            planner: Dp::new(p.beam_width, p.centroid_rounds, p.centroid_step),
+            planner: Dp::new(
+                p.beam_width,
+                p.centroid_rounds,
+                p.centroid_step,
+                p.max_offset,
+            ),
             planner_rng: rng::stream(seed, "planner", id as u64),
             k: 0,
             links: LinkState { active: 0, lost: 0 },
-            own: Sense { k: 0, fixes: Vec::new() },
+            own: Sense {
+                k: 0,
+                fixes: Vec::new(),
+            },
             priors: vec![None; settings.m()],
             fused: Vec::new(),
             rejected: Rejected::default(),
@@ -277,7 +295,11 @@ impl Agent {
     }
 
     fn all_peers(&self) -> u64 {
-        let all = if self.n == 64 { u64::MAX } else { (1u64 << self.n) - 1 };
+        let all = if self.n == 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.n) - 1
+        };
         all & !(1u64 << self.id)
     }
 
@@ -388,7 +410,9 @@ impl Agent {
             k: self.k,
             fixes: self.own_fixes(),
         };
-        let to: Vec<usize> = (0..self.n).filter(|j| self.links.active >> j & 1 == 1).collect();
+        let to: Vec<usize> = (0..self.n)
+            .filter(|j| self.links.active >> j & 1 == 1)
+            .collect();
         self.sent = to.len() as u64;
         self.energy -= self.link_cost() * to.len() as f64;
         if self.mode() != Mode::Centralized {
@@ -469,14 +493,22 @@ impl Agent {
                             mean[1] = fx.z[1];
                             let mut cov = Cov::zeros();
                             cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&fx.r);
-                            let (sv, sa) = (fcfg.init_velocity_sd.powi(2), fcfg.init_acceleration_sd.powi(2));
-                            let acc = if self.settings.motion.state_dim_used() == 6 { sa } else { 0.0 };
+                            let (sv, sa) = (
+                                fcfg.init_velocity_sd.powi(2),
+                                fcfg.init_acceleration_sd.powi(2),
+                            );
+                            let acc = if self.settings.motion.state_dim_used() == 6 {
+                                sa
+                            } else {
+                                0.0
+                            };
                             for (i, v) in [(2, sv), (3, sv), (4, acc), (5, acc)] {
                                 cov[(i, i)] = v;
                             }
                             Gaussian { mean, cov }
                         }
-                        Some(prev) => filter::update(&prev, &fx.z, &fx.r).expect("validated measurement fuses"),
+                        Some(prev) => filter::update(&prev, &fx.z, &fx.r)
+                            .expect("validated measurement fuses"),
                     });
                     self.fused.push(FusedRecord {
                         sender: s.sender,
@@ -516,7 +548,10 @@ impl Agent {
         let mut available = 0u64;
         if self.can_pay(self.energy) {
             for j in 0..self.n {
-                if j != self.id && self.links.lost >> j & 1 == 0 && self.can_pay(self.peer_energy[j]) {
+                if j != self.id
+                    && self.links.lost >> j & 1 == 0
+                    && self.can_pay(self.peer_energy[j])
+                {
                     available |= 1 << j;
                 }
             }
@@ -556,7 +591,9 @@ impl Agent {
             Mode::NoComm => LinkPolicy::AllOff,
         };
         let warm = self.plan.map(|p| p.shifted(prob.horizon));
-        let sol = self.planner.plan(&prob, policy, &mut self.planner_rng, warm.as_ref());
+        let sol = self
+            .planner
+            .plan(&prob, policy, &mut self.planner_rng, warm.as_ref());
         self.plan = Some(sol.plan);
         self.solution = Some(sol);
     }
@@ -575,13 +612,25 @@ impl Agent {
         let (centroid, cvel, next_links) = match (&self.solution, &prob) {
             (Some(sol), Some(prob)) => {
                 let r = prob.rollout(&sol.plan);
-                (r.centroid[0], r.centroid_velocity[0], sol.plan.links[0] & prob.available)
+                (
+                    r.centroid[0],
+                    r.centroid_velocity[0],
+                    sol.plan.links[0] & prob.available,
+                )
             }
             // No estimate yet: hold position.
             _ => (self.me.position, Vec2::zeros(), 0),
         };
         self.requests = next_links;
-        self.me = control::step_one(&self.field, &swarm, self.id, centroid, cvel, |j| next_links >> j & 1 == 1, dt);
+        self.me = control::step_one(
+            &self.field,
+            &swarm,
+            self.id,
+            centroid,
+            cvel,
+            |j| next_links >> j & 1 == 1,
+            dt,
+        );
         let planner = match &self.solution {
             Some(sol) => PlannerRecord {
                 solver: self.planner.name().into(),

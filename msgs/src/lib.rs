@@ -259,8 +259,14 @@ fn ipc<E: core::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusErr
 pub fn check_run_id(run: &str) -> Result<(), BusError> {
     let ok = !run.is_empty()
         && run.len() <= 24
-        && run.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
-    if ok { Ok(()) } else { Err(BusError::RunId(run.into())) }
+        && run
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BusError::RunId(run.into()))
+    }
 }
 
 /// The iceoryx2 file prefix of a run: every shared-memory file of the run
@@ -285,7 +291,8 @@ pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, BusError> {
 }
 
 fn name(run: &str, suffix: &str) -> Result<ServiceName, BusError> {
-    ServiceName::new(&format!("colro/{run}/{suffix}")).map_err(ipc(format!("service name {suffix}")))
+    ServiceName::new(&format!("colro/{run}/{suffix}"))
+        .map_err(ipc(format!("service name {suffix}")))
 }
 
 /// Nodes that may attach to any one service: the swarm, target-sim, the
@@ -318,22 +325,40 @@ fn pubsub<T: core::fmt::Debug + ZeroCopySend>(
 }
 
 /// `sense/i`: target-sim → agent i.
-pub fn sense_service(node: &Node<ipc::Service>, run: &str, n: usize, i: usize) -> Result<Pubsub<SenseMsg>, BusError> {
+pub fn sense_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+    i: usize,
+) -> Result<Pubsub<SenseMsg>, BusError> {
     pubsub(node, run, &format!("sense/{i}"), n, 1, 1)
 }
 
 /// `beacon`: every agent → every agent.
-pub fn beacon_service(node: &Node<ipc::Service>, run: &str, n: usize) -> Result<Pubsub<BeaconMsg>, BusError> {
+pub fn beacon_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+) -> Result<Pubsub<BeaconMsg>, BusError> {
     pubsub(node, run, "beacon", n, n, n)
 }
 
 /// `share/i`: agent i's measurement inbox.
-pub fn share_service(node: &Node<ipc::Service>, run: &str, n: usize, i: usize) -> Result<Pubsub<ShareMsg>, BusError> {
+pub fn share_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+    i: usize,
+) -> Result<Pubsub<ShareMsg>, BusError> {
     pubsub(node, run, &format!("share/{i}"), n, n, 1)
 }
 
 /// `done`: agents → target-sim.
-pub fn done_service(node: &Node<ipc::Service>, run: &str, n: usize) -> Result<Pubsub<DoneMsg>, BusError> {
+pub fn done_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+) -> Result<Pubsub<DoneMsg>, BusError> {
     pubsub(node, run, "done", n, n, 1)
 }
 
@@ -345,7 +370,12 @@ pub enum Wake {
 }
 
 /// `wake/i` or `wake/sim`: the one event a process blocks on.
-pub fn wake_service(node: &Node<ipc::Service>, run: &str, n: usize, who: Wake) -> Result<Event, BusError> {
+pub fn wake_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+    who: Wake,
+) -> Result<Event, BusError> {
     let suffix = match who {
         Wake::Agent(i) => format!("wake/{i}"),
         Wake::Sim => "wake/sim".to_string(),
@@ -362,7 +392,10 @@ pub fn wake_service(node: &Node<ipc::Service>, run: &str, n: usize, who: Wake) -
 /// Block until the listener is notified or `timeout` passes; returns whether
 /// anything arrived (notifications are coalesced: drain every subscriber
 /// after a wake-up).
-pub fn wait(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> Result<bool, BusError> {
+pub fn wait(
+    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    timeout: Duration,
+) -> Result<bool, BusError> {
     let mut any = false;
     listener
         .timed_wait(|_| any = true, timeout)

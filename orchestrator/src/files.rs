@@ -16,11 +16,16 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         if line.trim().is_empty() {
             continue;
         }
-        let rec = serde_json::from_str(line).with_context(|| format!("{}:{}: not a valid trace record", path.display(), i + 1))?;
+        let rec = serde_json::from_str(line)
+            .with_context(|| format!("{}:{}: not a valid trace record", path.display(), i + 1))?;
         out.push(rec);
     }
     if !text.is_empty() && !text.ends_with('\n') {
-        bail!("{}:{}: truncated last line (no newline)", path.display(), text.lines().count());
+        bail!(
+            "{}:{}: truncated last line (no newline)",
+            path.display(),
+            text.lines().count()
+        );
     }
     Ok(out)
 }
@@ -32,7 +37,10 @@ struct TimingLine {
 
 /// Planner wall times (µs) of one agent, from `agent-<i>.timing.jsonl`.
 pub fn read_timing_us(path: &Path) -> Result<Vec<f64>> {
-    Ok(read_jsonl::<TimingLine>(path)?.into_iter().map(|t| t.planner_ns as f64 / 1e3).collect())
+    Ok(read_jsonl::<TimingLine>(path)?
+        .into_iter()
+        .map(|t| t.planner_ns as f64 / 1e3)
+        .collect())
 }
 
 /// Directories where iceoryx2 keeps a run's files on Linux.
@@ -41,7 +49,9 @@ fn shm_dirs() -> [PathBuf; 2] {
 }
 
 fn remove_matching(dir: &Path, prefix: &str, removed: &mut usize) {
-    let Ok(entries) = fs::read_dir(dir) else { return };
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let path = e.path();
         let name = e.file_name().to_string_lossy().into_owned();

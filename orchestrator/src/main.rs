@@ -21,7 +21,11 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_DEGRADED: u8 = 3;
 
 #[derive(Parser)]
-#[command(name = "colro", version, about = "Decentralized UAV-swarm target tracking (COLRO / NBO)")]
+#[command(
+    name = "colro",
+    version,
+    about = "Decentralized UAV-swarm target tracking (COLRO / NBO)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

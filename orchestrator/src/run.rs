@@ -57,16 +57,24 @@ pub fn load(args: &RunArgs) -> Result<Settings> {
     if let Some(m) = args.mode {
         sets.push(format!("mode=\"{}\"", m.as_str()));
     }
-    Ok(colro::config::parse(&args.launch.display().to_string(), &text, &sets)?)
+    Ok(colro::config::parse(
+        &args.launch.display().to_string(),
+        &text,
+        &sets,
+    )?)
 }
 
 pub fn run(args: RunArgs) -> Result<ExitCode> {
     let settings = load(&args)?;
     let l = &settings.launch;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-seed{}", l.scenario, l.mode.as_str(), l.seed)));
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/{}-{}-seed{}",
+            l.scenario,
+            l.mode.as_str(),
+            l.seed
+        ))
+    });
     prepare_dir(&out, settings.n())?;
     fs::write(out.join("launch.toml"), settings.to_toml()).context("writing launch.toml")?;
     let t0 = Instant::now();
@@ -90,7 +98,11 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         report::print(&summary);
         println!("run directory: {}", out.display());
     }
-    Ok(if summary.lost_agents.is_empty() && failed.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(EXIT_DEGRADED) })
+    Ok(if summary.lost_agents.is_empty() && failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_DEGRADED)
+    })
 }
 
 /// Create the run directory and remove the traces of an earlier run in it.
@@ -98,7 +110,11 @@ fn prepare_dir(out: &Path, n: usize) -> Result<()> {
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     for e in fs::read_dir(out)?.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let ours = name.starts_with("agent-") || matches!(name.as_str(), "truth.jsonl" | "summary.json" | "target-sim.log");
+        let ours = name.starts_with("agent-")
+            || matches!(
+                name.as_str(),
+                "truth.jsonl" | "summary.json" | "target-sim.log"
+            );
         if ours && e.path().is_file() {
             fs::remove_file(e.path())?;
         }
@@ -108,8 +124,15 @@ fn prepare_dir(out: &Path, n: usize) -> Result<()> {
 }
 
 fn fresh_run_id() -> String {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-    format!("r{:x}-{:x}", std::process::id(), (nanos & 0xffff_ffff) as u64)
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    format!(
+        "r{:x}-{:x}",
+        std::process::id(),
+        (nanos & 0xffff_ffff) as u64
+    )
 }
 
 /// Where the agent and target-sim binaries are: beside this one, unless
@@ -119,12 +142,18 @@ fn bin_dir() -> Result<PathBuf> {
         return Ok(PathBuf::from(d));
     }
     let exe = std::env::current_exe().context("locating the colro executable")?;
-    Ok(exe.parent().context("executable has no directory")?.to_path_buf())
+    Ok(exe
+        .parent()
+        .context("executable has no directory")?
+        .to_path_buf())
 }
 
 fn spawn(bin: &Path, args: &[String], log: &Path, stdout: Stdio) -> Result<Child> {
     if !bin.exists() {
-        bail!("{} not found (build the workspace: cargo build --release)", bin.display());
+        bail!(
+            "{} not found (build the workspace: cargo build --release)",
+            bin.display()
+        );
     }
     let err = File::create(log).with_context(|| format!("creating {}", log.display()))?;
     Command::new(bin)
@@ -143,13 +172,25 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
     let dir = bin_dir()?;
     let launch = out.join("launch.toml").display().to_string();
     let common = |extra: &[String]| -> Vec<String> {
-        let mut v = vec!["--launch".into(), launch.clone(), "--run-id".into(), run_id.into(), "--out".into(), out.display().to_string()];
+        let mut v = vec![
+            "--launch".into(),
+            launch.clone(),
+            "--run-id".into(),
+            run_id.into(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
         v.extend_from_slice(extra);
         v
     };
     let proto = &settings.launch.protocol;
     let startup = Duration::from_millis(proto.startup_timeout_ms);
-    let mut sim = spawn(&dir.join("target-sim"), &common(&[]), &out.join("target-sim.log"), Stdio::piped())?;
+    let mut sim = spawn(
+        &dir.join("target-sim"),
+        &common(&[]),
+        &out.join("target-sim.log"),
+        Stdio::piped(),
+    )?;
     let stdout = sim.stdout.take().expect("piped");
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -162,12 +203,20 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
     if rx.recv_timeout(startup).is_err() {
         let _ = sim.kill();
         let _ = sim.wait();
-        bail!("target-sim did not become ready within {startup:?} (see {})", out.join("target-sim.log").display());
+        bail!(
+            "target-sim did not become ready within {startup:?} (see {})",
+            out.join("target-sim.log").display()
+        );
     }
     let mut children: Vec<(String, Child)> = vec![("target-sim".into(), sim)];
     for i in 0..settings.n() {
         let name = format!("agent-{i}");
-        match spawn(&dir.join("agent"), &common(&["--id".into(), i.to_string()]), &out.join(format!("{name}.log")), Stdio::null()) {
+        match spawn(
+            &dir.join("agent"),
+            &common(&["--id".into(), i.to_string()]),
+            &out.join(format!("{name}.log")),
+            Stdio::null(),
+        ) {
             Ok(c) => children.push((name, c)),
             Err(e) => {
                 for (_, c) in children.iter_mut() {
@@ -180,7 +229,8 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
     }
     // Every process bounds its own waits; this deadline only catches a bug.
     let steps = settings.launch.steps as u32;
-    let deadline = Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
+    let deadline =
+        Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
     let (done_tx, done_rx) = mpsc::channel();
     let mut pids = Vec::new();
     for (idx, (name, mut child)) in children.into_iter().enumerate() {
@@ -202,8 +252,14 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
                 remaining -= 1;
                 let ok = matches!(&status, Ok(s) if s.success());
                 if !ok {
-                    eprintln!("colro: {name} ended with {status:?} (see {}.log)", out.join(&name).display());
-                    if let Some(i) = name.strip_prefix("agent-").and_then(|s| s.parse::<u32>().ok()) {
+                    eprintln!(
+                        "colro: {name} ended with {status:?} (see {}.log)",
+                        out.join(&name).display()
+                    );
+                    if let Some(i) = name
+                        .strip_prefix("agent-")
+                        .and_then(|s| s.parse::<u32>().ok())
+                    {
                         failed.push(i);
                     } else {
                         failed.push(u32::MAX);
@@ -215,7 +271,10 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
                 for (_, pid) in &pids {
                     let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
                 }
-                bail!("run exceeded its deadline of {:?}", deadline.duration_since(now));
+                bail!(
+                    "run exceeded its deadline of {:?}",
+                    deadline.duration_since(now)
+                );
             }
         }
     }
@@ -268,16 +327,28 @@ impl Timer for WallTimer {
 fn in_process(settings: &Settings, out: &Path) -> Result<()> {
     let create = |name: String| -> Result<BufWriter<File>> {
         let p = out.join(name);
-        Ok(BufWriter::new(File::create(&p).with_context(|| format!("creating {}", p.display()))?))
+        Ok(BufWriter::new(
+            File::create(&p).with_context(|| format!("creating {}", p.display()))?,
+        ))
     };
     let n = settings.n();
     let mut sink = FileSink {
         truth: create("truth.jsonl".into())?,
-        agents: (0..n).map(|i| create(format!("agent-{i}.jsonl"))).collect::<Result<_>>()?,
-        timing: (0..n).map(|i| create(format!("agent-{i}.timing.jsonl"))).collect::<Result<_>>()?,
+        agents: (0..n)
+            .map(|i| create(format!("agent-{i}.jsonl")))
+            .collect::<Result<_>>()?,
+        timing: (0..n)
+            .map(|i| create(format!("agent-{i}.timing.jsonl")))
+            .collect::<Result<_>>()?,
         error: None,
     };
-    colro::inproc::run(settings, settings.launch.seed, msgs::SHARE_BYTES, &mut sink, &mut WallTimer);
+    colro::inproc::run(
+        settings,
+        settings.launch.seed,
+        msgs::SHARE_BYTES,
+        &mut sink,
+        &mut WallTimer,
+    );
     if let Some(e) = sink.error.take() {
         return Err(e).context("writing traces");
     }

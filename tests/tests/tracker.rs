@@ -1,0 +1,178 @@
+//! End to end, real processes over real iceoryx2: the paper's III-A scenario
+//! (three UAVs, one target, 150 steps). Each test has its own run id and
+//! directory, so they run in parallel.
+
+use std::fs;
+
+use e2e::{assert_ok, colro, fresh_dir, jsonl, run_id};
+
+const LAUNCH: &str = "launch/single-3uav.toml";
+const STEPS: usize = 150;
+
+fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
+    let dir = fresh_dir(name);
+    let out = dir.join("run");
+    let id = run_id(name);
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &id,
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    assert_ok(&colro(&args));
+    out
+}
+
+#[test]
+fn three_uav_run_completes_with_every_file() {
+    let out = run("complete", &[]);
+    for i in 0..3 {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(recs.len(), STEPS, "agent {i} records");
+        for (k, r) in recs.iter().enumerate() {
+            assert_eq!(r["k"].as_u64(), Some(k as u64));
+            let t = &r["targets"][0];
+            assert_eq!(t["mean"].as_array().map(Vec::len), Some(6));
+            assert_eq!(t["cov"].as_array().map(Vec::len), Some(36));
+            for key in [
+                "position",
+                "velocity",
+                "fused",
+                "links_requested",
+                "links_active",
+                "sent",
+                "received",
+                "energy_left",
+                "planner",
+                "rejected",
+            ] {
+                assert!(!r[key].is_null(), "agent {i} k {k}: {key} missing");
+            }
+        }
+        assert_eq!(
+            jsonl(&out.join(format!("agent-{i}.timing.jsonl"))).len(),
+            STEPS
+        );
+    }
+    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), STEPS);
+    assert!(out.join("launch.toml").exists());
+    let s: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in ["scenario", "seed", "mode", "steps", "agents", "totals"] {
+        assert!(!s[key].is_null(), "summary.{key}");
+    }
+    for part in [&s["totals"], &s["agents"][0]] {
+        for key in [
+            "rmse_position_m",
+            "mean_trace_position_m2",
+            "messages_sent",
+            "energy_used",
+            "link_duty",
+        ] {
+            assert!(part[key].is_number(), "{key}");
+        }
+        assert!(part["planner"]["median_us"].as_f64().unwrap() > 0.0);
+        assert!(part["planner"]["p99_us"].is_number());
+        assert_eq!(part["planner"]["name"], "dp");
+    }
+    assert!(s["lost_agents"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn measurement_messages_are_twice_the_active_link_steps() {
+    let out = run("messages", &[]);
+    let agents: Vec<_> = (0..3)
+        .map(|i| jsonl(&out.join(format!("agent-{i}.jsonl"))))
+        .collect();
+    let (mut sent, mut received, mut link_steps) = (0u64, 0u64, 0u64);
+    for k in 0..STEPS {
+        for i in 0..3 {
+            let r = &agents[i][k];
+            sent += r["sent"].as_u64().unwrap();
+            received += r["received"].as_u64().unwrap();
+            let active: Vec<u64> = r["links_active"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap())
+                .collect();
+            // Links are undirected: both ends agree on every active link.
+            for &j in &active {
+                let back = agents[j as usize][k]["links_active"].as_array().unwrap();
+                assert!(
+                    back.iter().any(|v| v.as_u64() == Some(i as u64)),
+                    "k {k}: {i}->{j} not symmetric"
+                );
+                if (i as u64) < j {
+                    link_steps += 1;
+                }
+            }
+            // An agent fuses its own fix plus one per active link.
+            assert_eq!(
+                r["fused"].as_array().unwrap().len(),
+                1 + active.len(),
+                "k {k} agent {i}"
+            );
+        }
+    }
+    assert!(link_steps > 0, "the scenario must use links");
+    assert_eq!(sent, 2 * link_steps);
+    assert_eq!(received, sent, "every message sent was received and fused");
+}
+
+#[test]
+fn one_seed_gives_identical_traces_in_both_modes() {
+    let a = run("det-a", &[]);
+    let b = run("det-b", &[]);
+    let c = run("det-inproc", &["--in-process"]);
+    for name in [
+        "agent-0.jsonl",
+        "agent-1.jsonl",
+        "agent-2.jsonl",
+        "truth.jsonl",
+    ] {
+        let x = fs::read(a.join(name)).unwrap();
+        assert_eq!(
+            x,
+            fs::read(b.join(name)).unwrap(),
+            "{name}: two multi-process runs differ"
+        );
+        assert_eq!(
+            x,
+            fs::read(c.join(name)).unwrap(),
+            "{name}: in-process differs from multi-process"
+        );
+    }
+    // And a different seed really changes them.
+    let d = run("det-seed", &["--in-process", "--seed", "2"]);
+    assert_ne!(
+        fs::read(a.join("truth.jsonl")).unwrap(),
+        fs::read(d.join("truth.jsonl")).unwrap()
+    );
+}
+
+#[test]
+fn bad_launch_file_fails_before_anything_starts() {
+    let dir = fresh_dir("bad");
+    let bad = dir.join("bad.toml");
+    fs::write(
+        &bad,
+        fs::read_to_string(e2e::workspace().join(LAUNCH))
+            .unwrap()
+            .replace("p = 0.2", "p = 1.5"),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let o = colro(&["run", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("planner.p"),
+        "{err}"
+    );
+    assert!(!out.exists(), "no run directory for a rejected launch file");
+}
