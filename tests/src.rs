@@ -57,13 +57,21 @@ pub fn fresh_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Run `colro` with `args`.
+/// Run `colro` with `args`; it spawns its processes as `colro agent` and
+/// `colro target-sim`.
 pub fn colro(args: &[&str]) -> Output {
-    Command::new(bin_dir().join("colro"))
-        .args(args)
-        .current_dir(workspace())
-        .output()
-        .expect("running colro")
+    colro_with(args, false)
+}
+
+/// Run `colro` with `args`; with `standalone`, it spawns the separate
+/// `agent` and `target-sim` binaries instead (COLRO_BIN_DIR).
+pub fn colro_with(args: &[&str], standalone: bool) -> Output {
+    let mut cmd = Command::new(bin_dir().join("colro"));
+    cmd.args(args).current_dir(workspace()).env_remove("COLRO_BIN_DIR");
+    if standalone {
+        cmd.env("COLRO_BIN_DIR", bin_dir());
+    }
+    cmd.output().expect("running colro")
 }
 
 /// A run id unique to this test process and `name`.

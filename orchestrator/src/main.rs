@@ -43,6 +43,12 @@ enum Command {
     },
     /// Recompute and print the summary of an existing run directory.
     Summary { dir: PathBuf },
+    /// One UAV process (what `colro run` spawns; same as the `agent` binary).
+    #[command(hide = true)]
+    Agent(agent::Args),
+    /// The ground-truth process (same as the `target-sim` binary).
+    #[command(hide = true)]
+    TargetSim(target_sim::Args),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +60,8 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }),
         Command::Summary { dir } => report::print_existing(&dir).map(|_| ExitCode::SUCCESS),
+        Command::Agent(args) => return agent::main_with(args),
+        Command::TargetSim(args) => return target_sim::main_with(args),
     };
     match result {
         Ok(code) => code,

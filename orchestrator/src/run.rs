@@ -135,41 +135,40 @@ fn fresh_run_id() -> String {
     )
 }
 
-/// Where the agent and target-sim binaries are: beside this one, unless
-/// `COLRO_BIN_DIR` says otherwise.
-fn bin_dir() -> Result<PathBuf> {
+/// The program and leading arguments that start one `role` process
+/// (`agent` or `target-sim`): this executable's own hidden subcommand, so a
+/// plain `cargo run -p orchestrator` has everything it needs; or, when
+/// `COLRO_BIN_DIR` is set, the standalone binary of that name there. Both run
+/// the same library function.
+fn program(role: &str) -> Result<(PathBuf, Vec<String>)> {
     if let Ok(d) = std::env::var("COLRO_BIN_DIR") {
-        return Ok(PathBuf::from(d));
+        let bin = PathBuf::from(d).join(role);
+        if !bin.exists() {
+            bail!("COLRO_BIN_DIR: {} not found", bin.display());
+        }
+        return Ok((bin, Vec::new()));
     }
     let exe = std::env::current_exe().context("locating the colro executable")?;
-    Ok(exe
-        .parent()
-        .context("executable has no directory")?
-        .to_path_buf())
+    Ok((exe, vec![role.to_string()]))
 }
 
-fn spawn(bin: &Path, args: &[String], log: &Path, stdout: Stdio) -> Result<Child> {
-    if !bin.exists() {
-        bail!(
-            "{} not found (build the workspace: cargo build --release)",
-            bin.display()
-        );
-    }
+fn spawn(role: &str, args: &[String], log: &Path, stdout: Stdio) -> Result<Child> {
+    let (bin, mut full) = program(role)?;
+    full.extend_from_slice(args);
     let err = File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    Command::new(bin)
-        .args(args)
+    Command::new(&bin)
+        .args(&full)
         .stdin(Stdio::null())
         .stdout(stdout)
         .stderr(err)
         .spawn()
-        .with_context(|| format!("starting {}", bin.display()))
+        .with_context(|| format!("starting {} {role}", bin.display()))
 }
 
 /// Spawn target-sim, wait for its READY, spawn the agents, wait for all of
 /// them (blocking, with a deadline after which everything is killed).
 /// Returns the agents whose process failed.
 fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u32>> {
-    let dir = bin_dir()?;
     let launch = out.join("launch.toml").display().to_string();
     let common = |extra: &[String]| -> Vec<String> {
         let mut v = vec![
@@ -186,7 +185,7 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
     let proto = &settings.launch.protocol;
     let startup = Duration::from_millis(proto.startup_timeout_ms);
     let mut sim = spawn(
-        &dir.join("target-sim"),
+        "target-sim",
         &common(&[]),
         &out.join("target-sim.log"),
         Stdio::piped(),
@@ -212,7 +211,7 @@ fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u3
     for i in 0..settings.n() {
         let name = format!("agent-{i}");
         match spawn(
-            &dir.join("agent"),
+            "agent",
             &common(&["--id".into(), i.to_string()]),
             &out.join(format!("{name}.log")),
             Stdio::null(),

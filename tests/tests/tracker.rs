@@ -4,12 +4,16 @@
 
 use std::fs;
 
-use e2e::{assert_ok, colro, fresh_dir, jsonl, run_id};
+use e2e::{assert_ok, colro, colro_with, fresh_dir, jsonl, run_id};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 const STEPS: usize = 150;
 
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
+    run_with(name, extra, false)
+}
+
+fn run_with(name: &str, extra: &[&str], standalone: bool) -> std::path::PathBuf {
     let dir = fresh_dir(name);
     let out = dir.join("run");
     let id = run_id(name);
@@ -23,7 +27,7 @@ fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
         "--quiet",
     ];
     args.extend_from_slice(extra);
-    assert_ok(&colro(&args));
+    assert_ok(&colro_with(&args, standalone));
     out
 }
 
@@ -126,8 +130,10 @@ fn measurement_messages_are_twice_the_active_link_steps() {
 
 #[test]
 fn one_seed_gives_identical_traces_in_both_modes() {
+    // One run through `colro agent` processes, one through the standalone
+    // `agent` and `target-sim` binaries: the same code, the same bytes.
     let a = run("det-a", &[]);
-    let b = run("det-b", &[]);
+    let b = run_with("det-b", &[], true);
     let c = run("det-inproc", &["--in-process"]);
     for name in [
         "agent-0.jsonl",

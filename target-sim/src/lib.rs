@@ -1,0 +1,164 @@
+//! `target-sim`: ground truth and noisy sensing for one run, over iceoryx2.
+//!
+//! Creates every service of the run with the swarm's limits (so that they
+//! are fixed before any agent opens them), prints `READY` on stdout, waits for
+//! every agent's ready message, then runs the lockstep: truth(k) to
+//! `truth.jsonl`, each live UAV's measurement from the position it reported,
+//! then every live agent's done(k). An agent silent past the step timeout is
+//! declared lost and no longer waited for. Math: `colro::step::TargetSim`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use colro::linalg::Vec2;
+use colro::step::TargetSim;
+use colro::trace::to_line;
+use msgs::{SenseMsg, Wake, done_kind};
+
+/// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
+/// agent was lost or never came up.
+const EXIT_AGENT_LOST: u8 = 4;
+
+#[derive(Parser, Debug)]
+#[command(about = "colro ground truth and sensing (spawned by `colro run`)")]
+pub struct Args {
+    #[arg(long)]
+    pub launch: PathBuf,
+    #[arg(long)]
+    pub run_id: String,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn main_with(args: Args) -> ExitCode {
+    match run(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("target-sim: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.launch)
+        .with_context(|| format!("reading {}", args.launch.display()))?;
+    let settings = colro::config::parse(&args.launch.display().to_string(), &text, &[])?;
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    let (n, run) = (settings.n(), args.run_id.as_str());
+    let proto = &settings.launch.protocol;
+    let step_timeout = Duration::from_millis(proto.step_timeout_ms);
+    let startup_timeout = Duration::from_millis(proto.startup_timeout_ms);
+
+    let node = msgs::node(run, "target-sim")?;
+    // Create every service first, with the swarm's limits.
+    let beacon = msgs::beacon_service(&node, run, n)?;
+    let mut sense_pubs = Vec::with_capacity(n);
+    let mut wakes = Vec::with_capacity(n);
+    let mut inboxes = Vec::with_capacity(n);
+    for i in 0..n {
+        sense_pubs.push(
+            msgs::sense_service(&node, run, n, i)?
+                .publisher_builder()
+                .create()
+                .context("sense publisher")?,
+        );
+        wakes.push(
+            msgs::wake_service(&node, run, n, Wake::Agent(i))?
+                .notifier_builder()
+                .create()
+                .context("notifier")?,
+        );
+        inboxes.push(msgs::share_service(&node, run, n, i)?);
+    }
+    let done_sub = msgs::done_service(&node, run, n)?
+        .subscriber_builder()
+        .create()
+        .context("done subscriber")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?
+        .listener_builder()
+        .create()
+        .context("listener")?;
+    println!("READY");
+    std::io::Write::flush(&mut std::io::stdout())?;
+
+    let mut positions: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).0).collect();
+    let mut alive: u64 = 0;
+    // Wait (blocking) until every agent in `need` reported `kind` for step k.
+    let collect =
+        |need: u64, kind: u32, k: u64, timeout: Duration, positions: &mut [Vec2]| -> Result<u64> {
+            let deadline = Instant::now() + timeout;
+            let mut got = 0u64;
+            loop {
+                while let Some(d) = done_sub.receive()? {
+                    let i = d.sender as usize;
+                    if i < n
+                        && d.kind == kind
+                        && (kind == done_kind::READY || d.k == k)
+                        && need >> i & 1 == 1
+                    {
+                        got |= 1 << i;
+                        positions[i] = Vec2::from(d.position);
+                    }
+                }
+                let now = Instant::now();
+                if got == need || now >= deadline {
+                    return Ok(got);
+                }
+                msgs::wait(&listener, deadline - now)?;
+            }
+        };
+    let everyone = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    alive |= collect(
+        everyone,
+        done_kind::READY,
+        0,
+        startup_timeout,
+        &mut positions,
+    )?;
+    if alive != everyone {
+        tracing::error!(
+            missing = everyone & !alive,
+            "agents did not come up in {startup_timeout:?}"
+        );
+    }
+    let mut truth =
+        BufWriter::new(File::create(args.out.join("truth.jsonl")).context("creating truth.jsonl")?);
+    let mut sim = TargetSim::new(&settings, settings.launch.seed);
+    for k in 0..settings.launch.steps {
+        writeln!(truth, "{}", to_line(&sim.truth_record()))?;
+        for i in (0..n).filter(|i| alive >> i & 1 == 1) {
+            sense_pubs[i].send_copy(SenseMsg::from_sense(&sim.sense(i, positions[i])))?;
+            wakes[i].notify()?;
+        }
+        let got = collect(alive, done_kind::DONE, k, step_timeout, &mut positions)?;
+        if got != alive {
+            tracing::warn!(
+                k,
+                lost = alive & !got,
+                "agents silent past the step timeout: declared lost"
+            );
+            alive = got;
+        }
+        sim.advance();
+    }
+    truth.flush()?;
+    drop(beacon);
+    drop(inboxes);
+    Ok(if alive == everyone {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_AGENT_LOST)
+    })
+}
