@@ -67,7 +67,9 @@ pub fn colro(args: &[&str]) -> Output {
 /// `agent` and `target-sim` binaries instead (COLRO_BIN_DIR).
 pub fn colro_with(args: &[&str], standalone: bool) -> Output {
     let mut cmd = Command::new(bin_dir().join("colro"));
-    cmd.args(args).current_dir(workspace()).env_remove("COLRO_BIN_DIR");
+    cmd.args(args)
+        .current_dir(workspace())
+        .env_remove("COLRO_BIN_DIR");
     if standalone {
         cmd.env("COLRO_BIN_DIR", bin_dir());
     }

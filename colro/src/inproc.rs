@@ -33,6 +33,33 @@ impl Timer for NoTimer {
     }
 }
 
+/// A sink that keeps everything in memory (batch studies, tests).
+#[derive(Debug, Default, Clone)]
+pub struct Collect {
+    pub truth: Vec<TruthRecord>,
+    pub agents: Vec<Vec<AgentRecord>>,
+    /// Planner wall time per agent per step, µs.
+    pub timing_us: Vec<Vec<f64>>,
+}
+
+impl Sink for Collect {
+    fn truth(&mut self, record: &TruthRecord) {
+        self.truth.push(record.clone());
+    }
+    fn agent(&mut self, id: usize, record: &AgentRecord) {
+        if self.agents.len() <= id {
+            self.agents.resize(id + 1, Vec::new());
+        }
+        self.agents[id].push(record.clone());
+    }
+    fn timing(&mut self, id: usize, _k: u64, planner_ns: u64) {
+        if self.timing_us.len() <= id {
+            self.timing_us.resize(id + 1, Vec::new());
+        }
+        self.timing_us[id].push(planner_ns as f64 / 1e3);
+    }
+}
+
 /// Run `settings` with `seed` to the end; `share_bytes` is the wire size of
 /// one measurement message (for the byte counters).
 pub fn run(

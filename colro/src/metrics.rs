@@ -27,6 +27,8 @@ pub struct AgentStats {
     pub id: u32,
     pub steps: u64,
     pub rmse_position_m: f64,
+    /// Mean normed position error |p̂ − p| (the paper's Figs. 6, 13), m.
+    pub mean_error_m: f64,
     pub mean_trace_position_m2: f64,
     pub messages_sent: u64,
     pub messages_received: u64,
@@ -40,6 +42,7 @@ pub struct AgentStats {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Totals {
     pub rmse_position_m: f64,
+    pub mean_error_m: f64,
     pub mean_trace_position_m2: f64,
     pub messages_sent: u64,
     pub energy_used: f64,
@@ -76,6 +79,7 @@ pub fn quantile(xs: &mut [f64], q: f64) -> f64 {
 
 struct Acc {
     sq_err: f64,
+    err: f64,
     est_steps: u64,
     trace: f64,
 }
@@ -83,6 +87,7 @@ struct Acc {
 fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
     let mut a = Acc {
         sq_err: 0.0,
+        err: 0.0,
         est_steps: 0,
         trace: 0.0,
     };
@@ -97,7 +102,9 @@ fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
             let Some(x) = t.targets.iter().find(|x| x.id == tr.id) else {
                 continue;
             };
-            a.sq_err += (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
+            let e2 = (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
+            a.sq_err += e2;
+            a.err += e2.sqrt();
             a.trace += cov[0] + cov[7];
             a.est_steps += 1;
         }
@@ -135,12 +142,13 @@ pub fn summarize(
     let n = settings.n();
     let solver = l.planner.solver.as_str();
     let mut stats = Vec::new();
-    let (mut sq, mut cnt, mut tr) = (0.0, 0u64, 0.0);
+    let (mut sq, mut err, mut cnt, mut tr) = (0.0, 0.0, 0u64, 0.0);
     let (mut active_sum, mut msgs, mut energy, mut rej, mut missed) = (0u64, 0u64, 0.0, 0u64, 0u64);
     let mut lost: Vec<u32> = failed.to_vec();
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
         sq += a.sq_err;
+        err += a.err;
         cnt += a.est_steps;
         tr += a.trace;
         let active: u64 = recs.iter().map(|r| r.links_active.len() as u64).sum();
@@ -164,6 +172,11 @@ pub fn summarize(
             steps: recs.len() as u64,
             rmse_position_m: if a.est_steps > 0 {
                 (a.sq_err / a.est_steps as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            mean_error_m: if a.est_steps > 0 {
+                a.err / a.est_steps as f64
             } else {
                 f64::NAN
             },
@@ -205,6 +218,7 @@ pub fn summarize(
             } else {
                 f64::NAN
             },
+            mean_error_m: if cnt > 0 { err / cnt as f64 } else { f64::NAN },
             mean_trace_position_m2: if cnt > 0 { tr / cnt as f64 } else { f64::NAN },
             messages_sent: msgs,
             energy_used: energy,

@@ -17,7 +17,7 @@ use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, Mat2, State, Vec2};
 use crate::model::{TransitionModel, sample_process_noise};
 use crate::nbo::{Plan, Problem, TargetBelief};
-use crate::planner::{Dp, LinkPolicy, Planner, Solution};
+use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
 use crate::trace::{
     AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord, TruthRecord,
@@ -192,7 +192,7 @@ pub struct Agent {
     requests: u64,
     beliefs: Vec<Option<Gaussian>>,
     plan: Option<Plan>,
-    planner: Dp,
+    planner: Box<dyn Planner>,
     planner_rng: Stream,
     // Per-step scratch, reset by `links`.
     k: u64,
@@ -248,12 +248,7 @@ impl Agent {
             requests: 0,
             beliefs: vec![None; settings.m()],
             plan: None,
-            planner: Dp::new(
-                p.beam_width,
-                p.centroid_rounds,
-                p.centroid_step,
-                p.max_offset,
-            ),
+            planner: planner::from_config(p),
             planner_rng: rng::stream(seed, "planner", id as u64),
             k: 0,
             links: LinkState { active: 0, lost: 0 },

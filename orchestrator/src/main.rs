@@ -6,6 +6,8 @@
 //! * 2 — bad arguments or a bad launch file (nothing was started);
 //! * 3 — the run finished but an agent was lost or a process failed.
 
+#[allow(dead_code)] // used by the batch studies (monte-carlo, sweep)
+mod batch;
 mod files;
 mod report;
 mod run;

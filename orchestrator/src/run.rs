@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use colro::config::{Mode, Settings};
-use colro::inproc::{Sink, Timer};
+use colro::inproc::Sink;
 use colro::trace::{AgentRecord, TruthRecord, to_line};
 
 use crate::{EXIT_DEGRADED, files, report};
@@ -313,16 +313,6 @@ impl Sink for FileSink {
     }
 }
 
-struct WallTimer;
-
-impl Timer for WallTimer {
-    fn time(&mut self, f: &mut dyn FnMut()) -> u64 {
-        let t = Instant::now();
-        f();
-        t.elapsed().as_nanos() as u64
-    }
-}
-
 fn in_process(settings: &Settings, out: &Path) -> Result<()> {
     let create = |name: String| -> Result<BufWriter<File>> {
         let p = out.join(name);
@@ -346,7 +336,7 @@ fn in_process(settings: &Settings, out: &Path) -> Result<()> {
         settings.launch.seed,
         msgs::SHARE_BYTES,
         &mut sink,
-        &mut WallTimer,
+        &mut crate::batch::WallTimer,
     );
     if let Some(e) = sink.error.take() {
         return Err(e).context("writing traces");

@@ -1,12 +1,4 @@
-//! Planners for the COLRO problem of eq. 4 (one trait, several solvers).
-//!
-//! A [`Planner`] takes the [`Problem`] of one UAV at one decision, a seeded
-//! stream (for the stochastic solvers) and a warm start (the previous plan,
-//! shifted), and returns the plan with its objective and how many objective
-//! evaluations it spent. Budgets count evaluations, never wall time, so a
-//! seed fixes the plan; the caller (a binary) times the call.
-//!
-//! `dp` is the main solver, after the paper's "dynamic programming
+//! `dp`, the main solver, after the paper's "dynamic programming
 //! principles": the stage cost depends on the past only through the
 //! covariance, so links are chosen by a forward dynamic program whose states
 //! are covariances — a state reached more expensively with no less
@@ -21,36 +13,7 @@ use crate::linalg::{Cov, Vec2};
 use crate::nbo::{Eval, Plan, Problem, Rollout};
 use crate::rng::Stream;
 
-/// What a planner returns.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Solution {
-    pub plan: Plan,
-    pub eval: Eval,
-    /// Objective evaluations spent (a partial DP stage counts 1/H).
-    pub evaluations: u64,
-}
-
-/// Which links a planner may choose.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LinkPolicy {
-    /// The planner chooses (COLRO).
-    Free,
-    /// Every available link, every step (centralized).
-    AllOn,
-    /// No links (no-comm).
-    AllOff,
-}
-
-pub trait Planner {
-    fn name(&self) -> &'static str;
-    fn plan(
-        &mut self,
-        problem: &Problem,
-        policy: LinkPolicy,
-        rng: &mut Stream,
-        warm: Option<&Plan>,
-    ) -> Solution;
-}
+use super::{LinkPolicy, Planner, Solution};
 
 /// The dynamic-programming solver (see module docs).
 #[derive(Clone, Debug)]

@@ -1,0 +1,70 @@
+//! Planners for the COLRO problem of eq. 4 (one trait, several solvers).
+//!
+//! A [`Planner`] takes the [`Problem`] of one UAV at one decision, a seeded
+//! stream (for the stochastic solvers) and a warm start (the previous plan,
+//! shifted), and returns the plan with its objective and how many objective
+//! evaluations it spent. Budgets count evaluations, never wall time, so a
+//! seed fixes the plan; the caller (a binary) times the call.
+//!
+//! Solvers: [`dp::Dp`] (the main one). Select with `planner.solver` in the
+//! launch file; [`from_config`] builds the one asked for.
+
+pub mod dp;
+
+use crate::config::{PlannerCfg, Solver};
+use crate::nbo::{Eval, Plan, Problem};
+use crate::rng::Stream;
+
+/// What a planner returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Solution {
+    pub plan: Plan,
+    pub eval: Eval,
+    /// Objective evaluations spent (a partial DP stage counts 1/H).
+    pub evaluations: u64,
+}
+
+/// Which links a planner may choose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkPolicy {
+    /// The planner chooses (COLRO).
+    Free,
+    /// Every available link, every step (centralized).
+    AllOn,
+    /// No links (no-comm).
+    AllOff,
+}
+
+impl LinkPolicy {
+    /// The constant link mask of a fixed policy, `None` when free.
+    pub fn fixed_mask(self, available: u64) -> Option<u64> {
+        match self {
+            LinkPolicy::Free => None,
+            LinkPolicy::AllOn => Some(available),
+            LinkPolicy::AllOff => Some(0),
+        }
+    }
+}
+
+pub trait Planner: Send {
+    fn name(&self) -> &'static str;
+    fn plan(
+        &mut self,
+        problem: &Problem,
+        policy: LinkPolicy,
+        rng: &mut Stream,
+        warm: Option<&Plan>,
+    ) -> Solution;
+}
+
+/// The solver `cfg.solver` names, with its settings.
+pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
+    match cfg.solver {
+        Solver::Dp => Box::new(dp::Dp::new(
+            cfg.beam_width,
+            cfg.centroid_rounds,
+            cfg.centroid_step,
+            cfg.max_offset,
+        )),
+    }
+}

@@ -1,0 +1,86 @@
+//! Many in-process runs at once (Monte Carlo, sweeps): spread over the
+//! cores, each run in memory, each reduced to its summary. In-process runs
+//! give the same traces as multi-process ones (tested), so a batch study is
+//! the swarm's real behaviour, only faster.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use colro::config::Settings;
+use colro::inproc::{Collect, Timer};
+use colro::metrics::{Summary, summarize};
+
+/// Wall-clock timer for the planner call.
+pub struct WallTimer;
+
+impl Timer for WallTimer {
+    fn time(&mut self, f: &mut dyn FnMut()) -> u64 {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_nanos() as u64
+    }
+}
+
+/// Run one configuration in memory and summarize it.
+pub fn run_one(settings: &Settings) -> Summary {
+    let mut sink = Collect::default();
+    let t0 = Instant::now();
+    colro::inproc::run(
+        settings,
+        settings.launch.seed,
+        msgs::SHARE_BYTES,
+        &mut sink,
+        &mut WallTimer,
+    );
+    let wall = t0.elapsed().as_secs_f64();
+    summarize(
+        settings,
+        true,
+        wall,
+        &sink.truth,
+        &sink.agents,
+        &sink.timing_us,
+        &[],
+    )
+}
+
+/// Run every job on `threads` worker threads; results come back in job
+/// order whatever the scheduling, so a study's output is deterministic
+/// (apart from its wall-clock fields). `progress(done, total)` is called
+/// after each run.
+pub fn run_all(
+    jobs: &[Settings],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<Summary> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Summary>>> = Mutex::new(vec![None; jobs.len()]);
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1).min(jobs.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(job) = jobs.get(i) else { break };
+                    let summary = run_one(job);
+                    results.lock().expect("no panics while holding")[i] = Some(summary);
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .expect("poisoned")
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect()
+}
+
+/// Worker threads for batch studies: the machine's cores.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
