@@ -9,6 +9,8 @@
 #[allow(dead_code)] // used by the batch studies (monte-carlo, sweep)
 mod batch;
 mod files;
+#[allow(dead_code)] // used by the batch studies
+mod progress;
 mod report;
 mod run;
 
