@@ -237,7 +237,7 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         lost = links.lost;
         for _ in 0..std::mem::take(&mut mail.malformed) {
-            agent.reject(Reason::NonFinite);
+            agent.reject(Reason::Malformed);
         }
 
         // 3. our measurement to every active peer's inbox.

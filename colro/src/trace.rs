@@ -59,6 +59,9 @@ pub struct Rejected {
     pub duplicate: u64,
     /// A target id outside the run's targets.
     pub unknown_target: u64,
+    /// A payload whose fields do not describe a message (e.g. a count beyond
+    /// the fixed slots), rejected by the transport before decoding.
+    pub malformed: u64,
 }
 
 impl Rejected {
@@ -71,6 +74,7 @@ impl Rejected {
             Reason::UnexpectedSender => self.unexpected_sender += 1,
             Reason::Duplicate => self.duplicate += 1,
             Reason::UnknownTarget => self.unknown_target += 1,
+            Reason::Malformed => self.malformed += 1,
         }
     }
 }
@@ -84,6 +88,7 @@ pub enum Reason {
     UnexpectedSender,
     Duplicate,
     UnknownTarget,
+    Malformed,
 }
 
 /// One agent, one step.
