@@ -4,21 +4,25 @@
 //! step protocol and exit codes. All math is in `colro::step::Agent`; this is
 //! the loop that moves its messages and blocks (never spins) between them.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+mod mailbox;
+
+use std::fs::{File, OpenOptions};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use colro::step::{Agent, Beacon, Sense, Share};
-use colro::trace::{Reason, to_line};
+use colro::control::UavState;
+use colro::step::Agent;
+use colro::trace::to_line;
+use mailbox::{Mailbox, Ports};
 use msgs::{BeaconMsg, DoneMsg, SHARE_BYTES, ShareMsg, Wake, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent.
-const EXIT_TARGET_SIM_SILENT: u8 = 3;
+pub const EXIT_TARGET_SIM_SILENT: u8 = 3;
 
 #[derive(Parser, Debug)]
 #[command(about = "One colro UAV (spawned by `colro run`)")]
@@ -33,6 +37,10 @@ pub struct Args {
     /// Run directory for the trace files.
     #[arg(long)]
     pub out: PathBuf,
+    /// A restarted agent: append to the trace, resume from the position in
+    /// the first measurement message, re-initialize the filter.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 pub fn main_with(args: Args) -> ExitCode {
@@ -45,26 +53,22 @@ pub fn main_with(args: Args) -> ExitCode {
     }
 }
 
-/// Messages drained from the subscribers but not yet consumed.
-#[derive(Default)]
-struct Mailbox {
-    senses: Vec<Sense>,
-    beacons: Vec<Beacon>,
-    shares: Vec<Share>,
-    /// Transport-level rejections (malformed payloads) not yet counted.
-    malformed: u64,
+/// One whole line per write: a process killed at any moment leaves a trace
+/// of complete JSON lines.
+fn write_line(f: &mut File, line: &str) -> Result<()> {
+    let mut buf = String::with_capacity(line.len() + 1);
+    buf.push_str(line);
+    buf.push('\n');
+    f.write_all(buf.as_bytes())?;
+    Ok(())
 }
-
-struct Silent;
 
 fn run(args: Args) -> Result<ExitCode> {
     let settings = colro_read(&args.launch)?;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .init();
     let (n, id, run) = (settings.n(), args.id, args.run_id.as_str());
     if id >= n {
@@ -76,24 +80,14 @@ fn run(args: Args) -> Result<ExitCode> {
         Duration::from_millis(proto.step_timeout_ms),
     );
 
-    let node = msgs::node(run, &format!("agent-{id}"))?;
-    let sense_sub = msgs::sense_service(&node, run, n, id)?
-        .subscriber_builder()
-        .create()
-        .context("sense subscriber")?;
+    let node = msgs::node(run, &msgs::agent_node_name(id))?;
     let beacon_svc = msgs::beacon_service(&node, run, n)?;
-    let beacon_pub = beacon_svc
-        .publisher_builder()
-        .create()
-        .context("beacon publisher")?;
-    let beacon_sub = beacon_svc
-        .subscriber_builder()
-        .create()
-        .context("beacon subscriber")?;
-    let inbox = msgs::share_service(&node, run, n, id)?
-        .subscriber_builder()
-        .create()
-        .context("inbox")?;
+    let ports = Ports {
+        sense: msgs::sense_service(&node, run, n, id)?.subscriber_builder().create().context("sense subscriber")?,
+        beacon: beacon_svc.subscriber_builder().create().context("beacon subscriber")?,
+        inbox: msgs::share_service(&node, run, n, id)?.subscriber_builder().create().context("inbox")?,
+    };
+    let beacon_pub = beacon_svc.publisher_builder().create().context("beacon publisher")?;
     let mut share_pubs = Vec::with_capacity(n);
     let mut wake_peers = Vec::with_capacity(n);
     for j in 0..n {
@@ -102,40 +96,21 @@ fn run(args: Args) -> Result<ExitCode> {
             wake_peers.push(None);
             continue;
         }
-        share_pubs.push(Some(
-            msgs::share_service(&node, run, n, j)?
-                .publisher_builder()
-                .create()
-                .context("share publisher")?,
-        ));
-        wake_peers.push(Some(
-            msgs::wake_service(&node, run, n, Wake::Agent(j))?
-                .notifier_builder()
-                .create()
-                .context("peer notifier")?,
-        ));
+        share_pubs.push(Some(msgs::share_service(&node, run, n, j)?.publisher_builder().create().context("share publisher")?));
+        wake_peers.push(Some(msgs::wake_service(&node, run, n, Wake::Agent(j))?.notifier_builder().create().context("peer notifier")?));
     }
-    let done_pub = msgs::done_service(&node, run, n)?
-        .publisher_builder()
-        .create()
-        .context("done publisher")?;
-    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?
-        .notifier_builder()
-        .create()
-        .context("sim notifier")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?
-        .listener_builder()
-        .create()
-        .context("listener")?;
+    let done_pub = msgs::done_service(&node, run, n)?.publisher_builder().create().context("done publisher")?;
+    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?.notifier_builder().create().context("sim notifier")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?.listener_builder().create().context("listener")?;
 
-    let create = |name: String| -> Result<BufWriter<File>> {
+    let open = |name: String| -> Result<File> {
         let p = args.out.join(name);
-        Ok(BufWriter::new(
-            File::create(&p).with_context(|| format!("creating {}", p.display()))?,
-        ))
+        let mut o = OpenOptions::new();
+        if args.rejoin { o.append(true).create(true) } else { o.write(true).create(true).truncate(true) };
+        o.open(&p).with_context(|| format!("opening {}", p.display()))
     };
-    let mut trace = create(format!("agent-{id}.jsonl"))?;
-    let mut timing = create(format!("agent-{id}.timing.jsonl"))?;
+    let mut trace = open(format!("agent-{id}.jsonl"))?;
+    let mut timing = open(format!("agent-{id}.timing.jsonl"))?;
 
     let mut agent = Agent::new(&settings, id, settings.launch.seed);
     let start = agent.state();
@@ -148,97 +123,66 @@ fn run(args: Args) -> Result<ExitCode> {
     })?;
     wake_sim.notify()?;
 
-    let mut mail = Mailbox::default();
-    // Drain every subscriber into the mailbox.
-    let drain = |mail: &mut Mailbox| -> Result<()> {
-        while let Some(s) = sense_sub.receive()? {
-            match s.to_sense() {
-                Ok(x) => mail.senses.push(x),
-                Err(_) => mail.malformed += 1,
-            }
-        }
-        while let Some(b) = beacon_sub.receive()? {
-            if b.sender as usize != id {
-                mail.beacons.push(b.to_beacon());
-            }
-        }
-        while let Some(s) = inbox.receive()? {
-            match s.to_share() {
-                Ok(x) => mail.shares.push(x),
-                Err(_) => mail.malformed += 1,
-            }
-        }
-        Ok(())
-    };
-    // Block until `ready(mail)` or the deadline; Err(Silent) on timeout.
-    let wait_for = |mail: &mut Mailbox,
-                    timeout: Duration,
-                    ready: &dyn Fn(&Mailbox) -> bool|
-     -> Result<Result<(), Silent>> {
+    let mut mail = Mailbox::new(id, n, settings.m(), &node);
+    // Block until `ready(mail)` or `timeout`; false on timeout.
+    let wait_for = |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<bool> {
         let deadline = Instant::now() + timeout;
         loop {
-            drain(mail)?;
+            mail.drain(&ports)?;
             if ready(mail) {
-                return Ok(Ok(()));
+                return Ok(true);
             }
             let now = Instant::now();
             if now >= deadline {
-                return Ok(Err(Silent));
+                return Ok(false);
             }
             msgs::wait(&listener, deadline - now)?;
         }
     };
 
+    let steps = settings.launch.steps;
+    let mut next_k = 0u64;
     let mut lost: u64 = 0;
-    for k in 0..settings.launch.steps {
-        // 1. our measurement from target-sim.
-        if wait_for(&mut mail, step_timeout, &|m| {
-            m.senses.iter().any(|s| s.k == k)
-        })?
-        .is_err()
-        {
-            tracing::error!(
-                k,
-                "target-sim sent no measurement within {step_timeout:?}; ending"
-            );
-            trace.flush()?;
-            timing.flush()?;
+    let mut first = true;
+    while next_k < steps {
+        // 1. our measurement from target-sim: step next_k, or later if we
+        //    were frozen and target-sim moved on (we jump to its step).
+        // The first message may take as long as start-up: target-sim waits
+        // for every agent first, or, for a restarted agent, ends the step
+        // it is in before re-admitting it.
+        let timeout = if first { Duration::from_millis(proto.startup_timeout_ms) } else { step_timeout };
+        if !wait_for(&mut mail, timeout, &|m| m.senses.iter().any(|s| s.0.k >= next_k))? {
+            tracing::error!(k = next_k, "target-sim sent no measurement within {step_timeout:?}; ending");
             return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
         }
-        let pos = mail.senses.iter().position(|s| s.k == k).expect("present");
-        let sense = mail.senses.swap_remove(pos);
-        mail.senses.retain(|s| s.k > k);
+        let sense_msg = mail.take_sense(next_k).expect("present");
+        let k = sense_msg.0.k;
+        if k != next_k {
+            tracing::warn!(from = next_k, to = k, "catching up: skipping to target-sim's step");
+        }
+        if first && args.rejoin {
+            agent.rejoin_at(UavState {
+                position: sense_msg.1,
+                velocity: sense_msg.2,
+            });
+            tracing::info!(k, "rejoined the run");
+        }
+        first = false;
+        mail.advance_to(k);
 
         // 2. beacons: ours out, every live peer's in.
         beacon_pub.send_copy(BeaconMsg::from_beacon(&agent.beacon(k)))?;
         for w in wake_peers.iter().flatten() {
             w.notify()?;
         }
-        let want = |m: &Mailbox| {
-            (0..n)
-                .filter(|&j| j != id && lost >> j & 1 == 0)
-                .all(|j| m.beacons.iter().any(|b| b.k == k && b.sender as usize == j))
-        };
-        let _ = wait_for(&mut mail, peer_timeout, &want)?;
-        let mut beacons: Vec<Option<Beacon>> = vec![None; n];
-        for b in mail.beacons.iter().filter(|b| b.k == k) {
-            if let Some(slot) = beacons.get_mut(b.sender as usize) {
-                slot.get_or_insert(*b);
-            }
-        }
-        mail.beacons.retain(|b| b.k > k);
-        let links = agent.links(k, sense, &beacons);
+        let want = |m: &Mailbox| (0..n).filter(|&j| j != id && lost >> j & 1 == 0).all(|j| m.has_beacon(k, j));
+        wait_for(&mut mail, peer_timeout, &want)?;
+        let beacons = mail.take_beacons(k);
+        let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
-            tracing::warn!(
-                k,
-                lost = links.lost,
-                "peers silent; not waiting for them until they return"
-            );
+            tracing::warn!(k, lost = links.lost, "peers silent; not waiting for them until they return");
         }
         lost = links.lost;
-        for _ in 0..std::mem::take(&mut mail.malformed) {
-            agent.reject(Reason::Malformed);
-        }
 
         // 3. our measurement to every active peer's inbox.
         let (share, to) = agent.outgoing();
@@ -252,37 +196,28 @@ fn run(args: Args) -> Result<ExitCode> {
 
         // 4. the measurements we are owed, then fuse.
         let expected = agent.expected();
-        let got = |m: &Mailbox| {
-            (0..n)
-                .filter(|j| expected >> j & 1 == 1)
-                .all(|j| m.shares.iter().any(|s| s.k == k && s.sender as usize == j))
-        };
-        let _ = wait_for(&mut mail, peer_timeout, &got)?;
-        let (now, later): (Vec<Share>, Vec<Share>) = mail.shares.drain(..).partition(|s| s.k <= k);
-        mail.shares = later;
-        agent.fuse(&now);
+        let got = |m: &Mailbox| (0..n).filter(|j| expected >> j & 1 == 1).all(|j| m.has_share(k, j));
+        wait_for(&mut mail, peer_timeout, &got)?;
+        for r in mail.rejected.drain(..) {
+            agent.reject(r);
+        }
+        agent.fuse(&mail.take_shares(k));
 
         // 5–6. plan (timed), fly, record, report.
         let t0 = Instant::now();
         agent.plan();
         let planner_ns = t0.elapsed().as_nanos() as u64;
         let (record, done) = agent.conclude(SHARE_BYTES);
-        writeln!(trace, "{}", to_line(&record))?;
-        writeln!(timing, "{{\"k\":{k},\"planner_ns\":{planner_ns}}}")?;
+        write_line(&mut trace, &to_line(&record))?;
+        write_line(&mut timing, &format!("{{\"k\":{k},\"planner_ns\":{planner_ns}}}"))?;
         done_pub.send_copy(DoneMsg::from_done(&done))?;
         wake_sim.notify()?;
+        next_k = k + 1;
     }
-    trace.flush()?;
-    timing.flush()?;
     Ok(ExitCode::SUCCESS)
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro::config::Settings> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(colro::config::parse(
-        &path.display().to_string(),
-        &text,
-        &[],
-    )?)
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(colro::config::parse(&path.display().to_string(), &text, &[])?)
 }

@@ -90,12 +90,18 @@ pub enum ModelKind {
 pub enum Solver {
     /// Dynamic-programming beam search over links + centroid pattern search.
     Dp,
+    /// The paper's hybrid particle swarm (eqs. 16–19).
+    Pso,
+    /// Every link sequence (small instances only): the reference optimum.
+    Exhaustive,
 }
 
 impl Solver {
     pub fn as_str(self) -> &'static str {
         match self {
             Solver::Dp => "dp",
+            Solver::Pso => "pso",
+            Solver::Exhaustive => "exhaustive",
         }
     }
 }
@@ -110,6 +116,9 @@ pub struct Launch {
     /// Step length, s.
     pub dt: f64,
     pub mode: Mode,
+    /// Respawn an agent process that dies during the run (it rejoins with a
+    /// fresh filter).
+    pub restart: bool,
     pub target_model: TargetModelCfg,
     pub sensor: SensorCfg,
     pub uav: UavCfg,
@@ -129,6 +138,7 @@ impl Default for Launch {
             steps: 150,
             dt: 1.0,
             mode: Mode::Colro,
+            restart: false,
             target_model: TargetModelCfg::default(),
             sensor: SensorCfg::default(),
             uav: UavCfg::default(),
@@ -265,6 +275,21 @@ pub struct PlannerCfg {
     pub centroid_step: f64,
     /// Largest centroid offset from the predicted target position, m.
     pub max_offset: f64,
+    /// pso: inertia weight w of eq. 16.
+    pub pso_inertia: f64,
+    /// pso: cognitive factor c1 of eq. 16.
+    pub pso_c1: f64,
+    /// pso: social factor c2 of eq. 16.
+    pub pso_c2: f64,
+    /// pso: swarm size.
+    pub pso_particles: usize,
+    /// pso: generations, the initial swarm included (particles × iterations
+    /// evaluations).
+    pub pso_iterations: usize,
+    /// pso: clamp of the centroid-offset velocities, m per iteration.
+    pub pso_vmax: f64,
+    /// pso: clamp of the link-bit velocities (sigmoid rule, eq. 18).
+    pub pso_vmax_binary: f64,
 }
 
 impl Default for PlannerCfg {
@@ -279,6 +304,20 @@ impl Default for PlannerCfg {
             centroid_rounds: 6,
             centroid_step: 40.0,
             max_offset: 150.0,
+            // Clerc–Kennedy constriction values (χ = 0.7298, χ·2.05): the
+            // standard settings that converge without tuning; see
+            // docs/planners.md for these and the budget.
+            pso_inertia: 0.7298,
+            pso_c1: 1.49618,
+            pso_c2: 1.49618,
+            pso_particles: 30,
+            pso_iterations: 50,
+            // Half the default max-offset: a particle crosses the disk in a
+            // few iterations but cannot jump across it in one.
+            pso_vmax: 75.0,
+            // Kennedy–Eberhart's binary-PSO clamp: Sig(±4) keeps every bit a
+            // ≥ 1.8 % chance to flip.
+            pso_vmax_binary: 4.0,
         }
     }
 }
@@ -481,6 +520,34 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     }
     finite_pos("planner.centroid-step", p.centroid_step)?;
     finite_nonneg("planner.max-offset", p.max_offset)?;
+    for (k, v) in [
+        ("planner.pso-inertia", p.pso_inertia),
+        ("planner.pso-c1", p.pso_c1),
+        ("planner.pso-c2", p.pso_c2),
+    ] {
+        finite_nonneg(k, v)?;
+    }
+    finite_pos("planner.pso-vmax", p.pso_vmax)?;
+    finite_pos("planner.pso-vmax-binary", p.pso_vmax_binary)?;
+    if p.pso_particles == 0 {
+        return Err(bad("planner.pso-particles", "must be at least 1".into()));
+    }
+    if p.pso_iterations == 0 {
+        return Err(bad("planner.pso-iterations", "must be at least 1".into()));
+    }
+    let peers = l.uavs.len().saturating_sub(1);
+    if p.solver == Solver::Exhaustive && !crate::planner::exhaustive::feasible(peers, p.horizon) {
+        return Err(bad(
+            "planner.solver",
+            format!(
+                "exhaustive enumerates 2^(peers·H) link sequences: {peers} peers × H = {} is {} bits, \
+                 more than {}; use dp or pso, or fewer UAVs or a shorter horizon",
+                p.horizon,
+                peers * p.horizon,
+                crate::planner::exhaustive::MAX_BITS
+            ),
+        ));
+    }
     finite_pos("filter.init-velocity-sd", l.filter.init_velocity_sd)?;
     finite_pos("filter.init-acceleration-sd", l.filter.init_acceleration_sd)?;
     for (k, v) in [

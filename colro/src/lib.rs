@@ -18,5 +18,6 @@ pub mod nbo;
 pub mod planner;
 pub mod rng;
 pub mod sensor;
+pub mod stats;
 pub mod step;
 pub mod trace;

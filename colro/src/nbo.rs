@@ -112,6 +112,25 @@ pub struct Rollout {
     pub positions: [[Vec2; MAX_AGENTS]; MAX_HORIZON],
 }
 
+thread_local! {
+    /// The roll-out scratch of [`Problem::evaluate`], one per thread:
+    /// initializing a fresh ~57 KB Rollout (element by element, nalgebra's
+    /// zeros are not const) took most of an evaluation's time.
+    static SCRATCH: std::cell::RefCell<Box<Rollout>> =
+        std::cell::RefCell::new(Box::new(Rollout::zeroed()));
+}
+
+impl Rollout {
+    pub fn zeroed() -> Self {
+        Rollout {
+            centroid: [Vec2::zeros(); MAX_HORIZON],
+            centroid_velocity: [Vec2::zeros(); MAX_HORIZON],
+            means: [[State::zeros(); MAX_TARGETS]; MAX_HORIZON],
+            positions: [[Vec2::zeros(); MAX_AGENTS]; MAX_HORIZON],
+        }
+    }
+}
+
 impl Problem {
     pub fn n(&self) -> usize {
         self.swarm.len()
@@ -146,14 +165,16 @@ impl Problem {
 
     /// Simulate the swarm under `plan`: positions at every horizon step.
     pub fn rollout(&self, plan: &Plan) -> Rollout {
+        let mut r = Rollout::zeroed();
+        self.rollout_into(plan, &mut r);
+        r
+    }
+
+    /// [`Problem::rollout`] into `r`, overwriting every entry the horizon
+    /// and the swarm use, whatever `r` held before.
+    pub fn rollout_into(&self, plan: &Plan, r: &mut Rollout) {
         let n = self.n();
-        let mut r = Rollout {
-            centroid: [Vec2::zeros(); MAX_HORIZON],
-            centroid_velocity: [Vec2::zeros(); MAX_HORIZON],
-            means: [[State::zeros(); MAX_TARGETS]; MAX_HORIZON],
-            positions: [[Vec2::zeros(); MAX_AGENTS]; MAX_HORIZON],
-        };
-        self.predicted_means(&mut r);
+        self.predicted_means(r);
         let mut cur = [UavState {
             position: Vec2::zeros(),
             velocity: Vec2::zeros(),
@@ -178,12 +199,11 @@ impl Problem {
                 self.dt,
                 &mut next[..n],
             );
-            cur = next;
+            cur[..n].copy_from_slice(&next[..n]);
             for j in 0..n {
                 r.positions[t][j] = cur[j].position;
             }
         }
-        r
     }
 
     /// Peers whose links at horizon step t would be active (requested,
@@ -255,8 +275,10 @@ impl Problem {
 
     /// The objective of eq. 4 for `plan`.
     pub fn evaluate(&self, plan: &Plan) -> Eval {
-        let r = self.rollout(plan);
-        self.evaluate_on(&r, plan)
+        SCRATCH.with_borrow_mut(|r| {
+            self.rollout_into(plan, r);
+            self.evaluate_on(r, plan)
+        })
     }
 
     /// The objective for `plan`'s links along an already simulated roll-out.

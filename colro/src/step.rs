@@ -75,6 +75,23 @@ pub struct Done {
     pub velocity: Vec2,
 }
 
+/// Whether a share's content can be fused: known target ids, finite z and
+/// R, R symmetric positive definite. The transport checks this on arrival
+/// (so a flood of garbage never takes room) and the step logic again.
+pub fn check_content(s: &Share, targets: usize) -> Option<Reason> {
+    for f in &s.fixes {
+        if f.target as usize >= targets {
+            return Some(Reason::UnknownTarget);
+        }
+        match filter::validate_measurement(&f.z, &f.r) {
+            Ok(()) => {}
+            Err(filter::FilterError::NonFinite) => return Some(Reason::NonFinite),
+            Err(_) => return Some(Reason::BadCovariance),
+        }
+    }
+    None
+}
+
 /// Ground truth and sensing.
 pub struct TargetSim {
     settings: Settings,
@@ -194,6 +211,8 @@ pub struct Agent {
     plan: Option<Plan>,
     planner: Box<dyn Planner>,
     planner_rng: Stream,
+    /// The last step this agent processed (None before its first).
+    last_k: Option<u64>,
     // Per-step scratch, reset by `links`.
     k: u64,
     links: LinkState,
@@ -250,6 +269,7 @@ impl Agent {
             plan: None,
             planner: planner::from_config(p),
             planner_rng: rng::stream(seed, "planner", id as u64),
+            last_k: None,
             k: 0,
             links: LinkState { active: 0, lost: 0 },
             own: Sense {
@@ -273,6 +293,15 @@ impl Agent {
 
     pub fn state(&self) -> UavState {
         self.me
+    }
+
+    /// A restarted agent process: it resumes from the position the system
+    /// last knew (target-sim's, in its first measurement message), with an
+    /// empty filter that re-initializes from fresh measurements.
+    pub fn rejoin_at(&mut self, state: UavState) {
+        self.me = state;
+        self.requests = 0;
+        self.plan = None;
     }
 
     fn mode(&self) -> Mode {
@@ -330,8 +359,20 @@ impl Agent {
         self.sent = 0;
         self.repairs = 0;
         self.solution = None;
+        // Normally one step; more after a gap (a frozen or restarted agent
+        // catching up): the filter predicts across every missed step.
+        let gap = match self.last_k {
+            Some(last) if k > last => k - last,
+            _ => 1,
+        };
+        self.last_k = Some(k);
         for l in 0..self.beliefs.len() {
-            self.priors[l] = self.beliefs[l].map(|g| filter::predict(&g, &self.f, &self.q));
+            self.priors[l] = self.beliefs[l].map(|mut g| {
+                for _ in 0..gap {
+                    g = filter::predict(&g, &self.f, &self.q);
+                }
+                g
+            });
         }
         let mine = self.beacon(k);
         let dt = self.settings.launch.dt;
@@ -433,17 +474,7 @@ impl Agent {
         if seen >> j & 1 == 1 {
             return Some(Reason::Duplicate);
         }
-        for f in &s.fixes {
-            if f.target as usize >= self.settings.m() {
-                return Some(Reason::UnknownTarget);
-            }
-            match filter::validate_measurement(&f.z, &f.r) {
-                Ok(()) => {}
-                Err(filter::FilterError::NonFinite) => return Some(Reason::NonFinite),
-                Err(_) => return Some(Reason::BadCovariance),
-            }
-        }
-        None
+        check_content(s, self.settings.m())
     }
 
     /// Count a message that the transport itself rejected (e.g. malformed).

@@ -62,6 +62,9 @@ pub struct Rejected {
     /// A payload whose fields do not describe a message (e.g. a count beyond
     /// the fixed slots), rejected by the transport before decoding.
     pub malformed: u64,
+    /// The claimed sender is not the process that published it (its
+    /// iceoryx2 node is not the agent of that id).
+    pub spoofed: u64,
 }
 
 impl Rejected {
@@ -75,6 +78,7 @@ impl Rejected {
             Reason::Duplicate => self.duplicate += 1,
             Reason::UnknownTarget => self.unknown_target += 1,
             Reason::Malformed => self.malformed += 1,
+            Reason::Spoofed => self.spoofed += 1,
         }
     }
 }
@@ -89,6 +93,7 @@ pub enum Reason {
     Duplicate,
     UnknownTarget,
     Malformed,
+    Spoofed,
 }
 
 /// One agent, one step.

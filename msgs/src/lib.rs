@@ -25,6 +25,7 @@ use core::time::Duration;
 use colro::config::{MAX_AGENTS, MAX_TARGETS};
 use colro::linalg::{Mat2, Vec2};
 use colro::step::{Beacon, Done, Fix, Sense, Share, SharedFix};
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
@@ -58,6 +59,10 @@ pub struct SenseMsg {
     pub count: u32,
     pub _pad: u32,
     pub fixes: [WireFix; MAX_TARGETS],
+    /// The UAV's position and velocity as the system last knew them (its own
+    /// report): what a restarted agent resumes from (a GPS fix).
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
 }
 
 /// Every agent → every agent, once per step.
@@ -127,7 +132,7 @@ pub enum WireError {
 }
 
 impl SenseMsg {
-    pub fn from_sense(s: &Sense) -> Self {
+    pub fn from_sense(s: &Sense, position: Vec2, velocity: Vec2) -> Self {
         let mut fixes = [WireFix::default(); MAX_TARGETS];
         for (w, f) in fixes.iter_mut().zip(&s.fixes) {
             *w = WireFix {
@@ -142,6 +147,8 @@ impl SenseMsg {
             count: s.fixes.len().min(MAX_TARGETS) as u32,
             _pad: 0,
             fixes,
+            position: position.into(),
+            velocity: velocity.into(),
         }
     }
     pub fn to_sense(&self) -> Result<Sense, WireError> {
@@ -234,6 +241,75 @@ impl DoneMsg {
             velocity: d.velocity.into(),
         }
     }
+}
+
+// ---- who sent it ------------------------------------------------------------
+
+/// The node name of agent `i`: a message claiming to come from agent i must
+/// be published by the node of this name.
+pub fn agent_node_name(i: usize) -> String {
+    format!("agent-{i}")
+}
+
+/// Maps the iceoryx2 node that published a sample to the agent id it
+/// belongs to, by the node's name (`agent-<i>`), so that a message whose
+/// claimed sender is not its publisher is rejected as spoofed. A restarted
+/// agent has a new node of the same name and is recognized again. This stops
+/// injection by any process that is not an agent node; a hostile process on
+/// the same host that names its node `agent-<i>` is beyond what shared memory
+/// can tell apart (that would need signed messages).
+pub struct Identities {
+    config: Config,
+    known: std::collections::HashMap<u128, String>,
+}
+
+/// The node name of target-sim.
+pub const TARGET_SIM_NODE: &str = "target-sim";
+
+impl Identities {
+    pub fn new(node: &Node<ipc::Service>) -> Self {
+        Identities {
+            config: node.config().clone(),
+            known: std::collections::HashMap::new(),
+        }
+    }
+
+    /// The name of the live node `node_id`, if it has one.
+    pub fn name_of(&mut self, node_id: u128) -> Option<&str> {
+        if !self.known.contains_key(&node_id) {
+            let mut found = None;
+            let _ = Node::<ipc::Service>::list(&self.config, |state| {
+                if let NodeState::Alive(view) = &state {
+                    if view.id().value() == node_id {
+                        found = view.details().as_ref().map(|d| d.name().as_str().to_string());
+                        return CallbackProgression::Stop;
+                    }
+                }
+                CallbackProgression::Continue
+            });
+            // Cache only what was found: a node seen before it registered
+            // its details is looked up again next time.
+            self.known.insert(node_id, found?);
+        }
+        self.known.get(&node_id).map(String::as_str)
+    }
+
+    /// The agent id of the node `node_id`, or None if it is no agent's.
+    pub fn agent_of(&mut self, node_id: u128) -> Option<u32> {
+        self.name_of(node_id)?.strip_prefix("agent-")?.parse().ok()
+    }
+
+    /// Whether `node_id` is the run's target-sim.
+    pub fn is_target_sim(&mut self, node_id: u128) -> bool {
+        self.name_of(node_id) == Some(TARGET_SIM_NODE)
+    }
+}
+
+/// The node id of a received sample's publisher.
+pub fn publisher_node<T: core::fmt::Debug + ZeroCopySend>(
+    sample: &iceoryx2::sample::Sample<ipc::Service, T, ()>,
+) -> u128 {
+    sample.header().node_id().value()
 }
 
 // ---- services --------------------------------------------------------------
@@ -391,16 +467,16 @@ pub fn wake_service(
 
 /// Block until the listener is notified or `timeout` passes; returns whether
 /// anything arrived (notifications are coalesced: drain every subscriber
-/// after a wake-up).
-pub fn wait(
-    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
-    timeout: Duration,
-) -> Result<bool, BusError> {
+/// after a wake-up). A signal that interrupts the wait (SIGCONT after a
+/// freeze, say) counts as a spurious wake-up: the caller re-checks and waits
+/// again until its own deadline.
+pub fn wait(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> Result<bool, BusError> {
     let mut any = false;
-    listener
-        .timed_wait(|_| any = true, timeout)
-        .map_err(ipc("waiting on the wake event"))?;
-    Ok(any)
+    match listener.timed_wait(|_| any = true, timeout) {
+        Ok(_) => Ok(any),
+        Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
+        Err(e) => Err(ipc("waiting on the wake event")(e)),
+    }
 }
 
 const _: () = assert!(MAX_AGENTS <= 64, "link requests travel as a u64 bitmask");

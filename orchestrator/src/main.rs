@@ -4,15 +4,20 @@
 //! * 0 — the run finished and every process exited cleanly;
 //! * 1 — an error (I/O, iceoryx2, a process that could not start);
 //! * 2 — bad arguments or a bad launch file (nothing was started);
-//! * 3 — the run finished but an agent was lost or a process failed.
+//! * 3 — the run finished but an agent was lost or a process failed;
+//! * 130 — interrupted (SIGINT or SIGTERM): every child ended, shared memory removed.
 
 #[allow(dead_code)] // used by the batch studies (monte-carlo, sweep)
 mod batch;
 mod files;
+mod inspect;
+mod plot;
 #[allow(dead_code)] // used by the batch studies
 mod progress;
 mod report;
 mod run;
+mod supervise;
+mod sweep;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +28,7 @@ use clap::{Parser, Subcommand};
 pub const EXIT_ERROR: u8 = 1;
 pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_DEGRADED: u8 = 3;
+pub const EXIT_INTERRUPTED: u8 = 130;
 
 #[derive(Parser)]
 #[command(
@@ -47,6 +53,12 @@ enum Command {
     },
     /// Recompute and print the summary of an existing run directory.
     Summary { dir: PathBuf },
+    /// Per-agent, per-step table of a run's traces (or per-agent totals).
+    Inspect(inspect::InspectArgs),
+    /// PNG figures of a run, a Monte Carlo study or a sweep (paper Figs. 3–13).
+    Plot(plot::PlotArgs),
+    /// Runs over p and seeds, in process: sweep.csv, the Pareto front and its check.
+    Sweep(sweep::SweepArgs),
     /// One UAV process (what `colro run` spawns; same as the `agent` binary).
     #[command(hide = true)]
     Agent(agent::Args),
@@ -64,6 +76,9 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }),
         Command::Summary { dir } => report::print_existing(&dir).map(|_| ExitCode::SUCCESS),
+        Command::Inspect(args) => inspect::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Plot(args) => plot::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
         Command::Agent(args) => return agent::main_with(args),
         Command::TargetSim(args) => return target_sim::main_with(args),
     };

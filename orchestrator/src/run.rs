@@ -3,11 +3,10 @@
 //! this process (`--in-process`); then summarize the traces.
 
 use std::fs::{self, File};
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::process::ExitCode;
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -15,7 +14,8 @@ use colro::config::{Mode, Settings};
 use colro::inproc::Sink;
 use colro::trace::{AgentRecord, TruthRecord, to_line};
 
-use crate::{EXIT_DEGRADED, files, report};
+use crate::supervise::supervise;
+use crate::{EXIT_DEGRADED, EXIT_INTERRUPTED, files, report};
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -39,9 +39,15 @@ pub struct RunArgs {
     /// iceoryx2 run id (default: unique per invocation).
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Respawn agents that die (as `restart = true` in the launch file).
+    #[arg(long)]
+    pub restart: bool,
     /// Don't print the summary table.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Write the figures (`colro plot`) into RUN_DIR/figures at the end.
+    #[arg(long)]
+    pub plot: bool,
 }
 
 /// Read and validate the launch file with the command line's overrides.
@@ -78,25 +84,38 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     prepare_dir(&out, settings.n())?;
     fs::write(out.join("launch.toml"), settings.to_toml()).context("writing launch.toml")?;
     let t0 = Instant::now();
-    let failed = if args.in_process {
+    let outcome = if args.in_process {
         in_process(&settings, &out)?;
-        Vec::new()
+        None
     } else {
         let run_id = match &args.run_id {
             Some(r) => r.clone(),
             None => fresh_run_id(),
         };
         msgs::check_run_id(&run_id)?;
-        let result = multi_process(&settings, &out, &run_id);
+        let result = supervise(&settings, &out, &run_id, args.restart || settings.launch.restart);
         files::clean(Some(&run_id))?;
-        result?
+        Some(result?)
     };
+    if let Some(o) = &outcome {
+        if o.interrupted {
+            eprintln!("colro: run interrupted; traces so far are in {}", out.display());
+            return Ok(ExitCode::from(EXIT_INTERRUPTED));
+        }
+        if let Some(why) = &o.sim_failure {
+            bail!("{why}; traces so far are in {}", out.display());
+        }
+    }
+    let failed = outcome.as_ref().map(|o| o.failed.clone()).unwrap_or_default();
     let wall = t0.elapsed().as_secs_f64();
     let summary = report::summarize_dir(&out, &settings, args.in_process, wall, &failed)?;
     report::write(&out, &summary)?;
     if !args.quiet {
         report::print(&summary);
         println!("run directory: {}", out.display());
+    }
+    if args.plot {
+        crate::plot::after_run(&out, args.quiet);
     }
     Ok(if summary.lost_agents.is_empty() && failed.is_empty() {
         ExitCode::SUCCESS
@@ -133,153 +152,6 @@ fn fresh_run_id() -> String {
         std::process::id(),
         (nanos & 0xffff_ffff) as u64
     )
-}
-
-/// The program and leading arguments that start one `role` process
-/// (`agent` or `target-sim`): this executable's own hidden subcommand, so a
-/// plain `cargo run -p orchestrator` has everything it needs; or, when
-/// `COLRO_BIN_DIR` is set, the standalone binary of that name there. Both run
-/// the same library function.
-fn program(role: &str) -> Result<(PathBuf, Vec<String>)> {
-    if let Ok(d) = std::env::var("COLRO_BIN_DIR") {
-        let bin = PathBuf::from(d).join(role);
-        if !bin.exists() {
-            bail!("COLRO_BIN_DIR: {} not found", bin.display());
-        }
-        return Ok((bin, Vec::new()));
-    }
-    let exe = std::env::current_exe().context("locating the colro executable")?;
-    Ok((exe, vec![role.to_string()]))
-}
-
-fn spawn(role: &str, args: &[String], log: &Path, stdout: Stdio) -> Result<Child> {
-    let (bin, mut full) = program(role)?;
-    full.extend_from_slice(args);
-    let err = File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    Command::new(&bin)
-        .args(&full)
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(err)
-        .spawn()
-        .with_context(|| format!("starting {} {role}", bin.display()))
-}
-
-/// Spawn target-sim, wait for its READY, spawn the agents, wait for all of
-/// them (blocking, with a deadline after which everything is killed).
-/// Returns the agents whose process failed.
-fn multi_process(settings: &Settings, out: &Path, run_id: &str) -> Result<Vec<u32>> {
-    let launch = out.join("launch.toml").display().to_string();
-    let common = |extra: &[String]| -> Vec<String> {
-        let mut v = vec![
-            "--launch".into(),
-            launch.clone(),
-            "--run-id".into(),
-            run_id.into(),
-            "--out".into(),
-            out.display().to_string(),
-        ];
-        v.extend_from_slice(extra);
-        v
-    };
-    let proto = &settings.launch.protocol;
-    let startup = Duration::from_millis(proto.startup_timeout_ms);
-    let mut sim = spawn(
-        "target-sim",
-        &common(&[]),
-        &out.join("target-sim.log"),
-        Stdio::piped(),
-    )?;
-    let stdout = sim.stdout.take().expect("piped");
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if line.trim() == "READY" {
-                let _ = tx.send(());
-            }
-        }
-    });
-    if rx.recv_timeout(startup).is_err() {
-        let _ = sim.kill();
-        let _ = sim.wait();
-        bail!(
-            "target-sim did not become ready within {startup:?} (see {})",
-            out.join("target-sim.log").display()
-        );
-    }
-    let mut children: Vec<(String, Child)> = vec![("target-sim".into(), sim)];
-    for i in 0..settings.n() {
-        let name = format!("agent-{i}");
-        match spawn(
-            "agent",
-            &common(&["--id".into(), i.to_string()]),
-            &out.join(format!("{name}.log")),
-            Stdio::null(),
-        ) {
-            Ok(c) => children.push((name, c)),
-            Err(e) => {
-                for (_, c) in children.iter_mut() {
-                    let _ = c.kill();
-                    let _ = c.wait();
-                }
-                return Err(e);
-            }
-        }
-    }
-    // Every process bounds its own waits; this deadline only catches a bug.
-    let steps = settings.launch.steps as u32;
-    let deadline =
-        Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
-    let (done_tx, done_rx) = mpsc::channel();
-    let mut pids = Vec::new();
-    for (idx, (name, mut child)) in children.into_iter().enumerate() {
-        pids.push((name.clone(), child.id()));
-        let tx = done_tx.clone();
-        std::thread::spawn(move || {
-            let status = child.wait();
-            let _ = tx.send((idx, name, status));
-        });
-    }
-    drop(done_tx);
-    let mut failed = Vec::new();
-    let mut remaining = pids.len();
-    while remaining > 0 {
-        let now = Instant::now();
-        let wait = deadline.saturating_duration_since(now);
-        match done_rx.recv_timeout(wait) {
-            Ok((_, name, status)) => {
-                remaining -= 1;
-                let ok = matches!(&status, Ok(s) if s.success());
-                if !ok {
-                    eprintln!(
-                        "colro: {name} ended with {status:?} (see {}.log)",
-                        out.join(&name).display()
-                    );
-                    if let Some(i) = name
-                        .strip_prefix("agent-")
-                        .and_then(|s| s.parse::<u32>().ok())
-                    {
-                        failed.push(i);
-                    } else {
-                        failed.push(u32::MAX);
-                    }
-                }
-            }
-            Err(_) => {
-                eprintln!("colro: run exceeded its deadline; killing every process");
-                for (_, pid) in &pids {
-                    let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
-                }
-                bail!(
-                    "run exceeded its deadline of {:?}",
-                    deadline.duration_since(now)
-                );
-            }
-        }
-    }
-    failed.retain(|&i| i != u32::MAX);
-    failed.sort_unstable();
-    Ok(failed)
 }
 
 /// Files the in-process mode writes, named and formatted as the processes'.

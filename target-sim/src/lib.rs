@@ -5,10 +5,13 @@
 //! every agent's ready message, then runs the lockstep: truth(k) to
 //! `truth.jsonl`, each live UAV's measurement from the position it reported,
 //! then every live agent's done(k). An agent silent past the step timeout is
-//! declared lost and no longer waited for. Math: `colro::step::TargetSim`.
+//! declared lost and no longer waited for; one that speaks again (a frozen
+//! agent resumed, or a restarted one saying ready) is re-admitted from the
+//! next step, which it jumps to. A lost UAV holds its last reported position.
+//! Math: `colro::step::TargetSim`.
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -16,13 +19,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Parser;
 use colro::linalg::Vec2;
+use msgs::Identities;
 use colro::step::TargetSim;
 use colro::trace::to_line;
 use msgs::{SenseMsg, Wake, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
 /// agent was lost or never came up.
-const EXIT_AGENT_LOST: u8 = 4;
+pub const EXIT_AGENT_LOST: u8 = 4;
 
 #[derive(Parser, Debug)]
 #[command(about = "colro ground truth and sensing (spawned by `colro run`)")]
@@ -61,7 +65,7 @@ fn run(args: Args) -> Result<ExitCode> {
     let step_timeout = Duration::from_millis(proto.step_timeout_ms);
     let startup_timeout = Duration::from_millis(proto.startup_timeout_ms);
 
-    let node = msgs::node(run, "target-sim")?;
+    let node = msgs::node(run, msgs::TARGET_SIM_NODE)?;
     // Create every service first, with the swarm's limits.
     let beacon = msgs::beacon_service(&node, run, n)?;
     let mut sense_pubs = Vec::with_capacity(n);
@@ -82,83 +86,90 @@ fn run(args: Args) -> Result<ExitCode> {
         );
         inboxes.push(msgs::share_service(&node, run, n, i)?);
     }
-    let done_sub = msgs::done_service(&node, run, n)?
-        .subscriber_builder()
-        .create()
-        .context("done subscriber")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?
-        .listener_builder()
-        .create()
-        .context("listener")?;
+    let done_sub = msgs::done_service(&node, run, n)?.subscriber_builder().create().context("done subscriber")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?.listener_builder().create().context("listener")?;
     println!("READY");
     std::io::Write::flush(&mut std::io::stdout())?;
 
+    let mut ids = Identities::new(&node);
     let mut positions: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).0).collect();
+    let mut velocities: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).1).collect();
     let mut alive: u64 = 0;
-    // Wait (blocking) until every agent in `need` reported `kind` for step k.
-    let collect =
-        |need: u64, kind: u32, k: u64, timeout: Duration, positions: &mut [Vec2]| -> Result<u64> {
-            let deadline = Instant::now() + timeout;
-            let mut got = 0u64;
-            loop {
-                while let Some(d) = done_sub.receive()? {
-                    let i = d.sender as usize;
-                    if i < n
-                        && d.kind == kind
-                        && (kind == done_kind::READY || d.k == k)
-                        && need >> i & 1 == 1
-                    {
-                        got |= 1 << i;
+    // Agents that spoke while not alive: re-admitted at the next step.
+    let mut rejoining: u64 = 0;
+    // Wait (blocking) until every agent in `need` reported done(k) — or, at
+    // start-up (k = None), ready.
+    let mut collect = |need: u64, k: Option<u64>, timeout: Duration, alive: u64, rejoining: &mut u64, positions: &mut [Vec2], velocities: &mut [Vec2]| -> Result<u64> {
+        let deadline = Instant::now() + timeout;
+        let mut got = 0u64;
+        loop {
+            while let Some(d) = done_sub.receive()? {
+                let i = d.sender as usize;
+                // Only agent i's own node may speak for agent i.
+                if i >= n || ids.agent_of(msgs::publisher_node(&d)) != Some(d.sender) {
+                    tracing::warn!(claimed = d.sender, "done message from a node that is not that agent: ignored");
+                    continue;
+                }
+                let bit = 1u64 << i;
+                match (k, d.kind) {
+                    (None, done_kind::READY) => got |= bit,
+                    (Some(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
+                        got |= bit;
                         positions[i] = Vec2::from(d.position);
+                        velocities[i] = Vec2::from(d.velocity);
                     }
+                    (Some(_), kind) if alive & bit == 0 => {
+                        // A lost agent speaks again. A resumed one knows
+                        // where it is; a restarted one (ready) resumes from
+                        // what we know.
+                        if kind == done_kind::DONE {
+                            positions[i] = Vec2::from(d.position);
+                            velocities[i] = Vec2::from(d.velocity);
+                        } else {
+                            velocities[i] = Vec2::zeros();
+                        }
+                        *rejoining |= bit;
+                    }
+                    _ => {}
                 }
-                let now = Instant::now();
-                if got == need || now >= deadline {
-                    return Ok(got);
-                }
-                msgs::wait(&listener, deadline - now)?;
             }
-        };
+            let now = Instant::now();
+            if got == need || now >= deadline {
+                return Ok(got);
+            }
+            msgs::wait(&listener, deadline - now)?;
+        }
+    };
     let everyone = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
-    alive |= collect(
-        everyone,
-        done_kind::READY,
-        0,
-        startup_timeout,
-        &mut positions,
-    )?;
+    alive |= collect(everyone, None, startup_timeout, alive, &mut rejoining, &mut positions, &mut velocities)?;
     if alive != everyone {
-        tracing::error!(
-            missing = everyone & !alive,
-            "agents did not come up in {startup_timeout:?}"
-        );
+        tracing::error!(missing = everyone & !alive, "agents did not come up in {startup_timeout:?}");
     }
-    let mut truth =
-        BufWriter::new(File::create(args.out.join("truth.jsonl")).context("creating truth.jsonl")?);
+    let mut ever_lost = everyone & !alive;
+    let truth_path = args.out.join("truth.jsonl");
+    let mut truth = File::create(&truth_path).with_context(|| format!("creating {}", truth_path.display()))?;
     let mut sim = TargetSim::new(&settings, settings.launch.seed);
     for k in 0..settings.launch.steps {
-        writeln!(truth, "{}", to_line(&sim.truth_record()))?;
+        if rejoining != 0 {
+            tracing::info!(k, agents = rejoining, "re-admitting agents");
+            alive |= rejoining;
+            rejoining = 0;
+        }
+        // One whole line per write: a kill leaves only complete records.
+        truth.write_all(format!("{}\n", to_line(&sim.truth_record())).as_bytes())?;
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
-            sense_pubs[i].send_copy(SenseMsg::from_sense(&sim.sense(i, positions[i])))?;
+            sense_pubs[i].send_copy(SenseMsg::from_sense(&sim.sense(i, positions[i]), positions[i], velocities[i]))?;
             wakes[i].notify()?;
         }
-        let got = collect(alive, done_kind::DONE, k, step_timeout, &mut positions)?;
+        let got = collect(alive, Some(k), step_timeout, alive, &mut rejoining, &mut positions, &mut velocities)?;
         if got != alive {
-            tracing::warn!(
-                k,
-                lost = alive & !got,
-                "agents silent past the step timeout: declared lost"
-            );
+            tracing::warn!(k, lost = alive & !got, "agents silent past the step timeout: declared lost");
+            ever_lost |= alive & !got;
             alive = got;
         }
         sim.advance();
     }
-    truth.flush()?;
     drop(beacon);
     drop(inboxes);
-    Ok(if alive == everyone {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(EXIT_AGENT_LOST)
-    })
+    Ok(if ever_lost == 0 { ExitCode::SUCCESS } else { ExitCode::from(EXIT_AGENT_LOST) })
 }

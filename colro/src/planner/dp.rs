@@ -132,31 +132,68 @@ impl Dp {
         (out, expansions)
     }
 
-    /// Pattern search over the centroid offsets with the links fixed: per
-    /// step and axis ±step, then a common shift of all steps; the step halves
-    /// when a round finds nothing better.
+    /// The centroid refinement with this solver's settings.
     fn centroid_pass(
         &self,
         prob: &Problem,
-        mut best: Plan,
-        mut best_e: Eval,
+        best: Plan,
+        best_e: Eval,
         evals: &mut u64,
     ) -> (Plan, Eval) {
-        let h = prob.horizon;
-        let mut step = self.centroid_step;
-        let dirs = [
-            Vec2::new(1.0, 0.0),
-            Vec2::new(-1.0, 0.0),
-            Vec2::new(0.0, 1.0),
-            Vec2::new(0.0, -1.0),
-        ];
-        for _ in 0..self.centroid_rounds {
-            let mut improved = false;
+        pattern_search(
+            prob,
+            best,
+            best_e,
+            self.centroid_step,
+            self.centroid_rounds,
+            self.max_offset,
+            evals,
+        )
+    }
+}
+
+/// Pattern search over the centroid offsets with the links fixed: per round
+/// a common shift of all steps (±step per axis), then each step alone; the
+/// step halves when a round finds nothing better. Offsets stay inside the
+/// disk of radius `max_offset`. Shared with `exhaustive`, which runs it per
+/// link sequence.
+pub(crate) fn pattern_search(
+    prob: &Problem,
+    mut best: Plan,
+    mut best_e: Eval,
+    first_step: f64,
+    rounds: usize,
+    max_offset: f64,
+    evals: &mut u64,
+) -> (Plan, Eval) {
+    let h = prob.horizon;
+    let mut step = first_step;
+    let dirs = [
+        Vec2::new(1.0, 0.0),
+        Vec2::new(-1.0, 0.0),
+        Vec2::new(0.0, 1.0),
+        Vec2::new(0.0, -1.0),
+    ];
+    for _ in 0..rounds {
+        let mut improved = false;
+        for d in dirs {
+            let mut cand = best;
+            for t in 0..h {
+                cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, max_offset);
+            }
+            if cand == best {
+                continue;
+            }
+            let e = prob.evaluate(&cand);
+            *evals += 1;
+            if e.objective < best_e.objective {
+                (best, best_e, improved) = (cand, e, true);
+            }
+        }
+        for t in 0..h {
             for d in dirs {
                 let mut cand = best;
-                for t in 0..h {
-                    cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, self.max_offset);
-                }
+                cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, max_offset);
                 if cand == best {
                     continue;
                 }
@@ -166,29 +203,17 @@ impl Dp {
                     (best, best_e, improved) = (cand, e, true);
                 }
             }
-            for t in 0..h {
-                for d in dirs {
-                    let mut cand = best;
-                    cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, self.max_offset);
-                    if cand == best {
-                        continue;
-                    }
-                    let e = prob.evaluate(&cand);
-                    *evals += 1;
-                    if e.objective < best_e.objective {
-                        (best, best_e, improved) = (cand, e, true);
-                    }
-                }
-            }
-            if !improved {
-                step *= 0.5;
-            }
         }
-        (best, best_e)
+        if !improved {
+            step *= 0.5;
+        }
     }
+    (best, best_e)
 }
 
-fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
+/// Project an offset onto the disk of radius `max` (the feasible set of
+/// every solver's centroid offsets).
+pub(crate) fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
     let n = v.norm();
     if n > max { v * (max / n) } else { v }
 }

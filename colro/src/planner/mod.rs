@@ -6,10 +6,14 @@
 //! evaluations it spent. Budgets count evaluations, never wall time, so a
 //! seed fixes the plan; the caller (a binary) times the call.
 //!
-//! Solvers: [`dp::Dp`] (the main one). Select with `planner.solver` in the
-//! launch file; [`from_config`] builds the one asked for.
+//! Solvers: [`dp::Dp`] (the main one), [`pso::Pso`] (the paper's PSO,
+//! eqs. 16–19) and [`exhaustive::Exhaustive`] (the reference optimum for
+//! small instances). Select with `planner.solver` in the launch file;
+//! [`from_config`] builds the one asked for.
 
 pub mod dp;
+pub mod exhaustive;
+pub mod pso;
 
 use crate::config::{PlannerCfg, Solver};
 use crate::nbo::{Eval, Plan, Problem};
@@ -64,6 +68,27 @@ pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
             cfg.beam_width,
             cfg.centroid_rounds,
             cfg.centroid_step,
+            cfg.max_offset,
+        )),
+        Solver::Pso => Box::new(pso::Pso::new(
+            cfg.pso_inertia,
+            cfg.pso_c1,
+            cfg.pso_c2,
+            cfg.pso_particles,
+            cfg.pso_iterations,
+            cfg.pso_vmax,
+            cfg.pso_vmax_binary,
+            cfg.max_offset,
+        )),
+        Solver::Exhaustive => Box::new(exhaustive::Exhaustive::new(
+            dp::Dp::new(
+                cfg.beam_width,
+                cfg.centroid_rounds,
+                cfg.centroid_step,
+                cfg.max_offset,
+            ),
+            cfg.centroid_step,
+            3 * cfg.centroid_rounds,
             cfg.max_offset,
         )),
     }

@@ -1,0 +1,77 @@
+//! Criterion benchmarks of colro's hot paths: one Kalman measurement update,
+//! one NBO objective evaluation (eq. 4) and one planner decision, on the
+//! seeded instances of `planner::exhaustive::instance` (the ones
+//! `colro bench planner` measures). Run with `cargo bench -p colro`.
+
+use std::hint::black_box;
+
+use colro::filter::{self, Gaussian};
+use colro::linalg::{Cov, State, Vec2};
+use colro::nbo::Plan;
+use colro::planner::dp::Dp;
+use colro::planner::exhaustive::instance;
+use colro::planner::pso::Pso;
+use colro::planner::{LinkPolicy, Planner};
+use colro::rng::stream;
+use colro::sensor::SensorModel;
+use criterion::{Criterion, criterion_group, criterion_main};
+
+fn filter_update(c: &mut Criterion) {
+    let g = Gaussian {
+        mean: State::from([10.0, -5.0, 20.0, 3.0, 0.1, 0.0]),
+        cov: Cov::from_diagonal(&State::from([25.0, 25.0, 4.0, 4.0, 0.1, 0.1])),
+    };
+    let r = SensorModel::default().covariance(Vec2::new(-300.0, 100.0), Vec2::zeros());
+    let z = Vec2::new(12.0, -4.0);
+    c.bench_function("filter_update", |b| {
+        b.iter(|| filter::update(black_box(&g), black_box(&z), black_box(&r)))
+    });
+    let f = colro::model::TransitionModel::transition(
+        &colro::model::ConstantAcceleration { q: 1e-3 },
+        1.0,
+    );
+    let q = colro::model::TransitionModel::process_noise(
+        &colro::model::ConstantAcceleration { q: 1e-3 },
+        1.0,
+    );
+    c.bench_function("filter_predict", |b| {
+        b.iter(|| filter::predict(black_box(&g), black_box(&f), black_box(&q)))
+    });
+}
+
+fn nbo_evaluate(c: &mut Criterion) {
+    for n in [3usize, 9] {
+        let prob = instance(n, 6, 0);
+        let plan = Plan::empty().with_links(6, prob.available);
+        c.bench_function(&format!("nbo_evaluate_n{n}_h6"), |b| {
+            b.iter(|| black_box(&prob).evaluate(black_box(&plan)))
+        });
+    }
+}
+
+fn decisions(c: &mut Criterion) {
+    let mut g = c.benchmark_group("decision");
+    g.sample_size(20);
+    for n in [3usize, 9] {
+        let prob = instance(n, 6, 0);
+        let mut dp = Dp::new(8, 6, 40.0, 150.0);
+        g.bench_function(format!("dp_n{n}_h6"), |b| {
+            b.iter(|| {
+                let mut rng = stream(1, "planner", 0);
+                dp.plan(black_box(&prob), LinkPolicy::Free, &mut rng, None)
+            })
+        });
+    }
+    let prob = instance(3, 6, 0);
+    let mut pso = Pso::new(0.7298, 1.49618, 1.49618, 30, 50, 75.0, 4.0, 150.0);
+    g.bench_function("pso_n3_h6", |b| {
+        b.iter(|| {
+            let mut rng = stream(1, "planner", 0);
+            pso.plan(black_box(&prob), LinkPolicy::Free, &mut rng, None)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, filter_update, nbo_evaluate, decisions);
+criterion_main!(benches);

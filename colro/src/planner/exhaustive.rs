@@ -1,0 +1,320 @@
+//! `exhaustive`, the reference optimum of eq. 4 for small instances: every
+//! link sequence G_0..G_{H−1} over the available peers — 2^(|available|·H)
+//! of them — and, per sequence, the centroid offsets C_t refined by the same
+//! pattern search `dp` uses, started from the nominal (zero) offsets and from
+//! `dp`'s own plan. The binary part is therefore exact and the continuous part
+//! a local optimum from two starts; because `dp`'s plan is one of the starts,
+//! the result is never worse than `dp`'s, so the gap `dp − exhaustive` is ≥ 0
+//! and measures what `dp`'s beam and link/centroid alternation miss.
+//!
+//! It refuses instances beyond [`MAX_BITS`] link bits (config validation
+//! names `planner.solver`): the cost doubles with every bit, and in a running
+//! agent it only makes sense for a few UAVs over a short horizon.
+//!
+//! [`instance`] builds the seeded planning problems on which the gaps and
+//! the decision times are measured (`colro bench planner`, the benches, the
+//! solver tests), so that every measurement speaks about the same problems.
+
+use crate::config::{ControllerCfg, MAX_AGENTS, UavCfg};
+use crate::control::{Field, UavState};
+use crate::filter;
+use crate::linalg::{Cov, State, Vec2};
+use crate::model::{ConstantAcceleration, TransitionModel};
+use crate::nbo::{Eval, Plan, Problem, TargetBelief};
+use crate::rng::{self, Stream, uniform01};
+use crate::sensor::SensorModel;
+
+use super::dp::{Dp, clamp_offset, pattern_search};
+use super::{LinkPolicy, Planner, Solution};
+
+/// Most link bits (|available| · H) the exhaustive solver accepts: 2^24
+/// sequences is already hours of evaluation per decision.
+pub const MAX_BITS: usize = 24;
+
+/// Whether an instance with `peers` available peers and horizon `horizon`
+/// is small enough to enumerate.
+pub fn feasible(peers: usize, horizon: usize) -> bool {
+    peers.saturating_mul(horizon) <= MAX_BITS
+}
+
+/// The exhaustive solver (see module docs).
+#[derive(Clone, Debug)]
+pub struct Exhaustive {
+    /// The main solver; its plan seeds every sequence's centroid search.
+    pub dp: Dp,
+    /// First pattern-search step, m.
+    pub centroid_step: f64,
+    /// Pattern-search rounds per sequence and start.
+    pub rounds: usize,
+    pub max_offset: f64,
+}
+
+impl Exhaustive {
+    /// `rounds` per sequence; [`super::from_config`] gives it three times
+    /// dp's rounds, so that each sequence's search runs down to centimetre
+    /// steps and the reference's own centroid error is negligible.
+    pub fn new(dp: Dp, centroid_step: f64, rounds: usize, max_offset: f64) -> Self {
+        Exhaustive {
+            dp,
+            centroid_step,
+            rounds,
+            max_offset,
+        }
+    }
+}
+
+/// The available peers in increasing id order, and how many there are.
+pub(crate) fn peer_list(available: u64) -> ([usize; MAX_AGENTS], usize) {
+    let mut out = [0usize; MAX_AGENTS];
+    let mut k = 0;
+    let mut bits = available;
+    while bits != 0 {
+        out[k] = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        k += 1;
+    }
+    (out, k)
+}
+
+/// The link sequence of enumeration index `code`: bit `t·k + b` of `code`
+/// is the link with the b-th available peer at horizon step t.
+fn links_of(code: u64, peers: &[usize], horizon: usize, plan: &mut Plan) {
+    let k = peers.len();
+    for t in 0..horizon {
+        let mut mask = 0u64;
+        for (b, &j) in peers.iter().enumerate() {
+            if code >> (t * k + b) & 1 == 1 {
+                mask |= 1 << j;
+            }
+        }
+        plan.links[t] = mask;
+    }
+}
+
+impl Planner for Exhaustive {
+    fn name(&self) -> &'static str {
+        "exhaustive"
+    }
+
+    fn plan(
+        &mut self,
+        prob: &Problem,
+        policy: LinkPolicy,
+        rng: &mut Stream,
+        warm: Option<&Plan>,
+    ) -> Solution {
+        let h = prob.horizon;
+        let (peers, k) = peer_list(prob.available);
+        let peers = &peers[..k];
+        let fixed = policy.fixed_mask(prob.available);
+        assert!(
+            fixed.is_some() || feasible(k, h),
+            "exhaustive: {k} peers × horizon {h} = {} link bits exceeds {MAX_BITS} \
+             (planner.solver = \"exhaustive\" is for small instances)",
+            k * h
+        );
+        let seed = self.dp.plan(prob, policy, rng, warm);
+        let mut evals = seed.evaluations;
+        let mut best = seed;
+        let zero = Plan::empty();
+        let mut dp_offsets = seed.plan;
+        for t in 0..h {
+            dp_offsets.offsets[t] = clamp_offset(dp_offsets.offsets[t], self.max_offset);
+        }
+        let codes: u64 = if fixed.is_some() { 1 } else { 1 << (k * h) };
+        for code in 0..codes {
+            for (si, start) in [zero, dp_offsets].into_iter().enumerate() {
+                if si == 1 && start.offsets[..h] == zero.offsets[..h] {
+                    continue;
+                }
+                let mut cand = Plan {
+                    links: [0; crate::config::MAX_HORIZON],
+                    offsets: start.offsets,
+                };
+                match fixed {
+                    Some(mask) => cand = cand.with_links(h, mask),
+                    None => links_of(code, peers, h, &mut cand),
+                }
+                let e = prob.evaluate(&cand);
+                evals += 1;
+                let (p, e) = pattern_search(
+                    prob,
+                    cand,
+                    e,
+                    self.centroid_step,
+                    self.rounds,
+                    self.max_offset,
+                    &mut evals,
+                );
+                if e.objective < best.eval.objective {
+                    best = Solution {
+                        plan: p,
+                        eval: e,
+                        evaluations: 0,
+                    };
+                }
+            }
+        }
+        best.evaluations = evals;
+        best
+    }
+}
+
+/// Seeded planning instance `variant` with `n` UAVs and horizon `horizon`:
+/// the paper's single-target setting (CA model, q = 1e-3, r0 = 50 m, link
+/// cost 0.25 as in launch/single-3uav.toml), a target at the origin moving at
+/// 15–25 m/s in a random direction, UAV 0 deciding, every UAV 100–500 m from
+/// the target around it, flying after it, and every peer available. The
+/// prior covariance is what a filter holds after 6–11 steps of fusing its
+/// own fix and, at random, a peer's — a realistic mid-run belief rather than
+/// a diffuse start. p cycles through 0.2, 0.1, 0.3, 0.5 with the variant, so
+/// that the gap is measured at several trade-offs. The geometry depends on
+/// (n, variant) only, not on the horizon.
+pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
+    assert!((1..=MAX_AGENTS).contains(&n), "instance: n = {n}");
+    let mut r = rng::stream(variant, "instance", n as u64);
+    let model = ConstantAcceleration { q: 1e-3 };
+    let sensor = SensorModel {
+        r0: 50.0,
+        ..SensorModel::default()
+    };
+    let speed = 15.0 + 10.0 * uniform01(&mut r);
+    let heading = std::f64::consts::TAU * uniform01(&mut r);
+    let tv = Vec2::new(heading.cos(), heading.sin()) * speed;
+    let swarm: Vec<UavState> = (0..n)
+        .map(|i| {
+            let ang = std::f64::consts::TAU * (i as f64 + 0.6 * uniform01(&mut r)) / n as f64;
+            let rad = 100.0 + 400.0 * uniform01(&mut r);
+            UavState {
+                position: Vec2::new(ang.cos(), ang.sin()) * rad,
+                velocity: tv * (0.6 + 0.4 * uniform01(&mut r)),
+            }
+        })
+        .collect();
+    let f = model.transition(1.0);
+    let q = model.process_noise(1.0);
+    let mut cov = Cov::from_diagonal(&State::from([2500.0, 2500.0, 900.0, 900.0, 1.0, 1.0]));
+    let warmup = 6 + variant % 6;
+    for _ in 0..warmup {
+        cov = filter::predict_cov(&cov, &f, &q);
+        for (j, s) in swarm.iter().enumerate() {
+            if j == 0 || uniform01(&mut r) < 0.3 {
+                cov = filter::update_cov(&cov, &sensor.covariance(s.position, Vec2::zeros()));
+            }
+        }
+    }
+    let mut mean = State::zeros();
+    mean[2] = tv.x;
+    mean[3] = tv.y;
+    let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    Problem {
+        me: 0,
+        swarm,
+        beliefs: vec![TargetBelief {
+            mean,
+            cov,
+            weight: 1.0,
+        }],
+        f,
+        q,
+        sensor,
+        field: Field::new(&ControllerCfg::default(), &UavCfg::default()),
+        dt: 1.0,
+        horizon,
+        p: [0.2, 0.1, 0.3, 0.5][(variant % 4) as usize],
+        link_cost: 0.25,
+        r_comm: 2000.0,
+        available: all & !1,
+    }
+}
+
+/// The objective every solver must beat: both constant link policies with
+/// the given centroids (a test helper, also used by `colro bench planner`).
+pub fn constant_policy_bound(prob: &Problem, offsets: &Plan) -> Eval {
+    let h = prob.horizon;
+    let off = prob.evaluate(&offsets.with_links(h, 0));
+    let on = prob.evaluate(&offsets.with_links(h, prob.available));
+    if on.objective < off.objective {
+        on
+    } else {
+        off
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+
+    fn solver() -> Exhaustive {
+        Exhaustive::new(Dp::new(8, 6, 40.0, 150.0), 40.0, 18, 150.0)
+    }
+
+    #[test]
+    fn exhaustive_is_the_minimum_of_a_brute_force_listing() {
+        // Every link sequence, evaluated at the nominal centroids and at the
+        // exhaustive plan's own centroids, is no better than its result.
+        for variant in 0..3 {
+            let prob = instance(3, 2, variant);
+            let sol = solver().plan(&prob, LinkPolicy::Free, &mut stream(1, "planner", 0), None);
+            assert_eq!(
+                sol.eval,
+                prob.evaluate(&sol.plan),
+                "reported objective is the plan's"
+            );
+            let (peers, k) = peer_list(prob.available);
+            for code in 0..1u64 << (k * prob.horizon) {
+                for base in [Plan::empty(), sol.plan] {
+                    let mut p = base;
+                    links_of(code, &peers[..k], prob.horizon, &mut p);
+                    let e = prob.evaluate(&p);
+                    assert!(
+                        sol.eval.objective <= e.objective + 1e-9,
+                        "variant {variant} code {code:b}: {} > {}",
+                        sol.eval.objective,
+                        e.objective
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exhaustive_is_never_worse_than_dp() {
+        for variant in 0..3 {
+            let prob = instance(3, 3, variant);
+            let d = Dp::new(8, 6, 40.0, 150.0).plan(
+                &prob,
+                LinkPolicy::Free,
+                &mut stream(1, "planner", 0),
+                None,
+            );
+            let x = solver().plan(&prob, LinkPolicy::Free, &mut stream(1, "planner", 0), None);
+            assert!(x.eval.objective <= d.eval.objective + 1e-12);
+            assert!(x.evaluations > d.evaluations);
+        }
+    }
+
+    #[test]
+    fn fixed_policies_search_only_the_centroids() {
+        let prob = instance(3, 3, 1);
+        for (policy, mask) in [(LinkPolicy::AllOn, prob.available), (LinkPolicy::AllOff, 0)] {
+            let sol = solver().plan(&prob, policy, &mut stream(1, "planner", 0), None);
+            assert!(sol.plan.links[..3].iter().all(|&l| l == mask));
+        }
+    }
+
+    #[test]
+    fn instances_are_seeded_and_valid() {
+        let a = instance(5, 6, 3);
+        let b = instance(5, 6, 3);
+        assert_eq!(a.swarm, b.swarm);
+        assert_eq!(a.beliefs, b.beliefs);
+        assert_ne!(instance(5, 6, 4).swarm, a.swarm);
+        assert!(filter::is_spd(&a.beliefs[0].cov));
+        assert_eq!(a.available, 0b11110);
+        // The same geometry whatever the horizon.
+        assert_eq!(instance(5, 3, 3).swarm, a.swarm);
+        assert!(feasible(2, 12) && !feasible(2, 13));
+    }
+}

@@ -1,0 +1,625 @@
+//! `colro inspect RUN_DIR`: read a run's traces back as a table, per agent
+//! and step (`--agent I`) or one row of totals per agent. Also the loader
+//! that `colro plot` shares: a run directory read into typed records, joined
+//! with truth by step index k (never by line number, so a trace that starts
+//! late or skips a step still lines up).
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use colro::config::Settings;
+use colro::metrics::quantile;
+use colro::trace::{AgentRecord, TargetRecord, TruthRecord, TruthTarget};
+use serde::{Deserialize, Serialize};
+
+use crate::files::read_jsonl;
+
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    /// Run directory (as written by `colro run`).
+    pub dir: PathBuf,
+    /// One row per step for this agent (default: one row of totals per agent).
+    #[arg(long)]
+    pub agent: Option<usize>,
+    /// Steps to show or total over: `A..B` (B excluded), `A..=B`, `A..`, `..B` or `K`.
+    #[arg(long, value_parser = parse_steps)]
+    pub steps: Option<StepRange>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A half-open range of steps `[start, end)`; `end = None` runs to the end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepRange {
+    pub start: u64,
+    pub end: Option<u64>,
+}
+
+impl StepRange {
+    pub fn contains(&self, k: u64) -> bool {
+        k >= self.start && self.end.is_none_or(|e| k < e)
+    }
+}
+
+/// Parse `--steps`; clap reports the message with the flag's name.
+pub fn parse_steps(s: &str) -> Result<StepRange, String> {
+    let num = |t: &str, what: &str| -> Result<u64, String> {
+        t.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("`{s}`: {what} `{t}` is not a step number (expected A..B)"))
+    };
+    let r = if let Some((a, b)) = s.split_once("..") {
+        let start = if a.trim().is_empty() {
+            0
+        } else {
+            num(a, "start")?
+        };
+        let end = if let Some(b) = b.strip_prefix('=') {
+            Some(num(b, "end")? + 1)
+        } else if b.trim().is_empty() {
+            None
+        } else {
+            Some(num(b, "end")?)
+        };
+        StepRange { start, end }
+    } else {
+        let k = num(s, "step")?;
+        StepRange {
+            start: k,
+            end: Some(k + 1),
+        }
+    };
+    if let Some(e) = r.end
+        && e <= r.start
+    {
+        return Err(format!(
+            "`{s}` is empty: the end must be after the start (A..B excludes B; A..=B includes it)"
+        ));
+    }
+    Ok(r)
+}
+
+/// One agent's planner wall time at one step (`agent-<i>.timing.jsonl`).
+#[derive(Clone, Copy, Debug, Deserialize)]
+pub struct TimingRecord {
+    pub k: u64,
+    pub planner_ns: u64,
+}
+
+/// A run directory read back: its resolved launch file, truth and traces.
+pub struct RunData {
+    pub dir: PathBuf,
+    pub settings: Settings,
+    pub truth: Vec<TruthRecord>,
+    /// `agents[i]`: agent i's records (empty for agents not loaded).
+    pub agents: Vec<Vec<AgentRecord>>,
+}
+
+impl RunData {
+    /// Read `launch.toml`, `truth.jsonl` and the traces of `which` agents
+    /// (all when `None`). A missing or broken file is an error naming it.
+    pub fn load(dir: &Path, which: Option<&[usize]>) -> Result<RunData> {
+        let launch = dir.join("launch.toml");
+        if !dir.is_dir() {
+            bail!("{}: no such run directory", dir.display());
+        }
+        let text = std::fs::read_to_string(&launch).with_context(|| {
+            format!(
+                "{}: cannot read it (is {} a run directory?)",
+                launch.display(),
+                dir.display()
+            )
+        })?;
+        let settings = colro::config::parse(&launch.display().to_string(), &text, &[])?;
+        let truth: Vec<TruthRecord> = read_jsonl(&existing(&dir.join("truth.jsonl"))?)?;
+        let n = settings.n();
+        let mut agents = vec![Vec::new(); n];
+        let all: Vec<usize> = (0..n).collect();
+        for &i in which.unwrap_or(&all) {
+            if i >= n {
+                bail!(
+                    "agent {i}: the run has {n} agent(s) (0..{})",
+                    n.saturating_sub(1)
+                );
+            }
+            agents[i] = read_jsonl(&existing(&dir.join(format!("agent-{i}.jsonl")))?)?;
+        }
+        Ok(RunData {
+            dir: dir.to_path_buf(),
+            settings,
+            truth,
+            agents,
+        })
+    }
+
+    /// The truth record of step k.
+    pub fn truth_at(&self, k: u64) -> Option<&TruthRecord> {
+        // Truth is written one record per step from k = 0: try the direct
+        // index before searching.
+        self.truth
+            .get(k as usize)
+            .filter(|t| t.k == k)
+            .or_else(|| self.truth.iter().find(|t| t.k == k))
+    }
+
+    /// The true state of target `id` at step k.
+    pub fn truth_of(&self, k: u64, id: u32) -> Option<&TruthTarget> {
+        self.truth_at(k)?.targets.iter().find(|t| t.id == id)
+    }
+
+    /// Every target id in truth or in any loaded trace, ascending.
+    pub fn target_ids(&self) -> Vec<u32> {
+        let mut ids: BTreeSet<u32> = self
+            .truth
+            .iter()
+            .flat_map(|t| t.targets.iter().map(|x| x.id))
+            .collect();
+        for r in self.agents.iter().flatten() {
+            ids.extend(r.targets.iter().map(|t| t.id));
+        }
+        ids.into_iter().collect()
+    }
+
+    /// The weight p of eq. 4, when the mode uses it.
+    pub fn label(&self) -> String {
+        let l = &self.settings.launch;
+        match l.mode {
+            colro::config::Mode::Colro => format!("colro (p = {})", l.planner.p),
+            m => m.as_str().to_string(),
+        }
+    }
+}
+
+fn existing(p: &Path) -> Result<PathBuf> {
+    if !p.exists() {
+        bail!("{}: missing (the run did not write this trace)", p.display());
+    }
+    Ok(p.to_path_buf())
+}
+
+/// Trace of the position block of a row-major 6×6 covariance: P[0,0] + P[1,1].
+pub fn trace_position(cov: &[f64]) -> Option<f64> {
+    Some(cov.first()? + cov.get(7)?)
+}
+
+/// The estimate's position and its normed error against truth, when both exist.
+pub fn estimate_error(t: &TargetRecord, truth: Option<&TruthTarget>) -> (Option<[f64; 2]>, Option<f64>) {
+    let est = t
+        .mean
+        .as_ref()
+        .filter(|m| m.len() >= 2)
+        .map(|m| [m[0], m[1]]);
+    let err = match (est, truth) {
+        (Some(e), Some(x)) => Some((e[0] - x.state[0]).hypot(e[1] - x.state[1])),
+        _ => None,
+    };
+    (est, err)
+}
+
+#[derive(Debug, Serialize)]
+struct TargetRow {
+    id: u32,
+    /// Posterior mean position, m (null before the filter started).
+    estimate: Option<[f64; 2]>,
+    /// |p̂ − p| against truth at the same k, m.
+    error_m: Option<f64>,
+    /// trace of the posterior position covariance, m².
+    trace_p_m2: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct StepRow {
+    k: u64,
+    position: [f64; 2],
+    velocity: [f64; 2],
+    targets: Vec<TargetRow>,
+    links_requested: Vec<u32>,
+    links_active: Vec<u32>,
+    sent: u64,
+    received: u64,
+    energy_left: f64,
+    objective: f64,
+    objective_track: f64,
+    objective_energy: f64,
+    evaluations: u64,
+    /// Planner wall time, µs (null when the timing file has no line for k).
+    planner_us: Option<f64>,
+    rejected: u64,
+}
+
+#[derive(Debug, Serialize)]
+struct AgentTotals {
+    id: u32,
+    steps: u64,
+    first_k: Option<u64>,
+    last_k: Option<u64>,
+    /// Over the steps with an estimate, every target pooled.
+    mean_error_m: Option<f64>,
+    rmse_position_m: Option<f64>,
+    max_error_m: Option<f64>,
+    mean_trace_p_m2: Option<f64>,
+    /// Link-steps: requested by this agent, and active.
+    links_requested: u64,
+    links_active: u64,
+    sent: u64,
+    received: u64,
+    energy_left: Option<f64>,
+    /// Battery spent over the selected steps.
+    energy_used: f64,
+    mean_objective: Option<f64>,
+    planner_median_us: Option<f64>,
+    planner_p99_us: Option<f64>,
+    planner_total_ms: f64,
+    rejected: u64,
+}
+
+pub fn run(args: InspectArgs) -> Result<()> {
+    let which = args.agent.map(|a| vec![a]);
+    let data = RunData::load(&args.dir, which.as_deref())?;
+    let range = args.steps.unwrap_or(StepRange {
+        start: 0,
+        end: None,
+    });
+    check_range(&data, &args, range)?;
+    let agents: Vec<usize> = match args.agent {
+        Some(a) => vec![a],
+        None => (0..data.settings.n()).collect(),
+    };
+    let mut timing = Vec::new();
+    for &i in &agents {
+        timing.push(read_timing(&data.dir, i)?);
+    }
+    let out = match args.agent {
+        Some(a) => {
+            let rows = step_rows(&data, a, &timing[0], range);
+            if args.json {
+                let doc = serde_json::json!({
+                    "run": data.dir.display().to_string(),
+                    "scenario": data.settings.launch.scenario,
+                    "mode": data.settings.launch.mode.as_str(),
+                    "agent": a,
+                    "rows": rows,
+                });
+                serde_json::to_string_pretty(&doc)? + "\n"
+            } else {
+                step_table(&data, a, &rows)
+            }
+        }
+        None => {
+            let totals: Vec<AgentTotals> = agents
+                .iter()
+                .zip(&timing)
+                .map(|(&i, t)| agent_totals(&data, i, t, range))
+                .collect();
+            if args.json {
+                let doc = serde_json::json!({
+                    "run": data.dir.display().to_string(),
+                    "scenario": data.settings.launch.scenario,
+                    "mode": data.settings.launch.mode.as_str(),
+                    "steps": {"start": range.start, "end": range.end},
+                    "agents": totals,
+                });
+                serde_json::to_string_pretty(&doc)? + "\n"
+            } else {
+                totals_table(&data, &totals)
+            }
+        }
+    };
+    print!("{out}");
+    Ok(())
+}
+
+/// A `--steps` range that selects nothing in this run is a mistake, not an
+/// empty table.
+fn check_range(data: &RunData, args: &InspectArgs, r: StepRange) -> Result<()> {
+    let ks: Vec<u64> = data.agents.iter().flatten().map(|r| r.k).collect();
+    let (Some(&lo), Some(&hi)) = (ks.iter().min(), ks.iter().max()) else {
+        bail!("{}: the traces hold no records", data.dir.display());
+    };
+    if !ks.iter().any(|&k| r.contains(k)) {
+        let shown = match r.end {
+            Some(e) => format!("{}..{e}", r.start),
+            None => format!("{}..", r.start),
+        };
+        bail!(
+            "--steps {shown}: no such steps; the {} trace(s) hold k = {lo}..={hi}",
+            if args.agent.is_some() {
+                "agent's"
+            } else {
+                "run's"
+            }
+        );
+    }
+    Ok(())
+}
+
+fn read_timing(dir: &Path, i: usize) -> Result<Vec<TimingRecord>> {
+    read_jsonl(&existing(&dir.join(format!("agent-{i}.timing.jsonl")))?)
+}
+
+fn timing_at(t: &[TimingRecord], k: u64) -> Option<f64> {
+    t.get(k as usize)
+        .filter(|x| x.k == k)
+        .or_else(|| t.iter().find(|x| x.k == k))
+        .map(|x| x.planner_ns as f64 / 1e3)
+}
+
+fn step_rows(data: &RunData, a: usize, timing: &[TimingRecord], r: StepRange) -> Vec<StepRow> {
+    data.agents[a]
+        .iter()
+        .filter(|rec| r.contains(rec.k))
+        .map(|rec| StepRow {
+            k: rec.k,
+            position: rec.position,
+            velocity: rec.velocity,
+            targets: rec
+                .targets
+                .iter()
+                .map(|t| {
+                    let (estimate, error_m) = estimate_error(t, data.truth_of(rec.k, t.id));
+                    TargetRow {
+                        id: t.id,
+                        estimate,
+                        error_m,
+                        trace_p_m2: t.cov.as_deref().and_then(trace_position),
+                    }
+                })
+                .collect(),
+            links_requested: rec.links_requested.clone(),
+            links_active: rec.links_active.clone(),
+            sent: rec.sent,
+            received: rec.received,
+            energy_left: rec.energy_left,
+            objective: rec.planner.objective,
+            objective_track: rec.planner.track,
+            objective_energy: rec.planner.energy,
+            evaluations: rec.planner.evaluations,
+            planner_us: timing_at(timing, rec.k),
+            rejected: rec.rejected.total,
+        })
+        .collect()
+}
+
+fn mean(xs: &[f64]) -> Option<f64> {
+    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+}
+
+fn agent_totals(data: &RunData, i: usize, timing: &[TimingRecord], r: StepRange) -> AgentTotals {
+    let all = &data.agents[i];
+    let recs: Vec<&AgentRecord> = all.iter().filter(|x| r.contains(x.k)).collect();
+    let (mut errs, mut traces) = (Vec::new(), Vec::new());
+    for rec in &recs {
+        for t in &rec.targets {
+            if let (_, Some(e)) = estimate_error(t, data.truth_of(rec.k, t.id)) {
+                errs.push(e);
+                if let Some(tr) = t.cov.as_deref().and_then(trace_position) {
+                    traces.push(tr);
+                }
+            }
+        }
+    }
+    // Energy spent inside the range: the battery before its first step (the
+    // previous record's, or the full battery) less what is left after its last.
+    let before = recs
+        .first()
+        .and_then(|f| all.iter().rev().find(|x| x.k < f.k))
+        .map(|x| x.energy_left)
+        .unwrap_or(data.settings.launch.uav.battery);
+    let left = recs.last().map(|x| x.energy_left);
+    let mut us: Vec<f64> = recs.iter().filter_map(|x| timing_at(timing, x.k)).collect();
+    let total_ms = us.iter().sum::<f64>() / 1e3;
+    let objectives: Vec<f64> = recs.iter().map(|x| x.planner.objective).collect();
+    AgentTotals {
+        id: i as u32,
+        steps: recs.len() as u64,
+        first_k: recs.first().map(|x| x.k),
+        last_k: recs.last().map(|x| x.k),
+        mean_error_m: mean(&errs),
+        rmse_position_m: mean(&errs.iter().map(|e| e * e).collect::<Vec<_>>()).map(f64::sqrt),
+        max_error_m: errs.iter().copied().reduce(f64::max),
+        mean_trace_p_m2: mean(&traces),
+        links_requested: recs.iter().map(|x| x.links_requested.len() as u64).sum(),
+        links_active: recs.iter().map(|x| x.links_active.len() as u64).sum(),
+        sent: recs.iter().map(|x| x.sent).sum(),
+        received: recs.iter().map(|x| x.received).sum(),
+        energy_left: left,
+        energy_used: left.map_or(0.0, |l| before - l),
+        mean_objective: mean(&objectives),
+        planner_median_us: (!us.is_empty()).then(|| quantile(&mut us, 0.5)),
+        planner_p99_us: (!us.is_empty()).then(|| quantile(&mut us, 0.99)),
+        planner_total_ms: total_ms,
+        rejected: recs.iter().map(|x| x.rejected.total).sum(),
+    }
+}
+
+fn opt(v: Option<f64>, prec: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.prec$}"),
+        Some(x) => format!("{x}"),
+        None => "-".into(),
+    }
+}
+
+fn ids(v: &[u32]) -> String {
+    if v.is_empty() {
+        "-".into()
+    } else {
+        v.iter().map(u32::to_string).collect::<Vec<_>>().join(",")
+    }
+}
+
+fn header(data: &RunData) -> String {
+    let l = &data.settings.launch;
+    format!(
+        "run {}: {}  seed {}  {}  {} steps  {} UAVs\n",
+        data.dir.display(),
+        l.scenario,
+        l.seed,
+        data.label(),
+        l.steps,
+        data.settings.n()
+    )
+}
+
+fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
+    let ids_t = data.target_ids();
+    // One target (today's scenarios) gets plain column names; several get
+    // the target id in each name.
+    let name = |base: &str, unit: &str, id: u32| {
+        if ids_t.len() == 1 {
+            format!("{base}_{unit}")
+        } else {
+            format!("{base}{id}_{unit}")
+        }
+    };
+    let mut s = header(data);
+    let _ = writeln!(s, "agent {a}, one row per step (error against truth at the same k)");
+    let _ = write!(s, "{:>5} {:>9} {:>9}", "k", "x_m", "y_m");
+    for &id in &ids_t {
+        let _ = write!(s, " {:>9} {:>10}", name("err", "m", id), name("trP", "m2", id));
+    }
+    let _ = writeln!(
+        s,
+        " {:>8} {:>8} {:>4} {:>4} {:>8} {:>10} {:>9} {:>4}",
+        "req", "active", "out", "in", "energy", "objective", "plan_us", "rej"
+    );
+    for r in rows {
+        let _ = write!(s, "{:>5} {:>9.1} {:>9.1}", r.k, r.position[0], r.position[1]);
+        for &id in &ids_t {
+            let t = r.targets.iter().find(|t| t.id == id);
+            let _ = write!(
+                s,
+                " {:>9} {:>10}",
+                opt(t.and_then(|t| t.error_m), 2),
+                opt(t.and_then(|t| t.trace_p_m2), 2)
+            );
+        }
+        let _ = writeln!(
+            s,
+            " {:>8} {:>8} {:>4} {:>4} {:>8.2} {:>10.3} {:>9} {:>4}",
+            ids(&r.links_requested),
+            ids(&r.links_active),
+            r.sent,
+            r.received,
+            r.energy_left,
+            r.objective,
+            opt(r.planner_us, 0),
+            r.rejected
+        );
+    }
+    s
+}
+
+fn totals_table(data: &RunData, t: &[AgentTotals]) -> String {
+    let mut s = header(data);
+    let _ = writeln!(
+        s,
+        "one row per agent; links are link-steps, energy in link-cost units"
+    );
+    let _ = writeln!(
+        s,
+        "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4}",
+        "agent",
+        "steps",
+        "mean_err",
+        "rmse_m",
+        "max_err",
+        "mean_trP",
+        "req",
+        "active",
+        "out",
+        "in",
+        "e_left",
+        "e_used",
+        "mean_obj",
+        "plan_med",
+        "plan_p99",
+        "rej"
+    );
+    for a in t {
+        let _ = writeln!(
+            s,
+            "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4}",
+            a.id,
+            a.steps,
+            opt(a.mean_error_m, 3),
+            opt(a.rmse_position_m, 3),
+            opt(a.max_error_m, 2),
+            opt(a.mean_trace_p_m2, 3),
+            a.links_requested,
+            a.links_active,
+            a.sent,
+            a.received,
+            opt(a.energy_left, 2),
+            a.energy_used,
+            opt(a.mean_objective, 3),
+            opt(a.planner_median_us, 0),
+            opt(a.planner_p99_us, 0),
+            a.rejected
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_ranges_parse() {
+        let r = |s| parse_steps(s).unwrap();
+        assert_eq!(
+            r("3..7"),
+            StepRange {
+                start: 3,
+                end: Some(7)
+            }
+        );
+        assert_eq!(
+            r("3..=7"),
+            StepRange {
+                start: 3,
+                end: Some(8)
+            }
+        );
+        assert_eq!(
+            r("5"),
+            StepRange {
+                start: 5,
+                end: Some(6)
+            }
+        );
+        assert_eq!(
+            r("..4"),
+            StepRange {
+                start: 0,
+                end: Some(4)
+            }
+        );
+        assert_eq!(
+            r("10.."),
+            StepRange {
+                start: 10,
+                end: None
+            }
+        );
+        assert!(r("3..7").contains(6) && !r("3..7").contains(7));
+        for bad in ["7..3", "3..3", "a..b", "1..x", "-1..4", "", "1...4"] {
+            assert!(parse_steps(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn trace_of_the_position_block() {
+        let mut cov = vec![0.0; 36];
+        cov[0] = 2.0;
+        cov[7] = 3.0;
+        cov[14] = 100.0;
+        assert_eq!(trace_position(&cov), Some(5.0));
+        assert_eq!(trace_position(&[1.0]), None);
+    }
+}

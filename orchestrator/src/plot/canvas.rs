@@ -1,0 +1,195 @@
+//! What every figure shares: the 1200×800 canvas, the embedded font, the
+//! palette, text sizes, PNG encoding and axis-range helpers.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use super::text::Canvas;
+
+/// Every figure's size, px: readable on a screen and in a document.
+pub const SIZE: (u32, u32) = (1200, 800);
+
+/// DejaVu Sans, embedded so that figures look the same on every machine and
+/// no system font lookup (fontconfig, font-kit) is needed. License:
+/// `orchestrator/assets/DejaVuSans-LICENSE.txt`.
+pub(super) static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+/// The family name the figures ask for; registered once per process.
+pub const FAMILY: &str = "sans-serif";
+
+pub type Area<'a> = DrawingArea<Canvas<'a>, Shift>;
+
+fn register() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // plotters sizes text (legends, label areas) with this font; the
+        // Canvas backend draws it. Only the regular face is embedded: plotters
+        // falls back to it for bold and italic requests.
+        if register_font(FAMILY, FontStyle::Normal, FONT).is_err() {
+            panic!("the embedded DejaVu Sans is a valid TrueType font");
+        }
+    });
+}
+
+pub fn title_font() -> TextStyle<'static> {
+    (FAMILY, 30).into_font().into()
+}
+pub fn axis_font() -> TextStyle<'static> {
+    (FAMILY, 22).into_font().into()
+}
+pub fn tick_font() -> TextStyle<'static> {
+    (FAMILY, 18).into_font().into()
+}
+pub fn legend_font() -> TextStyle<'static> {
+    (FAMILY, 18).into_font().into()
+}
+pub fn note_font() -> TextStyle<'static> {
+    (FAMILY, 17).into_font().color(&RGBColor(70, 70, 70))
+}
+
+/// Draw a figure into an RGB buffer and write it as a PNG at `path`.
+pub fn render(path: &Path, draw: impl FnOnce(&Area) -> Result<()>) -> Result<()> {
+    register();
+    let (w, h) = SIZE;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = Canvas::new(BitMapBackend::with_buffer(&mut buf, (w, h))).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_err)?;
+        draw(&root).with_context(|| format!("drawing {}", path.display()))?;
+        root.present().map_err(draw_err)?;
+    }
+    write_png(path, w, h, &buf)
+}
+
+/// plotters' errors borrow nothing but are not all `Sync`; keep the text.
+pub fn draw_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("plotting: {e}")
+}
+
+/// Encode with the `png` crate directly: plotters' own encoder would bring
+/// in the whole `image` crate, doubling the build time of the figures.
+fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc
+        .write_header()
+        .with_context(|| format!("writing {}", path.display()))?;
+    writer
+        .write_image_data(rgb)
+        .with_context(|| format!("writing {}", path.display()))?;
+    writer
+        .finish()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Distinct, print-safe colours for UAVs (the common ten-colour cycle).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+pub fn agent_color(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// Targets are drawn dark, so they never read as one of the UAVs.
+pub fn target_color(j: usize) -> RGBColor {
+    const DARK: [RGBColor; 4] = [
+        RGBColor(0, 0, 0),
+        RGBColor(90, 40, 0),
+        RGBColor(0, 60, 90),
+        RGBColor(80, 0, 80),
+    ];
+    DARK[j % DARK.len()]
+}
+
+/// `[lo, hi]` of the finite values, or `None`.
+pub fn extent(xs: impl IntoIterator<Item = f64>) -> Option<(f64, f64)> {
+    xs.into_iter()
+        .filter(|x| x.is_finite())
+        .fold(None, |acc, x| match acc {
+            None => Some((x, x)),
+            Some((lo, hi)) => Some((lo.min(x), hi.max(x))),
+        })
+}
+
+/// Pad a range by `frac` of its width on both sides; a point becomes a unit
+/// range so that the axis still has ticks.
+pub fn padded((lo, hi): (f64, f64), frac: f64) -> (f64, f64) {
+    let w = hi - lo;
+    if w <= f64::EPSILON * hi.abs().max(1.0) {
+        let d = (lo.abs() * 0.05).max(1.0);
+        return (lo - d, hi + d);
+    }
+    (lo - w * frac, hi + w * frac)
+}
+
+/// Widen the shorter side of x/y so one metre is as long on both axes in a
+/// plotting area of `px` pixels: a map whose shapes are not distorted.
+pub fn equal_aspect(x: (f64, f64), y: (f64, f64), px: (u32, u32)) -> ((f64, f64), (f64, f64)) {
+    let (pw, ph) = (px.0.max(1) as f64, px.1.max(1) as f64);
+    let (wx, wy) = (x.1 - x.0, y.1 - y.0);
+    let scale = (wx / pw).max(wy / ph);
+    let (nx, ny) = (scale * pw, scale * ph);
+    let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
+    ((cx - nx / 2.0, cx + nx / 2.0), (cy - ny / 2.0, cy + ny / 2.0))
+}
+
+/// A short legend swatch: a line segment in `style`.
+pub fn swatch(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style)
+}
+
+/// A dashed legend swatch (baseline runs), as a closure for `.legend(..)`:
+/// two short segments relative to the legend entry's anchor.
+macro_rules! dashed_swatch {
+    ($style:expr) => {{
+        let st: ShapeStyle = $style;
+        move |(x, y): (i32, i32)| {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (9, 0)], st)
+                + PathElement::new(vec![(15, 0), (24, 0)], st)
+        }
+    }};
+}
+pub(crate) use dashed_swatch;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_aspect_keeps_the_data_and_squares_the_scale() {
+        let ((x0, x1), (y0, y1)) = equal_aspect((0.0, 100.0), (0.0, 10.0), (1000, 500));
+        assert!(x0 <= 0.0 && x1 >= 100.0 && y0 <= 0.0 && y1 >= 10.0);
+        let sx = (x1 - x0) / 1000.0;
+        let sy = (y1 - y0) / 500.0;
+        assert!((sx - sy).abs() < 1e-12);
+    }
+
+    #[test]
+    fn extent_and_padding() {
+        assert_eq!(extent([3.0, f64::NAN, -1.0, 2.0]), Some((-1.0, 3.0)));
+        assert_eq!(extent(Vec::<f64>::new()), None);
+        let (lo, hi) = padded((5.0, 5.0), 0.1);
+        assert!(lo < 5.0 && hi > 5.0);
+        assert_eq!(padded((0.0, 10.0), 0.1), (-1.0, 11.0));
+    }
+}

@@ -1,0 +1,125 @@
+//! `colro plot DIR`: PNG figures of a run (the paper's Figs. 3–12), of a
+//! Monte Carlo study (Fig. 13, from `runs.csv`) or of a sweep over p (the
+//! Pareto front, from `sweep.csv`). plotters draws into memory; the `png`
+//! crate writes the file. No external tools, no system fonts.
+
+mod canvas;
+mod run_figs;
+mod study;
+mod text;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+pub use study::{Csv, ParetoPoint};
+
+use crate::inspect::RunData;
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// A run directory, a Monte Carlo directory (runs.csv) or a sweep
+    /// directory (sweep.csv).
+    pub dir: PathBuf,
+    /// Where to write the PNGs (default: DIR/figures).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A second run of the same scenario (e.g. `--mode centralized`) to
+    /// overlay on the error and communication figures.
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
+}
+
+pub fn run(args: PlotArgs) -> Result<()> {
+    let out = args.out.clone().unwrap_or_else(|| args.dir.join("figures"));
+    let written = if args.dir.join("runs.csv").is_file() {
+        baseline_unused(&args);
+        prepare(&out)?;
+        vec![study::monte_carlo(&args.dir.join("runs.csv"), &out)?]
+    } else if args.dir.join("sweep.csv").is_file() {
+        baseline_unused(&args);
+        prepare(&out)?;
+        vec![crate::sweep::replot(&args.dir, &out)?]
+    } else {
+        write_run_figures(&args.dir, args.baseline.as_deref(), &out)?
+    };
+    for p in &written {
+        println!("{}", p.display());
+    }
+    Ok(())
+}
+
+fn baseline_unused(args: &PlotArgs) {
+    if args.baseline.is_some() {
+        eprintln!(
+            "colro plot: --baseline applies to a run directory; ignored for {}",
+            args.dir.display()
+        );
+    }
+}
+
+fn prepare(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))
+}
+
+/// The figures of one run (and its baseline) into `out`; returns the files.
+/// `colro run --plot` calls this too.
+pub fn write_run_figures(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<Vec<PathBuf>> {
+    let data = RunData::load(dir, None)?;
+    let base = match baseline {
+        Some(b) => {
+            let b = RunData::load(b, None).with_context(|| format!("baseline {}", b.display()))?;
+            let (l, m) = (&data.settings.launch, &b.settings.launch);
+            // Step-by-step overlays compare like with like only on the same
+            // truth: say so when the seeds or scenarios differ, but draw.
+            if l.seed != m.seed || l.targets != m.targets || l.steps != m.steps {
+                eprintln!(
+                    "colro plot: note: baseline {} (seed {}, {} steps) is not the same scenario \
+                     instance as {} (seed {}, {} steps); the overlay compares different truths",
+                    b.dir.display(),
+                    m.seed,
+                    m.steps,
+                    data.dir.display(),
+                    l.seed,
+                    l.steps
+                );
+            }
+            Some(b)
+        }
+        None => None,
+    };
+    prepare(out)?;
+    run_figs::all(&data, base.as_ref(), out)
+}
+
+/// The Pareto figure of a sweep (`colro sweep`, or `colro plot SWEEP_DIR`).
+pub fn write_pareto(
+    path: &Path,
+    scenario: &str,
+    seeds: u64,
+    points: &[crate::sweep::Point],
+) -> Result<()> {
+    let pts = crate::sweep::pareto_points(points);
+    let dominated = pts.iter().filter(|p| p.dominated).count();
+    let sub = format!(
+        "{scenario} · mean over {seeds} seed(s) per point · {}",
+        if dominated == 0 {
+            "no p point is dominated by another".to_string()
+        } else {
+            format!("{dominated} p point(s) dominated")
+        }
+    );
+    study::pareto(path, "Tracking error against energy over p (Pareto front)", &sub, &pts)
+}
+
+/// `colro run --plot`: the run's figures into RUN_DIR/figures. A figure
+/// that cannot be drawn (a lost agent left no trace) is reported, not made
+/// the run's failure: the run's own exit code says how the run went.
+pub fn after_run(dir: &Path, quiet: bool) {
+    match write_run_figures(dir, None, &dir.join("figures")) {
+        Ok(files) if !quiet => println!("figures: {} PNG(s) in {}", files.len(), dir.join("figures").display()),
+        Ok(_) => {}
+        Err(e) => eprintln!("colro: warning: no figures: {e:#}"),
+    }
+}

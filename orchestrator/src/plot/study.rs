@@ -1,0 +1,463 @@
+//! Figures of batch studies: the per-solver distribution of the mean normed
+//! error over Monte Carlo runs (Fig. 13, from `runs.csv`), and the Pareto
+//! front of tracking error against energy over p (from a sweep).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use super::canvas::{
+    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render,
+    swatch, tick_font, title_font,
+};
+use colro::metrics::quantile;
+
+/// One CSV table: the header's names, then the rows, each cell a string.
+pub struct Csv {
+    pub path: PathBuf,
+    pub header: Vec<String>,
+    /// `(line number, cells)`.
+    pub rows: Vec<(usize, Vec<String>)>,
+}
+
+impl Csv {
+    /// Read a plain comma-separated file (no quoting: every column colro
+    /// writes is a name or a number).
+    pub fn read(path: &Path) -> Result<Csv> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let Some((_, head)) = lines.next() else {
+            bail!("{}: empty (expected a header line)", path.display());
+        };
+        let header: Vec<String> = head.split(',').map(|s| s.trim().to_string()).collect();
+        let mut rows = Vec::new();
+        for (i, l) in lines {
+            let cells: Vec<String> = l.split(',').map(|s| s.trim().to_string()).collect();
+            if cells.len() != header.len() {
+                bail!(
+                    "{}:{}: {} fields, the header has {}",
+                    path.display(),
+                    i + 1,
+                    cells.len(),
+                    header.len()
+                );
+            }
+            rows.push((i + 1, cells));
+        }
+        Ok(Csv {
+            path: path.to_path_buf(),
+            header,
+            rows,
+        })
+    }
+
+    pub fn column(&self, name: &str) -> Result<usize> {
+        self.header.iter().position(|h| h == name).with_context(|| {
+            format!(
+                "{}: no `{name}` column (header: {})",
+                self.path.display(),
+                self.header.join(",")
+            )
+        })
+    }
+
+    /// Cell `col` of a row as a number; an empty cell is `None`.
+    pub fn number(&self, row: &(usize, Vec<String>), col: usize) -> Result<Option<f64>> {
+        let s = &row.1[col];
+        if s.is_empty() {
+            return Ok(None);
+        }
+        s.parse::<f64>().map(Some).with_context(|| {
+            format!(
+                "{}:{}: `{}` = `{s}` is not a number",
+                self.path.display(),
+                row.0,
+                self.header[col]
+            )
+        })
+    }
+}
+
+/// Five-number summary for a box plot (Tukey whiskers: the furthest points
+/// within 1.5 IQR of the box).
+struct BoxStats {
+    q1: f64,
+    median: f64,
+    q3: f64,
+    lo: f64,
+    hi: f64,
+    outliers: Vec<f64>,
+    mean: f64,
+}
+
+fn box_stats(xs: &[f64]) -> BoxStats {
+    let mut v = xs.to_vec();
+    let (q1, median, q3) = (
+        quantile(&mut v, 0.25),
+        quantile(&mut v, 0.5),
+        quantile(&mut v, 0.75),
+    );
+    let iqr = q3 - q1;
+    let (fence_lo, fence_hi) = (q1 - 1.5 * iqr, q3 + 1.5 * iqr);
+    let inside: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|&x| x >= fence_lo && x <= fence_hi)
+        .collect();
+    BoxStats {
+        q1,
+        median,
+        q3,
+        lo: inside.first().copied().unwrap_or(q1),
+        hi: inside.last().copied().unwrap_or(q3),
+        outliers: v
+            .iter()
+            .copied()
+            .filter(|&x| x < fence_lo || x > fence_hi)
+            .collect(),
+        mean: v.iter().sum::<f64>() / v.len().max(1) as f64,
+    }
+}
+
+/// `runs.csv` → `mc-error.png`: per solver, a box plot and a histogram of
+/// the per-run mean normed error.
+pub fn monte_carlo(csv: &Path, out: &Path) -> Result<PathBuf> {
+    let t = Csv::read(csv)?;
+    let (cs, ce) = (t.column("solver")?, t.column("mean_error_m")?);
+    let mut groups: Vec<(String, Vec<f64>)> = Vec::new();
+    for row in &t.rows {
+        // A run without an estimate has an empty or NaN error: not plotted.
+        let Some(e) = t.number(row, ce)?.filter(|e| e.is_finite()) else {
+            continue;
+        };
+        let name = &row.1[cs];
+        match groups.iter_mut().find(|(g, _)| g == name) {
+            Some((_, v)) => v.push(e),
+            None => groups.push((name.clone(), vec![e])),
+        }
+    }
+    if groups.is_empty() {
+        bail!("{}: no run with a finite mean_error_m", csv.display());
+    }
+    let path = out.join("mc-error.png");
+    let dir = csv.parent().unwrap_or(Path::new("."));
+    render(&path, |root| mc_figure(root, &groups, dir))?;
+    Ok(path)
+}
+
+fn mc_figure(root: &Area, groups: &[(String, Vec<f64>)], dir: &Path) -> Result<()> {
+    let total: usize = groups.iter().map(|g| g.1.len()).sum();
+    let area = root
+        .titled(
+            "Mean normed target location error per Monte Carlo run, by solver",
+            title_font(),
+        )
+        .map_err(draw_err)?;
+    let area = area
+        .titled(
+            &format!("{} · {total} runs", dir.display()),
+            note_font(),
+        )
+        .map_err(draw_err)?;
+    let (aw, _) = area.dim_in_pixel();
+    let (left, right) = area.split_horizontally(aw * 2 / 5);
+    let yr = padded(
+        extent(groups.iter().flat_map(|g| g.1.iter().copied())).unwrap_or((0.0, 1.0)),
+        0.08,
+    );
+    let yr = (yr.0.max(0.0), yr.1);
+    let n = groups.len();
+    let mut chart = ChartBuilder::on(&left)
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(-0.5..n as f64 - 0.5, yr.0..yr.1)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .x_desc("solver")
+        .y_desc("mean normed error per run (m)")
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(draw_err)?;
+    for (g, (name, xs)) in groups.iter().enumerate() {
+        let s = box_stats(xs);
+        let c = agent_color(g);
+        let x = g as f64;
+        let w = 0.28;
+        chart
+            .draw_series([
+                Rectangle::new([(x - w, s.q1), (x + w, s.q3)], c.mix(0.3).filled()),
+                Rectangle::new([(x - w, s.q1), (x + w, s.q3)], c.stroke_width(2)),
+            ])
+            .map_err(draw_err)?;
+        let lines = [
+            vec![(x - w, s.median), (x + w, s.median)],
+            vec![(x, s.q3), (x, s.hi)],
+            vec![(x, s.q1), (x, s.lo)],
+            vec![(x - w / 2.0, s.hi), (x + w / 2.0, s.hi)],
+            vec![(x - w / 2.0, s.lo), (x + w / 2.0, s.lo)],
+        ];
+        for (li, l) in lines.into_iter().enumerate() {
+            let st = if li == 0 {
+                BLACK.stroke_width(3)
+            } else {
+                c.stroke_width(2)
+            };
+            chart
+                .draw_series(LineSeries::new(l, st))
+                .map_err(draw_err)?;
+        }
+        chart
+            .draw_series(s.outliers.iter().map(|&o| Circle::new((x, o), 4, c.stroke_width(2))))
+            .map_err(draw_err)?;
+        chart
+            .draw_series([Cross::new((x, s.mean), 6, BLACK.stroke_width(2))])
+            .map_err(draw_err)?;
+        // Solver names under their boxes (the x axis is categorical).
+        let (px, py) = chart.backend_coord(&(x, yr.0));
+        let (ox, oy) = left.get_base_pixel();
+        let font = axis_font().pos(Pos::new(HPos::Center, VPos::Top));
+        left.draw_text(name, &font, (px - ox, py - oy + 10))
+            .map_err(draw_err)?;
+    }
+    let (lw, lh) = left.dim_in_pixel();
+    let _ = lw;
+    left.draw_text(
+        "box: quartiles · bar: median · ×: mean · whiskers: 1.5 IQR · ○: outliers",
+        &note_font().pos(Pos::new(HPos::Left, VPos::Bottom)),
+        (100, lh as i32 - 4),
+    )
+    .map_err(draw_err)?;
+    histogram(&right, groups, yr)
+}
+
+fn histogram(area: &Area, groups: &[(String, Vec<f64>)], range: (f64, f64)) -> Result<()> {
+    let total: usize = groups.iter().map(|g| g.1.len()).max().unwrap_or(1);
+    let bins = ((total as f64).sqrt().ceil() as usize).clamp(5, 30);
+    let width = (range.1 - range.0) / bins as f64;
+    let counts: Vec<Vec<usize>> = groups
+        .iter()
+        .map(|(_, xs)| {
+            let mut c = vec![0usize; bins];
+            for &x in xs {
+                let b = (((x - range.0) / width) as usize).min(bins - 1);
+                c[b] += 1;
+            }
+            c
+        })
+        .collect();
+    let y_max = counts.iter().flatten().copied().max().unwrap_or(1) as f64 * 1.15;
+    let mut chart = ChartBuilder::on(area)
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(80)
+        .build_cartesian_2d(range.0..range.1, 0.0..y_max.max(1.0))
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("mean normed error per run (m)")
+        .y_desc("runs")
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(draw_err)?;
+    for (g, ((name, xs), c)) in groups.iter().zip(&counts).enumerate() {
+        let col = agent_color(g);
+        chart
+            .draw_series(c.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, &n)| {
+                let x0 = range.0 + b as f64 * width;
+                Rectangle::new([(x0, 0.0), (x0 + width, n as f64)], col.mix(0.3).filled())
+            }))
+            .map_err(draw_err)?;
+        // Outlined as a step curve so that overlapping solvers stay legible.
+        let mut outline = vec![(range.0, 0.0)];
+        for (b, &n) in c.iter().enumerate() {
+            let x0 = range.0 + b as f64 * width;
+            outline.push((x0, n as f64));
+            outline.push((x0 + width, n as f64));
+        }
+        outline.push((range.1, 0.0));
+        let st = col.stroke_width(2);
+        let mut v = xs.clone();
+        chart
+            .draw_series(LineSeries::new(outline, st))
+            .map_err(draw_err)?
+            .label(format!(
+                "{name}: {} runs, median {:.2} m",
+                xs.len(),
+                quantile(&mut v, 0.5)
+            ))
+            .legend(swatch(st));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .margin(12)
+        .label_font(legend_font())
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(150, 150, 150))
+        .draw()
+        .map_err(draw_err)?;
+    Ok(())
+}
+
+/// One point of the Pareto figure: the mean over seeds of one p (or of a
+/// reference mode), with standard errors.
+#[derive(Clone, Debug)]
+pub struct ParetoPoint {
+    pub label: String,
+    /// `None` for the reference runs (centralized, no-comm).
+    pub p: Option<f64>,
+    pub error_m: f64,
+    pub error_se: f64,
+    pub energy: f64,
+    pub energy_se: f64,
+    pub dominated: bool,
+}
+
+/// The Pareto figure: mean error against mean energy per p, joined in p
+/// order, dominated points crossed out, the references as their own markers.
+pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Result<()> {
+    render(path, |root| {
+        let area = root.titled(title, title_font()).map_err(draw_err)?;
+        let area = area.titled(sub, note_font()).map_err(draw_err)?;
+        let xs = points
+            .iter()
+            .flat_map(|p| [p.energy - p.energy_se, p.energy + p.energy_se]);
+        let ys = points
+            .iter()
+            .flat_map(|p| [p.error_m - p.error_se, p.error_m + p.error_se]);
+        let xr = padded(extent(xs).unwrap_or((0.0, 1.0)), 0.1);
+        let yr = padded(extent(ys).unwrap_or((0.0, 1.0)), 0.12);
+        let mut chart = ChartBuilder::on(&area)
+            .margin(25)
+            .x_label_area_size(60)
+            .y_label_area_size(90)
+            .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+            .map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("mean energy used per run, swarm total (link-cost units)")
+            .y_desc("mean normed position error (m)")
+            .axis_desc_style(axis_font())
+            .label_style(tick_font())
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(draw_err)?;
+        let mut front: Vec<&ParetoPoint> = points.iter().filter(|p| p.p.is_some()).collect();
+        front.sort_by(|a, b| a.p.partial_cmp(&b.p).unwrap_or(std::cmp::Ordering::Equal));
+        let blue = agent_color(0);
+        let grey = RGBColor(120, 120, 120);
+        // Error bars: ± one standard error over the seeds, both ways.
+        for p in points {
+            chart
+                .draw_series([
+                    PathElement::new(
+                        vec![(p.energy - p.energy_se, p.error_m), (p.energy + p.energy_se, p.error_m)],
+                        grey.stroke_width(1),
+                    ),
+                    PathElement::new(
+                        vec![(p.energy, p.error_m - p.error_se), (p.energy, p.error_m + p.error_se)],
+                        grey.stroke_width(1),
+                    ),
+                ])
+                .map_err(draw_err)?;
+        }
+        let st = blue.stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(front.iter().map(|p| (p.energy, p.error_m)), st))
+            .map_err(draw_err)?
+            .label("colro, one point per p (mean over seeds ± 1 s.e.)")
+            .legend(swatch(st));
+        chart
+            .draw_series(
+                front
+                    .iter()
+                    .map(|p| Circle::new((p.energy, p.error_m), 7, blue.filled())),
+            )
+            .map_err(draw_err)?;
+        let red = RGBColor(214, 39, 40);
+        let dominated: Vec<&&ParetoPoint> = front.iter().filter(|p| p.dominated).collect();
+        chart
+            .draw_series(
+                dominated
+                    .iter()
+                    .map(|p| Cross::new((p.energy, p.error_m), 12, red.stroke_width(3))),
+            )
+            .map_err(draw_err)?
+            .label("dominated by another p")
+            .legend(move |c| Cross::new((c.0 + 12, c.1), 8, red.stroke_width(3)));
+        let green = agent_color(2);
+        let orange = agent_color(1);
+        for p in points.iter().filter(|p| p.p.is_none()) {
+            let at = (p.energy, p.error_m);
+            if p.label == "no-comm" {
+                chart
+                    .draw_series([TriangleMarker::new(at, 11, orange.filled())])
+                    .map_err(draw_err)?
+                    .label("no-comm (no links)")
+                    .legend(move |c| TriangleMarker::new((c.0 + 12, c.1), 8, orange.filled()));
+            } else {
+                chart
+                    .draw_series([EmptyElement::at(at)
+                        + Rectangle::new([(-8, -8), (8, 8)], green.filled())])
+                    .map_err(draw_err)?
+                    .label(format!("{} (every link, every step)", p.label))
+                    .legend(move |c| {
+                        Rectangle::new([(c.0 + 6, c.1 - 6), (c.0 + 18, c.1 + 6)], green.filled())
+                    });
+            }
+        }
+        // Name every point beside it.
+        for p in points {
+            let (x, y) = chart.backend_coord(&(p.energy, p.error_m));
+            let (ox, oy) = area.get_base_pixel();
+            let text = match p.p {
+                Some(v) => format!("p = {v}"),
+                None => p.label.clone(),
+            };
+            area.draw_text(
+                &text,
+                &tick_font().pos(Pos::new(HPos::Left, VPos::Bottom)),
+                (x - ox + 10, y - oy - 8),
+            )
+            .map_err(draw_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .margin(15)
+            .label_font(legend_font())
+            .background_style(WHITE.mix(0.9))
+            .border_style(RGBColor(150, 150, 150))
+            .draw()
+            .map_err(draw_err)?;
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_stats_whiskers_and_outliers() {
+        let mut xs: Vec<f64> = (1..=9).map(f64::from).collect();
+        xs.push(100.0);
+        let s = box_stats(&xs);
+        assert_eq!(s.median, 5.0);
+        assert_eq!(s.outliers, vec![100.0]);
+        assert_eq!(s.hi, 9.0);
+        assert_eq!(s.lo, 1.0);
+    }
+}

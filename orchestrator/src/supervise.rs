@@ -1,0 +1,260 @@
+//! The process side of `colro run`: spawn target-sim and the agents, watch
+//! them, restart agents that die (when asked), and make sure that whatever
+//! happens — a crash, a hang, SIGINT or SIGTERM — every child ends and the
+//! run's shared memory is removed.
+//!
+//! Waiting is blocking: one thread per child sits in `wait()` and reports on
+//! a channel, which also carries the interrupt signal; the supervisor blocks
+//! on that channel with the run's deadline.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use colro::config::Settings;
+
+/// How many times one agent may be restarted in a run.
+pub const MAX_RESTARTS: u32 = 3;
+
+/// What the supervisor learns.
+enum Event {
+    Exited { name: String, status: std::io::Result<ExitStatus> },
+    Interrupted,
+}
+
+/// The interrupt channel: ctrlc allows one handler per process, so it is
+/// installed once and forwards to whichever run is supervising.
+fn interrupts() -> &'static Mutex<Option<Sender<Event>>> {
+    static SINK: OnceLock<Mutex<Option<Sender<Event>>>> = OnceLock::new();
+    SINK.get_or_init(|| {
+        let _ = ctrlc::set_handler(|| {
+            if let Some(tx) = interrupts().lock().ok().and_then(|g| g.clone()) {
+                let _ = tx.send(Event::Interrupted);
+            }
+        });
+        Mutex::new(None)
+    })
+}
+
+/// How a supervised run ended.
+pub struct Outcome {
+    /// Agents whose process failed at least once.
+    pub failed: Vec<u32>,
+    /// Agents restarted, once per restart.
+    pub restarts: Vec<u32>,
+    /// target-sim's failure, if it failed.
+    pub sim_failure: Option<String>,
+    pub interrupted: bool,
+}
+
+/// The program and leading arguments that start one `role` process
+/// (`agent` or `target-sim`): this executable's own hidden subcommand, so a
+/// plain `cargo run -p orchestrator` has everything it needs; or, when
+/// `COLRO_BIN_DIR` is set, the standalone binary of that name there. Both run
+/// the same library function.
+fn program(role: &str) -> Result<(PathBuf, Vec<String>)> {
+    if let Ok(d) = std::env::var("COLRO_BIN_DIR") {
+        let bin = PathBuf::from(d).join(role);
+        if !bin.exists() {
+            bail!("COLRO_BIN_DIR: {} not found", bin.display());
+        }
+        return Ok((bin, Vec::new()));
+    }
+    let exe = std::env::current_exe().context("locating the colro executable")?;
+    Ok((exe, vec![role.to_string()]))
+}
+
+fn spawn(role: &str, args: &[String], log: &Path, append: bool, stdout: Stdio) -> Result<Child> {
+    let (bin, mut full) = program(role)?;
+    full.extend_from_slice(args);
+    let err: File = if append {
+        OpenOptions::new().append(true).create(true).open(log)
+    } else {
+        File::create(log)
+    }
+    .with_context(|| format!("creating {}", log.display()))?;
+    Command::new(&bin)
+        .args(&full)
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(err)
+        .spawn()
+        .with_context(|| format!("starting {} {role}", bin.display()))
+}
+
+fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: kill(2) on a pid we spawned; at worst it is already gone.
+    unsafe {
+        libc::kill(pid as libc::pid_t, sig);
+    }
+}
+
+struct Supervisor {
+    tx: Sender<Event>,
+    rx: Receiver<Event>,
+    /// Live children by name.
+    pids: Vec<(String, u32)>,
+}
+
+impl Supervisor {
+    fn watch(&mut self, name: String, mut child: Child) {
+        self.pids.push((name.clone(), child.id()));
+        let tx = self.tx.clone();
+        std::thread::spawn(move || {
+            let status = child.wait();
+            let _ = tx.send(Event::Exited { name, status });
+        });
+    }
+
+    fn forget(&mut self, name: &str) {
+        self.pids.retain(|(n, _)| n != name);
+    }
+
+    /// End every live child: SIGTERM, then SIGKILL after a grace period.
+    fn end_all(&mut self, grace: Duration) {
+        for (_, pid) in &self.pids {
+            signal(*pid, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + grace;
+        while !self.pids.is_empty() {
+            let wait = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(wait) {
+                Ok(Event::Exited { name, .. }) => self.forget(&name),
+                Ok(Event::Interrupted) => {}
+                Err(_) => break,
+            }
+        }
+        for (_, pid) in &self.pids {
+            signal(*pid, libc::SIGKILL);
+        }
+        // Reap them so nothing outlives the run.
+        while !self.pids.is_empty() {
+            match self.rx.recv_timeout(Duration::from_secs(5)) {
+                Ok(Event::Exited { name, .. }) => self.forget(&name),
+                Ok(Event::Interrupted) => {}
+                Err(_) => break,
+            }
+        }
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        if let Ok(mut g) = interrupts().lock() {
+            *g = None;
+        }
+    }
+}
+
+/// Run the processes of one run to the end.
+pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -> Result<Outcome> {
+    let launch = out.join("launch.toml").display().to_string();
+    let common = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["--launch", &launch, "--run-id", run_id, "--out"].iter().map(|s| s.to_string()).collect();
+        v.push(out.display().to_string());
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let (tx, rx) = mpsc::channel();
+    *interrupts().lock().expect("not poisoned") = Some(tx.clone());
+    let mut sup = Supervisor { tx, rx, pids: Vec::new() };
+    let proto = &settings.launch.protocol;
+    let startup = Duration::from_millis(proto.startup_timeout_ms);
+
+    let mut sim = spawn("target-sim", &common(&[]), &out.join("target-sim.log"), false, Stdio::piped())?;
+    let stdout = sim.stdout.take().expect("piped");
+    let (ready_tx, ready_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.trim() == "READY" {
+                let _ = ready_tx.send(());
+            }
+        }
+    });
+    sup.watch("target-sim".into(), sim);
+    if ready_rx.recv_timeout(startup).is_err() {
+        sup.end_all(Duration::from_secs(1));
+        bail!("target-sim did not become ready within {startup:?} (see {})", out.join("target-sim.log").display());
+    }
+    for i in 0..settings.n() {
+        let name = format!("agent-{i}");
+        let id = i.to_string();
+        match spawn("agent", &common(&["--id", &id]), &out.join(format!("{name}.log")), false, Stdio::null()) {
+            Ok(c) => sup.watch(name, c),
+            Err(e) => {
+                sup.end_all(Duration::from_secs(1));
+                return Err(e);
+            }
+        }
+    }
+
+    // Every process bounds its own waits; this deadline only catches a bug.
+    let steps = settings.launch.steps as u32;
+    let deadline = Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
+    let mut outcome = Outcome { failed: Vec::new(), restarts: Vec::new(), sim_failure: None, interrupted: false };
+    let mut restarts = vec![0u32; settings.n()];
+    let mut sim_done = false;
+    while !sup.pids.is_empty() {
+        let now = Instant::now();
+        match sup.rx.recv_timeout(deadline.saturating_duration_since(now)) {
+            Ok(Event::Interrupted) => {
+                eprintln!("colro: interrupted; ending every process");
+                outcome.interrupted = true;
+                sup.end_all(Duration::from_secs(2));
+                break;
+            }
+            Ok(Event::Exited { name, status }) => {
+                sup.forget(&name);
+                let ok = matches!(&status, Ok(s) if s.success());
+                let agent = name.strip_prefix("agent-").and_then(|s| s.parse::<usize>().ok());
+                match agent {
+                    None => {
+                        sim_done = true;
+                        // Exit 4: it finished, having lost an agent — the
+                        // agents' own statuses tell which.
+                        let finished = ok || matches!(&status, Ok(s) if s.code() == Some(i32::from(target_sim::EXIT_AGENT_LOST)));
+                        if !finished {
+                            let why = format!("target-sim ended with {status:?} (see {})", out.join("target-sim.log").display());
+                            eprintln!("colro: {why}; ending the agents");
+                            outcome.sim_failure = Some(why);
+                            sup.end_all(Duration::from_secs(2));
+                            break;
+                        }
+                    }
+                    Some(i) if !ok => {
+                        eprintln!("colro: {name} ended with {status:?} (see {}.log)", out.join(&name).display());
+                        if !outcome.failed.contains(&(i as u32)) {
+                            outcome.failed.push(i as u32);
+                        }
+                        if restart && !sim_done && restarts[i] < MAX_RESTARTS {
+                            restarts[i] += 1;
+                            outcome.restarts.push(i as u32);
+                            let id = i.to_string();
+                            let log = out.join(format!("{name}.log"));
+                            match spawn("agent", &common(&["--id", &id, "--rejoin"]), &log, true, Stdio::null()) {
+                                Ok(c) => {
+                                    eprintln!("colro: restarted {name} (restart {} of {MAX_RESTARTS})", restarts[i]);
+                                    sup.watch(name, c);
+                                }
+                                Err(e) => eprintln!("colro: could not restart {name}: {e:#}"),
+                            }
+                        }
+                    }
+                    Some(_) => {}
+                }
+            }
+            Err(_) => {
+                eprintln!("colro: run exceeded its deadline; ending every process");
+                sup.end_all(Duration::from_secs(1));
+                bail!("run exceeded its deadline");
+            }
+        }
+    }
+    outcome.failed.sort_unstable();
+    Ok(outcome)
+}

@@ -1,0 +1,518 @@
+//! `colro sweep LAUNCH --p …`: the trade-off of eq. 4 measured. Every p runs
+//! over the same N seeds (seed = launch seed + s), in process and in
+//! parallel, with the centralized and no-comm baselines on the same seeds as
+//! reference points. Writes `sweep.csv` (one row per run), `sweep.json` (the
+//! per-p means and whether they form a non-dominated front, the paper's
+//! Pareto-optimality claim of section II-A3) and `pareto.png`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use colro::config::{ConfigError, Settings};
+use colro::metrics::Summary;
+use serde::Serialize;
+
+use crate::plot::{ParetoPoint, write_pareto};
+use crate::{batch, progress};
+
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    /// Launch file (TOML).
+    pub launch: PathBuf,
+    /// Weights p of eq. 4 to run, comma-separated, each in [0, 1].
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_parser = parse_p,
+        default_value = "0.001,0.01,0.05,0.2,0.5,1"
+    )]
+    pub p: Vec<f64>,
+    /// Seeds per p: launch seed + 0, …, + N−1.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    pub seeds: u64,
+    /// Output directory (default: runs/<scenario>-sweep).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override any launch-file key for every run, e.g. `--set steps=50`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+fn parse_p(s: &str) -> Result<f64, String> {
+    let p: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number"))?;
+    if !(0.0..=1.0).contains(&p) {
+        return Err(format!("p = {p} is outside [0, 1]"));
+    }
+    Ok(p)
+}
+
+/// One run of the sweep (one line of sweep.csv).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// `None` for the reference modes, whose planners do not use p.
+    pub p: Option<f64>,
+    pub seed: u64,
+    pub mode: String,
+    pub mean_error_m: f64,
+    pub rmse_position_m: f64,
+    pub mean_trace_position_m2: f64,
+    pub energy_used: f64,
+    pub messages_sent: u64,
+    pub link_duty: f64,
+    pub lost_agents: usize,
+}
+
+const HEADER: &str = "p,seed,mode,mean_error_m,rmse_position_m,mean_trace_position_m2,\
+                      energy_used,messages_sent,link_duty,lost_agents";
+
+impl Row {
+    fn from_summary(p: Option<f64>, s: &Summary) -> Row {
+        let t = &s.totals;
+        Row {
+            p,
+            seed: s.seed,
+            mode: s.mode.clone(),
+            mean_error_m: t.mean_error_m,
+            rmse_position_m: t.rmse_position_m,
+            mean_trace_position_m2: t.mean_trace_position_m2,
+            energy_used: t.energy_used,
+            messages_sent: t.messages_sent,
+            link_duty: t.link_duty,
+            lost_agents: s.lost_agents.len(),
+        }
+    }
+
+    fn csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{}",
+            self.p.map(|p| p.to_string()).unwrap_or_default(),
+            self.seed,
+            self.mode,
+            self.mean_error_m,
+            self.rmse_position_m,
+            self.mean_trace_position_m2,
+            self.energy_used,
+            self.messages_sent,
+            self.link_duty,
+            self.lost_agents
+        )
+    }
+}
+
+/// Mean and standard error of the mean of the finite values.
+fn mean_se(xs: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    let v: Vec<f64> = xs.into_iter().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+/// The means over seeds of one p (or of one reference mode).
+#[derive(Clone, Debug, Serialize)]
+pub struct Point {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub p: Option<f64>,
+    pub mode: String,
+    pub runs: usize,
+    pub mean_error_m: f64,
+    pub se_error_m: f64,
+    pub energy_used: f64,
+    pub se_energy_used: f64,
+    pub rmse_position_m: f64,
+    pub mean_trace_position_m2: f64,
+    pub messages_sent: f64,
+    pub link_duty: f64,
+    /// For a p point: the other p values that dominate it. For a reference:
+    /// the p values it dominates (for information; the verdict is over the
+    /// p points alone).
+    pub dominated_by: Vec<f64>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub dominates: Vec<f64>,
+}
+
+/// Group the rows: the p points in ascending p, then the references.
+pub fn aggregate(rows: &[Row]) -> Vec<Point> {
+    let mut keys: Vec<(Option<f64>, String)> = Vec::new();
+    for r in rows {
+        let key = (r.p, r.mode.clone());
+        if !keys.contains(&key) {
+            keys.push(key);
+        }
+    }
+    keys.sort_by(|a, b| match (a.0, b.0) {
+        (Some(x), Some(y)) => x.total_cmp(&y),
+        (Some(_), None) => std::cmp::Ordering::Less,
+        (None, Some(_)) => std::cmp::Ordering::Greater,
+        (None, None) => std::cmp::Ordering::Equal,
+    });
+    let mut points: Vec<Point> = keys
+        .into_iter()
+        .map(|(p, mode)| {
+            let g: Vec<&Row> = rows.iter().filter(|r| r.p == p && r.mode == mode).collect();
+            let (e, se) = mean_se(g.iter().map(|r| r.mean_error_m));
+            let (en, sen) = mean_se(g.iter().map(|r| r.energy_used));
+            Point {
+                p,
+                mode,
+                runs: g.len(),
+                mean_error_m: e,
+                se_error_m: se,
+                energy_used: en,
+                se_energy_used: sen,
+                rmse_position_m: mean_se(g.iter().map(|r| r.rmse_position_m)).0,
+                mean_trace_position_m2: mean_se(g.iter().map(|r| r.mean_trace_position_m2)).0,
+                messages_sent: mean_se(g.iter().map(|r| r.messages_sent as f64)).0,
+                link_duty: mean_se(g.iter().map(|r| r.link_duty)).0,
+                dominated_by: Vec::new(),
+                dominates: Vec::new(),
+            }
+        })
+        .collect();
+    mark_dominance(&mut points);
+    points
+}
+
+/// a dominates b: no worse in both error and energy, strictly better in one.
+fn dominates(a: &Point, b: &Point) -> bool {
+    a.mean_error_m <= b.mean_error_m
+        && a.energy_used <= b.energy_used
+        && (a.mean_error_m < b.mean_error_m || a.energy_used < b.energy_used)
+}
+
+fn mark_dominance(points: &mut [Point]) {
+    let snapshot = points.to_vec();
+    for pt in points.iter_mut() {
+        match pt.p {
+            Some(_) => {
+                pt.dominated_by = snapshot
+                    .iter()
+                    .filter(|o| o.p.is_some() && dominates(o, pt))
+                    .filter_map(|o| o.p)
+                    .collect();
+            }
+            None => {
+                pt.dominates = snapshot
+                    .iter()
+                    .filter(|o| o.p.is_some() && dominates(pt, o))
+                    .filter_map(|o| o.p)
+                    .collect();
+            }
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct Verdict<'a> {
+    launch: String,
+    scenario: &'a str,
+    base_seed: u64,
+    seeds: u64,
+    p: &'a [f64],
+    criterion: &'static str,
+    /// Whether no p point is dominated by another p point.
+    non_dominated: bool,
+    /// The p values that are dominated (see each point's `dominated_by`).
+    dominated: Vec<f64>,
+    points: Vec<&'a Point>,
+    references: Vec<&'a Point>,
+}
+
+const CRITERION: &str = "over the per-p means across seeds: point a dominates b when \
+                         mean_error_m(a) <= mean_error_m(b) and energy_used(a) <= energy_used(b) \
+                         with one strictly lower; the front is non-dominated when no p point is \
+                         dominated by another p point";
+
+/// Parse the launch file with `sets` plus this job's own overrides.
+fn load(file: &Path, text: &str, sets: &[String], extra: &[String]) -> Result<Settings, ConfigError> {
+    let mut all = sets.to_vec();
+    all.extend_from_slice(extra);
+    colro::config::parse(&file.display().to_string(), text, &all)
+}
+
+pub fn run(args: SweepArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&args.launch).map_err(|e| ConfigError::Parse {
+        file: args.launch.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })?;
+    let base = load(&args.launch, &text, &args.set, &[])?;
+    let base_seed = base.launch.seed;
+    let scenario = base.launch.scenario.clone();
+    let mut ps = args.p.clone();
+    ps.sort_by(f64::total_cmp);
+    ps.dedup();
+    // Each job: (p, settings). `{:?}` keeps a decimal point (1 → 1.0), so
+    // every override reads as a TOML float.
+    let mut jobs: Vec<(Option<f64>, Settings)> = Vec::new();
+    for &p in &ps {
+        for s in 0..args.seeds {
+            let extra = [
+                format!("planner.p={p:?}"),
+                format!("seed={}", base_seed + s),
+                "mode=\"colro\"".to_string(),
+            ];
+            jobs.push((Some(p), load(&args.launch, &text, &args.set, &extra)?));
+        }
+    }
+    for mode in ["centralized", "no-comm"] {
+        for s in 0..args.seeds {
+            let extra = [format!("seed={}", base_seed + s), format!("mode=\"{mode}\"")];
+            jobs.push((None, load(&args.launch, &text, &args.set, &extra)?));
+        }
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-sweep")));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+
+    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
+    let bar = progress::bar(settings.len() as u64, "sweep");
+    let threads = args.threads.unwrap_or_else(batch::default_threads);
+    let summaries = batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64));
+    bar.finish_and_clear();
+
+    let rows: Vec<Row> = jobs
+        .iter()
+        .zip(&summaries)
+        .map(|((p, _), s)| Row::from_summary(*p, s))
+        .collect();
+    let csv_path = out.join("sweep.csv");
+    let mut csv = String::from(HEADER) + "\n";
+    for r in &rows {
+        csv += &r.csv();
+        csv.push('\n');
+    }
+    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
+
+    let points = aggregate(&rows);
+    let verdict = Verdict {
+        launch: args.launch.display().to_string(),
+        scenario: &scenario,
+        base_seed,
+        seeds: args.seeds,
+        p: &ps,
+        criterion: CRITERION,
+        non_dominated: points.iter().all(|p| p.dominated_by.is_empty()),
+        dominated: points
+            .iter()
+            .filter(|p| !p.dominated_by.is_empty())
+            .filter_map(|p| p.p)
+            .collect(),
+        points: points.iter().filter(|p| p.p.is_some()).collect(),
+        references: points.iter().filter(|p| p.p.is_none()).collect(),
+    };
+    let json_path = out.join("sweep.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&verdict)? + "\n")
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    let png = out.join("pareto.png");
+    write_pareto(&png, &scenario, args.seeds, &points)?;
+    print!("{}", report(&verdict));
+    println!("wrote {}, {}, {}", csv_path.display(), json_path.display(), png.display());
+    let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
+    if lost > 0 {
+        eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see sweep.csv)");
+    }
+    Ok(())
+}
+
+fn fmt_p(p: &Point) -> String {
+    match p.p {
+        Some(v) => format!("p = {v}"),
+        None => p.mode.clone(),
+    }
+}
+
+fn report(v: &Verdict) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "colro sweep: {}  seeds {}..{}  ({} per point)",
+        v.scenario,
+        v.base_seed,
+        v.base_seed + v.seeds - 1,
+        v.seeds
+    );
+    let _ = writeln!(
+        s,
+        "{:>12} {:>14} {:>16} {:>10} {:>6}  {}",
+        "point", "mean_err_m", "energy_used", "messages", "duty", "dominated by"
+    );
+    for p in v.points.iter().chain(&v.references) {
+        let by = if p.p.is_none() {
+            if p.dominates.is_empty() {
+                "(reference)".to_string()
+            } else {
+                format!("(reference; dominates p = {:?})", p.dominates)
+            }
+        } else if p.dominated_by.is_empty() {
+            "-".to_string()
+        } else {
+            format!("p = {:?}", p.dominated_by)
+        };
+        let _ = writeln!(
+            s,
+            "{:>12} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3}  {by}",
+            fmt_p(p),
+            p.mean_error_m,
+            p.se_error_m,
+            p.energy_used,
+            p.se_energy_used,
+            p.messages_sent,
+            p.link_duty
+        );
+    }
+    if v.non_dominated {
+        let _ = writeln!(
+            s,
+            "front over p: non-dominated (no p point has both lower-or-equal error and energy than another)"
+        );
+    } else {
+        let _ = writeln!(s, "front over p: DOMINATED points at p = {:?}", v.dominated);
+    }
+    s
+}
+
+/// `colro plot SWEEP_DIR`: redraw `pareto.png` from `sweep.csv`.
+pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
+    let rows = read_csv(&dir.join("sweep.csv"))?;
+    let json: Option<serde_json::Value> = std::fs::read_to_string(dir.join("sweep.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let scenario = json
+        .as_ref()
+        .and_then(|j| j["scenario"].as_str().map(str::to_string))
+        .unwrap_or_else(|| dir.display().to_string());
+    let seeds = rows.iter().filter(|r| r.p.is_some()).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>().len();
+    let png = out.join("pareto.png");
+    write_pareto(&png, &scenario, seeds as u64, &aggregate(&rows))?;
+    Ok(png)
+}
+
+fn read_csv(path: &Path) -> Result<Vec<Row>> {
+    let t = crate::plot::Csv::read(path)?;
+    let col = |n: &str| t.column(n);
+    let (cp, cs, cm) = (col("p")?, col("seed")?, col("mode")?);
+    let (ce, cr, ct) = (
+        col("mean_error_m")?,
+        col("rmse_position_m")?,
+        col("mean_trace_position_m2")?,
+    );
+    let (cen, cmsg, cd) = (col("energy_used")?, col("messages_sent")?, col("link_duty")?);
+    let cl = t.column("lost_agents").ok();
+    let num = |row, c| -> Result<f64> { Ok(t.number(row, c)?.unwrap_or(f64::NAN)) };
+    let mut rows = Vec::new();
+    for row in &t.rows {
+        rows.push(Row {
+            p: t.number(row, cp)?,
+            seed: num(row, cs)? as u64,
+            mode: row.1[cm].clone(),
+            mean_error_m: num(row, ce)?,
+            rmse_position_m: num(row, cr)?,
+            mean_trace_position_m2: num(row, ct)?,
+            energy_used: num(row, cen)?,
+            messages_sent: num(row, cmsg)? as u64,
+            link_duty: num(row, cd)?,
+            lost_agents: match cl {
+                Some(c) => num(row, c)? as usize,
+                None => 0,
+            },
+        });
+    }
+    Ok(rows)
+}
+
+/// Turn the aggregated points into the figure's.
+pub fn pareto_points(points: &[Point]) -> Vec<ParetoPoint> {
+    points
+        .iter()
+        .map(|p| ParetoPoint {
+            label: fmt_p(p),
+            p: p.p,
+            error_m: p.mean_error_m,
+            error_se: p.se_error_m,
+            energy: p.energy_used,
+            energy_se: p.se_energy_used,
+            dominated: !p.dominated_by.is_empty(),
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(p: Option<f64>, mode: &str, seed: u64, err: f64, energy: f64) -> Row {
+        Row {
+            p,
+            seed,
+            mode: mode.into(),
+            mean_error_m: err,
+            rmse_position_m: err,
+            mean_trace_position_m2: 1.0,
+            energy_used: energy,
+            messages_sent: 0,
+            link_duty: 0.0,
+            lost_agents: 0,
+        }
+    }
+
+    #[test]
+    fn a_monotone_trade_off_is_non_dominated() {
+        let rows = vec![
+            row(Some(0.01), "colro", 1, 5.0, 10.0),
+            row(Some(0.2), "colro", 1, 4.0, 50.0),
+            row(Some(1.0), "colro", 1, 3.0, 200.0),
+            row(None, "centralized", 1, 2.9, 225.0),
+        ];
+        let pts = aggregate(&rows);
+        assert!(pts.iter().all(|p| p.dominated_by.is_empty()));
+        assert_eq!(pts.last().unwrap().mode, "centralized");
+    }
+
+    #[test]
+    fn a_point_worse_in_both_is_dominated_and_ties_are_not() {
+        let rows = vec![
+            row(Some(0.01), "colro", 1, 5.0, 10.0),
+            row(Some(0.05), "colro", 1, 6.0, 12.0),
+            row(Some(0.2), "colro", 1, 5.0, 10.0),
+            row(None, "no-comm", 1, 7.0, 0.0),
+        ];
+        let pts = aggregate(&rows);
+        let by = |p: f64| &pts.iter().find(|x| x.p == Some(p)).unwrap().dominated_by;
+        assert_eq!(by(0.05), &vec![0.01, 0.2]);
+        // Equal in both: neither dominates the other.
+        assert!(by(0.01).is_empty() && by(0.2).is_empty());
+        let nc = pts.iter().find(|x| x.mode == "no-comm").unwrap();
+        assert!(nc.dominates.is_empty());
+    }
+
+    #[test]
+    fn means_and_standard_errors() {
+        let (m, se) = mean_se([1.0, 3.0, f64::NAN]);
+        assert_eq!(m, 2.0);
+        assert!((se - 1.0).abs() < 1e-12);
+        assert!(mean_se([]).0.is_nan());
+    }
+
+    #[test]
+    fn p_values_are_checked() {
+        assert_eq!(parse_p("0.2"), Ok(0.2));
+        assert!(parse_p("1.5").is_err());
+        assert!(parse_p("x").is_err());
+    }
+}
