@@ -68,7 +68,9 @@ fn run(args: Args) -> Result<ExitCode> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
         .init();
     let (n, id, run) = (settings.n(), args.id, args.run_id.as_str());
     if id >= n {
@@ -83,11 +85,23 @@ fn run(args: Args) -> Result<ExitCode> {
     let node = msgs::node(run, &msgs::agent_node_name(id))?;
     let beacon_svc = msgs::beacon_service(&node, run, n)?;
     let ports = Ports {
-        sense: msgs::sense_service(&node, run, n, id)?.subscriber_builder().create().context("sense subscriber")?,
-        beacon: beacon_svc.subscriber_builder().create().context("beacon subscriber")?,
-        inbox: msgs::share_service(&node, run, n, id)?.subscriber_builder().create().context("inbox")?,
+        sense: msgs::sense_service(&node, run, n, id)?
+            .subscriber_builder()
+            .create()
+            .context("sense subscriber")?,
+        beacon: beacon_svc
+            .subscriber_builder()
+            .create()
+            .context("beacon subscriber")?,
+        inbox: msgs::share_service(&node, run, n, id)?
+            .subscriber_builder()
+            .create()
+            .context("inbox")?,
     };
-    let beacon_pub = beacon_svc.publisher_builder().create().context("beacon publisher")?;
+    let beacon_pub = beacon_svc
+        .publisher_builder()
+        .create()
+        .context("beacon publisher")?;
     let mut share_pubs = Vec::with_capacity(n);
     let mut wake_peers = Vec::with_capacity(n);
     for j in 0..n {
@@ -96,18 +110,42 @@ fn run(args: Args) -> Result<ExitCode> {
             wake_peers.push(None);
             continue;
         }
-        share_pubs.push(Some(msgs::share_service(&node, run, n, j)?.publisher_builder().create().context("share publisher")?));
-        wake_peers.push(Some(msgs::wake_service(&node, run, n, Wake::Agent(j))?.notifier_builder().create().context("peer notifier")?));
+        share_pubs.push(Some(
+            msgs::share_service(&node, run, n, j)?
+                .publisher_builder()
+                .create()
+                .context("share publisher")?,
+        ));
+        wake_peers.push(Some(
+            msgs::wake_service(&node, run, n, Wake::Agent(j))?
+                .notifier_builder()
+                .create()
+                .context("peer notifier")?,
+        ));
     }
-    let done_pub = msgs::done_service(&node, run, n)?.publisher_builder().create().context("done publisher")?;
-    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?.notifier_builder().create().context("sim notifier")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?.listener_builder().create().context("listener")?;
+    let done_pub = msgs::done_service(&node, run, n)?
+        .publisher_builder()
+        .create()
+        .context("done publisher")?;
+    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?
+        .notifier_builder()
+        .create()
+        .context("sim notifier")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?
+        .listener_builder()
+        .create()
+        .context("listener")?;
 
     let open = |name: String| -> Result<File> {
         let p = args.out.join(name);
         let mut o = OpenOptions::new();
-        if args.rejoin { o.append(true).create(true) } else { o.write(true).create(true).truncate(true) };
-        o.open(&p).with_context(|| format!("opening {}", p.display()))
+        if args.rejoin {
+            o.append(true).create(true)
+        } else {
+            o.write(true).create(true).truncate(true)
+        };
+        o.open(&p)
+            .with_context(|| format!("opening {}", p.display()))
     };
     let mut trace = open(format!("agent-{id}.jsonl"))?;
     let mut timing = open(format!("agent-{id}.timing.jsonl"))?;
@@ -125,20 +163,21 @@ fn run(args: Args) -> Result<ExitCode> {
 
     let mut mail = Mailbox::new(id, n, settings.m(), &node);
     // Block until `ready(mail)` or `timeout`; false on timeout.
-    let wait_for = |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<bool> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            mail.drain(&ports)?;
-            if ready(mail) {
-                return Ok(true);
+    let wait_for =
+        |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<bool> {
+            let deadline = Instant::now() + timeout;
+            loop {
+                mail.drain(&ports)?;
+                if ready(mail) {
+                    return Ok(true);
+                }
+                let now = Instant::now();
+                if now >= deadline {
+                    return Ok(false);
+                }
+                msgs::wait(&listener, deadline - now)?;
             }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(false);
-            }
-            msgs::wait(&listener, deadline - now)?;
-        }
-    };
+        };
 
     let steps = settings.launch.steps;
     let mut next_k = 0u64;
@@ -150,15 +189,28 @@ fn run(args: Args) -> Result<ExitCode> {
         // The first message may take as long as start-up: target-sim waits
         // for every agent first, or, for a restarted agent, ends the step
         // it is in before re-admitting it.
-        let timeout = if first { Duration::from_millis(proto.startup_timeout_ms) } else { step_timeout };
-        if !wait_for(&mut mail, timeout, &|m| m.senses.iter().any(|s| s.0.k >= next_k))? {
-            tracing::error!(k = next_k, "target-sim sent no measurement within {step_timeout:?}; ending");
+        let timeout = if first {
+            Duration::from_millis(proto.startup_timeout_ms)
+        } else {
+            step_timeout
+        };
+        if !wait_for(&mut mail, timeout, &|m| {
+            m.senses.iter().any(|s| s.0.k >= next_k)
+        })? {
+            tracing::error!(
+                k = next_k,
+                "target-sim sent no measurement within {timeout:?}; ending"
+            );
             return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
         }
         let sense_msg = mail.take_sense(next_k).expect("present");
         let k = sense_msg.0.k;
         if k != next_k {
-            tracing::warn!(from = next_k, to = k, "catching up: skipping to target-sim's step");
+            tracing::warn!(
+                from = next_k,
+                to = k,
+                "catching up: skipping to target-sim's step"
+            );
         }
         if first && args.rejoin {
             agent.rejoin_at(UavState {
@@ -175,12 +227,20 @@ fn run(args: Args) -> Result<ExitCode> {
         for w in wake_peers.iter().flatten() {
             w.notify()?;
         }
-        let want = |m: &Mailbox| (0..n).filter(|&j| j != id && lost >> j & 1 == 0).all(|j| m.has_beacon(k, j));
+        let want = |m: &Mailbox| {
+            (0..n)
+                .filter(|&j| j != id && lost >> j & 1 == 0)
+                .all(|j| m.has_beacon(k, j))
+        };
         wait_for(&mut mail, peer_timeout, &want)?;
         let beacons = mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
-            tracing::warn!(k, lost = links.lost, "peers silent; not waiting for them until they return");
+            tracing::warn!(
+                k,
+                lost = links.lost,
+                "peers silent; not waiting for them until they return"
+            );
         }
         lost = links.lost;
 
@@ -196,7 +256,11 @@ fn run(args: Args) -> Result<ExitCode> {
 
         // 4. the measurements we are owed, then fuse.
         let expected = agent.expected();
-        let got = |m: &Mailbox| (0..n).filter(|j| expected >> j & 1 == 1).all(|j| m.has_share(k, j));
+        let got = |m: &Mailbox| {
+            (0..n)
+                .filter(|j| expected >> j & 1 == 1)
+                .all(|j| m.has_share(k, j))
+        };
         wait_for(&mut mail, peer_timeout, &got)?;
         for r in mail.rejected.drain(..) {
             agent.reject(r);
@@ -209,7 +273,10 @@ fn run(args: Args) -> Result<ExitCode> {
         let planner_ns = t0.elapsed().as_nanos() as u64;
         let (record, done) = agent.conclude(SHARE_BYTES);
         write_line(&mut trace, &to_line(&record))?;
-        write_line(&mut timing, &format!("{{\"k\":{k},\"planner_ns\":{planner_ns}}}"))?;
+        write_line(
+            &mut timing,
+            &format!("{{\"k\":{k},\"planner_ns\":{planner_ns}}}"),
+        )?;
         done_pub.send_copy(DoneMsg::from_done(&done))?;
         wake_sim.notify()?;
         next_k = k + 1;
@@ -218,6 +285,11 @@ fn run(args: Args) -> Result<ExitCode> {
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro::config::Settings> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(colro::config::parse(&path.display().to_string(), &text, &[])?)
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(colro::config::parse(
+        &path.display().to_string(),
+        &text,
+        &[],
+    )?)
 }

@@ -73,7 +73,10 @@ impl Mailbox {
                 continue;
             }
             match s.to_sense() {
-                Ok(x) if x.k >= self.window_lo => self.senses.push((x, Vec2::from(s.position), Vec2::from(s.velocity))),
+                Ok(x) if x.k >= self.window_lo => {
+                    self.senses
+                        .push((x, Vec2::from(s.position), Vec2::from(s.velocity)))
+                }
                 Ok(_) => {}
                 Err(_) => self.rejected.push(Reason::Malformed),
             }
@@ -90,7 +93,9 @@ impl Mailbox {
                 // Bounded: when full, the oldest step's beacon makes room
                 // (after a freeze the buffers hold many stale steps).
                 if self.beacons.len() >= 2 * self.n {
-                    let oldest = (0..self.beacons.len()).min_by_key(|&i| self.beacons[i].k).expect("non-empty");
+                    let oldest = (0..self.beacons.len())
+                        .min_by_key(|&i| self.beacons[i].k)
+                        .expect("non-empty");
                     self.beacons.swap_remove(oldest);
                 }
                 self.beacons.push(beacon);
@@ -130,7 +135,12 @@ impl Mailbox {
     /// Take the newest measurement message at or after `from` (a frozen
     /// agent that was re-admitted jumps to the step target-sim is at).
     pub fn take_sense(&mut self, from: u64) -> Option<(Sense, Vec2, Vec2)> {
-        let best = self.senses.iter().filter(|s| s.0.k >= from).map(|s| s.0.k).max()?;
+        let best = self
+            .senses
+            .iter()
+            .filter(|s| s.0.k >= from)
+            .map(|s| s.0.k)
+            .max()?;
         let i = self.senses.iter().position(|s| s.0.k == best)?;
         let s = self.senses.swap_remove(i);
         self.senses.retain(|x| x.0.k > best);
@@ -169,10 +179,14 @@ impl Mailbox {
     }
 
     pub fn has_beacon(&self, k: u64, j: usize) -> bool {
-        self.beacons.iter().any(|b| b.k == k && b.sender as usize == j)
+        self.beacons
+            .iter()
+            .any(|b| b.k == k && b.sender as usize == j)
     }
 
     pub fn has_share(&self, k: u64, j: usize) -> bool {
-        self.shares.iter().any(|s| s.k == k && s.sender as usize == j)
+        self.shares
+            .iter()
+            .any(|s| s.k == k && s.sender as usize == j)
     }
 }

@@ -63,6 +63,9 @@ pub struct Summary {
     pub wall_s: f64,
     /// Agents whose trace is short of `steps` records or whose process failed.
     pub lost_agents: Vec<u32>,
+    /// Agents the orchestrator restarted, once per restart.
+    #[serde(default)]
+    pub restarts: Vec<u32>,
     pub agents: Vec<AgentStats>,
     pub totals: Totals,
 }
@@ -211,6 +214,7 @@ pub fn summarize(
         in_process,
         wall_s,
         lost_agents: lost,
+        restarts: Vec::new(),
         agents: stats,
         totals: Totals {
             rmse_position_m: if cnt > 0 {

@@ -29,9 +29,10 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-/// Ports beyond the swarm's own on every service: room for a monitor or a
-/// test's rogue publisher, so that one never takes a legitimate slot.
-pub const SPARE_PORTS: usize = 2;
+/// Ports (and nodes) beyond the swarm's own on every service: room for a
+/// monitor or the fault tests' rogue processes, so that none of them ever
+/// takes a legitimate slot.
+pub const SPARE_PORTS: usize = 4;
 
 /// Samples a subscriber keeps per publisher connection. A step delivers one
 /// message per connection; the rest absorbs early messages of the next step
@@ -281,7 +282,10 @@ impl Identities {
             let _ = Node::<ipc::Service>::list(&self.config, |state| {
                 if let NodeState::Alive(view) = &state {
                     if view.id().value() == node_id {
-                        found = view.details().as_ref().map(|d| d.name().as_str().to_string());
+                        found = view
+                            .details()
+                            .as_ref()
+                            .map(|d| d.name().as_str().to_string());
                         return CallbackProgression::Stop;
                     }
                 }
@@ -371,8 +375,8 @@ fn name(run: &str, suffix: &str) -> Result<ServiceName, BusError> {
         .map_err(ipc(format!("service name {suffix}")))
 }
 
-/// Nodes that may attach to any one service: the swarm, target-sim, the
-/// orchestrator and the spares.
+/// Nodes that may attach to any one service: the swarm, target-sim, a
+/// restarted agent's new node beside its dead one, and the spares.
 fn max_nodes(n: usize) -> usize {
     n + 2 + SPARE_PORTS
 }
@@ -470,7 +474,10 @@ pub fn wake_service(
 /// after a wake-up). A signal that interrupts the wait (SIGCONT after a
 /// freeze, say) counts as a spurious wake-up: the caller re-checks and waits
 /// again until its own deadline.
-pub fn wait(listener: &iceoryx2::port::listener::Listener<ipc::Service>, timeout: Duration) -> Result<bool, BusError> {
+pub fn wait(
+    listener: &iceoryx2::port::listener::Listener<ipc::Service>,
+    timeout: Duration,
+) -> Result<bool, BusError> {
     let mut any = false;
     match listener.timed_wait(|_| any = true, timeout) {
         Ok(_) => Ok(any),

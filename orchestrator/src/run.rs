@@ -93,22 +93,37 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
             None => fresh_run_id(),
         };
         msgs::check_run_id(&run_id)?;
-        let result = supervise(&settings, &out, &run_id, args.restart || settings.launch.restart);
+        let result = supervise(
+            &settings,
+            &out,
+            &run_id,
+            args.restart || settings.launch.restart,
+        );
         files::clean(Some(&run_id))?;
         Some(result?)
     };
     if let Some(o) = &outcome {
         if o.interrupted {
-            eprintln!("colro: run interrupted; traces so far are in {}", out.display());
+            eprintln!(
+                "colro: run interrupted; traces so far are in {}",
+                out.display()
+            );
             return Ok(ExitCode::from(EXIT_INTERRUPTED));
         }
         if let Some(why) = &o.sim_failure {
             bail!("{why}; traces so far are in {}", out.display());
         }
     }
-    let failed = outcome.as_ref().map(|o| o.failed.clone()).unwrap_or_default();
+    let failed = outcome
+        .as_ref()
+        .map(|o| o.failed.clone())
+        .unwrap_or_default();
     let wall = t0.elapsed().as_secs_f64();
-    let summary = report::summarize_dir(&out, &settings, args.in_process, wall, &failed)?;
+    let mut summary = report::summarize_dir(&out, &settings, args.in_process, wall, &failed)?;
+    summary.restarts = outcome
+        .as_ref()
+        .map(|o| o.restarts.clone())
+        .unwrap_or_default();
     report::write(&out, &summary)?;
     if !args.quiet {
         report::print(&summary);

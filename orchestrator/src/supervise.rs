@@ -23,7 +23,10 @@ pub const MAX_RESTARTS: u32 = 3;
 
 /// What the supervisor learns.
 enum Event {
-    Exited { name: String, status: std::io::Result<ExitStatus> },
+    Exited {
+        name: String,
+        status: std::io::Result<ExitStatus>,
+    },
     Interrupted,
 }
 
@@ -78,12 +81,28 @@ fn spawn(role: &str, args: &[String], log: &Path, append: bool, stdout: Stdio) -
         File::create(log)
     }
     .with_context(|| format!("creating {}", log.display()))?;
-    Command::new(&bin)
-        .args(&full)
+    let mut cmd = Command::new(&bin);
+    cmd.args(&full)
         .stdin(Stdio::null())
         .stdout(stdout)
-        .stderr(err)
-        .spawn()
+        .stderr(err);
+    // A child must not outlive the orchestrator, even one killed with
+    // SIGKILL: the kernel sends it SIGTERM when its parent dies.
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; nothing else runs between
+        // fork and exec here.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    cmd.spawn()
         .with_context(|| format!("starting {} {role}", bin.display()))
 }
 
@@ -155,18 +174,31 @@ impl Drop for Supervisor {
 pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -> Result<Outcome> {
     let launch = out.join("launch.toml").display().to_string();
     let common = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = ["--launch", &launch, "--run-id", run_id, "--out"].iter().map(|s| s.to_string()).collect();
+        let mut v: Vec<String> = ["--launch", &launch, "--run-id", run_id, "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         v.push(out.display().to_string());
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
     let (tx, rx) = mpsc::channel();
     *interrupts().lock().expect("not poisoned") = Some(tx.clone());
-    let mut sup = Supervisor { tx, rx, pids: Vec::new() };
+    let mut sup = Supervisor {
+        tx,
+        rx,
+        pids: Vec::new(),
+    };
     let proto = &settings.launch.protocol;
     let startup = Duration::from_millis(proto.startup_timeout_ms);
 
-    let mut sim = spawn("target-sim", &common(&[]), &out.join("target-sim.log"), false, Stdio::piped())?;
+    let mut sim = spawn(
+        "target-sim",
+        &common(&[]),
+        &out.join("target-sim.log"),
+        false,
+        Stdio::piped(),
+    )?;
     let stdout = sim.stdout.take().expect("piped");
     let (ready_tx, ready_rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -179,12 +211,21 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     sup.watch("target-sim".into(), sim);
     if ready_rx.recv_timeout(startup).is_err() {
         sup.end_all(Duration::from_secs(1));
-        bail!("target-sim did not become ready within {startup:?} (see {})", out.join("target-sim.log").display());
+        bail!(
+            "target-sim did not become ready within {startup:?} (see {})",
+            out.join("target-sim.log").display()
+        );
     }
     for i in 0..settings.n() {
         let name = format!("agent-{i}");
         let id = i.to_string();
-        match spawn("agent", &common(&["--id", &id]), &out.join(format!("{name}.log")), false, Stdio::null()) {
+        match spawn(
+            "agent",
+            &common(&["--id", &id]),
+            &out.join(format!("{name}.log")),
+            false,
+            Stdio::null(),
+        ) {
             Ok(c) => sup.watch(name, c),
             Err(e) => {
                 sup.end_all(Duration::from_secs(1));
@@ -195,8 +236,14 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
 
     // Every process bounds its own waits; this deadline only catches a bug.
     let steps = settings.launch.steps as u32;
-    let deadline = Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
-    let mut outcome = Outcome { failed: Vec::new(), restarts: Vec::new(), sim_failure: None, interrupted: false };
+    let deadline =
+        Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
+    let mut outcome = Outcome {
+        failed: Vec::new(),
+        restarts: Vec::new(),
+        sim_failure: None,
+        interrupted: false,
+    };
     let mut restarts = vec![0u32; settings.n()];
     let mut sim_done = false;
     while !sup.pids.is_empty() {
@@ -211,15 +258,21 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
             Ok(Event::Exited { name, status }) => {
                 sup.forget(&name);
                 let ok = matches!(&status, Ok(s) if s.success());
-                let agent = name.strip_prefix("agent-").and_then(|s| s.parse::<usize>().ok());
+                let agent = name
+                    .strip_prefix("agent-")
+                    .and_then(|s| s.parse::<usize>().ok());
                 match agent {
                     None => {
                         sim_done = true;
                         // Exit 4: it finished, having lost an agent — the
                         // agents' own statuses tell which.
-                        let finished = ok || matches!(&status, Ok(s) if s.code() == Some(i32::from(target_sim::EXIT_AGENT_LOST)));
+                        let finished = ok
+                            || matches!(&status, Ok(s) if s.code() == Some(i32::from(target_sim::EXIT_AGENT_LOST)));
                         if !finished {
-                            let why = format!("target-sim ended with {status:?} (see {})", out.join("target-sim.log").display());
+                            let why = format!(
+                                "target-sim ended with {status:?} (see {})",
+                                out.join("target-sim.log").display()
+                            );
                             eprintln!("colro: {why}; ending the agents");
                             outcome.sim_failure = Some(why);
                             sup.end_all(Duration::from_secs(2));
@@ -227,7 +280,10 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
                         }
                     }
                     Some(i) if !ok => {
-                        eprintln!("colro: {name} ended with {status:?} (see {}.log)", out.join(&name).display());
+                        eprintln!(
+                            "colro: {name} ended with {status:?} (see {}.log)",
+                            out.join(&name).display()
+                        );
                         if !outcome.failed.contains(&(i as u32)) {
                             outcome.failed.push(i as u32);
                         }
@@ -236,9 +292,18 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
                             outcome.restarts.push(i as u32);
                             let id = i.to_string();
                             let log = out.join(format!("{name}.log"));
-                            match spawn("agent", &common(&["--id", &id, "--rejoin"]), &log, true, Stdio::null()) {
+                            match spawn(
+                                "agent",
+                                &common(&["--id", &id, "--rejoin"]),
+                                &log,
+                                true,
+                                Stdio::null(),
+                            ) {
                                 Ok(c) => {
-                                    eprintln!("colro: restarted {name} (restart {} of {MAX_RESTARTS})", restarts[i]);
+                                    eprintln!(
+                                        "colro: restarted {name} (restart {} of {MAX_RESTARTS})",
+                                        restarts[i]
+                                    );
                                     sup.watch(name, c);
                                 }
                                 Err(e) => eprintln!("colro: could not restart {name}: {e:#}"),

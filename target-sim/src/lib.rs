@@ -19,9 +19,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Parser;
 use colro::linalg::Vec2;
-use msgs::Identities;
 use colro::step::TargetSim;
 use colro::trace::to_line;
+use msgs::Identities;
 use msgs::{SenseMsg, Wake, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
@@ -86,8 +86,14 @@ fn run(args: Args) -> Result<ExitCode> {
         );
         inboxes.push(msgs::share_service(&node, run, n, i)?);
     }
-    let done_sub = msgs::done_service(&node, run, n)?.subscriber_builder().create().context("done subscriber")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?.listener_builder().create().context("listener")?;
+    let done_sub = msgs::done_service(&node, run, n)?
+        .subscriber_builder()
+        .create()
+        .context("done subscriber")?;
+    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?
+        .listener_builder()
+        .create()
+        .context("listener")?;
     println!("READY");
     std::io::Write::flush(&mut std::io::stdout())?;
 
@@ -99,7 +105,14 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut rejoining: u64 = 0;
     // Wait (blocking) until every agent in `need` reported done(k) — or, at
     // start-up (k = None), ready.
-    let mut collect = |need: u64, k: Option<u64>, timeout: Duration, alive: u64, rejoining: &mut u64, positions: &mut [Vec2], velocities: &mut [Vec2]| -> Result<u64> {
+    let mut collect = |need: u64,
+                       k: Option<u64>,
+                       timeout: Duration,
+                       alive: u64,
+                       rejoining: &mut u64,
+                       positions: &mut [Vec2],
+                       velocities: &mut [Vec2]|
+     -> Result<u64> {
         let deadline = Instant::now() + timeout;
         let mut got = 0u64;
         loop {
@@ -107,27 +120,38 @@ fn run(args: Args) -> Result<ExitCode> {
                 let i = d.sender as usize;
                 // Only agent i's own node may speak for agent i.
                 if i >= n || ids.agent_of(msgs::publisher_node(&d)) != Some(d.sender) {
-                    tracing::warn!(claimed = d.sender, "done message from a node that is not that agent: ignored");
+                    tracing::warn!(
+                        claimed = d.sender,
+                        "done message from a node that is not that agent: ignored"
+                    );
                     continue;
                 }
                 let bit = 1u64 << i;
                 match (k, d.kind) {
                     (None, done_kind::READY) => got |= bit,
+                    (Some(_), done_kind::READY) => {
+                        // A restarted agent: it resumes from the position
+                        // we know, at rest. If it still counted as alive
+                        // (its old process died during this step), it
+                        // needs no more waiting for: it takes part again
+                        // from the next step.
+                        velocities[i] = Vec2::zeros();
+                        if alive & bit != 0 {
+                            got |= bit;
+                        } else {
+                            *rejoining |= bit;
+                        }
+                    }
                     (Some(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
                         got |= bit;
                         positions[i] = Vec2::from(d.position);
                         velocities[i] = Vec2::from(d.velocity);
                     }
-                    (Some(_), kind) if alive & bit == 0 => {
-                        // A lost agent speaks again. A resumed one knows
-                        // where it is; a restarted one (ready) resumes from
-                        // what we know.
-                        if kind == done_kind::DONE {
-                            positions[i] = Vec2::from(d.position);
-                            velocities[i] = Vec2::from(d.velocity);
-                        } else {
-                            velocities[i] = Vec2::zeros();
-                        }
+                    (Some(_), done_kind::DONE) if alive & bit == 0 => {
+                        // A lost agent speaks again (a frozen one resumed):
+                        // it knows where it is.
+                        positions[i] = Vec2::from(d.position);
+                        velocities[i] = Vec2::from(d.velocity);
                         *rejoining |= bit;
                     }
                     _ => {}
@@ -141,13 +165,25 @@ fn run(args: Args) -> Result<ExitCode> {
         }
     };
     let everyone = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
-    alive |= collect(everyone, None, startup_timeout, alive, &mut rejoining, &mut positions, &mut velocities)?;
+    alive |= collect(
+        everyone,
+        None,
+        startup_timeout,
+        alive,
+        &mut rejoining,
+        &mut positions,
+        &mut velocities,
+    )?;
     if alive != everyone {
-        tracing::error!(missing = everyone & !alive, "agents did not come up in {startup_timeout:?}");
+        tracing::error!(
+            missing = everyone & !alive,
+            "agents did not come up in {startup_timeout:?}"
+        );
     }
     let mut ever_lost = everyone & !alive;
     let truth_path = args.out.join("truth.jsonl");
-    let mut truth = File::create(&truth_path).with_context(|| format!("creating {}", truth_path.display()))?;
+    let mut truth =
+        File::create(&truth_path).with_context(|| format!("creating {}", truth_path.display()))?;
     let mut sim = TargetSim::new(&settings, settings.launch.seed);
     for k in 0..settings.launch.steps {
         if rejoining != 0 {
@@ -158,12 +194,28 @@ fn run(args: Args) -> Result<ExitCode> {
         // One whole line per write: a kill leaves only complete records.
         truth.write_all(format!("{}\n", to_line(&sim.truth_record())).as_bytes())?;
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
-            sense_pubs[i].send_copy(SenseMsg::from_sense(&sim.sense(i, positions[i]), positions[i], velocities[i]))?;
+            sense_pubs[i].send_copy(SenseMsg::from_sense(
+                &sim.sense(i, positions[i]),
+                positions[i],
+                velocities[i],
+            ))?;
             wakes[i].notify()?;
         }
-        let got = collect(alive, Some(k), step_timeout, alive, &mut rejoining, &mut positions, &mut velocities)?;
+        let got = collect(
+            alive,
+            Some(k),
+            step_timeout,
+            alive,
+            &mut rejoining,
+            &mut positions,
+            &mut velocities,
+        )?;
         if got != alive {
-            tracing::warn!(k, lost = alive & !got, "agents silent past the step timeout: declared lost");
+            tracing::warn!(
+                k,
+                lost = alive & !got,
+                "agents silent past the step timeout: declared lost"
+            );
             ever_lost |= alive & !got;
             alive = got;
         }
@@ -171,5 +223,9 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     drop(beacon);
     drop(inboxes);
-    Ok(if ever_lost == 0 { ExitCode::SUCCESS } else { ExitCode::from(EXIT_AGENT_LOST) })
+    Ok(if ever_lost == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_AGENT_LOST)
+    })
 }

@@ -5,7 +5,8 @@
 //! rogue --run-id R --n N --victim I --attack KIND [--name NODE] [--claim J]
 //!       [--count C] [--rate HZ]
 //! KIND: nan | inf | asym | nonpd | unknown-target | stale | future |
-//!       unknown-sender | spoof | flood
+//!       unknown-sender | spoof | flood, or several separated by commas
+//!       (cycled through, one message each)
 
 use std::time::{Duration, Instant};
 
@@ -14,7 +15,9 @@ use colro::step::{Share, SharedFix};
 use msgs::{ShareMsg, Wake};
 
 fn arg(args: &[String], key: &str) -> Option<String> {
-    args.iter().position(|a| a == key).and_then(|i| args.get(i + 1).cloned())
+    args.iter()
+        .position(|a| a == key)
+        .and_then(|i| args.get(i + 1).cloned())
 }
 
 fn main() {
@@ -23,16 +26,34 @@ fn main() {
     let run = need("--run-id");
     let n: usize = need("--n").parse().expect("--n");
     let victim: usize = need("--victim").parse().expect("--victim");
-    let attack = need("--attack");
+    let attacks: Vec<String> = need("--attack").split(',').map(str::to_string).collect();
     let name = arg(&args, "--name").unwrap_or_else(|| "rogue".into());
-    let claim: u32 = arg(&args, "--claim").map(|s| s.parse().expect("--claim")).unwrap_or(1);
-    let count: u64 = arg(&args, "--count").map(|s| s.parse().expect("--count")).unwrap_or(200);
-    let rate: f64 = arg(&args, "--rate").map(|s| s.parse().expect("--rate")).unwrap_or(200.0);
+    let claim: u32 = arg(&args, "--claim")
+        .map(|s| s.parse().expect("--claim"))
+        .unwrap_or(1);
+    let count: u64 = arg(&args, "--count")
+        .map(|s| s.parse().expect("--count"))
+        .unwrap_or(200);
+    let rate: f64 = arg(&args, "--rate")
+        .map(|s| s.parse().expect("--rate"))
+        .unwrap_or(200.0);
 
     let node = msgs::node(&run, &name).expect("node");
-    let beacons = msgs::beacon_service(&node, &run, n).expect("beacon service").subscriber_builder().create().expect("sub");
-    let inbox = msgs::share_service(&node, &run, n, victim).expect("share service").publisher_builder().create().expect("pub");
-    let wake = msgs::wake_service(&node, &run, n, Wake::Agent(victim)).expect("wake").notifier_builder().create().expect("notifier");
+    let beacons = msgs::beacon_service(&node, &run, n)
+        .expect("beacon service")
+        .subscriber_builder()
+        .create()
+        .expect("sub");
+    let inbox = msgs::share_service(&node, &run, n, victim)
+        .expect("share service")
+        .publisher_builder()
+        .create()
+        .expect("pub");
+    let wake = msgs::wake_service(&node, &run, n, Wake::Agent(victim))
+        .expect("wake")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
 
     let mut k = 0u64;
     let mut last_beacon = Instant::now();
@@ -48,11 +69,30 @@ fn main() {
             break; // the run is over
         }
         let good_r = Mat2::new(4.0, 0.5, 0.5, 2.0);
+        let attack = &attacks[(sent % attacks.len() as u64) as usize];
         let (z, r, step, target, sender) = match attack.as_str() {
             "nan" => (Vec2::new(f64::NAN, 0.0), good_r, k, 0, claim),
-            "inf" => (Vec2::new(1.0, 2.0), Mat2::new(f64::INFINITY, 0.0, 0.0, 1.0), k, 0, claim),
-            "asym" => (Vec2::new(1.0, 2.0), Mat2::new(4.0, 1.0, -1.0, 2.0), k, 0, claim),
-            "nonpd" => (Vec2::new(1.0, 2.0), Mat2::new(1.0, 3.0, 3.0, 1.0), k, 0, claim),
+            "inf" => (
+                Vec2::new(1.0, 2.0),
+                Mat2::new(f64::INFINITY, 0.0, 0.0, 1.0),
+                k,
+                0,
+                claim,
+            ),
+            "asym" => (
+                Vec2::new(1.0, 2.0),
+                Mat2::new(4.0, 1.0, -1.0, 2.0),
+                k,
+                0,
+                claim,
+            ),
+            "nonpd" => (
+                Vec2::new(1.0, 2.0),
+                Mat2::new(1.0, 3.0, 3.0, 1.0),
+                k,
+                0,
+                claim,
+            ),
             "unknown-target" => (Vec2::new(1.0, 2.0), good_r, k, 9, claim),
             "stale" => (Vec2::new(1.0, 2.0), good_r, k.saturating_sub(1), 0, claim),
             "future" => (Vec2::new(1.0, 2.0), good_r, k + 1000, 0, claim),
@@ -81,5 +121,8 @@ fn main() {
         }
     }
     let secs = started.elapsed().as_secs_f64();
-    println!("{{\"sent\":{sent},\"seconds\":{secs:.3},\"rate\":{:.0}}}", sent as f64 / secs.max(1e-9));
+    println!(
+        "{{\"sent\":{sent},\"seconds\":{secs:.3},\"rate\":{:.0}}}",
+        sent as f64 / secs.max(1e-9)
+    );
 }

@@ -1,0 +1,596 @@
+//! Faults injected into real processes over real iceoryx2: crashes, stalls,
+//! interrupts, hostile messages, an empty battery and bad launch files.
+//! Timeouts are shortened with --set so that each fault costs a second or
+//! two; every test has its own run id and directory.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::thread::sleep;
+use std::time::{Duration, Instant};
+
+use e2e::{assert_ok, bin_dir, colro, fresh_dir, jsonl, run_id, workspace};
+use serde_json::Value;
+
+const LAUNCH: &str = "launch/single-3uav.toml";
+/// Short timeouts: a lost peer costs 300 ms, a lost agent 1.5 s.
+const FAST: [&str; 4] = [
+    "--set",
+    "protocol.peer-timeout-ms=300",
+    "--set",
+    "protocol.step-timeout-ms=1500",
+];
+
+/// `colro run` in the background.
+fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        id,
+        "--quiet",
+    ];
+    args.extend_from_slice(&FAST);
+    args.extend_from_slice(extra);
+    Command::new(bin_dir().join("colro"))
+        .args(&args)
+        .current_dir(workspace())
+        .env_remove("COLRO_BIN_DIR")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting colro")
+}
+
+/// The pid of the process of this run whose command line matches `role`
+/// (e.g. "agent" with "--id 1"), waiting for it to appear.
+fn pid_of(id: &str, role: &str, extra: &str) -> u32 {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let out = Command::new("pgrep")
+            .args(["-f", &format!("colro {role} .*--run-id {id} .*{extra}")])
+            .output()
+            .unwrap();
+        if let Some(p) = String::from_utf8_lossy(&out.stdout).lines().next() {
+            return p.trim().parse().unwrap();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{role} {extra} of {id} never appeared"
+        );
+        sleep(Duration::from_millis(20));
+    }
+}
+
+/// Wait until agent `i`'s trace has at least `k` records (the run is under way).
+fn wait_records(out: &Path, i: usize, k: usize) {
+    let p = out.join(format!("agent-{i}.jsonl"));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while fs::read_to_string(&p)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < k
+    {
+        assert!(
+            Instant::now() < deadline,
+            "{} never reached {k} records",
+            p.display()
+        );
+        sleep(Duration::from_millis(10));
+    }
+}
+
+fn kill(pid: u32, sig: &str) {
+    assert!(
+        Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+}
+
+fn summary(out: &Path) -> Value {
+    serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn steps_of(recs: &[Value]) -> Vec<u64> {
+    recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
+}
+
+fn processes_of(id: &str) -> usize {
+    let out = Command::new("pgrep")
+        .args(["-f", &format!("--run-id {id}")])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout).lines().count()
+}
+
+fn shm_files_of(id: &str) -> Vec<PathBuf> {
+    let prefix = format!("colro_{id}_");
+    let mut found = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            for e in fs::read_dir(&d).into_iter().flatten().flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    found.push(p);
+                }
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn a_killed_agent_is_lost_and_the_others_finish() {
+    let dir = fresh_dir("kill");
+    let out = dir.join("run");
+    let id = run_id("kill");
+    let mut run = start(&out, &id, &[]);
+    wait_records(&out, 1, 20);
+    kill(pid_of(&id, "agent", "--id 1"), "-KILL");
+    let status = run.wait().unwrap();
+    assert_eq!(status.code(), Some(3), "exit status reports the lost agent");
+    for i in [0, 2] {
+        assert_eq!(
+            steps_of(&jsonl(&out.join(format!("agent-{i}.jsonl")))),
+            (0..150).collect::<Vec<_>>(),
+            "survivor {i}"
+        );
+    }
+    let dead = jsonl(&out.join("agent-1.jsonl")); // valid JSON lines, every one
+    assert!(dead.len() >= 20 && dead.len() < 150);
+    assert_eq!(
+        jsonl(&out.join("truth.jsonl")).len(),
+        150,
+        "target-sim did not stall"
+    );
+    let s = summary(&out);
+    assert_eq!(s["lost_agents"], serde_json::json!([1]));
+    // After the kill, the survivors saw agent 1 as lost and linked with it no more.
+    let a0 = jsonl(&out.join("agent-0.jsonl"));
+    let last = a0.last().unwrap();
+    assert!(
+        last["links_active"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|v| v != 1)
+    );
+}
+
+#[test]
+fn a_restarted_agent_rejoins_with_a_fresh_filter() {
+    let dir = fresh_dir("restart");
+    let out = dir.join("run");
+    let id = run_id("restart");
+    let mut run = start(&out, &id, &["--restart"]);
+    wait_records(&out, 1, 20);
+    kill(pid_of(&id, "agent", "--id 1"), "-KILL");
+    let status = run.wait().unwrap();
+    assert_eq!(status.code(), Some(3), "the failure is still reported");
+    let recs = jsonl(&out.join("agent-1.jsonl"));
+    let ks = steps_of(&recs);
+    assert_eq!(
+        *ks.last().unwrap(),
+        149,
+        "the restarted agent ran to the end"
+    );
+    let gap = ks
+        .windows(2)
+        .position(|w| w[1] != w[0] + 1)
+        .expect("the trace shows the gap");
+    assert!(ks[gap + 1] > ks[gap] + 1);
+    let back = &recs[gap + 1];
+    assert!(
+        back["targets"][0]["prior_mean"].is_null(),
+        "filter re-initialized from fresh measurements"
+    );
+    assert!(!back["targets"][0]["mean"].is_null());
+    assert!(
+        ks.windows(2).all(|w| w[1] > w[0]),
+        "steps strictly increase"
+    );
+    let s = summary(&out);
+    assert_eq!(s["restarts"], serde_json::json!([1]));
+    // Its estimate converges again: error at the end like its peers'.
+    let truth = jsonl(&out.join("truth.jsonl"));
+    let err = |r: &Value| {
+        let m = &r["targets"][0]["mean"];
+        let t = &truth[r["k"].as_u64().unwrap() as usize]["targets"][0]["state"];
+        ((m[0].as_f64().unwrap() - t[0].as_f64().unwrap()).powi(2)
+            + (m[1].as_f64().unwrap() - t[1].as_f64().unwrap()).powi(2))
+        .sqrt()
+    };
+    // 60 m: several times the steady-state error (~5 m), far below the
+    // ~200 m of a first fix at range.
+    assert!(
+        err(recs.last().unwrap()) < 60.0,
+        "{}",
+        err(recs.last().unwrap())
+    );
+}
+
+#[test]
+fn a_frozen_agent_is_not_waited_for_and_catches_up_on_resume() {
+    let dir = fresh_dir("freeze");
+    let out = dir.join("run");
+    let id = run_id("freeze");
+    // 1500 steps keep the run going well past the freeze.
+    let mut run = start(
+        &out,
+        &id,
+        &["--set", "steps=1500", "--set", "target-model.q=1e-6"],
+    );
+    wait_records(&out, 1, 20);
+    let pid = pid_of(&id, "agent", "--id 1");
+    kill(pid, "-STOP");
+    let frozen_at = fs::read_to_string(out.join("agent-0.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    // The others stall at most one step timeout (1.5 s), then go on.
+    wait_records(&out, 0, frozen_at + 50);
+    kill(pid, "-CONT");
+    let status = run.wait().unwrap();
+    assert_eq!(status.code(), Some(3), "the freeze is reported");
+    let ks = steps_of(&jsonl(&out.join("agent-1.jsonl")));
+    assert_eq!(
+        *ks.last().unwrap(),
+        1499,
+        "resumed and caught up to the end"
+    );
+    let gap = ks
+        .windows(2)
+        .position(|w| w[1] != w[0] + 1)
+        .expect("it skipped the steps it was frozen for");
+    assert!(ks[gap + 1] - ks[gap] >= 50);
+    for i in [0, 2] {
+        assert_eq!(jsonl(&out.join(format!("agent-{i}.jsonl"))).len(), 1500);
+    }
+}
+
+#[test]
+fn killing_target_sim_ends_the_run_with_a_clear_error() {
+    let dir = fresh_dir("simkill");
+    let out = dir.join("run");
+    let id = run_id("simkill");
+    let run = start(&out, &id, &[]);
+    wait_records(&out, 0, 20);
+    kill(pid_of(&id, "target-sim", ""), "-KILL");
+    let o = run.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("target-sim"), "{err}");
+    for name in [
+        "agent-0.jsonl",
+        "agent-1.jsonl",
+        "agent-2.jsonl",
+        "truth.jsonl",
+    ] {
+        let recs = jsonl(&out.join(name)); // panics on an invalid line
+        assert!(
+            !recs.is_empty() && recs.len() < 150,
+            "{name}: {}",
+            recs.len()
+        );
+    }
+    assert_eq!(processes_of(&id), 0, "no process of the run is left");
+    assert!(shm_files_of(&id).is_empty());
+}
+
+#[test]
+fn sigint_and_sigterm_end_every_child_and_remove_shared_memory() {
+    for sig in ["-INT", "-TERM"] {
+        let dir = fresh_dir(&format!("sig{sig}"));
+        let out = dir.join("run");
+        let id = run_id(&format!("sig{}", &sig[1..].to_lowercase()));
+        let mut run = start(&out, &id, &["--set", "steps=100000"]);
+        wait_records(&out, 2, 10);
+        kill(run.id(), sig);
+        let status = run.wait().unwrap();
+        assert_eq!(status.code(), Some(130), "{sig}");
+        assert_eq!(processes_of(&id), 0, "{sig}: every child ended");
+        assert!(
+            shm_files_of(&id).is_empty(),
+            "{sig}: {:?}",
+            shm_files_of(&id)
+        );
+        for i in 0..3 {
+            assert!(!jsonl(&out.join(format!("agent-{i}.jsonl"))).is_empty());
+        }
+    }
+}
+
+#[test]
+fn clean_removes_what_a_sigkilled_run_left() {
+    let dir = fresh_dir("sigkill");
+    let out = dir.join("run");
+    let id = run_id("sigkill");
+    let mut run = start(&out, &id, &["--set", "steps=100000"]);
+    wait_records(&out, 2, 10);
+    kill(run.id(), "-KILL");
+    run.wait().unwrap();
+    // The children die with their parent (PR_SET_PDEATHSIG)…
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while processes_of(&id) > 0 {
+        assert!(
+            Instant::now() < deadline,
+            "children outlived a SIGKILLed orchestrator"
+        );
+        sleep(Duration::from_millis(20));
+    }
+    // …and `colro clean` removes their shared memory.
+    assert_ok(&colro(&["clean", "--run-id", &id]));
+    assert!(shm_files_of(&id).is_empty(), "{:?}", shm_files_of(&id));
+}
+
+#[test]
+fn two_runs_at_once_never_see_each_others_messages() {
+    let dir = fresh_dir("twin");
+    let (oa, ob) = (dir.join("a"), dir.join("b"));
+    let mut a = start(&oa, &run_id("twin-a"), &[]);
+    let mut b = start(&ob, &run_id("twin-b"), &["--seed", "7"]);
+    assert!(a.wait().unwrap().success());
+    assert!(b.wait().unwrap().success());
+    // Each equals its own in-process reference: nothing crossed over.
+    for (out, seed) in [(&oa, "1"), (&ob, "7")] {
+        let refdir = dir.join(format!("ref{seed}"));
+        assert_ok(&colro(&[
+            "run",
+            LAUNCH,
+            "--in-process",
+            "--seed",
+            seed,
+            "--out",
+            refdir.to_str().unwrap(),
+            "--quiet",
+        ]));
+        for name in ["agent-0.jsonl", "agent-1.jsonl", "agent-2.jsonl"] {
+            assert_eq!(
+                fs::read(out.join(name)).unwrap(),
+                fs::read(refdir.join(name)).unwrap(),
+                "seed {seed} {name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn an_empty_battery_stops_sending_and_keeps_tracking() {
+    let dir = fresh_dir("battery");
+    let out = dir.join("run");
+    // 3 units at 0.25 a message: 12 messages, then nothing.
+    assert_ok(&colro(&[
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &run_id("battery"),
+        "--quiet",
+        "--set",
+        "uav.battery=3",
+    ]));
+    for i in 0..3 {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(recs.len(), 150);
+        let sent: u64 = recs.iter().map(|r| r["sent"].as_u64().unwrap()).sum();
+        assert!(sent <= 12, "agent {i} sent {sent}");
+        let empty = recs
+            .iter()
+            .position(|r| r["energy_left"].as_f64().unwrap() < 0.25)
+            .expect("the battery ran out");
+        for r in &recs[empty + 1..] {
+            assert_eq!(r["sent"], 0);
+            assert!(r["links_requested"].as_array().unwrap().is_empty());
+            let fused = r["fused"].as_array().unwrap();
+            assert!(
+                fused.iter().any(|f| f["sender"] == i),
+                "agent {i} k {}: own fix fused",
+                r["k"]
+            );
+            assert!(!r["targets"][0]["mean"].is_null());
+        }
+        assert!(
+            recs.iter()
+                .all(|r| r["energy_left"].as_f64().unwrap() >= 0.0)
+        );
+    }
+}
+
+/// Every field of two records but `rejected`.
+fn without_rejected(mut v: Value) -> Value {
+    v.as_object_mut().unwrap().remove("rejected");
+    v
+}
+
+#[test]
+fn hostile_messages_are_rejected_counted_and_change_nothing() {
+    let dir = fresh_dir("rogue");
+    let out = dir.join("run");
+    let id = run_id("rogue");
+    let mut run = start(&out, &id, &[]);
+    let rogue = |victim: &str, name: &str, claim: &str, attack: &str, rate: &str, count: &str| {
+        Command::new(bin_dir().join("rogue"))
+            .args([
+                "--run-id", &id, "--n", "3", "--victim", victim, "--name", name, "--claim", claim,
+                "--attack", attack, "--rate", rate, "--count", count,
+            ])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("rogue")
+    };
+    // A node named like agent 1 sends garbage as agent 1 to agent 0; a
+    // node named agent-40 claims to be a UAV that does not exist; a plain
+    // rogue impersonates agent 0 with valid-looking fixes, as a flood.
+    let r0 = rogue(
+        "0",
+        "agent-1",
+        "1",
+        "nan,inf,asym,nonpd,unknown-target,stale,future",
+        "400",
+        "700",
+    );
+    let r1 = rogue("1", "agent-40", "40", "unknown-sender", "300", "300");
+    let r2 = rogue("2", "rogue", "0", "spoof,flood", "20000", "40000");
+    assert!(run.wait().unwrap().success());
+    for r in [r0, r1, r2] {
+        let o = r.wait_with_output().unwrap();
+        assert!(o.status.success());
+    }
+    let refdir = dir.join("ref");
+    assert_ok(&colro(&[
+        "run",
+        LAUNCH,
+        "--in-process",
+        "--out",
+        refdir.to_str().unwrap(),
+        "--quiet",
+    ]));
+    let mut totals = serde_json::Map::new();
+    for i in 0..3 {
+        let got = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let want = jsonl(&refdir.join(format!("agent-{i}.jsonl")));
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(
+                g["missed"],
+                serde_json::json!([]),
+                "agent {i} k {}: a legitimate measurement was lost",
+                g["k"]
+            );
+            assert_eq!(
+                without_rejected(g.clone()),
+                without_rejected(w.clone()),
+                "agent {i} k {}: the rogue changed the estimate",
+                g["k"]
+            );
+        }
+        let mut sum = std::collections::BTreeMap::<String, u64>::new();
+        for g in &got {
+            for (key, v) in g["rejected"].as_object().unwrap() {
+                *sum.entry(key.clone()).or_default() += v.as_u64().unwrap();
+            }
+        }
+        totals.insert(i.to_string(), serde_json::to_value(&sum).unwrap());
+    }
+    let t = |i: &str, key: &str| totals[i][key].as_u64().unwrap();
+    for key in [
+        "non_finite",
+        "bad_covariance",
+        "unknown_target",
+        "wrong_step",
+    ] {
+        assert!(t("0", key) > 0, "agent 0 {key}: {:?}", totals["0"]);
+    }
+    assert!(t("1", "unexpected_sender") > 0, "{:?}", totals["1"]);
+    assert!(t("2", "spoofed") > 0, "{:?}", totals["2"]);
+}
+
+#[test]
+fn bad_launch_files_fail_before_any_process_starts() {
+    let dir = fresh_dir("badfiles");
+    let base = fs::read_to_string(workspace().join(LAUNCH)).unwrap();
+    let uav = |id: u32| format!("\n[[uavs]]\nid = {id}\nposition = [0.0, 0.0]\n");
+    let many: String = (3..65).map(uav).collect();
+    // (what, file text, words the error must contain)
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "unknown key",
+            base.replace("steps = 150", "steps = 150\nstepz = 3"),
+            vec!["stepz"],
+        ),
+        (
+            "wrong type",
+            base.replace("steps = 150", "steps = \"many\""),
+            vec!["steps"],
+        ),
+        (
+            "missing field",
+            base.replace("position = [-800.0, 600.0]\n", ""),
+            vec!["position"],
+        ),
+        (
+            "no uavs",
+            base.split("[[uavs]]").next().unwrap().to_string(),
+            vec!["uavs"],
+        ),
+        ("too many uavs", format!("{base}{many}"), vec!["uavs", "64"]),
+        (
+            "p above 1",
+            base.replace("p = 0.2", "p = 1.5"),
+            vec!["planner.p"],
+        ),
+        (
+            "p below 0",
+            base.replace("p = 0.2", "p = -0.1"),
+            vec!["planner.p"],
+        ),
+        (
+            "horizon 0",
+            base.replace("horizon = 6", "horizon = 0"),
+            vec!["planner.horizon"],
+        ),
+        (
+            "negative noise",
+            base.replace("r0 = 50.0", "r0 = 50.0\neta-r = -0.1"),
+            vec!["sensor.eta-r"],
+        ),
+        ("dt zero", base.replace("dt = 1.0", "dt = 0.0"), vec!["dt"]),
+        (
+            "NaN",
+            base.replace("q = 1e-3", "q = nan"),
+            vec!["target-model.q"],
+        ),
+        (
+            "duplicate id",
+            base.replace("id = 2", "id = 1"),
+            vec!["uavs[2].id"],
+        ),
+        (
+            "two targets",
+            base.replacen(
+                "[[uavs]]",
+                "[[targets]]\nid = 1\nposition = [0.0, 0.0]\nvelocity = [0.0, 0.0]\n\n[[uavs]]",
+                1,
+            ),
+            vec!["targets"],
+        ),
+        (
+            "not TOML",
+            "this is not toml = = =".to_string(),
+            vec!["bad.toml"],
+        ),
+    ];
+    for (what, text, words) in cases {
+        let file = dir.join("bad.toml");
+        fs::write(&file, &text).unwrap();
+        let out = dir.join("run");
+        let o = colro(&[
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(
+            err.contains("bad.toml"),
+            "{what}: the error names the file: {err}"
+        );
+        for w in words {
+            assert!(err.contains(w), "{what}: the error names `{w}`: {err}");
+        }
+        assert!(!out.exists(), "{what}: nothing was started");
+    }
+    let o = colro(&["run", dir.join("missing.toml").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
+}
