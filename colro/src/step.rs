@@ -714,3 +714,104 @@ impl Agent {
         (record, done)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LAUNCH: &str = r#"
+        [[targets]]
+        id = 0
+        position = [0.0, 0.0]
+        velocity = [10.0, 0.0]
+        [[uavs]]
+        id = 0
+        position = [-100.0, 0.0]
+        [[uavs]]
+        id = 1
+        position = [-100.0, 50.0]
+        [[uavs]]
+        id = 2
+        position = [-100.0, -50.0]
+    "#;
+
+    /// Agent 0 at step k with links to 1 and 2 active.
+    fn linked_agent() -> (Settings, Agent) {
+        let s = crate::config::parse("t.toml", LAUNCH, &["mode=\"centralized\"".into()]).unwrap();
+        let mut a = Agent::new(&s, 0, 1);
+        let sim = TargetSim::new(&s, 1);
+        let beacons: Vec<Option<Beacon>> = (0..3)
+            .map(|j| Some(Agent::new(&s, j, 1).beacon(0)))
+            .collect();
+        let links = a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons);
+        assert_eq!(links.active, 0b110);
+        (s, a)
+    }
+
+    fn share(sender: u32, k: u64, z: Vec2, r: Mat2) -> Share {
+        Share {
+            sender,
+            k,
+            fixes: vec![SharedFix { target: 0, z, r }],
+        }
+    }
+
+    #[test]
+    fn fuse_rejects_and_counts_every_bad_share() {
+        let (_, mut a) = linked_agent();
+        let good = Mat2::new(4.0, 0.5, 0.5, 2.0);
+        let z = Vec2::new(1.0, 2.0);
+        a.fuse(&[
+            share(1, 0, z, good),                           // accepted
+            share(1, 0, z, good),                           // duplicate
+            share(2, 5, z, good),                           // wrong step
+            share(0, 0, z, good),                           // ourselves
+            share(7, 0, z, good),                           // no such UAV
+            share(2, 0, Vec2::new(f64::NAN, 0.0), good),    // NaN
+            share(2, 0, z, Mat2::new(1.0, 3.0, 3.0, 1.0)),  // not PD
+            share(2, 0, z, Mat2::new(4.0, 1.0, -1.0, 2.0)), // not symmetric
+        ]);
+        let (rec, _) = a.conclude(0);
+        let r = &rec.rejected;
+        assert_eq!(
+            (
+                r.duplicate,
+                r.wrong_step,
+                r.unexpected_sender,
+                r.non_finite,
+                r.bad_covariance
+            ),
+            (1, 1, 2, 1, 2)
+        );
+        assert_eq!(r.total, 7);
+        assert_eq!(rec.received, 1);
+        // Own fix and the one good share; agent 2 owed one and sent only junk.
+        assert_eq!(rec.fused.len(), 2);
+        assert_eq!(rec.missed, vec![2]);
+    }
+
+    #[test]
+    fn a_gap_is_predicted_across() {
+        // Predicting 3 steps at once equals predicting step by step.
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let sim = TargetSim::new(&s, 1);
+        let none: Vec<Option<Beacon>> = vec![None; 3];
+        let mut a = Agent::new(&s, 0, 1);
+        a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &none);
+        a.fuse(&[]);
+        let post = a.beliefs[0].unwrap();
+        a.links(
+            3,
+            Sense {
+                k: 3,
+                fixes: vec![],
+            },
+            &none,
+        );
+        let mut g = post;
+        for _ in 0..3 {
+            g = filter::predict(&g, &a.f, &a.q);
+        }
+        assert_eq!(a.priors[0].unwrap(), g);
+    }
+}
