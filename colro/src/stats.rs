@@ -215,13 +215,13 @@ pub fn erfc(x: f64) -> f64 {
         let x2 = x * x;
         let mut term = x; // (−1)^n x^(2n+1) / n!
         let mut sum = x;
-        let mut n = 0.0;
-        loop {
-            n += 1.0;
+        // At x < 3 the terms fall below 1e-17 of the sum well before n = 100.
+        for n in 1..100 {
+            let n = n as f64;
             term *= -x2 / n;
             let add = term / (2.0 * n + 1.0);
             sum += add;
-            if add.abs() < 1e-17 * sum.abs() {
+            if add.abs() <= 1e-17 * sum.abs() {
                 break;
             }
         }

@@ -44,7 +44,9 @@ pub struct PlannerRecord {
 }
 
 /// Messages rejected this step, by reason (a hostile or broken peer).
+/// Reasons added later read as 0 from older traces.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Rejected {
     pub total: u64,
     /// NaN or infinite z or R.

@@ -164,7 +164,8 @@ impl RunData {
         ids.into_iter().collect()
     }
 
-    /// The weight p of eq. 4, when the mode uses it.
+    /// The run's mode for legends and titles, with the weight p of eq. 4
+    /// when the mode uses it.
     pub fn label(&self) -> String {
         let l = &self.settings.launch;
         match l.mode {
@@ -176,7 +177,10 @@ impl RunData {
 
 fn existing(p: &Path) -> Result<PathBuf> {
     if !p.exists() {
-        bail!("{}: missing (the run did not write this trace)", p.display());
+        bail!(
+            "{}: missing (the run did not write this trace)",
+            p.display()
+        );
     }
     Ok(p.to_path_buf())
 }
@@ -187,7 +191,10 @@ pub fn trace_position(cov: &[f64]) -> Option<f64> {
 }
 
 /// The estimate's position and its normed error against truth, when both exist.
-pub fn estimate_error(t: &TargetRecord, truth: Option<&TruthTarget>) -> (Option<[f64; 2]>, Option<f64>) {
+pub fn estimate_error(
+    t: &TargetRecord,
+    truth: Option<&TruthTarget>,
+) -> (Option<[f64; 2]>, Option<f64>) {
     let est = t
         .mean
         .as_ref()
@@ -257,6 +264,28 @@ struct AgentTotals {
     rejected: u64,
 }
 
+// The JSON documents are structs, not `json!` maps, so that their keys keep
+// the order of the table's columns.
+#[derive(Serialize)]
+struct StepsDoc<'a> {
+    run: String,
+    scenario: &'a str,
+    mode: &'a str,
+    agent: usize,
+    rows: &'a [StepRow],
+}
+
+#[derive(Serialize)]
+struct TotalsDoc<'a> {
+    run: String,
+    scenario: &'a str,
+    mode: &'a str,
+    /// The `--steps` range totalled over, `[start, end)`; end null = to the end.
+    steps_start: u64,
+    steps_end: Option<u64>,
+    agents: &'a [AgentTotals],
+}
+
 pub fn run(args: InspectArgs) -> Result<()> {
     let which = args.agent.map(|a| vec![a]);
     let data = RunData::load(&args.dir, which.as_deref())?;
@@ -277,13 +306,13 @@ pub fn run(args: InspectArgs) -> Result<()> {
         Some(a) => {
             let rows = step_rows(&data, a, &timing[0], range);
             if args.json {
-                let doc = serde_json::json!({
-                    "run": data.dir.display().to_string(),
-                    "scenario": data.settings.launch.scenario,
-                    "mode": data.settings.launch.mode.as_str(),
-                    "agent": a,
-                    "rows": rows,
-                });
+                let doc = StepsDoc {
+                    run: data.dir.display().to_string(),
+                    scenario: &data.settings.launch.scenario,
+                    mode: data.settings.launch.mode.as_str(),
+                    agent: a,
+                    rows: &rows,
+                };
                 serde_json::to_string_pretty(&doc)? + "\n"
             } else {
                 step_table(&data, a, &rows)
@@ -296,13 +325,14 @@ pub fn run(args: InspectArgs) -> Result<()> {
                 .map(|(&i, t)| agent_totals(&data, i, t, range))
                 .collect();
             if args.json {
-                let doc = serde_json::json!({
-                    "run": data.dir.display().to_string(),
-                    "scenario": data.settings.launch.scenario,
-                    "mode": data.settings.launch.mode.as_str(),
-                    "steps": {"start": range.start, "end": range.end},
-                    "agents": totals,
-                });
+                let doc = TotalsDoc {
+                    run: data.dir.display().to_string(),
+                    scenario: &data.settings.launch.scenario,
+                    mode: data.settings.launch.mode.as_str(),
+                    steps_start: range.start,
+                    steps_end: range.end,
+                    agents: &totals,
+                };
                 serde_json::to_string_pretty(&doc)? + "\n"
             } else {
                 totals_table(&data, &totals)
@@ -477,10 +507,18 @@ fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
         }
     };
     let mut s = header(data);
-    let _ = writeln!(s, "agent {a}, one row per step (error against truth at the same k)");
+    let _ = writeln!(
+        s,
+        "agent {a}, one row per step (error against truth at the same k)"
+    );
     let _ = write!(s, "{:>5} {:>9} {:>9}", "k", "x_m", "y_m");
     for &id in &ids_t {
-        let _ = write!(s, " {:>9} {:>10}", name("err", "m", id), name("trP", "m2", id));
+        let _ = write!(
+            s,
+            " {:>9} {:>10}",
+            name("err", "m", id),
+            name("trP", "m2", id)
+        );
     }
     let _ = writeln!(
         s,
@@ -488,7 +526,11 @@ fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
         "req", "active", "out", "in", "energy", "objective", "plan_us", "rej"
     );
     for r in rows {
-        let _ = write!(s, "{:>5} {:>9.1} {:>9.1}", r.k, r.position[0], r.position[1]);
+        let _ = write!(
+            s,
+            "{:>5} {:>9.1} {:>9.1}",
+            r.k, r.position[0], r.position[1]
+        );
         for &id in &ids_t {
             let t = r.targets.iter().find(|t| t.id == id);
             let _ = write!(

@@ -9,8 +9,10 @@
 
 #[allow(dead_code)] // used by the batch studies (monte-carlo, sweep)
 mod batch;
+mod bench;
 mod files;
 mod inspect;
+mod mc;
 mod plot;
 #[allow(dead_code)] // used by the batch studies
 mod progress;
@@ -59,6 +61,11 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Runs over p and seeds, in process: sweep.csv, the Pareto front and its check.
     Sweep(sweep::SweepArgs),
+    /// N seeded runs per solver, in process: runs.csv, summary.json with the
+    /// paired Wilcoxon test (paper III-C, Fig. 13).
+    MonteCarlo(mc::McArgs),
+    /// Benchmarks: `bench planner` times the solvers and measures their gaps.
+    Bench(bench::BenchArgs),
     /// One UAV process (what `colro run` spawns; same as the `agent` binary).
     #[command(hide = true)]
     Agent(agent::Args),
@@ -79,6 +86,8 @@ fn main() -> ExitCode {
         Command::Inspect(args) => inspect::run(args).map(|_| ExitCode::SUCCESS),
         Command::Plot(args) => plot::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
+        Command::MonteCarlo(args) => mc::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Bench(args) => bench::run(args).map(|_| ExitCode::SUCCESS),
         Command::Agent(args) => return agent::main_with(args),
         Command::TargetSim(args) => return target_sim::main_with(args),
     };

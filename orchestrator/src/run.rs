@@ -81,7 +81,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
             l.seed
         ))
     });
-    prepare_dir(&out, settings.n())?;
+    prepare_dir(&out)?;
     fs::write(out.join("launch.toml"), settings.to_toml()).context("writing launch.toml")?;
     let t0 = Instant::now();
     let outcome = if args.in_process {
@@ -139,21 +139,24 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     })
 }
 
-/// Create the run directory and remove the traces of an earlier run in it.
-fn prepare_dir(out: &Path, n: usize) -> Result<()> {
+/// Create the run directory and remove the files of an earlier run in it
+/// (traces, logs, summary, figures), so nothing stale mixes with the new run.
+fn prepare_dir(out: &Path) -> Result<()> {
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     for e in fs::read_dir(out)?.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
+        let path = e.path();
         let ours = name.starts_with("agent-")
             || matches!(
                 name.as_str(),
                 "truth.jsonl" | "summary.json" | "target-sim.log"
             );
-        if ours && e.path().is_file() {
-            fs::remove_file(e.path())?;
+        if ours && path.is_file() {
+            fs::remove_file(&path)?;
+        } else if name == "figures" && path.is_dir() {
+            fs::remove_dir_all(&path)?;
         }
     }
-    let _ = n;
     Ok(())
 }
 

@@ -230,6 +230,58 @@ struct Verdict<'a> {
     dominated: Vec<f64>,
     points: Vec<&'a Point>,
     references: Vec<&'a Point>,
+    /// Neighbouring p values compared seed by seed.
+    paired: Vec<Step>,
+}
+
+/// From one p to the next larger one, on the seeds both ran: the seeds are
+/// shared, so these differences are much tighter than the spread of the
+/// per-p means (which mostly reflects how hard each seed's target path is).
+#[derive(Clone, Debug, Serialize)]
+pub struct Step {
+    pub from_p: f64,
+    pub to_p: f64,
+    pub seeds: usize,
+    /// Mean over seeds of error(to_p) − error(from_p), and its standard error.
+    pub error_change_m: f64,
+    pub error_change_se: f64,
+    /// Seeds on which the larger p tracked better.
+    pub seeds_with_lower_error: usize,
+    pub energy_change: f64,
+    pub energy_change_se: f64,
+}
+
+/// Seed-by-seed differences between neighbouring p values (ascending).
+pub fn paired(rows: &[Row], ps: &[f64]) -> Vec<Step> {
+    ps.windows(2)
+        .map(|w| {
+            let of = |p: f64| -> Vec<&Row> {
+                rows.iter()
+                    .filter(|r| r.p == Some(p) && r.mode == "colro")
+                    .collect()
+            };
+            let (a, b) = (of(w[0]), of(w[1]));
+            let pairs: Vec<(&Row, &Row)> = a
+                .iter()
+                .filter_map(|x| b.iter().find(|y| y.seed == x.seed).map(|y| (*x, *y)))
+                .collect();
+            let (de, dse) = mean_se(pairs.iter().map(|(x, y)| y.mean_error_m - x.mean_error_m));
+            let (dn, dnse) = mean_se(pairs.iter().map(|(x, y)| y.energy_used - x.energy_used));
+            Step {
+                from_p: w[0],
+                to_p: w[1],
+                seeds: pairs.len(),
+                error_change_m: de,
+                error_change_se: dse,
+                seeds_with_lower_error: pairs
+                    .iter()
+                    .filter(|(x, y)| y.mean_error_m < x.mean_error_m)
+                    .count(),
+                energy_change: dn,
+                energy_change_se: dnse,
+            }
+        })
+        .collect()
 }
 
 const CRITERION: &str = "over the per-p means across seeds: point a dominates b when \
@@ -238,7 +290,12 @@ const CRITERION: &str = "over the per-p means across seeds: point a dominates b 
                          dominated by another p point";
 
 /// Parse the launch file with `sets` plus this job's own overrides.
-fn load(file: &Path, text: &str, sets: &[String], extra: &[String]) -> Result<Settings, ConfigError> {
+fn load(
+    file: &Path,
+    text: &str,
+    sets: &[String],
+    extra: &[String],
+) -> Result<Settings, ConfigError> {
     let mut all = sets.to_vec();
     all.extend_from_slice(extra);
     colro::config::parse(&file.display().to_string(), text, &all)
@@ -270,7 +327,10 @@ pub fn run(args: SweepArgs) -> Result<()> {
     }
     for mode in ["centralized", "no-comm"] {
         for s in 0..args.seeds {
-            let extra = [format!("seed={}", base_seed + s), format!("mode=\"{mode}\"")];
+            let extra = [
+                format!("seed={}", base_seed + s),
+                format!("mode=\"{mode}\""),
+            ];
             jobs.push((None, load(&args.launch, &text, &args.set, &extra)?));
         }
     }
@@ -315,6 +375,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
             .collect(),
         points: points.iter().filter(|p| p.p.is_some()).collect(),
         references: points.iter().filter(|p| p.p.is_none()).collect(),
+        paired: paired(&rows, &ps),
     };
     let json_path = out.join("sweep.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&verdict)? + "\n")
@@ -322,7 +383,12 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let png = out.join("pareto.png");
     write_pareto(&png, &scenario, args.seeds, &points)?;
     print!("{}", report(&verdict));
-    println!("wrote {}, {}, {}", csv_path.display(), json_path.display(), png.display());
+    println!(
+        "wrote {}, {}, {}",
+        csv_path.display(),
+        json_path.display(),
+        png.display()
+    );
     let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
     if lost > 0 {
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see sweep.csv)");
@@ -349,8 +415,8 @@ fn report(v: &Verdict) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>12} {:>14} {:>16} {:>10} {:>6}  {}",
-        "point", "mean_err_m", "energy_used", "messages", "duty", "dominated by"
+        "{:>12} {:>14} {:>16} {:>10} {:>6}  dominated by",
+        "point", "mean_err_m", "energy_used", "messages", "duty"
     );
     for p in v.points.iter().chain(&v.references) {
         let by = if p.p.is_none() {
@@ -376,6 +442,23 @@ fn report(v: &Verdict) -> String {
             p.link_duty
         );
     }
+    if !v.paired.is_empty() {
+        let _ = writeln!(s, "seed by seed, from one p to the next:");
+        for st in &v.paired {
+            let _ = writeln!(
+                s,
+                "  p {} -> {}: error {:+.3} ± {:.3} m (lower on {} of {} seeds), energy {:+.2} ± {:.2}",
+                st.from_p,
+                st.to_p,
+                st.error_change_m,
+                st.error_change_se,
+                st.seeds_with_lower_error,
+                st.seeds,
+                st.energy_change,
+                st.energy_change_se
+            );
+        }
+    }
     if v.non_dominated {
         let _ = writeln!(
             s,
@@ -397,7 +480,12 @@ pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
         .as_ref()
         .and_then(|j| j["scenario"].as_str().map(str::to_string))
         .unwrap_or_else(|| dir.display().to_string());
-    let seeds = rows.iter().filter(|r| r.p.is_some()).map(|r| r.seed).collect::<std::collections::BTreeSet<_>>().len();
+    let seeds = rows
+        .iter()
+        .filter(|r| r.p.is_some())
+        .map(|r| r.seed)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
     let png = out.join("pareto.png");
     write_pareto(&png, &scenario, seeds as u64, &aggregate(&rows))?;
     Ok(png)
@@ -412,7 +500,11 @@ fn read_csv(path: &Path) -> Result<Vec<Row>> {
         col("rmse_position_m")?,
         col("mean_trace_position_m2")?,
     );
-    let (cen, cmsg, cd) = (col("energy_used")?, col("messages_sent")?, col("link_duty")?);
+    let (cen, cmsg, cd) = (
+        col("energy_used")?,
+        col("messages_sent")?,
+        col("link_duty")?,
+    );
     let cl = t.column("lost_agents").ok();
     let num = |row, c| -> Result<f64> { Ok(t.number(row, c)?.unwrap_or(f64::NAN)) };
     let mut rows = Vec::new();
@@ -499,6 +591,23 @@ mod tests {
         assert!(by(0.01).is_empty() && by(0.2).is_empty());
         let nc = pts.iter().find(|x| x.mode == "no-comm").unwrap();
         assert!(nc.dominates.is_empty());
+    }
+
+    #[test]
+    fn neighbouring_p_values_are_compared_seed_by_seed() {
+        let rows = vec![
+            row(Some(0.1), "colro", 1, 5.0, 10.0),
+            row(Some(0.1), "colro", 2, 9.0, 12.0),
+            row(Some(0.5), "colro", 1, 4.0, 20.0),
+            row(Some(0.5), "colro", 2, 8.5, 30.0),
+            row(None, "centralized", 1, 1.0, 99.0),
+        ];
+        let st = paired(&rows, &[0.1, 0.5]);
+        assert_eq!(st.len(), 1);
+        assert_eq!(st[0].seeds, 2);
+        assert_eq!(st[0].seeds_with_lower_error, 2);
+        assert!((st[0].error_change_m + 0.75).abs() < 1e-12);
+        assert!((st[0].energy_change - 14.0).abs() < 1e-12);
     }
 
     #[test]

@@ -149,7 +149,34 @@ pub fn equal_aspect(x: (f64, f64), y: (f64, f64), px: (u32, u32)) -> ((f64, f64)
     let scale = (wx / pw).max(wy / ph);
     let (nx, ny) = (scale * pw, scale * ph);
     let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
-    ((cx - nx / 2.0, cx + nx / 2.0), (cy - ny / 2.0, cy + ny / 2.0))
+    (
+        (cx - nx / 2.0, cx + nx / 2.0),
+        (cy - ny / 2.0, cy + ny / 2.0),
+    )
+}
+
+/// Tick labels with as many decimals as an axis spanning `span` needs
+/// (plotters' default prints "2000.0" on a 3 km axis).
+pub fn tick_fmt(span: f64) -> impl Fn(&f64) -> String {
+    let step = span.abs() / 10.0;
+    let decimals = if step >= 1.0 || step <= 0.0 || !step.is_finite() {
+        0
+    } else {
+        (-step.log10().floor()) as usize
+    };
+    move |v: &f64| {
+        let mut s = format!("{v:.decimals$}");
+        // "8.0" says no more than "8".
+        if s.contains('.') {
+            s = s.trim_end_matches('0').trim_end_matches('.').to_string();
+        }
+        // "-0" reads as a bug.
+        if s.trim_start_matches('-').chars().all(|c| c == '0') {
+            "0".to_string()
+        } else {
+            s
+        }
+    }
 }
 
 /// A short legend swatch: a line segment in `style`.
@@ -182,6 +209,16 @@ mod tests {
         let sx = (x1 - x0) / 1000.0;
         let sy = (y1 - y0) / 500.0;
         assert!((sx - sy).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ticks_have_the_decimals_the_axis_needs() {
+        assert_eq!(tick_fmt(3000.0)(&2000.0), "2000");
+        assert_eq!(tick_fmt(3000.0)(&-0.2), "0");
+        assert_eq!(tick_fmt(1.4)(&0.2), "0.2");
+        assert_eq!(tick_fmt(6.5)(&8.0), "8");
+        assert_eq!(tick_fmt(6.5)(&2.5), "2.5");
+        assert_eq!(tick_fmt(0.05)(&0.015), "0.015");
     }
 
     #[test]

@@ -110,7 +110,12 @@ pub fn write_pareto(
             format!("{dominated} p point(s) dominated")
         }
     );
-    study::pareto(path, "Tracking error against energy over p (Pareto front)", &sub, &pts)
+    study::pareto(
+        path,
+        "Tracking error against energy over p (Pareto front)",
+        &sub,
+        &pts,
+    )
 }
 
 /// `colro run --plot`: the run's figures into RUN_DIR/figures. A figure
@@ -118,7 +123,11 @@ pub fn write_pareto(
 /// the run's failure: the run's own exit code says how the run went.
 pub fn after_run(dir: &Path, quiet: bool) {
     match write_run_figures(dir, None, &dir.join("figures")) {
-        Ok(files) if !quiet => println!("figures: {} PNG(s) in {}", files.len(), dir.join("figures").display()),
+        Ok(files) if !quiet => println!(
+            "figures: {} PNG(s) in {}",
+            files.len(),
+            dir.join("figures").display()
+        ),
         Ok(_) => {}
         Err(e) => eprintln!("colro: warning: no figures: {e:#}"),
     }

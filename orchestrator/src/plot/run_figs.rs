@@ -10,13 +10,16 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
     Area, agent_color, axis_font, dashed_swatch, draw_err, equal_aspect, extent, legend_font,
-    note_font, padded, render, swatch, target_color, tick_font, title_font,
+    note_font, padded, render, swatch, target_color, tick_fmt, tick_font, title_font,
 };
 use crate::inspect::{RunData, estimate_error};
 
 /// Chart margins and label areas, px (shared so that the plotting area's
 /// size is known before the chart is built: see `trajectories`).
 const MARGIN: u32 = 20;
+
+/// (time or x, value) points of one line.
+type Series = Vec<(f64, f64)>;
 const X_LABELS: u32 = 60;
 const Y_LABELS: u32 = 90;
 
@@ -54,11 +57,25 @@ fn subtitle(d: &RunData) -> String {
     )
 }
 
+/// The subtitle of a figure that overlays `base`: which run it is.
+fn subtitle_with(d: &RunData, base: Option<&RunData>) -> String {
+    match base {
+        Some(b) => format!(
+            "{} · baseline {} ({}, seed {})",
+            subtitle(d),
+            b.dir.display(),
+            b.settings.launch.mode.as_str(),
+            b.settings.launch.seed
+        ),
+        None => subtitle(d),
+    }
+}
+
 /// Draw a two-line title (the figure's claim, then the run) and return the
 /// area below it.
 fn titled<'a>(root: &Area<'a>, title: &str, sub: &str) -> Result<Area<'a>> {
     let area = root.titled(title, title_font()).map_err(draw_err)?;
-    Ok(area.titled(sub, note_font()).map_err(draw_err)?)
+    area.titled(sub, note_font()).map_err(draw_err)
 }
 
 fn time(d: &RunData, k: u64) -> f64 {
@@ -105,7 +122,11 @@ fn free_corner(
 }
 
 fn trajectories(root: &Area, d: &RunData) -> Result<()> {
-    let area = titled(root, "Trajectories of the targets and the UAVs", &subtitle(d))?;
+    let area = titled(
+        root,
+        "Trajectories of the targets and the UAVs",
+        &subtitle(d),
+    )?;
     let targets: Vec<(u32, Vec<(f64, f64)>)> = d
         .target_ids()
         .into_iter()
@@ -122,7 +143,11 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
     let uavs: Vec<Vec<(f64, f64)>> = d
         .agents
         .iter()
-        .map(|recs| recs.iter().map(|r| (r.position[0], r.position[1])).collect())
+        .map(|recs| {
+            recs.iter()
+                .map(|r| (r.position[0], r.position[1]))
+                .collect()
+        })
         .collect();
     let all = || {
         targets
@@ -146,8 +171,11 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
         .y_label_area_size(Y_LABELS)
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
         .map_err(draw_err)?;
+    let (fx, fy) = (tick_fmt(xr.1 - xr.0), tick_fmt(yr.1 - yr.0));
     chart
         .configure_mesh()
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
         .x_desc("x (m)")
         .y_desc("y (m)")
         .axis_desc_style(axis_font())
@@ -196,7 +224,10 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
     chart
         .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
         .map_err(draw_err)?
-        .label(format!("end (k = {})", d.settings.launch.steps.saturating_sub(1)))
+        .label(format!(
+            "end (k = {})",
+            d.settings.launch.steps.saturating_sub(1)
+        ))
         .legend(|c| Circle::new((c.0 + 12, c.1), 6, BLACK.filled()));
     chart
         .configure_series_labels()
@@ -268,8 +299,10 @@ fn links(root: &Area, d: &RunData) -> Result<()> {
             .y_label_area_size(left)
             .build_cartesian_2d(0.0..t_end, -0.2..1.2)
             .map_err(draw_err)?;
+        let fx = tick_fmt(t_end);
         let mut mesh = chart.configure_mesh();
-        mesh.y_labels(if tall { 2 } else { 0 })
+        mesh.x_label_formatter(&fx)
+            .y_labels(if tall { 2 } else { 0 })
             .y_label_formatter(&|v: &f64| {
                 if (v - 1.0).abs() < 1e-9 {
                     "1".into()
@@ -283,10 +316,12 @@ fn links(root: &Area, d: &RunData) -> Result<()> {
             .axis_desc_style(axis_font())
             .light_line_style(RGBColor(240, 240, 240))
             .bold_line_style(RGBColor(225, 225, 225));
+        // Upper rows keep the time grid but not its numbers.
+        let blank = |_: &f64| String::new();
         if last {
             mesh.x_desc("time (s)");
         } else {
-            mesh.x_labels(0);
+            mesh.x_label_formatter(&blank);
         }
         mesh.draw().map_err(draw_err)?;
         // Shade the active stretches, then draw the 0/1 step line over them.
@@ -352,8 +387,8 @@ fn error_series(d: &RunData, a: usize, id: u32) -> Vec<(f64, f64)> {
 
 /// Series with identical values (every centralized UAV holds the same
 /// estimate) are drawn once, labelled with all their agents.
-fn dedup(series: Vec<(usize, Vec<(f64, f64)>)>) -> Vec<(Vec<usize>, Vec<(f64, f64)>)> {
-    let mut out: Vec<(Vec<usize>, Vec<(f64, f64)>)> = Vec::new();
+fn dedup(series: Vec<(usize, Series)>) -> Vec<(Vec<usize>, Series)> {
+    let mut out: Vec<(Vec<usize>, Series)> = Vec::new();
     for (i, s) in series {
         let same = out.iter_mut().find(|(_, o)| {
             o.len() == s.len()
@@ -387,7 +422,7 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
         ),
         None => format!("Normed location error of target {id} at each UAV"),
     };
-    let area = titled(root, &title, &subtitle(d))?;
+    let area = titled(root, &title, &subtitle_with(d, base))?;
     let ours = dedup(
         (0..d.settings.n())
             .map(|a| (a, error_series(d, a, id)))
@@ -402,18 +437,27 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
             )
         })
         .unwrap_or_default();
-    let pts = || ours.iter().chain(&theirs).flat_map(|(_, s)| s.iter().copied());
+    let pts = || {
+        ours.iter()
+            .chain(&theirs)
+            .flat_map(|(_, s)| s.iter().copied())
+    };
     let t_end = time(d, d.settings.launch.steps)
         .max(base.map_or(0.0, |b| time(b, b.settings.launch.steps)));
-    let y_max = extent(pts().map(|p| p.1)).map_or(1.0, |(_, hi)| hi * 1.08).max(1e-3);
+    let y_max = extent(pts().map(|p| p.1))
+        .map_or(1.0, |(_, hi)| hi * 1.08)
+        .max(1e-3);
     let mut chart = ChartBuilder::on(&area)
         .margin(MARGIN)
         .x_label_area_size(X_LABELS)
         .y_label_area_size(Y_LABELS)
         .build_cartesian_2d(0.0..t_end, 0.0..y_max)
         .map_err(draw_err)?;
+    let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
     chart
         .configure_mesh()
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
         .x_desc("time (s)")
         .y_desc("normed position error |p̂ − p| (m)")
         .axis_desc_style(axis_font())
@@ -465,7 +509,7 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
 /// Swarm totals over time: cumulative measurement messages sent and battery
 /// spent (sum over UAVs of E0 − energy left; an agent's last known value
 /// carries over a step it has no record for).
-fn cumulative(d: &RunData) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+fn cumulative(d: &RunData) -> (Series, Series) {
     let e0 = d.settings.launch.uav.battery;
     let last_k = d.agents.iter().flatten().map(|r| r.k).max();
     let Some(last_k) = last_k else {
@@ -499,20 +543,30 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
         Some(b) => format!("Communication cost: {} vs {}", d.label(), b.label()),
         None => "Communication cost over time (swarm total)".into(),
     };
-    let area = titled(root, &title, &subtitle(d))?;
+    let area = titled(root, &title, &subtitle_with(d, base))?;
     let (m1, e1) = cumulative(d);
     let (m2, e2) = base.map(cumulative).unwrap_or_default();
     let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
-    let t_end = m1
-        .iter()
-        .chain(&m2)
-        .map(|p| p.0)
-        .fold(time(d, 1), f64::max);
+    let t_end = m1.iter().chain(&m2).map(|p| p.0).fold(time(d, 1), f64::max);
     let panels = [
-        (&top, &m1, &m2, "messages sent (cumulative)", false),
-        (&bottom, &e1, &e2, "energy used (link-cost units)", true),
+        (
+            &top,
+            &m1,
+            &m2,
+            "messages sent (cumulative)",
+            false,
+            "messages",
+        ),
+        (
+            &bottom,
+            &e1,
+            &e2,
+            "energy used (link-cost units)",
+            true,
+            "units",
+        ),
     ];
-    for (panel, ours, theirs, ylabel, last) in panels {
+    for (panel, ours, theirs, ylabel, last, unit) in panels {
         let y_max = extent(ours.iter().chain(theirs.iter()).map(|p| p.1))
             .map_or(1.0, |(_, hi)| hi * 1.08)
             .max(1.0);
@@ -523,8 +577,11 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
             .y_label_area_size(Y_LABELS)
             .build_cartesian_2d(0.0..t_end, 0.0..y_max)
             .map_err(draw_err)?;
+        let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
         let mut mesh = chart.configure_mesh();
-        mesh.y_desc(ylabel)
+        mesh.x_label_formatter(&fx)
+            .y_label_formatter(&fy)
+            .y_desc(ylabel)
             .axis_desc_style(axis_font())
             .label_style(tick_font())
             .light_line_style(RGBColor(235, 235, 235));
@@ -533,18 +590,34 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
         }
         mesh.draw().map_err(draw_err)?;
         let fin = |s: &[(f64, f64)]| s.last().map_or(0.0, |p| p.1);
+        // Counts print as integers, energies with the link cost's decimals.
+        let total = |v: f64| {
+            if v.fract() == 0.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.2}")
+            }
+        };
         let st = agent_color(0).stroke_width(3);
         chart
             .draw_series(LineSeries::new(ours.iter().copied(), st))
             .map_err(draw_err)?
-            .label(format!("{}: {:.1} in total", d.label(), fin(ours)))
+            .label(format!(
+                "{}: {} {unit} in total",
+                d.label(),
+                total(fin(ours))
+            ))
             .legend(swatch(st));
         if let Some(b) = base {
             let st = BLACK.stroke_width(3);
             chart
                 .draw_series(DashedLineSeries::new(theirs.iter().copied(), 10, 6, st))
                 .map_err(draw_err)?
-                .label(format!("{}: {:.1} in total", b.label(), fin(theirs)))
+                .label(format!(
+                    "{}: {} {unit} in total",
+                    b.label(),
+                    total(fin(theirs))
+                ))
                 .legend(dashed_swatch!(st));
         }
         // The curves rise to the right: the upper left stays free.
@@ -584,10 +657,11 @@ mod tests {
             pos,
             SeriesLabelPosition::UpperLeft | SeriesLabelPosition::LowerRight
         ));
+        // Data across the top right: anywhere but the upper right.
         let high_right = (0..100).map(|i| (50.0 + i as f64 / 2.0, 90.0));
-        assert!(matches!(
+        assert!(!matches!(
             free_corner(high_right, (0.0, 100.0), (0.0, 100.0)),
-            SeriesLabelPosition::LowerLeft | SeriesLabelPosition::LowerRight
+            SeriesLabelPosition::UpperRight
         ));
     }
 }

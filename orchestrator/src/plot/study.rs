@@ -9,8 +9,8 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
-    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render,
-    swatch, tick_font, title_font,
+    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render, swatch,
+    tick_fmt, tick_font, title_font,
 };
 use colro::metrics::quantile;
 
@@ -28,7 +28,10 @@ impl Csv {
     pub fn read(path: &Path) -> Result<Csv> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
         let Some((_, head)) = lines.next() else {
             bail!("{}: empty (expected a header line)", path.display());
         };
@@ -158,7 +161,11 @@ fn mc_figure(root: &Area, groups: &[(String, Vec<f64>)], dir: &Path) -> Result<(
         .map_err(draw_err)?;
     let area = area
         .titled(
-            &format!("{} · {total} runs", dir.display()),
+            &format!(
+                "{} · {total} runs · box: quartiles, bar: median, ×: mean, \
+                 whiskers: 1.5 IQR, ○: outliers",
+                dir.display()
+            ),
             note_font(),
         )
         .map_err(draw_err)?;
@@ -176,8 +183,10 @@ fn mc_figure(root: &Area, groups: &[(String, Vec<f64>)], dir: &Path) -> Result<(
         .y_label_area_size(90)
         .build_cartesian_2d(-0.5..n as f64 - 0.5, yr.0..yr.1)
         .map_err(draw_err)?;
+    let fy = tick_fmt(yr.1 - yr.0);
     chart
         .configure_mesh()
+        .y_label_formatter(&fy)
         .disable_x_mesh()
         .x_labels(0)
         .x_desc("solver")
@@ -216,7 +225,11 @@ fn mc_figure(root: &Area, groups: &[(String, Vec<f64>)], dir: &Path) -> Result<(
                 .map_err(draw_err)?;
         }
         chart
-            .draw_series(s.outliers.iter().map(|&o| Circle::new((x, o), 4, c.stroke_width(2))))
+            .draw_series(
+                s.outliers
+                    .iter()
+                    .map(|&o| Circle::new((x, o), 4, c.stroke_width(2))),
+            )
             .map_err(draw_err)?;
         chart
             .draw_series([Cross::new((x, s.mean), 6, BLACK.stroke_width(2))])
@@ -228,20 +241,14 @@ fn mc_figure(root: &Area, groups: &[(String, Vec<f64>)], dir: &Path) -> Result<(
         left.draw_text(name, &font, (px - ox, py - oy + 10))
             .map_err(draw_err)?;
     }
-    let (lw, lh) = left.dim_in_pixel();
-    let _ = lw;
-    left.draw_text(
-        "box: quartiles · bar: median · ×: mean · whiskers: 1.5 IQR · ○: outliers",
-        &note_font().pos(Pos::new(HPos::Left, VPos::Bottom)),
-        (100, lh as i32 - 4),
-    )
-    .map_err(draw_err)?;
     histogram(&right, groups, yr)
 }
 
 fn histogram(area: &Area, groups: &[(String, Vec<f64>)], range: (f64, f64)) -> Result<()> {
     let total: usize = groups.iter().map(|g| g.1.len()).max().unwrap_or(1);
-    let bins = ((total as f64).sqrt().ceil() as usize).clamp(5, 30);
+    // About 1.5·√n bins: enough to show the shape of 100 runs (Fig. 13)
+    // without a comb of empty bins.
+    let bins = ((1.5 * (total as f64).sqrt()).ceil() as usize).clamp(5, 40);
     let width = (range.1 - range.0) / bins as f64;
     let counts: Vec<Vec<usize>> = groups
         .iter()
@@ -261,8 +268,10 @@ fn histogram(area: &Area, groups: &[(String, Vec<f64>)], range: (f64, f64)) -> R
         .y_label_area_size(80)
         .build_cartesian_2d(range.0..range.1, 0.0..y_max.max(1.0))
         .map_err(draw_err)?;
+    let fx = tick_fmt(range.1 - range.0);
     chart
         .configure_mesh()
+        .x_label_formatter(&fx)
         .x_desc("mean normed error per run (m)")
         .y_desc("runs")
         .y_label_formatter(&|v| format!("{v:.0}"))
@@ -274,10 +283,15 @@ fn histogram(area: &Area, groups: &[(String, Vec<f64>)], range: (f64, f64)) -> R
     for (g, ((name, xs), c)) in groups.iter().zip(&counts).enumerate() {
         let col = agent_color(g);
         chart
-            .draw_series(c.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, &n)| {
-                let x0 = range.0 + b as f64 * width;
-                Rectangle::new([(x0, 0.0), (x0 + width, n as f64)], col.mix(0.3).filled())
-            }))
+            .draw_series(
+                c.iter()
+                    .enumerate()
+                    .filter(|(_, n)| **n > 0)
+                    .map(|(b, &n)| {
+                        let x0 = range.0 + b as f64 * width;
+                        Rectangle::new([(x0, 0.0), (x0 + width, n as f64)], col.mix(0.3).filled())
+                    }),
+            )
             .map_err(draw_err)?;
         // Outlined as a step curve so that overlapping solvers stay legible.
         let mut outline = vec![(range.0, 0.0)];
@@ -345,8 +359,11 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
             .y_label_area_size(90)
             .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
             .map_err(draw_err)?;
+        let (fx, fy) = (tick_fmt(xr.1 - xr.0), tick_fmt(yr.1 - yr.0));
         chart
             .configure_mesh()
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy)
             .x_desc("mean energy used per run, swarm total (link-cost units)")
             .y_desc("mean normed position error (m)")
             .axis_desc_style(axis_font())
@@ -363,11 +380,17 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
             chart
                 .draw_series([
                     PathElement::new(
-                        vec![(p.energy - p.energy_se, p.error_m), (p.energy + p.energy_se, p.error_m)],
+                        vec![
+                            (p.energy - p.energy_se, p.error_m),
+                            (p.energy + p.energy_se, p.error_m),
+                        ],
                         grey.stroke_width(1),
                     ),
                     PathElement::new(
-                        vec![(p.energy, p.error_m - p.error_se), (p.energy, p.error_m + p.error_se)],
+                        vec![
+                            (p.energy, p.error_m - p.error_se),
+                            (p.energy, p.error_m + p.error_se),
+                        ],
                         grey.stroke_width(1),
                     ),
                 ])
@@ -375,7 +398,10 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
         }
         let st = blue.stroke_width(2);
         chart
-            .draw_series(LineSeries::new(front.iter().map(|p| (p.energy, p.error_m)), st))
+            .draw_series(LineSeries::new(
+                front.iter().map(|p| (p.energy, p.error_m)),
+                st,
+            ))
             .map_err(draw_err)?
             .label("colro, one point per p (mean over seeds ± 1 s.e.)")
             .legend(swatch(st));
@@ -409,8 +435,9 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
                     .legend(move |c| TriangleMarker::new((c.0 + 12, c.1), 8, orange.filled()));
             } else {
                 chart
-                    .draw_series([EmptyElement::at(at)
-                        + Rectangle::new([(-8, -8), (8, 8)], green.filled())])
+                    .draw_series([
+                        EmptyElement::at(at) + Rectangle::new([(-8, -8), (8, 8)], green.filled())
+                    ])
                     .map_err(draw_err)?
                     .label(format!("{} (every link, every step)", p.label))
                     .legend(move |c| {
@@ -418,18 +445,27 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
                     });
             }
         }
-        // Name every point beside it.
+        // Name every point beside it: p values above their points, the
+        // references below theirs, since a reference usually sits next to
+        // an extreme p (no-comm by the smallest, centralized by p = 1).
         for p in points {
             let (x, y) = chart.backend_coord(&(p.energy, p.error_m));
             let (ox, oy) = area.get_base_pixel();
-            let text = match p.p {
-                Some(v) => format!("p = {v}"),
-                None => p.label.clone(),
+            let (text, v, dy) = match p.p {
+                Some(v) => (format!("p = {v}"), VPos::Bottom, -8),
+                None => (p.label.clone(), VPos::Top, 10),
+            };
+            // Near the right edge the name goes to the left of its point.
+            let right_edge = chart.backend_coord(&(xr.1, yr.0)).0;
+            let (h, dx) = if right_edge - x < 130 {
+                (HPos::Right, -10)
+            } else {
+                (HPos::Left, 10)
             };
             area.draw_text(
                 &text,
-                &tick_font().pos(Pos::new(HPos::Left, VPos::Bottom)),
-                (x - ox + 10, y - oy - 8),
+                &tick_font().pos(Pos::new(h, v)),
+                (x - ox + dx, y - oy + dy),
             )
             .map_err(draw_err)?;
         }

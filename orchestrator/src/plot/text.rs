@@ -64,7 +64,11 @@ impl DrawingBackend for Canvas<'_> {
     fn present(&mut self) -> Result<(), DrawingErrorKind<Error>> {
         self.inner.present()
     }
-    fn draw_pixel(&mut self, p: BackendCoord, c: BackendColor) -> Result<(), DrawingErrorKind<Error>> {
+    fn draw_pixel(
+        &mut self,
+        p: BackendCoord,
+        c: BackendColor,
+    ) -> Result<(), DrawingErrorKind<Error>> {
         self.inner.draw_pixel(p, c)
     }
     fn draw_line<S: BackendStyle>(
@@ -130,7 +134,8 @@ impl DrawingBackend for Canvas<'_> {
                 caret += f.kern(p, id);
             }
             prev = Some(id);
-            let glyph = id.with_scale_and_position(PxScale::from(size), point(caret + dx, baseline + dy));
+            let glyph =
+                id.with_scale_and_position(PxScale::from(size), point(caret + dx, baseline + dy));
             caret += f.h_advance(id);
             let Some(outline) = font().outline_glyph(glyph) else {
                 continue; // a space

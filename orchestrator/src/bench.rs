@@ -1,0 +1,299 @@
+//! `colro bench planner [--json]`: decision time and optimality of the
+//! solvers on a fixed, seeded set of planning instances
+//! (`colro::planner::exhaustive::instance`: UAVs spread around one target,
+//! a mid-run prior covariance, every peer available).
+//!
+//! Groups: n = 3 with H = 3, where `exhaustive` gives the reference optimum
+//! and the gap of every other solver to it, and n = 3, 5, 9, 16, 32 with
+//! H = 6 (the paper's horizon). Solvers: `dp`; `pso` at its launch-file
+//! defaults (the paper-like budget); `pso@dp` — the same swarm with as many
+//! generations as make particles × iterations ≈ dp's evaluations on that
+//! instance, i.e. PSO given dp's budget; `exhaustive` where feasible.
+//! Times are wall-clock medians and 99th percentiles over repeated
+//! decisions (each repeat the same seeded decision), ratios are against dp
+//! in the same run. Timing belongs here, never in tests: the machine is
+//! shared and noisy.
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+use colro::config::PlannerCfg;
+use colro::metrics::quantile;
+use colro::nbo::Problem;
+use colro::planner::dp::Dp;
+use colro::planner::exhaustive::{self, Exhaustive, instance};
+use colro::planner::pso::Pso;
+use colro::planner::{LinkPolicy, Planner, Solution};
+use colro::rng::stream;
+use serde::Serialize;
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchWhat {
+    /// Planner decision times and optimality gaps on seeded instances.
+    Planner(PlannerBenchArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlannerBenchArgs {
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Seeded instances per group.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub variants: u64,
+    /// Least repeats of each decision (more for fast ones, up to ~50 ms
+    /// of repeats per decision, at most 50).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
+    pub repeats: u64,
+}
+
+/// One solver on one group of instances.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub n: usize,
+    pub horizon: usize,
+    pub solver: String,
+    pub instances: usize,
+    pub median_us: f64,
+    pub p99_us: f64,
+    pub mean_objective: f64,
+    pub mean_evaluations: f64,
+    /// Mean and worst (objective − optimum)/optimum over the instances, %,
+    /// when the exhaustive optimum exists.
+    pub gap_mean_pct: Option<f64>,
+    pub gap_max_pct: Option<f64>,
+    /// This solver's median time over dp's.
+    pub time_vs_dp: f64,
+    /// Mean over instances of objective / dp's objective.
+    pub objective_vs_dp: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    variants: u64,
+    pso_particles: usize,
+    pso_iterations: usize,
+    rows: Vec<Row>,
+}
+
+/// Repeat one decision: the solution (the same every time: seeded) and
+/// the wall time of each repeat, µs.
+fn time_decision(
+    planner: &mut dyn Planner,
+    prob: &Problem,
+    seed: u64,
+    min_repeats: u64,
+    times: &mut Vec<f64>,
+) -> Solution {
+    let mut total = 0.0;
+    let mut reps = 0;
+    loop {
+        let mut rng = stream(seed, "planner", prob.me as u64);
+        let t = Instant::now();
+        let sol = planner.plan(prob, LinkPolicy::Free, &mut rng, None);
+        let us = t.elapsed().as_secs_f64() * 1e6;
+        times.push(us);
+        total += us;
+        reps += 1;
+        if reps >= min_repeats && (total >= 50_000.0 || reps >= 50) {
+            return sol;
+        }
+    }
+}
+
+struct Acc {
+    name: String,
+    times: Vec<f64>,
+    objectives: Vec<f64>,
+    evaluations: Vec<f64>,
+}
+
+impl Acc {
+    fn new(name: &str) -> Self {
+        Acc {
+            name: name.into(),
+            times: Vec::new(),
+            objectives: Vec::new(),
+            evaluations: Vec::new(),
+        }
+    }
+    fn push(&mut self, s: &Solution) {
+        self.objectives.push(s.eval.objective);
+        self.evaluations.push(s.evaluations as f64);
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Measure one (n, H) group.
+fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<Row> {
+    let with_exhaustive = exhaustive::feasible(n - 1, h);
+    let mut dp = Dp::new(
+        cfg.beam_width,
+        cfg.centroid_rounds,
+        cfg.centroid_step,
+        cfg.max_offset,
+    );
+    let pso_with = |iterations: usize| {
+        Pso::new(
+            cfg.pso_inertia,
+            cfg.pso_c1,
+            cfg.pso_c2,
+            cfg.pso_particles,
+            iterations,
+            cfg.pso_vmax,
+            cfg.pso_vmax_binary,
+            cfg.max_offset,
+        )
+    };
+    let mut pso = pso_with(cfg.pso_iterations);
+    let mut ex = Exhaustive::new(
+        dp.clone(),
+        cfg.centroid_step,
+        3 * cfg.centroid_rounds,
+        cfg.max_offset,
+    );
+    let mut accs = vec![Acc::new("dp"), Acc::new("pso"), Acc::new("pso@dp")];
+    if with_exhaustive {
+        accs.push(Acc::new("exhaustive"));
+    }
+    for v in 0..args.variants {
+        let prob = instance(n, h, v);
+        let seed = 1000 + v;
+        let d = time_decision(&mut dp, &prob, seed, args.repeats, &mut accs[0].times);
+        accs[0].push(&d);
+        let s = time_decision(&mut pso, &prob, seed, args.repeats, &mut accs[1].times);
+        accs[1].push(&s);
+        // PSO given dp's budget on this instance (its 2 constant-policy
+        // checks aside).
+        let iters = ((d.evaluations as f64 / cfg.pso_particles as f64).round() as usize).max(1);
+        let mut matched = pso_with(iters);
+        let m = time_decision(&mut matched, &prob, seed, args.repeats, &mut accs[2].times);
+        accs[2].push(&m);
+        if with_exhaustive {
+            // The optimum is needed once; its time from the minimum repeats.
+            let x = time_decision(&mut ex, &prob, seed, 1, &mut accs[3].times);
+            accs[3].push(&x);
+        }
+    }
+    let opt: Option<Vec<f64>> = with_exhaustive.then(|| accs[3].objectives.clone());
+    let dp_obj = accs[0].objectives.clone();
+    let dp_med = quantile(&mut accs[0].times.clone(), 0.5);
+    accs.iter_mut()
+        .map(|a| {
+            let gaps: Option<Vec<f64>> = opt.as_ref().map(|o| {
+                a.objectives
+                    .iter()
+                    .zip(o)
+                    .map(|(x, y)| 100.0 * (x - y) / y.abs().max(1e-12))
+                    .collect()
+            });
+            let med = quantile(&mut a.times, 0.5);
+            Row {
+                n,
+                horizon: h,
+                solver: a.name.clone(),
+                instances: a.objectives.len(),
+                median_us: med,
+                p99_us: quantile(&mut a.times, 0.99),
+                mean_objective: mean(&a.objectives),
+                mean_evaluations: mean(&a.evaluations),
+                gap_mean_pct: gaps.as_ref().map(|g| mean(g)),
+                gap_max_pct: gaps
+                    .as_ref()
+                    .map(|g| g.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+                time_vs_dp: med / dp_med,
+                objective_vs_dp: mean(
+                    &a.objectives
+                        .iter()
+                        .zip(&dp_obj)
+                        .map(|(x, y)| x / y)
+                        .collect::<Vec<_>>(),
+                ),
+            }
+        })
+        .collect()
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    match args.what {
+        BenchWhat::Planner(a) => planner(a),
+    }
+}
+
+fn planner(args: PlannerBenchArgs) -> Result<()> {
+    let cfg = PlannerCfg::default();
+    let mut rows = Vec::new();
+    for (n, h) in [(3, 3), (3, 6), (5, 6), (9, 6), (16, 6), (32, 6)] {
+        if !args.json {
+            eprintln!("bench planner: n = {n}, H = {h} …");
+        }
+        rows.extend(group(n, h, &args, &cfg));
+    }
+    let report = Report {
+        variants: args.variants,
+        pso_particles: cfg.pso_particles,
+        pso_iterations: cfg.pso_iterations,
+        rows,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", table(&report));
+    }
+    Ok(())
+}
+
+fn table(r: &Report) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "colro bench planner: {} seeded instances per group; pso = {} particles × {} iterations, \
+         pso@dp = dp's evaluations",
+        r.variants, r.pso_particles, r.pso_iterations
+    );
+    let _ = writeln!(
+        o,
+        "{:>3} {:>2} {:>11} {:>11} {:>11} {:>10} {:>9} {:>9} {:>9} {:>8} {:>8}",
+        "n",
+        "H",
+        "solver",
+        "median_us",
+        "p99_us",
+        "objective",
+        "evals",
+        "gap_mean%",
+        "gap_max%",
+        "time/dp",
+        "obj/dp"
+    );
+    let pct = |x: Option<f64>| x.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into());
+    for row in &r.rows {
+        let _ = writeln!(
+            o,
+            "{:>3} {:>2} {:>11} {:>11.0} {:>11.0} {:>10.3} {:>9.0} {:>9} {:>9} {:>8.2} {:>8.4}",
+            row.n,
+            row.horizon,
+            row.solver,
+            row.median_us,
+            row.p99_us,
+            row.mean_objective,
+            row.mean_evaluations,
+            pct(row.gap_mean_pct),
+            pct(row.gap_max_pct),
+            row.time_vs_dp,
+            row.objective_vs_dp
+        );
+    }
+    o
+}

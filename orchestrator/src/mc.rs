@@ -1,0 +1,549 @@
+//! `colro monte-carlo LAUNCH --runs N`: the paper's solver study (III-C,
+//! Fig. 13). Every solver runs the same N seeds — run r uses seed = launch
+//! seed + r for every solver, so truth and sensor noise (which depend on the
+//! seed alone) are common random numbers and the solvers are compared pair
+//! by pair. Runs go in process, in parallel over the cores.
+//!
+//! Writes `DIR/runs.csv` (one row per run and solver; `colro plot DIR` reads
+//! it for Fig. 13), `DIR/summary.json` (per solver: mean and sd of each run's
+//! average normed position error and RMSE, mean planning time and
+//! evaluations; a paired Wilcoxon signed-rank test on the per-run errors
+//! between each pair of solvers, `colro::stats`) and `DIR/launch.toml` (the
+//! resolved launch file before the per-run seed and solver), and prints a
+//! short table.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use colro::config::{ConfigError, Settings};
+use colro::metrics::Summary;
+use colro::stats::{Wilcoxon, mean, sd, wilcoxon_signed_rank};
+use serde::{Deserialize, Serialize};
+
+use crate::{batch, progress};
+
+#[derive(Args, Debug)]
+pub struct McArgs {
+    /// Launch file (TOML).
+    pub launch: PathBuf,
+    /// Runs per solver: seeds launch seed + 0, …, + N−1.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub runs: u64,
+    /// Output directory (default: runs/<scenario>-mc).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Solvers to compare, comma-separated (planner.solver values).
+    #[arg(long, value_delimiter = ',', default_value = "dp,pso")]
+    pub solvers: Vec<String>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub threads: Option<u64>,
+    /// Override any launch-file key for every run, e.g. `--set steps=50`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Don't print the table.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The header of runs.csv; `colro plot` reads these columns by name.
+pub const HEADER: &str = "solver,run,seed,mean_error_m,rmse_position_m,mean_trace_position_m2,\
+                          link_duty,messages_sent,energy_used,planner_median_us,planner_p99_us,\
+                          evaluations_mean";
+
+/// Mean and sample standard deviation over the runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeanSd {
+    pub mean: f64,
+    pub sd: f64,
+}
+
+impl MeanSd {
+    fn of(xs: &[f64]) -> Self {
+        MeanSd {
+            mean: mean(xs),
+            sd: sd(xs),
+        }
+    }
+}
+
+/// One solver over all runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    pub solver: String,
+    pub runs: usize,
+    /// Each run's average normed position error (totals.mean_error_m), m.
+    pub mean_error_m: MeanSd,
+    pub rmse_position_m: MeanSd,
+    pub mean_trace_position_m2: f64,
+    pub link_duty: f64,
+    pub messages_sent: f64,
+    pub energy_used: f64,
+    /// Mean over runs of each run's median planner wall time, µs.
+    pub planner_median_us: f64,
+    /// Mean over runs of each run's 99th-percentile planner time, µs.
+    pub planner_p99_us: f64,
+    /// Mean objective evaluations per decision.
+    pub evaluations_mean: f64,
+    /// Runs in which an agent was lost (none expected in process).
+    pub runs_with_lost_agents: usize,
+}
+
+/// The paired test of solver `a` against `b` on the per-run mean errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Paired {
+    pub a: String,
+    pub b: String,
+    pub metric: String,
+    /// Runs in which a's error was strictly below b's, and the reverse.
+    pub a_lower_runs: usize,
+    pub b_lower_runs: usize,
+    /// Mean over runs of error(a) − error(b), m.
+    pub mean_difference_m: f64,
+    pub test: Wilcoxon,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct McSummary {
+    pub launch: String,
+    pub scenario: String,
+    pub base_seed: u64,
+    pub runs: u64,
+    pub steps: u64,
+    pub n: usize,
+    pub threads: usize,
+    pub wall_s: f64,
+    pub solvers: Vec<SolverStats>,
+    pub paired: Vec<Paired>,
+}
+
+/// One line of runs.csv.
+fn csv_row(solver: &str, run: u64, s: &Summary) -> String {
+    let t = &s.totals;
+    format!(
+        "{solver},{run},{},{},{},{},{},{},{},{},{},{}",
+        s.seed,
+        t.mean_error_m,
+        t.rmse_position_m,
+        t.mean_trace_position_m2,
+        t.link_duty,
+        t.messages_sent,
+        t.energy_used,
+        t.planner.median_us,
+        t.planner.p99_us,
+        t.planner.mean_evaluations
+    )
+}
+
+fn solver_stats(solver: &str, runs: &[&Summary]) -> SolverStats {
+    let col = |f: &dyn Fn(&Summary) -> f64| -> Vec<f64> { runs.iter().map(|s| f(s)).collect() };
+    SolverStats {
+        solver: solver.to_string(),
+        runs: runs.len(),
+        mean_error_m: MeanSd::of(&col(&|s| s.totals.mean_error_m)),
+        rmse_position_m: MeanSd::of(&col(&|s| s.totals.rmse_position_m)),
+        mean_trace_position_m2: mean(&col(&|s| s.totals.mean_trace_position_m2)),
+        link_duty: mean(&col(&|s| s.totals.link_duty)),
+        messages_sent: mean(&col(&|s| s.totals.messages_sent as f64)),
+        energy_used: mean(&col(&|s| s.totals.energy_used)),
+        planner_median_us: mean(&col(&|s| s.totals.planner.median_us)),
+        planner_p99_us: mean(&col(&|s| s.totals.planner.p99_us)),
+        evaluations_mean: mean(&col(&|s| s.totals.planner.mean_evaluations)),
+        runs_with_lost_agents: runs.iter().filter(|s| !s.lost_agents.is_empty()).count(),
+    }
+}
+
+/// Pairwise tests in the order the solvers were given.
+pub fn paired_tests(names: &[String], errors: &[Vec<f64>]) -> Vec<Paired> {
+    let mut out = Vec::new();
+    for i in 0..names.len() {
+        for j in i + 1..names.len() {
+            let (a, b) = (&errors[i], &errors[j]);
+            let diffs: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+            out.push(Paired {
+                a: names[i].clone(),
+                b: names[j].clone(),
+                metric: "mean_error_m".into(),
+                a_lower_runs: diffs.iter().filter(|d| **d < 0.0).count(),
+                b_lower_runs: diffs.iter().filter(|d| **d > 0.0).count(),
+                mean_difference_m: mean(&diffs),
+                test: wilcoxon_signed_rank(a, b),
+            });
+        }
+    }
+    out
+}
+
+/// A bad command line, reported as a configuration error (exit code 2).
+fn bad_arg(key: &str, reason: String) -> ConfigError {
+    ConfigError::Invalid {
+        file: "command line".into(),
+        key: key.into(),
+        reason,
+    }
+}
+
+/// The validated settings of each solver (seed still the launch file's).
+fn load_solvers(args: &McArgs, text: &str) -> Result<Vec<(String, Settings)>> {
+    let file = args.launch.display().to_string();
+    if args.solvers.is_empty() {
+        return Err(bad_arg("--solvers", "no solver given".into()).into());
+    }
+    let mut out: Vec<(String, Settings)> = Vec::new();
+    for name in &args.solvers {
+        let name = name.trim();
+        let mut sets = args.set.clone();
+        sets.push(format!("planner.solver={}", toml_string(name)));
+        let settings = colro::config::parse(&file, text, &sets)
+            .with_context(|| format!("--solvers: solver `{name}`"))?;
+        let canonical = settings.launch.planner.solver.as_str().to_string();
+        if out.iter().any(|(n, _)| *n == canonical) {
+            return Err(bad_arg("--solvers", format!("solver `{canonical}` given twice")).into());
+        }
+        out.push((canonical, settings));
+    }
+    Ok(out)
+}
+
+/// A TOML basic string for an override value (quotes and backslashes escaped).
+fn toml_string(s: &str) -> String {
+    format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+pub fn run(args: McArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&args.launch).map_err(|e| ConfigError::Parse {
+        file: args.launch.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })?;
+    let base = colro::config::parse(&args.launch.display().to_string(), &text, &args.set)?;
+    let solvers = load_solvers(&args, &text)?;
+    let base_seed = base.launch.seed;
+    if base_seed.checked_add(args.runs - 1).is_none() {
+        return Err(bad_arg(
+            "--runs",
+            format!("seed {base_seed} + {} runs overflows a u64", args.runs),
+        )
+        .into());
+    }
+    let scenario = base.launch.scenario.clone();
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-mc")));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("launch.toml"), base.to_toml()).context("writing launch.toml")?;
+
+    // Run r of every solver side by side, so that a study cut short still
+    // has pairs, and the bar moves evenly.
+    let mut jobs: Vec<Settings> = Vec::new();
+    for r in 0..args.runs {
+        for (_, s) in &solvers {
+            let mut job = s.clone();
+            job.launch.seed = base_seed + r;
+            jobs.push(job);
+        }
+    }
+    let threads = args
+        .threads
+        .map(|t| t as usize)
+        .unwrap_or_else(batch::default_threads);
+    let bar = progress::bar(jobs.len() as u64, "monte-carlo");
+    let t0 = Instant::now();
+    let summaries = batch::run_all(&jobs, threads, &|done, _| bar.set_position(done as u64));
+    bar.finish_and_clear();
+    let wall_s = t0.elapsed().as_secs_f64();
+
+    let k = solvers.len();
+    let names: Vec<String> = solvers.iter().map(|(n, _)| n.clone()).collect();
+    let mut csv = String::from(HEADER) + "\n";
+    for (idx, s) in summaries.iter().enumerate() {
+        let (r, si) = (idx / k, idx % k);
+        csv += &csv_row(&names[si], r as u64, s);
+        csv.push('\n');
+    }
+    let csv_path = out.join("runs.csv");
+    std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
+
+    let per_solver: Vec<Vec<&Summary>> = (0..k)
+        .map(|si| summaries.iter().skip(si).step_by(k).collect())
+        .collect();
+    let errors: Vec<Vec<f64>> = per_solver
+        .iter()
+        .map(|v| v.iter().map(|s| s.totals.mean_error_m).collect())
+        .collect();
+    let summary = McSummary {
+        launch: args.launch.display().to_string(),
+        scenario,
+        base_seed,
+        runs: args.runs,
+        steps: base.launch.steps,
+        n: base.n(),
+        threads,
+        wall_s,
+        solvers: names
+            .iter()
+            .zip(&per_solver)
+            .map(|(n, v)| solver_stats(n, v))
+            .collect(),
+        paired: paired_tests(&names, &errors),
+    };
+    let json_path = out.join("summary.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&summary)? + "\n")
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    if !args.quiet {
+        print!("{}", table(&summary));
+        println!("wrote {}, {}", csv_path.display(), json_path.display());
+    }
+    let lost: usize = summary
+        .solvers
+        .iter()
+        .map(|s| s.runs_with_lost_agents)
+        .sum();
+    if lost > 0 {
+        eprintln!("colro monte-carlo: warning: {lost} run(s) lost an agent (see runs.csv)");
+    }
+    Ok(())
+}
+
+/// The printed report.
+pub fn table(s: &McSummary) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "colro monte-carlo: {}  {} runs (seeds {}..={})  {} steps  {} UAVs  wall {:.1} s on {} threads",
+        s.scenario,
+        s.runs,
+        s.base_seed,
+        s.base_seed + s.runs - 1,
+        s.steps,
+        s.n,
+        s.wall_s,
+        s.threads
+    );
+    let _ = writeln!(
+        o,
+        "{:>11} {:>10} {:>8} {:>9} {:>8} {:>11} {:>10} {:>9} {:>6} {:>8}",
+        "solver",
+        "err_mean_m",
+        "err_sd",
+        "rmse_mean",
+        "rmse_sd",
+        "plan_med_us",
+        "plan_p99",
+        "evals",
+        "duty",
+        "energy"
+    );
+    for v in &s.solvers {
+        let _ = writeln!(
+            o,
+            "{:>11} {:>10.3} {:>8.3} {:>9.3} {:>8.3} {:>11.0} {:>10.0} {:>9.0} {:>6.3} {:>8.1}",
+            v.solver,
+            v.mean_error_m.mean,
+            v.mean_error_m.sd,
+            v.rmse_position_m.mean,
+            v.rmse_position_m.sd,
+            v.planner_median_us,
+            v.planner_p99_us,
+            v.evaluations_mean,
+            v.link_duty,
+            v.energy_used
+        );
+    }
+    for p in &s.paired {
+        let _ = writeln!(
+            o,
+            "paired Wilcoxon on mean_error_m, {} vs {}: {} lower in {}/{} runs, {} lower in {}, \
+             mean diff {:+.3} m, W+ {} W- {}, z {:.2}, p = {:.3e} ({})",
+            p.a,
+            p.b,
+            p.a,
+            p.a_lower_runs,
+            p.test.n,
+            p.b,
+            p.b_lower_runs,
+            p.mean_difference_m,
+            p.test.w_plus,
+            p.test.w_minus,
+            p.test.z,
+            p.test.p_value,
+            if p.test.exact {
+                "exact"
+            } else {
+                "normal approx."
+            }
+        );
+    }
+    o
+}
+
+/// Read runs.csv back: per solver, in run order, the mean errors.
+#[cfg(test)]
+fn read_errors(path: &std::path::Path) -> Result<Vec<(String, Vec<f64>)>> {
+    let text = std::fs::read_to_string(path)?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect("column");
+    let (cs, ce) = (col("solver"), col("mean_error_m"));
+    let mut out: Vec<(String, Vec<f64>)> = Vec::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let e: f64 = f[ce].parse()?;
+        match out.iter_mut().find(|(s, _)| s == f[cs]) {
+            Some((_, v)) => v.push(e),
+            None => out.push((f[cs].to_string(), vec![e])),
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: McArgs,
+    }
+
+    fn launch() -> String {
+        format!("{}/../launch/single-3uav.toml", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    fn parse(extra: &[&str]) -> std::result::Result<McArgs, clap::Error> {
+        let l = launch();
+        let mut argv = vec!["colro", l.as_str()];
+        argv.extend_from_slice(extra);
+        Cli::try_parse_from(argv).map(|c| c.args)
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("colro-mc-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn small_study_writes_its_files_and_pairs_the_runs() {
+        let out = scratch("small");
+        let args = parse(&[
+            "--runs",
+            "3",
+            "--solvers",
+            "dp,pso",
+            "--set",
+            "steps=20",
+            // A small swarm keeps the debug-build test quick.
+            "--set",
+            "planner.pso-particles=8",
+            "--set",
+            "planner.pso-iterations=5",
+            "--threads",
+            "2",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .unwrap();
+        run(args).unwrap();
+
+        let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+        let mut lines = csv.lines();
+        assert_eq!(lines.next(), Some(HEADER.replace(' ', "").as_str()));
+        assert_eq!(HEADER.split(',').count(), 12);
+        let rows: Vec<Vec<String>> = lines
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect();
+        assert_eq!(rows.len(), 6);
+        // Run r has seed launch seed (1) + r for both solvers.
+        for row in &rows {
+            let run: u64 = row[1].parse().unwrap();
+            assert_eq!(row[2], (1 + run).to_string());
+            assert_eq!(row.len(), 12);
+        }
+
+        let s: McSummary =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!((s.runs, s.steps, s.n, s.base_seed), (3, 20, 3, 1));
+        let names: Vec<&str> = s.solvers.iter().map(|v| v.solver.as_str()).collect();
+        assert_eq!(names, ["dp", "pso"]);
+        for v in &s.solvers {
+            assert_eq!(v.runs, 3);
+            assert!(v.mean_error_m.mean.is_finite() && v.mean_error_m.mean > 0.0);
+            assert!(v.mean_error_m.sd.is_finite() && v.mean_error_m.sd >= 0.0);
+            assert!(
+                v.rmse_position_m.mean >= v.mean_error_m.mean,
+                "RMSE ≥ mean error"
+            );
+            assert!(v.planner_median_us > 0.0 && v.evaluations_mean > 0.0);
+            assert_eq!(v.runs_with_lost_agents, 0);
+        }
+        // PSO's budget: 8 particles × 5 generations + 2 constant policies.
+        assert_eq!(s.solvers[1].evaluations_mean, 42.0);
+        assert_eq!(s.paired.len(), 1);
+        let p = &s.paired[0];
+        assert_eq!((p.a.as_str(), p.b.as_str(), p.test.n), ("dp", "pso", 3));
+        // The summary's test is the test of the per-run errors in runs.csv.
+        let errs = read_errors(&out.join("runs.csv")).unwrap();
+        let again = wilcoxon_signed_rank(&errs[0].1, &errs[1].1);
+        assert_eq!(p.test, again);
+        assert_eq!(p.a_lower_runs + p.b_lower_runs, p.test.n_nonzero);
+        // Three pairs can never be significant: the smallest exact
+        // two-sided p with n′ = 3 is 2/8.
+        assert!(p.test.exact && p.test.p_value >= 0.25 - 1e-12);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    #[test]
+    fn paired_tests_on_a_known_case() {
+        // Solver a below b in 9 of 10 runs: the differences a − b are
+        // −1..−10 with +7 in place of −7, so W+ = 7, W− = 48; exact
+        // P(W+ ≤ 7) = 19/1024 (subsets of 1..10 with sum ≤ 7: 1+1+1+2+2+3+4+5),
+        // two-sided p = 38/1024.
+        let b: Vec<f64> = (0..10).map(|_| 20.0).collect();
+        let a: Vec<f64> = (1..=10)
+            .map(|r| if r == 7 { 27.0 } else { 20.0 - r as f64 })
+            .collect();
+        let t = paired_tests(&["a".into(), "b".into()], &[a, b]);
+        assert_eq!((t[0].a_lower_runs, t[0].b_lower_runs), (9, 1));
+        assert_eq!((t[0].test.w_plus, t[0].test.w_minus), (7.0, 48.0));
+        assert!((t[0].test.p_value - 38.0 / 1024.0).abs() < 1e-15);
+        assert!((t[0].mean_difference_m - (-55.0 + 14.0) / 10.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_input_is_a_config_error_or_a_clap_usage_error() {
+        // runs = 0 and threads = 0: clap refuses them (exit code 2).
+        for extra in [&["--runs", "0"][..], &["--runs", "2", "--threads", "0"]] {
+            let e = parse(extra).err().expect("rejected");
+            assert_eq!(e.exit_code(), 2, "{e}");
+        }
+        // An unknown or repeated solver: a ConfigError, which main maps to 2.
+        for (solvers, needle) in [("dp,bogus", "bogus"), ("dp,dp", "twice")] {
+            let out = scratch("bad");
+            let args = parse(&[
+                "--runs",
+                "1",
+                "--solvers",
+                solvers,
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .unwrap();
+            let e = run(args).unwrap_err();
+            assert!(
+                e.downcast_ref::<ConfigError>().is_some(),
+                "{solvers}: {e:#}"
+            );
+            assert!(format!("{e:#}").contains(needle), "{e:#}");
+            assert!(!out.join("runs.csv").exists(), "nothing ran");
+            let _ = std::fs::remove_dir_all(&out);
+        }
+    }
+}

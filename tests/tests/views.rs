@@ -1,0 +1,381 @@
+//! `colro inspect`, `colro plot`, `colro run --plot` and `colro sweep`, end
+//! to end on short in-process runs (30 steps): the figures are real PNGs of
+//! the stated size with something drawn in them, `inspect` shows what the
+//! traces hold, broken traces give errors that name the file and line, and
+//! the sweep writes one row per (p, seed). One run per test directory.
+
+use std::collections::HashSet;
+use std::fs;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use e2e::{assert_ok, colro, fresh_dir, jsonl};
+
+const LAUNCH: &str = "launch/single-3uav.toml";
+const STEPS: &str = "steps=30";
+
+/// One short in-process run into `<fresh dir>/run`.
+fn short_run(name: &str, extra: &[&str]) -> PathBuf {
+    let out = fresh_dir(name).join("run");
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--in-process",
+        "--quiet",
+        "--set",
+        STEPS,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    assert_ok(&colro(&args));
+    out
+}
+
+fn stdout(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A PNG of 1200×800 (read from the IHDR header, bytes 16..24) whose pixels
+/// are not blank: many distinct colours and a fair share of non-white.
+fn assert_figure(path: &Path) {
+    let bytes = fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{}: not a PNG",
+        path.display()
+    );
+    assert_eq!(&bytes[12..16], b"IHDR", "{}", path.display());
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    assert_eq!((w, h), (1200, 800), "{}: size", path.display());
+    let mut reader = png::Decoder::new(Cursor::new(bytes))
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size().expect("fits in memory")];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    let px: Vec<[u8; 3]> = buf[..info.buffer_size()]
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let colours: HashSet<[u8; 3]> = px.iter().copied().collect();
+    // Anti-aliased text and lines in several colours give hundreds; a blank
+    // or axes-only canvas gives a handful.
+    assert!(
+        colours.len() > 40,
+        "{}: only {} distinct colours",
+        path.display(),
+        colours.len()
+    );
+    let inked = px.iter().filter(|p| **p != [255, 255, 255]).count();
+    assert!(
+        inked * 100 > px.len(),
+        "{}: {inked} of {} pixels drawn",
+        path.display(),
+        px.len()
+    );
+}
+
+#[test]
+fn run_with_plot_writes_every_figure() {
+    let run = short_run("plot-run", &["--plot"]);
+    let figures = run.join("figures");
+    for name in [
+        "trajectories.png",
+        "links.png",
+        "error-target-0.png",
+        "communication.png",
+    ] {
+        assert_figure(&figures.join(name));
+    }
+}
+
+#[test]
+fn plot_overlays_a_baseline_into_the_chosen_directory() {
+    let ours = short_run("plot-ours", &[]);
+    let base = short_run("plot-base", &["--mode", "centralized"]);
+    let out = ours.parent().unwrap().join("figs");
+    let o = colro(&[
+        "plot",
+        ours.to_str().unwrap(),
+        "--baseline",
+        base.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    for name in [
+        "error-target-0.png",
+        "communication.png",
+        "trajectories.png",
+    ] {
+        assert_figure(&out.join(name));
+        // The files written are listed.
+        assert!(
+            stdout(&o).contains(name),
+            "{name} not listed:\n{}",
+            stdout(&o)
+        );
+    }
+    assert!(!ours.join("figures").exists(), "--out was not honoured");
+}
+
+#[test]
+fn plot_of_a_monte_carlo_directory_draws_the_error_distribution() {
+    let dir = fresh_dir("plot-mc");
+    let mut csv = String::from(
+        "solver,run,seed,mean_error_m,rmse_position_m,mean_trace_position_m2,link_duty,\
+         messages_sent,energy_used,planner_median_us,planner_p99_us,evaluations_mean\n",
+    );
+    for r in 0..12u32 {
+        for (solver, base) in [("dp", 3.0), ("pso", 4.5)] {
+            let e = base + f64::from(r % 5) * 0.3 + f64::from(r) * 0.01;
+            csv += &format!(
+                "{solver},{r},{},{e},{},{},0.4,100,25,1500,3000,180\n",
+                r + 1,
+                e * 1.3,
+                e * e
+            );
+        }
+    }
+    fs::write(dir.join("runs.csv"), csv).unwrap();
+    assert_ok(&colro(&["plot", dir.to_str().unwrap()]));
+    assert_figure(&dir.join("figures/mc-error.png"));
+
+    // A broken line is named by file and line.
+    fs::write(
+        dir.join("runs.csv"),
+        "solver,run,seed,mean_error_m\ndp,0,1,3.5\ndp,1,2,oops\n",
+    )
+    .unwrap();
+    let o = colro(&["plot", dir.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("runs.csv:3") && stderr(&o).contains("mean_error_m"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
+}
+
+#[test]
+fn inspect_shows_what_the_traces_hold() {
+    let run = short_run("inspect", &[]);
+    let dir = run.to_str().unwrap();
+    let o = colro(&[
+        "inspect", dir, "--agent", "1", "--steps", "10..13", "--json",
+    ]);
+    assert_ok(&o);
+    let doc: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("inspect --json");
+    let rows = doc["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "steps 10, 11, 12");
+    let trace = jsonl(&run.join("agent-1.jsonl"));
+    let truth = jsonl(&run.join("truth.jsonl"));
+    let timing = jsonl(&run.join("agent-1.timing.jsonl"));
+    for row in rows {
+        let k = row["k"].as_u64().unwrap();
+        let rec = trace.iter().find(|r| r["k"] == k).unwrap();
+        for c in 0..2 {
+            assert!(close(
+                row["position"][c].as_f64().unwrap(),
+                rec["position"][c].as_f64().unwrap()
+            ));
+        }
+        let cov = rec["targets"][0]["cov"].as_array().unwrap();
+        let tr = cov[0].as_f64().unwrap() + cov[7].as_f64().unwrap();
+        let t = &row["targets"][0];
+        assert!(close(t["trace_p_m2"].as_f64().unwrap(), tr), "k {k}");
+        let mean = rec["targets"][0]["mean"].as_array().unwrap();
+        let x = &truth.iter().find(|r| r["k"] == k).unwrap()["targets"][0]["state"];
+        let err = (mean[0].as_f64().unwrap() - x[0].as_f64().unwrap())
+            .hypot(mean[1].as_f64().unwrap() - x[1].as_f64().unwrap());
+        assert!(close(t["error_m"].as_f64().unwrap(), err), "k {k}");
+        assert_eq!(row["links_active"], rec["links_active"]);
+        assert_eq!(row["sent"], rec["sent"]);
+        assert!(close(
+            row["energy_left"].as_f64().unwrap(),
+            rec["energy_left"].as_f64().unwrap()
+        ));
+        let ns = timing.iter().find(|r| r["k"] == k).unwrap()["planner_ns"]
+            .as_f64()
+            .unwrap();
+        assert!(close(row["planner_us"].as_f64().unwrap(), ns / 1e3));
+    }
+
+    // Totals: one row per agent, the trace's sums.
+    let o = colro(&["inspect", dir, "--json"]);
+    assert_ok(&o);
+    let doc: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let agents = doc["agents"].as_array().unwrap();
+    assert_eq!(agents.len(), 3);
+    for (i, a) in agents.iter().enumerate() {
+        let recs = jsonl(&run.join(format!("agent-{i}.jsonl")));
+        let sent: u64 = recs.iter().map(|r| r["sent"].as_u64().unwrap()).sum();
+        assert_eq!(a["sent"].as_u64(), Some(sent), "agent {i}");
+        assert_eq!(a["steps"].as_u64(), Some(30));
+    }
+
+    // The table names its columns and has one line per step.
+    let o = colro(&["inspect", dir, "--agent", "0", "--steps", "0..=4"]);
+    assert_ok(&o);
+    let text = stdout(&o);
+    for col in [
+        "x_m", "err_m", "trP_m2", "active", "energy", "plan_us", "rej",
+    ] {
+        assert!(text.contains(col), "{col} missing:\n{text}");
+    }
+    let lines = text
+        .lines()
+        .filter(|l| {
+            l.split_whitespace()
+                .next()
+                .is_some_and(|w| w.parse::<u64>().is_ok())
+        })
+        .count();
+    assert_eq!(lines, 5, "{text}");
+}
+
+#[test]
+fn inspect_names_the_broken_file_and_line() {
+    let run = short_run("broken", &[]);
+    let dir = run.to_str().unwrap();
+
+    // Cut agent-0.jsonl in the middle of its 20th line, as a killed agent would.
+    let path = run.join("agent-0.jsonl");
+    let text = fs::read_to_string(&path).unwrap();
+    let start: usize = text.split_inclusive('\n').take(19).map(str::len).sum();
+    let line20 = text[start..].split_inclusive('\n').next().unwrap();
+    fs::write(&path, &text[..start + line20.len() / 2]).unwrap();
+    let o = colro(&["inspect", dir]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("agent-0.jsonl:20"),
+        "expected file:line, got:\n{}",
+        stderr(&o)
+    );
+    // The plot reads the same traces and fails the same way.
+    let o = colro(&["plot", dir]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("agent-0.jsonl:20"), "{}", stderr(&o));
+
+    // Another agent is still readable; a missing trace is named.
+    assert_ok(&colro(&["inspect", dir, "--agent", "1"]));
+    fs::remove_file(run.join("agent-2.jsonl")).unwrap();
+    let o = colro(&["inspect", dir, "--agent", "2"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("agent-2.jsonl") && stderr(&o).contains("missing"),
+        "{}",
+        stderr(&o)
+    );
+
+    // Bad --steps: unparsable or empty (a usage error), or past the run.
+    for bad in ["5..2", "a..b"] {
+        let o = colro(&["inspect", dir, "--agent", "1", "--steps", bad]);
+        assert_eq!(o.status.code(), Some(2), "--steps {bad}");
+        assert!(stderr(&o).contains("--steps"), "{}", stderr(&o));
+    }
+    let o = colro(&["inspect", dir, "--agent", "1", "--steps", "40..50"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("40..50") && stderr(&o).contains("0..=29"),
+        "{}",
+        stderr(&o)
+    );
+    let o = colro(&["inspect", dir, "--agent", "7"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("3 agent"), "{}", stderr(&o));
+}
+
+#[test]
+fn sweep_writes_one_row_per_p_and_seed() {
+    let out = fresh_dir("sweep").join("sweep");
+    let o = colro(&[
+        "sweep",
+        LAUNCH,
+        "--p",
+        "0.5,0.01",
+        "--seeds",
+        "2",
+        "--set",
+        "steps=20",
+        "--threads",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    let csv = fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "p",
+        "seed",
+        "mode",
+        "mean_error_m",
+        "rmse_position_m",
+        "mean_trace_position_m2",
+        "energy_used",
+        "messages_sent",
+        "link_duty",
+    ] {
+        assert!(header.contains(&col), "sweep.csv lacks {col}");
+    }
+    let at = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let mut keys: Vec<(String, String, String)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r[at("mode")].to_string(),
+                r[at("p")].to_string(),
+                r[at("seed")].to_string(),
+            )
+        })
+        .collect();
+    keys.sort();
+    let want = |m: &str, p: &str, s: &str| (m.to_string(), p.to_string(), s.to_string());
+    assert_eq!(
+        keys,
+        vec![
+            want("centralized", "", "1"),
+            want("centralized", "", "2"),
+            want("colro", "0.01", "1"),
+            want("colro", "0.01", "2"),
+            want("colro", "0.5", "1"),
+            want("colro", "0.5", "2"),
+            want("no-comm", "", "1"),
+            want("no-comm", "", "2"),
+        ]
+    );
+    for r in &rows {
+        let e: f64 = r[at("mean_error_m")].parse().unwrap();
+        assert!(e.is_finite() && e > 0.0);
+        if r[at("mode")] == "no-comm" {
+            assert_eq!(r[at("messages_sent")], "0");
+        }
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert!(v["non_dominated"].is_boolean());
+    assert!(v["dominated"].is_array());
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    assert_eq!(points[0]["p"].as_f64(), Some(0.01));
+    assert_eq!(points[0]["runs"].as_u64(), Some(2));
+    assert_eq!(v["references"].as_array().unwrap().len(), 2);
+    assert!(stdout(&o).contains("front over p"), "{}", stdout(&o));
+    assert_figure(&out.join("pareto.png"));
+    // `colro plot` on a sweep directory redraws the front.
+    assert_ok(&colro(&["plot", out.to_str().unwrap()]));
+    assert_figure(&out.join("figures/pareto.png"));
+}
