@@ -11,6 +11,7 @@
 //!   fused (`non_finite`, `bad_covariance`, `unknown_target`) — so the inbox
 //!   never holds more than one share per peer, whatever a flood sends;
 //! * a beacon is older than the step being processed (dropped silently).
+//!
 //! Whether the sender has an active link is judged by
 //! `colro::step::Agent::fuse`, which checks everything again.
 

@@ -140,8 +140,8 @@ pub fn step_swarm(
     dt: f64,
     out: &mut [UavState],
 ) {
-    for i in 0..swarm.len() {
-        out[i] = step_one(
+    for (i, o) in out.iter_mut().enumerate().take(swarm.len()) {
+        *o = step_one(
             f,
             swarm,
             i,

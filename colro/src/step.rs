@@ -544,10 +544,10 @@ impl Agent {
                     });
                 }
             }
-            if let Some(g) = g.as_mut() {
-                if filter::repair_spd(&mut g.cov) {
-                    self.repairs += 1;
-                }
+            if let Some(g) = g.as_mut()
+                && filter::repair_spd(&mut g.cov)
+            {
+                self.repairs += 1;
             }
             self.beliefs[l] = g;
         }

@@ -280,14 +280,14 @@ impl Identities {
         if !self.known.contains_key(&node_id) {
             let mut found = None;
             let _ = Node::<ipc::Service>::list(&self.config, |state| {
-                if let NodeState::Alive(view) = &state {
-                    if view.id().value() == node_id {
-                        found = view
-                            .details()
-                            .as_ref()
-                            .map(|d| d.name().as_str().to_string());
-                        return CallbackProgression::Stop;
-                    }
+                if let NodeState::Alive(view) = &state
+                    && view.id().value() == node_id
+                {
+                    found = view
+                        .details()
+                        .as_ref()
+                        .map(|d| d.name().as_str().to_string());
+                    return CallbackProgression::Stop;
                 }
                 CallbackProgression::Continue
             });

@@ -112,7 +112,7 @@ fn main() {
         let _ = wake.notify();
         if attack != "flood" {
             std::thread::sleep(period);
-        } else if sent % 64 == 0 {
+        } else if sent.is_multiple_of(64) {
             // Bursts of 64, paced to the requested average rate.
             let due = started + period * (sent as u32);
             if let Some(d) = due.checked_duration_since(Instant::now()) {
