@@ -77,9 +77,12 @@ fn run(args: Args) -> Result<ExitCode> {
         bail!("--id {id} but the launch file has {n} UAVs");
     }
     let proto = &settings.launch.protocol;
+    // target-sim may itself wait one step timeout for a silent agent before
+    // it sends the next step, so an agent gives target-sim twice that
+    // before it concludes target-sim is gone.
     let (peer_timeout, step_timeout) = (
         Duration::from_millis(proto.peer_timeout_ms),
-        Duration::from_millis(proto.step_timeout_ms),
+        Duration::from_millis(2 * proto.step_timeout_ms),
     );
 
     let node = msgs::node(run, &msgs::agent_node_name(id))?;

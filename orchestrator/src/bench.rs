@@ -55,6 +55,9 @@ pub struct PlannerBenchArgs {
     pub repeats: u64,
 }
 
+/// Largest instance (link bits) the bench solves exhaustively.
+const EXHAUSTIVE_BITS: usize = 8;
+
 /// One solver on one group of instances.
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
@@ -137,7 +140,9 @@ fn mean(v: &[f64]) -> f64 {
 
 /// Measure one (n, H) group.
 fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<Row> {
-    let with_exhaustive = exhaustive::feasible(n - 1, h);
+    // The optimum costs 2^bits centroid searches: fine at n = 3, H = 3
+    // (6 bits), seconds per decision at 12 bits, hours at 24.
+    let with_exhaustive = exhaustive::feasible(n - 1, h) && (n - 1) * h <= EXHAUSTIVE_BITS;
     let mut dp = Dp::new(
         cfg.beam_width,
         cfg.centroid_rounds,

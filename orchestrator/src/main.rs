@@ -7,14 +7,12 @@
 //! * 3 — the run finished but an agent was lost or a process failed;
 //! * 130 — interrupted (SIGINT or SIGTERM): every child ended, shared memory removed.
 
-#[allow(dead_code)] // used by the batch studies (monte-carlo, sweep)
 mod batch;
 mod bench;
 mod files;
 mod inspect;
 mod mc;
 mod plot;
-#[allow(dead_code)] // used by the batch studies
 mod progress;
 mod report;
 mod run;

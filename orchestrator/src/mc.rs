@@ -521,7 +521,9 @@ mod tests {
     fn bad_input_is_a_config_error_or_a_clap_usage_error() {
         // runs = 0 and threads = 0: clap refuses them (exit code 2).
         for extra in [&["--runs", "0"][..], &["--runs", "2", "--threads", "0"]] {
-            let e = parse(extra).err().expect("rejected");
+            let Err(e) = parse(extra) else {
+                panic!("{extra:?} accepted")
+            };
             assert_eq!(e.exit_code(), 2, "{e}");
         }
         // An unknown or repeated solver: a ConfigError, which main maps to 2.

@@ -6,9 +6,18 @@
 //! are capped at a beam spread along the (cost, trace P) front. The UAV
 //! positions the stages use come from a roll-out of the current plan; links
 //! and centroids are then alternated: re-roll-out, then a pattern search over
-//! the centroid offsets with the links fixed, then a last link pass.
+//! the centroid offsets with the links fixed, then a last link pass, and the
+//! constant link policies (all on, all off) at the final centroids.
+//!
+//! Two things keep it fast without changing what it finds: beyond a few
+//! peers a stage expands nested link sets in greedy information order
+//! (O(n) sets, see [`candidate_sets`]), and a pattern-search move of step t
+//! re-simulates and re-evaluates steps t.. only ([`Trail`]), bit for bit
+//! what `Problem::evaluate` (eq. 4) would give.
 
 use crate::config::{MAX_HORIZON, MAX_TARGETS};
+use crate::control::{self, UavState};
+use crate::filter;
 use crate::linalg::{Cov, Vec2};
 use crate::nbo::{Eval, Plan, Problem, Rollout};
 use crate::rng::Stream;
@@ -28,15 +37,32 @@ pub struct Dp {
     pub max_offset: f64,
 }
 
-/// Link subsets the DP expands at a stage: every subset of the available
-/// peers when there are few, otherwise the nested "k nearest" sets (nearest
-/// peers measure best: R grows with range), so the stage stays O(n).
-fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, out: &mut Vec<u64>) {
+/// Most available peers for which a stage enumerates every link subset.
+const ENUMERATE_MAX: u32 = 6;
+
+/// Link subsets the DP expands at stage t: every subset of the available
+/// peers when there are few (≤ [`ENUMERATE_MAX`]), otherwise nested sets
+/// S_0 = ∅ ⊂ S_1 ⊂ … ⊂ S_k of the peers in communication range, in greedy
+/// information order, so that the stage stays O(n): starting from `covs`
+/// (the best beam node's covariances before stage t) predicted and updated
+/// with UAV i's own fix, each next peer is the one whose fix lowers
+/// Σ_l w_l·trace(P_l,pos) most. Links all cost the same, so for each size
+/// the greedy set approximates the most informative one; ordering by
+/// distance alone (an earlier version) ignores that a fix from a new bearing
+/// is worth more than a nearer one along the same line of sight — R is long
+/// along the line of sight (ηr > σθ) — and lost ~3 % of the objective at
+/// n = 9 in `colro bench planner`.
+fn candidate_sets(
+    prob: &Problem,
+    r: &Rollout,
+    t: usize,
+    covs: &[Cov; MAX_TARGETS],
+    out: &mut Vec<u64>,
+) {
     out.clear();
     let avail = prob.available;
-    let count = avail.count_ones();
-    if count <= 6 {
-        // Enumerate subsets of `avail` (Gosper-free: iterate sub-masks).
+    if avail.count_ones() <= ENUMERATE_MAX {
+        // Every sub-mask of `avail`, from `avail` down to 0.
         let mut s = avail;
         loop {
             out.push(s);
@@ -47,16 +73,45 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, out: &mut Vec<u64>) {
         }
         return;
     }
-    let me = r.positions[t][prob.me];
-    let mut peers: Vec<(f64, usize)> = (0..prob.n())
-        .filter(|j| avail >> j & 1 == 1)
-        .map(|j| ((r.positions[t][j] - me).norm(), j))
+    let m = prob.beliefs.len();
+    let mut cur = [Cov::zeros(); MAX_TARGETS];
+    let targets: Vec<Vec2> = (0..m)
+        .map(|l| Vec2::new(r.means[t][l][0], r.means[t][l][1]))
         .collect();
-    peers.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let fuse = |p: &Cov, j: usize, l: usize| -> Cov {
+        let s = r.positions[t][j];
+        if prob.sensor.in_range(s, targets[l]) {
+            filter::update_cov(p, &prob.sensor.covariance(s, targets[l]))
+        } else {
+            *p
+        }
+    };
+    for l in 0..m {
+        cur[l] = fuse(&filter::predict_cov(&covs[l], &prob.f, &prob.q), prob.me, l);
+    }
+    // Out-of-range peers bring nothing: leave them out of the chain (a set
+    // containing one would be skipped, and with it every larger set).
+    let mut left = prob.effective_links(r, t, avail);
     let mut s = 0u64;
     out.push(s);
-    for (_, j) in peers {
-        s |= 1 << j;
+    while left != 0 {
+        let (mut best_j, mut best_v) = (usize::MAX, f64::INFINITY);
+        let mut bits = left;
+        while bits != 0 {
+            let j = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let v: f64 = (0..m)
+                .map(|l| prob.beliefs[l].weight * filter::position_trace(&fuse(&cur[l], j, l)))
+                .sum();
+            if v < best_v {
+                (best_j, best_v) = (j, v);
+            }
+        }
+        for (l, c) in cur.iter_mut().enumerate().take(m) {
+            *c = fuse(c, best_j, l);
+        }
+        left &= !(1 << best_j);
+        s |= 1 << best_j;
         out.push(s);
     }
 }
@@ -98,7 +153,8 @@ impl Dp {
         let mut next: Vec<Node> = Vec::new();
         let mut expansions = 0u64;
         for t in 0..h {
-            candidate_sets(prob, r, t, &mut sets);
+            // The beam is ordered by cost: beam[0] is its cheapest node.
+            candidate_sets(prob, r, t, &beam[0].covs, &mut sets);
             next.clear();
             for node in &beam {
                 for &s in &sets {
@@ -121,7 +177,7 @@ impl Dp {
                     });
                 }
             }
-            beam = prune(&mut next, self.beam_width);
+            beam = prune(&next, self.beam_width);
         }
         let best = beam
             .iter()
@@ -152,12 +208,170 @@ impl Dp {
     }
 }
 
+/// The per-stage state of one plan's evaluation: the swarm's states and
+/// positions, the covariances before each stage and the running sums of
+/// f̃track and f̃energy. A candidate that changes the plan from step t0 on
+/// has the same motion and stages before t0 (nothing before t0 depends on
+/// later centroids or links), so only steps t0..H are simulated and
+/// recomputed — with the same operations in the same order, so the
+/// objective is bit for bit [`Problem::evaluate`]'s (tested).
+struct Trail {
+    /// Targets and UAVs.
+    m: usize,
+    n: usize,
+    /// `(H + 1) × m`: entry t holds the covariances before stage t.
+    covs: Vec<Cov>,
+    /// Running sums before stage t, `H + 1` entries.
+    track: Vec<f64>,
+    energy: Vec<f64>,
+    /// `(H + 1) × n`: the swarm before step t (entry 0: the decision time).
+    states: Vec<UavState>,
+    /// `H × n`: positions at step t (the roll-out's `positions[t]`).
+    pos: Vec<Vec2>,
+}
+
+impl Trail {
+    fn new(prob: &Problem) -> Self {
+        let (h, m, n) = (prob.horizon, prob.beliefs.len(), prob.n());
+        let init = prob.initial_covs();
+        let mut covs = vec![Cov::zeros(); (h + 1) * m];
+        covs[..m].copy_from_slice(&init[..m]);
+        let mut states = vec![prob.swarm[0]; (h + 1) * n];
+        states[..n].copy_from_slice(&prob.swarm);
+        Trail {
+            m,
+            n,
+            covs,
+            track: vec![0.0; h + 1],
+            energy: vec![0.0; h + 1],
+            states,
+            pos: vec![Vec2::zeros(); h * n],
+        }
+    }
+
+    /// Adopt `other`'s steps from `t0` on (after accepting its plan).
+    fn take_from(&mut self, other: &Trail, t0: usize) {
+        let (m, n) = (self.m, self.n);
+        self.covs[(t0 + 1) * m..].copy_from_slice(&other.covs[(t0 + 1) * m..]);
+        self.track[t0 + 1..].copy_from_slice(&other.track[t0 + 1..]);
+        self.energy[t0 + 1..].copy_from_slice(&other.energy[t0 + 1..]);
+        self.states[(t0 + 1) * n..].copy_from_slice(&other.states[(t0 + 1) * n..]);
+        self.pos[t0 * n..].copy_from_slice(&other.pos[t0 * n..]);
+    }
+}
+
+/// Scratch of [`pattern_search`]: the roll-out (one per thread, reused:
+/// `exhaustive` runs a search per link sequence) holding the target means
+/// and centroid velocities, which no plan changes; the reference centroids
+/// (predicted target, zero offset); the swarm buffers; one stage's
+/// covariances; the candidate's trail.
+struct Suffix<'a> {
+    rollout: &'a mut Rollout,
+    reference: [Vec2; MAX_HORIZON],
+    cur: Vec<UavState>,
+    next: Vec<UavState>,
+    work: [Cov; MAX_TARGETS],
+    cand: Trail,
+}
+
+thread_local! {
+    static ROLLOUT: std::cell::RefCell<Box<Rollout>> =
+        std::cell::RefCell::new(Box::new(Rollout::zeroed()));
+}
+
+impl<'a> Suffix<'a> {
+    fn new(prob: &Problem, rollout: &'a mut Rollout) -> Self {
+        // Zero offsets: `centroid[t]` is the reference itself (c + 0).
+        prob.rollout_into(&Plan::empty(), rollout);
+        let mut reference = [Vec2::zeros(); MAX_HORIZON];
+        reference[..prob.horizon].copy_from_slice(&rollout.centroid[..prob.horizon]);
+        Suffix {
+            rollout,
+            reference,
+            cur: prob.swarm.clone(),
+            next: prob.swarm.clone(),
+            work: [Cov::zeros(); MAX_TARGETS],
+            cand: Trail::new(prob),
+        }
+    }
+
+    /// Evaluate `plan`, whose steps before `t0` are those of `base`,
+    /// writing its steps t0.. into `self.cand`. The motion is
+    /// `Problem::rollout_into`'s: the same law (`control::step_swarm`), the
+    /// same centroid (reference + offset) and the same planned graph (only
+    /// i's links, to available peers).
+    fn eval_from(&mut self, prob: &Problem, plan: &Plan, t0: usize, base: &Trail) -> Eval {
+        let (m, n, me) = (base.m, base.n, prob.me);
+        for t in 0..t0 {
+            self.rollout.positions[t][..n].copy_from_slice(&base.pos[t * n..(t + 1) * n]);
+        }
+        self.cur.copy_from_slice(&base.states[t0 * n..(t0 + 1) * n]);
+        self.work[..m].copy_from_slice(&base.covs[t0 * m..(t0 + 1) * m]);
+        let (mut track, mut energy) = (base.track[t0], base.energy[t0]);
+        for t in t0..prob.horizon {
+            let links = plan.links[t] & prob.available;
+            let linked = |a: usize, b: usize| {
+                (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
+            };
+            control::step_swarm(
+                &prob.field,
+                &self.cur,
+                self.reference[t] + plan.offsets[t],
+                self.rollout.centroid_velocity[t],
+                linked,
+                prob.dt,
+                &mut self.next,
+            );
+            std::mem::swap(&mut self.cur, &mut self.next);
+            for (j, u) in self.cur.iter().enumerate() {
+                self.rollout.positions[t][j] = u.position;
+                self.cand.pos[t * n + j] = u.position;
+            }
+            self.cand.states[(t + 1) * n..(t + 2) * n].copy_from_slice(&self.cur);
+            let eff = prob.effective_links(self.rollout, t, plan.links[t]);
+            track += prob.stage(self.rollout, t, eff, &mut self.work);
+            energy += prob.stage_energy(eff);
+            self.cand.covs[(t + 1) * m..(t + 2) * m].copy_from_slice(&self.work[..m]);
+            self.cand.track[t + 1] = track;
+            self.cand.energy[t + 1] = energy;
+        }
+        Eval {
+            objective: prob.weigh(track, energy),
+            track,
+            energy,
+        }
+    }
+}
+
 /// Pattern search over the centroid offsets with the links fixed: per round
 /// a common shift of all steps (±step per axis), then each step alone; the
 /// step halves when a round finds nothing better. Offsets stay inside the
-/// disk of radius `max_offset`. Shared with `exhaustive`, which runs it per
-/// link sequence.
+/// disk of radius `max_offset`. After a move along +axis succeeds the −axis
+/// move is skipped: it would only return to the point just left. A move of
+/// step t alone re-evaluates stages t.. only ([`Trail`]). Shared with
+/// `exhaustive`, which runs it per link sequence. `best_e` must be
+/// `prob.evaluate(&best)`.
 pub(crate) fn pattern_search(
+    prob: &Problem,
+    best: Plan,
+    best_e: Eval,
+    first_step: f64,
+    rounds: usize,
+    max_offset: f64,
+    evals: &mut u64,
+) -> (Plan, Eval) {
+    if rounds == 0 || prob.horizon == 0 {
+        return (best, best_e);
+    }
+    ROLLOUT.with_borrow_mut(|rollout| {
+        search_with(
+            prob, best, best_e, first_step, rounds, max_offset, evals, rollout,
+        )
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn search_with(
     prob: &Problem,
     mut best: Plan,
     mut best_e: Eval,
@@ -165,6 +379,7 @@ pub(crate) fn pattern_search(
     rounds: usize,
     max_offset: f64,
     evals: &mut u64,
+    rollout: &mut Rollout,
 ) -> (Plan, Eval) {
     let h = prob.horizon;
     let mut step = first_step;
@@ -174,34 +389,60 @@ pub(crate) fn pattern_search(
         Vec2::new(0.0, 1.0),
         Vec2::new(0.0, -1.0),
     ];
+    let mut sx = Suffix::new(prob, rollout);
+    let mut trail = Trail::new(prob);
+    // The incumbent's stages (its objective is `best_e`; the stages cost an
+    // evaluation, counted).
+    let _ = sx.eval_from(prob, &best, 0, &trail);
+    *evals += 1;
+    trail.take_from(&sx.cand, 0);
+    // One candidate: `t0` is the first step it changes.
+    let mut try_move = |best: &mut Plan,
+                        best_e: &mut Eval,
+                        trail: &mut Trail,
+                        cand: Plan,
+                        t0: usize,
+                        evals: &mut u64|
+     -> bool {
+        if cand == *best {
+            return false;
+        }
+        let e = sx.eval_from(prob, &cand, t0, trail);
+        *evals += 1;
+        if e.objective < best_e.objective {
+            (*best, *best_e) = (cand, e);
+            trail.take_from(&sx.cand, t0);
+            true
+        } else {
+            false
+        }
+    };
     for _ in 0..rounds {
         let mut improved = false;
-        for d in dirs {
+        let mut skip = false;
+        for (k, d) in dirs.into_iter().enumerate() {
+            if k % 2 == 1 && std::mem::take(&mut skip) {
+                continue;
+            }
             let mut cand = best;
             for t in 0..h {
                 cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, max_offset);
             }
-            if cand == best {
-                continue;
-            }
-            let e = prob.evaluate(&cand);
-            *evals += 1;
-            if e.objective < best_e.objective {
-                (best, best_e, improved) = (cand, e, true);
-            }
+            let ok = try_move(&mut best, &mut best_e, &mut trail, cand, 0, evals);
+            improved |= ok;
+            skip = ok && k % 2 == 0;
         }
         for t in 0..h {
-            for d in dirs {
-                let mut cand = best;
-                cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, max_offset);
-                if cand == best {
+            let mut skip = false;
+            for (k, d) in dirs.into_iter().enumerate() {
+                if k % 2 == 1 && std::mem::take(&mut skip) {
                     continue;
                 }
-                let e = prob.evaluate(&cand);
-                *evals += 1;
-                if e.objective < best_e.objective {
-                    (best, best_e, improved) = (cand, e, true);
-                }
+                let mut cand = best;
+                cand.offsets[t] = clamp_offset(cand.offsets[t] + d * step, max_offset);
+                let ok = try_move(&mut best, &mut best_e, &mut trail, cand, t, evals);
+                improved |= ok;
+                skip = ok && k % 2 == 0;
             }
         }
         if !improved {
@@ -220,11 +461,17 @@ pub(crate) fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
 
 /// Keep the non-dominated nodes on (cost so far, covariance), at most `width`
 /// of them spread evenly along the front ordered by cost.
-fn prune(nodes: &mut Vec<Node>, width: usize) -> Vec<Node> {
-    nodes.sort_by(|a, b| a.cost.total_cmp(&b.cost).then(a.trace.total_cmp(&b.trace)));
+fn prune(nodes: &[Node], width: usize) -> Vec<Node> {
+    // Sort indices, not the ~4.7 KB nodes (a stable sort either way, so the
+    // same order).
+    let mut order: Vec<usize> = (0..nodes.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (a, b) = (&nodes[a], &nodes[b]);
+        a.cost.total_cmp(&b.cost).then(a.trace.total_cmp(&b.trace))
+    });
     let mut front: Vec<Node> = Vec::new();
     let mut best_trace = f64::INFINITY;
-    for n in nodes.iter() {
+    for n in order.iter().map(|&i| &nodes[i]) {
         // Cheaper nodes came first: this one survives only if it is less
         // uncertain than every cheaper one.
         if n.trace < best_trace - 1e-12 {
@@ -377,6 +624,49 @@ mod tests {
         let lo = dp().plan(&three_uav_problem(0.001), LinkPolicy::Free, &mut rng, None);
         assert!(hi.eval.energy > 0.0);
         assert_eq!(lo.eval.energy, 0.0);
+    }
+
+    #[test]
+    fn suffix_evaluation_is_bit_for_bit_evaluate() {
+        // A plan changed from step t0 on, evaluated from the incumbent's
+        // stages before t0, gives exactly Problem::evaluate's Eval.
+        for variant in 0..3 {
+            let prob = crate::planner::exhaustive::instance(4, 6, variant);
+            let mut base = Plan::empty().with_links(6, 0b0110);
+            base.offsets[2] = Vec2::new(30.0, -20.0);
+            let mut rollout = Rollout::zeroed();
+            let mut sx = Suffix::new(&prob, &mut rollout);
+            let mut trail = Trail::new(&prob);
+            assert_eq!(sx.eval_from(&prob, &base, 0, &trail), prob.evaluate(&base));
+            trail.take_from(&sx.cand, 0);
+            // A chain of moves, each accepted: the trail follows the
+            // incumbent, and stale scratch from an earlier candidate never
+            // leaks into a later one.
+            let mut r = crate::rng::stream(variant, "test", 0);
+            for k in 0..30 {
+                let t0 = (crate::rng::uniform01(&mut r) * 6.0) as usize;
+                let mut cand = base;
+                for t in t0..6 {
+                    if t == t0 || crate::rng::uniform01(&mut r) < 0.3 {
+                        cand.offsets[t] += Vec2::new(
+                            40.0 * crate::rng::uniform01(&mut r) - 20.0,
+                            40.0 * crate::rng::uniform01(&mut r) - 20.0,
+                        );
+                        cand.links[t] ^= 0b1010 & (k as u64 * 2);
+                    }
+                }
+                let e = sx.eval_from(&prob, &cand, t0, &trail);
+                assert_eq!(
+                    e,
+                    prob.evaluate(&cand),
+                    "variant {variant} move {k} t0 {t0}"
+                );
+                if k % 3 != 2 {
+                    base = cand;
+                    trail.take_from(&sx.cand, t0);
+                }
+            }
+        }
     }
 
     #[test]

@@ -20,7 +20,7 @@ use crate::control::{Field, UavState};
 use crate::filter;
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::{ConstantAcceleration, TransitionModel};
-use crate::nbo::{Eval, Plan, Problem, TargetBelief};
+use crate::nbo::{Plan, Problem, TargetBelief};
 use crate::rng::{self, Stream, uniform01};
 use crate::sensor::SensorModel;
 
@@ -228,19 +228,6 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
     }
 }
 
-/// The objective every solver must beat: both constant link policies with
-/// the given centroids (a test helper, also used by `colro bench planner`).
-pub fn constant_policy_bound(prob: &Problem, offsets: &Plan) -> Eval {
-    let h = prob.horizon;
-    let off = prob.evaluate(&offsets.with_links(h, 0));
-    let on = prob.evaluate(&offsets.with_links(h, prob.available));
-    if on.objective < off.objective {
-        on
-    } else {
-        off
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,6 +288,45 @@ mod tests {
         for (policy, mask) in [(LinkPolicy::AllOn, prob.available), (LinkPolicy::AllOff, 0)] {
             let sol = solver().plan(&prob, policy, &mut stream(1, "planner", 0), None);
             assert!(sol.plan.links[..3].iter().all(|&l| l == mask));
+        }
+    }
+
+    fn launch(uavs: usize) -> String {
+        let mut t =
+            String::from("[[targets]]\nid = 0\nposition = [0.0, 0.0]\nvelocity = [10.0, 0.0]\n");
+        for i in 0..uavs {
+            t += &format!("[[uavs]]\nid = {i}\nposition = [{}.0, -100.0]\n", 50 * i);
+        }
+        t
+    }
+
+    #[test]
+    fn config_selects_the_solvers_and_refuses_large_exhaustive_instances() {
+        use crate::config::parse;
+        for (name, want) in [("dp", "dp"), ("pso", "pso"), ("exhaustive", "exhaustive")] {
+            let set = format!("planner.solver=\"{name}\"");
+            let s = parse("t.toml", &launch(3), &[set]).unwrap();
+            assert_eq!(super::super::from_config(&s.launch.planner).name(), want);
+        }
+        // 3 peers × H = 6 = 18 bits: allowed; 4 × 7 = 28: refused, naming the key.
+        let ok = ["planner.solver=\"exhaustive\"".to_string()];
+        assert!(parse("t.toml", &launch(4), &ok).is_ok());
+        let big = [ok[0].clone(), "planner.horizon=7".into()];
+        let e = parse("t.toml", &launch(5), &big).unwrap_err().to_string();
+        assert!(e.contains("planner.solver") && e.contains("28 bits"), "{e}");
+        // dp and pso have no such limit.
+        assert!(parse("t.toml", &launch(5), &["planner.horizon=7".into()]).is_ok());
+        let e = parse("t.toml", &launch(3), &["planner.solver=\"simplex\"".into()]).unwrap_err();
+        assert!(e.to_string().contains("simplex"), "{e}");
+        for (set, key) in [
+            ("planner.pso-particles=0", "planner.pso-particles"),
+            ("planner.pso-iterations=0", "planner.pso-iterations"),
+            ("planner.pso-inertia=-1.0", "planner.pso-inertia"),
+            ("planner.pso-vmax=0.0", "planner.pso-vmax"),
+            ("planner.pso-vmax-binary=nan", "planner.pso-vmax-binary"),
+        ] {
+            let e = parse("t.toml", &launch(3), &[set.into()]).unwrap_err();
+            assert!(e.to_string().contains(key), "{set}: {e}");
         }
     }
 
