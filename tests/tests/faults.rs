@@ -21,8 +21,19 @@ const FAST: [&str; 4] = [
     "protocol.step-timeout-ms=1500",
 ];
 
-/// `colro run` in the background.
+/// `colro run` in the background, with the short timeouts of a fault test.
 fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
+    start_with(out, id, extra, &FAST)
+}
+
+/// `colro run` in the background with the launch file's own timeouts: for
+/// the tests that inject no loss and compare traces byte for byte, so that a
+/// loaded CI machine cannot turn a slow peer into a lost one.
+fn start_patient(out: &Path, id: &str, extra: &[&str]) -> Child {
+    start_with(out, id, extra, &[])
+}
+
+fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Child {
     let mut args = vec![
         "run",
         LAUNCH,
@@ -32,7 +43,7 @@ fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
         id,
         "--quiet",
     ];
-    args.extend_from_slice(&FAST);
+    args.extend_from_slice(timeouts);
     args.extend_from_slice(extra);
     Command::new(bin_dir().join("colro"))
         .args(&args)
@@ -101,10 +112,17 @@ fn steps_of(recs: &[Value]) -> Vec<u64> {
 }
 
 fn processes_of(id: &str) -> usize {
+    // `--` ends pgrep's options: the pattern itself starts with dashes.
     let out = Command::new("pgrep")
-        .args(["-f", &format!("--run-id {id}")])
+        .args(["-f", "--", &format!("--run-id {id}")])
         .output()
         .unwrap();
+    // pgrep exits 1 when nothing matches, 2 or 3 on a usage error.
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "pgrep failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).lines().count()
 }
 
@@ -293,6 +311,8 @@ fn sigint_and_sigterm_end_every_child_and_remove_shared_memory() {
         let id = run_id(&format!("sig{}", &sig[1..].to_lowercase()));
         let mut run = start(&out, &id, &["--set", "steps=100000"]);
         wait_records(&out, 2, 10);
+        // colro, target-sim and three agents carry the run id: the probe sees them.
+        assert_eq!(processes_of(&id), 5, "{sig}: the run is up");
         kill(run.id(), sig);
         let status = run.wait().unwrap();
         assert_eq!(status.code(), Some(130), "{sig}");
@@ -315,6 +335,7 @@ fn clean_removes_what_a_sigkilled_run_left() {
     let id = run_id("sigkill");
     let mut run = start(&out, &id, &["--set", "steps=100000"]);
     wait_records(&out, 2, 10);
+    assert_eq!(processes_of(&id), 5, "the run is up");
     kill(run.id(), "-KILL");
     run.wait().unwrap();
     // The children die with their parent (PR_SET_PDEATHSIG)…
@@ -335,8 +356,8 @@ fn clean_removes_what_a_sigkilled_run_left() {
 fn two_runs_at_once_never_see_each_others_messages() {
     let dir = fresh_dir("twin");
     let (oa, ob) = (dir.join("a"), dir.join("b"));
-    let mut a = start(&oa, &run_id("twin-a"), &[]);
-    let mut b = start(&ob, &run_id("twin-b"), &["--seed", "7"]);
+    let mut a = start_patient(&oa, &run_id("twin-a"), &[]);
+    let mut b = start_patient(&ob, &run_id("twin-b"), &["--seed", "7"]);
     assert!(a.wait().unwrap().success());
     assert!(b.wait().unwrap().success());
     // Each equals its own in-process reference: nothing crossed over.
@@ -416,7 +437,7 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
     let dir = fresh_dir("rogue");
     let out = dir.join("run");
     let id = run_id("rogue");
-    let mut run = start(&out, &id, &[]);
+    let mut run = start_patient(&out, &id, &[]);
     let rogue = |victim: &str, name: &str, claim: &str, attack: &str, rate: &str, count: &str| {
         Command::new(bin_dir().join("rogue"))
             .args([
