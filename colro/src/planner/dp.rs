@@ -570,20 +570,11 @@ mod tests {
             let prob = three_uav_problem(p);
             let mut rng = stream(1, "planner", 0);
             let sol = dp().plan(&prob, LinkPolicy::Free, &mut rng, None);
-            let h = prob.horizon;
-            for mask in [0, prob.available] {
-                // Against the constant policy with the DP's own centroids and
-                // with the nominal (zero-offset) ones.
-                for base in [sol.plan, Plan::empty()] {
-                    let e = prob.evaluate(&base.with_links(h, mask));
-                    assert!(
-                        sol.eval.objective <= e.objective + 1e-9,
-                        "p {p} mask {mask:b}: {} > {}",
-                        sol.eval.objective,
-                        e.objective
-                    );
-                }
-            }
+            crate::planner::contract::assert_no_worse_than_constant_links(
+                &prob,
+                &sol,
+                &format!("p {p}"),
+            );
             assert_eq!(
                 sol.eval,
                 prob.evaluate(&sol.plan),

@@ -93,3 +93,27 @@ pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
         )),
     }
 }
+
+/// Test support shared by the solvers' contract tests.
+#[cfg(test)]
+pub(crate) mod contract {
+    use super::Solution;
+    use crate::nbo::{Plan, Problem};
+
+    /// `sol` is no worse than either constant link policy (all off, all
+    /// available on), with its own centroids or the nominal ones.
+    pub fn assert_no_worse_than_constant_links(prob: &Problem, sol: &Solution, what: &str) {
+        let h = prob.horizon;
+        for mask in [0, prob.available] {
+            for base in [sol.plan, Plan::empty()] {
+                let e = prob.evaluate(&base.with_links(h, mask));
+                assert!(
+                    sol.eval.objective <= e.objective + 1e-9,
+                    "{what} mask {mask:b}: {} > {}",
+                    sol.eval.objective,
+                    e.objective
+                );
+            }
+        }
+    }
+}

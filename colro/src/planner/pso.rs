@@ -373,18 +373,11 @@ mod tests {
                 "reported objective is the plan's"
             );
             assert_eq!(sol.evaluations, 12 * 6 + 2);
-            let h = prob.horizon;
-            for mask in [0, prob.available] {
-                for base in [sol.plan, Plan::empty()] {
-                    let e = prob.evaluate(&base.with_links(h, mask));
-                    assert!(
-                        sol.eval.objective <= e.objective + 1e-9,
-                        "p {p} mask {mask:b}: {} > {}",
-                        sol.eval.objective,
-                        e.objective
-                    );
-                }
-            }
+            crate::planner::contract::assert_no_worse_than_constant_links(
+                &prob,
+                &sol,
+                &format!("p {p}"),
+            );
         }
     }
 
