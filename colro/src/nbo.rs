@@ -200,8 +200,8 @@ impl Problem {
                 &mut next[..n],
             );
             cur[..n].copy_from_slice(&next[..n]);
-            for j in 0..n {
-                r.positions[t][j] = cur[j].position;
+            for (p, u) in r.positions[t].iter_mut().zip(&cur[..n]) {
+                *p = u.position;
             }
         }
     }

@@ -87,6 +87,7 @@ fn three_uav_run_completes_with_every_file() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // k and i index two dimensions of one table
 fn measurement_messages_are_twice_the_active_link_steps() {
     let out = run("messages", &[]);
     let agents: Vec<_> = (0..3)
