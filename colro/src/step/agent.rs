@@ -1,79 +1,16 @@
-//! The step logic of target-sim and of one agent (DESIGN.md, "Protocol"),
-//! free of any transport. The `target-sim` and `agent` binaries move these
-//! messages over iceoryx2; [`crate::inproc`] moves them in memory. Both call
-//! exactly these functions in the same order, so one seed gives one trace.
-//!
-//! Step k of agent i:
-//! 1. [`Agent::beacon`]: position at k, energy, links requested for k.
-//! 2. [`Agent::links`]: from every beacon of k, the active links at k.
-//! 3. [`Agent::outgoing`]: the measurement share for each active link.
-//! 4. [`Agent::fuse`]: predict to k, validate and fuse own + received.
-//! 5. [`Agent::plan`]: solve eq. 4 for k+1..k+H (the caller times this).
-//! 6. [`Agent::conclude`]: fly toward C*, write the record, report done.
+//! One UAV's step logic: links from beacons, shares, fusion, planning,
+//! motion, and its trace record.
 
+use super::{Beacon, Done, Sense, Share, SharedFix};
 use crate::config::{LinkRule, Mode, Settings};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
-use crate::linalg::{Cov, Mat2, State, Vec2};
-use crate::model::{TransitionModel, sample_process_noise};
+use crate::linalg::{Cov, State, Vec2};
+use crate::model::TransitionModel;
 use crate::nbo::{Plan, Problem, TargetBelief};
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
-use crate::trace::{
-    AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord, TruthRecord,
-    TruthTarget,
-};
-
-/// One position fix of one target.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Fix {
-    pub target: u32,
-    pub z: Vec2,
-}
-
-/// What target-sim sends UAV i at step k.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Sense {
-    pub k: u64,
-    pub fixes: Vec<Fix>,
-}
-
-/// What every UAV broadcasts at step k.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Beacon {
-    pub sender: u32,
-    pub k: u64,
-    pub position: Vec2,
-    pub velocity: Vec2,
-    pub energy_left: f64,
-    /// Bit j: link with j requested for step k.
-    pub requests: u64,
-}
-
-/// One measurement inside a share: the sender's fix and the R it computed.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SharedFix {
-    pub target: u32,
-    pub z: Vec2,
-    pub r: Mat2,
-}
-
-/// A measurement message over one active link.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Share {
-    pub sender: u32,
-    pub k: u64,
-    pub fixes: Vec<SharedFix>,
-}
-
-/// What an agent reports when step k is over: where it will be at k+1.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Done {
-    pub sender: u32,
-    pub k: u64,
-    pub position: Vec2,
-    pub velocity: Vec2,
-}
+use crate::trace::{AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord};
 
 /// Whether a share's content can be fused: known target ids, finite z and
 /// R, R symmetric positive definite. The transport checks this on arrival
@@ -90,96 +27,6 @@ pub fn check_content(s: &Share, targets: usize) -> Option<Reason> {
         }
     }
     None
-}
-
-/// Ground truth and sensing.
-pub struct TargetSim {
-    settings: Settings,
-    seed: u64,
-    k: u64,
-    truth: Vec<State>,
-    truth_rng: Stream,
-    f: Cov,
-    q: Cov,
-}
-
-impl TargetSim {
-    pub fn new(settings: &Settings, seed: u64) -> Self {
-        let truth = settings
-            .launch
-            .targets
-            .iter()
-            .map(|t| {
-                State::from([
-                    t.position[0],
-                    t.position[1],
-                    t.velocity[0],
-                    t.velocity[1],
-                    t.acceleration[0],
-                    t.acceleration[1],
-                ])
-            })
-            .collect();
-        let dt = settings.launch.dt;
-        TargetSim {
-            settings: settings.clone(),
-            seed,
-            k: 0,
-            truth,
-            truth_rng: rng::stream(seed, "truth", 0),
-            f: settings.motion.transition(dt),
-            q: settings.motion.process_noise(dt),
-        }
-    }
-
-    pub fn k(&self) -> u64 {
-        self.k
-    }
-
-    pub fn truth_record(&self) -> TruthRecord {
-        TruthRecord {
-            k: self.k,
-            targets: self
-                .truth
-                .iter()
-                .enumerate()
-                .map(|(l, x)| TruthTarget {
-                    id: l as u32,
-                    state: (*x).into(),
-                })
-                .collect(),
-        }
-    }
-
-    /// UAV i's measurements at the current step from `position`. Each UAV's
-    /// noise comes from its own stream, drawn at step k afresh from
-    /// (seed, "sensor", i·2^20 + k), so that a UAV missing a step (a fault)
-    /// does not shift anybody's later draws.
-    pub fn sense(&self, i: usize, position: Vec2) -> Sense {
-        let mut r = rng::stream(self.seed, "sensor", ((i as u64) << 20) + self.k);
-        let fixes = self
-            .truth
-            .iter()
-            .enumerate()
-            .filter_map(|(l, x)| {
-                let p = Vec2::new(x[0], x[1]);
-                self.settings.sensor.in_range(position, p).then(|| Fix {
-                    target: l as u32,
-                    z: self.settings.sensor.sample(position, p, &mut r),
-                })
-            })
-            .collect();
-        Sense { k: self.k, fixes }
-    }
-
-    /// Truth to the next step, through the motion model with process noise.
-    pub fn advance(&mut self) {
-        for x in &mut self.truth {
-            let v = sample_process_noise(&self.q, &mut self.truth_rng);
-            *x = self.f * *x + v;
-        }
-        self.k += 1;
-    }
 }
 
 /// What [`Agent::links`] decided for step k.
@@ -718,6 +565,8 @@ impl Agent {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::linalg::Mat2;
+    use crate::step::TargetSim;
 
     const LAUNCH: &str = r#"
         [[targets]]

@@ -1,0 +1,75 @@
+//! The step logic of target-sim and of one agent (DESIGN.md, "Protocol"),
+//! free of any transport. The `target-sim` and `agent` binaries move these
+//! messages over iceoryx2; [`crate::inproc`] moves them in memory. Both call
+//! exactly these functions in the same order, so one seed gives one trace.
+//!
+//! Step k of agent i:
+//! 1. [`Agent::beacon`]: position at k, energy, links requested for k.
+//! 2. [`Agent::links`]: from every beacon of k, the active links at k.
+//! 3. [`Agent::outgoing`]: the measurement share for each active link.
+//! 4. [`Agent::fuse`]: predict to k, validate and fuse own + received.
+//! 5. [`Agent::plan`]: solve eq. 4 for k+1..k+H (the caller times this).
+//! 6. [`Agent::conclude`]: fly toward C*, write the record, report done.
+
+//!
+//! The messages are here; the two processes' logic is in [`sim`]
+//! (target-sim) and [`agent`] (one UAV).
+
+mod agent;
+mod sim;
+
+pub use agent::{Agent, LinkState, check_content};
+pub use sim::TargetSim;
+
+use crate::linalg::{Mat2, Vec2};
+
+/// One position fix of one target.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fix {
+    pub target: u32,
+    pub z: Vec2,
+}
+
+/// What target-sim sends UAV i at step k.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sense {
+    pub k: u64,
+    pub fixes: Vec<Fix>,
+}
+
+/// What every UAV broadcasts at step k.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Beacon {
+    pub sender: u32,
+    pub k: u64,
+    pub position: Vec2,
+    pub velocity: Vec2,
+    pub energy_left: f64,
+    /// Bit j: link with j requested for step k.
+    pub requests: u64,
+}
+
+/// One measurement inside a share: the sender's fix and the R it computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SharedFix {
+    pub target: u32,
+    pub z: Vec2,
+    pub r: Mat2,
+}
+
+/// A measurement message over one active link.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Share {
+    pub sender: u32,
+    pub k: u64,
+    pub fixes: Vec<SharedFix>,
+}
+
+/// What an agent reports when step k is over: where it will be at k+1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Done {
+    pub sender: u32,
+    pub k: u64,
+    pub position: Vec2,
+    pub velocity: Vec2,
+}
