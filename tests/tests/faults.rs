@@ -567,7 +567,7 @@ fn bad_launch_files_fail_before_any_process_starts() {
         ("dt zero", base.replace("dt = 1.0", "dt = 0.0"), vec!["dt"]),
         (
             "NaN",
-            base.replace("q = 1e-3", "q = nan"),
+            base.replace("\nq = ", "\nq = nan\n# was "),
             vec!["target-model.q"],
         ),
         (
@@ -591,6 +591,7 @@ fn bad_launch_files_fail_before_any_process_starts() {
         ),
     ];
     for (what, text, words) in cases {
+        assert_ne!(text, base, "{what}: the case must change the file");
         let file = dir.join("bad.toml");
         fs::write(&file, &text).unwrap();
         let out = dir.join("run");
