@@ -42,7 +42,7 @@ pub struct Mailbox {
     /// Rejections not yet written to a step's record.
     pub rejected: Vec<Reason>,
     /// Messages older than this step are stale.
-    pub window_lo: u64,
+    window_lo: u64,
 }
 
 impl Mailbox {

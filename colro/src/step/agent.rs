@@ -71,7 +71,9 @@ pub struct Agent {
     missed: u64,
     sent: u64,
     repairs: u64,
-    solution: Option<Solution>,
+    /// This step's planning problem and the planner's answer to it (kept
+    /// so that flying the plan does not rebuild either).
+    solution: Option<(Problem, Solution)>,
 }
 
 fn bits(mask: u64) -> Vec<u32> {
@@ -468,7 +470,7 @@ impl Agent {
             .planner
             .plan(&prob, policy, &mut self.planner_rng, warm.as_ref());
         self.plan = Some(sol.plan);
-        self.solution = Some(sol);
+        self.solution = Some((prob, sol));
     }
 
     /// Step 6: fly toward C*_{k+1}, keep the links requested for k+1, and
@@ -481,9 +483,8 @@ impl Agent {
         let requested_now = self.beacon(k).requests;
         let mut swarm = self.peers.clone();
         swarm[self.id] = self.me;
-        let prob = self.problem();
-        let (centroid, cvel, next_links) = match (&self.solution, &prob) {
-            (Some(sol), Some(prob)) => {
+        let (centroid, cvel, next_links) = match &self.solution {
+            Some((prob, sol)) => {
                 let r = prob.rollout(&sol.plan);
                 (
                     r.centroid[0],
@@ -505,7 +506,7 @@ impl Agent {
             dt,
         );
         let planner = match &self.solution {
-            Some(sol) => PlannerRecord {
+            Some((_, sol)) => PlannerRecord {
                 solver: self.planner.name().into(),
                 objective: sol.eval.objective,
                 track: sol.eval.track,
