@@ -290,6 +290,9 @@ pub struct PlannerCfg {
     pub pso_vmax: f64,
     /// pso: clamp of the link-bit velocities (sigmoid rule, eq. 18).
     pub pso_vmax_binary: f64,
+    /// pso: start particle 0 at the warm start (the previous plan, shifted)
+    /// instead of at random like the rest of the swarm.
+    pub pso_warm_start: bool,
 }
 
 impl Default for PlannerCfg {
@@ -318,6 +321,7 @@ impl Default for PlannerCfg {
             // Kennedy–Eberhart's binary-PSO clamp: Sig(±4) keeps every bit a
             // ≥ 1.8 % chance to flip.
             pso_vmax_binary: 4.0,
+            pso_warm_start: true,
         }
     }
 }

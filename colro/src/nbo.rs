@@ -233,24 +233,47 @@ impl Problem {
     ) -> f64 {
         let mut track = 0.0;
         for (l, b) in self.beliefs.iter().enumerate() {
-            let mut p = filter::predict_cov(&covs[l], &self.f, &self.q);
-            let m = &r.means[t][l];
-            let target = Vec2::new(m[0], m[1]);
-            let mut fuse = |j: usize| {
-                let s = r.positions[t][j];
-                if self.sensor.in_range(s, target) {
-                    p = filter::update_cov(&p, &self.sensor.covariance(s, target));
-                }
-            };
-            fuse(self.me);
+            let mut p = self.stage_own(r, t, l, &covs[l]);
             let mut bits = eff_links;
             while bits != 0 {
                 let j = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                fuse(j);
+                p = self.fuse_fix(r, t, j, l, &p);
             }
             covs[l] = p;
             track += b.weight * filter::position_trace(&p);
+        }
+        track
+    }
+
+    /// The part of [`Problem::stage`] that every link set shares, for
+    /// target l: the covariance before stage t predicted, then updated with
+    /// UAV i's own fix. A stage is this, then [`Problem::fuse_fix`] for each
+    /// linked peer in increasing index order, then [`Problem::stage_track`];
+    /// `dp` composes the same calls, so its costs are bit for bit these.
+    pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, cov: &Cov) -> Cov {
+        let p = filter::predict_cov(cov, &self.f, &self.q);
+        self.fuse_fix(r, t, self.me, l, &p)
+    }
+
+    /// `p` updated with UAV j's fix of target l at step t, or `p` itself if
+    /// the target is outside j's sensing range.
+    pub fn fuse_fix(&self, r: &Rollout, t: usize, j: usize, l: usize, p: &Cov) -> Cov {
+        let m = &r.means[t][l];
+        let target = Vec2::new(m[0], m[1]);
+        let s = r.positions[t][j];
+        if self.sensor.in_range(s, target) {
+            filter::update_cov(p, &self.sensor.covariance(s, target))
+        } else {
+            *p
+        }
+    }
+
+    /// f̃track of one stage from its posterior covariances (one per target).
+    pub fn stage_track(&self, covs: &[Cov]) -> f64 {
+        let mut track = 0.0;
+        for (b, p) in self.beliefs.iter().zip(covs) {
+            track += b.weight * filter::position_trace(p);
         }
         track
     }

@@ -24,19 +24,6 @@ use crate::rng::Stream;
 
 use super::{LinkPolicy, Planner, Solution};
 
-/// The dynamic-programming solver (see module docs).
-#[derive(Clone, Debug)]
-pub struct Dp {
-    pub beam_width: usize,
-    pub centroid_rounds: usize,
-    pub centroid_step: f64,
-    /// Largest centroid offset from the predicted target, m. Without a bound
-    /// the search exploits the controller's saturation: a far centroid is
-    /// "full throttle" over a short horizon, and warm starts let the offsets
-    /// run away (seen at thousands of metres before this bound).
-    pub max_offset: f64,
-}
-
 /// Most available peers for which a stage enumerates every link subset.
 const ENUMERATE_MAX: u32 = 6;
 
@@ -56,7 +43,7 @@ fn candidate_sets(
     prob: &Problem,
     r: &Rollout,
     t: usize,
-    covs: &[Cov; MAX_TARGETS],
+    covs: &[Cov],
     out: &mut Vec<u64>,
 ) {
     out.clear();
@@ -116,12 +103,50 @@ fn candidate_sets(
     }
 }
 
-#[derive(Clone, Copy)]
+/// A DP state: the cost so far, the last stage's f̃track and the link
+/// sequence; its covariances (one per target) sit in the beam's arena at the
+/// node's index, so that copying a node copies ~0.3 KB rather than
+/// `MAX_TARGETS` covariances.
+#[derive(Clone, Copy, Debug)]
 struct Node {
     cost: f64,
     trace: f64,
-    covs: [Cov; MAX_TARGETS],
     links: [u64; MAX_HORIZON],
+}
+
+/// The link pass's buffers, kept between decisions (a decision allocates
+/// nothing once they have grown).
+#[derive(Clone, Debug, Default)]
+struct LinkScratch {
+    beam: Vec<Node>,
+    /// `beam.len() × m` covariances, node k's at `k·m..(k+1)·m`.
+    beam_covs: Vec<Cov>,
+    next: Vec<Node>,
+    next_covs: Vec<Cov>,
+    /// Stage t's candidate link sets, their effective sets, and for each
+    /// the index of its parent (the set without its highest peer) or
+    /// `usize::MAX`.
+    sets: Vec<u64>,
+    eff: Vec<u64>,
+    parent: Vec<usize>,
+    /// Per candidate set, one node's stage-t covariances (`sets.len() × m`).
+    memo: Vec<Cov>,
+    order: Vec<usize>,
+    keep: Vec<usize>,
+}
+
+/// The dynamic-programming solver (see module docs).
+#[derive(Clone, Debug)]
+pub struct Dp {
+    pub beam_width: usize,
+    pub centroid_rounds: usize,
+    pub centroid_step: f64,
+    /// Largest centroid offset from the predicted target, m. Without a bound
+    /// the search exploits the controller's saturation: a far centroid is
+    /// "full throttle" over a short horizon, and warm starts let the offsets
+    /// run away (seen at thousands of metres before this bound).
+    pub max_offset: f64,
+    scratch: LinkScratch,
 }
 
 impl Dp {
@@ -136,50 +161,114 @@ impl Dp {
             centroid_rounds,
             centroid_step,
             max_offset,
+            scratch: LinkScratch::default(),
         }
     }
 
     /// Forward DP over the links with positions from `r`; returns the best
     /// link sequence and the number of stage expansions.
-    fn link_pass(&self, prob: &Problem, r: &Rollout, plan: &Plan) -> (Plan, u64) {
+    ///
+    /// A stage from one node to each candidate set shares its first steps:
+    /// the prediction and UAV i's own fix are done once per node, and when
+    /// every subset is a candidate, set S's covariance is its parent's
+    /// (S without its highest peer) updated with that peer's fix. Fixes are
+    /// fused in the order [`Problem::stage`] fuses them (own, then peers by
+    /// increasing index), so every node's cost is bit for bit what `stage`
+    /// would give; it just costs one update per set instead of |S| + 1 and
+    /// a prediction.
+    fn link_pass(&mut self, prob: &Problem, r: &Rollout, plan: &Plan) -> (Plan, u64) {
         let h = prob.horizon;
-        let mut beam = vec![Node {
+        let m = prob.beliefs.len();
+        let sc = &mut self.scratch;
+        sc.beam.clear();
+        sc.beam.push(Node {
             cost: 0.0,
             trace: 0.0,
-            covs: prob.initial_covs(),
             links: [0; MAX_HORIZON],
-        }];
-        let mut sets = Vec::new();
-        let mut next: Vec<Node> = Vec::new();
+        });
+        sc.beam_covs.clear();
+        sc.beam_covs.extend_from_slice(&prob.initial_covs()[..m]);
         let mut expansions = 0u64;
         for t in 0..h {
             // The beam is ordered by cost: beam[0] is its cheapest node.
-            candidate_sets(prob, r, t, &beam[0].covs, &mut sets);
-            next.clear();
-            for node in &beam {
-                for &s in &sets {
-                    let eff = prob.effective_links(r, t, s);
+            candidate_sets(prob, r, t, &sc.beam_covs[..m], &mut sc.sets);
+            let enumerated = prob.available.count_ones() <= ENUMERATE_MAX;
+            sc.eff.clear();
+            sc.parent.clear();
+            for &s in &sc.sets {
+                sc.eff.push(prob.effective_links(r, t, s));
+                let parent = if enumerated && s != 0 {
+                    // Enumerated sets are every sub-mask, in decreasing order.
+                    let up = s & !(1u64 << (63 - s.leading_zeros()));
+                    sc.sets
+                        .binary_search_by(|x| up.cmp(x))
+                        .expect("a sub-mask's sub-mask is a candidate")
+                } else {
+                    usize::MAX
+                };
+                sc.parent.push(parent);
+            }
+            sc.memo.clear();
+            sc.memo.resize(sc.sets.len() * m, Cov::zeros());
+            sc.next.clear();
+            sc.next_covs.clear();
+            for (k, node) in sc.beam.iter().enumerate() {
+                let covs = &sc.beam_covs[k * m..(k + 1) * m];
+                // Covariances in increasing set order, so a parent comes
+                // before its children (the list is decreasing).
+                for c in (0..sc.sets.len()).rev() {
+                    let (s, eff) = (sc.sets[c], sc.eff[c]);
                     if eff != s {
                         // Out of range: the same as the subset it reduces
                         // to, which is also a candidate when enumerating.
                         continue;
                     }
-                    let mut covs = node.covs;
-                    let track = prob.stage(r, t, eff, &mut covs);
+                    let pc = sc.parent[c];
+                    for l in 0..m {
+                        sc.memo[c * m + l] = if pc != usize::MAX {
+                            // The parent is in range too (a subset of s).
+                            let top = 63 - s.leading_zeros() as usize;
+                            prob.fuse_fix(r, t, top, l, &sc.memo[pc * m + l])
+                        } else {
+                            let mut p = prob.stage_own(r, t, l, &covs[l]);
+                            let mut bits = s;
+                            while bits != 0 {
+                                let j = bits.trailing_zeros() as usize;
+                                bits &= bits - 1;
+                                p = prob.fuse_fix(r, t, j, l, &p);
+                            }
+                            p
+                        };
+                    }
+                }
+                // Nodes in the candidates' order (prune breaks ties by it).
+                for (c, &s) in sc.sets.iter().enumerate() {
+                    if sc.eff[c] != s {
+                        continue;
+                    }
+                    let post = &sc.memo[c * m..(c + 1) * m];
+                    let track = prob.stage_track(post);
                     expansions += 1;
                     let mut links = node.links;
                     links[t] = s;
-                    next.push(Node {
-                        cost: node.cost + prob.weigh(track, prob.stage_energy(eff)),
+                    sc.next.push(Node {
+                        cost: node.cost + prob.weigh(track, prob.stage_energy(s)),
                         trace: track,
-                        covs,
                         links,
                     });
+                    sc.next_covs.extend_from_slice(post);
                 }
             }
-            beam = prune(&next, self.beam_width);
+            prune(&sc.next, self.beam_width, &mut sc.order, &mut sc.keep);
+            sc.beam.clear();
+            sc.beam_covs.clear();
+            for &k in &sc.keep {
+                sc.beam.push(sc.next[k]);
+                sc.beam_covs.extend_from_slice(&sc.next_covs[k * m..(k + 1) * m]);
+            }
         }
-        let best = beam
+        let best = sc
+            .beam
             .iter()
             .min_by(|a, b| a.cost.total_cmp(&b.cost))
             .expect("beam is never empty");
@@ -460,38 +549,37 @@ pub(crate) fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
 }
 
 /// Keep the non-dominated nodes on (cost so far, covariance), at most `width`
-/// of them spread evenly along the front ordered by cost.
-fn prune(nodes: &[Node], width: usize) -> Vec<Node> {
-    // Sort indices, not the ~4.7 KB nodes (a stable sort either way, so the
-    // same order).
-    let mut order: Vec<usize> = (0..nodes.len()).collect();
+/// of them spread evenly along the front ordered by cost: their indices in
+/// `nodes`, in `keep`.
+fn prune(nodes: &[Node], width: usize, order: &mut Vec<usize>, keep: &mut Vec<usize>) {
+    order.clear();
+    order.extend(0..nodes.len());
+    // A stable sort: ties keep the nodes' order.
     order.sort_by(|&a, &b| {
         let (a, b) = (&nodes[a], &nodes[b]);
         a.cost.total_cmp(&b.cost).then(a.trace.total_cmp(&b.trace))
     });
-    let mut front: Vec<Node> = Vec::new();
+    // `keep` first holds the whole front.
+    keep.clear();
     let mut best_trace = f64::INFINITY;
-    for n in order.iter().map(|&i| &nodes[i]) {
+    for &i in order.iter() {
         // Cheaper nodes came first: this one survives only if it is less
         // uncertain than every cheaper one.
-        if n.trace < best_trace - 1e-12 {
-            best_trace = n.trace;
-            front.push(*n);
+        if nodes[i].trace < best_trace - 1e-12 {
+            best_trace = nodes[i].trace;
+            keep.push(i);
         }
     }
-    if front.len() <= width {
-        return front;
+    if keep.len() <= width {
+        return;
     }
-    let last = front.len() - 1;
-    (0..width)
-        .map(|k| {
-            front[if width == 1 {
-                0
-            } else {
-                k * last / (width - 1)
-            }]
-        })
-        .collect()
+    let last = keep.len() - 1;
+    // Spread picks k·last/(width − 1) are increasing, so picking in place
+    // from the front reads each entry before it is overwritten.
+    for k in 0..width {
+        keep[k] = keep[if width == 1 { 0 } else { k * last / (width - 1) }];
+    }
+    keep.truncate(width);
 }
 
 impl Planner for Dp {

@@ -70,16 +70,20 @@ pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
             cfg.centroid_step,
             cfg.max_offset,
         )),
-        Solver::Pso => Box::new(pso::Pso::new(
-            cfg.pso_inertia,
-            cfg.pso_c1,
-            cfg.pso_c2,
-            cfg.pso_particles,
-            cfg.pso_iterations,
-            cfg.pso_vmax,
-            cfg.pso_vmax_binary,
-            cfg.max_offset,
-        )),
+        Solver::Pso => {
+            let mut pso = pso::Pso::new(
+                cfg.pso_inertia,
+                cfg.pso_c1,
+                cfg.pso_c2,
+                cfg.pso_particles,
+                cfg.pso_iterations,
+                cfg.pso_vmax,
+                cfg.pso_vmax_binary,
+                cfg.max_offset,
+            );
+            pso.warm_start = cfg.pso_warm_start;
+            Box::new(pso)
+        }
         Solver::Exhaustive => Box::new(exhaustive::Exhaustive::new(
             dp::Dp::new(
                 cfg.beam_width,

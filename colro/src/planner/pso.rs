@@ -85,6 +85,9 @@ pub struct Pso {
     /// Clamp of the binary velocities.
     pub vmax_binary: f64,
     pub max_offset: f64,
+    /// Particle 0 starts at the warm start (module docs); if false every
+    /// particle starts at random.
+    pub warm_start: bool,
     swarm: Vec<Particle>,
     /// Binary velocities, `particles × (k·H)`, row per particle.
     bin_v: Vec<f64>,
@@ -119,6 +122,7 @@ impl Pso {
             vmax,
             vmax_binary,
             max_offset,
+            warm_start: true,
             swarm: Vec::new(),
             bin_v: Vec::new(),
         }
@@ -172,7 +176,7 @@ impl Planner for Pso {
         self.bin_v.resize(self.particles * db, 0.0);
         for i in 0..self.particles {
             let mut x = start;
-            if i > 0 {
+            if i > 0 || !self.warm_start {
                 for t in 0..h {
                     // Uniform in the disk: radius ∝ √u.
                     let rad = self.max_offset * uniform01(rng).sqrt();
