@@ -181,6 +181,28 @@ fn exact_p(r: &[f64], w: f64) -> f64 {
     (2.0 * lower.min(upper)).min(1.0)
 }
 
+/// Standard normal quantiles for the planning estimate below: z at
+/// 1 − 0.05/2 (a two-sided test at α = 0.05) and at 0.80 (power 80 %).
+const Z_975: f64 = 1.959_963_984_540_054;
+const Z_80: f64 = 0.841_621_233_572_914_3;
+
+/// How many paired runs a study needs for 80 % power at α = 0.05
+/// (two-sided) if the true mean difference were `mean_diff` with per-run sd
+/// `sd_diff`: the normal approximation n = ((z₀.₉₇₅ + z₀.₈₀)·σ/μ)² of the
+/// paired t-test, divided by 3/π, the Wilcoxon signed-rank test's asymptotic
+/// efficiency relative to it for normal differences (Hodges & Lehmann 1956).
+/// A planning number from the observed effect, not a test: `None` when the
+/// difference is zero or the inputs are not finite.
+pub fn paired_runs_for_power(mean_diff: f64, sd_diff: f64) -> Option<u64> {
+    if !(mean_diff.is_finite() && sd_diff.is_finite()) || mean_diff == 0.0 {
+        return None;
+    }
+    let k = (Z_975 + Z_80) * sd_diff / mean_diff;
+    let n = (k * k / (3.0 / std::f64::consts::PI)).ceil();
+    // At least two pairs, and no absurd counts from a tiny difference.
+    Some(n.clamp(2.0, u64::MAX as f64) as u64)
+}
+
 /// Median (NaN when empty).
 pub fn median(xs: &[f64]) -> f64 {
     if xs.is_empty() {
@@ -240,6 +262,18 @@ pub fn erfc(x: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn runs_for_power_follows_the_normal_approximation() {
+        // Effect size μ/σ = 0.5: ((1.95996 + 0.84162)/0.5)² = 31.40 runs for
+        // the paired t-test, / (3/π) = 32.88, so 33 for Wilcoxon.
+        assert_eq!(paired_runs_for_power(0.5, 1.0), Some(33));
+        // The sign of the difference does not matter; the count scales as
+        // (σ/μ)²: μ/σ = 0.05 gives 100 × 32.877 = 3287.7 → 3288.
+        assert_eq!(paired_runs_for_power(-0.05, 1.0), Some(3288));
+        assert_eq!(paired_runs_for_power(0.0, 1.0), None);
+        assert_eq!(paired_runs_for_power(f64::NAN, 1.0), None);
+    }
+
     use super::*;
 
     #[test]

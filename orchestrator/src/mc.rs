@@ -20,7 +20,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use colro::config::{ConfigError, Settings};
 use colro::metrics::Summary;
-use colro::stats::{Wilcoxon, mean, sd, wilcoxon_signed_rank};
+use colro::stats::{Wilcoxon, mean, paired_runs_for_power, sd, wilcoxon_signed_rank};
 use serde::{Deserialize, Serialize};
 
 use crate::{batch, progress};
@@ -92,18 +92,59 @@ pub struct SolverStats {
     pub runs_with_lost_agents: usize,
 }
 
-/// The paired test of solver `a` against `b` on the per-run mean errors.
+/// The paired test of solver `a` against `b` on one per-run metric.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Paired {
     pub a: String,
     pub b: String,
+    /// A column of runs.csv, or `cost_eq4` ([`METRICS`]).
     pub metric: String,
-    /// Runs in which a's error was strictly below b's, and the reverse.
+    /// Runs in which a's value was strictly below b's, and the reverse.
     pub a_lower_runs: usize,
     pub b_lower_runs: usize,
-    /// Mean over runs of error(a) − error(b), m.
-    pub mean_difference_m: f64,
+    /// Mean and sd over runs of metric(a) − metric(b), in the metric's unit.
+    pub mean_difference: f64,
+    pub sd_difference: f64,
+    /// Runs a study would need for 80 % power at α = 0.05 if the true mean
+    /// difference were the observed one (`colro::stats::paired_runs_for_power`):
+    /// a planning number, not part of the test.
+    pub runs_for_power_80: Option<u64>,
     pub test: Wilcoxon,
+}
+
+/// The metrics the solvers are compared on, pair by pair, in this order:
+/// the paper's (Fig. 13: each run's average normed position error), then
+/// what eq. 4 trades — the filter's own uncertainty, the energy, and the
+/// realized eq. 4 cost.
+pub const METRICS: [&str; 5] = [
+    "mean_error_m",
+    "rmse_position_m",
+    "mean_trace_position_m2",
+    "energy_used",
+    "cost_eq4",
+];
+
+/// Eq. 4's stage cost as the run realized it, per UAV and step:
+/// p·trace(P_pos) (the run's mean) + (1 − p)·f̃energy, where a UAV's
+/// f̃energy counts both messages of each of its links, as the planner does;
+/// summed over the UAVs that is twice the swarm's battery spent (each
+/// message is paid once, by its sender).
+fn cost_eq4(s: &Summary, p: f64) -> f64 {
+    let per_uav_step = 2.0 * s.totals.energy_used / (s.n as f64 * s.steps.max(1) as f64);
+    p * s.totals.mean_trace_position_m2 + (1.0 - p) * per_uav_step
+}
+
+/// One metric of a run, by its name in [`METRICS`].
+fn metric(s: &Summary, name: &str, p: f64) -> f64 {
+    let t = &s.totals;
+    match name {
+        "mean_error_m" => t.mean_error_m,
+        "rmse_position_m" => t.rmse_position_m,
+        "mean_trace_position_m2" => t.mean_trace_position_m2,
+        "energy_used" => t.energy_used,
+        "cost_eq4" => cost_eq4(s, p),
+        other => unreachable!("unknown metric {other}"),
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -156,20 +197,24 @@ fn solver_stats(solver: &str, runs: &[&Summary]) -> SolverStats {
     }
 }
 
-/// Pairwise tests in the order the solvers were given.
-pub fn paired_tests(names: &[String], errors: &[Vec<f64>]) -> Vec<Paired> {
+/// Pairwise tests of one metric, in the order the solvers were given;
+/// `values[i]` holds solver i's per-run values in run order.
+pub fn paired_tests(names: &[String], metric: &str, values: &[Vec<f64>]) -> Vec<Paired> {
     let mut out = Vec::new();
     for i in 0..names.len() {
         for j in i + 1..names.len() {
-            let (a, b) = (&errors[i], &errors[j]);
+            let (a, b) = (&values[i], &values[j]);
             let diffs: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+            let (md, sdd) = (mean(&diffs), sd(&diffs));
             out.push(Paired {
                 a: names[i].clone(),
                 b: names[j].clone(),
-                metric: "mean_error_m".into(),
+                metric: metric.into(),
                 a_lower_runs: diffs.iter().filter(|d| **d < 0.0).count(),
                 b_lower_runs: diffs.iter().filter(|d| **d > 0.0).count(),
-                mean_difference_m: mean(&diffs),
+                mean_difference: md,
+                sd_difference: sdd,
+                runs_for_power_80: paired_runs_for_power(md, sdd),
                 test: wilcoxon_signed_rank(a, b),
             });
         }
@@ -270,10 +315,15 @@ pub fn run(args: McArgs) -> Result<()> {
     let per_solver: Vec<Vec<&Summary>> = (0..k)
         .map(|si| summaries.iter().skip(si).step_by(k).collect())
         .collect();
-    let errors: Vec<Vec<f64>> = per_solver
-        .iter()
-        .map(|v| v.iter().map(|s| s.totals.mean_error_m).collect())
-        .collect();
+    let p = base.launch.planner.p;
+    let mut paired = Vec::new();
+    for name in METRICS {
+        let values: Vec<Vec<f64>> = per_solver
+            .iter()
+            .map(|v| v.iter().map(|s| metric(s, name, p)).collect())
+            .collect();
+        paired.extend(paired_tests(&names, name, &values));
+    }
     let summary = McSummary {
         launch: args.launch.display().to_string(),
         scenario,
@@ -288,7 +338,7 @@ pub fn run(args: McArgs) -> Result<()> {
             .zip(&per_solver)
             .map(|(n, v)| solver_stats(n, v))
             .collect(),
-        paired: paired_tests(&names, &errors),
+        paired,
     };
     let json_path = out.join("summary.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&summary)? + "\n")
@@ -353,41 +403,51 @@ pub fn table(s: &McSummary) -> String {
             v.energy_used
         );
     }
+    if !s.paired.is_empty() {
+        let _ = writeln!(
+            o,
+            "paired Wilcoxon signed-rank tests (a − b per run; p two-sided; runs80: runs for 80 % power at the observed difference):"
+        );
+        let _ = writeln!(
+            o,
+            "{:>11} {:>22} {:>11} {:>10} {:>9} {:>9} {:>7} {:>10} {:>8}",
+            "a vs b", "metric", "mean diff", "sd diff", "a lower", "b lower", "z", "p", "runs80"
+        );
+    }
     for p in &s.paired {
         let _ = writeln!(
             o,
-            "paired Wilcoxon on mean_error_m, {} vs {}: {} lower in {}/{} runs, {} lower in {}, \
-             mean diff {:+.3} m, W+ {} W- {}, z {:.2}, p = {:.3e} ({})",
-            p.a,
-            p.b,
-            p.a,
-            p.a_lower_runs,
-            p.test.n,
-            p.b,
-            p.b_lower_runs,
-            p.mean_difference_m,
-            p.test.w_plus,
-            p.test.w_minus,
+            "{:>11} {:>22} {:>+11.4} {:>10.4} {:>9} {:>9} {:>7.2} {:>10} {:>8}",
+            format!("{} vs {}", p.a, p.b),
+            p.metric,
+            p.mean_difference,
+            p.sd_difference,
+            format!("{}/{}", p.a_lower_runs, p.test.n),
+            format!("{}/{}", p.b_lower_runs, p.test.n),
             p.test.z,
-            p.test.p_value,
-            if p.test.exact {
-                "exact"
-            } else {
-                "normal approx."
-            }
+            format!(
+                "{:.2e}{}",
+                p.test.p_value,
+                if p.test.exact { "*" } else { "" }
+            ),
+            p.runs_for_power_80
+                .map_or_else(|| "-".to_string(), |n| n.to_string()),
         );
+    }
+    if s.paired.iter().any(|p| p.test.exact) {
+        let _ = writeln!(o, "(* exact p; otherwise the normal approximation)");
     }
     o
 }
 
-/// Read runs.csv back: per solver, in run order, the mean errors.
+/// Read runs.csv back: per solver, in run order, one column.
 #[cfg(test)]
-fn read_errors(path: &std::path::Path) -> Result<Vec<(String, Vec<f64>)>> {
+fn read_column(path: &std::path::Path, name: &str) -> Result<Vec<(String, Vec<f64>)>> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).expect("column");
-    let (cs, ce) = (col("solver"), col("mean_error_m"));
+    let (cs, ce) = (col("solver"), col(name));
     let mut out: Vec<(String, Vec<f64>)> = Vec::new();
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
@@ -486,13 +546,30 @@ mod tests {
         }
         // PSO's budget: 8 particles × 5 generations + 2 constant policies.
         assert_eq!(s.solvers[1].evaluations_mean, 42.0);
-        assert_eq!(s.paired.len(), 1);
+        // One pair, every metric, the paper's first.
+        let metrics: Vec<&str> = s.paired.iter().map(|p| p.metric.as_str()).collect();
+        assert_eq!(metrics, METRICS);
         let p = &s.paired[0];
         assert_eq!((p.a.as_str(), p.b.as_str(), p.test.n), ("dp", "pso", 3));
-        // The summary's test is the test of the per-run errors in runs.csv.
-        let errs = read_errors(&out.join("runs.csv")).unwrap();
-        let again = wilcoxon_signed_rank(&errs[0].1, &errs[1].1);
-        assert_eq!(p.test, again);
+        // Each test is the test of the per-run values in runs.csv.
+        for (k, col) in METRICS[..4].iter().enumerate() {
+            let v = read_column(&out.join("runs.csv"), col).unwrap();
+            assert_eq!(s.paired[k].test, wilcoxon_signed_rank(&v[0].1, &v[1].1), "{col}");
+        }
+        // cost_eq4 from the csv columns: p = 0.2 (the launch file), 3 UAVs,
+        // 20 steps; a UAV's f̃energy counts both messages of its links, so
+        // the swarm's is twice the battery spent.
+        let tr = read_column(&out.join("runs.csv"), "mean_trace_position_m2").unwrap();
+        let en = read_column(&out.join("runs.csv"), "energy_used").unwrap();
+        let cost = |k: usize| -> Vec<f64> {
+            (0..3)
+                .map(|r| 0.2 * tr[k].1[r] + 0.8 * 2.0 * en[k].1[r] / (3.0 * 20.0))
+                .collect()
+        };
+        let c = &s.paired[4];
+        let (ca, cb) = (cost(0), cost(1));
+        let want: f64 = (0..3).map(|r| ca[r] - cb[r]).sum::<f64>() / 3.0;
+        assert!((c.mean_difference - want).abs() <= 1e-12 * want.abs().max(1.0));
         assert_eq!(p.a_lower_runs + p.b_lower_runs, p.test.n_nonzero);
         // Three pairs can never be significant: the smallest exact
         // two-sided p with n′ = 3 is 2/8.
@@ -510,11 +587,11 @@ mod tests {
         let a: Vec<f64> = (1..=10)
             .map(|r| if r == 7 { 27.0 } else { 20.0 - r as f64 })
             .collect();
-        let t = paired_tests(&["a".into(), "b".into()], &[a, b]);
+        let t = paired_tests(&["a".into(), "b".into()], "mean_error_m", &[a, b]);
         assert_eq!((t[0].a_lower_runs, t[0].b_lower_runs), (9, 1));
         assert_eq!((t[0].test.w_plus, t[0].test.w_minus), (7.0, 48.0));
         assert!((t[0].test.p_value - 38.0 / 1024.0).abs() < 1e-15);
-        assert!((t[0].mean_difference_m - (-55.0 + 14.0) / 10.0).abs() < 1e-12);
+        assert!((t[0].mean_difference - (-55.0 + 14.0) / 10.0).abs() < 1e-12);
     }
 
     #[test]

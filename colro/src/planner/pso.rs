@@ -421,4 +421,24 @@ mod tests {
             assert_eq!(sol.evaluations, 12 * 4, "no constant-policy checks needed");
         }
     }
+
+    #[test]
+    fn without_warm_start_the_previous_plan_is_ignored() {
+        // Two very different warm plans: particle 0 starts at each (so the
+        // result depends on it) unless `warm_start` is off, when the
+        // initial swarm is all random and the plan is the same.
+        let prob = instance(3, 6, 1);
+        let a = Plan::empty();
+        let mut b = Plan::empty().with_links(6, prob.available);
+        for t in 0..6 {
+            b.offsets[t] = Vec2::new(140.0, -30.0);
+        }
+        let run = |warm_start: bool, warm: &Plan| {
+            let mut p = pso(2);
+            p.warm_start = warm_start;
+            p.plan(&prob, LinkPolicy::Free, &mut stream(5, "planner", 0), Some(warm))
+        };
+        assert_eq!(run(false, &a), run(false, &b));
+        assert_ne!(run(true, &a).plan, run(true, &b).plan);
+    }
 }
