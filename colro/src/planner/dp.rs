@@ -39,13 +39,7 @@ const ENUMERATE_MAX: u32 = 6;
 /// is worth more than a nearer one along the same line of sight — R is long
 /// along the line of sight (ηr > σθ) — and lost ~3 % of the objective at
 /// n = 9 in `colro bench planner`.
-fn candidate_sets(
-    prob: &Problem,
-    r: &Rollout,
-    t: usize,
-    covs: &[Cov],
-    out: &mut Vec<u64>,
-) {
+fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut Vec<u64>) {
     out.clear();
     let avail = prob.available;
     if avail.count_ones() <= ENUMERATE_MAX {
@@ -129,6 +123,8 @@ struct LinkScratch {
     sets: Vec<u64>,
     eff: Vec<u64>,
     parent: Vec<usize>,
+    /// One node's covariances predicted and updated with the own fix (m).
+    own: Vec<Cov>,
     /// Per candidate set, one node's stage-t covariances (`sets.len() × m`).
     memo: Vec<Cov>,
     order: Vec<usize>,
@@ -210,10 +206,14 @@ impl Dp {
             }
             sc.memo.clear();
             sc.memo.resize(sc.sets.len() * m, Cov::zeros());
+            sc.own.clear();
+            sc.own.resize(m, Cov::zeros());
             sc.next.clear();
             sc.next_covs.clear();
             for (k, node) in sc.beam.iter().enumerate() {
-                let covs = &sc.beam_covs[k * m..(k + 1) * m];
+                for l in 0..m {
+                    sc.own[l] = prob.stage_own(r, t, l, &sc.beam_covs[k * m + l]);
+                }
                 // Covariances in increasing set order, so a parent comes
                 // before its children (the list is decreasing).
                 for c in (0..sc.sets.len()).rev() {
@@ -230,14 +230,7 @@ impl Dp {
                             let top = 63 - s.leading_zeros() as usize;
                             prob.fuse_fix(r, t, top, l, &sc.memo[pc * m + l])
                         } else {
-                            let mut p = prob.stage_own(r, t, l, &covs[l]);
-                            let mut bits = s;
-                            while bits != 0 {
-                                let j = bits.trailing_zeros() as usize;
-                                bits &= bits - 1;
-                                p = prob.fuse_fix(r, t, j, l, &p);
-                            }
-                            p
+                            prob.fuse_links(r, t, l, &sc.own[l], s)
                         };
                     }
                 }
@@ -264,7 +257,8 @@ impl Dp {
             sc.beam_covs.clear();
             for &k in &sc.keep {
                 sc.beam.push(sc.next[k]);
-                sc.beam_covs.extend_from_slice(&sc.next_covs[k * m..(k + 1) * m]);
+                sc.beam_covs
+                    .extend_from_slice(&sc.next_covs[k * m..(k + 1) * m]);
             }
         }
         let best = sc
@@ -577,7 +571,11 @@ fn prune(nodes: &[Node], width: usize, order: &mut Vec<usize>, keep: &mut Vec<us
     // Spread picks k·last/(width − 1) are increasing, so picking in place
     // from the front reads each entry before it is overwritten.
     for k in 0..width {
-        keep[k] = keep[if width == 1 { 0 } else { k * last / (width - 1) }];
+        keep[k] = keep[if width == 1 {
+            0
+        } else {
+            k * last / (width - 1)
+        }];
     }
     keep.truncate(width);
 }

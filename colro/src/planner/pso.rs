@@ -436,7 +436,12 @@ mod tests {
         let run = |warm_start: bool, warm: &Plan| {
             let mut p = pso(2);
             p.warm_start = warm_start;
-            p.plan(&prob, LinkPolicy::Free, &mut stream(5, "planner", 0), Some(warm))
+            p.plan(
+                &prob,
+                LinkPolicy::Free,
+                &mut stream(5, "planner", 0),
+                Some(warm),
+            )
         };
         assert_eq!(run(false, &a), run(false, &b));
         assert_ne!(run(true, &a).plan, run(true, &b).plan);
