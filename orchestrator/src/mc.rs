@@ -554,7 +554,11 @@ mod tests {
         // Each test is the test of the per-run values in runs.csv.
         for (k, col) in METRICS[..4].iter().enumerate() {
             let v = read_column(&out.join("runs.csv"), col).unwrap();
-            assert_eq!(s.paired[k].test, wilcoxon_signed_rank(&v[0].1, &v[1].1), "{col}");
+            assert_eq!(
+                s.paired[k].test,
+                wilcoxon_signed_rank(&v[0].1, &v[1].1),
+                "{col}"
+            );
         }
         // cost_eq4 from the csv columns: p = 0.2 (the launch file), 3 UAVs,
         // 20 steps; a UAV's f̃energy counts both messages of its links, so
