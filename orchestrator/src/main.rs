@@ -9,6 +9,7 @@
 
 mod batch;
 mod bench;
+mod compare;
 mod files;
 mod inspect;
 mod mc;
@@ -59,6 +60,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Runs over p and seeds, in process: sweep.csv, the Pareto front and its check.
     Sweep(sweep::SweepArgs),
+    /// Two sweeps (e.g. one per solver) on the same seeds, compared run by run per p.
+    Compare(compare::CompareArgs),
     /// N seeded runs per solver, in process: runs.csv, summary.json with the
     /// paired Wilcoxon test (paper III-C, Fig. 13).
     MonteCarlo(mc::McArgs),
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Command::Inspect(args) => inspect::run(args).map(|_| ExitCode::SUCCESS),
         Command::Plot(args) => plot::run(args).map(|_| ExitCode::SUCCESS),
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Compare(args) => compare::run(args).map(|_| ExitCode::SUCCESS),
         Command::MonteCarlo(args) => mc::run(args).map(|_| ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(args).map(|_| ExitCode::SUCCESS),
         Command::Agent(args) => return agent::main_with(args),

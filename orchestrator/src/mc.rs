@@ -358,6 +358,11 @@ pub fn run(args: McArgs) -> Result<()> {
     Ok(())
 }
 
+/// A p-value for a table: `*` marks an exact one.
+pub fn p_cell(t: &Wilcoxon) -> String {
+    format!("{:.2e}{}", t.p_value, if t.exact { "*" } else { "" })
+}
+
 /// The printed report.
 pub fn table(s: &McSummary) -> String {
     let mut o = String::new();
@@ -425,11 +430,7 @@ pub fn table(s: &McSummary) -> String {
             format!("{}/{}", p.a_lower_runs, p.test.n),
             format!("{}/{}", p.b_lower_runs, p.test.n),
             p.test.z,
-            format!(
-                "{:.2e}{}",
-                p.test.p_value,
-                if p.test.exact { "*" } else { "" }
-            ),
+            p_cell(&p.test),
             p.runs_for_power_80
                 .map_or_else(|| "-".to_string(), |n| n.to_string()),
         );

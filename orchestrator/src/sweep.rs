@@ -220,6 +220,8 @@ fn mark_dominance(points: &mut [Point]) {
 struct Verdict<'a> {
     launch: String,
     scenario: &'a str,
+    /// `planner.solver` of every run (`colro compare` labels sweeps by it).
+    solver: &'static str,
     base_seed: u64,
     seeds: u64,
     p: &'a [f64],
@@ -363,6 +365,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let verdict = Verdict {
         launch: args.launch.display().to_string(),
         scenario: &scenario,
+        solver: base.launch.planner.solver.as_str(),
         base_seed,
         seeds: args.seeds,
         p: &ps,
@@ -491,7 +494,7 @@ pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
     Ok(png)
 }
 
-fn read_csv(path: &Path) -> Result<Vec<Row>> {
+pub(crate) fn read_csv(path: &Path) -> Result<Vec<Row>> {
     let t = crate::plot::Csv::read(path)?;
     let col = |n: &str| t.column(n);
     let (cp, cs, cm) = (col("p")?, col("seed")?, col("mode")?);

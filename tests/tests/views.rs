@@ -1,8 +1,9 @@
-//! `colro inspect`, `colro plot`, `colro run --plot` and `colro sweep`, end
-//! to end on short in-process runs (30 steps): the figures are real PNGs of
-//! the stated size with something drawn in them, `inspect` shows what the
-//! traces hold, broken traces give errors that name the file and line, and
-//! the sweep writes one row per (p, seed). One run per test directory.
+//! `colro inspect`, `colro plot`, `colro run --plot`, `colro sweep` and
+//! `colro compare`, end to end on short in-process runs (20–30 steps): the
+//! figures are real PNGs of the stated size with something drawn in them,
+//! `inspect` shows what the traces hold, broken traces give errors that
+//! name the file and line, the sweep writes one row per (p, seed), and
+//! compare pairs two sweeps' runs. One run per test directory.
 
 use std::collections::HashSet;
 use std::fs;
@@ -378,4 +379,90 @@ fn sweep_writes_one_row_per_p_and_seed() {
     // `colro plot` on a sweep directory redraws the front.
     assert_ok(&colro(&["plot", out.to_str().unwrap()]));
     assert_figure(&out.join("figures/pareto.png"));
+}
+
+#[test]
+fn compare_pairs_two_sweeps_run_by_run() {
+    let base = fresh_dir("compare");
+    let sweep = |solver: &str| {
+        let out = base.join(solver);
+        let set = format!("planner.solver=\"{solver}\"");
+        assert_ok(&colro(&[
+            "sweep",
+            LAUNCH,
+            "--p",
+            "0.5,0.05",
+            "--seeds",
+            "2",
+            "--set",
+            "steps=20",
+            "--set",
+            &set,
+            // A small swarm keeps the debug build quick.
+            "--set",
+            "planner.pso-particles=6",
+            "--set",
+            "planner.pso-iterations=3",
+            "--threads",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        out
+    };
+    let (a, b) = (sweep("dp"), sweep("pso"));
+    let o = colro(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_ok(&o);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    // Labelled by the solver each sweep.json records.
+    assert!(v["a"].as_str().unwrap().starts_with("dp ("), "{}", v["a"]);
+    assert!(v["b"].as_str().unwrap().starts_with("pso ("), "{}", v["b"]);
+    assert_eq!(
+        (v["unpaired_a"].as_u64(), v["unpaired_b"].as_u64()),
+        (Some(0), Some(0))
+    );
+    // 4 metrics × (2 p values + pooled); the reference modes are not paired.
+    let cells = v["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 12);
+    // Each cell's means are the means of the matching sweep.csv rows.
+    let col_mean = |dir: &Path, metric: &str, p: Option<&str>| -> f64 {
+        let csv = fs::read_to_string(dir.join("sweep.csv")).unwrap();
+        let mut lines = csv.lines();
+        let h: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let at = |n: &str| h.iter().position(|x| *x == n).unwrap();
+        let vals: Vec<f64> = lines
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|r| r[at("mode")] == "colro" && p.is_none_or(|p| r[at("p")] == p))
+            .map(|r| r[at(metric)].parse().unwrap())
+            .collect();
+        vals.iter().sum::<f64>() / vals.len() as f64
+    };
+    for c in cells {
+        let metric = c["metric"].as_str().unwrap();
+        let p = c["p"].as_f64().map(|p| p.to_string());
+        let want_pairs = if p.is_some() { 2 } else { 4 };
+        assert_eq!(c["pairs"].as_u64(), Some(want_pairs), "{c}");
+        for (side, dir) in [("mean_a", &a), ("mean_b", &b)] {
+            let want = col_mean(dir, metric, p.as_deref());
+            let got = c[side].as_f64().unwrap();
+            assert!(close(got, want), "{metric} {p:?} {side}: {got} vs {want}");
+        }
+    }
+    // A directory that is not a sweep: an error naming the missing file.
+    let o = colro(&[
+        "compare",
+        a.to_str().unwrap(),
+        base.join("nope").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("sweep.csv: no such file"),
+        "{}",
+        stderr(&o)
+    );
 }
