@@ -384,7 +384,14 @@ pub fn run(args: SweepArgs) -> Result<()> {
     std::fs::write(&json_path, serde_json::to_string_pretty(&verdict)? + "\n")
         .with_context(|| format!("writing {}", json_path.display()))?;
     let png = out.join("pareto.png");
-    write_pareto(&png, &scenario, args.seeds, &points)?;
+    write_pareto(
+        &png,
+        &scenario,
+        args.seeds,
+        &format!("colro {}", verdict.solver),
+        &points,
+        &[],
+    )?;
     print!("{}", report(&verdict));
     println!(
         "wrote {}, {}, {}",
@@ -474,11 +481,10 @@ fn report(v: &Verdict) -> String {
 }
 
 /// `colro plot SWEEP_DIR`: redraw `pareto.png` from `sweep.csv`.
-pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
-    let rows = read_csv(&dir.join("sweep.csv"))?;
-    let json: Option<serde_json::Value> = std::fs::read_to_string(dir.join("sweep.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
+/// Redraw a sweep's Pareto figure from its files into `out/pareto.png`,
+/// with a second sweep's front overlaid if `baseline` is given.
+pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf> {
+    let (rows, json) = read_sweep(dir)?;
     let scenario = json
         .as_ref()
         .and_then(|j| j["scenario"].as_str().map(str::to_string))
@@ -489,9 +495,39 @@ pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
         .map(|r| r.seed)
         .collect::<std::collections::BTreeSet<_>>()
         .len();
+    let mut others = Vec::new();
+    if let Some(b) = baseline {
+        let (brows, bjson) = read_sweep(b).with_context(|| format!("baseline {}", b.display()))?;
+        others.push((front_label(bjson.as_ref(), b), aggregate(&brows)));
+    }
     let png = out.join("pareto.png");
-    write_pareto(&png, &scenario, seeds as u64, &aggregate(&rows))?;
+    write_pareto(
+        &png,
+        &scenario,
+        seeds as u64,
+        &front_label(json.as_ref(), dir),
+        &aggregate(&rows),
+        &others,
+    )?;
     Ok(png)
+}
+
+/// A sweep's rows and, if readable, its sweep.json.
+fn read_sweep(dir: &Path) -> Result<(Vec<Row>, Option<serde_json::Value>)> {
+    let rows = read_csv(&dir.join("sweep.csv"))?;
+    let json = std::fs::read_to_string(dir.join("sweep.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    Ok((rows, json))
+}
+
+/// How a figure names a sweep's front: its solver (recorded in sweep.json
+/// since `colro compare`), else its directory.
+fn front_label(json: Option<&serde_json::Value>, dir: &Path) -> String {
+    match json.and_then(|j| j["solver"].as_str()) {
+        Some(s) => format!("colro {s}"),
+        None => format!("colro ({})", dir.display()),
+    }
 }
 
 pub(crate) fn read_csv(path: &Path) -> Result<Vec<Row>> {

@@ -453,6 +453,17 @@ fn compare_pairs_two_sweeps_run_by_run() {
             assert!(close(got, want), "{metric} {p:?} {side}: {got} vs {want}");
         }
     }
+    // The two fronts in one figure.
+    let figs = base.join("figs");
+    assert_ok(&colro(&[
+        "plot",
+        a.to_str().unwrap(),
+        "--baseline",
+        b.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]));
+    assert_figure(&figs.join("pareto.png"));
     // A directory that is not a sweep: an error naming the missing file.
     let o = colro(&[
         "compare",

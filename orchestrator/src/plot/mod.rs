@@ -26,7 +26,9 @@ pub struct PlotArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// A second run of the same scenario (e.g. `--mode centralized`) to
-    /// overlay on the error and communication figures.
+    /// overlay on the error and communication figures; for a sweep
+    /// directory, a second sweep (e.g. another solver) whose front to
+    /// overlay on the Pareto figure.
     #[arg(long)]
     pub baseline: Option<PathBuf>,
 }
@@ -38,9 +40,12 @@ pub fn run(args: PlotArgs) -> Result<()> {
         prepare(&out)?;
         vec![study::monte_carlo(&args.dir.join("runs.csv"), &out)?]
     } else if args.dir.join("sweep.csv").is_file() {
-        baseline_unused(&args);
         prepare(&out)?;
-        vec![crate::sweep::replot(&args.dir, &out)?]
+        vec![crate::sweep::replot(
+            &args.dir,
+            args.baseline.as_deref(),
+            &out,
+        )?]
     } else {
         write_run_figures(&args.dir, args.baseline.as_deref(), &out)?
     };
@@ -93,14 +98,21 @@ pub fn write_run_figures(dir: &Path, baseline: Option<&Path>, out: &Path) -> Res
     run_figs::all(&data, base.as_ref(), out)
 }
 
-/// The Pareto figure of a sweep (`colro sweep`, or `colro plot SWEEP_DIR`).
+/// The Pareto figure of a sweep (`colro sweep`, or `colro plot SWEEP_DIR`),
+/// its front labelled `label`, with `others` overlaid.
 pub fn write_pareto(
     path: &Path,
     scenario: &str,
     seeds: u64,
+    label: &str,
     points: &[crate::sweep::Point],
+    others: &[(String, Vec<crate::sweep::Point>)],
 ) -> Result<()> {
     let pts = crate::sweep::pareto_points(points);
+    let others: Vec<(String, Vec<study::ParetoPoint>)> = others
+        .iter()
+        .map(|(l, p)| (l.clone(), crate::sweep::pareto_points(p)))
+        .collect();
     let dominated = pts.iter().filter(|p| p.dominated).count();
     let sub = format!(
         "{scenario} · mean over {seeds} seed(s) per point · {}",
@@ -114,7 +126,9 @@ pub fn write_pareto(
         path,
         "Tracking error against energy over p (Pareto front)",
         &sub,
+        label,
         &pts,
+        &others,
     )
 }
 

@@ -341,16 +341,28 @@ pub struct ParetoPoint {
 
 /// The Pareto figure: mean error against mean energy per p, joined in p
 /// order, dominated points crossed out, the references as their own markers.
-pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Result<()> {
+///
+/// `label` names the front's solver; `others` are more fronts to overlay
+/// (another sweep, e.g. another solver on the same seeds): each its line
+/// and points in its own colour, without references or p labels.
+pub fn pareto(
+    path: &Path,
+    title: &str,
+    sub: &str,
+    label: &str,
+    points: &[ParetoPoint],
+    others: &[(String, Vec<ParetoPoint>)],
+) -> Result<()> {
     render(path, |root| {
         let area = root.titled(title, title_font()).map_err(draw_err)?;
         let area = area.titled(sub, note_font()).map_err(draw_err)?;
-        let xs = points
-            .iter()
-            .flat_map(|p| [p.energy - p.energy_se, p.energy + p.energy_se]);
-        let ys = points
-            .iter()
-            .flat_map(|p| [p.error_m - p.error_se, p.error_m + p.error_se]);
+        let every = || {
+            points
+                .iter()
+                .chain(others.iter().flat_map(|(_, o)| o.iter()))
+        };
+        let xs = every().flat_map(|p| [p.energy - p.energy_se, p.energy + p.energy_se]);
+        let ys = every().flat_map(|p| [p.error_m - p.error_se, p.error_m + p.error_se]);
         let xr = padded(extent(xs).unwrap_or((0.0, 1.0)), 0.1);
         let yr = padded(extent(ys).unwrap_or((0.0, 1.0)), 0.12);
         let mut chart = ChartBuilder::on(&area)
@@ -376,7 +388,7 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
         let blue = agent_color(0);
         let grey = RGBColor(120, 120, 120);
         // Error bars: ± one standard error over the seeds, both ways.
-        for p in points {
+        for p in every() {
             chart
                 .draw_series([
                     PathElement::new(
@@ -403,8 +415,32 @@ pub fn pareto(path: &Path, title: &str, sub: &str, points: &[ParetoPoint]) -> Re
                 st,
             ))
             .map_err(draw_err)?
-            .label("colro, one point per p (mean over seeds ± 1 s.e.)")
+            .label(format!(
+                "{label}, one point per p (mean over seeds ± 1 s.e.)"
+            ))
             .legend(swatch(st));
+        for (k, (name, pts)) in others.iter().enumerate() {
+            // Colours after the main front's blue, the references' and the
+            // red of the dominated crosses.
+            let c = agent_color(4 + k);
+            let mut line: Vec<&ParetoPoint> = pts.iter().filter(|p| p.p.is_some()).collect();
+            line.sort_by(|a, b| a.p.partial_cmp(&b.p).unwrap_or(std::cmp::Ordering::Equal));
+            let st = c.stroke_width(2);
+            chart
+                .draw_series(LineSeries::new(
+                    line.iter().map(|p| (p.energy, p.error_m)),
+                    st,
+                ))
+                .map_err(draw_err)?
+                .label(format!("{name}, same p values and seeds"))
+                .legend(swatch(st));
+            chart
+                .draw_series(
+                    line.iter()
+                        .map(|p| Circle::new((p.energy, p.error_m), 7, c.stroke_width(3))),
+                )
+                .map_err(draw_err)?;
+        }
         chart
             .draw_series(
                 front
