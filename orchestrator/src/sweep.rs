@@ -495,17 +495,24 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
         .map(|r| r.seed)
         .collect::<std::collections::BTreeSet<_>>()
         .len();
+    let mut label = front_label(json.as_ref(), dir);
     let mut others = Vec::new();
     if let Some(b) = baseline {
         let (brows, bjson) = read_sweep(b).with_context(|| format!("baseline {}", b.display()))?;
-        others.push((front_label(bjson.as_ref(), b), aggregate(&brows)));
+        let mut other = front_label(bjson.as_ref(), b);
+        if other == label {
+            // Same solver (another setting): tell the fronts apart by path.
+            label = format!("{label} ({})", dir.display());
+            other = format!("{other} ({})", b.display());
+        }
+        others.push((other, aggregate(&brows)));
     }
     let png = out.join("pareto.png");
     write_pareto(
         &png,
         &scenario,
         seeds as u64,
-        &front_label(json.as_ref(), dir),
+        &label,
         &aggregate(&rows),
         &others,
     )?;
