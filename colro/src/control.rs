@@ -76,11 +76,23 @@ pub fn acceleration(
     let me = swarm[i];
     let mut a =
         f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity);
+    // Beyond both the spread and the collision distance an unlinked peer
+    // exerts no force (both terms are exactly zero there), so it is skipped
+    // before the square root: in a large swarm most pairs are that far
+    // apart, and this loop is most of a planner's roll-out at n = 64. The
+    // margin keeps the skip strictly inside the zero region despite
+    // rounding, so the result is the same as the full sum.
+    let reach = f.spread_distance.max(2.0 * f.d_safe) * (1.0 + 1e-9);
+    let reach2 = reach * reach;
     for (j, other) in swarm.iter().enumerate() {
         if j == i {
             continue;
         }
         let d = other.position - me.position;
+        let is_linked = linked(j);
+        if !is_linked && d.norm_squared() > reach2 {
+            continue;
+        }
         let dist = d.norm();
         let dir = if dist > 1e-3 {
             d / dist
@@ -90,7 +102,7 @@ pub fn acceleration(
             let u = Vec2::new(ang.cos(), ang.sin());
             if i < j { u } else { -u }
         };
-        if linked(j) {
+        if is_linked {
             a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
         } else if f.spread_distance > 0.0 {
             a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;

@@ -123,6 +123,8 @@ struct LinkScratch {
     sets: Vec<u64>,
     eff: Vec<u64>,
     parent: Vec<usize>,
+    /// The peer whose fix a set adds to its parent's.
+    added: Vec<usize>,
     /// One node's covariances predicted and updated with the own fix (m).
     own: Vec<Cov>,
     /// Per candidate set, one node's stage-t covariances (`sets.len() × m`).
@@ -165,13 +167,16 @@ impl Dp {
     /// link sequence and the number of stage expansions.
     ///
     /// A stage from one node to each candidate set shares its first steps:
-    /// the prediction and UAV i's own fix are done once per node, and when
-    /// every subset is a candidate, set S's covariance is its parent's
-    /// (S without its highest peer) updated with that peer's fix. Fixes are
-    /// fused in the order [`Problem::stage`] fuses them (own, then peers by
-    /// increasing index), so every node's cost is bit for bit what `stage`
-    /// would give; it just costs one update per set instead of |S| + 1 and
-    /// a prediction.
+    /// the prediction and UAV i's own fix are done once per node, and each
+    /// set's covariance is its parent's updated with one more fix — one
+    /// update per set instead of |S| + 1 and a prediction. When every
+    /// subset is a candidate the parent is S without its highest peer, so
+    /// fixes are fused in the order [`Problem::stage`] fuses them (own, then
+    /// peers by increasing index) and every node's cost is bit for bit what
+    /// `stage` would give. A nested chain adds peers in greedy order
+    /// instead, the same posterior up to rounding (the Kalman update's
+    /// result does not depend on the order of independent fixes); the plan
+    /// dp returns is evaluated by `Problem::evaluate` either way.
     fn link_pass(&mut self, prob: &Problem, r: &Rollout, plan: &Plan) -> (Plan, u64) {
         let h = prob.horizon;
         let m = prob.beliefs.len();
@@ -191,18 +196,30 @@ impl Dp {
             let enumerated = prob.available.count_ones() <= ENUMERATE_MAX;
             sc.eff.clear();
             sc.parent.clear();
-            for &s in &sc.sets {
+            sc.added.clear();
+            for (c, &s) in sc.sets.iter().enumerate() {
                 sc.eff.push(prob.effective_links(r, t, s));
-                let parent = if enumerated && s != 0 {
-                    // Enumerated sets are every sub-mask, in decreasing order.
+                let parent = if s == 0 {
+                    usize::MAX
+                } else if enumerated {
+                    // Every sub-mask, in decreasing order: the parent drops
+                    // the highest peer, so fusing it last keeps `stage`'s
+                    // increasing order.
                     let up = s & !(1u64 << (63 - s.leading_zeros()));
                     sc.sets
                         .binary_search_by(|x| up.cmp(x))
                         .expect("a sub-mask's sub-mask is a candidate")
                 } else {
-                    usize::MAX
+                    // A nested chain: the parent is the previous set.
+                    c - 1
+                };
+                let added = if parent == usize::MAX {
+                    0
+                } else {
+                    (s & !sc.sets[parent]).trailing_zeros() as usize
                 };
                 sc.parent.push(parent);
+                sc.added.push(added);
             }
             sc.memo.clear();
             sc.memo.resize(sc.sets.len() * m, Cov::zeros());
@@ -214,23 +231,23 @@ impl Dp {
                 for l in 0..m {
                     sc.own[l] = prob.stage_own(r, t, l, &sc.beam_covs[k * m + l]);
                 }
-                // Covariances in increasing set order, so a parent comes
-                // before its children (the list is decreasing).
-                for c in (0..sc.sets.len()).rev() {
-                    let (s, eff) = (sc.sets[c], sc.eff[c]);
-                    if eff != s {
+                // Parents before children: the enumerated list decreases,
+                // the nested chain grows.
+                let n_sets = sc.sets.len();
+                for i in 0..n_sets {
+                    let c = if enumerated { n_sets - 1 - i } else { i };
+                    if sc.eff[c] != sc.sets[c] {
                         // Out of range: the same as the subset it reduces
                         // to, which is also a candidate when enumerating.
                         continue;
                     }
                     let pc = sc.parent[c];
                     for l in 0..m {
-                        sc.memo[c * m + l] = if pc != usize::MAX {
-                            // The parent is in range too (a subset of s).
-                            let top = 63 - s.leading_zeros() as usize;
-                            prob.fuse_fix(r, t, top, l, &sc.memo[pc * m + l])
+                        sc.memo[c * m + l] = if pc == usize::MAX {
+                            sc.own[l]
                         } else {
-                            prob.fuse_links(r, t, l, &sc.own[l], s)
+                            // The parent is in range too (a subset of s).
+                            prob.fuse_fix(r, t, sc.added[c], l, &sc.memo[pc * m + l])
                         };
                     }
                 }
