@@ -192,8 +192,14 @@ fn run(args: Args) -> Result<ExitCode> {
         // The first message may take as long as start-up: target-sim waits
         // for every agent first, or, for a restarted agent, ends the step
         // it is in before re-admitting it.
+        // And target-sim may spend up to the start-up timeout on step 0
+        // (the first exchange, below), so step 1's message may take that
+        // much longer.
+        let startup = Duration::from_millis(proto.startup_timeout_ms);
         let timeout = if first {
-            Duration::from_millis(proto.startup_timeout_ms)
+            startup
+        } else if next_k == 1 {
+            startup + step_timeout
         } else {
             step_timeout
         };
@@ -222,6 +228,16 @@ fn run(args: Args) -> Result<ExitCode> {
             });
             tracing::info!(k, "rejoined the run");
         }
+        // The first exchange may take as long as start-up too: each
+        // publisher connects to every subscriber on its first send, and
+        // with 64 agents on 2 cores those n² connections took up to 9 s
+        // here — beyond the peer timeout, which then dropped live peers
+        // from step 0 and broke the traces' determinism.
+        let exchange_timeout = if first {
+            Duration::from_millis(proto.startup_timeout_ms)
+        } else {
+            peer_timeout
+        };
         first = false;
         mail.advance_to(k);
 
@@ -235,7 +251,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|&j| j != id && lost >> j & 1 == 0)
                 .all(|j| m.has_beacon(k, j))
         };
-        wait_for(&mut mail, peer_timeout, &want)?;
+        wait_for(&mut mail, exchange_timeout, &want)?;
         let beacons = mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
@@ -264,7 +280,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|j| expected >> j & 1 == 1)
                 .all(|j| m.has_share(k, j))
         };
-        wait_for(&mut mail, peer_timeout, &got)?;
+        wait_for(&mut mail, exchange_timeout, &got)?;
         for r in mail.rejected.drain(..) {
             agent.reject(r);
         }

@@ -236,8 +236,11 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
 
     // Every process bounds its own waits; this deadline only catches a bug.
     let steps = settings.launch.steps as u32;
+    // Start-up, then step 0 (which may take another start-up: the first
+    // exchange connects every publisher to every subscriber), then a step
+    // timeout per step.
     let deadline =
-        Instant::now() + startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
+        Instant::now() + 2 * startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
     let mut outcome = Outcome {
         failed: Vec::new(),
         restarts: Vec::new(),

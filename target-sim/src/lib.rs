@@ -201,10 +201,17 @@ fn run(args: Args) -> Result<ExitCode> {
             ))?;
             wakes[i].notify()?;
         }
+        // Step 0 includes the agents' first exchange, in which every
+        // publisher connects to every subscriber (seconds with 64 agents on
+        // 2 cores; the agents allow it the start-up timeout too).
         let got = collect(
             alive,
             Some(k),
-            step_timeout,
+            if k == 0 {
+                startup_timeout
+            } else {
+                step_timeout
+            },
             alive,
             &mut rejoining,
             &mut positions,
