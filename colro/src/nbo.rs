@@ -263,7 +263,8 @@ impl Problem {
     /// target l: the covariance before stage t predicted, then updated with
     /// UAV i's own fix. A stage is this, then [`Problem::fuse_fix`] for each
     /// linked peer in increasing index order, then [`Problem::stage_track`];
-    /// `dp` composes the same calls, so its costs are bit for bit these.
+    /// `dp`'s link pass composes the same calls (in the same order when it
+    /// enumerates every subset, so its costs are then bit for bit these).
     pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, cov: &Cov) -> Cov {
         let p = filter::predict_cov(cov, &self.f, &self.q);
         self.fuse_fix(r, t, self.me, l, &p)

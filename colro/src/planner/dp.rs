@@ -118,8 +118,9 @@ struct LinkScratch {
     next: Vec<Node>,
     next_covs: Vec<Cov>,
     /// Stage t's candidate link sets, their effective sets, and for each
-    /// the index of its parent (the set without its highest peer) or
-    /// `usize::MAX`.
+    /// the index of its parent — a candidate with one peer fewer: without
+    /// its highest peer when enumerating, the previous set of a nested
+    /// chain — or `usize::MAX` for the empty set.
     sets: Vec<u64>,
     eff: Vec<u64>,
     parent: Vec<usize>,
