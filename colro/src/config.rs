@@ -68,6 +68,16 @@ impl Mode {
     }
 }
 
+/// How steps follow each other in wall time (DESIGN.md, "Protocol"). The
+/// planners' budgets count evaluations in both, so a seed gives the same
+/// traces either way; `realtime` only waits for the clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pacing {
+    Lockstep,
+    Realtime,
+}
+
 /// When an undirected link (i, j) is active at step k.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -347,6 +357,10 @@ impl Default for FilterCfg {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
 pub struct ProtocolCfg {
+    /// `lockstep` (default): a step starts as soon as every live UAV has
+    /// finished the last one. `realtime`: also no earlier than `dt` of wall
+    /// time after the previous step started.
+    pub pacing: Pacing,
     /// How long an agent waits for a peer's beacon or measurement, ms.
     pub peer_timeout_ms: u64,
     /// How long an agent waits for target-sim, and target-sim for agents, ms.
@@ -358,6 +372,7 @@ pub struct ProtocolCfg {
 impl Default for ProtocolCfg {
     fn default() -> Self {
         ProtocolCfg {
+            pacing: Pacing::Lockstep,
             peer_timeout_ms: 2000,
             step_timeout_ms: 10_000,
             startup_timeout_ms: 30_000,
@@ -562,6 +577,19 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         if v == 0 {
             return Err(bad(k, "must be at least 1".into()));
         }
+    }
+    // Agents give target-sim twice the step timeout, and target-sim may
+    // spend one of them on a silent agent: a paced step must fit in the
+    // other.
+    if l.protocol.pacing == Pacing::Realtime && l.dt * 1000.0 >= l.protocol.step_timeout_ms as f64 {
+        return Err(bad(
+            "protocol.pacing",
+            format!(
+                "\"realtime\" paces one step per dt = {} s of wall time, which must be below \
+                 protocol.step-timeout-ms ({} ms)",
+                l.dt, l.protocol.step_timeout_ms
+            ),
+        ));
     }
     let n = l.uavs.len();
     if n == 0 {

@@ -18,9 +18,13 @@ pub trait Sink {
     fn timing(&mut self, id: usize, k: u64, planner_ns: u64);
 }
 
-/// colro reads no clock: the caller measures, here the planner's call.
+/// colro reads no clock: the caller measures, here the planner's call, and
+/// paces the steps (`protocol.pacing = "realtime"`).
 pub trait Timer {
     fn time(&mut self, f: &mut dyn FnMut()) -> u64;
+    /// Called as step k starts; a real-time caller blocks here until the
+    /// step's wall-clock start. The default does not wait.
+    fn pace(&mut self, _k: u64) {}
 }
 
 /// A timer for tests and batch studies that need no wall time.
@@ -73,6 +77,7 @@ pub fn run(
     let mut sim = TargetSim::new(settings, seed);
     let mut agents: Vec<Agent> = (0..n).map(|i| Agent::new(settings, i, seed)).collect();
     for k in 0..settings.launch.steps {
+        timer.pace(k);
         sink.truth(&sim.truth_record());
         let senses: Vec<_> = agents
             .iter()

@@ -5,7 +5,7 @@
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use colro::config::Settings;
 use colro::inproc::{Collect, Timer};
@@ -19,6 +19,25 @@ impl Timer for WallTimer {
         let t = Instant::now();
         f();
         t.elapsed().as_nanos() as u64
+    }
+}
+
+/// [`WallTimer`] that also paces the steps by the clock: step k starts no
+/// earlier than `k · dt` after step 0 (`protocol.pacing = "realtime"`).
+pub struct PacedTimer {
+    pub dt: Duration,
+    pub start: Option<Instant>,
+}
+
+impl Timer for PacedTimer {
+    fn time(&mut self, f: &mut dyn FnMut()) -> u64 {
+        WallTimer.time(f)
+    }
+    fn pace(&mut self, k: u64) {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        let at = start + self.dt.mul_f64(k as f64);
+        // A blocking sleep, not a spin.
+        std::thread::sleep(at.saturating_duration_since(Instant::now()));
     }
 }
 

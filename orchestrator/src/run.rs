@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use colro::config::{Mode, Settings};
+use colro::config::{Mode, Pacing, Settings};
 use colro::inproc::Sink;
 use colro::trace::{AgentRecord, TruthRecord, to_line};
 
@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// Respawn agents that die (as `restart = true` in the launch file).
     #[arg(long)]
     pub restart: bool,
+    /// Pace the steps by the clock, one per `dt` of wall time (as
+    /// `protocol.pacing = "realtime"`); the traces are the same.
+    #[arg(long)]
+    pub realtime: bool,
     /// Don't print the summary table.
     #[arg(long, short)]
     pub quiet: bool,
@@ -62,6 +66,9 @@ pub fn load(args: &RunArgs) -> Result<Settings> {
     }
     if let Some(m) = args.mode {
         sets.push(format!("mode=\"{}\"", m.as_str()));
+    }
+    if args.realtime {
+        sets.push("protocol.pacing=\"realtime\"".into());
     }
     Ok(colro::config::parse(
         &args.launch.display().to_string(),
@@ -221,12 +228,21 @@ fn in_process(settings: &Settings, out: &Path) -> Result<()> {
             .collect::<Result<_>>()?,
         error: None,
     };
+    let mut paced = crate::batch::PacedTimer {
+        dt: std::time::Duration::from_secs_f64(settings.launch.dt),
+        start: None,
+    };
+    let mut wall = crate::batch::WallTimer;
+    let timer: &mut dyn colro::inproc::Timer = match settings.launch.protocol.pacing {
+        Pacing::Lockstep => &mut wall,
+        Pacing::Realtime => &mut paced,
+    };
     colro::inproc::run(
         settings,
         settings.launch.seed,
         msgs::SHARE_BYTES,
         &mut sink,
-        &mut crate::batch::WallTimer,
+        timer,
     );
     if let Some(e) = sink.error.take() {
         return Err(e).context("writing traces");

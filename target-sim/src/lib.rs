@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use colro::config::Pacing;
 use colro::linalg::Vec2;
 use colro::step::TargetSim;
 use colro::trace::to_line;
@@ -185,7 +186,22 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut truth =
         File::create(&truth_path).with_context(|| format!("creating {}", truth_path.display()))?;
     let mut sim = TargetSim::new(&settings, settings.launch.seed);
+    // When each step started, relative to step 0 (wall clock, apart from
+    // the deterministic traces like the agents' timing files).
+    let timing_path = args.out.join("target-sim.timing.jsonl");
+    let mut timing = File::create(&timing_path)
+        .with_context(|| format!("creating {}", timing_path.display()))?;
+    let dt = Duration::from_secs_f64(settings.launch.dt);
+    let t0 = Instant::now();
     for k in 0..settings.launch.steps {
+        if proto.pacing == Pacing::Realtime {
+            // Not before k·dt after step 0: a blocking sleep, not a spin.
+            let at = t0 + dt.mul_f64(k as f64);
+            std::thread::sleep(at.saturating_duration_since(Instant::now()));
+        }
+        timing.write_all(
+            format!("{{\"k\":{k},\"start_us\":{}}}\n", t0.elapsed().as_micros()).as_bytes(),
+        )?;
         if rejoining != 0 {
             tracing::info!(k, agents = rejoining, "re-admitting agents");
             alive |= rejoining;

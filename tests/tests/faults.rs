@@ -560,6 +560,19 @@ fn bad_launch_files_fail_before_any_process_starts() {
             vec!["planner.horizon"],
         ),
         (
+            "realtime step longer than the step timeout",
+            format!(
+                "{}\n[protocol]\npacing = \"realtime\"\n",
+                base.replace("dt = 1.0", "dt = 20.0")
+            ),
+            vec!["protocol.pacing", "dt = 20", "step-timeout"],
+        ),
+        (
+            "unknown pacing",
+            format!("{base}\n[protocol]\npacing = \"fast\"\n"),
+            vec!["pacing", "fast"],
+        ),
+        (
             "negative noise",
             base.replace("r0 = 50.0", "r0 = 50.0\neta-r = -0.1"),
             vec!["sensor.eta-r"],

@@ -183,3 +183,61 @@ fn bad_launch_file_fails_before_anything_starts() {
     );
     assert!(!out.exists(), "no run directory for a rejected launch file");
 }
+
+#[test]
+fn realtime_pacing_waits_for_the_clock_and_changes_no_trace() {
+    // 12 steps of dt = 50 ms. Paced, step k starts no earlier than k·dt
+    // after step 0 (a sleep guarantees at least its length, so load can
+    // only make it later: this is the pacing rule, not a speed claim);
+    // in lockstep the same 12 steps take a few ms each. The planners count
+    // evaluations, not time, so the traces are the same either way.
+    let set = ["--set", "dt=0.05", "--set", "steps=12"];
+    let paced = run("rt-paced", &[&set[..], &["--realtime"]].concat());
+    let lock = run("rt-lock", &set);
+    for name in [
+        "agent-0.jsonl",
+        "agent-1.jsonl",
+        "agent-2.jsonl",
+        "truth.jsonl",
+    ] {
+        assert_eq!(
+            fs::read(paced.join(name)).unwrap(),
+            fs::read(lock.join(name)).unwrap(),
+            "{name}: pacing changed a trace"
+        );
+    }
+    let starts = |dir: &std::path::Path| -> Vec<u64> {
+        jsonl(&dir.join("target-sim.timing.jsonl"))
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                assert_eq!(r["k"].as_u64(), Some(k as u64));
+                r["start_us"].as_u64().unwrap()
+            })
+            .collect()
+    };
+    let p = starts(&paced);
+    assert_eq!(p.len(), 12);
+    for (k, us) in p.iter().enumerate() {
+        assert!(
+            *us >= k as u64 * 50_000,
+            "paced step {k} started at {us} µs"
+        );
+    }
+    // Lockstep does not wait for the clock: it finishes the 12 steps long
+    // before the 550 ms the paced run needs (each step is a few ms here).
+    let l = starts(&lock);
+    assert!(l[11] < 550_000, "lockstep step 11 started at {} µs", l[11]);
+    // In process, paced too: the run cannot end before step 11's start.
+    let inproc = run(
+        "rt-inproc",
+        &[&set[..], &["--realtime", "--in-process"]].concat(),
+    );
+    assert_eq!(
+        fs::read(inproc.join("agent-0.jsonl")).unwrap(),
+        fs::read(lock.join("agent-0.jsonl")).unwrap()
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(inproc.join("summary.json")).unwrap()).unwrap();
+    assert!(s["wall_s"].as_f64().unwrap() >= 0.55, "{}", s["wall_s"]);
+}
