@@ -105,20 +105,16 @@ fn run(args: Args) -> Result<ExitCode> {
         .publisher_builder()
         .create()
         .context("beacon publisher")?;
-    let mut share_pubs = Vec::with_capacity(n);
+    // Publishers to the peers' inboxes are opened on the first active link
+    // with each peer, not up front: most pairs of a large swarm never link,
+    // and each open costs start-up time (64 agents open ~8000 services).
+    let mut share_pubs: Vec<Option<_>> = (0..n).map(|_| None).collect();
     let mut wake_peers = Vec::with_capacity(n);
     for j in 0..n {
         if j == id {
-            share_pubs.push(None);
             wake_peers.push(None);
             continue;
         }
-        share_pubs.push(Some(
-            msgs::share_service(&node, run, n, j)?
-                .publisher_builder()
-                .create()
-                .context("share publisher")?,
-        ));
         wake_peers.push(Some(
             msgs::wake_service(&node, run, n, Wake::Agent(j))?
                 .notifier_builder()
@@ -267,6 +263,14 @@ fn run(args: Args) -> Result<ExitCode> {
         let (share, to) = agent.outgoing();
         let wire = ShareMsg::from_share(&share);
         for j in to {
+            if share_pubs[j].is_none() && j != id {
+                share_pubs[j] = Some(
+                    msgs::share_service(&node, run, n, j)?
+                        .publisher_builder()
+                        .create()
+                        .context("share publisher")?,
+                );
+            }
             if let (Some(p), Some(w)) = (&share_pubs[j], &wake_peers[j]) {
                 p.send_copy(wire)?;
                 w.notify()?;
