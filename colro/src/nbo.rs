@@ -233,17 +233,11 @@ impl Problem {
     ) -> f64 {
         let mut track = 0.0;
         for (l, b) in self.beliefs.iter().enumerate() {
-            let p = self.stage_target(r, t, l, &covs[l], eff_links);
+            let p = self.fuse_links(r, t, l, &self.stage_own(r, t, l, &covs[l]), eff_links);
             covs[l] = p;
             track += b.weight * filter::position_trace(&p);
         }
         track
-    }
-
-    /// Target l's part of [`Problem::stage`]: `cov` predicted, updated with
-    /// UAV i's own fix, then with each linked peer's.
-    pub fn stage_target(&self, r: &Rollout, t: usize, l: usize, cov: &Cov, eff_links: u64) -> Cov {
-        self.fuse_links(r, t, l, &self.stage_own(r, t, l, cov), eff_links)
     }
 
     /// `p` updated with the fix of target l from each peer in `eff_links`,

@@ -5,7 +5,7 @@
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use colro::config::Settings;
 use colro::inproc::{Collect, Timer};
@@ -22,22 +22,16 @@ impl Timer for WallTimer {
     }
 }
 
-/// [`WallTimer`] that also paces the steps by the clock: step k starts no
-/// earlier than `k · dt` after step 0 (`protocol.pacing = "realtime"`).
-pub struct PacedTimer {
-    pub dt: Duration,
-    pub start: Option<Instant>,
-}
+/// [`WallTimer`] that also paces the steps as target-sim does
+/// (`target_sim::Pacer`), for `--in-process` runs.
+pub struct PacedTimer(pub target_sim::Pacer);
 
 impl Timer for PacedTimer {
     fn time(&mut self, f: &mut dyn FnMut()) -> u64 {
         WallTimer.time(f)
     }
     fn pace(&mut self, k: u64) {
-        let start = *self.start.get_or_insert_with(Instant::now);
-        let at = start + self.dt.mul_f64(k as f64);
-        // A blocking sleep, not a spin.
-        std::thread::sleep(at.saturating_duration_since(Instant::now()));
+        self.0.wait(k);
     }
 }
 

@@ -20,7 +20,7 @@ use clap::Args;
 use colro::stats::{Wilcoxon, mean, wilcoxon_signed_rank};
 use serde::Serialize;
 
-use crate::sweep::{Row, read_csv};
+use crate::sweep::{Row, read_sweep, recorded_solver};
 
 #[derive(Args, Debug)]
 pub struct CompareArgs {
@@ -76,20 +76,12 @@ pub struct Comparison {
     pub cells: Vec<Cell>,
 }
 
-/// A sweep's label: its solver from sweep.json if recorded, and its path.
-fn label(dir: &Path) -> String {
-    let solver = std::fs::read_to_string(dir.join("sweep.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v.get("solver").and_then(|s| s.as_str().map(String::from)));
-    match solver {
-        Some(s) => format!("{s} ({})", dir.display()),
-        None => dir.display().to_string(),
-    }
-}
+/// Runs keyed by (p's bits, seed).
+type Keyed = Vec<((u64, u64), Row)>;
 
-/// The colro-mode runs of one sweep, keyed by (p bits, seed).
-fn runs(dir: &Path) -> Result<Vec<((u64, u64), Row)>> {
+/// The colro-mode runs of one sweep, keyed by (p bits, seed), and its
+/// label: the solver sweep.json records, and the path.
+fn runs(dir: &Path) -> Result<(String, Keyed)> {
     let path = dir.join("sweep.csv");
     if !path.exists() {
         bail!(
@@ -98,14 +90,19 @@ fn runs(dir: &Path) -> Result<Vec<((u64, u64), Row)>> {
             dir.display()
         );
     }
-    let rows = read_csv(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut out = Vec::new();
-    for r in rows {
-        if let (Some(p), "colro") = (r.p, r.mode.as_str()) {
-            out.push(((p.to_bits(), r.seed), r));
-        }
-    }
-    Ok(out)
+    let (rows, json) = read_sweep(dir).with_context(|| format!("reading {}", path.display()))?;
+    let label = match recorded_solver(json.as_ref()) {
+        Some(s) => format!("{s} ({})", dir.display()),
+        None => dir.display().to_string(),
+    };
+    let runs = rows
+        .into_iter()
+        .filter_map(|r| match (r.p, r.mode.as_str()) {
+            (Some(p), "colro") => Some(((p.to_bits(), r.seed), r)),
+            _ => None,
+        })
+        .collect();
+    Ok((label, runs))
 }
 
 /// Pair the runs and test every metric per p and pooled.
@@ -163,8 +160,8 @@ pub fn compare(
 }
 
 pub fn run(args: CompareArgs) -> Result<()> {
-    let (a, b) = (runs(&args.a)?, runs(&args.b)?);
-    let c = compare(&label(&args.a), &a, &label(&args.b), &b)?;
+    let ((la, a), (lb, b)) = (runs(&args.a)?, runs(&args.b)?);
+    let c = compare(&la, &a, &lb, &b)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&c)?);
     } else {

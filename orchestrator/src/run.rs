@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use colro::config::{Mode, Pacing, Settings};
+use colro::config::{Mode, Settings};
 use colro::inproc::Sink;
 use colro::trace::{AgentRecord, TruthRecord, to_line};
 
@@ -228,21 +228,13 @@ fn in_process(settings: &Settings, out: &Path) -> Result<()> {
             .collect::<Result<_>>()?,
         error: None,
     };
-    let mut paced = crate::batch::PacedTimer {
-        dt: std::time::Duration::from_secs_f64(settings.launch.dt),
-        start: None,
-    };
-    let mut wall = crate::batch::WallTimer;
-    let timer: &mut dyn colro::inproc::Timer = match settings.launch.protocol.pacing {
-        Pacing::Lockstep => &mut wall,
-        Pacing::Realtime => &mut paced,
-    };
+    // Lockstep or realtime: the pacer knows which.
     colro::inproc::run(
         settings,
         settings.launch.seed,
         msgs::SHARE_BYTES,
         &mut sink,
-        timer,
+        &mut crate::batch::PacedTimer(target_sim::Pacer::new(settings)),
     );
     if let Some(e) = sink.error.take() {
         return Err(e).context("writing traces");

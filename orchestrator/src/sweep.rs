@@ -519,8 +519,13 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
     Ok(png)
 }
 
+/// The `planner.solver` a sweep.json records (sweeps since `colro compare`).
+pub(crate) fn recorded_solver(json: Option<&serde_json::Value>) -> Option<&str> {
+    json.and_then(|j| j["solver"].as_str())
+}
+
 /// A sweep's rows and, if readable, its sweep.json.
-fn read_sweep(dir: &Path) -> Result<(Vec<Row>, Option<serde_json::Value>)> {
+pub(crate) fn read_sweep(dir: &Path) -> Result<(Vec<Row>, Option<serde_json::Value>)> {
     let rows = read_csv(&dir.join("sweep.csv"))?;
     let json = std::fs::read_to_string(dir.join("sweep.json"))
         .ok()
@@ -531,7 +536,7 @@ fn read_sweep(dir: &Path) -> Result<(Vec<Row>, Option<serde_json::Value>)> {
 /// How a figure names a sweep's front: its solver (recorded in sweep.json
 /// since `colro compare`), else its directory.
 fn front_label(json: Option<&serde_json::Value>, dir: &Path) -> String {
-    match json.and_then(|j| j["solver"].as_str()) {
+    match recorded_solver(json) {
         Some(s) => format!("colro {s}"),
         None => format!("colro ({})", dir.display()),
     }

@@ -40,6 +40,35 @@ pub struct Args {
     pub out: PathBuf,
 }
 
+/// The pacing rule of `protocol.pacing` (docs/protocol.md, "Pacing"), for
+/// target-sim and for the in-process runner alike: under `realtime`, step k
+/// starts no earlier than k·dt of wall time after step 0; under `lockstep`
+/// it does not wait.
+pub struct Pacer {
+    dt: Option<Duration>,
+    start: Option<Instant>,
+}
+
+impl Pacer {
+    pub fn new(settings: &colro::config::Settings) -> Self {
+        let l = &settings.launch;
+        Pacer {
+            dt: (l.protocol.pacing == Pacing::Realtime).then(|| Duration::from_secs_f64(l.dt)),
+            start: None,
+        }
+    }
+
+    /// Block until step k may start (step 0 starts the clock).
+    pub fn wait(&mut self, k: u64) {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        if let Some(dt) = self.dt {
+            // A blocking sleep, not a spin.
+            let at = start + dt.mul_f64(k as f64);
+            std::thread::sleep(at.saturating_duration_since(Instant::now()));
+        }
+    }
+}
+
 pub fn main_with(args: Args) -> ExitCode {
     match run(args) {
         Ok(code) => code,
@@ -191,14 +220,10 @@ fn run(args: Args) -> Result<ExitCode> {
     let timing_path = args.out.join("target-sim.timing.jsonl");
     let mut timing = File::create(&timing_path)
         .with_context(|| format!("creating {}", timing_path.display()))?;
-    let dt = Duration::from_secs_f64(settings.launch.dt);
+    let mut pacer = Pacer::new(&settings);
     let t0 = Instant::now();
     for k in 0..settings.launch.steps {
-        if proto.pacing == Pacing::Realtime {
-            // Not before k·dt after step 0: a blocking sleep, not a spin.
-            let at = t0 + dt.mul_f64(k as f64);
-            std::thread::sleep(at.saturating_duration_since(Instant::now()));
-        }
+        pacer.wait(k);
         timing.write_all(
             format!("{{\"k\":{k},\"start_us\":{}}}\n", t0.elapsed().as_micros()).as_bytes(),
         )?;

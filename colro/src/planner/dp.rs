@@ -39,7 +39,9 @@ const ENUMERATE_MAX: u32 = 6;
 /// is worth more than a nearer one along the same line of sight — R is long
 /// along the line of sight (ηr > σθ) — and lost ~3 % of the objective at
 /// n = 9 in `colro bench planner`.
-fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut Vec<u64>) {
+/// Returns whether it enumerated every subset (the list then decreases and
+/// holds every sub-mask of a set it holds) rather than a nested chain.
+fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut Vec<u64>) -> bool {
     out.clear();
     let avail = prob.available;
     if avail.count_ones() <= ENUMERATE_MAX {
@@ -52,7 +54,7 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
             }
             s = (s - 1) & avail;
         }
-        return;
+        return true;
     }
     let m = prob.beliefs.len();
     let mut cur = [Cov::zeros(); MAX_TARGETS];
@@ -95,6 +97,7 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
         s |= 1 << best_j;
         out.push(s);
     }
+    false
 }
 
 /// A DP state: the cost so far, the last stage's f̃track and the link
@@ -193,8 +196,7 @@ impl Dp {
         let mut expansions = 0u64;
         for t in 0..h {
             // The beam is ordered by cost: beam[0] is its cheapest node.
-            candidate_sets(prob, r, t, &sc.beam_covs[..m], &mut sc.sets);
-            let enumerated = prob.available.count_ones() <= ENUMERATE_MAX;
+            let enumerated = candidate_sets(prob, r, t, &sc.beam_covs[..m], &mut sc.sets);
             sc.eff.clear();
             sc.parent.clear();
             sc.added.clear();
