@@ -10,7 +10,7 @@ use thiserror::Error;
 
 use crate::linalg::Vec2;
 use crate::model::{ConstantAcceleration, ConstantVelocity, Motion};
-use crate::sensor::SensorModel;
+use crate::sensor::{FusionR, SensorModel};
 
 /// Most agents one run supports: link requests travel as a `u64` bitmask.
 pub const MAX_AGENTS: usize = 64;
@@ -192,6 +192,9 @@ pub struct SensorCfg {
     pub r0: f64,
     /// Optional sensing range, m (no measurement beyond it).
     pub max_range: Option<f64>,
+    /// The R a fix is fused with: "expected" (E[R] over the predicted
+    /// position, default) or "mean" (R at the predicted mean).
+    pub fusion_r: FusionR,
 }
 
 impl Default for SensorCfg {
@@ -202,6 +205,7 @@ impl Default for SensorCfg {
             sigma_theta: d.sigma_theta,
             r0: d.r0,
             max_range: d.max_range,
+            fusion_r: d.fusion_r,
         }
     }
 }
@@ -669,6 +673,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         sigma_theta: l.sensor.sigma_theta,
         r0: l.sensor.r0,
         max_range: l.sensor.max_range,
+        fusion_r: l.sensor.fusion_r,
     };
     Ok(Settings {
         launch,

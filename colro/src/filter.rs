@@ -257,7 +257,7 @@ mod tests {
         ConstantAcceleration, ConstantVelocity, Motion, TransitionModel, sample_process_noise,
     };
     use crate::rng::{standard_normal, stream};
-    use crate::sensor::SensorModel;
+    use crate::sensor::{FusionR, SensorModel};
     use nalgebra::SMatrix;
 
     fn max_abs(m: &Cov) -> f64 {
@@ -473,6 +473,94 @@ mod tests {
                     "{r_at:?}: {tail} not in [{lo}, {hi}]"
                 );
             }
+        }
+    }
+
+    /// Average NEES at the last step and over the last 10 steps, as
+    /// [`monte_carlo`], with three sensors hovering 2–6 m from the true
+    /// target (a swarm over it, inside the floor r0 = 50 m) and fixes fused
+    /// with `sensor.fusion_covariance` from the prior.
+    fn close_sensors(runs: usize, fusion_r: FusionR) -> (f64, f64) {
+        let steps = 30;
+        let motion = Motion::Ca(ConstantAcceleration { q: 0.01 });
+        let (f, q) = (motion.transition(1.0), motion.process_noise(1.0));
+        let sensor = SensorModel {
+            r0: 50.0,
+            fusion_r,
+            ..SensorModel::default()
+        };
+        let offsets = [
+            Vec2::new(2.0, 0.0),
+            Vec2::new(-3.0, 3.0),
+            Vec2::new(0.0, -6.0),
+        ];
+        let p0 = Cov::from_diagonal(&State::new(4.0, 4.0, 1.0, 1.0, 0.04, 0.04));
+        let (mut last, mut tail) = (0.0, 0.0);
+        for run in 0..runs {
+            let mut rng = stream(2024, "nees-close-test", run as u64);
+            let mut x = State::new(0.0, 0.0, 3.0, -2.0, 0.0, 0.0);
+            let mut g = Gaussian {
+                mean: x + sample_process_noise(&p0, &mut rng),
+                cov: p0,
+            };
+            for k in 0..steps {
+                x = f * x + sample_process_noise(&q, &mut rng);
+                g = predict(&g, &f, &q);
+                let truth_pos = Vec2::new(x[0], x[1]);
+                let (mean, spread) = (
+                    Vec2::new(g.mean[0], g.mean[1]),
+                    g.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+                );
+                let fixes: Vec<(Vec2, Mat2)> = offsets
+                    .iter()
+                    .map(|o| {
+                        let s = truth_pos + o;
+                        let z = sensor.sample(s, truth_pos, &mut rng);
+                        (z, sensor.fusion_covariance(s, mean, &spread))
+                    })
+                    .collect();
+                for (z, r) in fixes {
+                    g = update(&g, &z, &r).unwrap();
+                }
+                let e = nees(&g, &x, 6);
+                if k == steps - 1 {
+                    last += e;
+                }
+                if k >= steps - 10 {
+                    tail += e;
+                }
+            }
+        }
+        (last / runs as f64, tail / (10 * runs) as f64)
+    }
+
+    #[test]
+    fn nees_is_consistent_with_sensors_over_the_target() {
+        // Three sensors 2–6 m from the target with the scenarios' r0 = 50 m:
+        // the bearing of the predicted mean is off by tens of degrees, and R
+        // there is long along a wrong line of sight. Measured (seed 2024,
+        // 200 runs, d = 6), last step / mean of the last 10:
+        //   R at the mean            13.02 / 13.56  (2.2× d: overconfident)
+        //   E[R], 8-point cubature    6.59 /  6.38  (the default)
+        //   E[R], 4-point cubature    6.68 /  6.49
+        //   E[R], 1000 samples        6.66 /  6.43
+        // so the cubature rule is as good as the expectation it stands for.
+        // A consistent filter's 200-run mean lies within ±8 % of d (the
+        // band of nees_is_consistent, [5.53, 6.49]); E[R] leaves 6–10 %,
+        // because the filter's P now depends on the data through R and the
+        // LMMSE argument (sensor.rs) holds only on average over the prior.
+        // Asserted: E[R] within 15 % of d, R at the mean above 1.5 d.
+        let runs = 200;
+        let d = 6.0;
+        let (last, tail) = close_sensors(runs, FusionR::Expected);
+        println!("expected R: NEES last {last:.3}, last-10 {tail:.3}");
+        for v in [last, tail] {
+            assert!((v / d - 1.0).abs() < 0.15, "expected R: NEES {v}");
+        }
+        let (last, tail) = close_sensors(runs, FusionR::Mean);
+        println!("R at the mean: NEES last {last:.3}, last-10 {tail:.3}");
+        for v in [last, tail] {
+            assert!(v > 1.5 * d, "R at the mean: NEES {v}");
         }
     }
 

@@ -233,7 +233,9 @@ impl Problem {
     ) -> f64 {
         let mut track = 0.0;
         for (l, b) in self.beliefs.iter().enumerate() {
-            let p = self.fuse_links(r, t, l, &self.stage_own(r, t, l, &covs[l]), eff_links);
+            let prior = self.stage_prior(&covs[l]);
+            let own = self.stage_own(r, t, l, &prior);
+            let p = self.fuse_links(r, t, l, &prior, &own, eff_links);
             covs[l] = p;
             track += b.weight * filter::position_trace(&p);
         }
@@ -241,37 +243,57 @@ impl Problem {
     }
 
     /// `p` updated with the fix of target l from each peer in `eff_links`,
-    /// in increasing index order.
-    pub fn fuse_links(&self, r: &Rollout, t: usize, l: usize, p: &Cov, eff_links: u64) -> Cov {
+    /// in increasing index order; `prior` is the stage's predicted
+    /// covariance (what the fixes' R is evaluated with).
+    pub fn fuse_links(
+        &self,
+        r: &Rollout,
+        t: usize,
+        l: usize,
+        prior: &Cov,
+        p: &Cov,
+        eff_links: u64,
+    ) -> Cov {
         let mut p = *p;
         let mut bits = eff_links;
         while bits != 0 {
             let j = bits.trailing_zeros() as usize;
             bits &= bits - 1;
-            p = self.fuse_fix(r, t, j, l, &p);
+            p = self.fuse_fix(r, t, j, l, prior, &p);
         }
         p
     }
 
-    /// The part of [`Problem::stage`] that every link set shares, for
-    /// target l: the covariance before stage t predicted, then updated with
-    /// UAV i's own fix. A stage is this, then [`Problem::fuse_fix`] for each
-    /// linked peer in increasing index order, then [`Problem::stage_track`];
-    /// `dp`'s link pass composes the same calls (in the same order when it
-    /// enumerates every subset, so its costs are then bit for bit these).
-    pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, cov: &Cov) -> Cov {
-        let p = filter::predict_cov(cov, &self.f, &self.q);
-        self.fuse_fix(r, t, self.me, l, &p)
+    /// The covariance before stage t, predicted to it: the prior every fix
+    /// of the stage is fused into, and whose position block the fixes' R is
+    /// evaluated with, as a running filter does (`sensor.fusion-r`). UAV i
+    /// plans its peers' fixes with its own prior; each peer will evaluate
+    /// its R with its own.
+    pub fn stage_prior(&self, cov: &Cov) -> Cov {
+        filter::predict_cov(cov, &self.f, &self.q)
     }
 
-    /// `p` updated with UAV j's fix of target l at step t, or `p` itself if
-    /// the target is outside j's sensing range.
-    pub fn fuse_fix(&self, r: &Rollout, t: usize, j: usize, l: usize, p: &Cov) -> Cov {
+    /// The part of [`Problem::stage`] that every link set shares, for
+    /// target l: the stage's `prior` ([`Problem::stage_prior`]) updated
+    /// with UAV i's own fix. A stage is this, then [`Problem::fuse_fix`]
+    /// for each linked peer in increasing index order, then
+    /// [`Problem::stage_track`]; `dp`'s link pass composes the same calls
+    /// (in the same order when it enumerates every subset, so its costs are
+    /// then bit for bit these).
+    pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, prior: &Cov) -> Cov {
+        self.fuse_fix(r, t, self.me, l, prior, prior)
+    }
+
+    /// `p` updated with UAV j's fix of target l at step t, its R evaluated
+    /// with the stage's `prior`; or `p` itself if the target is outside j's
+    /// sensing range.
+    pub fn fuse_fix(&self, r: &Rollout, t: usize, j: usize, l: usize, prior: &Cov, p: &Cov) -> Cov {
         let m = &r.means[t][l];
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
         if self.sensor.in_range(s, target) {
-            filter::update_cov(p, &self.sensor.covariance(s, target))
+            let spread = prior.fixed_view::<2, 2>(0, 0).into_owned();
+            filter::update_cov(p, &self.sensor.fusion_covariance(s, target, &spread))
         } else {
             *p
         }

@@ -9,12 +9,34 @@
 //! better one (`σθ < ηr`, so the ellipse is long along the line of sight);
 //! the floor `r0` stops `R` collapsing to zero when a UAV flies over the
 //! target, which would make a single measurement infinitely informative.
+//!
+//! The noise covariance depends on the true target position, which no UAV
+//! knows. What a filter fuses a fix with ([`SensorModel::fusion_covariance`],
+//! chosen by `sensor.fusion-r`) is either `R` at the predicted mean, or its
+//! expectation over the predicted position `p ~ N(p̂, P_pos)`. The second is
+//! what the linear minimum-mean-square-error update needs: with
+//! `E[w | p] = 0` and `Cov(w | p) = R(s, p)`, the noise is uncorrelated with
+//! the state and `Cov(w) = E[R(s, p)]`. The two agree far from the target;
+//! within a few metres of it the bearing of the mean is not the true
+//! bearing, and `R` at the mean — long along a wrong line of sight — makes
+//! the filter overconfident (filter.rs's close-sensor NEES test).
 
 use crate::linalg::{Mat2, Vec2};
 use crate::rng::{Stream, standard_normal};
 
 /// Below this separation (m) the bearing is undefined and taken as 0.
 const COINCIDENT: f64 = 1e-9;
+
+/// Which `R` a fix is fused with (`sensor.fusion-r`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FusionR {
+    /// `E[R(s, p)]` over the predicted position distribution (default).
+    #[default]
+    Expected,
+    /// `R(s, p̂)` at the predicted mean.
+    Mean,
+}
 
 /// Parameters of the range/bearing-shaped position-measurement noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -27,16 +49,20 @@ pub struct SensorModel {
     pub r0: f64,
     /// Optional sensing range (m); `None` means unlimited.
     pub max_range: Option<f64>,
+    /// The `R` a fix is fused with.
+    pub fusion_r: FusionR,
 }
 
 impl Default for SensorModel {
-    /// DESIGN.md defaults: `ηr = 0.10`, `σθ = 0.01π rad`, `r0 = 10 m`.
+    /// DESIGN.md defaults: `ηr = 0.10`, `σθ = 0.01π rad`, `r0 = 10 m`;
+    /// fixes fused with the expected `R`.
     fn default() -> Self {
         SensorModel {
             eta_r: 0.10,
             sigma_theta: 0.01 * std::f64::consts::PI,
             r0: 10.0,
             max_range: None,
+            fusion_r: FusionR::Expected,
         }
     }
 }
@@ -69,6 +95,66 @@ impl SensorModel {
         // computed once and mirrored so R is symmetric bit for bit.
         let off = c * s * (vr - vc);
         Mat2::new(c * c * vr + s * s * vc, off, off, s * s * vr + c * c * vc)
+    }
+
+    /// The covariance a fix from `sensor` is fused with, given the
+    /// predicted target position `mean` and its covariance `spread` (the
+    /// position block of the prior). [`FusionR::Mean`]: `R(sensor, mean)`.
+    /// [`FusionR::Expected`]: `E[R(sensor, p)]`, `p ~ N(mean, spread)`, by
+    /// the four-point spherical cubature rule `mean ± √2·√S e_i` (`√S` the
+    /// symmetric square root of `spread`), weights ¼. Beyond the floor `R` is a
+    /// quadratic in `p − sensor` — `σθ²|d|² I + (ηr² − σθ²) d dᵀ` — and the
+    /// rule, exact to degree 3, gives its expectation exactly:
+    /// `R(mean)` plus `σθ² tr(spread) I + (ηr² − σθ²) spread`. Inside the
+    /// floor only the bearing varies, and the rule averages four bearings.
+    /// A weighted sum of symmetric positive definite matrices with positive
+    /// weights, summed in one order: symmetric bit for bit and positive
+    /// definite. A `spread` that is not positive definite (no usable prior)
+    /// falls back to `R` at the mean.
+    pub fn fusion_covariance(&self, sensor: Vec2, mean: Vec2, spread: &Mat2) -> Mat2 {
+        if self.fusion_r == FusionR::Mean {
+            return self.covariance(sensor, mean);
+        }
+        // The symmetric square root of a 2×2 SPD S in closed form:
+        // √S = (S + √det·I) / √(tr S + 2√det). Its columns keep the rule's
+        // points symmetric about the ellipse's axes (a Cholesky factor's
+        // skew them, and biases the off-diagonal of E[R] near the target).
+        let det = spread.determinant();
+        let (a, d, b) = (spread[(0, 0)], spread[(1, 1)], spread[(1, 0)]);
+        if !(det > 0.0 && a > 0.0 && det.is_finite() && a.is_finite() && d.is_finite()) {
+            return self.covariance(sensor, mean);
+        }
+        let sd = det.sqrt();
+        let k = 1.0 / (a + d + 2.0 * sd).sqrt();
+        // Columns of √S, and their sum and difference over √2: eight
+        // points on the √2-σ ellipse, 45° apart in the whitened frame.
+        let (c1, c2) = (Vec2::new(k * (a + sd), k * b), Vec2::new(k * b, k * (d + sd)));
+        let r2 = std::f64::consts::SQRT_2;
+        let pts = [c1 * r2, c2 * r2, c1 + c2, c1 - c2];
+        // Per point, R = σθ²ρ I + (ηr² − σθ²)(ρ/|d|²) d dᵀ with
+        // ρ = max(r0², |d|²): `covariance` without its square root (this
+        // runs inside the planner's horizon loop, eight times per fix).
+        let (vr, vc) = (self.eta_r * self.eta_r, self.sigma_theta * self.sigma_theta);
+        let r02 = self.r0 * self.r0;
+        let base = mean - sensor;
+        let (mut iso, mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0, 0.0);
+        for e in pts {
+            for d in [base + e, base - e] {
+                let d2 = d.norm_squared();
+                let rho = r02.max(d2);
+                iso += rho;
+                if d2 <= COINCIDENT * COINCIDENT {
+                    xx += rho; // bearing undefined: taken as +x, as `geometry`
+                } else {
+                    let w = rho / d2;
+                    xx += w * d.x * d.x;
+                    xy += w * d.x * d.y;
+                    yy += w * d.y * d.y;
+                }
+            }
+        }
+        let (iso, g) = (vc * iso * 0.125, (vr - vc) * 0.125);
+        Mat2::new(iso + g * xx, g * xy, g * xy, iso + g * yy)
     }
 
     /// Whether the target is inside the sensing range (always with `None`).
@@ -199,6 +285,78 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn expected_r_is_exact_beyond_the_floor() {
+        // Beyond r0, R(p) = σθ²|d|² I + (ηr² − σθ²) d dᵀ, d = p − s, so
+        // E[R] = R(mean) + σθ² tr(S) I + (ηr² − σθ²) S for p ~ N(mean, S):
+        // the cubature rule (exact to degree 3) must give it to round-off.
+        let m = SensorModel::default();
+        let (vr, vc) = (m.eta_r.powi(2), m.sigma_theta.powi(2));
+        let spread = Mat2::new(9.0, 2.5, 2.5, 4.0);
+        for (s, t) in positions() {
+            if (t - s).norm() < m.r0 + 10.0 {
+                continue; // every cubature point (≤ 4.3 m away) beyond r0
+            }
+            let e = m.fusion_covariance(s, t, &spread);
+            let want = m.covariance(s, t) + Mat2::identity() * (vc * spread.trace()) + spread * (vr - vc);
+            assert!((e - want).norm() <= 1e-9 * want.norm(), "{s} {t}: {e} vs {want}");
+            assert_eq!(e[(0, 1)], e[(1, 0)]);
+        }
+    }
+
+    #[test]
+    fn expected_r_over_the_target_averages_the_bearing() {
+        // Sensor right above the predicted mean, isotropic spread σ² I,
+        // inside the floor: the four cubature points lie along ±x and ±y,
+        // so E[u uᵀ] = I/2 and E[R] = r0²·(ηr² + σθ²)/2 · I — isotropic,
+        // where R at the mean (bearing undefined, taken as +x) is not.
+        let m = SensorModel::default();
+        let s = Vec2::new(4.0, -1.0);
+        let e = m.fusion_covariance(s, s, &(Mat2::identity() * 2.0));
+        let want = m.r0.powi(2) * (m.eta_r.powi(2) + m.sigma_theta.powi(2)) / 2.0;
+        assert!((e - Mat2::identity() * want).norm() <= 1e-12 * want, "{e}");
+        // "mean" is R at the mean whatever the spread.
+        let mean = SensorModel {
+            fusion_r: FusionR::Mean,
+            ..m
+        };
+        for (s, t) in positions() {
+            let spread = Mat2::new(9.0, 2.5, 2.5, 4.0);
+            assert_eq!(mean.fusion_covariance(s, t, &spread), m.covariance(s, t));
+        }
+        // No usable spread (zero, or not positive definite): R at the mean.
+        let t = Vec2::new(30.0, 5.0);
+        for bad in [Mat2::zeros(), Mat2::new(1.0, 2.0, 2.0, 1.0), Mat2::new(f64::NAN, 0.0, 0.0, 1.0)] {
+            assert_eq!(m.fusion_covariance(s, t, &bad), m.covariance(s, t));
+        }
+    }
+
+    #[test]
+    fn expected_r_near_the_target_is_closer_to_the_expectation_than_r_at_the_mean() {
+        // 3 m from the mean with a 1.5 m spread (inside the floor): compare
+        // with a 200 000-sample estimate of E[R(s, p)] (its standard error is
+        // far below the differences; printed).
+        let m = SensorModel {
+            r0: 50.0,
+            ..SensorModel::default()
+        };
+        let (s, mean) = (Vec2::zeros(), Vec2::new(3.0, 0.0));
+        let spread = Mat2::new(2.25, 0.5, 0.5, 1.5);
+        let l = spread.cholesky().unwrap().l();
+        let mut rng = stream(5, "sensor-test", 2);
+        let n = 200_000;
+        let mut acc = Mat2::zeros();
+        for _ in 0..n {
+            let e = Vec2::new(standard_normal(&mut rng), standard_normal(&mut rng));
+            acc += m.covariance(s, mean + l * e);
+        }
+        let mc = acc / n as f64;
+        let cub = m.fusion_covariance(s, mean, &spread);
+        let at_mean = m.covariance(s, mean);
+        println!("E[R] ≈ {mc}; cubature {cub}; at the mean {at_mean}");
+        assert!((cub - mc).norm() < 0.5 * (at_mean - mc).norm());
     }
 
     #[test]

@@ -57,20 +57,11 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
         return true;
     }
     let m = prob.beliefs.len();
+    let mut prior = [Cov::zeros(); MAX_TARGETS];
     let mut cur = [Cov::zeros(); MAX_TARGETS];
-    let targets: Vec<Vec2> = (0..m)
-        .map(|l| Vec2::new(r.means[t][l][0], r.means[t][l][1]))
-        .collect();
-    let fuse = |p: &Cov, j: usize, l: usize| -> Cov {
-        let s = r.positions[t][j];
-        if prob.sensor.in_range(s, targets[l]) {
-            filter::update_cov(p, &prob.sensor.covariance(s, targets[l]))
-        } else {
-            *p
-        }
-    };
     for l in 0..m {
-        cur[l] = fuse(&filter::predict_cov(&covs[l], &prob.f, &prob.q), prob.me, l);
+        prior[l] = prob.stage_prior(&covs[l]);
+        cur[l] = prob.stage_own(r, t, l, &prior[l]);
     }
     // Out-of-range peers bring nothing: leave them out of the chain (a set
     // containing one would be skipped, and with it every larger set).
@@ -84,14 +75,17 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
             let j = bits.trailing_zeros() as usize;
             bits &= bits - 1;
             let v: f64 = (0..m)
-                .map(|l| prob.beliefs[l].weight * filter::position_trace(&fuse(&cur[l], j, l)))
+                .map(|l| {
+                    let p = prob.fuse_fix(r, t, j, l, &prior[l], &cur[l]);
+                    prob.beliefs[l].weight * filter::position_trace(&p)
+                })
                 .sum();
             if v < best_v {
                 (best_j, best_v) = (j, v);
             }
         }
-        for (l, c) in cur.iter_mut().enumerate().take(m) {
-            *c = fuse(c, best_j, l);
+        for l in 0..m {
+            cur[l] = prob.fuse_fix(r, t, best_j, l, &prior[l], &cur[l]);
         }
         left &= !(1 << best_j);
         s |= 1 << best_j;
@@ -129,7 +123,10 @@ struct LinkScratch {
     parent: Vec<usize>,
     /// The peer whose fix a set adds to its parent's.
     added: Vec<usize>,
-    /// One node's covariances predicted and updated with the own fix (m).
+    /// One node's covariances predicted to the stage (m): the prior its
+    /// fixes' R is evaluated with.
+    prior: Vec<Cov>,
+    /// The same updated with the own fix (m).
     own: Vec<Cov>,
     /// Per candidate set, one node's stage-t covariances (`sets.len() × m`).
     memo: Vec<Cov>,
@@ -228,11 +225,14 @@ impl Dp {
             sc.memo.resize(sc.sets.len() * m, Cov::zeros());
             sc.own.clear();
             sc.own.resize(m, Cov::zeros());
+            sc.prior.clear();
+            sc.prior.resize(m, Cov::zeros());
             sc.next.clear();
             sc.next_covs.clear();
             for (k, node) in sc.beam.iter().enumerate() {
                 for l in 0..m {
-                    sc.own[l] = prob.stage_own(r, t, l, &sc.beam_covs[k * m + l]);
+                    sc.prior[l] = prob.stage_prior(&sc.beam_covs[k * m + l]);
+                    sc.own[l] = prob.stage_own(r, t, l, &sc.prior[l]);
                 }
                 // Parents before children: the enumerated list decreases,
                 // the nested chain grows.
@@ -250,7 +250,7 @@ impl Dp {
                             sc.own[l]
                         } else {
                             // The parent is in range too (a subset of s).
-                            prob.fuse_fix(r, t, sc.added[c], l, &sc.memo[pc * m + l])
+                            prob.fuse_fix(r, t, sc.added[c], l, &sc.prior[l], &sc.memo[pc * m + l])
                         };
                     }
                 }

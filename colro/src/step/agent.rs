@@ -262,26 +262,35 @@ impl Agent {
     }
 
     /// R of one of our own fixes. The agent never knows the true target
-    /// position, so R(s, x) of eq. 1 is evaluated at its own predicted mean
-    /// (at the fix itself only before the filter has a prior). Evaluating it
-    /// at the fix would be biased: a fix that falls short of the target gets
-    /// a smaller R and too much weight — measured in filter.rs's NEES test,
-    /// where it leaves the 95 % band. The share carries this R, so a receiver
-    /// fuses what the sender's sensor reported.
+    /// position, so R(s, x) of eq. 1 is evaluated from its own prediction:
+    /// by default its expectation over the predicted position, `E[R(s, p)]`,
+    /// `p ~ N(p̂, P_pos)`, or with `sensor.fusion-r = "mean"` R at the
+    /// predicted mean (sensor.rs says why the expectation; filter.rs's
+    /// close-sensor NEES test measures it). Only before the filter has a
+    /// prior is R evaluated at the fix itself. At the fix would be biased
+    /// later on: a fix that falls short of the target gets a smaller R and
+    /// too much weight — measured in filter.rs's NEES test, where it leaves
+    /// the 95 % band. The share carries this R, so a receiver fuses what the
+    /// sender's sensor reported.
     fn own_fixes(&self) -> Vec<SharedFix> {
         let s = self.me.position;
+        let sensor = &self.settings.sensor;
         self.own
             .fixes
             .iter()
             .map(|f| {
-                let at = match self.priors.get(f.target as usize).copied().flatten() {
-                    Some(g) => Vec2::new(g.mean[0], g.mean[1]),
-                    None => f.z,
+                let r = match self.priors.get(f.target as usize).copied().flatten() {
+                    Some(g) => sensor.fusion_covariance(
+                        s,
+                        Vec2::new(g.mean[0], g.mean[1]),
+                        &g.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+                    ),
+                    None => sensor.covariance(s, f.z),
                 };
                 SharedFix {
                     target: f.target,
                     z: f.z,
-                    r: self.settings.sensor.covariance(s, at),
+                    r,
                 }
             })
             .collect()
