@@ -222,6 +222,9 @@ struct Verdict<'a> {
     scenario: &'a str,
     /// `planner.solver` of every run (`colro compare` labels sweeps by it).
     solver: &'static str,
+    /// The `--set` overrides every run had, as given: without them a front
+    /// run under, say, another link rule would not say so.
+    sets: &'a [String],
     base_seed: u64,
     seeds: u64,
     p: &'a [f64],
@@ -366,6 +369,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         launch: args.launch.display().to_string(),
         scenario: &scenario,
         solver: base.launch.planner.solver.as_str(),
+        sets: &args.set,
         base_seed,
         seeds: args.seeds,
         p: &ps,

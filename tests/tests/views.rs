@@ -369,6 +369,8 @@ fn sweep_writes_one_row_per_p_and_seed() {
         serde_json::from_str(&fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
     assert!(v["non_dominated"].is_boolean());
     assert!(v["dominated"].is_array());
+    // The overrides are recorded, so a front says what it was run under.
+    assert_eq!(v["sets"], serde_json::json!(["steps=20"]));
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 2);
     assert_eq!(points[0]["p"].as_f64(), Some(0.01));
