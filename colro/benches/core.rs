@@ -1,4 +1,5 @@
 //! Criterion benchmarks of colro's hot paths: one Kalman measurement update,
+//! the fused R (at the mean, and expected over the predicted position),
 //! one NBO objective evaluation (eq. 4) and one planner decision, on the
 //! seeded instances of `planner::exhaustive::instance` (the ones
 //! `colro bench planner` measures). Run with `cargo bench -p colro`.
@@ -13,7 +14,7 @@ use colro::planner::exhaustive::instance;
 use colro::planner::pso::Pso;
 use colro::planner::{LinkPolicy, Planner};
 use colro::rng::stream;
-use colro::sensor::SensorModel;
+use colro::sensor::{FusionR, SensorModel};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn filter_update(c: &mut Criterion) {
@@ -37,6 +38,21 @@ fn filter_update(c: &mut Criterion) {
     c.bench_function("filter_predict", |b| {
         b.iter(|| filter::predict(black_box(&g), black_box(&f), black_box(&q)))
     });
+    // The R a fix is fused with: at the predicted mean, and its expectation
+    // over the predicted position (the default), for a UAV 20 m from the
+    // target inside the r0 = 50 m floor (the study scenarios' steady state).
+    let spread = g.cov.fixed_view::<2, 2>(0, 0).into_owned();
+    let (s, t) = (Vec2::new(14.0, -14.0), Vec2::zeros());
+    for (name, fusion_r) in [("r_mean", FusionR::Mean), ("r_expected", FusionR::Expected)] {
+        let m = SensorModel {
+            r0: 50.0,
+            fusion_r,
+            ..SensorModel::default()
+        };
+        c.bench_function(&format!("sensor_{name}"), |b| {
+            b.iter(|| black_box(&m).fusion_covariance(black_box(s), black_box(t), black_box(&spread)))
+        });
+    }
 }
 
 fn nbo_evaluate(c: &mut Criterion) {
