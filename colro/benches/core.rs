@@ -50,7 +50,9 @@ fn filter_update(c: &mut Criterion) {
             ..SensorModel::default()
         };
         c.bench_function(&format!("sensor_{name}"), |b| {
-            b.iter(|| black_box(&m).fusion_covariance(black_box(s), black_box(t), black_box(&spread)))
+            b.iter(|| {
+                black_box(&m).fusion_covariance(black_box(s), black_box(t), black_box(&spread))
+            })
         });
     }
 }

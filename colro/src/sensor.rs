@@ -128,7 +128,10 @@ impl SensorModel {
         let k = 1.0 / (a + d + 2.0 * sd).sqrt();
         // Columns of √S, and their sum and difference over √2: eight
         // points on the √2-σ ellipse, 45° apart in the whitened frame.
-        let (c1, c2) = (Vec2::new(k * (a + sd), k * b), Vec2::new(k * b, k * (d + sd)));
+        let (c1, c2) = (
+            Vec2::new(k * (a + sd), k * b),
+            Vec2::new(k * b, k * (d + sd)),
+        );
         let r2 = std::f64::consts::SQRT_2;
         let pts = [c1 * r2, c2 * r2, c1 + c2, c1 - c2];
         // Per point, R = σθ²ρ I + (ηr² − σθ²)(ρ/|d|²) d dᵀ with
@@ -300,8 +303,12 @@ mod tests {
                 continue; // every cubature point (≤ 4.3 m away) beyond r0
             }
             let e = m.fusion_covariance(s, t, &spread);
-            let want = m.covariance(s, t) + Mat2::identity() * (vc * spread.trace()) + spread * (vr - vc);
-            assert!((e - want).norm() <= 1e-9 * want.norm(), "{s} {t}: {e} vs {want}");
+            let want =
+                m.covariance(s, t) + Mat2::identity() * (vc * spread.trace()) + spread * (vr - vc);
+            assert!(
+                (e - want).norm() <= 1e-9 * want.norm(),
+                "{s} {t}: {e} vs {want}"
+            );
             assert_eq!(e[(0, 1)], e[(1, 0)]);
         }
     }
@@ -328,7 +335,11 @@ mod tests {
         }
         // No usable spread (zero, or not positive definite): R at the mean.
         let t = Vec2::new(30.0, 5.0);
-        for bad in [Mat2::zeros(), Mat2::new(1.0, 2.0, 2.0, 1.0), Mat2::new(f64::NAN, 0.0, 0.0, 1.0)] {
+        for bad in [
+            Mat2::zeros(),
+            Mat2::new(1.0, 2.0, 2.0, 1.0),
+            Mat2::new(f64::NAN, 0.0, 0.0, 1.0),
+        ] {
             assert_eq!(m.fusion_covariance(s, t, &bad), m.covariance(s, t));
         }
     }

@@ -11,6 +11,13 @@
 //! solver that buys accuracy with energy at one p shows it here as a
 //! different position on the front (docs/planners.md, "Over the
 //! error–energy front").
+//!
+//! The same p can put two solvers at different energies. So the errors are
+//! also compared at equal energy: per seed, one sweep's runs trace an
+//! error-against-energy curve (its points over p, sorted by energy, joined
+//! by straight lines), and each run of the other sweep is paired with that
+//! curve's error at the run's energy. A run whose energy lies outside the
+//! curve's range for its seed has no partner and is counted as left out.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,6 +73,23 @@ pub struct Cell {
     pub test: Wilcoxon,
 }
 
+/// The error metrics compared at equal energy.
+pub const AT_EQUAL_ENERGY: [&str; 2] = ["mean_error_m", "rmse_position_m"];
+
+/// One metric compared at equal energy, at one p (of the runs whose energy
+/// is matched) or pooled. `at` says whose energies: `"b"` — each run of B
+/// against A's curve at B's energy (`mean_a` is then A's interpolated
+/// value); `"a"` — the reverse. The difference is always a − b.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MatchedCell {
+    pub at: &'static str,
+    /// Runs of that side left out: their energy is outside the other
+    /// side's range for the seed.
+    pub left_out: usize,
+    #[serde(flatten)]
+    pub cell: Cell,
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Comparison {
     pub a: String,
@@ -74,6 +98,105 @@ pub struct Comparison {
     pub unpaired_a: usize,
     pub unpaired_b: usize,
     pub cells: Vec<Cell>,
+    /// The error metrics at equal energy (module docs).
+    pub equal_energy: Vec<MatchedCell>,
+}
+
+/// One seed's error-against-energy curve: (energy, metric) sorted by
+/// energy, points at the same energy merged into their mean.
+fn curve(runs: &[&Row], name: &str) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = runs
+        .iter()
+        .map(|r| (r.energy_used, metric(r, name)))
+        .collect();
+    pts.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut out: Vec<(f64, f64, usize)> = Vec::new();
+    for (e, v) in pts {
+        match out.last_mut() {
+            Some(last) if last.0 == e => {
+                last.1 += v;
+                last.2 += 1;
+            }
+            _ => out.push((e, v, 1)),
+        }
+    }
+    out.into_iter().map(|(e, v, n)| (e, v / n as f64)).collect()
+}
+
+/// The curve's value at energy `e`, linear between its neighbours; `None`
+/// outside its range.
+fn at_energy(curve: &[(f64, f64)], e: f64) -> Option<f64> {
+    let (first, last) = (curve.first()?, curve.last()?);
+    if e < first.0 || e > last.0 {
+        return None;
+    }
+    let i = curve.partition_point(|pt| pt.0 < e);
+    let (e1, v1) = curve[i];
+    if e1 == e || i == 0 {
+        return Some(v1);
+    }
+    let (e0, v0) = curve[i - 1];
+    Some(v0 + (v1 - v0) * (e - e0) / (e1 - e0))
+}
+
+fn cell(p: Option<f64>, name: &str, va: Vec<f64>, vb: Vec<f64>) -> Cell {
+    let d: Vec<f64> = va.iter().zip(&vb).map(|(x, y)| x - y).collect();
+    Cell {
+        p,
+        metric: name.into(),
+        pairs: d.len(),
+        mean_a: mean(&va),
+        mean_b: mean(&vb),
+        mean_difference: mean(&d),
+        a_lower: d.iter().filter(|x| **x < 0.0).count(),
+        b_lower: d.iter().filter(|x| **x > 0.0).count(),
+        test: wilcoxon_signed_rank(&va, &vb),
+    }
+}
+
+/// Every run of `runs` against the other side's curve for its seed: per p
+/// and pooled, for each of [`AT_EQUAL_ENERGY`]. `runs_are_b`: whether
+/// `runs` is B (then the curve is A's and the pair is (curve, run)).
+fn matched(runs: &Keyed, other: &Keyed, runs_are_b: bool, ps: &[f64]) -> Vec<MatchedCell> {
+    let mut by_seed: std::collections::HashMap<u64, Vec<&Row>> = std::collections::HashMap::new();
+    for (_, r) in other {
+        by_seed.entry(r.seed).or_default().push(r);
+    }
+    let mut out = Vec::new();
+    for name in AT_EQUAL_ENERGY {
+        let curves: std::collections::HashMap<u64, Vec<(f64, f64)>> = by_seed
+            .iter()
+            .map(|(s, rs)| (*s, curve(rs, name)))
+            .collect();
+        // (p, curve value, run value) for every run with a partner.
+        let mut pairs = Vec::new();
+        let mut left_out = Vec::new();
+        for (_, r) in runs {
+            let hit = curves
+                .get(&r.seed)
+                .and_then(|c| at_energy(c, r.energy_used));
+            match hit {
+                Some(v) => pairs.push((r.p, v, metric(r, name))),
+                None => left_out.push(r.p),
+            }
+        }
+        let groups = ps.iter().map(|&p| Some(p)).chain(std::iter::once(None));
+        for p in groups {
+            let sel: Vec<&(Option<f64>, f64, f64)> =
+                pairs.iter().filter(|x| p.is_none() || x.0 == p).collect();
+            if sel.is_empty() {
+                continue;
+            }
+            let (cv, rv): (Vec<f64>, Vec<f64>) = sel.iter().map(|x| (x.1, x.2)).unzip();
+            let (va, vb) = if runs_are_b { (cv, rv) } else { (rv, cv) };
+            out.push(MatchedCell {
+                at: if runs_are_b { "b" } else { "a" },
+                left_out: left_out.iter().filter(|q| p.is_none() || **q == p).count(),
+                cell: cell(p, name, va, vb),
+            });
+        }
+    }
+    out
 }
 
 /// Runs keyed by (p's bits, seed).
@@ -136,26 +259,28 @@ pub fn compare(
                 .collect();
             let va: Vec<f64> = sel.iter().map(|(x, _)| metric(x, name)).collect();
             let vb: Vec<f64> = sel.iter().map(|(_, y)| metric(y, name)).collect();
-            let d: Vec<f64> = va.iter().zip(&vb).map(|(x, y)| x - y).collect();
-            cells.push(Cell {
-                p,
-                metric: name.into(),
-                pairs: sel.len(),
-                mean_a: mean(&va),
-                mean_b: mean(&vb),
-                mean_difference: mean(&d),
-                a_lower: d.iter().filter(|x| **x < 0.0).count(),
-                b_lower: d.iter().filter(|x| **x > 0.0).count(),
-                test: wilcoxon_signed_rank(&va, &vb),
-            });
+            cells.push(cell(p, name, va, vb));
         }
     }
+    // Only the seeds both sides ran can be matched.
+    let seeds_a: std::collections::HashSet<u64> = a.iter().map(|(_, r)| r.seed).collect();
+    let seeds_b: std::collections::HashSet<u64> = b.iter().map(|(_, r)| r.seed).collect();
+    let keep = |x: &[((u64, u64), Row)], seeds: &std::collections::HashSet<u64>| -> Keyed {
+        x.iter()
+            .filter(|(_, r)| seeds.contains(&r.seed))
+            .cloned()
+            .collect()
+    };
+    let (a_common, b_common) = (keep(a, &seeds_b), keep(b, &seeds_a));
+    let mut equal_energy = matched(&b_common, &a_common, true, &ps);
+    equal_energy.extend(matched(&a_common, &b_common, false, &ps));
     Ok(Comparison {
         a: a_name.into(),
         b: b_name.into(),
         unpaired_a: a.len() - pairs.len(),
         unpaired_b: b.len() - pairs.len(),
         cells,
+        equal_energy,
     })
 }
 
@@ -170,6 +295,31 @@ pub fn run(args: CompareArgs) -> Result<()> {
     Ok(())
 }
 
+fn p_label(p: Option<f64>) -> String {
+    p.map_or_else(|| "all".to_string(), |p| p.to_string())
+}
+
+fn numbers_header(h: &[&str; 6]) -> String {
+    format!(
+        "{:>11} {:>11} {:>11} {:>8} {:>8} {:>10}",
+        h[0], h[1], h[2], h[3], h[4], h[5]
+    )
+}
+
+/// A cell's means, difference, counts and p-value: the columns both tables
+/// end with.
+fn numbers(x: &Cell) -> String {
+    format!(
+        "{:>11.4} {:>11.4} {:>+11.4} {:>8} {:>8} {:>10}",
+        x.mean_a,
+        x.mean_b,
+        x.mean_difference,
+        x.a_lower,
+        x.b_lower,
+        crate::mc::p_cell(&x.test)
+    )
+}
+
 pub fn table(c: &Comparison) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "colro compare: a = {}, b = {}", c.a, c.b);
@@ -180,29 +330,59 @@ pub fn table(c: &Comparison) -> String {
             c.unpaired_a, c.unpaired_b
         );
     }
+    const NUMBERS: [&str; 6] = ["mean a", "mean b", "a − b", "a lower", "b lower", "p-value"];
     let _ = writeln!(
         o,
-        "{:>22} {:>6} {:>6} {:>11} {:>11} {:>11} {:>8} {:>8} {:>10}",
-        "metric", "p", "pairs", "mean a", "mean b", "a − b", "a lower", "b lower", "p-value"
+        "{:>22} {:>6} {:>6} {}",
+        "metric",
+        "p",
+        "pairs",
+        numbers_header(&NUMBERS)
     );
     for x in &c.cells {
         let _ = writeln!(
             o,
-            "{:>22} {:>6} {:>6} {:>11.4} {:>11.4} {:>+11.4} {:>8} {:>8} {:>10}",
+            "{:>22} {:>6} {:>6} {}",
             x.metric,
-            x.p.map_or_else(|| "all".to_string(), |p| p.to_string()),
+            p_label(x.p),
             x.pairs,
-            x.mean_a,
-            x.mean_b,
-            x.mean_difference,
-            x.a_lower,
-            x.b_lower,
-            crate::mc::p_cell(&x.test)
+            numbers(x)
         );
     }
     let _ = writeln!(
         o,
         "paired Wilcoxon signed-rank, two-sided (* exact); \"all\" pools every p, pairs still within a p and seed"
+    );
+    let _ = writeln!(
+        o,
+        "at equal energy (per seed, one side's error interpolated along its curve over energy at the other side's run):"
+    );
+    let _ = writeln!(
+        o,
+        "{:>22} {:>9} {:>6} {:>6} {:>5} {}",
+        "metric",
+        "energy of",
+        "p",
+        "pairs",
+        "out",
+        numbers_header(&NUMBERS)
+    );
+    for m in &c.equal_energy {
+        let x = &m.cell;
+        let _ = writeln!(
+            o,
+            "{:>22} {:>9} {:>6} {:>6} {:>5} {}",
+            x.metric,
+            m.at,
+            p_label(x.p),
+            x.pairs,
+            m.left_out,
+            numbers(x)
+        );
+    }
+    let _ = writeln!(
+        o,
+        "\"energy of b\": each run of b against a's curve (mean a is interpolated); \"out\": runs outside the other's energy range"
     );
     o
 }
@@ -247,6 +427,13 @@ mod tests {
         assert_eq!((c.unpaired_a, c.unpaired_b), (0, 1));
         // 4 metrics × (2 p values + pooled).
         assert_eq!(c.cells.len(), 12);
+        // Equal energy everywhere, so the equal-energy comparison pairs each
+        // run with its own seed's point at that energy: the same 0.1 m.
+        for m in &c.equal_energy {
+            assert!(
+                (m.cell.mean_difference + 0.1).abs() < 1e-12 || m.cell.metric != "mean_error_m"
+            );
+        }
         let err_01 = &c.cells[0];
         assert_eq!((err_01.p, err_01.pairs, err_01.a_lower), (Some(0.1), 6, 6));
         assert!((err_01.mean_difference + 0.1).abs() < 1e-12);
@@ -262,6 +449,77 @@ mod tests {
             (energy.a_lower, energy.b_lower, energy.test.p_value),
             (0, 0, 1.0)
         );
+    }
+
+    #[test]
+    fn compares_errors_at_equal_energy_along_each_seeds_curve() {
+        // Per seed s, a's runs lie on error = c_s − 0.01·energy at energies
+        // 10, 20, 30 (p = 0.1, 0.2, 0.3); b's on the same line shifted up by
+        // 0.05 m, at energies 15, 25, 35. At equal energy a is 0.05 m lower.
+        // a at b's energy: b's 35 is beyond a's range (30): left out, and
+        // 15, 25 pair with a's interpolated 2.85 − …, 2.75 − …. b at a's
+        // energy: a's 10 is below b's range (15): left out.
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for s in 1..=6u64 {
+            let c = 3.0 + 0.01 * s as f64;
+            for (i, p) in [0.1, 0.2, 0.3].into_iter().enumerate() {
+                let (ea, eb) = (10.0 * (i + 1) as f64, 10.0 * (i + 1) as f64 + 5.0);
+                a.push(row(p, s, c - 0.01 * ea, ea));
+                b.push(row(p, s, c - 0.01 * eb + 0.05, eb));
+            }
+        }
+        let c = compare("a", &a, "b", &b).unwrap();
+        let find = |at: &str, p: Option<f64>| {
+            c.equal_energy
+                .iter()
+                .find(|m| m.at == at && m.cell.p == p && m.cell.metric == "mean_error_m")
+                .map(|m| (m.left_out, &m.cell))
+        };
+        // At b's energy: p = 0.1 and 0.2 pair on every seed, p = 0.3 none.
+        let (out, x) = find("b", Some(0.1)).unwrap();
+        assert_eq!((out, x.pairs, x.a_lower), (0, 6, 6));
+        assert!(
+            (x.mean_difference + 0.05).abs() < 1e-12,
+            "{}",
+            x.mean_difference
+        );
+        assert!(find("b", Some(0.3)).is_none());
+        let (out, x) = find("b", None).unwrap();
+        assert_eq!((out, x.pairs, x.a_lower), (6, 12, 12));
+        // Exact two-sided p for 12 pairs all one way: 2/2¹².
+        assert!((x.test.p_value - 2.0 / 4096.0).abs() < 1e-15);
+        // At a's energy: p = 0.1 left out (10 < 15), 0.2 and 0.3 pair.
+        assert!(find("a", Some(0.1)).is_none());
+        let (out, x) = find("a", None).unwrap();
+        assert_eq!((out, x.pairs, x.a_lower), (6, 12, 12));
+        assert!((x.mean_difference + 0.05).abs() < 1e-12);
+        // Same p, different energies: the plain comparison sees no
+        // difference at p = 0.1 (b's +0.05 m offset, less the 0.05 m its 5
+        // extra energy units buy), which equal energy resolves.
+        let plain = c
+            .cells
+            .iter()
+            .find(|x| x.metric == "mean_error_m" && x.p == Some(0.1))
+            .unwrap();
+        assert!(plain.mean_difference.abs() < 1e-12);
+    }
+
+    #[test]
+    fn curve_merges_equal_energies_and_interpolates_inside_its_range() {
+        let rows: Vec<((u64, u64), Row)> = vec![
+            row(0.1, 1, 3.0, 10.0),
+            row(0.2, 1, 2.0, 10.0),
+            row(0.3, 1, 1.0, 20.0),
+        ];
+        let refs: Vec<&Row> = rows.iter().map(|(_, r)| r).collect();
+        let c = curve(&refs, "mean_error_m");
+        // The two runs at energy 10 merge into their mean, 2.5.
+        assert_eq!(c, vec![(10.0, 2.5), (20.0, 1.0)]);
+        assert_eq!(at_energy(&c, 10.0), Some(2.5));
+        assert_eq!(at_energy(&c, 15.0), Some(1.75));
+        assert_eq!(at_energy(&c, 20.0), Some(1.0));
+        assert_eq!(at_energy(&c, 9.99), None);
+        assert_eq!(at_energy(&c, 20.01), None);
     }
 
     #[test]

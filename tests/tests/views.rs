@@ -455,6 +455,21 @@ fn compare_pairs_two_sweeps_run_by_run() {
             assert!(close(got, want), "{metric} {p:?} {side}: {got} vs {want}");
         }
     }
+    // At equal energy: every run of the side whose energies are used is
+    // either paired with the other's curve or counted as left out.
+    let matched = v["equal_energy"].as_array().unwrap();
+    assert!(!matched.is_empty());
+    for m in matched {
+        assert!(["a", "b"].contains(&m["at"].as_str().unwrap()), "{m}");
+        let runs = if m["p"].is_null() { 4 } else { 2 };
+        let (pairs, out) = (
+            m["pairs"].as_u64().unwrap(),
+            m["left_out"].as_u64().unwrap(),
+        );
+        assert!(pairs >= 1 && pairs + out == runs, "{m}");
+    }
+    let o = colro(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(stdout(&o).contains("at equal energy"), "{}", stdout(&o));
     // The two fronts in one figure.
     let figs = base.join("figs");
     assert_ok(&colro(&[
