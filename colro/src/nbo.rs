@@ -110,6 +110,10 @@ pub struct Rollout {
     pub means: [[State; MAX_TARGETS]; MAX_HORIZON],
     /// Positions at k+t+1 of every UAV.
     pub positions: [[Vec2; MAX_AGENTS]; MAX_HORIZON],
+    /// The swarm before and after one step of the roll-out, alternating:
+    /// kept here so that an evaluation neither initializes nor copies two
+    /// MAX_AGENTS arrays (~4 KB) when n is small.
+    swarm: [[UavState; MAX_AGENTS]; 2],
 }
 
 thread_local! {
@@ -127,6 +131,10 @@ impl Rollout {
             centroid_velocity: [Vec2::zeros(); MAX_HORIZON],
             means: [[State::zeros(); MAX_TARGETS]; MAX_HORIZON],
             positions: [[Vec2::zeros(); MAX_AGENTS]; MAX_HORIZON],
+            swarm: [[UavState {
+                position: Vec2::zeros(),
+                velocity: Vec2::zeros(),
+            }; MAX_AGENTS]; 2],
         }
     }
 }
@@ -175,12 +183,9 @@ impl Problem {
     pub fn rollout_into(&self, plan: &Plan, r: &mut Rollout) {
         let n = self.n();
         self.predicted_means(r);
-        let mut cur = [UavState {
-            position: Vec2::zeros(),
-            velocity: Vec2::zeros(),
-        }; MAX_AGENTS];
-        cur[..n].copy_from_slice(&self.swarm);
-        let mut next = cur;
+        let [a, b] = &mut r.swarm;
+        let (mut cur, mut next) = (&mut a[..n], &mut b[..n]);
+        cur.copy_from_slice(&self.swarm);
         let me = self.me;
         for t in 0..self.horizon {
             r.centroid[t] += plan.offsets[t];
@@ -192,15 +197,15 @@ impl Problem {
             };
             control::step_swarm(
                 &self.field,
-                &cur[..n],
+                cur,
                 r.centroid[t],
                 r.centroid_velocity[t],
                 linked,
                 self.dt,
-                &mut next[..n],
+                next,
             );
-            cur[..n].copy_from_slice(&next[..n]);
-            for (p, u) in r.positions[t].iter_mut().zip(&cur[..n]) {
+            std::mem::swap(&mut cur, &mut next);
+            for (p, u) in r.positions[t].iter_mut().zip(cur.iter()) {
                 *p = u.position;
             }
         }
