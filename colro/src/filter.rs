@@ -383,25 +383,27 @@ mod tests {
         Predicted,
     }
 
-    /// Average NEES over `runs` seeded runs at the last step and over the
-    /// last 10 steps; also asserts no step needed an SPD repair.
-    fn monte_carlo(motion: Motion, runs: usize, r_at: RAt) -> (f64, f64) {
+    /// A NEES study: `runs` seeded runs (stream `label`) of 30 steps of a
+    /// target under `motion`, the filter started from `p0` around it. Each
+    /// step every sensor of `sensors(true position)` measures the target,
+    /// and the fix is fused with `r_of(sensor, fix, true position, prior)`,
+    /// `prior` the step's prediction. Returns the average NEES at the last
+    /// step and over the last 10 steps; asserts no step needed an SPD repair.
+    fn nees_study(
+        label: &str,
+        motion: Motion,
+        p0: Cov,
+        sensor: &SensorModel,
+        runs: usize,
+        sensors: impl Fn(Vec2) -> [Vec2; 3],
+        r_of: impl Fn(Vec2, Vec2, Vec2, &Gaussian) -> Mat2,
+    ) -> (f64, f64) {
         let steps = 30;
         let dims = motion.state_dim_used();
         let (f, q) = (motion.transition(1.0), motion.process_noise(1.0));
-        let sensor = SensorModel::default();
-        let sensors = [
-            Vec2::new(200.0, 0.0),
-            Vec2::new(-150.0, 150.0),
-            Vec2::new(0.0, -250.0),
-        ];
-        let mut p0 = Cov::from_diagonal(&State::new(100.0, 100.0, 4.0, 4.0, 0.04, 0.04));
-        if dims == 4 {
-            p0.fixed_view_mut::<2, 2>(4, 4).fill(0.0);
-        }
         let (mut last, mut tail) = (0.0, 0.0);
         for run in 0..runs {
-            let mut rng = stream(2024, "nees-test", run as u64);
+            let mut rng = stream(2024, label, run as u64);
             let mut x = State::new(0.0, 0.0, 3.0, -2.0, 0.0, 0.0);
             let mut g = Gaussian {
                 mean: x + sample_process_noise(&p0, &mut rng),
@@ -410,16 +412,11 @@ mod tests {
             for k in 0..steps {
                 x = f * x + sample_process_noise(&q, &mut rng);
                 g = predict(&g, &f, &q);
+                let prior = g;
                 let truth_pos = Vec2::new(x[0], x[1]);
-                let predicted_pos = Vec2::new(g.mean[0], g.mean[1]);
-                for s in sensors {
+                for s in sensors(truth_pos) {
                     let z = sensor.sample(s, truth_pos, &mut rng);
-                    let at = match r_at {
-                        RAt::Measurement => z,
-                        RAt::Truth => truth_pos,
-                        RAt::Predicted => predicted_pos,
-                    };
-                    g = update(&g, &z, &sensor.covariance(s, at)).unwrap();
+                    g = update(&g, &z, &r_of(s, z, truth_pos, &prior)).unwrap();
                 }
                 let mut p = g.cov;
                 assert!(!repair_spd(&mut p), "run {run} step {k}");
@@ -433,6 +430,41 @@ mod tests {
             }
         }
         (last / runs as f64, tail / (10 * runs) as f64)
+    }
+
+    fn mean_pos(g: &Gaussian) -> Vec2 {
+        Vec2::new(g.mean[0], g.mean[1])
+    }
+
+    /// [`nees_study`] with three fixed sensors 200–250 m from the target's
+    /// path, R evaluated at the point `r_at` names.
+    fn monte_carlo(motion: Motion, runs: usize, r_at: RAt) -> (f64, f64) {
+        let sensor = SensorModel::default();
+        let sensors = [
+            Vec2::new(200.0, 0.0),
+            Vec2::new(-150.0, 150.0),
+            Vec2::new(0.0, -250.0),
+        ];
+        let mut p0 = Cov::from_diagonal(&State::new(100.0, 100.0, 4.0, 4.0, 0.04, 0.04));
+        if motion.state_dim_used() == 4 {
+            p0.fixed_view_mut::<2, 2>(4, 4).fill(0.0);
+        }
+        nees_study(
+            "nees-test",
+            motion,
+            p0,
+            &sensor,
+            runs,
+            |_| sensors,
+            |s, z, truth, prior| {
+                let at = match r_at {
+                    RAt::Measurement => z,
+                    RAt::Truth => truth,
+                    RAt::Predicted => mean_pos(prior),
+                };
+                sensor.covariance(s, at)
+            },
+        )
     }
 
     #[test]
@@ -476,14 +508,10 @@ mod tests {
         }
     }
 
-    /// Average NEES at the last step and over the last 10 steps, as
-    /// [`monte_carlo`], with three sensors hovering 2–6 m from the true
-    /// target (a swarm over it, inside the floor r0 = 50 m) and fixes fused
+    /// [`nees_study`] with three sensors hovering 2–6 m from the true
+    /// target (a swarm over it, inside the floor r0 = 50 m), fixes fused
     /// with `sensor.fusion_covariance` from the prior.
     fn close_sensors(runs: usize, fusion_r: FusionR) -> (f64, f64) {
-        let steps = 30;
-        let motion = Motion::Ca(ConstantAcceleration { q: 0.01 });
-        let (f, q) = (motion.transition(1.0), motion.process_noise(1.0));
         let sensor = SensorModel {
             r0: 50.0,
             fusion_r,
@@ -495,43 +523,20 @@ mod tests {
             Vec2::new(0.0, -6.0),
         ];
         let p0 = Cov::from_diagonal(&State::new(4.0, 4.0, 1.0, 1.0, 0.04, 0.04));
-        let (mut last, mut tail) = (0.0, 0.0);
-        for run in 0..runs {
-            let mut rng = stream(2024, "nees-close-test", run as u64);
-            let mut x = State::new(0.0, 0.0, 3.0, -2.0, 0.0, 0.0);
-            let mut g = Gaussian {
-                mean: x + sample_process_noise(&p0, &mut rng),
-                cov: p0,
-            };
-            for k in 0..steps {
-                x = f * x + sample_process_noise(&q, &mut rng);
-                g = predict(&g, &f, &q);
-                let truth_pos = Vec2::new(x[0], x[1]);
-                let (mean, spread) = (
-                    Vec2::new(g.mean[0], g.mean[1]),
-                    g.cov.fixed_view::<2, 2>(0, 0).into_owned(),
-                );
-                let fixes: Vec<(Vec2, Mat2)> = offsets
-                    .iter()
-                    .map(|o| {
-                        let s = truth_pos + o;
-                        let z = sensor.sample(s, truth_pos, &mut rng);
-                        (z, sensor.fusion_covariance(s, mean, &spread))
-                    })
-                    .collect();
-                for (z, r) in fixes {
-                    g = update(&g, &z, &r).unwrap();
-                }
-                let e = nees(&g, &x, 6);
-                if k == steps - 1 {
-                    last += e;
-                }
-                if k >= steps - 10 {
-                    tail += e;
-                }
-            }
-        }
-        (last / runs as f64, tail / (10 * runs) as f64)
+        let motion = Motion::Ca(ConstantAcceleration { q: 0.01 });
+        let around = |t: Vec2| offsets.map(|o| t + o);
+        nees_study(
+            "nees-close-test",
+            motion,
+            p0,
+            &sensor,
+            runs,
+            around,
+            |s, _, _, prior| {
+                let spread = prior.cov.fixed_view::<2, 2>(0, 0).into_owned();
+                sensor.fusion_covariance(s, mean_pos(prior), &spread)
+            },
+        )
     }
 
     #[test]
