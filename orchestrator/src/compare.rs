@@ -157,7 +157,11 @@ fn cell(p: Option<f64>, name: &str, va: Vec<f64>, vb: Vec<f64>) -> Cell {
 /// Every run of `runs` against the other side's curve for its seed: per p
 /// and pooled, for each of [`AT_EQUAL_ENERGY`]. `runs_are_b`: whether
 /// `runs` is B (then the curve is A's and the pair is (curve, run)).
-fn matched(runs: &Keyed, other: &Keyed, runs_are_b: bool, ps: &[f64]) -> Vec<MatchedCell> {
+fn matched(runs: &Keyed, other: &Keyed, runs_are_b: bool) -> Vec<MatchedCell> {
+    // Grouped by the p values of `runs`: the other side need not have run them.
+    let mut ps: Vec<f64> = runs.iter().filter_map(|(_, r)| r.p).collect();
+    ps.sort_by(f64::total_cmp);
+    ps.dedup();
     let mut by_seed: std::collections::HashMap<u64, Vec<&Row>> = std::collections::HashMap::new();
     for (_, r) in other {
         by_seed.entry(r.seed).or_default().push(r);
@@ -272,8 +276,8 @@ pub fn compare(
             .collect()
     };
     let (a_common, b_common) = (keep(a, &seeds_b), keep(b, &seeds_a));
-    let mut equal_energy = matched(&b_common, &a_common, true, &ps);
-    equal_energy.extend(matched(&a_common, &b_common, false, &ps));
+    let mut equal_energy = matched(&b_common, &a_common, true);
+    equal_energy.extend(matched(&a_common, &b_common, false));
     Ok(Comparison {
         a: a_name.into(),
         b: b_name.into(),
