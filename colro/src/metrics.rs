@@ -6,6 +6,11 @@
 //! * `link_duty` = active link-steps / possible link-steps: per agent over its
 //!   n−1 links, in `totals` over the n(n−1)/2 undirected links.
 //! * `energy_used` = battery spent on messages (link-cost units).
+//! * `link_requests`, `links_granted`: link requests in the beacons, and
+//!   those that became active links at their step. Each planner assumes its
+//!   requests are granted; under `link-rule = "both"` a peer must request
+//!   the link too, so the ratio says how much of what was planned happened
+//!   (docs/model.md, "The link rule against the planner's assumption").
 //! * planner `median_us` / `p99_us`: wall time of the planner call (from the
 //!   timing files — the only nondeterministic numbers of a run).
 
@@ -34,6 +39,10 @@ pub struct AgentStats {
     pub messages_received: u64,
     pub energy_used: f64,
     pub link_duty: f64,
+    #[serde(default)]
+    pub link_requests: u64,
+    #[serde(default)]
+    pub links_granted: u64,
     pub rejected: u64,
     pub missed: u64,
     pub planner: PlannerStats,
@@ -47,6 +56,10 @@ pub struct Totals {
     pub messages_sent: u64,
     pub energy_used: f64,
     pub link_duty: f64,
+    #[serde(default)]
+    pub link_requests: u64,
+    #[serde(default)]
+    pub links_granted: u64,
     pub rejected: u64,
     pub missed: u64,
     pub planner: PlannerStats,
@@ -147,6 +160,7 @@ pub fn summarize(
     let mut stats = Vec::new();
     let (mut sq, mut err, mut cnt, mut tr) = (0.0, 0.0, 0u64, 0.0);
     let (mut active_sum, mut msgs, mut energy, mut rej, mut missed) = (0u64, 0u64, 0.0, 0u64, 0u64);
+    let (mut requests_sum, mut granted_sum) = (0u64, 0u64);
     let mut lost: Vec<u32> = failed.to_vec();
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
@@ -156,6 +170,18 @@ pub fn summarize(
         tr += a.trace;
         let active: u64 = recs.iter().map(|r| r.links_active.len() as u64).sum();
         active_sum += active;
+        let requests: u64 = recs.iter().map(|r| r.links_requested.len() as u64).sum();
+        let granted: u64 = recs
+            .iter()
+            .map(|r| {
+                r.links_requested
+                    .iter()
+                    .filter(|j| r.links_active.contains(j))
+                    .count() as u64
+            })
+            .sum();
+        requests_sum += requests;
+        granted_sum += granted;
         let sent: u64 = recs.iter().map(|r| r.sent).sum();
         let received: u64 = recs.iter().map(|r| r.received).sum();
         let used = l.planner.link_cost * sent as f64;
@@ -192,6 +218,8 @@ pub fn summarize(
             messages_received: received,
             energy_used: used,
             link_duty: if n > 1 { active as f64 / possible } else { 0.0 },
+            link_requests: requests,
+            links_granted: granted,
             rejected: r_total,
             missed: m_total,
             planner: planner_stats(
@@ -232,6 +260,8 @@ pub fn summarize(
             } else {
                 0.0
             },
+            link_requests: requests_sum,
+            links_granted: granted_sum,
             rejected: rej,
             missed,
             planner: planner_stats(solver, &all_us, &all_recs),

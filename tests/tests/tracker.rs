@@ -94,6 +94,7 @@ fn measurement_messages_are_twice_the_active_link_steps() {
         .map(|i| jsonl(&out.join(format!("agent-{i}.jsonl"))))
         .collect();
     let (mut sent, mut received, mut link_steps) = (0u64, 0u64, 0u64);
+    let (mut requests, mut granted) = ([0u64; 3], [0u64; 3]);
     for k in 0..STEPS {
         for i in 0..3 {
             let r = &agents[i][k];
@@ -105,6 +106,10 @@ fn measurement_messages_are_twice_the_active_link_steps() {
                 .iter()
                 .map(|v| v.as_u64().unwrap())
                 .collect();
+            for j in r["links_requested"].as_array().unwrap() {
+                requests[i] += 1;
+                granted[i] += active.contains(&j.as_u64().unwrap()) as u64;
+            }
             // Links are undirected: both ends agree on every active link.
             for &j in &active {
                 let back = agents[j as usize][k]["links_active"].as_array().unwrap();
@@ -127,6 +132,19 @@ fn measurement_messages_are_twice_the_active_link_steps() {
     assert!(link_steps > 0, "the scenario must use links");
     assert_eq!(sent, 2 * link_steps);
     assert_eq!(received, sent, "every message sent was received and fused");
+    // summary.json counts the requests and those granted, per agent and in
+    // total, as the traces list them.
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for i in 0..3 {
+        let a = &summary["agents"][i];
+        assert_eq!(a["link_requests"].as_u64(), Some(requests[i]), "agent {i}");
+        assert_eq!(a["links_granted"].as_u64(), Some(granted[i]), "agent {i}");
+        assert!(granted[i] <= requests[i]);
+    }
+    let t = &summary["totals"];
+    assert_eq!(t["link_requests"].as_u64(), Some(requests.iter().sum()));
+    assert_eq!(t["links_granted"].as_u64(), Some(granted.iter().sum()));
 }
 
 #[test]
