@@ -41,7 +41,7 @@ fn filter_update(c: &mut Criterion) {
     // The R a fix is fused with: at the predicted mean, and its expectation
     // over the predicted position (the default), for a UAV 20 m from the
     // target inside the r0 = 50 m floor (the study scenarios' steady state).
-    let spread = g.cov.fixed_view::<2, 2>(0, 0).into_owned();
+    let spread = filter::position_cov(&g.cov);
     let (s, t) = (Vec2::new(14.0, -14.0), Vec2::zeros());
     for (name, fusion_r) in [("r_mean", FusionR::Mean), ("r_expected", FusionR::Expected)] {
         let m = SensorModel {

@@ -136,6 +136,12 @@ pub fn update_cov(p: &Cov, r: &Mat2) -> Cov {
     joseph(p, r).1
 }
 
+/// The position block of `p`: the spread the fused R is evaluated with
+/// (`SensorModel::fusion_covariance`).
+pub fn position_cov(p: &Cov) -> Mat2 {
+    p.fixed_view::<2, 2>(0, 0).into_owned()
+}
+
 /// `P[0,0] + P[1,1]`: the position part of the tracking cost (eq. 4).
 pub fn position_trace(p: &Cov) -> f64 {
     p[(0, 0)] + p[(1, 1)]
@@ -533,8 +539,7 @@ mod tests {
             runs,
             around,
             |s, _, _, prior| {
-                let spread = prior.cov.fixed_view::<2, 2>(0, 0).into_owned();
-                sensor.fusion_covariance(s, mean_pos(prior), &spread)
+                sensor.fusion_covariance(s, mean_pos(prior), &position_cov(&prior.cov))
             },
         )
     }

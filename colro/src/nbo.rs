@@ -297,7 +297,7 @@ impl Problem {
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
         if self.sensor.in_range(s, target) {
-            let spread = prior.fixed_view::<2, 2>(0, 0).into_owned();
+            let spread = filter::position_cov(prior);
             filter::update_cov(p, &self.sensor.fusion_covariance(s, target, &spread))
         } else {
             *p

@@ -101,15 +101,17 @@ impl SensorModel {
     /// predicted target position `mean` and its covariance `spread` (the
     /// position block of the prior). [`FusionR::Mean`]: `R(sensor, mean)`.
     /// [`FusionR::Expected`]: `E[R(sensor, p)]`, `p ~ N(mean, spread)`, by
-    /// the four-point spherical cubature rule `mean ± √2·√S e_i` (`√S` the
-    /// symmetric square root of `spread`), weights ¼. Beyond the floor `R` is a
-    /// quadratic in `p − sensor` — `σθ²|d|² I + (ηr² − σθ²) d dᵀ` — and the
-    /// rule, exact to degree 3, gives its expectation exactly:
-    /// `R(mean)` plus `σθ² tr(spread) I + (ηr² − σθ²) spread`. Inside the
-    /// floor only the bearing varies, and the rule averages four bearings.
-    /// A weighted sum of symmetric positive definite matrices with positive
-    /// weights, summed in one order: symmetric bit for bit and positive
-    /// definite. A `spread` that is not positive definite (no usable prior)
+    /// an eight-point cubature rule, weights ⅛: `mean ± √2·√S e_i` and
+    /// `mean ± √S (e_1 ± e_2)`, `√S` the symmetric square root of `spread`
+    /// (two four-point spherical rules, 45° apart in the whitened frame).
+    /// Beyond the floor `R` is a quadratic in `p − sensor` —
+    /// `σθ²|d|² I + (ηr² − σθ²) d dᵀ` — and the rule, exact to degree 3,
+    /// gives its expectation exactly: `R(mean)` plus
+    /// `σθ² tr(spread) I + (ηr² − σθ²) spread`. Inside the floor only the
+    /// bearing varies, and the rule averages eight bearings. A weighted sum
+    /// of symmetric positive definite matrices with positive weights:
+    /// positive definite, and symmetric by construction (one off-diagonal
+    /// value). A `spread` that is not positive definite (no usable prior)
     /// falls back to `R` at the mean.
     pub fn fusion_covariance(&self, sensor: Vec2, mean: Vec2, spread: &Mat2) -> Mat2 {
         if self.fusion_r == FusionR::Mean {
@@ -300,7 +302,7 @@ mod tests {
         let spread = Mat2::new(9.0, 2.5, 2.5, 4.0);
         for (s, t) in positions() {
             if (t - s).norm() < m.r0 + 10.0 {
-                continue; // every cubature point (≤ 4.3 m away) beyond r0
+                continue; // every cubature point (≤ √(2·λmax) ≈ 4.5 m away) beyond r0
             }
             let e = m.fusion_covariance(s, t, &spread);
             let want =
@@ -316,7 +318,7 @@ mod tests {
     #[test]
     fn expected_r_over_the_target_averages_the_bearing() {
         // Sensor right above the predicted mean, isotropic spread σ² I,
-        // inside the floor: the four cubature points lie along ±x and ±y,
+        // inside the floor: the eight cubature points lie along ±x, ±y and the diagonals,
         // so E[u uᵀ] = I/2 and E[R] = r0²·(ηr² + σθ²)/2 · I — isotropic,
         // where R at the mean (bearing undefined, taken as +x) is not.
         let m = SensorModel::default();

@@ -283,7 +283,7 @@ impl Agent {
                     Some(g) => sensor.fusion_covariance(
                         s,
                         Vec2::new(g.mean[0], g.mean[1]),
-                        &g.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+                        &filter::position_cov(&g.cov),
                     ),
                     None => sensor.covariance(s, f.z),
                 };
