@@ -17,7 +17,8 @@
 //! error-against-energy curve (its points over p, sorted by energy, joined
 //! by straight lines), and each run of the other sweep is paired with that
 //! curve's error at the run's energy. A run whose energy lies outside the
-//! curve's range for its seed has no partner and is counted as left out.
+//! curve's range for its seed, or whose seed the other sweep did not run,
+//! has no partner and is counted as left out.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -155,9 +156,15 @@ fn cell(p: Option<f64>, name: &str, va: Vec<f64>, vb: Vec<f64>) -> Cell {
 }
 
 /// Every run of `runs` against the other side's curve for its seed: per p
-/// and pooled, for each of [`AT_EQUAL_ENERGY`]. `runs_are_b`: whether
+/// and pooled, for each of [`AT_EQUAL_ENERGY`]. A run whose seed the other
+/// side did not run, or whose energy is outside that seed's curve, is left
+/// out (counted). `runs_are_b`: whether
 /// `runs` is B (then the curve is A's and the pair is (curve, run)).
-fn matched(runs: &Keyed, other: &Keyed, runs_are_b: bool) -> Vec<MatchedCell> {
+fn matched(
+    runs: &[((u64, u64), Row)],
+    other: &[((u64, u64), Row)],
+    runs_are_b: bool,
+) -> Vec<MatchedCell> {
     // Grouped by the p values of `runs`: the other side need not have run them.
     let mut ps: Vec<f64> = runs.iter().filter_map(|(_, r)| r.p).collect();
     ps.sort_by(f64::total_cmp);
@@ -266,18 +273,8 @@ pub fn compare(
             cells.push(cell(p, name, va, vb));
         }
     }
-    // Only the seeds both sides ran can be matched.
-    let seeds_a: std::collections::HashSet<u64> = a.iter().map(|(_, r)| r.seed).collect();
-    let seeds_b: std::collections::HashSet<u64> = b.iter().map(|(_, r)| r.seed).collect();
-    let keep = |x: &[((u64, u64), Row)], seeds: &std::collections::HashSet<u64>| -> Keyed {
-        x.iter()
-            .filter(|(_, r)| seeds.contains(&r.seed))
-            .cloned()
-            .collect()
-    };
-    let (a_common, b_common) = (keep(a, &seeds_b), keep(b, &seeds_a));
-    let mut equal_energy = matched(&b_common, &a_common, true);
-    equal_energy.extend(matched(&a_common, &b_common, false));
+    let mut equal_energy = matched(b, a, true);
+    equal_energy.extend(matched(a, b, false));
     Ok(Comparison {
         a: a_name.into(),
         b: b_name.into(),
@@ -386,7 +383,7 @@ pub fn table(c: &Comparison) -> String {
     }
     let _ = writeln!(
         o,
-        "\"energy of b\": each run of b against a's curve (mean a is interpolated); \"out\": runs outside the other's energy range"
+        "\"energy of b\": each run of b against a's curve (mean a is interpolated); \"out\": runs outside the other's energy range or seeds"
     );
     o
 }
