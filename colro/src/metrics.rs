@@ -100,6 +100,23 @@ struct Acc {
     trace: f64,
 }
 
+/// `(|p̂ − p|², trace(P_pos))` of each target agent record `r` has an
+/// estimate of and truth knows at r's step.
+fn estimate_errors<'a>(
+    r: &'a AgentRecord,
+    truth: &'a [TruthRecord],
+) -> impl Iterator<Item = (f64, f64)> + 'a {
+    let t = truth.get(r.k as usize);
+    r.targets.iter().filter_map(move |tr| {
+        let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else {
+            return None;
+        };
+        let x = t?.targets.iter().find(|x| x.id == tr.id)?;
+        let e2 = (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
+        Some((e2, cov[0] + cov[7]))
+    })
+}
+
 fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
     let mut a = Acc {
         sq_err: 0.0,
@@ -108,24 +125,78 @@ fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
         trace: 0.0,
     };
     for r in records {
-        let Some(t) = truth.get(r.k as usize) else {
-            continue;
-        };
-        for tr in &r.targets {
-            let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else {
-                continue;
-            };
-            let Some(x) = t.targets.iter().find(|x| x.id == tr.id) else {
-                continue;
-            };
-            let e2 = (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
+        for (e2, trace) in estimate_errors(r, truth) {
             a.sq_err += e2;
             a.err += e2.sqrt();
-            a.trace += cov[0] + cov[7];
+            a.trace += trace;
             a.est_steps += 1;
         }
     }
     a
+}
+
+/// One step of a run, pooled over the agents and their targets: what
+/// `colro monte-carlo` averages over runs into `steps.csv`, to show when in
+/// a run two solvers' errors part.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct StepPoint {
+    pub k: u64,
+    /// Estimates (agent, target) with truth at this step.
+    pub estimates: u64,
+    /// Mean of |p̂ − p| over those estimates, m (NaN without one).
+    pub mean_error_m: f64,
+    /// Mean of |p̂ − p|², m².
+    pub mean_sq_error_m2: f64,
+    /// Mean of trace(P_pos) after fusion, m².
+    pub mean_trace_position_m2: f64,
+    /// Active links per agent that has a record at this step.
+    pub active_links: f64,
+}
+
+/// The run step by step, `steps` points (k = 0 … steps−1). The mean of the
+/// points' `mean_error_m` is the run's `totals.mean_error_m` whenever every
+/// step has the same number of estimates (every agent alive, as in an
+/// in-process study); otherwise `totals` weighs steps by their estimates.
+pub fn by_step(steps: u64, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<StepPoint> {
+    let mut out: Vec<StepPoint> = (0..steps)
+        .map(|k| StepPoint {
+            k,
+            estimates: 0,
+            mean_error_m: 0.0,
+            mean_sq_error_m2: 0.0,
+            mean_trace_position_m2: 0.0,
+            active_links: 0.0,
+        })
+        .collect();
+    let mut present = vec![0u64; steps as usize];
+    for recs in agents {
+        for r in recs {
+            let Some(p) = out.get_mut(r.k as usize) else {
+                continue;
+            };
+            present[r.k as usize] += 1;
+            p.active_links += r.links_active.len() as f64;
+            for (e2, trace) in estimate_errors(r, truth) {
+                p.estimates += 1;
+                p.mean_error_m += e2.sqrt();
+                p.mean_sq_error_m2 += e2;
+                p.mean_trace_position_m2 += trace;
+            }
+        }
+    }
+    for (p, &agents) in out.iter_mut().zip(&present) {
+        let m = p.estimates as f64;
+        // 0/0 is NaN: a step without an estimate has no error.
+        p.mean_error_m /= m;
+        p.mean_sq_error_m2 /= m;
+        p.mean_trace_position_m2 /= m;
+        p.active_links = if agents > 0 {
+            p.active_links / agents as f64
+        } else {
+            0.0
+        };
+    }
+    out
 }
 
 fn planner_stats(name: &str, us: &[f64], records: &[&AgentRecord]) -> PlannerStats {
@@ -280,5 +351,101 @@ mod tests {
         assert_eq!(quantile(&mut v, 0.99), 5.0);
         assert_eq!(quantile(&mut v, 0.0), 1.0);
         assert_eq!(quantile(&mut [], 0.5), 0.0);
+    }
+
+    /// A short in-process run of three UAVs that plan links (p = 0.5, so
+    /// links are worth their cost early on).
+    fn short_run() -> (Settings, crate::inproc::Collect) {
+        let text = r#"
+            scenario = "by-step"
+            seed = 3
+            steps = 25
+            [planner]
+            p = 0.5
+            link-cost = 0.25
+            [[targets]]
+            id = 0
+            position = [0.0, 0.0]
+            velocity = [10.0, 2.0]
+            [[uavs]]
+            id = 0
+            position = [-300.0, -100.0]
+            [[uavs]]
+            id = 1
+            position = [-250.0, 80.0]
+            [[uavs]]
+            id = 2
+            position = [-350.0, 40.0]
+        "#;
+        let settings = crate::config::parse("by-step.toml", text, &[]).unwrap();
+        let mut sink = crate::inproc::Collect::default();
+        crate::inproc::run(&settings, 3, 64, &mut sink, &mut crate::inproc::NoTimer);
+        (settings, sink)
+    }
+
+    #[test]
+    fn by_step_pools_the_runs_totals() {
+        // Every agent has an estimate at every step of an in-process run, so
+        // each step pools n estimates and the run's totals are plain means of
+        // the step points: mean error = mean over k of the step means;
+        // RMSE = √(mean over k of the step mean squares); link duty = Σ_k
+        // (active links per agent · n / 2) / (n(n−1)/2 · steps).
+        let (settings, sink) = short_run();
+        let s = summarize(&settings, true, 0.0, &sink.truth, &sink.agents, &[], &[]);
+        let pts = by_step(settings.launch.steps, &sink.truth, &sink.agents);
+        let (n, steps) = (settings.n() as f64, settings.launch.steps as f64);
+        assert_eq!(pts.len(), 25);
+        assert!(
+            pts.iter()
+                .enumerate()
+                .all(|(k, p)| p.k == k as u64 && p.estimates == 3)
+        );
+        let mean = |f: &dyn Fn(&StepPoint) -> f64| pts.iter().map(f).sum::<f64>() / steps;
+        let t = &s.totals;
+        assert!((mean(&|p| p.mean_error_m) - t.mean_error_m).abs() < 1e-12 * t.mean_error_m);
+        assert!(
+            (mean(&|p| p.mean_sq_error_m2).sqrt() - t.rmse_position_m).abs()
+                < 1e-12 * t.rmse_position_m
+        );
+        let tr = mean(&|p| p.mean_trace_position_m2);
+        assert!((tr - t.mean_trace_position_m2).abs() < 1e-12 * tr);
+        let duty = pts.iter().map(|p| p.active_links * n / 2.0).sum::<f64>() / (3.0 * steps);
+        assert!(
+            (duty - t.link_duty).abs() < 1e-12,
+            "{duty} vs {}",
+            t.link_duty
+        );
+        assert!(
+            t.link_duty > 0.0,
+            "the run should use links, or the check above is empty"
+        );
+        // Step 0 by hand from agent 0..2's records and truth.
+        let x = sink.truth[0].targets[0].state;
+        let e0: f64 = sink
+            .agents
+            .iter()
+            .map(|recs| {
+                let m = recs[0].targets[0].mean.as_ref().unwrap();
+                ((m[0] - x[0]).powi(2) + (m[1] - x[1]).powi(2)).sqrt()
+            })
+            .sum::<f64>()
+            / 3.0;
+        assert!((pts[0].mean_error_m - e0).abs() < 1e-12 * e0);
+    }
+
+    #[test]
+    fn by_step_counts_what_is_missing() {
+        // Agent 2's trace ends after 10 steps (a lost agent): later steps
+        // pool two estimates; a step no agent reached has none and a NaN error.
+        let (_, mut sink) = short_run();
+        sink.agents[2].truncate(10);
+        let pts = by_step(30, &sink.truth, &sink.agents);
+        assert_eq!(pts.len(), 30);
+        assert_eq!(pts[9].estimates, 3);
+        assert_eq!(pts[10].estimates, 2);
+        assert_eq!(pts[24].estimates, 2);
+        assert_eq!(pts[25].estimates, 0);
+        assert!(pts[25].mean_error_m.is_nan());
+        assert_eq!(pts[25].active_links, 0.0);
     }
 }

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use colro::config::Settings;
 use colro::inproc::{Collect, Timer};
-use colro::metrics::{Summary, summarize};
+use colro::metrics::{StepPoint, Summary, by_step, summarize};
 
 /// Wall-clock timer for the planner call.
 pub struct WallTimer;
@@ -35,8 +35,15 @@ impl Timer for PacedTimer {
     }
 }
 
+/// One run of a batch: its summary, and the run step by step.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub summary: Summary,
+    pub by_step: Vec<StepPoint>,
+}
+
 /// Run one configuration in memory and summarize it.
-pub fn run_one(settings: &Settings) -> Summary {
+pub fn run_one(settings: &Settings) -> Outcome {
     let mut sink = Collect::default();
     let t0 = Instant::now();
     colro::inproc::run(
@@ -47,18 +54,21 @@ pub fn run_one(settings: &Settings) -> Summary {
         &mut WallTimer,
     );
     let wall = t0.elapsed().as_secs_f64();
-    summarize(
-        settings,
-        true,
-        wall,
-        &sink.truth,
-        &sink.agents,
-        &sink.timing_us,
-        &[],
-    )
+    Outcome {
+        summary: summarize(
+            settings,
+            true,
+            wall,
+            &sink.truth,
+            &sink.agents,
+            &sink.timing_us,
+            &[],
+        ),
+        by_step: by_step(settings.launch.steps, &sink.truth, &sink.agents),
+    }
 }
 
-/// Run every job on `threads` worker threads; results come back in job
+/// Run every job on `threads` worker threads; outcomes come back in job
 /// order whatever the scheduling, so a study's output is deterministic
 /// (apart from its wall-clock fields). `progress(done, total)` is called
 /// after each run.
@@ -66,18 +76,18 @@ pub fn run_all(
     jobs: &[Settings],
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Vec<Summary> {
+) -> Vec<Outcome> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Summary>>> = Mutex::new(vec![None; jobs.len()]);
+    let results: Mutex<Vec<Option<Outcome>>> = Mutex::new(vec![None; jobs.len()]);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1).min(jobs.len().max(1)) {
             s.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(job) = jobs.get(i) else { break };
-                    let summary = run_one(job);
-                    results.lock().expect("no panics while holding")[i] = Some(summary);
+                    let outcome = run_one(job);
+                    results.lock().expect("no panics while holding")[i] = Some(outcome);
                     progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
                 }
             });

@@ -13,6 +13,7 @@ mod compare;
 mod files;
 mod inspect;
 mod mc;
+mod mc_time;
 mod plot;
 mod progress;
 mod report;

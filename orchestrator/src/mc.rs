@@ -8,9 +8,10 @@
 //! it for Fig. 13), `DIR/summary.json` (per solver: mean and sd of each run's
 //! average normed position error and RMSE, mean planning time and
 //! evaluations; a paired Wilcoxon signed-rank test on the per-run errors
-//! between each pair of solvers, `colro::stats`) and `DIR/launch.toml` (the
-//! resolved launch file before the per-run seed and solver), and prints a
-//! short table.
+//! between each pair of solvers, `colro::stats`; the same test on each
+//! quarter of the run, `phases`), `DIR/steps.csv` (per solver and step, the
+//! mean over runs: [`crate::mc_time`]) and `DIR/launch.toml` (the resolved
+//! launch file before the per-run seed and solver), and prints a short table.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -159,6 +160,9 @@ pub struct McSummary {
     pub wall_s: f64,
     pub solvers: Vec<SolverStats>,
     pub paired: Vec<Paired>,
+    /// The paired tests on the mean error over each quarter of the run.
+    #[serde(default)]
+    pub phases: Vec<crate::mc_time::Phase>,
 }
 
 /// One line of runs.csv.
@@ -297,8 +301,9 @@ pub fn run(args: McArgs) -> Result<()> {
         .unwrap_or_else(batch::default_threads);
     let bar = progress::bar(jobs.len() as u64, "monte-carlo");
     let t0 = Instant::now();
-    let summaries = batch::run_all(&jobs, threads, &|done, _| bar.set_position(done as u64));
+    let outcomes = batch::run_all(&jobs, threads, &|done, _| bar.set_position(done as u64));
     bar.finish_and_clear();
+    let summaries: Vec<&Summary> = outcomes.iter().map(|o| &o.summary).collect();
     let wall_s = t0.elapsed().as_secs_f64();
 
     let k = solvers.len();
@@ -313,8 +318,24 @@ pub fn run(args: McArgs) -> Result<()> {
     std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
 
     let per_solver: Vec<Vec<&Summary>> = (0..k)
-        .map(|si| summaries.iter().skip(si).step_by(k).collect())
+        .map(|si| summaries.iter().skip(si).step_by(k).copied().collect())
         .collect();
+    let per_solver_steps: Vec<Vec<&[colro::metrics::StepPoint]>> = (0..k)
+        .map(|si| {
+            outcomes
+                .iter()
+                .skip(si)
+                .step_by(k)
+                .map(|o| o.by_step.as_slice())
+                .collect()
+        })
+        .collect();
+    let steps_path = out.join("steps.csv");
+    std::fs::write(
+        &steps_path,
+        crate::mc_time::steps_csv(&names, &per_solver_steps, base.launch.steps),
+    )
+    .with_context(|| format!("writing {}", steps_path.display()))?;
     let p = base.launch.planner.p;
     let mut paired = Vec::new();
     for name in METRICS {
@@ -339,13 +360,19 @@ pub fn run(args: McArgs) -> Result<()> {
             .map(|(n, v)| solver_stats(n, v))
             .collect(),
         paired,
+        phases: crate::mc_time::phases(&names, &per_solver_steps, base.launch.steps),
     };
     let json_path = out.join("summary.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("writing {}", json_path.display()))?;
     if !args.quiet {
         print!("{}", table(&summary));
-        println!("wrote {}, {}", csv_path.display(), json_path.display());
+        println!(
+            "wrote {}, {}, {}",
+            csv_path.display(),
+            steps_path.display(),
+            json_path.display()
+        );
     }
     let lost: usize = summary
         .solvers
@@ -435,7 +462,12 @@ pub fn table(s: &McSummary) -> String {
                 .map_or_else(|| "-".to_string(), |n| n.to_string()),
         );
     }
-    if s.paired.iter().any(|p| p.test.exact) {
+    o += &crate::mc_time::table(&s.phases);
+    if s.paired
+        .iter()
+        .chain(s.phases.iter().flat_map(|p| &p.paired))
+        .any(|p| p.test.exact)
+    {
         let _ = writeln!(o, "(* exact p; otherwise the normal approximation)");
     }
     o
@@ -579,6 +611,42 @@ mod tests {
         // Three pairs can never be significant: the smallest exact
         // two-sided p with n′ = 3 is 2/8.
         assert!(p.test.exact && p.test.p_value >= 0.25 - 1e-12);
+
+        // steps.csv: 20 steps per solver. Every agent has an estimate at
+        // every step, so a run's mean error is the mean of its step means,
+        // and (finite sums exchange) the mean over runs of runs.csv's
+        // mean_error_m is the mean over k of steps.csv's mean_error_m.
+        let st = crate::plot::Csv::read(&out.join("steps.csv")).unwrap();
+        assert_eq!(st.header.join(","), crate::mc_time::STEPS_HEADER);
+        assert_eq!(st.rows.len(), 2 * 20);
+        let err = read_column(&out.join("runs.csv"), "mean_error_m").unwrap();
+        let (cs, ce, cr) = (
+            st.column("solver").unwrap(),
+            st.column("mean_error_m").unwrap(),
+            st.column("runs").unwrap(),
+        );
+        for (name, per_run) in &err {
+            let rows: Vec<_> = st.rows.iter().filter(|r| &r.1[cs] == name).collect();
+            assert_eq!(rows.len(), 20);
+            assert!(rows.iter().all(|r| r.1[cr] == "3"));
+            let by_k: f64 = rows
+                .iter()
+                .map(|r| st.number(r, ce).unwrap().unwrap())
+                .sum::<f64>()
+                / 20.0;
+            let by_run = per_run.iter().sum::<f64>() / 3.0;
+            assert!(
+                (by_k - by_run).abs() < 1e-9 * by_run,
+                "{name}: {by_k} vs {by_run}"
+            );
+        }
+        // Four quarters of 5 steps, each with the one pair's test.
+        let spans: Vec<(u64, u64)> = s.phases.iter().map(|p| (p.from, p.to)).collect();
+        assert_eq!(spans, [(0, 5), (5, 10), (10, 15), (15, 20)]);
+        for ph in &s.phases {
+            assert_eq!(ph.paired.len(), 1);
+            assert_eq!(ph.paired[0].test.n, 3);
+        }
         let _ = std::fs::remove_dir_all(&out);
     }
 

@@ -348,7 +348,11 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
     let bar = progress::bar(settings.len() as u64, "sweep");
     let threads = args.threads.unwrap_or_else(batch::default_threads);
-    let summaries = batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64));
+    let summaries: Vec<_> =
+        batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64))
+            .into_iter()
+            .map(|o| o.summary)
+            .collect();
     bar.finish_and_clear();
 
     let rows: Vec<Row> = jobs
