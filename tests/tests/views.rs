@@ -148,6 +148,25 @@ fn plot_of_a_monte_carlo_directory_draws_the_error_distribution() {
     fs::write(dir.join("runs.csv"), csv).unwrap();
     assert_ok(&colro(&["plot", dir.to_str().unwrap()]));
     assert_figure(&dir.join("figures/mc-error.png"));
+    // Without steps.csv (a study from before it existed) there is no
+    // figure over time; with one, there is, listed.
+    assert!(!dir.join("figures/mc-error-time.png").exists());
+    let mut steps = String::from(
+        "solver,k,runs,mean_error_m,sd_error_m,rms_error_m,mean_trace_position_m2,active_links\n",
+    );
+    for k in 0..40u32 {
+        for (solver, late) in [("dp", 1.5), ("pso", 1.45)] {
+            let e = late + 20.0 * (-f64::from(k) / 5.0).exp();
+            let links = if k < 10 { 2.0 } else { late - 1.3 };
+            steps += &format!("{solver},{k},12,{e},0.3,{},{},{links}\n", e * 1.2, e * e);
+        }
+    }
+    fs::write(dir.join("steps.csv"), steps).unwrap();
+    let o = colro(&["plot", dir.to_str().unwrap()]);
+    assert_ok(&o);
+    assert!(stdout(&o).contains("mc-error-time.png"), "{}", stdout(&o));
+    assert_figure(&dir.join("figures/mc-error-time.png"));
+    fs::remove_file(dir.join("steps.csv")).unwrap();
 
     // A broken line is named by file and line.
     fs::write(

@@ -1,5 +1,6 @@
 //! `colro plot DIR`: PNG figures of a run (the paper's Figs. 3–12), of a
-//! Monte Carlo study (Fig. 13, from `runs.csv`) or of a sweep over p (the
+//! Monte Carlo study (Fig. 13, from `runs.csv`, and the study over time,
+//! from `steps.csv`) or of a sweep over p (the
 //! Pareto front, from `sweep.csv`). plotters draws into memory; the `png`
 //! crate writes the file. No external tools, no system fonts.
 
@@ -7,6 +8,7 @@ mod canvas;
 mod run_figs;
 mod study;
 mod text;
+mod time_fig;
 
 use std::path::{Path, PathBuf};
 
@@ -38,7 +40,12 @@ pub fn run(args: PlotArgs) -> Result<()> {
     let written = if args.dir.join("runs.csv").is_file() {
         baseline_unused(&args);
         prepare(&out)?;
-        vec![study::monte_carlo(&args.dir.join("runs.csv"), &out)?]
+        let mut figs = vec![study::monte_carlo(&args.dir.join("runs.csv"), &out)?];
+        // steps.csv: studies since the study over time was added.
+        if args.dir.join("steps.csv").is_file() {
+            figs.push(time_fig::monte_carlo_over_time(&args.dir, &out)?);
+        }
+        figs
     } else if args.dir.join("sweep.csv").is_file() {
         prepare(&out)?;
         vec![crate::sweep::replot(

@@ -1,0 +1,303 @@
+//! `steps.csv` of a Monte Carlo study → `mc-error-time.png`: per solver and
+//! step, the mean over runs of the normed error (log scale), its difference
+//! from the first solver's, with the quarters of the run and their paired
+//! tests (from summary.json when present), and the active links per UAV.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+use plotters::prelude::*;
+
+use super::canvas::{
+    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render, swatch,
+    tick_fmt, tick_font, title_font,
+};
+use super::study::Csv;
+use crate::mc::{McSummary, p_cell};
+
+/// One solver's curves, indexed by step.
+struct Curves {
+    name: String,
+    error: Vec<(f64, f64)>,
+    links: Vec<(f64, f64)>,
+}
+
+fn read(csv: &Path) -> Result<Vec<Curves>> {
+    let t = Csv::read(csv)?;
+    let (cs, ck, ce, cl) = (
+        t.column("solver")?,
+        t.column("k")?,
+        t.column("mean_error_m")?,
+        t.column("active_links")?,
+    );
+    let mut out: Vec<Curves> = Vec::new();
+    for row in &t.rows {
+        let (Some(k), Some(e), Some(l)) =
+            (t.number(row, ck)?, t.number(row, ce)?, t.number(row, cl)?)
+        else {
+            continue;
+        };
+        let name = &row.1[cs];
+        let c = match out.iter_mut().position(|c| &c.name == name) {
+            Some(i) => &mut out[i],
+            None => {
+                out.push(Curves {
+                    name: name.clone(),
+                    error: Vec::new(),
+                    links: Vec::new(),
+                });
+                out.last_mut().expect("just pushed")
+            }
+        };
+        // A step no run had an estimate at has a NaN mean: a gap.
+        if e.is_finite() {
+            c.error.push((k, e));
+        }
+        c.links.push((k, l));
+    }
+    if out.iter().all(|c| c.error.is_empty()) {
+        bail!("{}: no step with a finite mean_error_m", csv.display());
+    }
+    Ok(out)
+}
+
+/// Draw `DIR/steps.csv` into `out/mc-error-time.png`.
+pub fn monte_carlo_over_time(dir: &Path, out: &Path) -> Result<PathBuf> {
+    let curves = read(&dir.join("steps.csv"))?;
+    // The phases' tests, if the study's summary is there and readable; the
+    // curves alone are still worth drawing without them.
+    let summary: Option<McSummary> = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let path = out.join("mc-error-time.png");
+    render(&path, |root| figure(root, &curves, summary.as_ref(), dir))?;
+    Ok(path)
+}
+
+/// 1, 2, 5 × powers of ten inside `(lo, hi)`: log-axis ticks (plotters'
+/// own label only the powers of ten).
+fn log_ticks((lo, hi): (f64, f64)) -> Vec<f64> {
+    let mut out = Vec::new();
+    let mut decade = 10f64.powf(lo.log10().floor());
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            let v = m * decade;
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+        decade *= 10.0;
+    }
+    out
+}
+
+fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> Result<()> {
+    let area = root
+        .titled(
+            "Monte Carlo study over time: mean normed error and links, by solver",
+            title_font(),
+        )
+        .map_err(draw_err)?;
+    let runs = s.map_or(String::new(), |s| format!(" · {} runs per solver", s.runs));
+    let area = area
+        .titled(
+            &format!(
+                "{}{runs} · each step: mean over runs of the swarm's mean error · dotted: quarters of the run",
+                dir.display()
+            ),
+            note_font(),
+        )
+        .map_err(draw_err)?;
+    let (_, h) = area.dim_in_pixel();
+    let (top, rest) = area.split_vertically(h * 45 / 100);
+    let (mid, bottom) = rest.split_vertically(h * 30 / 100);
+    let k_max = curves
+        .iter()
+        .flat_map(|c| c.links.iter().map(|p| p.0))
+        .fold(0.0, f64::max);
+    let xr = (0.0, k_max.max(1.0));
+    let quarters: Vec<f64> = match s {
+        Some(s) if s.phases.len() > 1 => s.phases.iter().skip(1).map(|p| p.from as f64).collect(),
+        _ => Vec::new(),
+    };
+
+    // 1. Mean error, log scale: the start is ten times the rest.
+    let yr = extent(curves.iter().flat_map(|c| c.error.iter().map(|p| p.1))).unwrap_or((0.1, 1.0));
+    let yr = (yr.0.max(1e-3) * 0.8, yr.1 * 1.25);
+    let mut chart = ChartBuilder::on(&top)
+        .margin(15)
+        .x_label_area_size(10)
+        .y_label_area_size(90)
+        .build_cartesian_2d(
+            xr.0..xr.1,
+            (yr.0..yr.1).log_scale().with_key_points(log_ticks(yr)),
+        )
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .y_desc("mean error (m, log)")
+        .y_label_formatter(&|v| tick_fmt(*v)(v))
+        .x_label_formatter(&|_| String::new())
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(draw_err)?;
+    for (i, c) in curves.iter().enumerate() {
+        let st = agent_color(i).stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(c.error.iter().copied(), st))
+            .map_err(draw_err)?
+            .label(c.name.clone())
+            .legend(swatch(st));
+    }
+    for &q in &quarters {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(q, yr.0), (q, yr.1)],
+                3,
+                5,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(draw_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .margin(12)
+        .label_font(legend_font())
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(150, 150, 150))
+        .draw()
+        .map_err(draw_err)?;
+
+    // 2. Each solver minus the first, step by step (the mean of the paired
+    //    differences: every solver ran the same seeds).
+    let first = &curves[0];
+    let diffs: Vec<(usize, Vec<(f64, f64)>)> = curves
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(i, c)| {
+            let d = c
+                .error
+                .iter()
+                .filter_map(|&(k, e)| {
+                    first
+                        .error
+                        .iter()
+                        .find(|p| p.0 == k)
+                        .map(|&(_, e0)| (k, e - e0))
+                })
+                .collect();
+            (i, d)
+        })
+        .collect();
+    // The first steps' differences are metres wide; clip the axis to the
+    // spread after the first tenth so the converged part stays readable.
+    let skip = (k_max / 10.0).max(1.0);
+    let dr = extent(
+        diffs
+            .iter()
+            .flat_map(|(_, d)| d.iter().filter(|p| p.0 >= skip).map(|p| p.1))
+            .chain([0.0]),
+    )
+    .unwrap_or((-1.0, 1.0));
+    let dr = padded(dr, 0.25);
+    let mut chart = ChartBuilder::on(&mid)
+        .margin(15)
+        .x_label_area_size(10)
+        .y_label_area_size(90)
+        .build_cartesian_2d(xr.0..xr.1, dr.0..dr.1)
+        .map_err(draw_err)?;
+    let fd = tick_fmt(dr.1 - dr.0);
+    chart
+        .configure_mesh()
+        .y_desc(if curves.len() == 2 {
+            format!("{} − {} (m)", curves[1].name, first.name)
+        } else {
+            format!("solver − {} (m)", first.name)
+        })
+        .y_label_formatter(&fd)
+        .x_label_formatter(&|_| String::new())
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(draw_err)?;
+    chart
+        .draw_series(LineSeries::new(
+            [(xr.0, 0.0), (xr.1, 0.0)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(draw_err)?;
+    for (i, d) in &diffs {
+        let clipped = d.iter().map(|&(k, v)| (k, v.clamp(dr.0, dr.1)));
+        chart
+            .draw_series(LineSeries::new(clipped, agent_color(*i).stroke_width(2)))
+            .map_err(draw_err)?;
+    }
+    for &q in &quarters {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(q, dr.0), (q, dr.1)],
+                3,
+                5,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(draw_err)?;
+    }
+    // Each quarter's paired test of the first pair, written in the quarter.
+    if let Some(s) = s {
+        for ph in &s.phases {
+            let Some(p) = ph.paired.first() else { continue };
+            let x = ph.from as f64 + 0.03 * (xr.1 - xr.0);
+            // The test is a − b with a the first solver: the curve is b − a.
+            let text = format!("{:+.3} m, p {}", -p.mean_difference, p_cell(&p.test));
+            chart
+                .draw_series([Text::new(
+                    text,
+                    (x, dr.1 - 0.08 * (dr.1 - dr.0)),
+                    note_font(),
+                )])
+                .map_err(draw_err)?;
+        }
+    }
+
+    // 3. Active links per UAV and step.
+    let lr = extent(
+        curves
+            .iter()
+            .flat_map(|c| c.links.iter().map(|p| p.1))
+            .chain([0.0]),
+    )
+    .unwrap_or((0.0, 1.0));
+    let lr = (0.0, (lr.1 * 1.1).max(0.1));
+    let mut chart = ChartBuilder::on(&bottom)
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(90)
+        .build_cartesian_2d(xr.0..xr.1, lr.0..lr.1)
+        .map_err(draw_err)?;
+    let fl = tick_fmt(lr.1 - lr.0);
+    chart
+        .configure_mesh()
+        .x_desc("step k")
+        .y_desc("links per UAV")
+        .y_label_formatter(&fl)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(draw_err)?;
+    for (i, c) in curves.iter().enumerate() {
+        chart
+            .draw_series(LineSeries::new(
+                c.links.iter().copied(),
+                agent_color(i).stroke_width(2),
+            ))
+            .map_err(draw_err)?;
+    }
+    Ok(())
+}
