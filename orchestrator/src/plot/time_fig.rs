@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::canvas::{
@@ -72,6 +73,21 @@ pub fn monte_carlo_over_time(dir: &Path, out: &Path) -> Result<PathBuf> {
     let path = out.join("mc-error-time.png");
     render(&path, |root| figure(root, &curves, summary.as_ref(), dir))?;
     Ok(path)
+}
+
+/// The dotted lines between the run's quarters, spanning `(lo, hi)`.
+fn quarter_lines(
+    at: &[f64],
+    (lo, hi): (f64, f64),
+) -> impl Iterator<Item = DashedPathElement<std::array::IntoIter<(f64, f64), 2>, i32>> + '_ {
+    at.iter().flat_map(move |&q| {
+        DashedLineSeries::new(
+            [(q, lo), (q, hi)],
+            3,
+            5,
+            RGBColor(120, 120, 120).stroke_width(1),
+        )
+    })
 }
 
 /// 1, 2, 5 × powers of ten inside `(lo, hi)`: log-axis ticks (plotters'
@@ -151,16 +167,9 @@ fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> 
             .label(c.name.clone())
             .legend(swatch(st));
     }
-    for &q in &quarters {
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(q, yr.0), (q, yr.1)],
-                3,
-                5,
-                RGBColor(120, 120, 120).stroke_width(1),
-            ))
-            .map_err(draw_err)?;
-    }
+    chart
+        .draw_series(quarter_lines(&quarters, (yr.0, yr.1)))
+        .map_err(draw_err)?;
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -237,16 +246,9 @@ fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> 
             .draw_series(LineSeries::new(clipped, agent_color(*i).stroke_width(2)))
             .map_err(draw_err)?;
     }
-    for &q in &quarters {
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(q, dr.0), (q, dr.1)],
-                3,
-                5,
-                RGBColor(120, 120, 120).stroke_width(1),
-            ))
-            .map_err(draw_err)?;
-    }
+    chart
+        .draw_series(quarter_lines(&quarters, (dr.0, dr.1)))
+        .map_err(draw_err)?;
     // Each quarter's paired test of the first pair, written in the quarter.
     if let Some(s) = s {
         for ph in &s.phases {
