@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, Result, anyhow};
-use plotters::coord::Shift;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
@@ -177,6 +177,24 @@ pub fn tick_fmt(span: f64) -> impl Fn(&f64) -> String {
             s
         }
     }
+}
+
+/// Every figure's legend: the legend font in a translucent white box with a
+/// grey border, at `pos`, `margin` px from the plot's edge.
+pub fn draw_legend<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, Canvas<'b>, CT>,
+    pos: SeriesLabelPosition,
+    margin: u32,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .margin(margin)
+        .label_font(legend_font())
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(150, 150, 150))
+        .draw()
+        .map_err(draw_err)
 }
 
 /// A short legend swatch: a line segment in `style`.

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
-    Area, agent_color, axis_font, dashed_swatch, draw_err, equal_aspect, extent, legend_font,
+    Area, agent_color, axis_font, dashed_swatch, draw_err, draw_legend, equal_aspect, extent,
     note_font, padded, render, swatch, target_color, tick_fmt, tick_font, title_font,
 };
 use crate::inspect::{RunData, estimate_error};
@@ -229,15 +229,7 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
             d.settings.launch.steps.saturating_sub(1)
         ))
         .legend(|c| Circle::new((c.0 + 12, c.1), 6, BLACK.filled()));
-    chart
-        .configure_series_labels()
-        .position(free_corner(all(), xr, yr))
-        .margin(15)
-        .label_font(legend_font())
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(150, 150, 150))
-        .draw()
-        .map_err(draw_err)?;
+    draw_legend(&mut chart, free_corner(all(), xr, yr), 15)?;
     Ok(())
 }
 
@@ -494,15 +486,11 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
                 .legend(dashed_swatch!(st));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(free_corner(pts(), (0.0, t_end), (0.0, y_max)))
-        .margin(15)
-        .label_font(legend_font())
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(150, 150, 150))
-        .draw()
-        .map_err(draw_err)?;
+    draw_legend(
+        &mut chart,
+        free_corner(pts(), (0.0, t_end), (0.0, y_max)),
+        15,
+    )?;
     Ok(())
 }
 
@@ -621,15 +609,7 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
                 .legend(dashed_swatch!(st));
         }
         // The curves rise to the right: the upper left stays free.
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .margin(12)
-            .label_font(legend_font())
-            .background_style(WHITE.mix(0.9))
-            .border_style(RGBColor(150, 150, 150))
-            .draw()
-            .map_err(draw_err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 12)?;
     }
     Ok(())
 }

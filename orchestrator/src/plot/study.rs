@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
-    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render, swatch,
+    Area, agent_color, axis_font, draw_err, draw_legend, extent, note_font, padded, render, swatch,
     tick_fmt, tick_font, title_font,
 };
 use colro::metrics::quantile;
@@ -313,15 +313,7 @@ fn histogram(area: &Area, groups: &[(String, Vec<f64>)], range: (f64, f64)) -> R
             ))
             .legend(swatch(st));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .margin(12)
-        .label_font(legend_font())
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(150, 150, 150))
-        .draw()
-        .map_err(draw_err)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12)?;
     Ok(())
 }
 
@@ -505,15 +497,7 @@ pub fn pareto(
             )
             .map_err(draw_err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .margin(15)
-            .label_font(legend_font())
-            .background_style(WHITE.mix(0.9))
-            .border_style(RGBColor(150, 150, 150))
-            .draw()
-            .map_err(draw_err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
         Ok(())
     })
 }

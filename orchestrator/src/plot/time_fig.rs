@@ -10,7 +10,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::canvas::{
-    Area, agent_color, axis_font, draw_err, extent, legend_font, note_font, padded, render, swatch,
+    Area, agent_color, axis_font, draw_err, draw_legend, extent, note_font, padded, render, swatch,
     tick_fmt, tick_font, title_font,
 };
 use super::study::Csv;
@@ -170,15 +170,7 @@ fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> 
     chart
         .draw_series(quarter_lines(&quarters, (yr.0, yr.1)))
         .map_err(draw_err)?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .margin(12)
-        .label_font(legend_font())
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(150, 150, 150))
-        .draw()
-        .map_err(draw_err)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 12)?;
 
     // 2. Each solver minus the first, step by step (the mean of the paired
     //    differences: every solver ran the same seeds).
