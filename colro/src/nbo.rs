@@ -25,7 +25,16 @@ use crate::config::{MAX_AGENTS, MAX_HORIZON, MAX_TARGETS};
 use crate::control::{self, Field, UavState};
 use crate::filter;
 use crate::linalg::{Cov, State, Vec2};
-use crate::sensor::SensorModel;
+use crate::sensor::{SensorModel, Spread};
+
+/// The covariance before a stage, predicted to it ([`Problem::stage_prior`]),
+/// and its position spread prepared once for the fused R of every fix of
+/// the stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StagePrior {
+    pub cov: Cov,
+    pub spread: Spread,
+}
 
 /// One target's belief at the decision time and its weight in f̃track
 /// (1 for a single target; eq. 13's 1/s_c for clusters).
@@ -248,14 +257,14 @@ impl Problem {
     }
 
     /// `p` updated with the fix of target l from each peer in `eff_links`,
-    /// in increasing index order; `prior` is the stage's predicted
-    /// covariance (what the fixes' R is evaluated with).
+    /// in increasing index order; `prior` is the stage's (what the fixes'
+    /// R is evaluated with).
     pub fn fuse_links(
         &self,
         r: &Rollout,
         t: usize,
         l: usize,
-        prior: &Cov,
+        prior: &StagePrior,
         p: &Cov,
         eff_links: u64,
     ) -> Cov {
@@ -274,8 +283,12 @@ impl Problem {
     /// evaluated with, as a running filter does (`sensor.fusion-r`). UAV i
     /// plans its peers' fixes with its own prior; each peer will evaluate
     /// its R with its own.
-    pub fn stage_prior(&self, cov: &Cov) -> Cov {
-        filter::predict_cov(cov, &self.f, &self.q)
+    pub fn stage_prior(&self, cov: &Cov) -> StagePrior {
+        let cov = filter::predict_cov(cov, &self.f, &self.q);
+        StagePrior {
+            cov,
+            spread: self.sensor.spread(&filter::position_cov(&cov)),
+        }
     }
 
     /// The part of [`Problem::stage`] that every link set shares, for
@@ -285,20 +298,27 @@ impl Problem {
     /// [`Problem::stage_track`]; `dp`'s link pass composes the same calls
     /// (in the same order when it enumerates every subset, so its costs are
     /// then bit for bit these).
-    pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, prior: &Cov) -> Cov {
-        self.fuse_fix(r, t, self.me, l, prior, prior)
+    pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, prior: &StagePrior) -> Cov {
+        self.fuse_fix(r, t, self.me, l, prior, &prior.cov)
     }
 
     /// `p` updated with UAV j's fix of target l at step t, its R evaluated
     /// with the stage's `prior`; or `p` itself if the target is outside j's
     /// sensing range.
-    pub fn fuse_fix(&self, r: &Rollout, t: usize, j: usize, l: usize, prior: &Cov, p: &Cov) -> Cov {
+    pub fn fuse_fix(
+        &self,
+        r: &Rollout,
+        t: usize,
+        j: usize,
+        l: usize,
+        prior: &StagePrior,
+        p: &Cov,
+    ) -> Cov {
         let m = &r.means[t][l];
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
         if self.sensor.in_range(s, target) {
-            let spread = filter::position_cov(prior);
-            filter::update_cov(p, &self.sensor.fusion_covariance(s, target, &spread))
+            filter::update_cov(p, &self.sensor.fused_r(s, target, &prior.spread))
         } else {
             *p
         }

@@ -38,6 +38,14 @@ pub enum FusionR {
     Mean,
 }
 
+/// A prior's position spread prepared for [`SensorModel::fused_r`]: the
+/// four cubature offsets (each used with both signs), or `None` for R at
+/// the predicted mean.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Spread {
+    offsets: Option<[Vec2; 4]>,
+}
+
 /// Parameters of the range/bearing-shaped position-measurement noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SensorModel {
@@ -113,9 +121,20 @@ impl SensorModel {
     /// positive definite, and symmetric by construction (one off-diagonal
     /// value). A `spread` that is not positive definite (no usable prior)
     /// falls back to `R` at the mean.
+    ///
+    /// The same as [`SensorModel::spread`] then [`SensorModel::fused_r`];
+    /// the planner prepares the spread once for all the fixes of a stage.
     pub fn fusion_covariance(&self, sensor: Vec2, mean: Vec2, spread: &Mat2) -> Mat2 {
+        self.fused_r(sensor, mean, &self.spread(spread))
+    }
+
+    /// The part of [`SensorModel::fusion_covariance`] that depends on the
+    /// prior alone: the cubature offsets of `spread`, or none — R at the
+    /// mean — under [`FusionR::Mean`] or when `spread` is not positive
+    /// definite.
+    pub fn spread(&self, spread: &Mat2) -> Spread {
         if self.fusion_r == FusionR::Mean {
-            return self.covariance(sensor, mean);
+            return Spread::default();
         }
         // The symmetric square root of a 2×2 SPD S in closed form:
         // √S = (S + √det·I) / √(tr S + 2√det). Its columns keep the rule's
@@ -124,7 +143,7 @@ impl SensorModel {
         let det = spread.determinant();
         let (a, d, b) = (spread[(0, 0)], spread[(1, 1)], spread[(1, 0)]);
         if !(det > 0.0 && a > 0.0 && det.is_finite() && a.is_finite() && d.is_finite()) {
-            return self.covariance(sensor, mean);
+            return Spread::default();
         }
         let sd = det.sqrt();
         let k = 1.0 / (a + d + 2.0 * sd).sqrt();
@@ -135,7 +154,16 @@ impl SensorModel {
             Vec2::new(k * b, k * (d + sd)),
         );
         let r2 = std::f64::consts::SQRT_2;
-        let pts = [c1 * r2, c2 * r2, c1 + c2, c1 - c2];
+        Spread {
+            offsets: Some([c1 * r2, c2 * r2, c1 + c2, c1 - c2]),
+        }
+    }
+
+    /// [`SensorModel::fusion_covariance`] with the spread prepared.
+    pub fn fused_r(&self, sensor: Vec2, mean: Vec2, spread: &Spread) -> Mat2 {
+        let Some(pts) = spread.offsets else {
+            return self.covariance(sensor, mean);
+        };
         // Per point, R = σθ²ρ I + (ηr² − σθ²)(ρ/|d|²) d dᵀ with
         // ρ = max(r0², |d|²): `covariance` without its square root (this
         // runs inside the planner's horizon loop, eight times per fix).

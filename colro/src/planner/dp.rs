@@ -19,7 +19,7 @@ use crate::config::{MAX_HORIZON, MAX_TARGETS};
 use crate::control::{self, UavState};
 use crate::filter;
 use crate::linalg::{Cov, Vec2};
-use crate::nbo::{Eval, Plan, Problem, Rollout};
+use crate::nbo::{Eval, Plan, Problem, Rollout, StagePrior};
 use crate::rng::Stream;
 
 use super::{LinkPolicy, Planner, Solution};
@@ -57,7 +57,7 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
         return true;
     }
     let m = prob.beliefs.len();
-    let mut prior = [Cov::zeros(); MAX_TARGETS];
+    let mut prior = [StagePrior::default(); MAX_TARGETS];
     let mut cur = [Cov::zeros(); MAX_TARGETS];
     for l in 0..m {
         prior[l] = prob.stage_prior(&covs[l]);
@@ -125,7 +125,7 @@ struct LinkScratch {
     added: Vec<usize>,
     /// One node's covariances predicted to the stage (m): the prior its
     /// fixes' R is evaluated with.
-    prior: Vec<Cov>,
+    prior: Vec<StagePrior>,
     /// The same updated with the own fix (m).
     own: Vec<Cov>,
     /// Per candidate set, one node's stage-t covariances (`sets.len() × m`).
@@ -226,7 +226,7 @@ impl Dp {
             sc.own.clear();
             sc.own.resize(m, Cov::zeros());
             sc.prior.clear();
-            sc.prior.resize(m, Cov::zeros());
+            sc.prior.resize(m, StagePrior::default());
             sc.next.clear();
             sc.next_covs.clear();
             for (k, node) in sc.beam.iter().enumerate() {
