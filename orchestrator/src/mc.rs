@@ -303,32 +303,30 @@ pub fn run(args: McArgs) -> Result<()> {
     let t0 = Instant::now();
     let outcomes = batch::run_all(&jobs, threads, &|done, _| bar.set_position(done as u64));
     bar.finish_and_clear();
-    let summaries: Vec<&Summary> = outcomes.iter().map(|o| &o.summary).collect();
     let wall_s = t0.elapsed().as_secs_f64();
 
     let k = solvers.len();
     let names: Vec<String> = solvers.iter().map(|(n, _)| n.clone()).collect();
     let mut csv = String::from(HEADER) + "\n";
-    for (idx, s) in summaries.iter().enumerate() {
+    for (idx, o) in outcomes.iter().enumerate() {
         let (r, si) = (idx / k, idx % k);
-        csv += &csv_row(&names[si], r as u64, s);
+        csv += &csv_row(&names[si], r as u64, &o.summary);
         csv.push('\n');
     }
     let csv_path = out.join("runs.csv");
     std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
 
-    let per_solver: Vec<Vec<&Summary>> = (0..k)
-        .map(|si| summaries.iter().skip(si).step_by(k).copied().collect())
+    // Jobs alternate solvers run by run: solver si's are every k-th.
+    let per_solver_outcomes: Vec<Vec<&batch::Outcome>> = (0..k)
+        .map(|si| outcomes.iter().skip(si).step_by(k).collect())
         .collect();
-    let per_solver_steps: Vec<Vec<&[colro::metrics::StepPoint]>> = (0..k)
-        .map(|si| {
-            outcomes
-                .iter()
-                .skip(si)
-                .step_by(k)
-                .map(|o| o.by_step.as_slice())
-                .collect()
-        })
+    let per_solver: Vec<Vec<&Summary>> = per_solver_outcomes
+        .iter()
+        .map(|v| v.iter().map(|o| &o.summary).collect())
+        .collect();
+    let per_solver_steps: Vec<Vec<&[colro::metrics::StepPoint]>> = per_solver_outcomes
+        .iter()
+        .map(|v| v.iter().map(|o| o.by_step.as_slice()).collect())
         .collect();
     let steps_path = out.join("steps.csv");
     std::fs::write(
