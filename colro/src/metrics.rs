@@ -353,31 +353,12 @@ mod tests {
         assert_eq!(quantile(&mut [], 0.5), 0.0);
     }
 
-    /// A short in-process run of three UAVs that plan links (p = 0.5, so
-    /// links are worth their cost early on).
+    /// A short in-process run of agent.rs's three-UAV launch text, planning
+    /// links (p = 0.5, so links are worth their cost early on).
     fn short_run() -> (Settings, crate::inproc::Collect) {
-        let text = r#"
-            scenario = "by-step"
-            seed = 3
-            steps = 25
-            [planner]
-            p = 0.5
-            link-cost = 0.25
-            [[targets]]
-            id = 0
-            position = [0.0, 0.0]
-            velocity = [10.0, 2.0]
-            [[uavs]]
-            id = 0
-            position = [-300.0, -100.0]
-            [[uavs]]
-            id = 1
-            position = [-250.0, 80.0]
-            [[uavs]]
-            id = 2
-            position = [-350.0, 40.0]
-        "#;
-        let settings = crate::config::parse("by-step.toml", text, &[]).unwrap();
+        let sets = ["steps=25", "planner.p=0.5", "planner.link-cost=0.25"].map(String::from);
+        let settings =
+            crate::config::parse("by-step.toml", crate::step::agent::tests::LAUNCH, &sets).unwrap();
         let mut sink = crate::inproc::Collect::default();
         crate::inproc::run(&settings, 3, 64, &mut sink, &mut crate::inproc::NoTimer);
         (settings, sink)

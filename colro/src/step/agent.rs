@@ -573,12 +573,13 @@ impl Agent {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::linalg::Mat2;
     use crate::step::TargetSim;
 
-    const LAUNCH: &str = r#"
+    /// Three UAVs 100 m behind a target (also metrics.rs's test run).
+    pub(crate) const LAUNCH: &str = r#"
         [[targets]]
         id = 0
         position = [0.0, 0.0]

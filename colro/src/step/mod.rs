@@ -15,7 +15,7 @@
 //! The messages are here; the two processes' logic is in [`sim`]
 //! (target-sim) and [`agent`] (one UAV).
 
-mod agent;
+pub(crate) mod agent;
 mod sim;
 
 pub use agent::{Agent, LinkState, check_content};
