@@ -208,52 +208,97 @@ mod tests {
         (a - b).abs() <= 1e-12 * (1.0 + b.abs())
     }
 
-    #[test]
-    fn ca_matrices_match_formulas() {
-        let m = ConstantAcceleration { q: 2.0 };
-        // T = 1: F(px,vx) = 1, F(px,ax) = 1/2; Q(px,px) = 2/20 = 0.1,
-        // Q(px,vx) = 2/8 = 0.25, Q(vx,ax) = 2/2 = 1, Q(ax,ax) = 2.
-        let f = m.transition(1.0);
-        let q = m.process_noise(1.0);
-        assert!(close(f[(0, 2)], 1.0) && close(f[(0, 4)], 0.5) && close(f[(2, 4)], 1.0));
-        assert!(close(f[(1, 3)], 1.0) && close(f[(1, 5)], 0.5));
-        assert!(close(q[(0, 0)], 0.1) && close(q[(0, 2)], 0.25) && close(q[(2, 4)], 1.0));
-        assert!(close(q[(4, 4)], 2.0) && close(q[(1, 1)], 0.1) && close(q[(3, 5)], 1.0));
-        // T = 0.5: F(px,vx) = 0.5, F(px,ax) = 0.125; Q(px,px) = 2·0.03125/20
-        // = 0.003125, Q(px,ax) = 2·0.125/6 = 1/24, Q(vx,vx) = 2·0.125/3 = 1/12,
-        // Q(vy,ay) = 2·0.25/2 = 0.25, Q(ay,ay) = 1.
-        let f = m.transition(0.5);
-        let q = m.process_noise(0.5);
-        assert!(close(f[(0, 2)], 0.5) && close(f[(0, 4)], 0.125) && close(f[(3, 5)], 0.5));
-        assert!(close(q[(0, 0)], 0.003125) && close(q[(0, 4)], 1.0 / 24.0));
-        assert!(close(q[(2, 2)], 1.0 / 12.0) && close(q[(3, 5)], 0.25));
-        assert!(close(q[(5, 5)], 1.0));
-        // The two axes never couple.
-        for i in (0..NX).step_by(2) {
-            for j in (1..NX).step_by(2) {
-                assert_eq!(f[(i, j)], 0.0);
-                assert_eq!(q[(i, j)], 0.0);
+    /// Every entry of `got` against a matrix written out by hand, rows in
+    /// the interleaved order `[px, py, vx, vy, ax, ay]`.
+    fn assert_entrywise(got: &Cov, want: [[f64; NX]; NX], what: &str) {
+        for (i, row) in want.iter().enumerate() {
+            for (j, &w) in row.iter().enumerate() {
+                assert!(
+                    close(got[(i, j)], w),
+                    "{what} ({i},{j}): {} != {w}",
+                    got[(i, j)]
+                );
             }
         }
     }
 
+    // Derivation of the hand-written matrices below. Per axis the CA state
+    // (p, v, a) obeys ẋ = A x + b j with A the shift (ṗ = v, v̇ = a), b =
+    // (0, 0, 1) and j white jerk of intensity q. A³ = 0, so
+    // F = e^{AT} = I + AT + A²T²/2 = [[1, T, T²/2], [0, 1, T], [0, 0, 1]],
+    // and Q = q ∫₀ᵀ e^{Aτ} b bᵀ e^{Aᵀτ} dτ with e^{Aτ} b = (τ²/2, τ, 1):
+    // ∫ τ⁴/4 = T⁵/20, ∫ τ³/2 = T⁴/8, ∫ τ²/2 = T³/6, ∫ τ² = T³/3, ∫ τ = T²/2,
+    // ∫ 1 = T. With q = 2:
+    //   T = 1:   F = [[1, 1, 1/2], [0, 1, 1], [0, 0, 1]],
+    //            Q = [[1/10, 1/4, 1/3], [1/4, 2/3, 1], [1/3, 1, 2]];
+    //   T = 1/2: F = [[1, 1/2, 1/8], [0, 1, 1/2], [0, 0, 1]],
+    //            Q = [[1/320, 1/64, 1/24], [1/64, 1/12, 1/4], [1/24, 1/4, 1]].
+    // The CV axis (p, v) is the same with A = [[0, 1], [0, 0]], b = (0, 1):
+    // F = [[1, T], [0, 1]], Q = q [[T³/3, T²/2], [T²/2, T]]; with q = 3,
+    //   T = 1:   Q = [[1, 3/2], [3/2, 3]];   T = 1/2: Q = [[1/8, 3/8], [3/8, 3/2]];
+    // its acceleration rows and columns are zero. Each per-axis matrix sits
+    // on both axes of the interleaved state; the axes never couple.
+    #[rustfmt::skip]
     #[test]
-    fn cv_matrices_match_formulas() {
+    fn ca_matrices_match_hand_derivation() {
+        let m = ConstantAcceleration { q: 2.0 };
+        let (h, e, t3) = (0.5, 0.125, 1.0 / 3.0);
+        assert_entrywise(&m.transition(1.0), [
+            [1.0, 0.0, 1.0, 0.0, h,   0.0],
+            [0.0, 1.0, 0.0, 1.0, 0.0, h  ],
+            [0.0, 0.0, 1.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        ], "F(T=1)");
+        assert_entrywise(&m.process_noise(1.0), [
+            [0.1,  0.0,  0.25,     0.0,      t3,  0.0],
+            [0.0,  0.1,  0.0,      0.25,     0.0, t3 ],
+            [0.25, 0.0,  2.0 * t3, 0.0,      1.0, 0.0],
+            [0.0,  0.25, 0.0,      2.0 * t3, 0.0, 1.0],
+            [t3,   0.0,  1.0,      0.0,      2.0, 0.0],
+            [0.0,  t3,   0.0,      1.0,      0.0, 2.0],
+        ], "Q(T=1)");
+        assert_entrywise(&m.transition(0.5), [
+            [1.0, 0.0, h,   0.0, e,   0.0],
+            [0.0, 1.0, 0.0, h,   0.0, e  ],
+            [0.0, 0.0, 1.0, 0.0, h,   0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0, h  ],
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        ], "F(T=1/2)");
+        let (a, b, c, d) = (1.0 / 320.0, 1.0 / 64.0, 1.0 / 24.0, 1.0 / 12.0);
+        assert_entrywise(&m.process_noise(0.5), [
+            [a,   0.0, b,    0.0,  c,    0.0 ],
+            [0.0, a,   0.0,  b,    0.0,  c   ],
+            [b,   0.0, d,    0.0,  0.25, 0.0 ],
+            [0.0, b,   0.0,  d,    0.0,  0.25],
+            [c,   0.0, 0.25, 0.0,  1.0,  0.0 ],
+            [0.0, c,   0.0,  0.25, 0.0,  1.0 ],
+        ], "Q(T=1/2)");
+    }
+
+    #[rustfmt::skip]
+    #[test]
+    fn cv_matrices_match_hand_derivation() {
         let m = ConstantVelocity { q: 3.0 };
-        // T = 0.5: F(px,vx) = 0.5; Q(px,px) = 3·0.125/3 = 0.125,
-        // Q(px,vx) = 3·0.25/2 = 0.375, Q(vx,vx) = 1.5.
-        let f = m.transition(0.5);
-        let q = m.process_noise(0.5);
-        assert!(close(f[(0, 2)], 0.5) && close(f[(1, 3)], 0.5) && close(f[(0, 0)], 1.0));
-        assert!(close(q[(0, 0)], 0.125) && close(q[(0, 2)], 0.375) && close(q[(2, 2)], 1.5));
-        assert!(close(q[(1, 3)], 0.375) && close(q[(3, 3)], 1.5));
-        for k in 4..NX {
-            for j in 0..NX {
-                assert_eq!(f[(k, j)], 0.0);
-                assert_eq!(f[(j, k)], 0.0);
-                assert_eq!(q[(k, j)], 0.0);
-                assert_eq!(q[(j, k)], 0.0);
-            }
+        for (t, q) in [(1.0, [1.0, 1.5, 3.0]), (0.5, [0.125, 0.375, 1.5])] {
+            assert_entrywise(&m.transition(t), [
+                [1.0, 0.0, t,   0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, t,   0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+                [0.0; 6],
+                [0.0; 6],
+            ], "Cv F");
+            assert_entrywise(&m.process_noise(t), [
+                [q[0], 0.0,  q[1], 0.0,  0.0, 0.0],
+                [0.0,  q[0], 0.0,  q[1], 0.0, 0.0],
+                [q[1], 0.0,  q[2], 0.0,  0.0, 0.0],
+                [0.0,  q[1], 0.0,  q[2], 0.0, 0.0],
+                [0.0; 6],
+                [0.0; 6],
+            ], "Cv Q");
         }
     }
 

@@ -674,4 +674,118 @@ pub(crate) mod tests {
         }
         assert_eq!(a.priors[0].unwrap(), g);
     }
+
+    /// A peer's beacon for step 0, written by hand.
+    fn beacon_of(sender: u32, position: Vec2, energy_left: f64, requests: u64) -> Beacon {
+        Beacon {
+            sender,
+            k: 0,
+            position,
+            velocity: Vec2::zeros(),
+            energy_left,
+            requests,
+        }
+    }
+
+    /// Agent 0 in `colro` mode under `sets`, having requested `requests`
+    /// for step 0, given the peers' beacons for step 0.
+    fn colro_links(sets: &[&str], requests: u64, peers: [Beacon; 2]) -> LinkState {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        assert_eq!(s.launch.mode, Mode::Colro);
+        let mut a = Agent::new(&s, 0, 1);
+        a.requests = requests;
+        let beacons = [None, Some(peers[0]), Some(peers[1])];
+        let sim = TargetSim::new(&s, 1);
+        a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+    }
+
+    // The link rule of docs/protocol.md on hand-made beacons: under "both" a
+    // link is active only when each end requested the other, under "either"
+    // when one did; never beyond r-comm or to a peer that cannot pay.
+    #[test]
+    fn link_rule_both_needs_both_ends_either_one() {
+        let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
+        // Agent 0 requests peer 1 only; peer 1 requests nobody; peer 2
+        // requests agent 0. Each link is one-sided.
+        let peers = [beacon_of(1, p1, 1000.0, 0), beacon_of(2, p2, 1000.0, 0b001)];
+        assert_eq!(colro_links(&[], 0b010, peers).active, 0);
+        let either = colro_links(&["planner.link-rule=\"either\""], 0b010, peers);
+        assert_eq!(either.active, 0b110);
+        // Both ends request 0–1; 0–2 stays one-sided.
+        let peers = [
+            beacon_of(1, p1, 1000.0, 0b001),
+            beacon_of(2, p2, 1000.0, 0b001),
+        ];
+        assert_eq!(colro_links(&[], 0b010, peers).active, 0b010);
+        // A request for a link between two others is not a request to us.
+        let peers = [
+            beacon_of(1, p1, 1000.0, 0b100),
+            beacon_of(2, p2, 1000.0, 0b010),
+        ];
+        assert_eq!(
+            colro_links(&["planner.link-rule=\"either\""], 0, peers).active,
+            0
+        );
+    }
+
+    #[test]
+    fn no_link_beyond_range_or_to_an_empty_battery() {
+        // Peer 1 is 50 m away, peer 2 is 2000.5 m away (r-comm 2000 m).
+        let (p1, far) = (Vec2::new(-100.0, 50.0), Vec2::new(1900.5, 0.0));
+        let peers = [
+            beacon_of(1, p1, 1000.0, 0b001),
+            beacon_of(2, far, 1000.0, 0b001),
+        ];
+        let links = colro_links(&[], 0b110, peers);
+        assert_eq!(links.active, 0b010);
+        assert_eq!(links.lost, 0);
+        // Peer 1 has less than one message's cost left (link cost 0.5).
+        let peers = [
+            beacon_of(1, p1, 0.4, 0b001),
+            beacon_of(2, far, 1000.0, 0b001),
+        ];
+        assert_eq!(colro_links(&[], 0b110, peers).active, 0);
+        // Our own battery empty: we request nothing and take no link.
+        let peers = [
+            beacon_of(1, p1, 1000.0, 0b001),
+            beacon_of(2, p1, 1000.0, 0b001),
+        ];
+        let links = colro_links(
+            &["uav.battery=0.4", "planner.link-rule=\"either\""],
+            0b110,
+            peers,
+        );
+        assert_eq!(links.active, 0);
+    }
+
+    #[test]
+    fn a_share_from_a_live_unlinked_peer_is_rejected() {
+        // Agent 0 linked to peer 1 only; peer 2 is alive (its beacon came)
+        // but not linked, so its share is unexpected and not fused.
+        let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let mut a = Agent::new(&s, 0, 1);
+        a.requests = 0b010;
+        let beacons = [
+            None,
+            Some(beacon_of(1, p1, 1000.0, 0b001)),
+            Some(beacon_of(2, p2, 1000.0, 0)),
+        ];
+        let sim = TargetSim::new(&s, 1);
+        assert_eq!(
+            a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+                .active,
+            0b010
+        );
+        let (z, r) = (Vec2::new(1.0, 2.0), Mat2::new(4.0, 0.5, 0.5, 2.0));
+        a.fuse(&[share(2, 0, z, r), share(1, 0, z, r)]);
+        let (rec, _) = a.conclude(0);
+        assert_eq!(rec.rejected.unexpected_sender, 1);
+        assert_eq!(rec.rejected.total, 1);
+        assert_eq!(rec.received, 1);
+        // The own fix and peer 1's share.
+        assert_eq!(rec.fused.len(), 2);
+        assert!(rec.fused.iter().all(|f| f.sender != 2));
+    }
 }
