@@ -7,6 +7,8 @@
 //! Paper: "Decentralized collaborative sensing ... COLRO" (shared/paper.txt).
 //! Equation numbers in module docs refer to it.
 
+pub mod assign;
+pub mod cluster;
 pub mod config;
 pub mod control;
 pub mod filter;
