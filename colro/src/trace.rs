@@ -126,6 +126,37 @@ pub struct AgentRecord {
     pub rejected: Rejected,
     /// Covariances repaired after losing positive definiteness.
     pub repairs: u64,
+    /// Multi-target runs only (absent with one target, so single-target
+    /// traces keep their bytes): the clusters and the cluster assignment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assignment: Option<AssignmentRecord>,
+}
+
+/// One UAV's clusters and cluster assignment at step k (paper II-B, eqs.
+/// 9–12; docs/model.md, "Several targets").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AssignmentRecord {
+    /// The clusters of this UAV's own estimates (eq. 9, single linkage),
+    /// each as target ids, ordered by their lowest id.
+    pub clusters: Vec<Vec<u32>>,
+    /// Each cluster's reference centroid: its targets' predicted mean
+    /// positions at k+1, weighted as in f̃track.
+    pub centroids: Vec<[f64; 2]>,
+    /// Each cluster's horizon cost for this UAV (eq. 12).
+    pub costs: Vec<f64>,
+    /// A_i: the indices into `clusters` of the clusters this UAV follows
+    /// from k+1 on.
+    pub chosen: Vec<u32>,
+    /// The target ids it follows (announced in its next beacon).
+    pub targets: Vec<u32>,
+    /// Σ of the chosen clusters' costs.
+    pub cost: f64,
+    /// Whether it is the coverage anchor of its cluster.
+    pub anchor: bool,
+    /// Targets taken this step because nobody announced them, and those
+    /// held for that reason.
+    pub repaired: Vec<u32>,
+    pub held: Vec<u32>,
 }
 
 /// Ground truth at one step.

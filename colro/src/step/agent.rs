@@ -561,6 +561,7 @@ impl Agent {
             planner,
             rejected: self.rejected.clone(),
             repairs: self.repairs,
+            assignment: None,
         };
         let done = Done {
             sender: self.id as u32,
