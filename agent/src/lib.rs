@@ -18,7 +18,7 @@ use colro::control::UavState;
 use colro::step::Agent;
 use colro::trace::to_line;
 use mailbox::{Mailbox, Ports};
-use msgs::{BeaconMsg, DoneMsg, SHARE_BYTES, ShareMsg, Wake, done_kind};
+use msgs::{BeaconMsg, DoneMsg, Identities, SHARE_BYTES, ShareMsg, Wake, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent.
@@ -87,7 +87,7 @@ fn run(args: Args) -> Result<ExitCode> {
 
     let node = msgs::node(run, &msgs::agent_node_name(id))?;
     let beacon_svc = msgs::beacon_service(&node, run, n)?;
-    let ports = Ports {
+    let mut ports = Ports {
         sense: msgs::sense_service(&node, run, n, id)?
             .subscriber_builder()
             .create()
@@ -100,6 +100,7 @@ fn run(args: Args) -> Result<ExitCode> {
             .subscriber_builder()
             .create()
             .context("inbox")?,
+        ids: Identities::new(&node),
     };
     let beacon_pub = beacon_svc
         .publisher_builder()
@@ -160,13 +161,13 @@ fn run(args: Args) -> Result<ExitCode> {
     })?;
     wake_sim.notify()?;
 
-    let mut mail = Mailbox::new(id, n, settings.m(), &node);
+    let mut mail = Mailbox::new(id, n, settings.m());
     // Block until `ready(mail)` or `timeout`; false on timeout.
-    let wait_for =
+    let mut wait_for =
         |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<bool> {
             let deadline = Instant::now() + timeout;
             loop {
-                mail.drain(&ports)?;
+                mail.drain(&mut ports)?;
                 if ready(mail) {
                     return Ok(true);
                 }

@@ -21,22 +21,32 @@ use colro::step::{Beacon, Sense, Share, check_content};
 use colro::trace::Reason;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use msgs::{BeaconMsg, Identities, SenseMsg, ShareMsg};
+use msgs::{BeaconMsg, Identities, SenseMsg, ShareMsg, WireError};
 
+/// What the mailbox reads from shared memory: the three subscribers, and
+/// who their publishers are.
 pub struct Ports {
     pub sense: Subscriber<ipc::Service, SenseMsg, ()>,
     pub beacon: Subscriber<ipc::Service, BeaconMsg, ()>,
     pub inbox: Subscriber<ipc::Service, ShareMsg, ()>,
+    pub ids: Identities,
 }
 
+/// What target-sim tells an agent at a step: the fixes, and the position
+/// and velocity it knows for the agent.
+pub type SenseMail = (Sense, Vec2, Vec2);
+
+/// The messages received and not yet used. It knows nothing of iceoryx2:
+/// [`Mailbox::drain`] receives, resolves each publisher and hands it to an
+/// `admit_*` method, which decides alone (and so is testable without
+/// shared memory).
 pub struct Mailbox {
     id: u32,
     n: usize,
     targets: usize,
-    ids: Identities,
     /// target-sim's messages: the fixes, and the position and velocity it
     /// knows for us.
-    pub senses: Vec<(Sense, Vec2, Vec2)>,
+    pub senses: Vec<SenseMail>,
     pub beacons: Vec<Beacon>,
     pub shares: Vec<Share>,
     /// Rejections not yet written to a step's record.
@@ -46,12 +56,12 @@ pub struct Mailbox {
 }
 
 impl Mailbox {
-    pub fn new(id: usize, n: usize, targets: usize, node: &Node<ipc::Service>) -> Self {
+    /// Agent `id` of `n`, tracking `targets` targets.
+    pub fn new(id: usize, n: usize, targets: usize) -> Self {
         Mailbox {
             id: id as u32,
             n,
             targets,
-            ids: Identities::new(node),
             senses: Vec::new(),
             beacons: Vec::new(),
             shares: Vec::new(),
@@ -67,75 +77,97 @@ impl Mailbox {
         k >= self.window_lo
     }
 
-    pub fn drain(&mut self, ports: &Ports) -> Result<()> {
+    /// Receive everything waiting on the ports and admit or reject each.
+    pub fn drain(&mut self, ports: &mut Ports) -> Result<()> {
         while let Some(s) = ports.sense.receive()? {
-            if !self.ids.is_target_sim(msgs::publisher_node(&s)) {
-                self.rejected.push(Reason::Spoofed);
-                continue;
-            }
-            match s.to_sense() {
-                Ok(x) if x.k >= self.window_lo => {
-                    self.senses
-                        .push((x, Vec2::from(s.position), Vec2::from(s.velocity)))
-                }
-                Ok(_) => {}
-                Err(_) => self.rejected.push(Reason::Malformed),
-            }
+            let from_target_sim = ports.ids.is_target_sim(msgs::publisher_node(&s));
+            let sense = s
+                .to_sense()
+                .map(|x| (x, Vec2::from(s.position), Vec2::from(s.velocity)));
+            self.admit_sense(from_target_sim, sense);
         }
         while let Some(b) = ports.beacon.receive()? {
-            let node = msgs::publisher_node(&b);
-            let beacon = b.to_beacon();
-            if beacon.sender == self.id {
-                continue;
-            }
-            if self.ids.agent_of(node) != Some(beacon.sender) {
-                self.rejected.push(Reason::Spoofed);
-            } else if self.in_window(beacon.k) {
-                // Bounded: when full, the oldest step's beacon makes room
-                // (after a freeze the buffers hold many stale steps).
-                if self.beacons.len() >= 2 * self.n {
-                    let oldest = (0..self.beacons.len())
-                        .min_by_key(|&i| self.beacons[i].k)
-                        .expect("non-empty");
-                    self.beacons.swap_remove(oldest);
-                }
-                self.beacons.push(beacon);
-            }
+            let publisher = ports.ids.agent_of(msgs::publisher_node(&b));
+            self.admit_beacon(publisher, b.to_beacon());
         }
         while let Some(s) = ports.inbox.receive()? {
-            let node = msgs::publisher_node(&s);
-            let share = match s.to_share() {
-                Ok(x) => x,
-                Err(_) => {
-                    self.rejected.push(Reason::Malformed);
-                    continue;
-                }
-            };
-            // A peer sends its share for step k only after it has our
-            // beacon of k, so a legitimate share is always for the step we
-            // are processing, and one per peer.
-            let reason = if self.ids.agent_of(node) != Some(share.sender) {
-                Some(Reason::Spoofed)
-            } else if share.k != self.window_lo {
-                Some(Reason::WrongStep)
-            } else if let Some(r) = check_content(&share, self.targets) {
-                Some(r)
-            } else if self.has_share(share.k, share.sender as usize) {
-                Some(Reason::Duplicate)
-            } else {
-                None
-            };
-            match reason {
-                Some(r) => self.rejected.push(r),
-                None => self.shares.push(share),
-            }
+            let publisher = ports.ids.agent_of(msgs::publisher_node(&s));
+            self.admit_share(publisher, s.to_share());
         }
         Ok(())
     }
 
+    /// A measurement message; `from_target_sim`: whether its publisher is
+    /// the run's target-sim. Spoofed first, then malformed; a stale one is
+    /// dropped silently.
+    pub fn admit_sense(&mut self, from_target_sim: bool, sense: Result<SenseMail, WireError>) {
+        if !from_target_sim {
+            self.rejected.push(Reason::Spoofed);
+            return;
+        }
+        match sense {
+            Ok(x) if x.0.k >= self.window_lo => self.senses.push(x),
+            Ok(_) => {}
+            Err(_) => self.rejected.push(Reason::Malformed),
+        }
+    }
+
+    /// A beacon; `publisher`: the agent id of its publisher's node (None:
+    /// no agent's). Our own is ignored, a spoofed one rejected, a stale one
+    /// dropped silently.
+    pub fn admit_beacon(&mut self, publisher: Option<u32>, beacon: Beacon) {
+        if beacon.sender == self.id {
+            return;
+        }
+        if publisher != Some(beacon.sender) {
+            self.rejected.push(Reason::Spoofed);
+        } else if self.in_window(beacon.k) {
+            // Bounded: when full, the oldest step's beacon makes room
+            // (after a freeze the buffers hold many stale steps).
+            if self.beacons.len() >= 2 * self.n {
+                let oldest = (0..self.beacons.len())
+                    .min_by_key(|&i| self.beacons[i].k)
+                    .expect("non-empty");
+                self.beacons.swap_remove(oldest);
+            }
+            self.beacons.push(beacon);
+        }
+    }
+
+    /// A share; `publisher`: the agent id of its publisher's node (None: no
+    /// agent's). Checked in order: malformed, spoofed, wrong step, content,
+    /// duplicate.
+    pub fn admit_share(&mut self, publisher: Option<u32>, share: Result<Share, WireError>) {
+        let share = match share {
+            Ok(x) => x,
+            Err(_) => {
+                self.rejected.push(Reason::Malformed);
+                return;
+            }
+        };
+        // A peer sends its share for step k only after it has our
+        // beacon of k, so a legitimate share is always for the step we
+        // are processing, and one per peer.
+        let reason = if publisher != Some(share.sender) {
+            Some(Reason::Spoofed)
+        } else if share.k != self.window_lo {
+            Some(Reason::WrongStep)
+        } else if let Some(r) = check_content(&share, self.targets) {
+            Some(r)
+        } else if self.has_share(share.k, share.sender as usize) {
+            Some(Reason::Duplicate)
+        } else {
+            None
+        };
+        match reason {
+            Some(r) => self.rejected.push(r),
+            None => self.shares.push(share),
+        }
+    }
+
     /// Take the newest measurement message at or after `from` (a frozen
     /// agent that was re-admitted jumps to the step target-sim is at).
-    pub fn take_sense(&mut self, from: u64) -> Option<(Sense, Vec2, Vec2)> {
+    pub fn take_sense(&mut self, from: u64) -> Option<SenseMail> {
         let best = self
             .senses
             .iter()
@@ -189,5 +221,404 @@ impl Mailbox {
         self.shares
             .iter()
             .any(|s| s.k == k && s.sender as usize == j)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use colro::linalg::Mat2;
+    use colro::step::{Fix, SharedFix};
+
+    /// Agent 0 of 3, tracking 2 targets.
+    fn mailbox() -> Mailbox {
+        Mailbox::new(0, 3, 2)
+    }
+
+    fn fix(target: u32) -> SharedFix {
+        SharedFix {
+            target,
+            z: Vec2::new(10.0, -5.0),
+            r: Mat2::new(4.0, 1.0, 1.0, 3.0),
+        }
+    }
+
+    fn share(sender: u32, k: u64) -> Share {
+        Share {
+            sender,
+            k,
+            fixes: vec![fix(0), fix(1)],
+        }
+    }
+
+    fn beacon(sender: u32, k: u64) -> Beacon {
+        Beacon {
+            sender,
+            k,
+            position: Vec2::new(1.0, 2.0),
+            velocity: Vec2::new(0.5, 0.0),
+            energy_left: 100.0,
+            requests: 0b110,
+        }
+    }
+
+    fn sense(k: u64) -> SenseMail {
+        let s = Sense {
+            k,
+            fixes: vec![Fix {
+                target: 1,
+                z: Vec2::new(3.0, 4.0),
+            }],
+        };
+        (s, Vec2::new(7.0, 8.0), Vec2::new(-1.0, 0.0))
+    }
+
+    /// A wire share whose count exceeds the slots, decoded as the agent
+    /// would.
+    fn malformed_share() -> Result<Share, WireError> {
+        let mut w = ShareMsg::from_share(&share(1, 0));
+        w.count = 99;
+        w.to_share()
+    }
+
+    fn malformed_sense() -> Result<SenseMail, WireError> {
+        let (s, p, v) = sense(0);
+        let mut w = SenseMsg::from_sense(&s, p, v);
+        w.count = 99;
+        w.to_sense().map(|x| (x, p, v))
+    }
+
+    fn steps_and_senders(m: &Mailbox) -> Vec<(u64, u32)> {
+        let mut v: Vec<_> = m.beacons.iter().map(|b| (b.k, b.sender)).collect();
+        v.sort();
+        v
+    }
+
+    // ---- shares -------------------------------------------------------------
+
+    #[test]
+    fn a_valid_share_is_stored() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        assert_eq!(m.shares, vec![share(1, 0)]);
+        assert!(m.rejected.is_empty());
+        assert!(m.has_share(0, 1));
+    }
+
+    #[test]
+    fn a_share_published_by_another_agent_is_spoofed_and_not_stored() {
+        let mut m = mailbox();
+        // agent-2's node sends a share claiming to be agent 1's.
+        m.admit_share(Some(2), Ok(share(1, 0)));
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+        assert!(m.shares.is_empty());
+        assert!(!m.has_share(0, 1));
+    }
+
+    #[test]
+    fn a_share_from_a_node_that_is_no_agent_is_spoofed() {
+        let mut m = mailbox();
+        m.admit_share(None, Ok(share(1, 0)));
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+        assert!(m.shares.is_empty());
+    }
+
+    #[test]
+    fn a_spoofed_share_does_not_take_the_real_senders_place() {
+        let mut m = mailbox();
+        m.admit_share(None, Ok(share(1, 0)));
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+        assert_eq!(m.shares, vec![share(1, 0)]);
+    }
+
+    #[test]
+    fn a_spoofed_share_is_spoofed_whatever_else_is_wrong_with_it() {
+        let mut m = mailbox();
+        let mut bad = share(1, 5);
+        bad.fixes[0].z = Vec2::new(f64::NAN, 0.0);
+        m.admit_share(Some(2), Ok(bad));
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+        assert!(m.shares.is_empty());
+    }
+
+    #[test]
+    fn a_share_for_another_step_is_wrong_step() {
+        let mut m = mailbox();
+        m.advance_to(4);
+        m.admit_share(Some(1), Ok(share(1, 3)));
+        m.admit_share(Some(2), Ok(share(2, 5)));
+        assert_eq!(m.rejected, vec![Reason::WrongStep, Reason::WrongStep]);
+        assert!(m.shares.is_empty());
+        m.admit_share(Some(1), Ok(share(1, 4)));
+        assert_eq!(m.rejected.len(), 2);
+        assert_eq!(m.shares, vec![share(1, 4)]);
+    }
+
+    #[test]
+    fn a_wrong_step_share_is_wrong_step_before_its_content_is_judged() {
+        let mut m = mailbox();
+        let mut bad = share(1, 1);
+        bad.fixes[1].target = 7;
+        m.admit_share(Some(1), Ok(bad));
+        assert_eq!(m.rejected, vec![Reason::WrongStep]);
+    }
+
+    #[test]
+    fn a_second_share_from_the_same_sender_is_duplicate() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        let mut second = share(1, 0);
+        second.fixes[0].z = Vec2::new(11.0, -5.0);
+        m.admit_share(Some(1), Ok(second));
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        assert_eq!(m.rejected, vec![Reason::Duplicate, Reason::Duplicate]);
+        assert_eq!(m.shares, vec![share(1, 0)]);
+        // Another sender's share of the same step is no duplicate.
+        m.admit_share(Some(2), Ok(share(2, 0)));
+        assert_eq!(m.rejected.len(), 2);
+        assert_eq!(m.shares, vec![share(1, 0), share(2, 0)]);
+    }
+
+    #[test]
+    fn a_share_whose_content_cannot_be_fused_is_rejected_for_that() {
+        let mut m = mailbox();
+        let mut nan_z = share(1, 0);
+        nan_z.fixes[1].z = Vec2::new(0.0, f64::NAN);
+        m.admit_share(Some(1), Ok(nan_z));
+        let mut not_pd = share(1, 0);
+        not_pd.fixes[0].r = Mat2::new(1.0, 2.0, 2.0, 1.0); // eigenvalues 3, -1
+        m.admit_share(Some(1), Ok(not_pd));
+        let mut unknown = share(1, 0);
+        unknown.fixes[1].target = 2; // targets are 0 and 1
+        m.admit_share(Some(1), Ok(unknown));
+        assert_eq!(
+            m.rejected,
+            vec![
+                Reason::NonFinite,
+                Reason::BadCovariance,
+                Reason::UnknownTarget
+            ]
+        );
+        assert!(m.shares.is_empty());
+        // None of them took the sender's place.
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        assert_eq!(m.rejected.len(), 3);
+        assert_eq!(m.shares, vec![share(1, 0)]);
+    }
+
+    #[test]
+    fn bad_content_is_judged_before_duplication() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        let mut nan_r = share(1, 0);
+        nan_r.fixes[0].r = Mat2::new(f64::NAN, 0.0, 0.0, 1.0);
+        m.admit_share(Some(1), Ok(nan_r));
+        assert_eq!(m.rejected, vec![Reason::NonFinite]);
+        assert_eq!(m.shares.len(), 1);
+    }
+
+    #[test]
+    fn a_share_that_does_not_decode_is_malformed_whoever_sent_it() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), malformed_share());
+        m.admit_share(None, malformed_share());
+        assert_eq!(m.rejected, vec![Reason::Malformed, Reason::Malformed]);
+        assert!(m.shares.is_empty());
+    }
+
+    #[test]
+    fn advancing_drops_stale_shares_as_wrong_step_and_keeps_later_ones() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        m.admit_share(Some(2), Ok(share(2, 0)));
+        assert!(m.rejected.is_empty());
+        m.advance_to(0);
+        assert!(m.rejected.is_empty());
+        assert_eq!(m.shares.len(), 2);
+        m.advance_to(1);
+        assert_eq!(m.rejected, vec![Reason::WrongStep, Reason::WrongStep]);
+        assert!(m.shares.is_empty());
+        m.admit_share(Some(1), Ok(share(1, 1)));
+        m.advance_to(1);
+        assert_eq!(m.rejected.len(), 2);
+        assert_eq!(m.shares, vec![share(1, 1)]);
+    }
+
+    #[test]
+    fn take_shares_takes_this_step_and_older() {
+        let mut m = mailbox();
+        m.admit_share(Some(1), Ok(share(1, 0)));
+        m.admit_share(Some(2), Ok(share(2, 0)));
+        assert_eq!(m.take_shares(0), vec![share(1, 0), share(2, 0)]);
+        assert!(m.shares.is_empty());
+        assert!(m.rejected.is_empty());
+    }
+
+    // ---- beacons ------------------------------------------------------------
+
+    #[test]
+    fn a_valid_beacon_is_stored() {
+        let mut m = mailbox();
+        m.admit_beacon(Some(1), beacon(1, 0));
+        assert_eq!(m.beacons, vec![beacon(1, 0)]);
+        assert!(m.rejected.is_empty());
+        assert!(m.has_beacon(0, 1));
+    }
+
+    #[test]
+    fn a_spoofed_beacon_is_spoofed_and_not_stored() {
+        let mut m = mailbox();
+        m.admit_beacon(Some(2), beacon(1, 0));
+        m.admit_beacon(None, beacon(2, 0));
+        assert_eq!(m.rejected, vec![Reason::Spoofed, Reason::Spoofed]);
+        assert!(m.beacons.is_empty());
+        assert!(!m.has_beacon(0, 1));
+        assert!(!m.has_beacon(0, 2));
+    }
+
+    #[test]
+    fn a_stale_spoofed_beacon_is_still_spoofed() {
+        let mut m = mailbox();
+        m.advance_to(3);
+        m.admit_beacon(None, beacon(1, 1));
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+        assert!(m.beacons.is_empty());
+    }
+
+    #[test]
+    fn our_own_beacon_is_ignored_silently() {
+        let mut m = mailbox();
+        // Ours comes back on the shared beacon service; one claiming to be
+        // ours from another node is ignored too (we never read our own).
+        m.admit_beacon(Some(0), beacon(0, 0));
+        m.admit_beacon(None, beacon(0, 0));
+        m.admit_beacon(Some(1), beacon(0, 0));
+        assert!(m.rejected.is_empty());
+        assert!(m.beacons.is_empty());
+    }
+
+    #[test]
+    fn a_stale_beacon_is_dropped_silently() {
+        let mut m = mailbox();
+        m.advance_to(5);
+        m.admit_beacon(Some(1), beacon(1, 4));
+        m.admit_beacon(Some(2), beacon(2, 0));
+        assert!(m.rejected.is_empty());
+        assert!(m.beacons.is_empty());
+        // This step's and later ones are kept.
+        m.admit_beacon(Some(1), beacon(1, 5));
+        m.admit_beacon(Some(2), beacon(2, 9));
+        assert!(m.rejected.is_empty());
+        assert_eq!(steps_and_senders(&m), vec![(5, 1), (9, 2)]);
+    }
+
+    #[test]
+    fn the_beacon_buffer_holds_two_per_agent_and_evicts_the_oldest_step() {
+        let mut m = mailbox(); // n = 3: room for 6
+        for k in 0..3 {
+            m.admit_beacon(Some(1), beacon(1, k));
+            m.admit_beacon(Some(2), beacon(2, k));
+        }
+        assert_eq!(m.beacons.len(), 6);
+        m.admit_beacon(Some(1), beacon(1, 3));
+        assert_eq!(
+            steps_and_senders(&m),
+            vec![(0, 2), (1, 1), (1, 2), (2, 1), (2, 2), (3, 1)]
+        );
+        m.admit_beacon(Some(2), beacon(2, 3));
+        assert_eq!(
+            steps_and_senders(&m),
+            vec![(1, 1), (1, 2), (2, 1), (2, 2), (3, 1), (3, 2)]
+        );
+        // An older step than any held still evicts the oldest held.
+        m.admit_beacon(Some(1), beacon(1, 0));
+        assert_eq!(
+            steps_and_senders(&m),
+            vec![(0, 1), (1, 2), (2, 1), (2, 2), (3, 1), (3, 2)]
+        );
+        assert!(m.rejected.is_empty());
+    }
+
+    #[test]
+    fn advancing_drops_stale_beacons_silently() {
+        let mut m = mailbox();
+        m.admit_beacon(Some(1), beacon(1, 0));
+        m.admit_beacon(Some(2), beacon(2, 1));
+        m.advance_to(1);
+        assert!(m.rejected.is_empty());
+        assert_eq!(steps_and_senders(&m), vec![(1, 2)]);
+    }
+
+    #[test]
+    fn take_beacons_keeps_the_first_beacon_per_sender() {
+        let mut m = mailbox();
+        let first = beacon(1, 2);
+        let mut second = beacon(1, 2);
+        second.energy_left = 50.0;
+        m.advance_to(2);
+        m.admit_beacon(Some(1), first);
+        m.admit_beacon(Some(1), second);
+        m.admit_beacon(Some(2), beacon(2, 3));
+        assert_eq!(m.beacons.len(), 3);
+        assert_eq!(m.take_beacons(2), vec![None, Some(first), None]);
+        // The later step's beacon stays; step 2's are gone.
+        assert_eq!(m.beacons, vec![beacon(2, 3)]);
+        assert_eq!(m.take_beacons(3), vec![None, None, Some(beacon(2, 3))]);
+        assert!(m.beacons.is_empty());
+        assert!(m.rejected.is_empty());
+    }
+
+    // ---- measurement messages -----------------------------------------------
+
+    #[test]
+    fn a_sense_from_target_sim_is_stored() {
+        let mut m = mailbox();
+        m.admit_sense(true, Ok(sense(0)));
+        assert_eq!(m.senses, vec![sense(0)]);
+        assert!(m.rejected.is_empty());
+        assert_eq!(m.take_sense(0), Some(sense(0)));
+        assert!(m.senses.is_empty());
+    }
+
+    #[test]
+    fn a_sense_not_from_target_sim_is_spoofed_and_not_stored() {
+        let mut m = mailbox();
+        m.admit_sense(false, Ok(sense(0)));
+        // Spoofed is judged before decoding.
+        m.admit_sense(false, malformed_sense());
+        assert_eq!(m.rejected, vec![Reason::Spoofed, Reason::Spoofed]);
+        assert!(m.senses.is_empty());
+        assert_eq!(m.take_sense(0), None);
+    }
+
+    #[test]
+    fn a_sense_that_does_not_decode_is_malformed() {
+        let mut m = mailbox();
+        m.admit_sense(true, malformed_sense());
+        assert_eq!(m.rejected, vec![Reason::Malformed]);
+        assert!(m.senses.is_empty());
+    }
+
+    #[test]
+    fn a_stale_sense_is_dropped_silently() {
+        let mut m = mailbox();
+        m.advance_to(3);
+        m.admit_sense(true, Ok(sense(2)));
+        assert!(m.rejected.is_empty());
+        assert!(m.senses.is_empty());
+    }
+
+    #[test]
+    fn take_sense_takes_the_newest_and_drops_the_older() {
+        let mut m = mailbox();
+        for k in [1, 3, 2, 4] {
+            m.admit_sense(true, Ok(sense(k)));
+        }
+        let (s, position, velocity) = m.take_sense(2).expect("present");
+        assert_eq!(s.k, 4);
+        assert_eq!((position, velocity), (sense(4).1, sense(4).2));
+        assert!(m.senses.is_empty());
+        assert!(m.rejected.is_empty());
     }
 }
