@@ -259,6 +259,7 @@ mod tests {
             velocity: Vec2::new(0.5, 0.0),
             energy_left: 100.0,
             requests: 0b110,
+            targets: 0,
         }
     }
 

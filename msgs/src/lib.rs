@@ -79,6 +79,8 @@ pub struct BeaconMsg {
     pub energy_left: f64,
     /// Bit j: a link with j requested for step k.
     pub requests: u64,
+    /// Bit l: the sender follows target l from k on (0: none chosen yet).
+    pub targets: u64,
 }
 
 /// Agent → a linked peer's inbox: the sender's measurements at step k.
@@ -180,6 +182,7 @@ impl BeaconMsg {
             velocity: b.velocity.into(),
             energy_left: b.energy_left,
             requests: b.requests,
+            targets: b.targets,
         }
     }
     pub fn to_beacon(&self) -> Beacon {
@@ -190,6 +193,7 @@ impl BeaconMsg {
             velocity: Vec2::from(self.velocity),
             energy_left: self.energy_left,
             requests: self.requests,
+            targets: self.targets,
         }
     }
 }

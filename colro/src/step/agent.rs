@@ -191,6 +191,7 @@ impl Agent {
             velocity: self.me.velocity,
             energy_left: self.energy,
             requests,
+            targets: 0,
         }
     }
 
@@ -685,6 +686,7 @@ pub(crate) mod tests {
             velocity: Vec2::zeros(),
             energy_left,
             requests,
+            targets: 0,
         }
     }
 

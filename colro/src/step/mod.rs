@@ -47,6 +47,10 @@ pub struct Beacon {
     pub energy_left: f64,
     /// Bit j: link with j requested for step k.
     pub requests: u64,
+    /// Several targets: bit l, target l is among those the sender follows
+    /// from k on (its assignment A_i; 0 before its first, and with one
+    /// target).
+    pub targets: u64,
 }
 
 /// One measurement inside a share: the sender's fix and the R it computed.
