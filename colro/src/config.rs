@@ -283,6 +283,10 @@ pub struct PlannerCfg {
     pub link_rule: LinkRule,
     /// dp: beam width of the link search.
     pub beam_width: usize,
+    /// dp: which nodes of the (cost, trace) front the beam keeps when there
+    /// are more than `beam_width`: "cheapest" (default) or "spread"
+    /// (docs/planners.md, "The beam rule").
+    pub beam_rule: crate::planner::dp::BeamRule,
     /// dp: pattern-search rounds over the centroid offsets.
     pub centroid_rounds: usize,
     /// dp: first pattern-search step, m.
@@ -318,6 +322,7 @@ impl Default for PlannerCfg {
             link_cost: 0.5,
             link_rule: LinkRule::Both,
             beam_width: 8,
+            beam_rule: crate::planner::dp::BeamRule::default(),
             centroid_rounds: 6,
             centroid_step: 40.0,
             max_offset: 150.0,
@@ -541,6 +546,8 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     if p.beam_width == 0 {
         return Err(bad("planner.beam-width", "must be at least 1".into()));
     }
+    // planner.beam-rule: a name other than "spread" or "cheapest" fails the
+    // parse, naming the key; either rule is valid at every width.
     finite_pos("planner.centroid-step", p.centroid_step)?;
     finite_nonneg("planner.max-offset", p.max_offset)?;
     for (k, v) in [

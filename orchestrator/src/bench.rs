@@ -5,7 +5,9 @@
 //!
 //! Groups: n = 3 with H = 3, where `exhaustive` gives the reference optimum
 //! and the gap of every other solver to it, and n = 3, 5, 9, 16, 32 with
-//! H = 6 (the paper's horizon). Solvers: `dp`; `pso` at its launch-file
+//! H = 6 (the paper's horizon). Solvers: `dp` (with the default
+//! `planner.beam-rule`); `dp-cheapest` or `dp-spread`, dp with the other
+//! beam rule, on the same instances; `pso` at its launch-file
 //! defaults (the paper-like budget); `pso@dp` — the same swarm with as many
 //! generations as make particles × iterations ≈ dp's evaluations on that
 //! instance, i.e. PSO given dp's budget; `exhaustive` where feasible.
@@ -22,10 +24,10 @@ use clap::{Args, Subcommand};
 use colro::config::PlannerCfg;
 use colro::metrics::quantile;
 use colro::nbo::Problem;
-use colro::planner::dp::Dp;
+use colro::planner::dp::BeamRule;
 use colro::planner::exhaustive::{self, Exhaustive, instance};
 use colro::planner::pso::Pso;
-use colro::planner::{LinkPolicy, Planner, Solution};
+use colro::planner::{LinkPolicy, Planner, Solution, dp_from_config};
 use colro::rng::stream;
 use serde::Serialize;
 
@@ -82,6 +84,7 @@ pub struct Row {
 #[derive(Serialize)]
 struct Report {
     variants: u64,
+    beam_rule: BeamRule,
     pso_particles: usize,
     pso_iterations: usize,
     rows: Vec<Row>,
@@ -143,12 +146,13 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
     // The optimum costs 2^bits centroid searches: fine at n = 3, H = 3
     // (6 bits), seconds per decision at 12 bits, hours at 24.
     let with_exhaustive = exhaustive::feasible(n - 1, h) && (n - 1) * h <= EXHAUSTIVE_BITS;
-    let mut dp = Dp::new(
-        cfg.beam_width,
-        cfg.centroid_rounds,
-        cfg.centroid_step,
-        cfg.max_offset,
-    );
+    let mut dp = dp_from_config(cfg);
+    // The beam rule the default does not use, measured beside it.
+    let other_rule = match cfg.beam_rule {
+        BeamRule::Spread => BeamRule::Cheapest,
+        BeamRule::Cheapest => BeamRule::Spread,
+    };
+    let mut dp_other = dp.clone().with_beam_rule(other_rule);
     let pso_with = |iterations: usize| {
         Pso::new(
             cfg.pso_inertia,
@@ -168,7 +172,12 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
         3 * cfg.centroid_rounds,
         cfg.max_offset,
     );
-    let mut accs = vec![Acc::new("dp"), Acc::new("pso"), Acc::new("pso@dp")];
+    let mut accs = vec![
+        Acc::new("dp"),
+        Acc::new(&format!("dp-{}", other_rule.as_str())),
+        Acc::new("pso"),
+        Acc::new("pso@dp"),
+    ];
     if with_exhaustive {
         accs.push(Acc::new("exhaustive"));
     }
@@ -177,21 +186,23 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
         let seed = 1000 + v;
         let d = time_decision(&mut dp, &prob, seed, args.repeats, &mut accs[0].times);
         accs[0].push(&d);
-        let s = time_decision(&mut pso, &prob, seed, args.repeats, &mut accs[1].times);
-        accs[1].push(&s);
+        let o = time_decision(&mut dp_other, &prob, seed, args.repeats, &mut accs[1].times);
+        accs[1].push(&o);
+        let s = time_decision(&mut pso, &prob, seed, args.repeats, &mut accs[2].times);
+        accs[2].push(&s);
         // PSO given dp's budget on this instance (its 2 constant-policy
         // checks aside).
         let iters = ((d.evaluations as f64 / cfg.pso_particles as f64).round() as usize).max(1);
         let mut matched = pso_with(iters);
-        let m = time_decision(&mut matched, &prob, seed, args.repeats, &mut accs[2].times);
-        accs[2].push(&m);
+        let m = time_decision(&mut matched, &prob, seed, args.repeats, &mut accs[3].times);
+        accs[3].push(&m);
         if with_exhaustive {
             // The optimum is needed once; its time from the minimum repeats.
-            let x = time_decision(&mut ex, &prob, seed, 1, &mut accs[3].times);
-            accs[3].push(&x);
+            let x = time_decision(&mut ex, &prob, seed, 1, &mut accs[4].times);
+            accs[4].push(&x);
         }
     }
-    let opt: Option<Vec<f64>> = with_exhaustive.then(|| accs[3].objectives.clone());
+    let opt: Option<Vec<f64>> = with_exhaustive.then(|| accs[4].objectives.clone());
     let dp_obj = accs[0].objectives.clone();
     let dp_med = quantile(&mut accs[0].times.clone(), 0.5);
     accs.iter_mut()
@@ -247,6 +258,7 @@ fn planner(args: PlannerBenchArgs) -> Result<()> {
     }
     let report = Report {
         variants: args.variants,
+        beam_rule: cfg.beam_rule,
         pso_particles: cfg.pso_particles,
         pso_iterations: cfg.pso_iterations,
         rows,
@@ -263,9 +275,12 @@ fn table(r: &Report) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "colro bench planner: {} seeded instances per group; pso = {} particles × {} iterations, \
-         pso@dp = dp's evaluations",
-        r.variants, r.pso_particles, r.pso_iterations
+        "colro bench planner: {} seeded instances per group; dp's beam rule {}; \
+         pso = {} particles × {} iterations, pso@dp = dp's evaluations",
+        r.variants,
+        r.beam_rule.as_str(),
+        r.pso_particles,
+        r.pso_iterations
     );
     let _ = writeln!(
         o,

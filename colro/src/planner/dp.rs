@@ -3,7 +3,8 @@
 //! covariance, so links are chosen by a forward dynamic program whose states
 //! are covariances — a state reached more expensively with no less
 //! uncertainty is dominated and dropped (Bellman), and the surviving states
-//! are capped at a beam spread along the (cost, trace P) front. The UAV
+//! are capped at a beam of the cheapest ones on the (cost, trace P) front
+//! (or a spread along it, [`BeamRule`]). The UAV
 //! positions the stages use come from a roll-out of the current plan; links
 //! and centroids are then alternated: re-roll-out, then a pattern search over
 //! the centroid offsets with the links fixed, then a last link pass, and the
@@ -26,6 +27,32 @@ use super::{LinkPolicy, Planner, Solution};
 
 /// Most available peers for which a stage enumerates every link subset.
 const ENUMERATE_MAX: u32 = 6;
+
+/// Which nodes of the (cost, trace) front the beam keeps when the front is
+/// longer than `planner.beam-width` (`planner.beam-rule`); see [`prune`].
+/// The default is `Cheapest`: at the same time it planned a lower objective
+/// than `Spread` in 5468 of 9000 decisions of the default scenario (higher
+/// in 565) and 1–2 % lower at n = 16, 32 in `colro bench planner`
+/// (docs/planners.md, "The beam rule").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamRule {
+    /// The `width` cheapest nodes of the front (default).
+    #[default]
+    Cheapest,
+    /// `width` nodes spread evenly along the front ordered by cost, from the
+    /// cheapest to the least uncertain (the rule until issue #16).
+    Spread,
+}
+
+impl BeamRule {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BeamRule::Spread => "spread",
+            BeamRule::Cheapest => "cheapest",
+        }
+    }
+}
 
 /// Link subsets the DP expands at stage t: every subset of the available
 /// peers when there are few (≤ [`ENUMERATE_MAX`]), otherwise nested sets
@@ -138,6 +165,9 @@ struct LinkScratch {
 #[derive(Clone, Debug)]
 pub struct Dp {
     pub beam_width: usize,
+    /// Which front nodes the beam keeps ([`BeamRule::default`] from
+    /// [`Dp::new`]; set with [`Dp::with_beam_rule`]).
+    pub beam_rule: BeamRule,
     pub centroid_rounds: usize,
     pub centroid_step: f64,
     /// Largest centroid offset from the predicted target, m. Without a bound
@@ -157,11 +187,18 @@ impl Dp {
     ) -> Self {
         Dp {
             beam_width: beam_width.max(1),
+            beam_rule: BeamRule::default(),
             centroid_rounds,
             centroid_step,
             max_offset,
             scratch: LinkScratch::default(),
         }
+    }
+
+    /// The same solver with the beam keeping `rule`'s nodes.
+    pub fn with_beam_rule(mut self, rule: BeamRule) -> Self {
+        self.beam_rule = rule;
+        self
     }
 
     /// Forward DP over the links with positions from `r`; returns the best
@@ -272,7 +309,13 @@ impl Dp {
                     sc.next_covs.extend_from_slice(post);
                 }
             }
-            prune(&sc.next, self.beam_width, &mut sc.order, &mut sc.keep);
+            prune(
+                &sc.next,
+                self.beam_width,
+                self.beam_rule,
+                &mut sc.order,
+                &mut sc.keep,
+            );
             sc.beam.clear();
             sc.beam_covs.clear();
             for &k in &sc.keep {
@@ -562,10 +605,27 @@ pub(crate) fn clamp_offset(v: Vec2, max: f64) -> Vec2 {
     if n > max { v * (max / n) } else { v }
 }
 
-/// Keep the non-dominated nodes on (cost so far, covariance), at most `width`
-/// of them spread evenly along the front ordered by cost: their indices in
-/// `nodes`, in `keep`.
-fn prune(nodes: &[Node], width: usize, order: &mut Vec<usize>, keep: &mut Vec<usize>) {
+/// Keep the non-dominated nodes on (cost so far, f̃track), at most `width`
+/// of them chosen by `rule`: their indices in `nodes`, in `keep`, in the
+/// front's order (increasing cost, decreasing trace).
+///
+/// Dominance: the nodes are taken by increasing cost (equal costs by
+/// increasing trace, exact ties in `nodes`' order), and a node survives only
+/// if its trace is below that of every node before it by more than 1e-12;
+/// so a node costlier than another and no less uncertain (within 1e-12) is
+/// dropped, and of two nodes with equal cost and trace the first in `nodes`
+/// stays. When the front is longer than `width` (F > width nodes, positions
+/// 0 … F − 1 by cost): [`BeamRule::Spread`] keeps positions
+/// ⌊k·(F − 1)/(width − 1)⌋ for k = 0 … width − 1 (both ends included; a
+/// front of 7 at width 3: 0, 3, 6), [`BeamRule::Cheapest`] positions
+/// 0 … width − 1. At width 1 both keep position 0, the cheapest node.
+fn prune(
+    nodes: &[Node],
+    width: usize,
+    rule: BeamRule,
+    order: &mut Vec<usize>,
+    keep: &mut Vec<usize>,
+) {
     order.clear();
     order.extend(0..nodes.len());
     // A stable sort: ties keep the nodes' order.
@@ -587,15 +647,17 @@ fn prune(nodes: &[Node], width: usize, order: &mut Vec<usize>, keep: &mut Vec<us
     if keep.len() <= width {
         return;
     }
-    let last = keep.len() - 1;
-    // Spread picks k·last/(width − 1) are increasing, so picking in place
-    // from the front reads each entry before it is overwritten.
-    for k in 0..width {
-        keep[k] = keep[if width == 1 {
-            0
-        } else {
-            k * last / (width - 1)
-        }];
+    if rule == BeamRule::Spread {
+        let last = keep.len() - 1;
+        // Spread picks k·last/(width − 1) are increasing, so picking in
+        // place from the front reads each entry before it is overwritten.
+        for k in 0..width {
+            keep[k] = keep[if width == 1 {
+                0
+            } else {
+                k * last / (width - 1)
+            }];
+        }
     }
     keep.truncate(width);
 }
@@ -764,6 +826,161 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A hand-made DP node: only cost and trace matter to `prune`.
+    fn node(cost: f64, trace: f64) -> Node {
+        Node {
+            cost,
+            trace,
+            links: [0; MAX_HORIZON],
+        }
+    }
+
+    fn kept(nodes: &[Node], width: usize, rule: BeamRule) -> Vec<usize> {
+        let (mut order, mut keep) = (Vec::new(), Vec::new());
+        prune(nodes, width, rule, &mut order, &mut keep);
+        keep
+    }
+
+    /// A front of 7 (F0 … F6 by cost, trace falling) with two dominated
+    /// nodes between F0 and F1, in shuffled order. Index in `nodes`:
+    ///   0: F3 (4, 40)   1: d  (1.5, 70)   2: F6 (7, 10)   3: F0 (1, 70)
+    ///   4: F5 (6, 20)   5: F1 (2, 60)     6: d  (1.8, 75) 7: F2 (3, 50)
+    ///   8: F4 (5, 30)
+    /// So the front by position is indices [3, 5, 7, 0, 8, 4, 2].
+    fn front_of_seven() -> Vec<Node> {
+        vec![
+            node(4.0, 40.0),
+            node(1.5, 70.0),
+            node(7.0, 10.0),
+            node(1.0, 70.0),
+            node(6.0, 20.0),
+            node(2.0, 60.0),
+            node(1.8, 75.0),
+            node(3.0, 50.0),
+            node(5.0, 30.0),
+        ]
+    }
+
+    #[test]
+    fn prune_drops_dominated_nodes() {
+        // Catches issue #16's mutant 1 (the dominance rule disabled: every
+        // node kept).
+        // 0 (1, 5) is cheapest; 1 (2, 5) costs more at the same trace and
+        // 2 (3, 6) costs more at a higher trace: both dominated by 0;
+        // 3 (4, 1) costs most but is the least uncertain: on the front.
+        let nodes = [
+            node(1.0, 5.0),
+            node(2.0, 5.0),
+            node(3.0, 6.0),
+            node(4.0, 1.0),
+        ];
+        for rule in [BeamRule::Spread, BeamRule::Cheapest] {
+            // A front within the width is kept whole, by cost.
+            assert_eq!(kept(&nodes, 8, rule), [0, 3], "{rule:?}");
+            assert_eq!(kept(&nodes, 2, rule), [0, 3], "{rule:?}");
+        }
+    }
+
+    #[test]
+    fn prune_ties_within_1e12_are_dominated() {
+        // Catches issue #16's mutant 1 (dominance disabled), and a test
+        // without the 1e-12 tolerance or without the trace tie-break of
+        // equal costs.
+        //   0 (1, 3): equal cost to 1 and more uncertain: dropped;
+        //   1 (1, 2): the cheapest, least uncertain of cost 1: kept;
+        //   2 (2, 2 − 5e-13): less uncertain than 1 by < 1e-12: dropped;
+        //   3 (3, 2 − 2e-12): less uncertain by > 1e-12: kept;
+        //   4 the same as 3, later in `nodes`: dropped (3 stays).
+        let t = 2.0;
+        let nodes = [
+            node(1.0, 3.0),
+            node(1.0, t),
+            node(2.0, t - 5e-13),
+            node(3.0, t - 2e-12),
+            node(3.0, t - 2e-12),
+        ];
+        for rule in [BeamRule::Spread, BeamRule::Cheapest] {
+            assert_eq!(kept(&nodes, 8, rule), [1, 3], "{rule:?}");
+        }
+    }
+
+    #[test]
+    fn spread_beam_keeps_evenly_spaced_front_positions() {
+        // Catches issue #16's mutant 2 (the spread rule keeping the `width`
+        // cheapest: positions 0, 1, 2 = [3, 5, 7]) and mutant 1 (with the
+        // two dominated nodes on the "front", 9 long: positions 0, 4, 8 =
+        // [3, 7, 2]).
+        let nodes = front_of_seven();
+        // F = 7, width 3: positions ⌊k·6/2⌋ = 0, 3, 6 → indices 3, 0, 2.
+        assert_eq!(kept(&nodes, 3, BeamRule::Spread), [3, 0, 2]);
+        // Width 2: the two ends, positions 0 and 6.
+        assert_eq!(kept(&nodes, 2, BeamRule::Spread), [3, 2]);
+        // Width 4: ⌊k·6/3⌋ = 0, 2, 4, 6 → indices 3, 7, 8, 2.
+        assert_eq!(kept(&nodes, 4, BeamRule::Spread), [3, 7, 8, 2]);
+        // Width 5: ⌊k·6/4⌋ = 0, 1, 3, 4, 6 → indices 3, 5, 0, 8, 2.
+        assert_eq!(kept(&nodes, 5, BeamRule::Spread), [3, 5, 0, 8, 2]);
+    }
+
+    #[test]
+    fn cheapest_beam_keeps_the_cheapest_front_positions() {
+        // Catches the reverse of issue #16's mutant 2, now that `cheapest`
+        // is the default (the cheapest rule spreading: [3, 0, 2]), and
+        // mutant 1 (the dominated nodes among the cheapest: [3, 1, 6]).
+        let nodes = front_of_seven();
+        // F = 7, width 3: positions 0, 1, 2 → indices 3, 5, 7.
+        assert_eq!(kept(&nodes, 3, BeamRule::Cheapest), [3, 5, 7]);
+        // Width 6: positions 0 … 5 → all but F6 (index 2).
+        assert_eq!(kept(&nodes, 6, BeamRule::Cheapest), [3, 5, 7, 0, 8, 4]);
+    }
+
+    #[test]
+    fn width_one_keeps_the_cheapest() {
+        // Catches a width-1 spread that takes another end of the front
+        // (`if width == 1 { last }`: index 2, F6) — neither mutant 1 nor 2
+        // changes this case.
+        let nodes = front_of_seven();
+        for rule in [BeamRule::Spread, BeamRule::Cheapest] {
+            assert_eq!(kept(&nodes, 1, rule), [3], "{rule:?}");
+        }
+    }
+
+    #[test]
+    fn beam_rule_is_a_planner_key() {
+        let launch = r#"
+            [[targets]]
+            id = 0
+            position = [0.0, 0.0]
+            velocity = [10.0, 0.0]
+            [[uavs]]
+            id = 0
+            position = [-100.0, 0.0]
+        "#;
+        let s = crate::config::parse("t.toml", launch, &[]).unwrap();
+        assert_eq!(s.launch.planner.beam_rule, BeamRule::default());
+        for rule in [BeamRule::Spread, BeamRule::Cheapest] {
+            let set = format!("planner.beam-rule=\"{}\"", rule.as_str());
+            let s = crate::config::parse("t.toml", launch, &[set]).unwrap();
+            assert_eq!(s.launch.planner.beam_rule, rule);
+            // from_config hands it to the solver: dp's plan with the rule
+            // is the plan of a Dp built with it.
+            let prob = three_uav_problem(0.2);
+            let mut a = crate::planner::from_config(&s.launch.planner);
+            let b = dp().with_beam_rule(rule).plan(
+                &prob,
+                LinkPolicy::Free,
+                &mut stream(1, "planner", 0),
+                None,
+            );
+            assert_eq!(
+                a.plan(&prob, LinkPolicy::Free, &mut stream(1, "planner", 0), None),
+                b
+            );
+        }
+        let e = crate::config::parse("t.toml", launch, &["planner.beam-rule=\"widest\"".into()])
+            .unwrap_err();
+        assert!(e.to_string().contains("beam-rule"), "{e}");
     }
 
     #[test]

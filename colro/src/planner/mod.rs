@@ -64,12 +64,7 @@ pub trait Planner: Send {
 /// The solver `cfg.solver` names, with its settings.
 pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
     match cfg.solver {
-        Solver::Dp => Box::new(dp::Dp::new(
-            cfg.beam_width,
-            cfg.centroid_rounds,
-            cfg.centroid_step,
-            cfg.max_offset,
-        )),
+        Solver::Dp => Box::new(dp_from_config(cfg)),
         Solver::Pso => {
             let mut pso = pso::Pso::new(
                 cfg.pso_inertia,
@@ -85,17 +80,23 @@ pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
             Box::new(pso)
         }
         Solver::Exhaustive => Box::new(exhaustive::Exhaustive::new(
-            dp::Dp::new(
-                cfg.beam_width,
-                cfg.centroid_rounds,
-                cfg.centroid_step,
-                cfg.max_offset,
-            ),
+            dp_from_config(cfg),
             cfg.centroid_step,
             3 * cfg.centroid_rounds,
             cfg.max_offset,
         )),
     }
+}
+
+/// `dp` with `cfg`'s settings (also `exhaustive`'s start).
+pub fn dp_from_config(cfg: &PlannerCfg) -> dp::Dp {
+    dp::Dp::new(
+        cfg.beam_width,
+        cfg.centroid_rounds,
+        cfg.centroid_step,
+        cfg.max_offset,
+    )
+    .with_beam_rule(cfg.beam_rule)
 }
 
 /// Test support shared by the solvers' contract tests.
