@@ -135,6 +135,7 @@ pub struct Launch {
     pub controller: ControllerCfg,
     pub planner: PlannerCfg,
     pub filter: FilterCfg,
+    pub clustering: ClusteringCfg,
     pub protocol: ProtocolCfg,
     pub targets: Vec<TargetCfg>,
     pub uavs: Vec<UavStartCfg>,
@@ -155,6 +156,7 @@ impl Default for Launch {
             controller: ControllerCfg::default(),
             planner: PlannerCfg::default(),
             filter: FilterCfg::default(),
+            clustering: ClusteringCfg::default(),
             protocol: ProtocolCfg::default(),
             targets: Vec::new(),
             uavs: Vec::new(),
@@ -360,6 +362,24 @@ impl Default for FilterCfg {
             init_velocity_sd: 30.0,
             init_acceleration_sd: 1.0,
         }
+    }
+}
+
+/// Several targets (paper II-B): how the targets are clustered (eq. 9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct ClusteringCfg {
+    /// Bhattacharyya threshold R of single-linkage clustering
+    /// (dimensionless, > 0): two targets are linked when the distance
+    /// between their position estimates is at most R. With equal isotropic
+    /// covariances σ²I it is d²/(8σ²) (docs/model.md, "Several targets").
+    pub threshold: f64,
+}
+
+impl Default for ClusteringCfg {
+    fn default() -> Self {
+        // Joins estimates up to ~130 m apart at σ = 2 m, ~320 m at σ = 5 m.
+        ClusteringCfg { threshold: 500.0 }
     }
 }
 
@@ -644,13 +664,33 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
             format!("{m} targets; at most {MAX_TARGETS} are supported"),
         ));
     }
-    if m > 1 {
+    for (i, t) in l.targets.iter().enumerate() {
+        if let Some(h) = l.targets[..i].iter().position(|u| u.id == t.id) {
+            return Err(bad(
+                &format!("targets[{i}].id"),
+                format!("duplicate target id {} (targets[{h}] has it)", t.id),
+            ));
+        }
+    }
+    if m > n {
+        // The paper's swarm splits into groups, one or more UAVs per
+        // cluster (II-B); with fewer UAVs than targets some target could
+        // never be followed once they part.
         return Err(bad(
             "targets",
             format!(
-                "{m} targets: this build tracks one target per run (multi-target, paper II-B, is not implemented yet)"
+                "{m} targets but {n} UAVs: multi-target tracking (paper II-B) needs at least as many UAVs as targets"
             ),
         ));
+    }
+    {
+        let r = l.clustering.threshold;
+        if !(r.is_finite() && r > 0.0) {
+            return Err(bad(
+                "clustering.threshold",
+                format!("must be a finite number > 0 (a Bhattacharyya distance), got {r}"),
+            ));
+        }
     }
     for (i, t) in l.targets.iter().enumerate() {
         if t.id as usize != i {

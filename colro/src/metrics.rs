@@ -81,6 +81,84 @@ pub struct Summary {
     pub restarts: Vec<u32>,
     pub agents: Vec<AgentStats>,
     pub totals: Totals,
+    /// One entry per target id (paper II-B; with one target, its one
+    /// entry). Absent from summaries written before multi-target runs.
+    #[serde(default)]
+    pub targets: Vec<TargetStats>,
+    /// Communication cost (battery spent on messages, link-cost units) of
+    /// each step, summed over the UAVs (Fig. 12).
+    #[serde(default)]
+    pub communication_cost_by_step: Vec<f64>,
+}
+
+/// One target over a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetStats {
+    pub id: u32,
+    /// sqrt(mean |p̂ − p|²) over every agent's estimates of this target.
+    pub rmse_position_m: f64,
+    /// Each agent's RMSE for this target (null where it never had an
+    /// estimate).
+    pub per_agent: Vec<f64>,
+    /// UAVs that had this target assigned, and for how many steps (with one
+    /// target, every UAV at every step it planned).
+    pub followed_by: Vec<Follower>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Follower {
+    pub uav: u32,
+    pub steps: u64,
+}
+
+/// Per-target errors and followers (see [`TargetStats`]).
+fn target_stats(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<TargetStats> {
+    let rmse = |sq: f64, c: u64| {
+        if c > 0 {
+            (sq / c as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
+    (0..m as u32)
+        .map(|id| {
+            let (mut sq_all, mut c_all) = (0.0, 0u64);
+            let mut per_agent = Vec::new();
+            let mut followed_by = Vec::new();
+            for (i, recs) in agents.iter().enumerate() {
+                let (mut sq, mut c) = (0.0, 0u64);
+                let mut follows = 0u64;
+                for r in recs {
+                    for (_, e2, _) in estimate_errors(r, truth).filter(|(t, _, _)| *t == id) {
+                        sq += e2;
+                        c += 1;
+                    }
+                    // The assignment made at step k is followed from k+1 on;
+                    // without one (a single target) every UAV follows it.
+                    let assigned = match &r.assignment {
+                        Some(a) => a.targets.contains(&id),
+                        None => m == 1,
+                    };
+                    follows += assigned as u64;
+                }
+                sq_all += sq;
+                c_all += c;
+                per_agent.push(rmse(sq, c));
+                if follows > 0 {
+                    followed_by.push(Follower {
+                        uav: i as u32,
+                        steps: follows,
+                    });
+                }
+            }
+            TargetStats {
+                id,
+                rmse_position_m: rmse(sq_all, c_all),
+                per_agent,
+                followed_by,
+            }
+        })
+        .collect()
 }
 
 /// The q-quantile (nearest rank) of `xs` (sorted in place); 0 if empty.
@@ -105,7 +183,7 @@ struct Acc {
 fn estimate_errors<'a>(
     r: &'a AgentRecord,
     truth: &'a [TruthRecord],
-) -> impl Iterator<Item = (f64, f64)> + 'a {
+) -> impl Iterator<Item = (u32, f64, f64)> + 'a {
     let t = truth.get(r.k as usize);
     r.targets.iter().filter_map(move |tr| {
         let (Some(mean), Some(cov)) = (&tr.mean, &tr.cov) else {
@@ -113,7 +191,7 @@ fn estimate_errors<'a>(
         };
         let x = t?.targets.iter().find(|x| x.id == tr.id)?;
         let e2 = (mean[0] - x.state[0]).powi(2) + (mean[1] - x.state[1]).powi(2);
-        Some((e2, cov[0] + cov[7]))
+        Some((tr.id, e2, cov[0] + cov[7]))
     })
 }
 
@@ -125,7 +203,7 @@ fn accumulate(records: &[AgentRecord], truth: &[TruthRecord]) -> Acc {
         trace: 0.0,
     };
     for r in records {
-        for (e2, trace) in estimate_errors(r, truth) {
+        for (_, e2, trace) in estimate_errors(r, truth) {
             a.sq_err += e2;
             a.err += e2.sqrt();
             a.trace += trace;
@@ -176,7 +254,7 @@ pub fn by_step(steps: u64, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -
             };
             present[r.k as usize] += 1;
             p.active_links += r.links_active.len() as f64;
-            for (e2, trace) in estimate_errors(r, truth) {
+            for (_, e2, trace) in estimate_errors(r, truth) {
                 p.estimates += 1;
                 p.mean_error_m += e2.sqrt();
                 p.mean_sq_error_m2 += e2;
@@ -336,6 +414,18 @@ pub fn summarize(
             rejected: rej,
             missed,
             planner: planner_stats(solver, &all_us, &all_recs),
+        },
+        targets: target_stats(settings.m(), truth, agents),
+        communication_cost_by_step: {
+            let mut by = vec![0u64; l.steps as usize];
+            for r in agents.iter().flatten() {
+                if let Some(b) = by.get_mut(r.k as usize) {
+                    *b += r.sent;
+                }
+            }
+            by.iter()
+                .map(|&sent| l.planner.link_cost * sent as f64)
+                .collect()
         },
     }
 }

@@ -2,7 +2,9 @@
 //! motion, and its trace record.
 
 use super::{Beacon, Done, Sense, Share, SharedFix};
-use crate::config::{LinkRule, Mode, Settings};
+use crate::assign;
+use crate::cluster;
+use crate::config::{LinkRule, MAX_TARGETS, Mode, Settings};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, State, Vec2};
@@ -10,7 +12,9 @@ use crate::model::TransitionModel;
 use crate::nbo::{Plan, Problem, TargetBelief};
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
-use crate::trace::{AgentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord};
+use crate::trace::{
+    AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord,
+};
 
 /// Whether a share's content can be fused: known target ids, finite z and
 /// R, R symmetric positive definite. The transport checks this on arrival
@@ -54,6 +58,16 @@ pub struct Agent {
     peer_energy: Vec<f64>,
     /// Links requested for the current step.
     requests: u64,
+    /// Several targets: the target ids this UAV follows (announced in its
+    /// beacon; 0 before its first assignment), the targets it holds for
+    /// coverage, and each peer's announcement heard this step.
+    following: u64,
+    held: u64,
+    peer_following: Vec<Option<u64>>,
+    /// The weight of each target in f̃track (eq. 13's 1/s_c of its chosen
+    /// cluster; 0 when not followed). With one target, always 1.
+    weights: Vec<f64>,
+    assignment: Option<AssignmentRecord>,
     beliefs: Vec<Option<Gaussian>>,
     plan: Option<Plan>,
     planner: Box<dyn Planner>,
@@ -114,6 +128,11 @@ impl Agent {
             peers: starts,
             peer_energy: vec![l.uav.battery; n],
             requests: 0,
+            following: 0,
+            held: 0,
+            peer_following: vec![None; n],
+            weights: vec![1.0; settings.m()],
+            assignment: None,
             beliefs: vec![None; settings.m()],
             plan: None,
             planner: planner::from_config(p),
@@ -191,7 +210,7 @@ impl Agent {
             velocity: self.me.velocity,
             energy_left: self.energy,
             requests,
-            targets: 0,
+            targets: self.following,
         }
     }
 
@@ -233,6 +252,7 @@ impl Agent {
             }
             let Some(b) = beacons.get(j).copied().flatten() else {
                 lost |= 1 << j;
+                self.peer_following[j] = None;
                 // Dead reckoning keeps the planner's picture of a silent peer.
                 let v = self.peers[j].velocity;
                 self.peers[j].position += v * dt;
@@ -243,6 +263,8 @@ impl Agent {
                 velocity: b.velocity,
             };
             self.peer_energy[j] = b.energy_left;
+            // 0: nothing chosen yet, which covers nothing.
+            self.peer_following[j] = (b.targets != 0).then_some(b.targets);
             let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
             let requested = match self.mode() {
                 Mode::Centralized => true,
@@ -418,11 +440,14 @@ impl Agent {
         let beliefs: Vec<TargetBelief> = self
             .beliefs
             .iter()
-            .flatten()
-            .map(|g| TargetBelief {
-                mean: g.mean,
-                cov: g.cov,
-                weight: 1.0,
+            .zip(&self.weights)
+            .filter(|(_, w)| **w > 0.0)
+            .filter_map(|(g, &weight)| {
+                g.map(|g| TargetBelief {
+                    mean: g.mean,
+                    cov: g.cov,
+                    weight,
+                })
             })
             .collect();
         if beliefs.is_empty() {
@@ -464,8 +489,97 @@ impl Agent {
         })
     }
 
+    /// Paper II-B before eq. 15, with several targets: cluster the own
+    /// estimates (eq. 9, single linkage), then choose the clusters to follow
+    /// (eqs. 10–12 with the coverage rule of `assign`; docs/model.md,
+    /// "Several targets"). Sets the targets' weights in f̃track (eq. 13:
+    /// 1/s_c inside the chosen clusters, 0 elsewhere) and what the next
+    /// beacon announces.
+    fn assign(&mut self) {
+        let l = &self.settings.launch;
+        let (m, h, n) = (self.settings.m(), l.planner.horizon, self.n);
+        let clusters = cluster::clusters(&self.beliefs, l.clustering.threshold);
+        // Nominal target tracks (F alone, as NBO), at k+1..k+H.
+        let mut tracks = vec![[Vec2::zeros(); MAX_TARGETS]; h];
+        let mut means: Vec<Option<State>> =
+            self.beliefs.iter().map(|b| b.map(|g| g.mean)).collect();
+        let mut vels = vec![[Vec2::zeros(); MAX_TARGETS]; h];
+        for t in 0..h {
+            for (li, mean) in means.iter_mut().enumerate() {
+                if let Some(x) = mean {
+                    *x = self.f * *x;
+                    tracks[t][li] = Vec2::new(x[0], x[1]);
+                    vels[t][li] = Vec2::new(x[2], x[3]);
+                }
+            }
+        }
+        // A cluster's reference centroid: the mean of its targets (equal
+        // weights 1/s_c inside a cluster), and its velocity.
+        let centre = |c: u64, t: usize| {
+            let ids = (0..m).filter(|&li| c >> li & 1 == 1);
+            let s = c.count_ones() as f64;
+            let p: Vec2 = ids.clone().map(|li| tracks[t][li]).sum();
+            let v: Vec2 = ids.map(|li| vels[t][li]).sum();
+            (p / s, v / s)
+        };
+        let alive = (0..n)
+            .filter(|&j| j == self.id || self.links.lost >> j & 1 == 0)
+            .fold(0u64, |a, j| a | 1 << j);
+        let mut swarm = self.peers.clone();
+        swarm[self.id] = self.me;
+        // Each UAV's horizon cost of each cluster: it flies the field alone
+        // toward the cluster's centroid (the motion the UAVs fly, without
+        // the pair terms, which depend on plans not known here).
+        let cost_of = |j: usize, c: u64| {
+            let mut s = [swarm[j]];
+            let track: Vec<Vec2> = (0..h)
+                .map(|t| {
+                    let (p, v) = centre(c, t);
+                    s[0] = control::step_one(&self.field, &s, 0, p, v, |_| false, l.dt);
+                    s[0].position
+                })
+                .collect();
+            assign::cluster_cost(m, c, &track, &tracks)
+        };
+        let costs: Vec<Vec<f64>> = (0..n)
+            .map(|j| {
+                if alive >> j & 1 == 1 {
+                    clusters.iter().map(|&c| cost_of(j, c)).collect()
+                } else {
+                    vec![f64::INFINITY; clusters.len()]
+                }
+            })
+            .collect();
+        let mut announced = self.peer_following.clone();
+        announced[self.id] = (self.following != 0).then_some(self.following);
+        let d = assign::decide(self.id, m, &clusters, &costs, alive, &announced, self.held);
+        self.held = d.held;
+        self.following = d.targets;
+        for (li, w) in self.weights.iter_mut().enumerate() {
+            *w = clusters
+                .iter()
+                .enumerate()
+                .find(|(c, set)| d.clusters >> c & 1 == 1 && *set >> li & 1 == 1)
+                .map_or(0.0, |(_, set)| 1.0 / set.count_ones() as f64);
+        }
+        self.assignment = Some(AssignmentRecord {
+            clusters: clusters.iter().map(|&c| bits(c)).collect(),
+            centroids: clusters.iter().map(|&c| centre(c, 0).0.into()).collect(),
+            costs: costs[self.id].clone(),
+            chosen: bits(d.clusters),
+            targets: bits(d.targets),
+            cost: d.cost,
+            anchor: d.anchor,
+            repaired: bits(d.repaired),
+            held: bits(d.held),
+        });
+    }
+
     /// Step 5: solve eq. 4 (the caller times this call).
     pub fn plan(&mut self) {
+        if self.settings.m() > 1 {
+            self.assign();
+        }
         let Some(prob) = self.problem() else {
             self.solution = None;
             return;
@@ -562,7 +676,7 @@ impl Agent {
             planner,
             rejected: self.rejected.clone(),
             repairs: self.repairs,
-            assignment: None,
+            assignment: self.assignment.take(),
         };
         let done = Done {
             sender: self.id as u32,

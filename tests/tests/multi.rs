@@ -1,0 +1,210 @@
+//! End to end, real processes over real iceoryx2: several targets (paper
+//! III-B, Fig. 8: five UAVs, three targets). Each test has its own run id
+//! and directory.
+
+use std::fs;
+
+use e2e::{assert_ok, colro, fresh_dir, jsonl, run_id};
+
+const LAUNCH: &str = "launch/multi-5uav-3tgt.toml";
+const N: usize = 5;
+const M: usize = 3;
+
+fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
+    let dir = fresh_dir(name);
+    let out = dir.join("run");
+    let id = run_id(name);
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &id,
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    assert_ok(&colro(&args));
+    out
+}
+
+fn summary(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn five_uavs_three_targets_over_processes() {
+    let mp = run("multi-mp", &[]);
+    let ip = run("multi-ip", &["--in-process"]);
+    // The same bytes in both modes.
+    for name in (0..N)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+    {
+        assert_eq!(
+            fs::read(mp.join(&name)).unwrap(),
+            fs::read(ip.join(&name)).unwrap(),
+            "{name}: in-process differs from multi-process"
+        );
+    }
+    let truth = jsonl(&mp.join("truth.jsonl"));
+    let steps = truth.len();
+    let agents: Vec<Vec<serde_json::Value>> = (0..N)
+        .map(|i| jsonl(&mp.join(format!("agent-{i}.jsonl"))))
+        .collect();
+    for (i, recs) in agents.iter().enumerate() {
+        assert_eq!(recs.len(), steps, "agent {i}");
+        // Every target ends tracked by every agent: over the last 20 steps
+        // the position error is well below (under half) the sensor's range
+        // noise σ_r = η_r · max(r0, range) at that range (η_r = 0.1,
+        // r0 = 50 m in the launch file) — a filtered estimate, not a fix.
+        for l in 0..M {
+            let ratios: Vec<f64> = recs[steps - 20..]
+                .iter()
+                .map(|r| {
+                    let k = r["k"].as_u64().unwrap() as usize;
+                    let x = &truth[k]["targets"][l]["state"];
+                    let mean = &r["targets"][l]["mean"];
+                    let e = (mean[0].as_f64().unwrap() - x[0].as_f64().unwrap())
+                        .hypot(mean[1].as_f64().unwrap() - x[1].as_f64().unwrap());
+                    let d = (r["position"][0].as_f64().unwrap() - x[0].as_f64().unwrap())
+                        .hypot(r["position"][1].as_f64().unwrap() - x[1].as_f64().unwrap());
+                    e / (0.1 * d.max(50.0))
+                })
+                .collect();
+            let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+            assert!(mean < 0.5, "agent {i} target {l}: error/σ_r = {mean:.3}");
+        }
+        // The assignment is recorded at every step, and names real targets.
+        for r in recs {
+            let a = &r["assignment"];
+            assert!(!a.is_null(), "agent {i} k {}: no assignment", r["k"]);
+            for t in a["targets"].as_array().unwrap() {
+                assert!((t.as_u64().unwrap() as usize) < M);
+            }
+        }
+    }
+    // Coverage: once every UAV has chosen (step 0's choice is announced at
+    // step 1), every target is followed by some UAV at every step.
+    for k in 0..steps {
+        let followed: u64 = agents
+            .iter()
+            .flat_map(|recs| recs[k]["assignment"]["targets"].as_array().unwrap().clone())
+            .fold(0, |acc, t| acc | 1 << t.as_u64().unwrap());
+        assert_eq!(followed, 0b111, "step {k}: targets followed {followed:03b}");
+    }
+    // summary.json: one entry per target, followed_by from the traces.
+    let s = summary(&mp);
+    let targets = s["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), M);
+    for (l, t) in targets.iter().enumerate() {
+        assert_eq!(t["id"].as_u64(), Some(l as u64));
+        assert_eq!(t["per_agent"].as_array().unwrap().len(), N);
+        let by: u64 = t["followed_by"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["steps"].as_u64().unwrap())
+            .sum();
+        let counted = agents
+            .iter()
+            .flatten()
+            .filter(|r| {
+                r["assignment"]["targets"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|t| t.as_u64() == Some(l as u64))
+            })
+            .count() as u64;
+        assert_eq!(by, counted, "target {l}: followed_by");
+    }
+    let cost: f64 = s["communication_cost_by_step"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap())
+        .sum();
+    let energy = s["totals"]["energy_used"].as_f64().unwrap();
+    assert!(
+        (cost - energy).abs() <= 1e-9 * energy.max(1.0),
+        "{cost} vs {energy}"
+    );
+    // Far less communication than the centralized benchmark.
+    let c = run("multi-central", &["--in-process", "--mode", "centralized"]);
+    let (mine, central) = (
+        s["totals"]["messages_sent"].as_u64().unwrap(),
+        summary(&c)["totals"]["messages_sent"].as_u64().unwrap(),
+    );
+    assert!(mine < central, "messages {mine} vs centralized {central}");
+}
+
+#[test]
+fn bad_multi_target_input_fails_before_anything_starts() {
+    let dir = fresh_dir("multi-bad");
+    let text = fs::read_to_string(e2e::workspace().join(LAUNCH)).unwrap();
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "threshold",
+            text.replace("threshold = 500.0", "threshold = 0.0"),
+            "clustering.threshold",
+        ),
+        (
+            "duplicate",
+            text.replace(
+                "id = 2\nposition = [100.0, 0.0]",
+                "id = 1\nposition = [100.0, 0.0]",
+            ),
+            "duplicate target id 1",
+        ),
+        (
+            // Five UAVs, six targets.
+            "fewer-uavs",
+            text.clone()
+                + "\n[[targets]]\nid = 3\nposition = [0.0, 0.0]\nvelocity = [1.0, 0.0]\n\
+                   [[targets]]\nid = 4\nposition = [0.0, 10.0]\nvelocity = [1.0, 0.0]\n\
+                   [[targets]]\nid = 5\nposition = [0.0, 20.0]\nvelocity = [1.0, 0.0]\n",
+            "at least as many UAVs as targets",
+        ),
+    ];
+    for (name, body, expect) in cases {
+        let file = dir.join(format!("{name}.toml"));
+        fs::write(&file, body).unwrap();
+        let out = dir.join(format!("run-{name}"));
+        let o = colro(&[
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(&format!("{name}.toml")) && err.contains(expect),
+            "{name}: {err}"
+        );
+        assert!(
+            !out.exists(),
+            "{name}: no run directory for a rejected launch file"
+        );
+    }
+    // More targets than the wire's slots (MAX_TARGETS = 16), with as many UAVs.
+    let mut many = String::from("[planner]\nhorizon = 2\n");
+    for l in 0..17 {
+        many += &format!("[[targets]]\nid = {l}\nposition = [{l}.0, 0.0]\nvelocity = [1.0, 0.0]\n");
+    }
+    for i in 0..17 {
+        many += &format!("[[uavs]]\nid = {i}\nposition = [{i}.0, -100.0]\n");
+    }
+    let file = dir.join("slots.toml");
+    fs::write(&file, many).unwrap();
+    let o = colro(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        dir.join("run-slots").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("at most 16"), "{err}");
+}
