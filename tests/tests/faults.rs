@@ -589,13 +589,17 @@ fn bad_launch_files_fail_before_any_process_starts() {
             vec!["uavs[2].id"],
         ),
         (
-            "two targets",
+            // Several targets run (paper II-B), but not more than UAVs.
+            "more targets than UAVs",
             base.replacen(
                 "[[uavs]]",
-                "[[targets]]\nid = 1\nposition = [0.0, 0.0]\nvelocity = [0.0, 0.0]\n\n[[uavs]]",
+                &((1..4)
+                    .map(|l| format!("[[targets]]\nid = {l}\nposition = [0.0, {l}0.0]\nvelocity = [0.0, 0.0]\n\n"))
+                    .collect::<String>()
+                    + "[[uavs]]"),
                 1,
             ),
-            vec!["targets"],
+            vec!["targets", "at least as many UAVs as targets"],
         ),
         (
             "not TOML",
