@@ -152,16 +152,23 @@ pub fn step_swarm(
     dt: f64,
     out: &mut [UavState],
 ) {
+    step_swarm_each(f, swarm, |_| (centroid, centroid_velocity), linked, dt, out);
+}
+
+/// [`step_swarm`] with a centroid and centroid velocity per UAV
+/// (`centroid(i)`): several targets, where each peer flies toward the
+/// centroid of its own cluster.
+pub fn step_swarm_each(
+    f: &Field,
+    swarm: &[UavState],
+    centroid: impl Fn(usize) -> (Vec2, Vec2),
+    linked: impl Fn(usize, usize) -> bool,
+    dt: f64,
+    out: &mut [UavState],
+) {
     for (i, o) in out.iter_mut().enumerate().take(swarm.len()) {
-        *o = step_one(
-            f,
-            swarm,
-            i,
-            centroid,
-            centroid_velocity,
-            |j| linked(i, j),
-            dt,
-        );
+        let (c, v) = centroid(i);
+        *o = step_one(f, swarm, i, c, v, |j| linked(i, j), dt);
     }
 }
 

@@ -107,6 +107,11 @@ pub struct Problem {
     pub r_comm: f64,
     /// Peers that may be linked (bit j); never includes `me`.
     pub available: u64,
+    /// Several targets: per UAV, the plan it announced — the centroid it
+    /// flies toward after the decision time and that centroid's velocity —
+    /// or `None` to roll it out toward UAV i's own centroid. Empty with one
+    /// target: every UAV toward i's centroid.
+    pub peer_plans: Vec<Option<(Vec2, Vec2)>>,
 }
 
 /// Scratch of one nominal roll-out: predicted target means and centroids, and
@@ -204,15 +209,19 @@ impl Problem {
             let linked = |a: usize, b: usize| {
                 (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
             };
-            control::step_swarm(
-                &self.field,
-                cur,
-                r.centroid[t],
-                r.centroid_velocity[t],
-                linked,
-                self.dt,
-                next,
-            );
+            let (c, v) = (r.centroid[t], r.centroid_velocity[t]);
+            if self.peer_plans.is_empty() {
+                control::step_swarm(&self.field, cur, c, v, linked, self.dt, next);
+            } else {
+                // A peer's announced centroid moves on with its velocity.
+                let ahead = (t + 1) as f64 * self.dt;
+                let plans = &self.peer_plans;
+                let centroid = |u: usize| match plans.get(u).copied().flatten() {
+                    Some((pc, pv)) if u != me => (pc + pv * ahead, pv),
+                    _ => (c, v),
+                };
+                control::step_swarm_each(&self.field, cur, centroid, linked, self.dt, next);
+            }
             std::mem::swap(&mut cur, &mut next);
             for (p, u) in r.positions[t].iter_mut().zip(cur.iter()) {
                 *p = u.position;
@@ -410,6 +419,7 @@ pub(crate) mod tests {
             link_cost: 0.5,
             r_comm: 2000.0,
             available: 0b110,
+            peer_plans: Vec::new(),
         }
     }
 
@@ -465,5 +475,30 @@ pub(crate) mod tests {
         prob.available = 0;
         let on = prob.evaluate(&Plan::empty().with_links(prob.horizon, 0b110));
         assert_eq!(on, off);
+    }
+
+    #[test]
+    fn peers_fly_toward_the_plans_they_announced() {
+        let mut prob = three_uav_problem(0.2);
+        let base = prob.rollout(&Plan::empty());
+        // The target starts at the origin at 20 m/s along x, so i's own
+        // reference centroid at horizon step t is (20 (t+1), 0) moving at
+        // (20, 0): a peer announcing C = (0, 0), v = (20, 0) is predicted on
+        // exactly that path, bit for bit the roll-out without plans.
+        let same = (Vec2::zeros(), Vec2::new(20.0, 0.0));
+        prob.peer_plans = vec![None, Some(same), Some(same)];
+        let r = prob.rollout(&Plan::empty());
+        assert_eq!(r.positions, base.positions);
+        // UAV 1 announces a centroid 1 km north: it alone heads north, and
+        // i's first step (from the common start) does not change.
+        prob.peer_plans = vec![None, Some((Vec2::new(0.0, 1000.0), Vec2::zeros())), None];
+        let r = prob.rollout(&Plan::empty());
+        assert_eq!(r.positions[0][0], base.positions[0][0]);
+        for t in 0..prob.horizon {
+            assert!(r.positions[t][1].y > base.positions[t][1].y, "t = {t}");
+        }
+        // Our own entry is never used: i flies its own plan.
+        prob.peer_plans = vec![Some((Vec2::new(0.0, 1000.0), Vec2::zeros())), None, None];
+        assert_eq!(prob.rollout(&Plan::empty()).positions, base.positions);
     }
 }

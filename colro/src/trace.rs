@@ -157,6 +157,9 @@ pub struct AssignmentRecord {
     /// held for that reason.
     pub repaired: Vec<u32>,
     pub held: Vec<u32>,
+    /// Peers the planner rolled out by the plan they announced (their
+    /// beacon's centroid); the others fly toward this UAV's centroid.
+    pub peer_plans: Vec<u32>,
 }
 
 /// Ground truth at one step.

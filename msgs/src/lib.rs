@@ -81,6 +81,9 @@ pub struct BeaconMsg {
     pub requests: u64,
     /// Bit l: the sender follows target l from k on (0: none chosen yet).
     pub targets: u64,
+    /// Its announced plan: the centroid it flies toward, and its velocity.
+    pub centroid: [f64; 2],
+    pub centroid_velocity: [f64; 2],
 }
 
 /// Agent → a linked peer's inbox: the sender's measurements at step k.
@@ -183,6 +186,8 @@ impl BeaconMsg {
             energy_left: b.energy_left,
             requests: b.requests,
             targets: b.targets,
+            centroid: b.centroid.into(),
+            centroid_velocity: b.centroid_velocity.into(),
         }
     }
     pub fn to_beacon(&self) -> Beacon {
@@ -194,6 +199,8 @@ impl BeaconMsg {
             energy_left: self.energy_left,
             requests: self.requests,
             targets: self.targets,
+            centroid: Vec2::from(self.centroid),
+            centroid_velocity: Vec2::from(self.centroid_velocity),
         }
     }
 }

@@ -225,6 +225,7 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
         link_cost: 0.25,
         r_comm: 2000.0,
         available: all & !1,
+        peer_plans: Vec::new(),
     }
 }
 

@@ -64,6 +64,10 @@ pub struct Agent {
     following: u64,
     held: u64,
     peer_following: Vec<Option<u64>>,
+    /// The centroid (and its velocity) this UAV flies toward after its last
+    /// step, announced in its beacon; each peer's announced one.
+    flying: (Vec2, Vec2),
+    peer_plans: Vec<Option<(Vec2, Vec2)>>,
     /// The weight of each target in f̃track (eq. 13's 1/s_c of its chosen
     /// cluster; 0 when not followed). With one target, always 1.
     weights: Vec<f64>,
@@ -131,6 +135,8 @@ impl Agent {
             following: 0,
             held: 0,
             peer_following: vec![None; n],
+            flying: (settings.uav_start(id).0, Vec2::zeros()),
+            peer_plans: vec![None; n],
             weights: vec![1.0; settings.m()],
             assignment: None,
             beliefs: vec![None; settings.m()],
@@ -211,6 +217,8 @@ impl Agent {
             energy_left: self.energy,
             requests,
             targets: self.following,
+            centroid: self.flying.0,
+            centroid_velocity: self.flying.1,
         }
     }
 
@@ -253,6 +261,7 @@ impl Agent {
             let Some(b) = beacons.get(j).copied().flatten() else {
                 lost |= 1 << j;
                 self.peer_following[j] = None;
+                self.peer_plans[j] = None;
                 // Dead reckoning keeps the planner's picture of a silent peer.
                 let v = self.peers[j].velocity;
                 self.peers[j].position += v * dt;
@@ -265,6 +274,8 @@ impl Agent {
             self.peer_energy[j] = b.energy_left;
             // 0: nothing chosen yet, which covers nothing.
             self.peer_following[j] = (b.targets != 0).then_some(b.targets);
+            // A peer that has chosen its cluster has a plan to predict it by.
+            self.peer_plans[j] = (b.targets != 0).then_some((b.centroid, b.centroid_velocity));
             let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
             let requested = match self.mode() {
                 Mode::Centralized => true,
@@ -486,6 +497,13 @@ impl Agent {
             link_cost: l.planner.link_cost,
             r_comm,
             available,
+            // Several targets: the swarm splits, and each peer is rolled out
+            // toward the centroid it announced (docs/model.md).
+            peer_plans: if self.settings.m() > 1 {
+                self.peer_plans.clone()
+            } else {
+                Vec::new()
+            },
         })
     }
 
@@ -572,6 +590,11 @@ impl Agent {
             anchor: d.anchor,
             repaired: bits(d.repaired),
             held: bits(d.held),
+            peer_plans: bits(
+                (0..n)
+                    .filter(|&j| j != self.id && self.peer_plans[j].is_some())
+                    .fold(0u64, |a, j| a | 1 << j),
+            ),
         });
     }
 
@@ -620,6 +643,7 @@ impl Agent {
             _ => (self.me.position, Vec2::zeros(), 0),
         };
         self.requests = next_links;
+        self.flying = (centroid, cvel);
         self.me = control::step_one(
             &self.field,
             &swarm,
@@ -801,6 +825,8 @@ pub(crate) mod tests {
             energy_left,
             requests,
             targets: 0,
+            centroid: Vec2::zeros(),
+            centroid_velocity: Vec2::zeros(),
         }
     }
 

@@ -51,6 +51,11 @@ pub struct Beacon {
     /// from k on (its assignment A_i; 0 before its first, and with one
     /// target).
     pub targets: u64,
+    /// Several targets: the centroid the sender flies toward after step
+    /// k−1 (its C*_k) and that centroid's velocity — its announced plan,
+    /// with which peers predict it (zero with one target).
+    pub centroid: Vec2,
+    pub centroid_velocity: Vec2,
 }
 
 /// One measurement inside a share: the sender's fix and the R it computed.
