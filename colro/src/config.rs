@@ -282,6 +282,10 @@ pub struct PlannerCfg {
     pub horizon: usize,
     /// linkcost(i, j) of eq. 2 per message sent (single target: constant).
     pub link_cost: f64,
+    /// When set, linkcost(i, j) = φ · |s_i − s_j| per message instead of the
+    /// constant `link-cost` (eq. 14, the paper's multi-target cost), φ in
+    /// link-cost units per metre.
+    pub link_cost_per_m: Option<f64>,
     pub link_rule: LinkRule,
     /// dp: beam width of the link search.
     pub beam_width: usize,
@@ -322,6 +326,7 @@ impl Default for PlannerCfg {
             p: 0.2,
             horizon: 6,
             link_cost: 0.5,
+            link_cost_per_m: None,
             link_rule: LinkRule::Both,
             beam_width: 8,
             beam_rule: crate::planner::dp::BeamRule::default(),
@@ -563,6 +568,9 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         ));
     }
     finite_nonneg("planner.link-cost", p.link_cost)?;
+    if let Some(phi) = p.link_cost_per_m {
+        finite_nonneg("planner.link-cost-per-m", phi)?;
+    }
     if p.beam_width == 0 {
         return Err(bad("planner.beam-width", "must be at least 1".into()));
     }

@@ -111,6 +111,19 @@ pub struct Follower {
     pub steps: u64,
 }
 
+/// Battery spent at each of an agent's steps, from its `energy_left`
+/// (the price of each message under φ·distance, eq. 14).
+fn spent_by_step(battery: f64, recs: &[AgentRecord]) -> Vec<(u64, f64)> {
+    let mut before = battery;
+    recs.iter()
+        .map(|r| {
+            let e = before - r.energy_left;
+            before = r.energy_left;
+            (r.k, e)
+        })
+        .collect()
+}
+
 /// Per-target errors and followers (see [`TargetStats`]).
 fn target_stats(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<TargetStats> {
     let rmse = |sq: f64, c: u64| {
@@ -333,7 +346,14 @@ pub fn summarize(
         granted_sum += granted;
         let sent: u64 = recs.iter().map(|r| r.sent).sum();
         let received: u64 = recs.iter().map(|r| r.received).sum();
-        let used = l.planner.link_cost * sent as f64;
+        let used = match l.planner.link_cost_per_m {
+            None => l.planner.link_cost * sent as f64,
+            // φ·distance: each message its own price; the battery says.
+            Some(_) => spent_by_step(l.uav.battery, recs)
+                .iter()
+                .map(|(_, e)| e)
+                .sum(),
+        };
         let r_total: u64 = recs.iter().map(|r| r.rejected.total).sum();
         let m_total: u64 = recs.iter().map(|r| r.missed.len() as u64).sum();
         msgs += sent;
@@ -417,15 +437,22 @@ pub fn summarize(
         },
         targets: target_stats(settings.m(), truth, agents),
         communication_cost_by_step: {
-            let mut by = vec![0u64; l.steps as usize];
-            for r in agents.iter().flatten() {
-                if let Some(b) = by.get_mut(r.k as usize) {
-                    *b += r.sent;
+            let mut by = vec![0.0; l.steps as usize];
+            for recs in agents {
+                let spent: Vec<(u64, f64)> = match l.planner.link_cost_per_m {
+                    None => recs
+                        .iter()
+                        .map(|r| (r.k, l.planner.link_cost * r.sent as f64))
+                        .collect(),
+                    Some(_) => spent_by_step(l.uav.battery, recs),
+                };
+                for (k, e) in spent {
+                    if let Some(b) = by.get_mut(k as usize) {
+                        *b += e;
+                    }
                 }
             }
-            by.iter()
-                .map(|&sent| l.planner.link_cost * sent as f64)
-                .collect()
+            by
         },
     }
 }

@@ -104,6 +104,9 @@ pub struct Problem {
     /// Weight p of eq. 4.
     pub p: f64,
     pub link_cost: f64,
+    /// φ of eq. 14: with it a link costs φ·distance per message at the
+    /// predicted positions, and `link_cost` is unused.
+    pub link_cost_per_m: Option<f64>,
     pub r_comm: f64,
     /// Peers that may be linked (bit j); never includes `me`.
     pub available: u64,
@@ -350,9 +353,24 @@ impl Problem {
         covs
     }
 
-    /// Energy of one stage's effective links (two messages each).
-    pub fn stage_energy(&self, eff_links: u64) -> f64 {
-        2.0 * self.link_cost * eff_links.count_ones() as f64
+    /// Energy of stage t's effective links (two messages each): the
+    /// constant cost, or φ times each link's length at the stage's
+    /// predicted positions (eq. 14).
+    pub fn stage_energy(&self, r: &Rollout, t: usize, eff_links: u64) -> f64 {
+        match self.link_cost_per_m {
+            None => 2.0 * self.link_cost * eff_links.count_ones() as f64,
+            Some(phi) => {
+                let me = r.positions[t][self.me];
+                let mut bits = eff_links;
+                let mut length = 0.0;
+                while bits != 0 {
+                    let j = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    length += (r.positions[t][j] - me).norm();
+                }
+                2.0 * phi * length
+            }
+        }
     }
 
     /// Combine the terms as eq. 4 does.
@@ -375,7 +393,7 @@ impl Problem {
         for t in 0..self.horizon {
             let eff = self.effective_links(r, t, plan.links[t]);
             track += self.stage(r, t, eff, &mut covs);
-            energy += self.stage_energy(eff);
+            energy += self.stage_energy(r, t, eff);
         }
         Eval {
             objective: self.weigh(track, energy),
@@ -417,6 +435,7 @@ pub(crate) mod tests {
             horizon: 6,
             p,
             link_cost: 0.5,
+            link_cost_per_m: None,
             r_comm: 2000.0,
             available: 0b110,
             peer_plans: Vec::new(),
@@ -500,5 +519,23 @@ pub(crate) mod tests {
         // Our own entry is never used: i flies its own plan.
         prob.peer_plans = vec![Some((Vec2::new(0.0, 1000.0), Vec2::zeros())), None, None];
         assert_eq!(prob.rollout(&Plan::empty()).positions, base.positions);
+    }
+
+    #[test]
+    fn link_energy_is_constant_or_phi_times_length() {
+        // Hand positions at stage 0: i at (0, 0), peers at (3, 4) and (6, 8),
+        // 5 m and 10 m away. Two messages per link.
+        let mut prob = three_uav_problem(0.2);
+        let mut r = Rollout::zeroed();
+        r.positions[0][1] = Vec2::new(3.0, 4.0);
+        r.positions[0][2] = Vec2::new(6.0, 8.0);
+        // Constant 0.5 per message: 2 · 0.5 · 2 links = 2.
+        assert_eq!(prob.stage_energy(&r, 0, 0b110), 2.0);
+        assert_eq!(prob.stage_energy(&r, 0, 0b010), 1.0);
+        // φ = 0.01 per metre (eq. 14): 2 · 0.01 · (5 + 10) = 0.3; link 0–2 alone 0.2.
+        prob.link_cost_per_m = Some(0.01);
+        assert!((prob.stage_energy(&r, 0, 0b110) - 0.3).abs() < 1e-15);
+        assert!((prob.stage_energy(&r, 0, 0b100) - 0.2).abs() < 1e-15);
+        assert_eq!(prob.stage_energy(&r, 0, 0), 0.0);
     }
 }

@@ -88,6 +88,64 @@ struct Report {
     pso_particles: usize,
     pso_iterations: usize,
     rows: Vec<Row>,
+    multi: Vec<MultiRow>,
+}
+
+/// Several targets: one whole decision of an agent — clustering, assignment
+/// (eqs. 9–12), then links and centroid (eq. 15) by dp — timed at every
+/// step of an in-process run of a paper III-B scenario, over all agents.
+#[derive(Clone, Debug, Serialize)]
+pub struct MultiRow {
+    pub scenario: String,
+    pub n: usize,
+    pub m: usize,
+    pub steps: u64,
+    pub decisions: usize,
+    pub median_us: f64,
+    pub p99_us: f64,
+    /// Mean over decisions of the clusters the deciding UAV saw.
+    pub mean_clusters: f64,
+    /// Mean over decisions of the targets the UAV followed (eq. 13's terms).
+    pub mean_followed: f64,
+}
+
+/// The paper III-B scenarios, built in: the bench runs from any directory.
+const MULTI_5_3: &str = include_str!("../../launch/multi-5uav-3tgt.toml");
+const MULTI_9_5: &str = include_str!("../../launch/multi-9uav-5tgt.toml");
+
+/// `text` with only its first `m` targets, run for `steps` steps: the
+/// decision time against m at a fixed swarm.
+fn multi_row(name: &str, text: &str, m: usize, steps: u64) -> Result<MultiRow> {
+    let mut table: toml::Table = toml::from_str(text)?;
+    if let Some(toml::Value::Array(t)) = table.get_mut("targets") {
+        t.truncate(m);
+    }
+    let sets = [format!("steps={steps}")];
+    let settings = colro::config::parse(name, &toml::to_string(&table)?, &sets)?;
+    let mut sink = colro::inproc::Collect::default();
+    colro::inproc::run(
+        &settings,
+        settings.launch.seed,
+        msgs::SHARE_BYTES,
+        &mut sink,
+        &mut crate::batch::WallTimer,
+    );
+    let mut times: Vec<f64> = sink.timing_us.iter().flatten().copied().collect();
+    let recs: Vec<&colro::trace::AgentRecord> = sink.agents.iter().flatten().collect();
+    let per = |f: &dyn Fn(&colro::trace::AgentRecord) -> usize| {
+        recs.iter().map(|r| f(r) as f64).sum::<f64>() / recs.len().max(1) as f64
+    };
+    Ok(MultiRow {
+        scenario: settings.launch.scenario.clone(),
+        n: settings.n(),
+        m: settings.m(),
+        steps,
+        decisions: times.len(),
+        median_us: quantile(&mut times, 0.5),
+        p99_us: quantile(&mut times, 0.99),
+        mean_clusters: per(&|r| r.assignment.as_ref().map_or(1, |a| a.clusters.len())),
+        mean_followed: per(&|r| r.assignment.as_ref().map_or(1, |a| a.targets.len())),
+    })
 }
 
 /// Repeat one decision: the solution (the same every time: seeded) and
@@ -256,12 +314,21 @@ fn planner(args: PlannerBenchArgs) -> Result<()> {
         }
         rows.extend(group(n, h, &args, &cfg));
     }
+    if !args.json {
+        eprintln!("bench planner: several targets …");
+    }
+    // The two scenarios, then the nine-UAV one with 1 … 5 of its targets.
+    let mut multi = vec![multi_row("multi-5uav-3tgt.toml", MULTI_5_3, 3, 150)?];
+    for m in 1..=5 {
+        multi.push(multi_row("multi-9uav-5tgt.toml", MULTI_9_5, m, 150)?);
+    }
     let report = Report {
         variants: args.variants,
         beam_rule: cfg.beam_rule,
         pso_particles: cfg.pso_particles,
         pso_iterations: cfg.pso_iterations,
         rows,
+        multi,
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -313,6 +380,30 @@ fn table(r: &Report) -> String {
             pct(row.gap_max_pct),
             row.time_vs_dp,
             row.objective_vs_dp
+        );
+    }
+    let _ = writeln!(
+        o,
+        "\nseveral targets: one agent's decision (clusters, assignment, dp), every step of a \
+         150-step in-process run, all agents"
+    );
+    let _ = writeln!(
+        o,
+        "{:>16} {:>3} {:>3} {:>9} {:>11} {:>11} {:>9} {:>9}",
+        "scenario", "n", "m", "decisions", "median_us", "p99_us", "clusters", "followed"
+    );
+    for row in &r.multi {
+        let _ = writeln!(
+            o,
+            "{:>16} {:>3} {:>3} {:>9} {:>11.0} {:>11.0} {:>9.2} {:>9.2}",
+            row.scenario,
+            row.n,
+            row.m,
+            row.decisions,
+            row.median_us,
+            row.p99_us,
+            row.mean_clusters,
+            row.mean_followed
         );
     }
     o

@@ -302,7 +302,7 @@ impl Dp {
                     let mut links = node.links;
                     links[t] = s;
                     sc.next.push(Node {
-                        cost: node.cost + prob.weigh(track, prob.stage_energy(s)),
+                        cost: node.cost + prob.weigh(track, prob.stage_energy(r, t, s)),
                         trace: track,
                         links,
                     });
@@ -476,7 +476,7 @@ impl<'a> Suffix<'a> {
             self.cand.states[(t + 1) * n..(t + 2) * n].copy_from_slice(&self.cur);
             let eff = prob.effective_links(self.rollout, t, plan.links[t]);
             track += prob.stage(self.rollout, t, eff, &mut self.work);
-            energy += prob.stage_energy(eff);
+            energy += prob.stage_energy(self.rollout, t, eff);
             self.cand.covs[(t + 1) * m..(t + 2) * m].copy_from_slice(&self.work[..m]);
             self.cand.track[t + 1] = track;
             self.cand.energy[t + 1] = energy;

@@ -223,6 +223,7 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
         horizon,
         p: [0.2, 0.1, 0.3, 0.5][(variant % 4) as usize],
         link_cost: 0.25,
+        link_cost_per_m: None,
         r_comm: 2000.0,
         available: all & !1,
         peer_plans: Vec::new(),

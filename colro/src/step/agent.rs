@@ -182,14 +182,30 @@ impl Agent {
         self.settings.launch.mode
     }
 
-    fn link_cost(&self) -> f64 {
-        self.settings.launch.planner.link_cost
+    /// linkcost(i, j) per message to a peer at `peer`: the constant, or
+    /// φ·distance (eq. 14) at this step's positions.
+    fn link_cost(&self, peer: Vec2) -> f64 {
+        let p = &self.settings.launch.planner;
+        match p.link_cost_per_m {
+            None => p.link_cost,
+            Some(phi) => phi * (peer - self.me.position).norm(),
+        }
+    }
+
+    /// The cheapest message this UAV could send: what it must be able to pay
+    /// to request links at all (with φ·distance, any battery left).
+    fn least_cost(&self) -> f64 {
+        let p = &self.settings.launch.planner;
+        match p.link_cost_per_m {
+            None => p.link_cost,
+            Some(_) => f64::MIN_POSITIVE,
+        }
     }
 
     /// A UAV can take part in a link only if it can pay for its message;
     /// the centralized benchmark ignores energy.
     fn can_pay(&self, energy: f64) -> bool {
-        self.mode() == Mode::Centralized || energy >= self.link_cost()
+        self.mode() == Mode::Centralized || energy >= self.least_cost()
     }
 
     fn all_peers(&self) -> u64 {
@@ -287,7 +303,9 @@ impl Agent {
             };
             let in_range = self.mode() == Mode::Centralized
                 || (b.position - self.me.position).norm() <= self.settings.launch.uav.r_comm;
-            if requested && in_range && self.can_pay(self.energy) && self.can_pay(b.energy_left) {
+            let cost = self.link_cost(b.position);
+            let pays = |e: f64| self.can_pay(e) && (self.mode() == Mode::Centralized || e >= cost);
+            if requested && in_range && pays(self.energy) && pays(b.energy_left) {
                 active |= 1 << j;
             }
         }
@@ -342,7 +360,14 @@ impl Agent {
             .filter(|j| self.links.active >> j & 1 == 1)
             .collect();
         self.sent = to.len() as u64;
-        self.energy -= self.link_cost() * to.len() as f64;
+        let spent: f64 = match self.settings.launch.planner.link_cost_per_m {
+            None => self.link_cost(self.me.position) * to.len() as f64,
+            Some(_) => to
+                .iter()
+                .map(|&j| self.link_cost(self.peers[j].position))
+                .sum(),
+        };
+        self.energy -= spent;
         if self.mode() != Mode::Centralized {
             self.energy = self.energy.max(0.0);
         }
@@ -495,6 +520,7 @@ impl Agent {
             horizon: l.planner.horizon,
             p,
             link_cost: l.planner.link_cost,
+            link_cost_per_m: l.planner.link_cost_per_m,
             r_comm,
             available,
             // Several targets: the swarm splits, and each peer is rolled out
@@ -930,5 +956,50 @@ pub(crate) mod tests {
         // The own fix and peer 1's share.
         assert_eq!(rec.fused.len(), 2);
         assert!(rec.fused.iter().all(|f| f.sender != 2));
+    }
+
+    #[test]
+    fn a_message_costs_phi_times_the_distance() {
+        // φ = 0.01 per metre (eq. 14); agent 0 at (-100, 0), peer 1 at
+        // (-100, 50) (50 m: 0.5 per message), peer 2 at (-100, -150) (150 m:
+        // 1.5 per message). Under "either" agent 0's requests make both links.
+        let sets: Vec<String> = [
+            "planner.link-cost-per-m=0.01",
+            "planner.link-rule=\"either\"",
+        ]
+        .map(String::from)
+        .to_vec();
+        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let mut a = Agent::new(&s, 0, 1);
+        a.requests = 0b110;
+        let beacons = [
+            None,
+            Some(beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0)),
+            Some(beacon_of(2, Vec2::new(-100.0, -150.0), 1000.0, 0)),
+        ];
+        let sim = TargetSim::new(&s, 1);
+        assert_eq!(
+            a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+                .active,
+            0b110
+        );
+        let (_, to) = a.outgoing();
+        assert_eq!(to, vec![1, 2]);
+        assert!(
+            (a.energy - (1000.0 - 0.5 - 1.5)).abs() < 1e-12,
+            "{}",
+            a.energy
+        );
+        // A peer with 1.0 left can pay the 0.5 message but not the 1.5 one.
+        let beacons = [
+            None,
+            Some(beacon_of(1, Vec2::new(-100.0, 50.0), 1.0, 0)),
+            Some(beacon_of(2, Vec2::new(-100.0, -150.0), 1.0, 0)),
+        ];
+        a.requests = 0b110;
+        assert_eq!(
+            a.links(1, sim.sense(0, a.me.position), &beacons).active,
+            0b010
+        );
     }
 }
