@@ -208,3 +208,50 @@ fn bad_multi_target_input_fails_before_anything_starts() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("at most 16"), "{err}");
 }
+
+#[test]
+fn studies_run_multi_target_files() {
+    // Monte Carlo and sweep take several targets: short runs, both solvers.
+    let dir = fresh_dir("multi-studies");
+    let mc = dir.join("mc");
+    let o = colro(&[
+        "monte-carlo",
+        LAUNCH,
+        "--runs",
+        "2",
+        "--set",
+        "steps=20",
+        "--out",
+        mc.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_ok(&o);
+    let runs = fs::read_to_string(mc.join("runs.csv")).unwrap();
+    // A header and two runs per solver.
+    assert_eq!(runs.lines().count(), 1 + 2 * 2, "{runs}");
+    let sw = dir.join("sweep");
+    let o = colro(&[
+        "sweep",
+        LAUNCH,
+        "--p",
+        "0.05,0.5",
+        "--seeds",
+        "1",
+        "--set",
+        "steps=20",
+        "--out",
+        sw.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    assert!(sw.join("sweep.json").exists());
+    // And no-comm: no message, every target still followed by someone.
+    let nc = run(
+        "multi-nocomm",
+        &["--in-process", "--mode", "no-comm", "--set", "steps=20"],
+    );
+    let s = summary(&nc);
+    assert_eq!(s["totals"]["messages_sent"].as_u64(), Some(0));
+    for t in s["targets"].as_array().unwrap() {
+        assert!(!t["followed_by"].as_array().unwrap().is_empty(), "{t}");
+    }
+}
