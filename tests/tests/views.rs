@@ -183,6 +183,146 @@ fn plot_of_a_monte_carlo_directory_draws_the_error_distribution() {
     );
 }
 
+/// How many pixels of the PNG at `path` are exactly `rgb`.
+fn pixels_of(path: &Path, rgb: [u8; 3]) -> usize {
+    let bytes = fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().expect("fits in memory")];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf[..info.buffer_size()]
+        .chunks_exact(3)
+        .filter(|c| *c == rgb)
+        .count()
+}
+
+/// The multi-target figures (Figs. 7–12 of paper III-B): a short run of
+/// the five-UAV, three-target scenario against its centralized baseline
+/// gets them, besides the per-run figures; a single-target run does not.
+#[test]
+fn plot_of_a_multi_target_run_draws_the_assignment_figures() {
+    let dir = fresh_dir("plot-multi");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "run",
+            "launch/multi-5uav-3tgt.toml",
+            "--in-process",
+            "--quiet",
+            "--set",
+            STEPS,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        assert_ok(&colro(&args));
+        out
+    };
+    let ours = run("colro", &[]);
+    let base = run("central", &["--mode", "centralized"]);
+    let figs = dir.join("figs");
+    let o = colro(&[
+        "plot",
+        ours.to_str().unwrap(),
+        "--baseline",
+        base.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    let multi = [
+        "multi-trajectories.png",
+        "multi-error-target-0.png",
+        "multi-error-target-1.png",
+        "multi-error-target-2.png",
+        "multi-communication.png",
+    ];
+    for name in multi
+        .iter()
+        .chain(&["trajectories.png", "communication.png"])
+    {
+        assert_figure(&figs.join(name));
+        assert!(
+            stdout(&o).contains(name),
+            "{name} not listed:\n{}",
+            stdout(&o)
+        );
+    }
+    // One colour per target (the first three of the palette) on the map.
+    let map = figs.join("multi-trajectories.png");
+    for rgb in [[31, 119, 180], [255, 127, 14], [44, 160, 44]] {
+        let n = pixels_of(&map, rgb);
+        assert!(n > 200, "{}: colour {rgb:?} on {n} pixels", map.display());
+    }
+    // No target 3 in a three-target run.
+    assert!(!figs.join("multi-error-target-3.png").exists());
+
+    // Without a baseline the figures are drawn all the same, less the
+    // baseline's black reference curve.
+    let alone = dir.join("alone");
+    let o = colro(&[
+        "plot",
+        ours.to_str().unwrap(),
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    for name in multi {
+        assert_figure(&alone.join(name));
+    }
+    for name in &multi[1..] {
+        let (with, without) = (
+            pixels_of(&figs.join(name), [0, 0, 0]),
+            pixels_of(&alone.join(name), [0, 0, 0]),
+        );
+        assert!(
+            with > without + 300,
+            "{name}: {with} black pixels with the baseline, {without} without"
+        );
+    }
+
+    // Without summary.json the cost per step comes from the traces'
+    // energy_left: the same figure.
+    fs::remove_file(ours.join("summary.json")).unwrap();
+    let traces = dir.join("traces");
+    assert_ok(&colro(&[
+        "plot",
+        ours.to_str().unwrap(),
+        "--out",
+        traces.to_str().unwrap(),
+    ]));
+    assert!(
+        fs::read(traces.join("multi-communication.png")).unwrap()
+            == fs::read(alone.join("multi-communication.png")).unwrap(),
+        "the cost per step from the traces differs from summary.json's"
+    );
+
+    // A single-target run gets its usual figures and none of these.
+    let single = short_run("plot-single", &[]);
+    let out = single.parent().unwrap().join("figs");
+    let o = colro(&[
+        "plot",
+        single.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    assert!(!stdout(&o).contains("multi-"), "{}", stdout(&o));
+    let mut names: Vec<String> = fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "communication.png",
+            "error-target-0.png",
+            "links.png",
+            "trajectories.png"
+        ]
+    );
+}
+
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
 }

@@ -5,6 +5,7 @@
 //! crate writes the file. No external tools, no system fonts.
 
 mod canvas;
+mod multi_figs;
 mod run_figs;
 mod study;
 mod text;

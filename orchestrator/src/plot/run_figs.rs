@@ -16,12 +16,12 @@ use crate::inspect::{RunData, estimate_error};
 
 /// Chart margins and label areas, px (shared so that the plotting area's
 /// size is known before the chart is built: see `trajectories`).
-const MARGIN: u32 = 20;
+pub(super) const MARGIN: u32 = 20;
 
 /// (time or x, value) points of one line.
 type Series = Vec<(f64, f64)>;
-const X_LABELS: u32 = 60;
-const Y_LABELS: u32 = 90;
+pub(super) const X_LABELS: u32 = 60;
+pub(super) const Y_LABELS: u32 = 90;
 
 pub fn all(data: &RunData, base: Option<&RunData>, out: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
@@ -41,11 +41,15 @@ pub fn all(data: &RunData, base: Option<&RunData>, out: &Path) -> Result<Vec<Pat
     let p = out.join("communication.png");
     render(&p, |root| communication(root, data, base))?;
     written.push(p);
+    // Several targets: the assignment's figures too (none for one target).
+    if super::multi_figs::applies(data) {
+        written.extend(super::multi_figs::all(data, base, out)?);
+    }
     Ok(written)
 }
 
 /// The scenario line under every title: what was run.
-fn subtitle(d: &RunData) -> String {
+pub(super) fn subtitle(d: &RunData) -> String {
     let l = &d.settings.launch;
     format!(
         "{} · {} · seed {} · {} UAVs · {} steps",
@@ -58,7 +62,7 @@ fn subtitle(d: &RunData) -> String {
 }
 
 /// The subtitle of a figure that overlays `base`: which run it is.
-fn subtitle_with(d: &RunData, base: Option<&RunData>) -> String {
+pub(super) fn subtitle_with(d: &RunData, base: Option<&RunData>) -> String {
     match base {
         Some(b) => format!(
             "{} · baseline {} ({}, seed {})",
@@ -73,7 +77,7 @@ fn subtitle_with(d: &RunData, base: Option<&RunData>) -> String {
 
 /// Draw a two-line title (the figure's claim, then the run) and return the
 /// area below it.
-fn titled<'a>(root: &Area<'a>, title: &str, sub: &str) -> Result<Area<'a>> {
+pub(super) fn titled<'a>(root: &Area<'a>, title: &str, sub: &str) -> Result<Area<'a>> {
     let area = root.titled(title, title_font()).map_err(draw_err)?;
     area.titled(sub, note_font()).map_err(draw_err)
 }

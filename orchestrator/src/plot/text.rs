@@ -27,7 +27,7 @@ fn font() -> &'static FontRef<'static> {
 
 /// Width of `text` at `size` px as plotters estimates it (advances plus
 /// kerning) and the height it reserves for a line (size / 1.24).
-fn layout(text: &str, size: f32) -> (f32, f32) {
+pub(super) fn layout(text: &str, size: f32) -> (f32, f32) {
     let f = font().as_scaled(PxScale::from(size));
     let mut w = 0.0;
     let mut prev = None;

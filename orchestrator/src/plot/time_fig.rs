@@ -92,7 +92,7 @@ fn quarter_lines(
 
 /// 1, 2, 5 × powers of ten inside `(lo, hi)`: log-axis ticks (plotters'
 /// own label only the powers of ten).
-fn log_ticks((lo, hi): (f64, f64)) -> Vec<f64> {
+pub(super) fn log_ticks((lo, hi): (f64, f64)) -> Vec<f64> {
     let mut out = Vec::new();
     let mut decade = 10f64.powf(lo.log10().floor());
     while decade <= hi {
