@@ -159,6 +159,7 @@ pub struct AssignmentRecord {
     pub held: Vec<u32>,
     /// Peers the planner rolled out by the plan they announced (their
     /// beacon's centroid); the others fly toward this UAV's centroid.
+    #[serde(default)]
     pub peer_plans: Vec<u32>,
 }
 
