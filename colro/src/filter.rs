@@ -640,4 +640,99 @@ mod tests {
             Err(FilterError::NotSpd)
         );
     }
+
+    #[test]
+    fn the_symmetry_tolerance_scales_with_r() {
+        // Entries ~100: the tolerance is 1e-9 · 100 = 1e-7. An asymmetry of
+        // 1e-8 is round-off and accepted; one of 1e-6 is not. R is positive
+        // definite either way (100·100 − 10² > 0).
+        let z = Vec2::new(1.0, 2.0);
+        let inside = Mat2::new(100.0, 10.0, 10.0 + 1e-8, 100.0);
+        assert_eq!(validate_measurement(&z, &inside), Ok(()));
+        let outside = Mat2::new(100.0, 10.0, 10.0 + 1e-6, 100.0);
+        assert_eq!(validate_measurement(&z, &outside), Err(FilterError::NotSpd));
+    }
+
+    #[test]
+    fn a_singular_r_is_rejected() {
+        // r00 > 0 but det = 0: positive semi-definite, not definite.
+        // diag(1, 0): det = 1·0 − 0 = 0; [[1, 1], [1, 1]]: det = 1 − 1 = 0.
+        let z = Vec2::new(1.0, 2.0);
+        for r in [Mat2::new(1.0, 0.0, 0.0, 0.0), Mat2::new(1.0, 1.0, 1.0, 1.0)] {
+            assert_eq!(
+                validate_measurement(&z, &r),
+                Err(FilterError::NotSpd),
+                "{r}"
+            );
+        }
+    }
+
+    #[test]
+    fn is_spd_reads_both_triangles() {
+        // The identity with P[0,1] = 0.5 only: the lower triangle is the
+        // identity's (SPD), but P is not symmetric, so not SPD.
+        let mut p = Cov::identity();
+        p[(0, 1)] = 0.5;
+        assert!(!is_spd(&p));
+        // A NaN above the diagonal only: Cholesky never reads it, the
+        // symmetry check must (NaN matches only NaN).
+        let mut p = Cov::identity();
+        p[(0, 1)] = f64::NAN;
+        assert!(!is_spd(&p));
+        // NaN on both sides passes the symmetry check but not Cholesky's
+        // pivot test (pivot 1 is 1 − NaN² = NaN).
+        p[(1, 0)] = f64::NAN;
+        assert!(!is_spd(&p));
+    }
+
+    #[test]
+    fn a_bad_last_pivot_is_not_positive_definite() {
+        // Diagonal matrices: the pivots are the diagonal entries. With the
+        // last one −1 (indefinite) or 0 (singular) every earlier pivot is 1,
+        // so only the last one's test can reject.
+        let mut indefinite = Cov::identity();
+        indefinite[(5, 5)] = -1.0;
+        assert!(!is_spd(&indefinite));
+        assert!(cholesky_leading(&indefinite, NX).is_none());
+        // The first five states alone are fine.
+        assert!(cholesky_leading(&indefinite, 5).is_some());
+        // The repair must see it (row 5 is not zero, so not degenerate) and
+        // lift the −1 to the floor 1e-9 · max(1, 4/6) = 1e-9.
+        let mut p = indefinite;
+        assert!(repair_spd(&mut p));
+        assert!(is_spd(&p));
+        assert!((p[(5, 5)] - 1e-9).abs() < 1e-15, "{}", p[(5, 5)]);
+        let mut singular = Cov::identity();
+        singular[(5, 5)] = 0.0;
+        assert!(!is_spd(&singular));
+        // NEES over the 6 states is undefined (NaN), over the first 5 it is
+        // |e|² = 1 for e = (1, 0, 0, 0, 0, 1).
+        let g = Gaussian {
+            mean: State::from([1.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+            cov: singular,
+        };
+        assert!(nees(&g, &State::zeros(), NX).is_nan());
+        assert_eq!(nees(&g, &State::zeros(), 5), 1.0);
+    }
+
+    #[test]
+    fn the_repair_floor_scales_with_the_trace() {
+        // Every variance 1e4 (trace 6e4, trace/6 = 1e4), and the top block
+        // [[1e4, 1e4 + 0.01], [1e4 + 0.01, 1e4]]: eigenvalues 2e4 + 0.01 and
+        // −0.01 (eigenvector (1, −1)/√2), the other four 1e4. The repair
+        // lifts −0.01 to 1e-9 · max(1, 1e4) = 1e-5 and keeps the rest, so
+        // the smallest eigenvalue afterwards is 1e-5. Round-off in entries
+        // of 2e4 is ~1e-12, far below the 1e-5 · 1e-3 allowed here.
+        let mut p = Cov::identity() * 1e4;
+        p[(0, 1)] = 1e4 + 0.01;
+        p[(1, 0)] = 1e4 + 0.01;
+        assert!(!is_spd(&p));
+        assert!(repair_spd(&mut p));
+        assert!(is_spd(&p));
+        let eig = p.symmetric_eigen().eigenvalues;
+        let min = eig.min();
+        assert!((min - 1e-5).abs() < 1e-8, "smallest eigenvalue {min}");
+        // The largest is untouched: 2e4 + 0.01.
+        assert!((eig.max() - (2e4 + 0.01)).abs() < 1e-8, "{}", eig.max());
+    }
 }

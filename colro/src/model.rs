@@ -302,6 +302,63 @@ mod tests {
         }
     }
 
+    // The launch file's model reaches the filter through `Motion`: its Q must
+    // be the wrapped model's. Same hand matrices as above: Ca with q = 2 at
+    // T = 1 has per-axis Q = [[1/10, 1/4, 1/3], [1/4, 2/3, 1], [1/3, 1, 2]];
+    // Cv with q = 3 at T = 1/2 has per-axis Q = [[1/8, 3/8], [3/8, 3/2]] and
+    // zero acceleration rows and columns.
+    #[rustfmt::skip]
+    #[test]
+    fn motion_dispatches_process_noise_to_its_model() {
+        let t3 = 1.0 / 3.0;
+        let ca = Motion::Ca(ConstantAcceleration { q: 2.0 });
+        assert_entrywise(&ca.process_noise(1.0), [
+            [0.1,  0.0,  0.25,     0.0,      t3,  0.0],
+            [0.0,  0.1,  0.0,      0.25,     0.0, t3 ],
+            [0.25, 0.0,  2.0 * t3, 0.0,      1.0, 0.0],
+            [0.0,  0.25, 0.0,      2.0 * t3, 0.0, 1.0],
+            [t3,   0.0,  1.0,      0.0,      2.0, 0.0],
+            [0.0,  t3,   0.0,      1.0,      0.0, 2.0],
+        ], "Motion::Ca Q(T=1)");
+        let cv = Motion::Cv(ConstantVelocity { q: 3.0 });
+        assert_entrywise(&cv.process_noise(0.5), [
+            [0.125, 0.0,   0.375, 0.0,   0.0, 0.0],
+            [0.0,   0.125, 0.0,   0.375, 0.0, 0.0],
+            [0.375, 0.0,   1.5,   0.0,   0.0, 0.0],
+            [0.0,   0.375, 0.0,   1.5,   0.0, 0.0],
+            [0.0; 6],
+            [0.0; 6],
+        ], "Motion::Cv Q(T=1/2)");
+        // And F through the enum likewise: Cv at T = 1/2 per axis
+        // [[1, 1/2, 0], [0, 1, 0], [0, 0, 0]].
+        assert_entrywise(&cv.transition(0.5), [
+            [1.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.5, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+            [0.0; 6],
+            [0.0; 6],
+        ], "Motion::Cv F(T=1/2)");
+    }
+
+    // A small Q is still a real one: Ca with q = 1e-7 at T = 1 has per-axis
+    // diagonal q·(1/20, 1/3, 1) = (5e-9, 3.3e-8, 1e-7), so the largest
+    // diagonal entry is 1e-7 and the round-off tolerance 1e-12·1e-7 = 1e-19.
+    // The first pivot is 5e-9, far above it: no direction may be dropped, and
+    // Q is positive definite (q > 0, T > 0), so L Lᵀ must give Q back to
+    // round-off and every pivot L[j,j] must be positive.
+    #[test]
+    fn psd_factor_keeps_every_direction_of_a_small_q() {
+        let q = ConstantAcceleration { q: 1e-7 }.process_noise(1.0);
+        let l = psd_factor(&q);
+        for j in 0..NX {
+            assert!(l[(j, j)] > 0.0, "pivot {j} dropped");
+        }
+        // L[0,0] = √(5e-9) exactly the position variance's root.
+        assert!(close(l[(0, 0)], 5e-9f64.sqrt()));
+        assert!((l * l.transpose() - q).abs().max() <= 1e-12 * 1e-7);
+    }
+
     #[test]
     fn q_is_symmetric_psd() {
         let models = [

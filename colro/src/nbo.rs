@@ -538,4 +538,131 @@ pub(crate) mod tests {
         assert!((prob.stage_energy(&r, 0, 0b100) - 0.2).abs() < 1e-15);
         assert_eq!(prob.stage_energy(&r, 0, 0), 0.0);
     }
+
+    #[test]
+    fn shifted_drops_step_zero_and_repeats_the_last() {
+        // Horizon 4, step t with links t + 1 and offset (t, −t). The next
+        // decision's plan is the old steps 1, 2, 3, then step 3 again; steps
+        // at and beyond the horizon are left as they were.
+        let mut plan = Plan::empty();
+        for t in 0..MAX_HORIZON {
+            plan.links[t] = t as u64 + 1;
+            plan.offsets[t] = Vec2::new(t as f64, -(t as f64));
+        }
+        let s = plan.shifted(4);
+        assert_eq!(s.links[..4], [2, 3, 4, 4]);
+        let want = [(1.0, -1.0), (2.0, -2.0), (3.0, -3.0), (3.0, -3.0)];
+        for (t, &(x, y)) in want.iter().enumerate() {
+            assert_eq!(s.offsets[t], Vec2::new(x, y), "t = {t}");
+        }
+        assert_eq!(s.links[4..], plan.links[4..]);
+        assert_eq!(s.offsets[4..], plan.offsets[4..]);
+        // Horizon 2: step 1 moves to step 0 and stays at step 1.
+        let s = plan.shifted(2);
+        assert_eq!(s.links[..2], [2, 2]);
+        assert_eq!(s.offsets[0], Vec2::new(1.0, -1.0));
+        // Horizon 1: nothing to drop.
+        assert_eq!(plan.shifted(1), plan);
+    }
+
+    #[test]
+    fn the_reference_centroid_is_the_weighted_mean_of_the_targets() {
+        // Two targets, no acceleration, under F of T = 1 (p' = p + v):
+        // A at (0, 0) moving (10, 0), B at (100, 50) moving (0, −10).
+        // Step 0 (k+1): A at (10, 0), B at (100, 40); midpoint (55, 20),
+        // mean velocity (5, −5). Step 1 (k+2): A at (20, 0), B at (100, 30);
+        // midpoint (60, 15). Weights 1 and 1 (sum 2) or ½ and ½ (sum 1) give
+        // the same weighted mean.
+        let mut prob = three_uav_problem(0.2);
+        prob.horizon = 2;
+        let a = State::from([0.0, 0.0, 10.0, 0.0, 0.0, 0.0]);
+        let b = State::from([100.0, 50.0, 0.0, -10.0, 0.0, 0.0]);
+        for w in [1.0, 0.5] {
+            let cov = prob.beliefs[0].cov;
+            prob.beliefs = vec![
+                TargetBelief {
+                    mean: a,
+                    cov,
+                    weight: w,
+                },
+                TargetBelief {
+                    mean: b,
+                    cov,
+                    weight: w,
+                },
+            ];
+            let r = prob.rollout(&Plan::empty());
+            assert_eq!(r.centroid[0], Vec2::new(55.0, 20.0), "w = {w}");
+            assert_eq!(r.centroid_velocity[0], Vec2::new(5.0, -5.0), "w = {w}");
+            assert_eq!(r.centroid[1], Vec2::new(60.0, 15.0), "w = {w}");
+            assert_eq!(r.centroid_velocity[1], Vec2::new(5.0, -5.0), "w = {w}");
+        }
+    }
+
+    #[test]
+    fn r_comm_is_the_distance_between_the_two_uavs() {
+        // i far from the origin at (1000, 0); peer 1 at (1010, 0), 10 m
+        // away; peer 2 at (1000, 150), 150 m away; r_comm 100 m. Only the
+        // link to 1 is effective (|p_1 + p_i| = 2010 m would reject both).
+        let mut prob = three_uav_problem(0.2);
+        prob.r_comm = 100.0;
+        let mut r = Rollout::zeroed();
+        r.positions[0][0] = Vec2::new(1000.0, 0.0);
+        r.positions[0][1] = Vec2::new(1010.0, 0.0);
+        r.positions[0][2] = Vec2::new(1000.0, 150.0);
+        assert_eq!(prob.effective_links(&r, 0, 0b110), 0b010);
+        // Seen from peer 1 (at 1010, 0): i is 10 m away, peer 2 is
+        // √(10² + 150²) ≈ 150.3 m away.
+        prob.me = 1;
+        prob.available = 0b101;
+        assert_eq!(prob.effective_links(&r, 0, 0b101), 0b001);
+        // r_comm 200 m: both links from i.
+        prob.me = 0;
+        prob.available = 0b110;
+        prob.r_comm = 200.0;
+        assert_eq!(prob.effective_links(&r, 0, 0b110), 0b110);
+    }
+
+    #[test]
+    fn f_track_is_the_weight_times_the_position_trace() {
+        // F = I and Q = 0: the prediction leaves P as it is; a sensing range
+        // of 1 m with every UAV ≥ 1000 m from the target: no fix. So the
+        // stage's posterior is the prior P = diag(4, 9, 1, 1, 1, 1), its
+        // position trace 4 + 9 = 13, and with weight ½ f̃track = 6.5.
+        let mut prob = three_uav_problem(0.2);
+        prob.f = Cov::identity();
+        prob.q = Cov::zeros();
+        prob.sensor.max_range = Some(1.0);
+        prob.horizon = 1;
+        let cov = Cov::from_diagonal(&State::from([4.0, 9.0, 1.0, 1.0, 1.0, 1.0]));
+        prob.beliefs = vec![TargetBelief {
+            mean: State::zeros(),
+            cov,
+            weight: 0.5,
+        }];
+        let mut r = Rollout::zeroed();
+        r.positions[0][0] = Vec2::new(1000.0, 0.0);
+        r.positions[0][1] = Vec2::new(0.0, 1000.0);
+        r.positions[0][2] = Vec2::new(-1000.0, 0.0);
+        let mut covs = prob.initial_covs();
+        assert_eq!(prob.stage(&r, 0, 0, &mut covs), 6.5);
+        assert_eq!(covs[0], cov);
+        assert_eq!(prob.stage_track(&[cov]), 6.5);
+        // The objective over the one stage: p · 6.5 = 0.2 · 6.5 = 1.3, no
+        // energy (no link).
+        let e = prob.evaluate_on(&r, &Plan::empty());
+        assert_eq!((e.track, e.energy), (6.5, 0.0));
+        assert!((e.objective - 1.3).abs() < 1e-15);
+        // Two targets, weights ½ and ¼, traces 13 and 2 + 2 = 4:
+        // 6.5 + 1 = 7.5.
+        let small = Cov::from_diagonal(&State::from([2.0, 2.0, 1.0, 1.0, 1.0, 1.0]));
+        prob.beliefs.push(TargetBelief {
+            mean: State::zeros(),
+            cov: small,
+            weight: 0.25,
+        });
+        assert_eq!(prob.stage_track(&[cov, small]), 7.5);
+        let mut covs = prob.initial_covs();
+        assert_eq!(prob.stage(&r, 0, 0, &mut covs), 7.5);
+    }
 }

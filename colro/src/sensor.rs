@@ -417,4 +417,77 @@ mod tests {
         standard_normal(&mut b);
         assert_eq!(standard_normal(&mut a), standard_normal(&mut b));
     }
+
+    #[test]
+    fn a_singular_spread_falls_back_to_r_at_the_mean() {
+        // [[1, 1], [1, 1]]: a = 1 > 0 but det = 1·1 − 1·1 = 0 exactly, so
+        // no square root to spread the points with.
+        let m = SensorModel::default();
+        let singular = Mat2::new(1.0, 1.0, 1.0, 1.0);
+        assert_eq!(m.spread(&singular), Spread::default());
+        let (s, t) = (Vec2::new(4.0, -1.0), Vec2::new(30.0, 5.0));
+        assert_eq!(m.fusion_covariance(s, t, &singular), m.covariance(s, t));
+    }
+
+    #[test]
+    fn points_near_the_sensor_keep_their_own_bearing() {
+        // The sensor 0.5 m below the mean (well inside r0 = 10 m) and a tiny
+        // spread 1e-8·I (cubature points within √2·1e-4 m of the mean): all
+        // eight points see the target along +y, at |d|² ≈ 0.25 < r0², so
+        // ρ = r0² = 100 for each. Per point R = σθ²ρ I + (ηr² − σθ²)ρ u uᵀ
+        // with u ≈ (0, 1), hence E[R] ≈ diag(100 σθ², 100 ηr²); |u_x| ≤
+        // 1.5e-4/0.5 makes the error ≤ 100·(ηr² − σθ²)·1e-7, relative
+        // below 1e-6 of 100 σθ² ≈ 0.0987.
+        let m = SensorModel::default();
+        let (vr, vc) = (m.eta_r.powi(2), m.sigma_theta.powi(2));
+        let mean = Vec2::new(20.0, 30.0);
+        let sensor = mean - Vec2::new(0.0, 0.5);
+        let e = m.fusion_covariance(sensor, mean, &(Mat2::identity() * 1e-8));
+        let want = Mat2::new(100.0 * vc, 0.0, 0.0, 100.0 * vr);
+        assert!((e - want).abs().max() <= 1e-6 * 100.0 * vc, "{e} vs {want}");
+    }
+
+    #[test]
+    fn a_cubature_point_exactly_on_the_sensor_takes_the_bearing_x() {
+        // Spread I: √I = I (sd = 1, k = 1/√4 = ½, columns (1, 0), (0, 1)),
+        // offsets (√2, 0), (0, √2), (1, 1), (1, −1), each with both signs.
+        // Mean 0 and sensor (√2, 0): d = mean − sensor ± offset gives
+        //   (0, 0) [exactly on the sensor], (−2√2, 0),
+        //   (−√2, ±√2), (1 − √2, ±1), (−1 − √2, ±1) (the last four: offsets
+        //   ±(1, 1), ±(1, −1)).
+        // Every |d| ≤ 2√2 < r0 = 10, so ρ = r0² = 100 for all eight and
+        // E[R] = 100 σθ² I + 100 (ηr² − σθ²) · ⅛ Σ u uᵀ. The point on the
+        // sensor counts as bearing +x (u uᵀ = diag(1, 0)); (−2√2, 0) as −x,
+        // the same. The pairs (−√2, ±√2) give u_y² = ½ each and cross
+        // terms ∓½; (1 − √2, ±1): |d|² = 4 − 2√2, u_y² = 1/(4 − 2√2);
+        // (−1 − √2, ±1): |d|² = 4 + 2√2, u_y² = 1/(4 + 2√2); cross terms
+        // cancel in each ± pair. Σ u_y² = 1 + 2/(4 − 2√2) + 2/(4 + 2√2) =
+        // 1 + 2·8/(16 − 8) = 3, Σ u_x² = 8 − 3 = 5, Σ u_x u_y = 0. So
+        // E[R] = diag(100 σθ² + 62.5 (ηr² − σθ²), 100 σθ² + 37.5 (ηr² − σθ²)).
+        let m = SensorModel::default();
+        let (vr, vc) = (m.eta_r.powi(2), m.sigma_theta.powi(2));
+        let sensor = Vec2::new(std::f64::consts::SQRT_2, 0.0);
+        let e = m.fusion_covariance(sensor, Vec2::zeros(), &Mat2::identity());
+        let want = Mat2::new(
+            100.0 * vc + 62.5 * (vr - vc),
+            0.0,
+            0.0,
+            100.0 * vc + 37.5 * (vr - vc),
+        );
+        assert!((e - want).abs().max() <= 1e-12, "{e} vs {want}");
+    }
+
+    #[test]
+    fn range_is_measured_from_the_sensor() {
+        // Sensor at (100, 0), range 10 m: (105, 0) is 5 m away, inside;
+        // (115, 0) is 15 m away, outside; (100, 10) is exactly 10 m, inside.
+        let m = SensorModel {
+            max_range: Some(10.0),
+            ..SensorModel::default()
+        };
+        let s = Vec2::new(100.0, 0.0);
+        assert!(m.in_range(s, Vec2::new(105.0, 0.0)));
+        assert!(m.in_range(s, Vec2::new(100.0, 10.0)));
+        assert!(!m.in_range(s, Vec2::new(115.0, 0.0)));
+    }
 }

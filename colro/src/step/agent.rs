@@ -1002,4 +1002,195 @@ pub(crate) mod tests {
             0b010
         );
     }
+
+    /// Agent `id` in `colro` mode under `sets`, having requested `requests`
+    /// for step 0, given `beacons` for step 0 (its own slot ignored).
+    fn colro_links_as(
+        id: usize,
+        sets: &[&str],
+        requests: u64,
+        beacons: &[Option<Beacon>],
+    ) -> (Agent, LinkState) {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        assert_eq!(s.launch.mode, Mode::Colro);
+        let mut a = Agent::new(&s, id, 1);
+        a.requests = requests;
+        let sim = TargetSim::new(&s, 1);
+        let links = a.links(0, sim.sense(id, a.me.position), beacons);
+        (a, links)
+    }
+
+    #[test]
+    fn a_uav_that_cannot_pay_beacons_no_requests() {
+        // Link cost 0.5 per message (the default); a battery of 0.4 cannot
+        // pay one, so whatever was planned, the beacon requests nobody.
+        let sets: Vec<String> = vec!["uav.battery=0.4".into()];
+        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let mut a = Agent::new(&s, 1, 1);
+        a.requests = 0b101;
+        assert_eq!(a.beacon(0).requests, 0);
+        // With the default battery the same plan is announced.
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let mut a = Agent::new(&s, 1, 1);
+        a.requests = 0b101;
+        assert_eq!(a.beacon(0).requests, 0b101);
+    }
+
+    #[test]
+    fn a_gap_after_a_nonzero_step_predicts_the_missed_steps_only() {
+        // Last processed step 5, next 8: three predictions (not 5 + 8), then
+        // 8 → 9: one.
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let sim = TargetSim::new(&s, 1);
+        let none: Vec<Option<Beacon>> = vec![None; 3];
+        let mut a = Agent::new(&s, 0, 1);
+        let fixes = sim.sense(0, Vec2::new(-100.0, 0.0)).fixes;
+        assert!(!fixes.is_empty());
+        a.links(5, Sense { k: 5, fixes }, &none);
+        a.fuse(&[]);
+        let post = a.beliefs[0].unwrap();
+        let empty = |k| Sense {
+            k,
+            fixes: Vec::new(),
+        };
+        a.links(8, empty(8), &none);
+        let mut g = post;
+        for _ in 0..3 {
+            g = filter::predict(&g, &a.f, &a.q);
+        }
+        assert_eq!(a.priors[0].unwrap(), g);
+        a.fuse(&[]);
+        a.links(9, empty(9), &none);
+        assert_eq!(a.priors[0].unwrap(), filter::predict(&g, &a.f, &a.q));
+    }
+
+    #[test]
+    fn a_missing_beacon_marks_its_peer_lost() {
+        let (p0, p1, p2) = (
+            Vec2::new(-100.0, 0.0),
+            Vec2::new(-100.0, 50.0),
+            Vec2::new(-100.0, -50.0),
+        );
+        // Agent 0: peer 1's beacon came, peer 2's did not → lost = {2}.
+        let beacons = [None, Some(beacon_of(1, p1, 1000.0, 0)), None];
+        assert_eq!(colro_links_as(0, &[], 0, &beacons).1.lost, 0b100);
+        // Agent 1: peer 0's missing, peer 2's came → lost = {0}.
+        let beacons = [None, None, Some(beacon_of(2, p2, 1000.0, 0))];
+        assert_eq!(colro_links_as(1, &[], 0, &beacons).1.lost, 0b001);
+        // Agent 2: both missing → lost = {0, 1}; none missing → {}.
+        assert_eq!(colro_links_as(2, &[], 0, &[None, None, None]).1.lost, 0b011);
+        let beacons = [
+            Some(beacon_of(0, p0, 1000.0, 0)),
+            Some(beacon_of(1, p1, 1000.0, 0)),
+            None,
+        ];
+        let (a, links) = colro_links_as(2, &[], 0, &beacons);
+        assert_eq!(links.lost, 0);
+        assert_eq!(a.peer_following, vec![None; 3]);
+    }
+
+    #[test]
+    fn a_silent_peer_is_dead_reckoned_with_dt() {
+        // dt = 0.5 s. Peer 2's beacon at step 0: at (−100, −50) moving
+        // (4, −2) m/s. Silent at steps 1 and 2: v·dt = (2, −1) per step, so
+        // (−98, −51), then (−96, −52); its velocity kept.
+        let s = crate::config::parse("t.toml", LAUNCH, &["dt=0.5".into()]).unwrap();
+        assert_eq!(s.launch.dt, 0.5);
+        let sim = TargetSim::new(&s, 1);
+        let mut a = Agent::new(&s, 0, 1);
+        let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
+        b2.velocity = Vec2::new(4.0, -2.0);
+        let b1 = beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0);
+        a.links(0, sim.sense(0, a.me.position), &[None, Some(b1), Some(b2)]);
+        assert_eq!(a.peers[2].position, Vec2::new(-100.0, -50.0));
+        let mut b1 = b1;
+        for (k, want) in [(1, Vec2::new(-98.0, -51.0)), (2, Vec2::new(-96.0, -52.0))] {
+            b1.k = k;
+            let links = a.links(
+                k,
+                Sense {
+                    k,
+                    fixes: Vec::new(),
+                },
+                &[None, Some(b1), None],
+            );
+            assert_eq!(links.lost, 0b100);
+            assert_eq!(a.peers[2].position, want, "k = {k}");
+            assert_eq!(a.peers[2].velocity, Vec2::new(4.0, -2.0));
+        }
+    }
+
+    #[test]
+    fn a_peers_announced_targets_and_plan_are_kept() {
+        // Peer 1 announces targets {0, 2} and the centroid (1, 2) moving
+        // (3, −4); peer 2 announces nothing (targets 0): no set, no plan.
+        let mut b1 = beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0);
+        b1.targets = 0b101;
+        b1.centroid = Vec2::new(1.0, 2.0);
+        b1.centroid_velocity = Vec2::new(3.0, -4.0);
+        let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
+        b2.centroid = Vec2::new(7.0, 7.0);
+        let (mut a, _) = colro_links_as(0, &[], 0, &[None, Some(b1), Some(b2)]);
+        assert_eq!(a.peer_following, vec![None, Some(0b101), None]);
+        let plan = (Vec2::new(1.0, 2.0), Vec2::new(3.0, -4.0));
+        assert_eq!(a.peer_plans, vec![None, Some(plan), None]);
+        // Peer 1 silent at the next step: its announcement is forgotten.
+        let empty = Sense {
+            k: 1,
+            fixes: Vec::new(),
+        };
+        a.links(1, empty, &[None, None, Some(b2)]);
+        assert_eq!(a.peer_following, vec![None; 3]);
+        assert_eq!(a.peer_plans, vec![None; 3]);
+    }
+
+    #[test]
+    fn link_rules_seen_from_agents_1_and_2() {
+        let (p0, p1, p2) = (
+            Vec2::new(-100.0, 0.0),
+            Vec2::new(-100.0, 50.0),
+            Vec2::new(-100.0, -50.0),
+        );
+        // Agent 1 requests peer 0 (bit 0). Peer 0 requests agent 1 (bit 1);
+        // peer 2 requests agents 0 and 1 (bits 0, 1), which agent 1 did not
+        // ask for. "both": only 1–0; "either": 1–0 and 1–2.
+        let beacons = [
+            Some(beacon_of(0, p0, 1000.0, 0b010)),
+            None,
+            Some(beacon_of(2, p2, 1000.0, 0b011)),
+        ];
+        assert_eq!(colro_links_as(1, &[], 0b001, &beacons).1.active, 0b001);
+        let either = ["planner.link-rule=\"either\""];
+        assert_eq!(colro_links_as(1, &either, 0, &beacons).1.active, 0b101);
+        // Peer 2 requesting agent 0 only (bit 0) is no request to agent 1.
+        let beacons = [
+            Some(beacon_of(0, p0, 1000.0, 0)),
+            None,
+            Some(beacon_of(2, p2, 1000.0, 0b001)),
+        ];
+        assert_eq!(colro_links_as(1, &either, 0, &beacons).1.active, 0);
+        // Agent 2 requests peer 1 (bit 1), peer 1 requests agent 2 (bit 2),
+        // peer 0 requests agent 1 (bit 1): "both" gives 2–1 only.
+        let beacons = [
+            Some(beacon_of(0, p0, 1000.0, 0b010)),
+            Some(beacon_of(1, p1, 1000.0, 0b100)),
+            None,
+        ];
+        assert_eq!(colro_links_as(2, &[], 0b010, &beacons).1.active, 0b010);
+        assert_eq!(colro_links_as(2, &either, 0, &beacons).1.active, 0b010);
+    }
+
+    #[test]
+    fn a_share_from_a_sender_id_beyond_64_is_unexpected() {
+        // Three UAVs: senders 3, 64 and 65 do not exist. 64 and 65 are also
+        // beyond the width of the 64-bit link mask.
+        let (_, mut a) = linked_agent();
+        let (z, r) = (Vec2::new(1.0, 2.0), Mat2::new(4.0, 0.5, 0.5, 2.0));
+        a.fuse(&[share(3, 0, z, r), share(64, 0, z, r), share(65, 0, z, r)]);
+        let (rec, _) = a.conclude(0);
+        assert_eq!(rec.rejected.unexpected_sender, 3);
+        assert_eq!(rec.rejected.total, 3);
+        assert_eq!(rec.received, 0);
+    }
 }
