@@ -260,6 +260,7 @@ mod tests {
             energy_left: 100.0,
             requests: 0b110,
             targets: 0,
+            held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
         }

@@ -34,28 +34,26 @@
 //!   rectangular clusters × UAVs): the instances are at most 16 × 64, it
 //!   must be deterministic so that UAVs with equal inputs agree, and no
 //!   dependency of the workspace solves assignment on f64 costs.
-//! * **Repair** ([`decide`]) from shared information only: the target sets
-//!   the UAVs announced in their beacons. Targets nobody alive announced are
-//!   taken by one volunteer, chosen by a rule every UAV evaluates on the
-//!   same beacons, and held while no other UAV announces them.
+//! * **Repair and keep** ([`decide`]) from shared information only: what
+//!   the UAVs announced in their beacons (the targets each follows, and
+//!   which of them only to keep them covered). Targets nobody alive
+//!   announced are taken by one volunteer; every announced target has one
+//!   keeper, who keeps it at the next step whatever its own base becomes.
+//!   Both are chosen by rules every UAV evaluates on the same beacons.
 //!
 //! What this guarantees:
 //!
-//! * When every UAV's anchors agree (the same clusters and costs, at least
-//!   as many alive UAVs as clusters), every target in a cluster is followed
-//!   at every step and the repair never fires.
-//! * When UAVs disagree (different clusters or costs from different
-//!   estimates), or there are fewer UAVs than clusters, a target left
-//!   unfollowed at one step is taken at the next by exactly one volunteer
-//!   (everybody computes the same uncovered set and volunteer from the same
-//!   beacons) and held while nobody else announces it. A one-step gap is
-//!   then possible only at a hand-over: the holder lets the target go
-//!   because another UAV announced it, and that UAV moves away from it in
-//!   the same step; the next step repairs it.
-//! * With lost beacons the views differ: two UAVs may take the same target
-//!   (they then see each other announce it and both let it go, a one-step
-//!   gap before one volunteer takes it), or none may for a step. Nothing
-//!   here is guaranteed then beyond "repaired once the beacons agree".
+//! * With every beacon heard, a target announced at one step is announced
+//!   at the next (its keeper keeps it), and a target nobody announced is
+//!   announced at the next (the volunteer takes it): from the step after
+//!   the first announcements on, every target is followed at every step,
+//!   whether or not the UAVs' clusters and costs agree.
+//! * The price: a keeper may follow a target outside its base cluster
+//!   until another UAV takes that target into its base (then the keeper
+//!   role passes to that UAV, and the holder lets it go at the next step).
+//! * With lost beacons the views differ and a target can go unfollowed for
+//!   a step (its keeper's beacon lost, or two volunteers); it is taken again
+//!   once the beacons agree.
 
 use crate::config::MAX_TARGETS;
 use crate::linalg::Vec2;
@@ -245,6 +243,14 @@ pub fn coverage_anchors(costs: &[Vec<f64>], alive: u64) -> Vec<Option<usize>> {
     out
 }
 
+/// What a UAV announced in its beacon: the targets it follows, and which
+/// of them it follows only to keep them covered (not in its base cluster).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Announced {
+    pub targets: u64,
+    pub held: u64,
+}
+
 /// A UAV's assignment for one step ([`decide`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
@@ -253,8 +259,8 @@ pub struct Decision {
     /// The union of those clusters' target ids, plus the held ones: what
     /// the UAV announces.
     pub targets: u64,
-    /// Targets held for coverage repair, to pass to the next step's
-    /// [`decide`].
+    /// The announced targets outside the base cluster: followed to keep
+    /// them covered (announced as such, [`Announced::held`]).
     pub held: u64,
     /// Σ of the chosen clusters' costs.
     pub cost: f64,
@@ -262,6 +268,8 @@ pub struct Decision {
     pub anchor: bool,
     /// Targets taken this step by the repair (this UAV was the volunteer).
     pub repaired: u64,
+    /// Targets this UAV keeps because it is their keeper.
+    pub kept: u64,
 }
 
 /// UAV `me`'s assignment (module doc for the guarantees).
@@ -272,24 +280,30 @@ pub struct Decision {
 ///   computes it ([`cluster_cost`]); `costs[me]` must have one entry per
 ///   cluster.
 /// * `alive`: bit j set for each UAV alive this step.
-/// * `announced[j]`: the target set UAV j announced in its beacon for the
-///   current step, `None` if not heard (`announced[me]` is this UAV's own).
-/// * `held`: the previous step's [`Decision::held`].
+/// * `announced[j]`: what UAV j announced in its beacon for the current
+///   step, `None` if not heard or nothing chosen yet (`announced[me]` is
+///   this UAV's own).
 ///
 /// Rule:
 /// 1. Base cluster: this UAV's anchor cluster if there are at least as many
 ///    alive UAVs as clusters and it is an anchor, else [`paper_choice`].
 ///    No clusters: no base.
 /// 2. Repair: `U` = the targets `0..m` that no alive UAV announced. If `U`
-///    is not empty, the volunteer is the lowest-id alive UAV whose announced
-///    set is covered by the other alive UAVs' announcements (redundant),
-///    or, if none is redundant, the lowest-id alive UAV. Only UAVs that
-///    were heard (`Some`) can volunteer: a silent one may be lost, and
-///    choosing it would leave `U` unfollowed. A dead UAV's announcement
-///    covers nothing. The volunteer adds `U` to its held set.
-/// 3. Hold: `held' = (held ∪ repair) − ∪_{alive j ≠ me} announced[j]`.
-///    `targets` = the base cluster's ∪ every cluster (of this view) holding
-///    a target of `held'` ∪ `held'`; `clusters` has those clusters' bits.
+///    is not empty, the volunteer is the lowest-id heard alive UAV whose
+///    announced set is covered by the other alive UAVs' announcements
+///    (redundant), or, if none is redundant, the lowest-id heard alive UAV.
+///    A silent UAV may be lost: it never volunteers, and a dead UAV's
+///    announcement covers nothing. The volunteer takes `U`.
+/// 3. Keep: every announced target has one *keeper*, the first of its
+///    alive heard announcers ranked by (announced it as held, id) — a UAV
+///    that has it in its base cluster before one that only holds it, then
+///    the lower id. The keeper keeps the target whatever its new base is;
+///    every other announcer may let it go. Everybody computes the same
+///    keeper from the same beacons, so a target announced at one step is
+///    announced at the next.
+/// 4. `held` = (repair ∪ kept) − the base cluster's targets; `targets` =
+///    the base cluster's ∪ every cluster (of this view) holding a held
+///    target ∪ `held`, and `held` is re-read as `targets` − base.
 ///
 /// Panics if `me`, `announced` or `costs[me]` do not fit the other inputs,
 /// or with more than 64 UAVs, targets or clusters (the width of the masks).
@@ -299,8 +313,7 @@ pub fn decide(
     clusters: &[u64],
     costs: &[Vec<f64>],
     alive: u64,
-    announced: &[Option<u64>],
-    held: u64,
+    announced: &[Option<Announced>],
 ) -> Decision {
     let n = costs.len();
     assert!(me < n, "decide: UAV {me} of {n}");
@@ -323,9 +336,10 @@ pub fn decide(
         anchor = anchors[me].is_some();
         Some(anchors[me].unwrap_or_else(|| paper_choice(&costs[me])))
     };
+    let base_targets = base.map_or(0, |c| clusters[c]);
 
     // 2. Repair. Heard alive announcements only; `None` covers nothing.
-    let heard = |j: usize| -> Option<u64> {
+    let heard = |j: usize| -> Option<Announced> {
         if alive & (1 << j) != 0 {
             announced[j]
         } else {
@@ -336,9 +350,9 @@ pub fn decide(
         (0..n)
             .filter(|&k| k != j)
             .filter_map(heard)
-            .fold(0, |acc, s| acc | s)
+            .fold(0, |acc, a| acc | a.targets)
     };
-    let all_announced = (0..n).filter_map(heard).fold(0, |acc, s| acc | s);
+    let all_announced = (0..n).filter_map(heard).fold(0, |acc, a| acc | a.targets);
     let uncovered = low_mask(m) & !all_announced;
     let mut repair = 0;
     if uncovered != 0 {
@@ -346,19 +360,37 @@ pub fn decide(
         let redundant = candidates
             .iter()
             .copied()
-            .find(|&j| heard(j).unwrap_or(0) & !covered_by_others(j) == 0);
+            .find(|&j| heard(j).map_or(0, |a| a.targets) & !covered_by_others(j) == 0);
         if redundant.or(candidates.first().copied()) == Some(me) {
             repair = uncovered;
         }
     }
 
-    // 3. Hold while no other alive UAV announces the target.
-    let held_next = (held | repair) & !covered_by_others(me);
+    // 3. Keep what I am the keeper of.
+    let mut kept = 0u64;
+    if let Some(mine) = heard(me) {
+        let mut bits = mine.targets;
+        while bits != 0 {
+            let l = bits.trailing_zeros();
+            bits &= bits - 1;
+            let keeper = (0..n)
+                .filter_map(|j| heard(j).map(|a| (j, a)))
+                .filter(|(_, a)| a.targets >> l & 1 == 1)
+                .min_by_key(|&(j, a)| (a.held >> l & 1, j))
+                .map(|(j, _)| j);
+            if keeper == Some(me) {
+                kept |= 1 << l;
+            }
+        }
+    }
+
+    // 4. What to follow.
+    let held = (repair | kept) & !base_targets;
     let mut chosen = 0u64;
-    let mut targets = held_next;
+    let mut targets = held | base_targets;
     let mut cost = 0.0;
     for (c, &set) in clusters.iter().enumerate() {
-        if Some(c) == base || set & held_next != 0 {
+        if Some(c) == base || set & held != 0 {
             chosen |= 1 << c;
             targets |= set;
             cost += costs[me][c];
@@ -367,10 +399,11 @@ pub fn decide(
     Decision {
         clusters: chosen,
         targets,
-        held: held_next,
+        held: targets & !base_targets,
         cost,
         anchor,
         repaired: repair,
+        kept,
     }
 }
 
@@ -555,7 +588,7 @@ mod tests {
         assert!(anchors[0] == Some(0) || anchors[1] == Some(0));
         let mut followed = 0;
         for me in 0..3 {
-            let d = decide(me, 3, &clusters, &costs, 0b111, &[None; 3], 0);
+            let d = decide(me, 3, &clusters, &costs, 0b111, &[None; 3]);
             assert_eq!(d.anchor, anchors[me].is_some());
             assert_eq!(d.repaired, 0, "no beacon heard, nobody volunteers");
             followed |= d.targets;
@@ -566,6 +599,20 @@ mod tests {
         assert_eq!(followed, 0b111);
     }
 
+    /// Every UAV announces only its base: what the tests below start from.
+    fn base(v: &[Option<u64>]) -> Vec<Option<Announced>> {
+        v.iter()
+            .map(|t| t.map(|targets| Announced { targets, held: 0 }))
+            .collect()
+    }
+
+    fn said(d: &Decision) -> Option<Announced> {
+        Some(Announced {
+            targets: d.targets,
+            held: d.held,
+        })
+    }
+
     #[test]
     fn disagreement_is_repaired_by_one_volunteer_and_held() {
         // UAV 0 sees {0,1}, {2}; UAV 1 sees {0}, {1,2}. In each view the
@@ -574,39 +621,65 @@ mod tests {
         let views = [vec![0b011, 0b100], vec![0b001, 0b110]];
         let costs = vec![vec![5.0, 1.0], vec![1.0, 5.0]];
         let alive = 0b11;
-        let step = |announced: &[Option<u64>; 2], held: [u64; 2]| -> [Decision; 2] {
-            [0, 1].map(|me| decide(me, 3, &views[me], &costs, alive, announced, held[me]))
+        let step = |announced: &[Option<Announced>; 2]| -> [Decision; 2] {
+            [0, 1].map(|me| decide(me, 3, &views[me], &costs, alive, announced))
         };
         // Step 1: nothing announced yet. UAV 0 follows {2}, UAV 1 follows
         // {0}: target 1 is followed by nobody.
-        let d1 = step(&[None, None], [0, 0]);
+        let d1 = step(&[None, None]);
         assert_eq!((d1[0].targets, d1[1].targets), (0b100, 0b001));
-        assert_eq!(d1[0].targets | d1[1].targets, 0b101);
         assert!(d1[0].anchor && d1[1].anchor);
         // Step 2: the beacons carry those sets. U = {1}; neither is
         // redundant ({2} ⊄ {0}, {0} ⊄ {2}), so the volunteer is the lowest
-        // id, UAV 0. It holds 1 and follows its cluster {0,1} too.
-        let a2 = [Some(d1[0].targets), Some(d1[1].targets)];
-        let d2 = step(&a2, [d1[0].held, d1[1].held]);
+        // id, UAV 0. It holds 1 and so follows its cluster {0,1} too: it
+        // announces {0,1,2}, of which {0,1} outside its base {2}.
+        let d2 = step(&[said(&d1[0]), said(&d1[1])]);
         assert_eq!(d2[0].repaired, 0b010);
         assert_eq!(d2[1].repaired, 0, "exactly one volunteer");
-        assert_eq!(d2[0].held, 0b010);
-        assert_eq!(d2[0].targets, 0b111);
+        assert_eq!((d2[0].targets, d2[0].held), (0b111, 0b011));
         assert_eq!(d2[0].clusters, 0b11);
         assert_eq!(d2[0].cost, 6.0);
         assert_eq!(d2[1].targets, 0b001);
-        // Step 3: UAV 0 announced 1, UAV 1 still does not: UAV 0 keeps it
-        // (held), nothing is uncovered, every target stays followed.
-        let a3 = [Some(d2[0].targets), Some(d2[1].targets)];
-        let d3 = step(&a3, [d2[0].held, d2[1].held]);
-        assert_eq!(d3[0].held, 0b010);
+        // Step 3: UAV 0 is the only announcer of 1, so its keeper: it keeps
+        // it; target 0's keeper is UAV 1 (in its base, before UAV 0's hold).
+        let d3 = step(&[said(&d2[0]), said(&d2[1])]);
+        assert_eq!(d3[0].kept, 0b110);
+        assert_eq!(d3[1].kept, 0b001);
         assert_eq!(d3[0].repaired | d3[1].repaired, 0);
         assert_eq!(d3[0].targets | d3[1].targets, 0b111);
-        // Step 4: once UAV 1 announces target 1, UAV 0 lets it go.
-        let a4 = [Some(d3[0].targets), Some(0b011)];
-        let d4 = decide(0, 3, &views[0], &costs, alive, &a4, d3[0].held);
+        // Step 4: once UAV 1 announces target 1 in its base, it is 1's
+        // keeper, and UAV 0 lets 1 go.
+        let a4 = [
+            said(&d3[0]),
+            Some(Announced {
+                targets: 0b011,
+                held: 0,
+            }),
+        ];
+        let d4 = decide(0, 3, &views[0], &costs, alive, &a4);
         assert_eq!(d4.held, 0);
         assert_eq!(d4.targets, 0b100);
+    }
+
+    #[test]
+    fn a_hand_over_race_keeps_the_target() {
+        // Singleton clusters {0}, {1}. UAVs 0 and 1 both follow {0} (in
+        // their base), UAV 2 follows {1}. Their views of the costs differ:
+        // UAV 0 computes UAV 1 as the anchor of {0} (regret 1 against UAV
+        // 0's 3), UAV 1 computes UAV 0 (regret 1 against its own 3). Each
+        // moves its base to {1}: without a keeper target 0 would be
+        // followed by nobody. Its keeper, the lowest-id base announcer, is
+        // UAV 0: it keeps 0 (and follows both), UAV 1 lets it go.
+        let clusters = vec![0b01, 0b10];
+        let view0 = vec![vec![4.0, 1.0], vec![2.0, 1.0], vec![9.0, 1.0]];
+        let view1 = vec![vec![2.0, 1.0], vec![4.0, 1.0], vec![9.0, 1.0]];
+        let announced = base(&[Some(0b01), Some(0b01), Some(0b10)]);
+        let d0 = decide(0, 2, &clusters, &view0, 0b111, &announced);
+        let d1 = decide(1, 2, &clusters, &view1, 0b111, &announced);
+        // Bases: both {1} (neither is the anchor of {0} in its own view).
+        assert_eq!((d0.targets & !d0.held, d1.targets & !d1.held), (0b10, 0b10));
+        assert_eq!((d0.kept, d0.held, d0.targets), (0b01, 0b01, 0b11));
+        assert_eq!((d1.kept, d1.targets), (0, 0b10));
     }
 
     #[test]
@@ -618,7 +691,7 @@ mod tests {
         let costs = vec![vec![1.0, 2.0, 3.0]; 3];
         let announced = [Some(0b001), Some(0b001), Some(0b010)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &announced, 0))
+            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -628,7 +701,7 @@ mod tests {
         // covered by UAV 2: the lowest redundant UAV is 1, and it volunteers.
         let announced = [Some(0b001), Some(0b010), Some(0b010)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &announced, 0))
+            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -639,7 +712,7 @@ mod tests {
         // volunteers for target 2.
         let announced = [Some(0b001), Some(0b010), Some(0)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &announced, 0))
+            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -668,17 +741,17 @@ mod tests {
         let costs = vec![vec![1.0, 2.0, 3.0]; 3];
         let announced = [Some(0), Some(0b001), Some(0b010)];
         let alive = 0b110;
-        let d1 = decide(1, 3, &clusters, &costs, alive, &announced, 0);
-        let d2 = decide(2, 3, &clusters, &costs, alive, &announced, 0);
+        let d1 = decide(1, 3, &clusters, &costs, alive, &base(&announced));
+        let d2 = decide(2, 3, &clusters, &costs, alive, &base(&announced));
         assert_eq!((d1.repaired, d2.repaired), (0b100, 0));
         assert_eq!(
-            decide(1, 3, &clusters, &costs, 0b111, &announced, 0).repaired,
+            decide(1, 3, &clusters, &costs, 0b111, &base(&announced)).repaired,
             0
         );
         // A dead UAV's announcement covers nothing: UAV 0 (dead) announcing
         // {2} neither removes 2 from U nor makes UAV 1 drop its hold.
         let announced = [Some(0b100), Some(0b001), Some(0b010)];
-        let d1 = decide(1, 3, &clusters, &costs, alive, &announced, 0b100);
+        let d1 = decide(1, 3, &clusters, &costs, alive, &base(&announced));
         assert_eq!(d1.repaired, 0b100);
         assert_eq!(d1.held, 0b100);
         assert_eq!(d1.targets, 0b101);
@@ -686,7 +759,7 @@ mod tests {
         // U = {1, 2}, and UAV 1 (heard, empty set, redundant) takes them.
         let announced = [None, Some(0), Some(0b001)];
         let ds: Vec<u64> = (1..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &announced, 0).repaired)
+            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)).repaired)
             .collect();
         assert_eq!(ds, vec![0b110, 0]);
     }
@@ -698,13 +771,13 @@ mod tests {
         let clusters = vec![0b001, 0b010, 0b100];
         let costs = vec![vec![1.0, 5.0, 6.0], vec![2.0, 4.0, 3.0]];
         assert_eq!(coverage_anchors(&costs, 0b11), vec![None, None]);
-        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &[None, None], 0));
+        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &[None, None]));
         assert_eq!((d[0].targets, d[1].targets), (0b001, 0b001));
         assert!(!d[0].anchor && !d[1].anchor);
         // Next step: U = {1, 2}; both are redundant, UAV 0 volunteers and
         // follows all three clusters.
         let a = [Some(0b001), Some(0b001)];
-        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &a, 0));
+        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &base(&a)));
         assert_eq!(d[0].repaired, 0b110);
         assert_eq!(d[0].targets, 0b111);
         assert_eq!(d[0].clusters, 0b111);
@@ -715,7 +788,7 @@ mod tests {
 
     #[test]
     fn no_clusters_no_base() {
-        let d = decide(0, 2, &[], &[vec![], vec![]], 0b11, &[None, None], 0);
+        let d = decide(0, 2, &[], &[vec![], vec![]], 0b11, &[None, None]);
         assert_eq!(
             d,
             Decision {
@@ -724,7 +797,8 @@ mod tests {
                 held: 0,
                 cost: 0.0,
                 anchor: false,
-                repaired: 0
+                repaired: 0,
+                kept: 0
             }
         );
     }

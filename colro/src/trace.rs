@@ -153,10 +153,14 @@ pub struct AssignmentRecord {
     pub cost: f64,
     /// Whether it is the coverage anchor of its cluster.
     pub anchor: bool,
-    /// Targets taken this step because nobody announced them, and those
-    /// held for that reason.
+    /// Targets taken this step because nobody announced them.
     pub repaired: Vec<u32>,
+    /// The followed targets outside the base cluster: followed only to keep
+    /// them covered (announced as such).
     pub held: Vec<u32>,
+    /// The announced targets this UAV kept because it is their keeper.
+    #[serde(default)]
+    pub kept: Vec<u32>,
     /// Peers the planner rolled out by the plan they announced (their
     /// beacon's centroid); the others fly toward this UAV's centroid.
     #[serde(default)]

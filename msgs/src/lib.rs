@@ -81,6 +81,8 @@ pub struct BeaconMsg {
     pub requests: u64,
     /// Bit l: the sender follows target l from k on (0: none chosen yet).
     pub targets: u64,
+    /// The part of `targets` it follows only to keep them covered.
+    pub held: u64,
     /// Its announced plan: the centroid it flies toward, and its velocity.
     pub centroid: [f64; 2],
     pub centroid_velocity: [f64; 2],
@@ -186,6 +188,7 @@ impl BeaconMsg {
             energy_left: b.energy_left,
             requests: b.requests,
             targets: b.targets,
+            held: b.held,
             centroid: b.centroid.into(),
             centroid_velocity: b.centroid_velocity.into(),
         }
@@ -199,6 +202,7 @@ impl BeaconMsg {
             energy_left: self.energy_left,
             requests: self.requests,
             targets: self.targets,
+            held: self.held,
             centroid: Vec2::from(self.centroid),
             centroid_velocity: Vec2::from(self.centroid_velocity),
         }

@@ -63,7 +63,7 @@ pub struct Agent {
     /// coverage, and each peer's announcement heard this step.
     following: u64,
     held: u64,
-    peer_following: Vec<Option<u64>>,
+    peer_following: Vec<Option<assign::Announced>>,
     /// The centroid (and its velocity) this UAV flies toward after its last
     /// step, announced in its beacon; each peer's announced one.
     flying: (Vec2, Vec2),
@@ -233,6 +233,7 @@ impl Agent {
             energy_left: self.energy,
             requests,
             targets: self.following,
+            held: self.held,
             centroid: self.flying.0,
             centroid_velocity: self.flying.1,
         }
@@ -289,7 +290,10 @@ impl Agent {
             };
             self.peer_energy[j] = b.energy_left;
             // 0: nothing chosen yet, which covers nothing.
-            self.peer_following[j] = (b.targets != 0).then_some(b.targets);
+            self.peer_following[j] = (b.targets != 0).then_some(assign::Announced {
+                targets: b.targets,
+                held: b.held,
+            });
             // A peer that has chosen its cluster has a plan to predict it by.
             self.peer_plans[j] = (b.targets != 0).then_some((b.centroid, b.centroid_velocity));
             let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
@@ -595,8 +599,11 @@ impl Agent {
             })
             .collect();
         let mut announced = self.peer_following.clone();
-        announced[self.id] = (self.following != 0).then_some(self.following);
-        let d = assign::decide(self.id, m, &clusters, &costs, alive, &announced, self.held);
+        announced[self.id] = (self.following != 0).then_some(assign::Announced {
+            targets: self.following,
+            held: self.held,
+        });
+        let d = assign::decide(self.id, m, &clusters, &costs, alive, &announced);
         self.held = d.held;
         self.following = d.targets;
         for (li, w) in self.weights.iter_mut().enumerate() {
@@ -616,6 +623,7 @@ impl Agent {
             anchor: d.anchor,
             repaired: bits(d.repaired),
             held: bits(d.held),
+            kept: bits(d.kept),
             peer_plans: bits(
                 (0..n)
                     .filter(|&j| j != self.id && self.peer_plans[j].is_some())
@@ -851,6 +859,7 @@ pub(crate) mod tests {
             energy_left,
             requests,
             targets: 0,
+            held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
         }
@@ -1132,7 +1141,11 @@ pub(crate) mod tests {
         let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
         b2.centroid = Vec2::new(7.0, 7.0);
         let (mut a, _) = colro_links_as(0, &[], 0, &[None, Some(b1), Some(b2)]);
-        assert_eq!(a.peer_following, vec![None, Some(0b101), None]);
+        let said = assign::Announced {
+            targets: 0b101,
+            held: 0,
+        };
+        assert_eq!(a.peer_following, vec![None, Some(said), None]);
         let plan = (Vec2::new(1.0, 2.0), Vec2::new(3.0, -4.0));
         assert_eq!(a.peer_plans, vec![None, Some(plan), None]);
         // Peer 1 silent at the next step: its announcement is forgotten.

@@ -51,6 +51,9 @@ pub struct Beacon {
     /// from k on (its assignment A_i; 0 before its first, and with one
     /// target).
     pub targets: u64,
+    /// The part of `targets` outside the sender's base cluster: followed
+    /// only to keep those targets covered (docs/model.md, coverage).
+    pub held: u64,
     /// Several targets: the centroid the sender flies toward after step
     /// k−1 (its C*_k) and that centroid's velocity — its announced plan,
     /// with which peers predict it (zero with one target).
