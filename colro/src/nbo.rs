@@ -110,11 +110,23 @@ pub struct Problem {
     pub r_comm: f64,
     /// Peers that may be linked (bit j); never includes `me`.
     pub available: u64,
-    /// Several targets: per UAV, the plan it announced — the centroid it
-    /// flies toward after the decision time and that centroid's velocity —
-    /// or `None` to roll it out toward UAV i's own centroid. Empty with one
-    /// target: every UAV toward i's centroid.
-    pub peer_plans: Vec<Option<(Vec2, Vec2)>>,
+    /// Several targets: per UAV, the plan it announced ([`PeerPlan`]), or
+    /// `None` to roll it out toward UAV i's own centroid with no links to
+    /// other peers. Empty with one target: every UAV toward i's centroid.
+    pub peer_plans: Vec<Option<PeerPlan>>,
+    /// With peer plans: whether a link between two peers needs the request
+    /// of either (`link-rule = "either"`) or of both.
+    pub peer_link_either: bool,
+}
+
+/// What a peer announced in its beacon: the centroid it flies toward after
+/// the decision time, that centroid's velocity, and the links it requested
+/// (bit j), taken to hold over the horizon.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PeerPlan {
+    pub centroid: Vec2,
+    pub velocity: Vec2,
+    pub requests: u64,
 }
 
 /// Scratch of one nominal roll-out: predicted target means and centroids, and
@@ -216,12 +228,26 @@ impl Problem {
             if self.peer_plans.is_empty() {
                 control::step_swarm(&self.field, cur, c, v, linked, self.dt, next);
             } else {
-                // A peer's announced centroid moves on with its velocity.
+                // A peer's announced centroid moves on with its velocity;
+                // two peers are linked as their announced requests say.
                 let ahead = (t + 1) as f64 * self.dt;
                 let plans = &self.peer_plans;
-                let centroid = |u: usize| match plans.get(u).copied().flatten() {
-                    Some((pc, pv)) if u != me => (pc + pv * ahead, pv),
-                    _ => (c, v),
+                let plan_of = |u: usize| plans.get(u).copied().flatten().filter(|_| u != me);
+                let centroid = |u: usize| match plan_of(u) {
+                    Some(p) => (p.centroid + p.velocity * ahead, p.velocity),
+                    None => (c, v),
+                };
+                let either = self.peer_link_either;
+                let linked = |a: usize, b: usize| {
+                    linked(a, b)
+                        || match (plan_of(a), plan_of(b)) {
+                            (Some(pa), Some(pb)) => {
+                                let (ab, ba) =
+                                    (pa.requests >> b & 1 == 1, pb.requests >> a & 1 == 1);
+                                if either { ab || ba } else { ab && ba }
+                            }
+                            _ => false,
+                        }
                 };
                 control::step_swarm_each(&self.field, cur, centroid, linked, self.dt, next);
             }
@@ -439,6 +465,7 @@ pub(crate) mod tests {
             r_comm: 2000.0,
             available: 0b110,
             peer_plans: Vec::new(),
+            peer_link_either: false,
         }
     }
 
@@ -504,21 +531,47 @@ pub(crate) mod tests {
         // reference centroid at horizon step t is (20 (t+1), 0) moving at
         // (20, 0): a peer announcing C = (0, 0), v = (20, 0) is predicted on
         // exactly that path, bit for bit the roll-out without plans.
-        let same = (Vec2::zeros(), Vec2::new(20.0, 0.0));
+        let same = PeerPlan {
+            centroid: Vec2::zeros(),
+            velocity: Vec2::new(20.0, 0.0),
+            requests: 0,
+        };
         prob.peer_plans = vec![None, Some(same), Some(same)];
         let r = prob.rollout(&Plan::empty());
         assert_eq!(r.positions, base.positions);
         // UAV 1 announces a centroid 1 km north: it alone heads north, and
         // i's first step (from the common start) does not change.
-        prob.peer_plans = vec![None, Some((Vec2::new(0.0, 1000.0), Vec2::zeros())), None];
+        let north = PeerPlan {
+            centroid: Vec2::new(0.0, 1000.0),
+            velocity: Vec2::zeros(),
+            requests: 0,
+        };
+        prob.peer_plans = vec![None, Some(north), None];
         let r = prob.rollout(&Plan::empty());
         assert_eq!(r.positions[0][0], base.positions[0][0]);
         for t in 0..prob.horizon {
             assert!(r.positions[t][1].y > base.positions[t][1].y, "t = {t}");
         }
         // Our own entry is never used: i flies its own plan.
-        prob.peer_plans = vec![Some((Vec2::new(0.0, 1000.0), Vec2::zeros())), None, None];
+        prob.peer_plans = vec![Some(north), None, None];
         assert_eq!(prob.rollout(&Plan::empty()).positions, base.positions);
+        // Peers 1 and 2 both request their link (announced): they attract
+        // each other from beyond the link distance, so they end closer than
+        // when unlinked (one-sided under "both": no link, the same as none).
+        let own = |requests| PeerPlan { requests, ..same };
+        let gap = |r: &Rollout| (r.positions[5][1] - r.positions[5][2]).norm();
+        prob.peer_plans = vec![None, Some(own(0b100)), Some(own(0b010))];
+        let linked = prob.rollout(&Plan::empty());
+        assert!(
+            gap(&linked) < gap(&base),
+            "{} vs {}",
+            gap(&linked),
+            gap(&base)
+        );
+        prob.peer_plans = vec![None, Some(own(0b100)), Some(own(0))];
+        assert_eq!(prob.rollout(&Plan::empty()).positions, base.positions);
+        prob.peer_link_either = true;
+        assert_eq!(prob.rollout(&Plan::empty()).positions, linked.positions);
     }
 
     #[test]

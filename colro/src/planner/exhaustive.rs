@@ -227,6 +227,7 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
         r_comm: 2000.0,
         available: all & !1,
         peer_plans: Vec::new(),
+        peer_link_either: false,
     }
 }
 

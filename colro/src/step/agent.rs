@@ -9,7 +9,7 @@ use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::TransitionModel;
-use crate::nbo::{Plan, Problem, TargetBelief};
+use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
 use crate::trace::{
@@ -67,7 +67,7 @@ pub struct Agent {
     /// The centroid (and its velocity) this UAV flies toward after its last
     /// step, announced in its beacon; each peer's announced one.
     flying: (Vec2, Vec2),
-    peer_plans: Vec<Option<(Vec2, Vec2)>>,
+    peer_plans: Vec<Option<PeerPlan>>,
     /// The weight of each target in f̃track (eq. 13's 1/s_c of its chosen
     /// cluster; 0 when not followed). With one target, always 1.
     weights: Vec<f64>,
@@ -295,7 +295,11 @@ impl Agent {
                 held: b.held,
             });
             // A peer that has chosen its cluster has a plan to predict it by.
-            self.peer_plans[j] = (b.targets != 0).then_some((b.centroid, b.centroid_velocity));
+            self.peer_plans[j] = (b.targets != 0).then_some(PeerPlan {
+                centroid: b.centroid,
+                velocity: b.centroid_velocity,
+                requests: b.requests,
+            });
             let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
             let requested = match self.mode() {
                 Mode::Centralized => true,
@@ -534,6 +538,7 @@ impl Agent {
             } else {
                 Vec::new()
             },
+            peer_link_either: l.planner.link_rule == LinkRule::Either,
         })
     }
 
@@ -1146,7 +1151,11 @@ pub(crate) mod tests {
             held: 0,
         };
         assert_eq!(a.peer_following, vec![None, Some(said), None]);
-        let plan = (Vec2::new(1.0, 2.0), Vec2::new(3.0, -4.0));
+        let plan = PeerPlan {
+            centroid: Vec2::new(1.0, 2.0),
+            velocity: Vec2::new(3.0, -4.0),
+            requests: 0,
+        };
         assert_eq!(a.peer_plans, vec![None, Some(plan), None]);
         // Peer 1 silent at the next step: its announcement is forgotten.
         let empty = Sense {
