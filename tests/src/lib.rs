@@ -81,6 +81,26 @@ pub fn run_id(name: &str) -> String {
     format!("t{:x}-{name}", std::process::id())
 }
 
+/// `colro run LAUNCH` into a fresh directory of the test's own, with its
+/// own run id, quiet, plus `extra`; `standalone` as in [`colro_with`].
+/// Panics unless it succeeds; returns the run directory.
+pub fn run_launch(launch: &str, name: &str, extra: &[&str], standalone: bool) -> PathBuf {
+    let out = fresh_dir(name).join("run");
+    let id = run_id(name);
+    let mut args = vec![
+        "run",
+        launch,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &id,
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    assert_ok(&colro_with(&args, standalone));
+    out
+}
+
 /// Lines of a JSONL file parsed as JSON values.
 pub fn jsonl(path: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(path)

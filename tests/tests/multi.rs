@@ -4,28 +4,14 @@
 
 use std::fs;
 
-use e2e::{assert_ok, colro, fresh_dir, jsonl, run_id};
+use e2e::{assert_ok, colro, fresh_dir, jsonl};
 
 const LAUNCH: &str = "launch/multi-5uav-3tgt.toml";
 const N: usize = 5;
 const M: usize = 3;
 
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
-    let dir = fresh_dir(name);
-    let out = dir.join("run");
-    let id = run_id(name);
-    let mut args = vec![
-        "run",
-        LAUNCH,
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        &id,
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    assert_ok(&colro(&args));
-    out
+    e2e::run_launch(LAUNCH, name, extra, false)
 }
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {

@@ -4,7 +4,7 @@
 
 use std::fs;
 
-use e2e::{assert_ok, colro, colro_with, fresh_dir, jsonl, run_id};
+use e2e::{colro, fresh_dir, jsonl};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 const STEPS: usize = 150;
@@ -14,21 +14,7 @@ fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
 }
 
 fn run_with(name: &str, extra: &[&str], standalone: bool) -> std::path::PathBuf {
-    let dir = fresh_dir(name);
-    let out = dir.join("run");
-    let id = run_id(name);
-    let mut args = vec![
-        "run",
-        LAUNCH,
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        &id,
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    assert_ok(&colro_with(&args, standalone));
-    out
+    e2e::run_launch(LAUNCH, name, extra, standalone)
 }
 
 #[test]
