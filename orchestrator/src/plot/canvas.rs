@@ -7,6 +7,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, Result, anyhow};
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
@@ -195,6 +196,33 @@ pub fn draw_legend<'a, 'b: 'a, CT: CoordTranslate>(
         .border_style(RGBColor(150, 150, 150))
         .draw()
         .map_err(draw_err)
+}
+
+/// Every chart's grid: tick labels by `fx` and `fy`, the axis and tick
+/// fonts, light grey grid lines, and the axis captions (`x_desc` none where
+/// a panel has no x caption).
+pub fn draw_mesh<X, Y>(
+    chart: &mut ChartContext<'_, Canvas<'_>, Cartesian2d<X, Y>>,
+    fx: &dyn Fn(&X::ValueType) -> String,
+    fy: &dyn Fn(&Y::ValueType) -> String,
+    x_desc: Option<&str>,
+    y_desc: &str,
+) -> Result<()>
+where
+    X: Ranged + ValueFormatter<X::ValueType>,
+    Y: Ranged + ValueFormatter<Y::ValueType>,
+{
+    let mut mesh = chart.configure_mesh();
+    mesh.x_label_formatter(fx)
+        .y_label_formatter(fy)
+        .y_desc(y_desc)
+        .axis_desc_style(axis_font())
+        .label_style(tick_font())
+        .light_line_style(RGBColor(235, 235, 235));
+    if let Some(x) = x_desc {
+        mesh.x_desc(x);
+    }
+    mesh.draw().map_err(draw_err)
 }
 
 /// A short legend swatch: a line segment in `style`.

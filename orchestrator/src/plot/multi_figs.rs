@@ -17,10 +17,12 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
-    Area, FAMILY, agent_color, axis_font, dashed_swatch, draw_err, draw_legend, equal_aspect,
-    extent, padded, render, swatch, tick_fmt, tick_font,
+    Area, FAMILY, agent_color, dashed_swatch, draw_err, draw_legend, draw_mesh, extent, render,
+    swatch, tick_fmt,
 };
-use super::run_figs::{MARGIN, X_LABELS, Y_LABELS, subtitle, subtitle_with, titled};
+use super::run_figs::{
+    MARGIN, X_LABELS, Y_LABELS, map_chart, subtitle, subtitle_with, target_paths, titled,
+};
 use super::text::layout;
 use super::time_fig::log_ticks;
 use crate::inspect::{RunData, estimate_error};
@@ -284,20 +286,8 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
         "Trajectories: each UAV coloured by the target(s) it follows",
         &subtitle(d),
     )?;
-    let ids = d.target_ids();
-    let index: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(j, &id)| (id, j)).collect();
-    let targets: Vec<(u32, Vec<(f64, f64)>)> = ids
-        .iter()
-        .map(|&id| {
-            let path = d
-                .truth
-                .iter()
-                .filter_map(|t| t.targets.iter().find(|x| x.id == id))
-                .map(|x| (x.state[0], x.state[1]))
-                .collect();
-            (id, path)
-        })
-        .collect();
+    let targets = target_paths(d);
+    let index: BTreeMap<u32, usize> = targets.iter().enumerate().map(|(j, t)| (t.0, j)).collect();
     // Each UAV's positions, with the targets followed from there on (none
     // where a record has no assignment).
     let uavs: Vec<Vec<Waypoint>> = d
@@ -321,32 +311,7 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
             .flat_map(|(_, p)| p.iter().copied())
             .chain(uavs.iter().flatten().map(|(p, _)| *p))
     };
-    let xr = padded(extent(all().map(|p| p.0)).unwrap_or((0.0, 1.0)), 0.06);
-    let yr = padded(extent(all().map(|p| p.1)).unwrap_or((0.0, 1.0)), 0.06);
-    let (aw, ah) = area.dim_in_pixel();
-    let px = (
-        aw.saturating_sub(2 * MARGIN + Y_LABELS),
-        ah.saturating_sub(2 * MARGIN + X_LABELS),
-    );
-    let (xr, yr) = equal_aspect(xr, yr, px);
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABELS)
-        .y_label_area_size(Y_LABELS)
-        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-        .map_err(draw_err)?;
-    let (fx, fy) = (tick_fmt(xr.1 - xr.0), tick_fmt(yr.1 - yr.0));
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    let (mut chart, (xr, _)) = map_chart(&area, all)?;
     // Metres per pixel (the same on both axes).
     let (pw, _) = chart.plotting_area().dim_in_pixel();
     let m_per_px = (xr.1 - xr.0) / f64::from(pw.max(1));
@@ -672,17 +637,13 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
         .build_cartesian_2d(0.0..t_end, (lo..hi).log_scale().with_key_points(ticks))
         .map_err(draw_err)?;
     let fx = tick_fmt(t_end);
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&|v| tick_fmt(*v)(v))
-        .x_desc("time (s)")
-        .y_desc("normed position error |p̂ − p| (m, log)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    draw_mesh(
+        &mut chart,
+        &fx,
+        &|v| tick_fmt(*v)(v),
+        Some("time (s)"),
+        "normed position error |p̂ − p| (m, log)",
+    )?;
     // Each UAV's stretches: (time, error) points with the style of the
     // stretch to the next; a step without an estimate breaks the line.
     let mut solid = Vec::new();
@@ -863,16 +824,7 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
         .build_cartesian_2d(0.0..t_end, 0.0..y_max)
         .map_err(draw_err)?;
     let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .y_desc("cost per step (units)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    draw_mesh(&mut chart, &fx, &fy, None, "cost per step (units)")?;
     if !s1.is_empty() {
         let mut fill = s1.clone();
         fill.push((s1[s1.len() - 1].0, 0.0));
@@ -908,17 +860,13 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
         .build_cartesian_2d(0.0..t_end, 0.0..y_max)
         .map_err(draw_err)?;
     let fy = tick_fmt(y_max);
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .x_desc("time (s)")
-        .y_desc("cumulative cost (units)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    draw_mesh(
+        &mut chart,
+        &fx,
+        &fy,
+        Some("time (s)"),
+        "cumulative cost (units)",
+    )?;
     let share = match base {
         Some(b) if t2 > 0.0 => format!(" ({:.0} % of {})", 100.0 * t1 / t2, b.label()),
         _ => String::new(),

@@ -5,13 +5,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
-    Area, agent_color, axis_font, dashed_swatch, draw_err, draw_legend, equal_aspect, extent,
-    note_font, padded, render, swatch, target_color, tick_fmt, tick_font, title_font,
+    Area, agent_color, axis_font, dashed_swatch, draw_err, draw_legend, draw_mesh, equal_aspect,
+    extent, note_font, padded, render, swatch, target_color, tick_fmt, tick_font, title_font,
 };
+use super::text::Canvas;
 use crate::inspect::{RunData, estimate_error};
 
 /// Chart margins and label areas, px (shared so that the plotting area's
@@ -125,14 +127,9 @@ fn free_corner(
     }
 }
 
-fn trajectories(root: &Area, d: &RunData) -> Result<()> {
-    let area = titled(
-        root,
-        "Trajectories of the targets and the UAVs",
-        &subtitle(d),
-    )?;
-    let targets: Vec<(u32, Vec<(f64, f64)>)> = d
-        .target_ids()
+/// Each target's true path in the plane, in `target_ids` order.
+pub(super) fn target_paths(d: &RunData) -> Vec<(u32, Vec<(f64, f64)>)> {
+    d.target_ids()
         .into_iter()
         .map(|id| {
             let path = d
@@ -143,7 +140,46 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
                 .collect();
             (id, path)
         })
-        .collect();
+        .collect()
+}
+
+/// A chart of x and y in metres, and its x and y ranges.
+pub(super) type Map<'a, 'b> =
+    ChartContext<'a, Canvas<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(super) type Bounds = ((f64, f64), (f64, f64));
+
+/// A map around the points `all` yields, padded 6 % and with one metre as
+/// long across as up, its grid drawn: the chart and its x and y ranges.
+pub(super) fn map_chart<'a, 'b, I: Iterator<Item = (f64, f64)>>(
+    area: &'a Area<'b>,
+    all: impl Fn() -> I,
+) -> Result<(Map<'a, 'b>, Bounds)> {
+    let xr = padded(extent(all().map(|p| p.0)).unwrap_or((0.0, 1.0)), 0.06);
+    let yr = padded(extent(all().map(|p| p.1)).unwrap_or((0.0, 1.0)), 0.06);
+    let (aw, ah) = area.dim_in_pixel();
+    let px = (
+        aw.saturating_sub(2 * MARGIN + Y_LABELS),
+        ah.saturating_sub(2 * MARGIN + X_LABELS),
+    );
+    let (xr, yr) = equal_aspect(xr, yr, px);
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(Y_LABELS)
+        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+        .map_err(draw_err)?;
+    let (fx, fy) = (tick_fmt(xr.1 - xr.0), tick_fmt(yr.1 - yr.0));
+    draw_mesh(&mut chart, &fx, &fy, Some("x (m)"), "y (m)")?;
+    Ok((chart, (xr, yr)))
+}
+
+fn trajectories(root: &Area, d: &RunData) -> Result<()> {
+    let area = titled(
+        root,
+        "Trajectories of the targets and the UAVs",
+        &subtitle(d),
+    )?;
+    let targets = target_paths(d);
     let uavs: Vec<Vec<(f64, f64)>> = d
         .agents
         .iter()
@@ -160,33 +196,7 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
             .chain(uavs.iter().flatten())
             .copied()
     };
-    let xr = padded(extent(all().map(|p| p.0)).unwrap_or((0.0, 1.0)), 0.06);
-    let yr = padded(extent(all().map(|p| p.1)).unwrap_or((0.0, 1.0)), 0.06);
-    let (aw, ah) = area.dim_in_pixel();
-    let px = (
-        aw.saturating_sub(2 * MARGIN + Y_LABELS),
-        ah.saturating_sub(2 * MARGIN + X_LABELS),
-    );
-    // A map: one metre is as long across as up.
-    let (xr, yr) = equal_aspect(xr, yr, px);
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABELS)
-        .y_label_area_size(Y_LABELS)
-        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
-        .map_err(draw_err)?;
-    let (fx, fy) = (tick_fmt(xr.1 - xr.0), tick_fmt(yr.1 - yr.0));
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    let (mut chart, (xr, yr)) = map_chart(&area, all)?;
     for (j, (id, path)) in targets.iter().enumerate() {
         let st = target_color(j).stroke_width(4);
         chart
@@ -450,17 +460,13 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
         .build_cartesian_2d(0.0..t_end, 0.0..y_max)
         .map_err(draw_err)?;
     let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
-    chart
-        .configure_mesh()
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .x_desc("time (s)")
-        .y_desc("normed position error |p̂ − p| (m)")
-        .axis_desc_style(axis_font())
-        .label_style(tick_font())
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(draw_err)?;
+    draw_mesh(
+        &mut chart,
+        &fx,
+        &fy,
+        Some("time (s)"),
+        "normed position error |p̂ − p| (m)",
+    )?;
     let with = if base.is_some() {
         format!(" — {}", d.label())
     } else {
@@ -570,17 +576,7 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
             .build_cartesian_2d(0.0..t_end, 0.0..y_max)
             .map_err(draw_err)?;
         let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
-        let mut mesh = chart.configure_mesh();
-        mesh.x_label_formatter(&fx)
-            .y_label_formatter(&fy)
-            .y_desc(ylabel)
-            .axis_desc_style(axis_font())
-            .label_style(tick_font())
-            .light_line_style(RGBColor(235, 235, 235));
-        if last {
-            mesh.x_desc("time (s)");
-        }
-        mesh.draw().map_err(draw_err)?;
+        draw_mesh(&mut chart, &fx, &fy, last.then_some("time (s)"), ylabel)?;
         let fin = |s: &[(f64, f64)]| s.last().map_or(0.0, |p| p.1);
         // Counts print as integers, energies with the link cost's decimals.
         let total = |v: f64| {
