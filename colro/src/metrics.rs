@@ -17,6 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::Settings;
+use crate::linalg::Vec2;
 use crate::trace::{AgentRecord, TruthRecord};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -63,6 +64,13 @@ pub struct Totals {
     pub rejected: u64,
     pub missed: u64,
     pub planner: PlannerStats,
+    /// The smallest distance between two UAVs over the run, continuous:
+    /// inside each step as well as at its instants (null with one UAV).
+    #[serde(default)]
+    pub min_separation_m: Option<f64>,
+    /// Pair-steps whose closest approach is under `uav.d-safe`.
+    #[serde(default)]
+    pub separation_violations: u64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,6 +117,51 @@ pub struct TargetStats {
 pub struct Follower {
     pub uav: u32,
     pub steps: u64,
+}
+
+/// The closest approach of two UAVs over one step: each flies a straight
+/// line from its position at k (`a0`, `b0`) to its position at k+1 (`a1`,
+/// `b1`) at constant velocity, as `control::integrate` moves it, so their
+/// offset is d(τ) = d0 + (d1 − d0)·τ, τ ∈ [0, 1], and its norm is least at
+/// τ* = clamp(−d0·e / |e|², 0, 1), e = d1 − d0.
+pub fn closest_approach(a0: Vec2, a1: Vec2, b0: Vec2, b1: Vec2) -> f64 {
+    let d0 = a0 - b0;
+    let e = (a1 - b1) - d0;
+    let ee = e.norm_squared();
+    let tau = if ee > 0.0 {
+        (-d0.dot(&e) / ee).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (d0 + e * tau).norm()
+}
+
+/// The run's smallest separation (continuous, [`closest_approach`] per
+/// step) and the pair-steps under `d_safe`, from the agents' positions.
+fn separation(agents: &[Vec<AgentRecord>], d_safe: f64) -> (Option<f64>, u64) {
+    use std::collections::BTreeMap;
+    // Position of each agent at each step it recorded.
+    let at: Vec<BTreeMap<u64, Vec2>> = agents
+        .iter()
+        .map(|recs| recs.iter().map(|r| (r.k, Vec2::from(r.position))).collect())
+        .collect();
+    let (mut min, mut violations) = (None::<f64>, 0u64);
+    for i in 0..at.len() {
+        for j in i + 1..at.len() {
+            for (&k, &a0) in &at[i] {
+                let Some(&b0) = at[j].get(&k) else { continue };
+                // The last step (or a gap): its instant only.
+                let (a1, b1) = match (at[i].get(&(k + 1)), at[j].get(&(k + 1))) {
+                    (Some(&a1), Some(&b1)) => (a1, b1),
+                    _ => (a0, b0),
+                };
+                let d = closest_approach(a0, a1, b0, b1);
+                min = Some(min.map_or(d, |m| m.min(d)));
+                violations += (d < d_safe) as u64;
+            }
+        }
+    }
+    (min, violations)
 }
 
 /// Battery spent at each of an agent's steps, from its `energy_left`
@@ -402,6 +455,7 @@ pub fn summarize(
     let all_us: Vec<f64> = timing_us.iter().flatten().copied().collect();
     let all_recs: Vec<&AgentRecord> = agents.iter().flatten().collect();
     let pairs = (n * n.saturating_sub(1) / 2) as f64;
+    let sep = separation(agents, l.uav.d_safe);
     Summary {
         scenario: l.scenario.clone(),
         seed: l.seed,
@@ -434,6 +488,8 @@ pub fn summarize(
             rejected: rej,
             missed,
             planner: planner_stats(solver, &all_us, &all_recs),
+            min_separation_m: sep.0,
+            separation_violations: sep.1,
         },
         targets: target_stats(settings.m(), truth, agents),
         communication_cost_by_step: {
@@ -545,5 +601,57 @@ mod tests {
         assert_eq!(pts[25].estimates, 0);
         assert!(pts[25].mean_error_m.is_nan());
         assert_eq!(pts[25].active_links, 0.0);
+    }
+
+    #[test]
+    fn closest_approach_inside_a_step_by_hand() {
+        let v = Vec2::new;
+        // Head-on, 1 m apart laterally: a (0,0)→(10,0), b (10,1)→(0,1).
+        // d0 = (−10,−1), e = (20, 0), τ* = 0.5, d = (0,−1): 1 m, though
+        // both instants are √101 ≈ 10.05 m apart.
+        assert_eq!(
+            closest_approach(v(0.0, 0.0), v(10.0, 0.0), v(10.0, 1.0), v(0.0, 1.0)),
+            1.0
+        );
+        // Parallel at equal speed: the distance never changes (e = 0): 5 m.
+        assert_eq!(
+            closest_approach(v(0.0, 0.0), v(7.0, 0.0), v(3.0, 4.0), v(10.0, 4.0)),
+            5.0
+        );
+        // Diverging: τ* clamps to 0, the start is closest: |(3,4)| = 5.
+        assert_eq!(
+            closest_approach(v(0.0, 0.0), v(-3.0, -4.0), v(3.0, 4.0), v(6.0, 8.0)),
+            5.0
+        );
+        // Still closing at the end: τ* clamps to 1: a at (6,0), b at (9,4): 5.
+        assert_eq!(
+            closest_approach(v(0.0, 0.0), v(6.0, 0.0), v(20.0, 4.0), v(9.0, 4.0)),
+            5.0
+        );
+    }
+
+    #[test]
+    fn a_runs_separation_is_continuous_and_counts_pair_steps() {
+        // Over a real run: the continuous minimum is at most the minimum over
+        // the step instants, and every pair-instant under d_safe is a
+        // violating pair-step.
+        let (settings, sink) = short_run();
+        let s = summarize(&settings, true, 0.0, &sink.truth, &sink.agents, &[], &[]);
+        let d_safe = settings.launch.uav.d_safe;
+        let (mut at_instants, mut under) = (f64::INFINITY, 0u64);
+        let a = &sink.agents;
+        for i in 0..a.len() {
+            for j in i + 1..a.len() {
+                for (ri, rj) in a[i].iter().zip(&a[j]) {
+                    let d = (Vec2::from(ri.position) - Vec2::from(rj.position)).norm();
+                    at_instants = at_instants.min(d);
+                    under += (d < d_safe) as u64;
+                }
+            }
+        }
+        let min = s.totals.min_separation_m.unwrap();
+        assert!(min <= at_instants, "{min} vs {at_instants}");
+        assert!(s.totals.separation_violations >= under);
+        assert!(s.totals.separation_violations <= 3 * 25);
     }
 }
