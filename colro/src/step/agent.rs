@@ -202,10 +202,16 @@ impl Agent {
         }
     }
 
+    /// Whether a battery holding `energy` can pay a message costing `cost`;
+    /// the centralized benchmark ignores energy.
+    fn affords(&self, energy: f64, cost: f64) -> bool {
+        self.mode() == Mode::Centralized || energy >= cost
+    }
+
     /// A UAV can take part in a link only if it can pay for its message;
     /// the centralized benchmark ignores energy.
     fn can_pay(&self, energy: f64) -> bool {
-        self.mode() == Mode::Centralized || energy >= self.least_cost()
+        self.affords(energy, self.least_cost())
     }
 
     fn all_peers(&self) -> u64 {
@@ -312,8 +318,11 @@ impl Agent {
             let in_range = self.mode() == Mode::Centralized
                 || (b.position - self.me.position).norm() <= self.settings.launch.uav.r_comm;
             let cost = self.link_cost(b.position);
-            let pays = |e: f64| self.can_pay(e) && (self.mode() == Mode::Centralized || e >= cost);
-            if requested && in_range && pays(self.energy) && pays(b.energy_left) {
+            if requested
+                && in_range
+                && self.affords(self.energy, cost)
+                && self.affords(b.energy_left, cost)
+            {
                 active |= 1 << j;
             }
         }
