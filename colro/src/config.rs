@@ -88,6 +88,18 @@ pub enum LinkRule {
     Either,
 }
 
+/// The safety layer between the potential field and the vehicle
+/// (`safety.rs`, docs/model.md "Collision freedom").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Safety {
+    /// The decentralized barrier filter: no pair within `uav.d-safe`
+    /// (default).
+    Barrier,
+    /// The field alone, as before the layer (soft repulsion only).
+    Off,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ModelKind {
@@ -256,6 +268,8 @@ pub struct ControllerCfg {
     pub spread_distance: f64,
     /// Short-range collision repulsion (inside 2·d-safe), m/s².
     pub k_collision: f64,
+    /// The safety layer on the field's command.
+    pub safety: Safety,
 }
 
 impl Default for ControllerCfg {
@@ -268,6 +282,7 @@ impl Default for ControllerCfg {
             k_unlink: 0.5,
             spread_distance: 60.0,
             k_collision: 4.0,
+            safety: Safety::Barrier,
         }
     }
 }

@@ -15,9 +15,14 @@
 //! with d = s_j − s_i and d̂ = d/|d|; |a| ≤ a_max, |v| ≤ v_max, then
 //! semi-implicit Euler (v first, then s). Pairs closer than 1 mm are separated
 //! along a direction fixed by their ids, so the law stays deterministic.
+//!
+//! The field's next velocity then passes the safety layer (`safety.rs`,
+//! `controller.safety`), which keeps every pair at d_safe or more; the UAV
+//! flies the filtered velocity, in a straight line over the step.
 
-use crate::config::{ControllerCfg, UavCfg};
+use crate::config::{ControllerCfg, Safety, UavCfg};
 use crate::linalg::Vec2;
+use crate::safety;
 
 /// Kinematic state of one UAV.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,6 +44,7 @@ pub struct Field {
     pub d_safe: f64,
     pub v_max: f64,
     pub a_max: f64,
+    pub safety: Safety,
 }
 
 impl Field {
@@ -54,6 +60,16 @@ impl Field {
             d_safe: u.d_safe,
             v_max: u.v_max,
             a_max: u.a_max,
+            safety: c.safety,
+        }
+    }
+
+    pub fn limits(&self, dt: f64) -> safety::Limits {
+        safety::Limits {
+            d_safe: self.d_safe,
+            v_max: self.v_max,
+            a_max: self.a_max,
+            dt,
         }
     }
 }
@@ -117,7 +133,7 @@ pub fn acceleration(
     clamp_norm(a, f.a_max)
 }
 
-/// Integrate one UAV over `dt` under command `a`.
+/// Integrate one UAV over `dt` under command `a` (no safety layer).
 pub fn integrate(f: &Field, s: UavState, a: Vec2, dt: f64) -> UavState {
     let velocity = clamp_norm(s.velocity + a * dt, f.v_max);
     UavState {
@@ -126,7 +142,43 @@ pub fn integrate(f: &Field, s: UavState, a: Vec2, dt: f64) -> UavState {
     }
 }
 
-/// One step of UAV `i` alone (what the agent flies).
+/// One step of UAV `i` alone (what the agent flies): the field's command,
+/// filtered by the safety layer, integrated. `silent`: peers whose beacon
+/// was missing (their states are dead-reckoned; they take no share).
+#[allow(clippy::too_many_arguments)]
+pub fn fly(
+    f: &Field,
+    swarm: &[UavState],
+    i: usize,
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    linked: impl Fn(usize) -> bool,
+    silent: u64,
+    dt: f64,
+) -> (UavState, safety::Report) {
+    let a = acceleration(f, swarm, i, centroid, centroid_velocity, linked);
+    let me = swarm[i];
+    let desired = clamp_norm(me.velocity + a * dt, f.v_max);
+    let (velocity, report) = match f.safety {
+        Safety::Off => (desired, safety::Report::default()),
+        Safety::Barrier => safety::filter(
+            &f.limits(dt),
+            |j| swarm[j].position,
+            |j| swarm[j].velocity,
+            swarm.len(),
+            i,
+            desired,
+            silent,
+        ),
+    };
+    let next = UavState {
+        position: me.position + velocity * dt,
+        velocity,
+    };
+    (next, report)
+}
+
+/// [`fly`] with every peer heard (the planner's roll-out).
 pub fn step_one(
     f: &Field,
     swarm: &[UavState],
@@ -136,8 +188,7 @@ pub fn step_one(
     linked: impl Fn(usize) -> bool,
     dt: f64,
 ) -> UavState {
-    let a = acceleration(f, swarm, i, centroid, centroid_velocity, linked);
-    integrate(f, swarm[i], a, dt)
+    fly(f, swarm, i, centroid, centroid_velocity, linked, 0, dt).0
 }
 
 /// One synchronous step of the whole swarm, every UAV flying the same law

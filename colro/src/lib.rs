@@ -19,6 +19,7 @@ pub mod model;
 pub mod nbo;
 pub mod planner;
 pub mod rng;
+pub mod safety;
 pub mod sensor;
 pub mod stats;
 pub mod step;

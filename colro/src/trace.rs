@@ -126,10 +126,30 @@ pub struct AgentRecord {
     pub rejected: Rejected,
     /// Covariances repaired after losing positive definiteness.
     pub repairs: u64,
+    /// What the safety layer did to the command flown from k to k+1.
+    #[serde(default)]
+    pub safety: SafetyRecord,
     /// Multi-target runs only (absent with one target, so single-target
     /// traces keep their bytes): the clusters and the cluster assignment.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub assignment: Option<AssignmentRecord>,
+}
+
+/// The safety layer's step (`safety.rs`; docs/model.md, "Collision
+/// freedom").
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SafetyRecord {
+    /// Peers whose separation constraint changed the field's command.
+    pub bound: Vec<u32>,
+    /// Peers within d_safe at k.
+    pub inside: Vec<u32>,
+    /// A pair's demand could not be met in full (a silent peer, a UAV
+    /// squeezed between two others): the command was relaxed.
+    pub unmet: bool,
+    /// The slack, m/s of closing speed, the half-planes were relaxed by.
+    pub relaxed: f64,
+    /// Not even the UAV's own limits could be met: it braked.
+    pub braked: bool,
 }
 
 /// One UAV's clusters and cluster assignment at step k (paper II-B, eqs.

@@ -13,7 +13,8 @@ use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
 use crate::trace::{
-    AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, TargetRecord,
+    AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
+    TargetRecord,
 };
 
 /// Whether a share's content can be fused: known target ids, finite z and
@@ -692,15 +693,17 @@ impl Agent {
         };
         self.requests = next_links;
         self.flying = (centroid, cvel);
-        self.me = control::step_one(
+        let (next, safety) = control::fly(
             &self.field,
             &swarm,
             self.id,
             centroid,
             cvel,
             |j| next_links >> j & 1 == 1,
+            self.links.lost,
             dt,
         );
+        self.me = next;
         let planner = match &self.solution {
             Some((_, sol)) => PlannerRecord {
                 solver: self.planner.name().into(),
@@ -748,6 +751,13 @@ impl Agent {
             planner,
             rejected: self.rejected.clone(),
             repairs: self.repairs,
+            safety: SafetyRecord {
+                bound: bits(safety.bound),
+                inside: bits(safety.inside),
+                unmet: safety.unmet,
+                relaxed: safety.relaxed,
+                braked: safety.braked,
+            },
             assignment: self.assignment.take(),
         };
         let done = Done {
