@@ -142,6 +142,43 @@ pub fn integrate(f: &Field, s: UavState, a: Vec2, dt: f64) -> UavState {
     }
 }
 
+thread_local! {
+    /// The safety layer's per-step scratch (its pair lists), reused so that
+    /// the planner's roll-outs do not allocate.
+    static SHARED: std::cell::RefCell<safety::Shared> = Default::default();
+}
+
+/// The field's next velocity for UAV `i` (before the safety layer).
+fn desired(
+    f: &Field,
+    swarm: &[UavState],
+    i: usize,
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    linked: impl Fn(usize) -> bool,
+    dt: f64,
+) -> Vec2 {
+    let a = acceleration(f, swarm, i, centroid, centroid_velocity, linked);
+    clamp_norm(swarm[i].velocity + a * dt, f.v_max)
+}
+
+fn prepare(f: &Field, shared: &mut safety::Shared, swarm: &[UavState], silent: u64, dt: f64) {
+    shared.prepare(
+        &f.limits(dt),
+        |j| swarm[j].position,
+        |j| swarm[j].velocity,
+        swarm.len(),
+        silent,
+    );
+}
+
+fn advance(s: UavState, velocity: Vec2, dt: f64) -> UavState {
+    UavState {
+        position: s.position + velocity * dt,
+        velocity,
+    }
+}
+
 /// One step of UAV `i` alone (what the agent flies): the field's command,
 /// filtered by the safety layer, integrated. `silent`: peers whose beacon
 /// was missing (their states are dead-reckoned; they take no share).
@@ -156,29 +193,18 @@ pub fn fly(
     silent: u64,
     dt: f64,
 ) -> (UavState, safety::Report) {
-    let a = acceleration(f, swarm, i, centroid, centroid_velocity, linked);
-    let me = swarm[i];
-    let desired = clamp_norm(me.velocity + a * dt, f.v_max);
+    let want = desired(f, swarm, i, centroid, centroid_velocity, linked, dt);
     let (velocity, report) = match f.safety {
-        Safety::Off => (desired, safety::Report::default()),
-        Safety::Barrier => safety::filter(
-            &f.limits(dt),
-            |j| swarm[j].position,
-            |j| swarm[j].velocity,
-            swarm.len(),
-            i,
-            desired,
-            silent,
-        ),
+        Safety::Off => (want, safety::Report::default()),
+        Safety::Barrier => SHARED.with_borrow_mut(|shared| {
+            prepare(f, shared, swarm, silent & !(1 << i), dt);
+            shared.filter(&f.limits(dt), i, swarm[i].velocity, want)
+        }),
     };
-    let next = UavState {
-        position: me.position + velocity * dt,
-        velocity,
-    };
-    (next, report)
+    (advance(swarm[i], velocity, dt), report)
 }
 
-/// [`fly`] with every peer heard (the planner's roll-out).
+/// [`fly`] with every peer heard.
 pub fn step_one(
     f: &Field,
     swarm: &[UavState],
@@ -208,7 +234,8 @@ pub fn step_swarm(
 
 /// [`step_swarm`] with a centroid and centroid velocity per UAV
 /// (`centroid(i)`): several targets, where each peer flies toward the
-/// centroid of its own cluster.
+/// centroid of its own cluster. The safety layer's shared part is computed
+/// once for the step, as every UAV would compute it.
 pub fn step_swarm_each(
     f: &Field,
     swarm: &[UavState],
@@ -217,9 +244,23 @@ pub fn step_swarm_each(
     dt: f64,
     out: &mut [UavState],
 ) {
-    for (i, o) in out.iter_mut().enumerate().take(swarm.len()) {
-        let (c, v) = centroid(i);
-        *o = step_one(f, swarm, i, c, v, |j| linked(i, j), dt);
+    let mut each = |shared: Option<&safety::Shared>| {
+        for (i, o) in out.iter_mut().enumerate().take(swarm.len()) {
+            let (c, v) = centroid(i);
+            let want = desired(f, swarm, i, c, v, |j| linked(i, j), dt);
+            let velocity = match shared {
+                None => want,
+                Some(s) => s.filter(&f.limits(dt), i, swarm[i].velocity, want).0,
+            };
+            *o = advance(swarm[i], velocity, dt);
+        }
+    };
+    match f.safety {
+        Safety::Off => each(None),
+        Safety::Barrier => SHARED.with_borrow_mut(|shared| {
+            prepare(f, shared, swarm, 0, dt);
+            each(Some(shared));
+        }),
     }
 }
 

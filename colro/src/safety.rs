@@ -15,9 +15,10 @@
 //!   S(c) = dt·Σ_{m≥0} max(c − m·A, 0): closing at c_max now, the pair can
 //!   still shed A of closing speed per step and stop before d_safe.
 //! * That constraint is affine in u_i − u_j, so it splits between the two
-//!   UAVs ([`share`]): each must lower its own speed toward the other by
-//!   its share of δ = c − c_max, half each when both can, the able one the
-//!   rest when one cannot. Both compute the split from the same beacons.
+//!   UAVs: each keeps its own speed toward the other below its part, and
+//!   the parts add up to the pair's constraint. Every UAV computes the
+//!   parts of every pair alike from the same beacons ([`Shared`]), around
+//!   a joint reference velocity that meets all pairs at once.
 //! * By induction (docs/model.md) δ ≤ A at every step after a safe start,
 //!   and the two UAVs can always lower the closing speed by min(A, c)
 //!   between them ([`capacity`]), so each pair's constraints stay feasible
@@ -116,22 +117,6 @@ pub fn capacity(v: Vec2, n: Vec2, a_step: f64, v_max: f64) -> f64 {
     (a + room.sqrt()).clamp(0.0, a_step)
 }
 
-/// UAV i's share of the pair's reduction `delta` of closing speed, given
-/// both capacities; `None` when the two cannot make it together. Half
-/// each when both can; when one cannot take half, it takes what it can
-/// and the other the rest. An allowance (`delta` ≤ 0) is split in half.
-/// Symmetric: `share(δ, a, b) + share(δ, b, a) ≥ δ` whenever both are Some.
-pub fn share(delta: f64, mine: f64, theirs: f64) -> Option<f64> {
-    if delta <= 0.0 {
-        return Some(delta / 2.0);
-    }
-    let lo = delta - theirs;
-    if lo > mine {
-        return None;
-    }
-    Some((delta / 2.0).max(lo).min(mine))
-}
-
 /// The range beyond which a pair's constraint cannot bind in this step:
 /// the closing speed is at most 2·v_max, and i's half-plane only matters
 /// when its share exceeds −A, i.e. c_max(g) < 2·v_max + 2A.
@@ -148,16 +133,247 @@ struct Line {
     peer: usize,
 }
 
+/// A pair near enough for its constraint to bind this step: UAVs `a` < `b`,
+/// the unit line of sight `n` from a to b, and the allowed closing speed
+/// c_max of its gap.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Pair {
+    a: usize,
+    b: usize,
+    n: Vec2,
+    allowed: f64,
+}
+
 /// At most this many neighbour constraints per UAV and step; beyond it the
-/// nearest are kept (the far ones are the slackest). 16 is far more than a
-/// d_safe neighbourhood holds in the scenarios.
+/// nearest are kept (the far ones are the slackest). 16 is more than a
+/// braking-distance neighbourhood holds at d_safe spacing in the scenarios.
 const MAX_LINES: usize = 16;
 
-/// Filter UAV `i`'s command. `swarm` holds every UAV's state at the start
-/// of the step (i's own and its peers' from their beacons), `desired` the
-/// field's next velocity for i (within A of v_i and v_max), and `silent`
-/// the peers whose beacon was missing (dead-reckoned: they are assumed to
-/// keep their velocity and take no share). Returns the velocity to fly.
+/// Rounds of the joint reference's projections ([`Shared::prepare`]).
+const ROUNDS: usize = 200;
+
+/// The part of the layer every UAV computes alike from the same beacons:
+/// the constraining pairs and a joint reference velocity w per UAV that
+/// meets every pair's constraint inside every UAV's reachable set (found by
+/// cyclic projections, Bregman's POCS: a pair's half-space moves both ends
+/// by half its excess along n, a UAV's set clips its own w). Each pair's
+/// slack at w, σ = c_max − n·(w_a − w_b), is then split in half, and UAV i
+/// keeps n·u_i ≤ n·w_i + σ/2: the two halves add up to the pair's
+/// constraint, and w_i itself meets all of i's half-planes, so i's QP has a
+/// solution whenever the reference converged. With one pair it takes the
+/// excess half from each end, or from the end that can when the other is at
+/// its limit ([`capacity`] says that together they always can); with
+/// several it lets a UAV squeezed between two others stay put while they
+/// give way.
+#[derive(Clone, Debug, Default)]
+pub struct Shared {
+    pairs: Vec<Pair>,
+    /// Pair indices per UAV (CSR: `start[i]..start[i + 1]` into `of`).
+    start: Vec<usize>,
+    of: Vec<usize>,
+    w: Vec<Vec2>,
+    inside: Vec<u64>,
+    silent: u64,
+    /// The pairs' largest excess at w when the rounds ran out (m/s).
+    pub residual: f64,
+}
+
+impl Shared {
+    /// Find the pairs and the joint reference for the swarm at the start of
+    /// a step. `silent`: UAVs that take no share (dead-reckoned peers).
+    pub fn prepare(
+        &mut self,
+        l: &Limits,
+        positions: impl Fn(usize) -> Vec2,
+        velocities: impl Fn(usize) -> Vec2,
+        n: usize,
+        silent: u64,
+    ) {
+        let a_step = l.a_max * l.dt;
+        let reach2 = reach(l).powi(2);
+        self.pairs.clear();
+        self.inside.clear();
+        self.inside.resize(n, 0);
+        self.silent = silent;
+        for a in 0..n {
+            let (pa, va) = (positions(a), velocities(a));
+            for b in a + 1..n {
+                let d = positions(b) - pa;
+                let r2 = d.norm_squared();
+                if r2 > reach2 {
+                    continue;
+                }
+                let r = r2.sqrt();
+                let gap = r - l.d_safe - MARGIN;
+                if gap < 0.0 {
+                    self.inside[a] |= 1 << b;
+                    self.inside[b] |= 1 << a;
+                }
+                let unit = if r > 1e-9 {
+                    d / r
+                } else {
+                    // Coincident: a fixed direction by id order, as the
+                    // field's.
+                    let ang = (a * 7 + b * 13) as f64;
+                    Vec2::new(ang.cos(), ang.sin())
+                };
+                let allowed = allowed_closing(gap, a_step, l.dt);
+                // Each end can change its speed along n by at most A, so a
+                // pair whose excess is ≤ −2A at the current velocities
+                // cannot bind.
+                if unit.dot(&(va - velocities(b))) - allowed <= -2.0 * a_step {
+                    continue;
+                }
+                self.pairs.push(Pair {
+                    a,
+                    b,
+                    n: unit,
+                    allowed,
+                });
+            }
+        }
+        self.start.clear();
+        self.start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.start[p.a + 1] += 1;
+            self.start[p.b + 1] += 1;
+        }
+        for i in 0..n {
+            self.start[i + 1] += self.start[i];
+        }
+        self.of.clear();
+        self.of.resize(self.start[n], 0);
+        let mut fill = self.start.clone();
+        for (k, p) in self.pairs.iter().enumerate() {
+            self.of[fill[p.a]] = k;
+            fill[p.a] += 1;
+            self.of[fill[p.b]] = k;
+            fill[p.b] += 1;
+        }
+        self.w.clear();
+        self.w.extend((0..n).map(&velocities));
+        self.residual = 0.0;
+        let excess = |w: &[Vec2], p: &Pair| p.n.dot(&(w[p.a] - w[p.b])) - p.allowed;
+        let quiet = |i: usize| silent >> i & 1 == 1;
+        for _ in 0..ROUNDS {
+            let mut moved = false;
+            for p in &self.pairs {
+                let e = excess(&self.w, p);
+                if e <= 0.0 {
+                    continue;
+                }
+                moved = true;
+                match (quiet(p.a), quiet(p.b)) {
+                    (false, false) => {
+                        self.w[p.a] -= p.n * (e / 2.0);
+                        self.w[p.b] += p.n * (e / 2.0);
+                    }
+                    (false, true) => self.w[p.a] -= p.n * e,
+                    (true, false) => self.w[p.b] += p.n * e,
+                    (true, true) => {}
+                }
+            }
+            if !moved {
+                break;
+            }
+            for i in 0..n {
+                if quiet(i) || self.start[i] == self.start[i + 1] {
+                    continue;
+                }
+                let v = velocities(i);
+                let disks = [(v, a_step), (Vec2::zeros(), l.v_max)];
+                if let Some(u) = project(self.w[i], &disks, &[]) {
+                    self.w[i] = u;
+                }
+            }
+        }
+        self.residual = self
+            .pairs
+            .iter()
+            .map(|p| excess(&self.w, p))
+            .fold(0.0, f64::max);
+    }
+
+    /// Filter UAV `i`'s command (after [`Shared::prepare`] for the step):
+    /// `v` its velocity at the start of the step, `desired` the field's next
+    /// velocity (within A of v and v_max). Returns the velocity to fly.
+    pub fn filter(&self, l: &Limits, i: usize, v: Vec2, desired: Vec2) -> (Vec2, Report) {
+        let a_step = l.a_max * l.dt;
+        let mut report = Report {
+            inside: self.inside.get(i).copied().unwrap_or(0),
+            ..Report::default()
+        };
+        let mut lines = [Line {
+            n: Vec2::zeros(),
+            b: 0.0,
+            peer: 0,
+        }; MAX_LINES];
+        let mut slack_of = [0.0f64; MAX_LINES];
+        let mut count = 0usize;
+        let quiet = |j: usize| self.silent >> j & 1 == 1;
+        for &k in self.of.get(self.start[i]..self.start[i + 1]).unwrap_or(&[]) {
+            let p = &self.pairs[k];
+            let (peer, n) = if p.a == i { (p.b, p.n) } else { (p.a, -p.n) };
+            // The pair's slack at the reference, and i's part of it.
+            let sigma = p.allowed - p.n.dot(&(self.w[p.a] - self.w[p.b]));
+            let part = if quiet(peer) { sigma } else { sigma / 2.0 };
+            let line = Line {
+                n,
+                b: n.dot(&self.w[i]) + part,
+                peer,
+            };
+            if line.b >= n.dot(&v) + a_step {
+                continue; // cannot bind inside the acceleration disk
+            }
+            if count < MAX_LINES {
+                lines[count] = line;
+                slack_of[count] = line.b - n.dot(&v);
+                count += 1;
+            } else {
+                // Keep the tightest.
+                let (loose, _) = slack_of
+                    .iter()
+                    .enumerate()
+                    .fold((0, f64::MIN), |b, (k, &x)| if x > b.1 { (k, x) } else { b });
+                if line.b - n.dot(&v) < slack_of[loose] {
+                    lines[loose] = line;
+                    slack_of[loose] = line.b - n.dot(&v);
+                }
+            }
+        }
+        let lines = &mut lines[..count];
+        let disks = [(v, a_step), (Vec2::zeros(), l.v_max)];
+        let u = match project(desired, &disks, lines) {
+            Some(u) => u,
+            None => match relax(desired, &disks, lines) {
+                Some((u, slack)) => {
+                    report.relaxed = slack;
+                    // Below the margin kept inside d_safe a slack is rounding
+                    // of the reference, not a shortfall.
+                    report.unmet = slack * l.dt > MARGIN / 10.0;
+                    u
+                }
+                None => {
+                    report.unmet = true;
+                    report.braked = true;
+                    return (brake(v, a_step), report);
+                }
+            },
+        };
+        for line in lines.iter() {
+            if line.n.dot(&u) >= line.b + report.relaxed - 1e3 * TOL {
+                report.bound |= 1 << line.peer;
+            }
+        }
+        // Bound only if the command changed.
+        if (u - desired).norm() <= TOL {
+            report.bound = 0;
+        }
+        (u, report)
+    }
+}
+
+/// [`Shared::prepare`] and [`Shared::filter`] for one UAV (its own scratch).
 pub fn filter(
     l: &Limits,
     positions: impl Fn(usize) -> Vec2,
@@ -167,117 +383,9 @@ pub fn filter(
     desired: Vec2,
     silent: u64,
 ) -> (Vec2, Report) {
-    let a_step = l.a_max * l.dt;
-    let (pi, vi) = (positions(i), velocities(i));
-    let reach2 = reach(l).powi(2);
-    let mut lines = [Line {
-        n: Vec2::zeros(),
-        b: 0.0,
-        peer: 0,
-    }; MAX_LINES];
-    let mut ranges = [0.0f64; MAX_LINES];
-    let mut count = 0usize;
-    let mut report = Report::default();
-    for j in 0..n {
-        if j == i {
-            continue;
-        }
-        let d = positions(j) - pi;
-        let r2 = d.norm_squared();
-        if r2 > reach2 {
-            continue;
-        }
-        let r = r2.sqrt();
-        let gap = r - l.d_safe - MARGIN;
-        if gap < 0.0 {
-            report.inside |= 1 << j;
-        }
-        let unit = if r > 1e-9 {
-            d / r
-        } else {
-            // Coincident: a fixed direction by id order, opposite for the
-            // pair, as the field's.
-            let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
-            let u = Vec2::new(ang.cos(), ang.sin());
-            if i < j { u } else { -u }
-        };
-        let vj = velocities(j);
-        // Both ends compute these from the same numbers (the other end's
-        // unit vector is exactly −unit), so they agree on the split.
-        let (ai, aj) = (unit.dot(&vi), unit.dot(&vj));
-        let closing = ai - aj;
-        let delta = closing - allowed_closing(gap, a_step, l.dt);
-        let mine = capacity(vi, unit, a_step, l.v_max);
-        let theirs = if silent >> j & 1 == 1 {
-            0.0
-        } else {
-            capacity(vj, -unit, a_step, l.v_max)
-        };
-        let part = if silent >> j & 1 == 1 {
-            // An uncooperative peer: all of it, allowance included.
-            (delta <= mine).then_some(delta)
-        } else {
-            share(delta, mine, theirs)
-        };
-        let part = match part {
-            Some(p) => p,
-            None => {
-                // Give what it can; the pair stays short of its demand.
-                report.unmet = true;
-                mine
-            }
-        };
-        if part <= -a_step {
-            continue; // cannot bind inside the acceleration disk
-        }
-        let line = Line {
-            n: unit,
-            b: ai - part,
-            peer: j,
-        };
-        if count < MAX_LINES {
-            lines[count] = line;
-            ranges[count] = r;
-            count += 1;
-        } else {
-            // Replace the farthest kept one if this one is nearer.
-            let (far, _) = ranges
-                .iter()
-                .enumerate()
-                .fold((0, f64::MIN), |b, (k, &x)| if x > b.1 { (k, x) } else { b });
-            if r < ranges[far] {
-                lines[far] = line;
-                ranges[far] = r;
-            }
-        }
-    }
-    let lines = &mut lines[..count];
-    let disks = [(vi, a_step), (Vec2::zeros(), l.v_max)];
-    let u = match project(desired, &disks, lines) {
-        Some(u) => u,
-        None => match relax(desired, &disks, lines) {
-            Some((u, slack)) => {
-                report.unmet = true;
-                report.relaxed = slack;
-                u
-            }
-            None => {
-                report.unmet = true;
-                report.braked = true;
-                return (brake(vi, a_step), report);
-            }
-        },
-    };
-    for line in lines.iter() {
-        if line.n.dot(&u) >= line.b + report.relaxed - 1e3 * TOL {
-            report.bound |= 1 << line.peer;
-        }
-    }
-    // Bound only if the command changed.
-    if (u - desired).norm() <= TOL {
-        report.bound = 0;
-    }
-    (u, report)
+    let mut s = Shared::default();
+    s.prepare(l, &positions, &velocities, n, silent & !(1 << i));
+    s.filter(l, i, velocities(i), desired)
 }
 
 /// The least common slack s ≥ 0 with which the half-planes n·u ≤ b + s meet
@@ -486,19 +594,6 @@ mod tests {
         }
     }
 
-    #[test]
-    fn share_splits_and_sums() {
-        assert_eq!(share(4.0, 6.0, 6.0), Some(2.0));
-        assert_eq!(share(4.0, 1.0, 6.0), Some(1.0));
-        assert_eq!(share(4.0, 6.0, 1.0), Some(3.0));
-        assert_eq!(share(4.0, 1.0, 2.0), None);
-        assert_eq!(share(-4.0, 0.0, 0.0), Some(-2.0));
-        for (d, a, b) in [(5.0, 0.5, 6.0), (6.0, 3.0, 3.0), (2.0, 0.0, 2.0)] {
-            let (x, y) = (share(d, a, b).unwrap(), share(d, b, a).unwrap());
-            assert!(x + y >= d - 1e-12 && x <= a && y <= b);
-        }
-    }
-
     fn limits() -> Limits {
         Limits {
             d_safe: 20.0,
@@ -643,7 +738,7 @@ mod tests {
         let s = [(p(0.0, 0.0), p(V, 0.0)), (p(30.0, 0.0), p(-V, 0.0))];
         let (u, rep) = filter(&l, |j| s[j].0, |j| s[j].1, 2, 0, p(V, 0.0), 0b10);
         assert!(rep.unmet && !rep.braked);
-        assert!((u - p(V - A, 0.0)).norm() < 1e-12, "{u:?}");
+        assert!((u - p(V - A, 0.0)).norm() < 1e-8, "{u:?}"); // bisection to 1e-9
         assert!(u.iter().all(|c| c.is_finite()));
     }
 
