@@ -227,6 +227,7 @@ impl Mailbox {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use colro::config::MAX_HORIZON;
     use colro::linalg::Mat2;
     use colro::step::{Fix, SharedFix};
 
@@ -263,6 +264,7 @@ mod tests {
             held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
+            announced: [0; MAX_HORIZON],
         }
     }
 

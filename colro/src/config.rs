@@ -82,9 +82,11 @@ pub enum Pacing {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinkRule {
-    /// Both i and j requested it (default).
+    /// Both i and j requested it (the design's rule; the planner then
+    /// assumes grants it cannot count on: docs/model.md).
     Both,
-    /// Either requested it.
+    /// Either requested it (default): every request in range and paid for
+    /// is granted, and peers plan with the links announced to them.
     Either,
 }
 
@@ -342,7 +344,7 @@ impl Default for PlannerCfg {
             horizon: 6,
             link_cost: 0.5,
             link_cost_per_m: None,
-            link_rule: LinkRule::Both,
+            link_rule: LinkRule::Either,
             beam_width: 8,
             beam_rule: crate::planner::dp::BeamRule::default(),
             centroid_rounds: 6,
