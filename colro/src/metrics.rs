@@ -7,10 +7,16 @@
 //!   n−1 links, in `totals` over the n(n−1)/2 undirected links.
 //! * `energy_used` = battery spent on messages (link-cost units).
 //! * `link_requests`, `links_granted`: link requests in the beacons, and
-//!   those that became active links at their step. Each planner assumes its
-//!   requests are granted; under `link-rule = "both"` a peer must request
-//!   the link too, so the ratio says how much of what was planned happened
-//!   (docs/model.md, "The link rule against the planner's assumption").
+//!   those that became active links at their step. Under the default
+//!   `link-rule = "either"` a request in range and paid for is granted;
+//!   under `"both"` a peer must request the link too, so the ratio says how
+//!   much of what was planned happened (docs/model.md, "Links that come
+//!   true").
+//! * `min_separation_m`, `separation_violations`: the closest approach of
+//!   any two UAVs (inside steps too), and the pair-steps under d_safe;
+//!   `safety_bound`, `safety_unmet`: agent-steps the safety layer changed
+//!   the command, or could not meet a pair's demand (docs/model.md,
+//!   "Collision freedom").
 //! * planner `median_us` / `p99_us`: wall time of the planner call (from the
 //!   timing files — the only nondeterministic numbers of a run).
 
@@ -71,6 +77,13 @@ pub struct Totals {
     /// Pair-steps whose closest approach is under `uav.d-safe`.
     #[serde(default)]
     pub separation_violations: u64,
+    /// Agent-steps whose command the safety layer changed, and those where
+    /// it could not meet a pair's demand in full (`safety.unmet` in the
+    /// traces: a silent peer, a start inside the braking distance).
+    #[serde(default)]
+    pub safety_bound: u64,
+    #[serde(default)]
+    pub safety_unmet: u64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -490,6 +503,12 @@ pub fn summarize(
             planner: planner_stats(solver, &all_us, &all_recs),
             min_separation_m: sep.0,
             separation_violations: sep.1,
+            safety_bound: agents
+                .iter()
+                .flatten()
+                .filter(|r| !r.safety.bound.is_empty())
+                .count() as u64,
+            safety_unmet: agents.iter().flatten().filter(|r| r.safety.unmet).count() as u64,
         },
         targets: target_stats(settings.m(), truth, agents),
         communication_cost_by_step: {

@@ -172,6 +172,8 @@ pub struct Shared {
     start: Vec<usize>,
     of: Vec<usize>,
     w: Vec<Vec2>,
+    /// Each UAV's deviation from the swarm's mean velocity (scratch).
+    dev: Vec<f64>,
     inside: Vec<u64>,
     silent: u64,
     /// The pairs' largest excess at w when the rounds ran out (m/s).
@@ -195,6 +197,16 @@ impl Shared {
         self.inside.clear();
         self.inside.resize(n, 0);
         self.silent = silent;
+        // A pair cannot bind when c_max(g) ≥ |Δv| + 2A (its excess is then
+        // ≤ −2A), which holds when g ≥ U(|Δv| + 2A) with U(x) = dt·(x²/2A + x)
+        // ≥ S(x). |Δv| is bounded by the two UAVs' deviations from the
+        // swarm's mean velocity, so the test costs no square root per pair:
+        // it skips most pairs of a large swarm flying together, and the
+        // exact test below decides the rest.
+        let bound = |x: f64| l.dt * (x * x * (0.5 / a_step) + x);
+        let mean = (0..n).map(&velocities).sum::<Vec2>() / n.max(1) as f64;
+        self.dev.clear();
+        self.dev.extend((0..n).map(|i| (velocities(i) - mean).norm()));
         for a in 0..n {
             let (pa, va) = (positions(a), velocities(a));
             for b in a + 1..n {
@@ -203,6 +215,11 @@ impl Shared {
                 if r2 > reach2 {
                     continue;
                 }
+                let near = l.d_safe + MARGIN + bound(self.dev[a] + self.dev[b] + 2.0 * a_step);
+                if r2 > near * near {
+                    continue;
+                }
+                let vb = velocities(b);
                 let r = r2.sqrt();
                 let gap = r - l.d_safe - MARGIN;
                 if gap < 0.0 {
@@ -221,7 +238,7 @@ impl Shared {
                 // Each end can change its speed along n by at most A, so a
                 // pair whose excess is ≤ −2A at the current velocities
                 // cannot bind.
-                if unit.dot(&(va - velocities(b))) - allowed <= -2.0 * a_step {
+                if unit.dot(&(va - vb)) - allowed <= -2.0 * a_step {
                     continue;
                 }
                 self.pairs.push(Pair {
@@ -259,7 +276,10 @@ impl Shared {
             let mut moved = false;
             for p in &self.pairs {
                 let e = excess(&self.w, p);
-                if e <= 0.0 {
+                // An excess this small is rounding, far inside the margin
+                // (1e-9 m/s over a step against MARGIN): stopping at exactly
+                // zero would spin the rounds on it.
+                if e <= TOL {
                     continue;
                 }
                 moved = true;

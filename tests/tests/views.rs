@@ -559,6 +559,11 @@ fn compare_pairs_two_sweeps_run_by_run() {
             "steps=20",
             "--set",
             &set,
+            // Under "both" the two solvers' energies over these two p
+            // overlap, so that the equal-energy pairing has runs to pair
+            // (what is tested here is the pairing, not the rule).
+            "--set",
+            "planner.link-rule=\"both\"",
             // A small swarm keeps the debug build quick.
             "--set",
             "planner.pso-particles=6",

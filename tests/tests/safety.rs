@@ -1,0 +1,167 @@
+//! End to end, real processes over real iceoryx2: the safety layer keeps
+//! every pair of UAVs at d_safe or more, inside the steps as well as at
+//! them, and under the default link rule the planned links come true. Read
+//! from the traces' `position`, `links_requested` and `links_active`
+//! fields, as a user would, not from the code's own metrics.
+
+use std::fs;
+use std::path::Path;
+
+use e2e::jsonl;
+
+const D_SAFE: f64 = 20.0; // uav.d-safe's default (docs/model.md)
+
+fn positions(dir: &Path, n: usize) -> Vec<Vec<[f64; 2]>> {
+    (0..n)
+        .map(|i| {
+            jsonl(&dir.join(format!("agent-{i}.jsonl")))
+                .iter()
+                .map(|r| {
+                    let p = r["position"].as_array().unwrap();
+                    [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The least distance of two points each moving in a straight line at
+/// constant speed over [0, 1] from `a0`/`b0` to `a1`/`b1`: the offset is
+/// e(τ) = e0 + τ·(e1 − e0); |e|² is a parabola in τ with its vertex at
+/// τ* = −e0·(e1 − e0)/|e1 − e0|², clamped to [0, 1].
+fn closest(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> f64 {
+    let e0 = [a0[0] - b0[0], a0[1] - b0[1]];
+    let e1 = [a1[0] - b1[0], a1[1] - b1[1]];
+    let de = [e1[0] - e0[0], e1[1] - e0[1]];
+    let dd = de[0] * de[0] + de[1] * de[1];
+    let tau = if dd > 0.0 {
+        (-(e0[0] * de[0] + e0[1] * de[1]) / dd).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = [e0[0] + tau * de[0], e0[1] + tau * de[1]];
+    (x[0] * x[0] + x[1] * x[1]).sqrt()
+}
+
+/// The least closest approach over every pair and step, and the pair-steps
+/// under d_safe.
+fn separation(path: &[Vec<[f64; 2]>]) -> (f64, usize) {
+    let (mut least, mut under) = (f64::INFINITY, 0);
+    for a in 0..path.len() {
+        for b in a + 1..path.len() {
+            for k in 0..path[a].len().min(path[b].len()) - 1 {
+                let d = closest(path[a][k], path[a][k + 1], path[b][k], path[b][k + 1]);
+                least = least.min(d);
+                under += (d < D_SAFE) as usize;
+            }
+        }
+    }
+    (least, under)
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn closest_approach_by_hand() {
+    // Head-on, 10 m apart at the start, swapping places: they meet at τ = ½.
+    assert_eq!(closest([0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 0.0]), 0.0);
+    // Passing 3 m abreast: 3 m at τ = ½.
+    let d = closest([0.0, 0.0], [10.0, 0.0], [10.0, 3.0], [0.0, 3.0]);
+    assert!((d - 3.0).abs() < 1e-12);
+    // Diverging: the start is the closest.
+    assert_eq!(closest([0.0, 0.0], [-1.0, 0.0], [5.0, 0.0], [6.0, 0.0]), 5.0);
+}
+
+#[test]
+fn no_pair_under_d_safe_over_processes() {
+    // Seed 7 of the paper's scenario squeezes one UAV between the two others
+    // at step 32 (docs/model.md, "Several pairs"); seed 2 is another
+    // closing run. Without the layer both come within d_safe.
+    for seed in ["7", "2"] {
+        let dir = e2e::run_launch(
+            "launch/single-3uav.toml",
+            &format!("safety-{seed}"),
+            &["--seed", seed],
+            false,
+        );
+        let (least, under) = separation(&positions(&dir, 3));
+        assert!(least >= D_SAFE, "seed {seed}: {least} m");
+        assert_eq!(under, 0, "seed {seed}");
+        let t = &summary(&dir)["totals"];
+        assert!(t["min_separation_m"].as_f64().unwrap() >= D_SAFE);
+        assert_eq!(t["separation_violations"].as_u64(), Some(0));
+        assert_eq!(t["safety_unmet"].as_u64(), Some(0));
+        // The layer did act: some step's command was bound by a peer.
+        assert!(t["safety_bound"].as_u64().unwrap() > 0, "seed {seed}");
+        // Velocities within v_max, and changes within a_max·dt (35 m/s,
+        // 6 m/s² · 1 s: docs/model.md's defaults).
+        for i in 0..3 {
+            let recs = jsonl(&dir.join(format!("agent-{i}.jsonl")));
+            let v: Vec<[f64; 2]> = recs
+                .iter()
+                .map(|r| {
+                    let v = r["velocity"].as_array().unwrap();
+                    [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()]
+                })
+                .collect();
+            for w in v.windows(2) {
+                assert!((w[1][0].hypot(w[1][1])) <= 35.0 + 1e-6);
+                assert!((w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) <= 6.0 + 1e-6);
+            }
+        }
+    }
+    // The same measurement sees the violations of the field alone.
+    let off = e2e::run_launch(
+        "launch/single-3uav.toml",
+        "safety-off",
+        &["--seed", "7", "--in-process", "--set", "controller.safety=\"off\""],
+        false,
+    );
+    let (least, under) = separation(&positions(&off, 3));
+    assert!(least < D_SAFE && under > 0, "{least} m, {under}");
+    assert_eq!(
+        summary(&off)["totals"]["separation_violations"].as_u64(),
+        Some(under as u64)
+    );
+}
+
+#[test]
+fn requested_links_are_granted_over_processes() {
+    // Under the default rule ("either") with peers' announced links, the
+    // grant rate is read from the traces: a request of i for j at step k
+    // (`links_requested`) is granted when (i, j) is in `links_active` at k.
+    let dir = e2e::run_launch("launch/single-3uav.toml", "grant", &[], false);
+    let (mut asked, mut granted) = (0u64, 0u64);
+    for i in 0..3 {
+        for r in jsonl(&dir.join(format!("agent-{i}.jsonl"))) {
+            let active: Vec<u64> = r["links_active"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_u64().unwrap())
+                .collect();
+            for j in r["links_requested"].as_array().unwrap() {
+                asked += 1;
+                granted += active.contains(&j.as_u64().unwrap()) as u64;
+            }
+        }
+    }
+    assert!(asked > 50, "{asked} requests");
+    assert!(granted as f64 >= 0.95 * asked as f64, "{granted} of {asked}");
+    let t = &summary(&dir)["totals"];
+    assert_eq!(t["link_requests"].as_u64(), Some(asked));
+    assert_eq!(t["links_granted"].as_u64(), Some(granted));
+    // Under "both", the same scenario grants far fewer (the planner's
+    // assumption the default rule removes).
+    let both = e2e::run_launch(
+        "launch/single-3uav.toml",
+        "grant-both",
+        &["--in-process", "--set", "planner.link-rule=\"both\""],
+        false,
+    );
+    let t = &summary(&both)["totals"];
+    let rate = t["links_granted"].as_f64().unwrap() / t["link_requests"].as_f64().unwrap();
+    assert!(rate < 0.95, "both: {rate}");
+}
