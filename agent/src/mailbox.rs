@@ -121,6 +121,10 @@ impl Mailbox {
         }
         if publisher != Some(beacon.sender) {
             self.rejected.push(Reason::Spoofed);
+        } else if !beacon_is_finite(&beacon) {
+            // A peer's state feeds every UAV's safety layer and field: one
+            // NaN would spread to all of them.
+            self.rejected.push(Reason::NonFinite);
         } else if self.in_window(beacon.k) {
             // Bounded: when full, the oldest step's beacon makes room
             // (after a freeze the buffers hold many stale steps).
@@ -224,6 +228,12 @@ impl Mailbox {
     }
 }
 
+/// Whether every number of a beacon that a peer computes with is finite.
+fn beacon_is_finite(b: &Beacon) -> bool {
+    let v = [b.position, b.velocity, b.centroid, b.centroid_velocity];
+    b.energy_left.is_finite() && v.iter().all(|x| x.iter().all(|c| c.is_finite()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -319,6 +329,24 @@ mod tests {
         assert_eq!(m.rejected, vec![Reason::Spoofed]);
         assert!(m.shares.is_empty());
         assert!(!m.has_share(0, 1));
+    }
+
+    #[test]
+    fn a_beacon_with_a_non_finite_state_is_rejected() {
+        let mut m = mailbox();
+        let mut bad = beacon(1, 0);
+        bad.velocity = Vec2::new(0.0, f64::INFINITY);
+        m.admit_beacon(Some(1), bad);
+        let mut bad = beacon(2, 0);
+        bad.position = Vec2::new(f64::NAN, 0.0);
+        m.admit_beacon(Some(2), bad);
+        let mut bad = beacon(2, 0);
+        bad.energy_left = f64::NAN;
+        m.admit_beacon(Some(2), bad);
+        assert_eq!(m.rejected, vec![Reason::NonFinite; 3]);
+        // The real one still gets in.
+        m.admit_beacon(Some(1), beacon(1, 0));
+        assert_eq!(m.take_beacons(0)[1], Some(beacon(1, 0)));
     }
 
     #[test]
