@@ -237,7 +237,6 @@ fn beacon_is_finite(b: &Beacon) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use colro::config::MAX_HORIZON;
     use colro::linalg::Mat2;
     use colro::step::{Fix, SharedFix};
 
@@ -274,7 +273,6 @@ mod tests {
             held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
-            announced: [0; MAX_HORIZON],
         }
     }
 

@@ -82,11 +82,11 @@ pub enum Pacing {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinkRule {
-    /// Both i and j requested it (the design's rule; the planner then
-    /// assumes grants it cannot count on: docs/model.md).
+    /// Both i and j requested it (the design's rule; a planner then assumes
+    /// grants it cannot count on: docs/model.md, "Links that come true").
     Both,
-    /// Either requested it (default): every request in range and paid for
-    /// is granted, and peers plan with the links announced to them.
+    /// Either requested it (default): a request in range and paid for is
+    /// granted, as each planner assumes.
     Either,
 }
 

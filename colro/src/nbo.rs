@@ -117,12 +117,6 @@ pub struct Problem {
     /// With peer plans: whether a link between two peers needs the request
     /// of either (`link-rule = "either"`) or of both.
     pub peer_link_either: bool,
-    /// Under `link-rule = "either"`: per horizon step, the peers that
-    /// announced a request with UAV i for it (bit j). Those links come
-    /// whatever i decides: their fixes are fused with i's own
-    /// ([`Problem::stage_own`]), their energy is paid, and i's own requests
-    /// only add links to other peers.
-    pub incoming: [u64; MAX_HORIZON],
 }
 
 /// What a peer announced in its beacon: the centroid it flies toward after
@@ -224,7 +218,7 @@ impl Problem {
         let me = self.me;
         for t in 0..self.horizon {
             r.centroid[t] += plan.offsets[t];
-            let links = (plan.links[t] | self.incoming[t]) & self.available;
+            let links = plan.links[t] & self.available;
             // Only i's links are planned; the peers' other links are unknown
             // and taken as off.
             let linked = |a: usize, b: usize| {
@@ -264,22 +258,11 @@ impl Problem {
         }
     }
 
-    /// Peers whose links at horizon step t would be active because i
-    /// requests them (requested, available, inside r_comm), beyond the
-    /// incoming ones ([`Problem::incoming_links`]).
+    /// Peers whose links at horizon step t would be active (requested,
+    /// available, inside r_comm).
     pub fn effective_links(&self, r: &Rollout, t: usize, links: u64) -> u64 {
-        self.in_range(r, t, links & self.available & !self.incoming[t])
-    }
-
-    /// Peers whose announced requests make a link at step t whatever i
-    /// decides (available, inside r_comm).
-    pub fn incoming_links(&self, r: &Rollout, t: usize) -> u64 {
-        self.in_range(r, t, self.incoming[t] & self.available)
-    }
-
-    fn in_range(&self, r: &Rollout, t: usize, links: u64) -> u64 {
         let mut eff = 0u64;
-        let mut bits = links;
+        let mut bits = links & self.available;
         let me = r.positions[t][self.me];
         while bits != 0 {
             let j = bits.trailing_zeros() as usize;
@@ -354,11 +337,7 @@ impl Problem {
     /// (in the same order when it enumerates every subset, so its costs are
     /// then bit for bit these).
     pub fn stage_own(&self, r: &Rollout, t: usize, l: usize, prior: &StagePrior) -> Cov {
-        let own = self.fuse_fix(r, t, self.me, l, prior, &prior.cov);
-        match self.incoming[t] {
-            0 => own,
-            _ => self.fuse_links(r, t, l, prior, &own, self.incoming_links(r, t)),
-        }
+        self.fuse_fix(r, t, self.me, l, prior, &prior.cov)
     }
 
     /// `p` updated with UAV j's fix of target l at step t, its R evaluated
@@ -404,10 +383,6 @@ impl Problem {
     /// constant cost, or φ times each link's length at the stage's
     /// predicted positions (eq. 14).
     pub fn stage_energy(&self, r: &Rollout, t: usize, eff_links: u64) -> f64 {
-        let eff_links = match self.incoming[t] {
-            0 => eff_links,
-            _ => eff_links | self.incoming_links(r, t),
-        };
         match self.link_cost_per_m {
             None => 2.0 * self.link_cost * eff_links.count_ones() as f64,
             Some(phi) => {
@@ -491,7 +466,6 @@ pub(crate) mod tests {
             available: 0b110,
             peer_plans: Vec::new(),
             peer_link_either: false,
-            incoming: [0; MAX_HORIZON],
         }
     }
 

@@ -22,7 +22,7 @@
 
 use core::time::Duration;
 
-use colro::config::{MAX_AGENTS, MAX_HORIZON, MAX_TARGETS};
+use colro::config::{MAX_AGENTS, MAX_TARGETS};
 use colro::linalg::{Mat2, Vec2};
 use colro::step::{Beacon, Done, Fix, Sense, Share, SharedFix};
 use iceoryx2::node::NodeView;
@@ -86,8 +86,6 @@ pub struct BeaconMsg {
     /// Its announced plan: the centroid it flies toward, and its velocity.
     pub centroid: [f64; 2],
     pub centroid_velocity: [f64; 2],
-    /// Its announced links for the next steps (bit j of entry t: k+1+t).
-    pub announced: [u64; MAX_HORIZON],
 }
 
 /// Agent → a linked peer's inbox: the sender's measurements at step k.
@@ -193,7 +191,6 @@ impl BeaconMsg {
             held: b.held,
             centroid: b.centroid.into(),
             centroid_velocity: b.centroid_velocity.into(),
-            announced: b.announced,
         }
     }
     pub fn to_beacon(&self) -> Beacon {
@@ -208,7 +205,6 @@ impl BeaconMsg {
             held: self.held,
             centroid: Vec2::from(self.centroid),
             centroid_velocity: Vec2::from(self.centroid_velocity),
-            announced: self.announced,
         }
     }
 }

@@ -129,8 +129,8 @@ fn no_pair_under_d_safe_over_processes() {
 
 #[test]
 fn requested_links_are_granted_over_processes() {
-    // Under the default rule ("either") with peers' announced links, the
-    // grant rate is read from the traces: a request of i for j at step k
+    // Under the default rule ("either") the grant rate is read from the
+    // traces: a request of i for j at step k
     // (`links_requested`) is granted when (i, j) is in `links_active` at k.
     let dir = e2e::run_launch("launch/single-3uav.toml", "grant", &[], false);
     let (mut asked, mut granted) = (0u64, 0u64);

@@ -70,8 +70,7 @@ impl BeamRule {
 /// holds every sub-mask of a set it holds) rather than a nested chain.
 fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut Vec<u64>) -> bool {
     out.clear();
-    // Incoming links come anyway (`Problem::incoming`): not a choice.
-    let avail = prob.available & !prob.incoming[t];
+    let avail = prob.available;
     if avail.count_ones() <= ENUMERATE_MAX {
         // Every sub-mask of `avail`, from `avail` down to 0.
         let mut s = avail;
@@ -456,7 +455,7 @@ impl<'a> Suffix<'a> {
         self.work[..m].copy_from_slice(&base.covs[t0 * m..(t0 + 1) * m]);
         let (mut track, mut energy) = (base.track[t0], base.energy[t0]);
         for t in t0..prob.horizon {
-            let links = (plan.links[t] | prob.incoming[t]) & prob.available;
+            let links = plan.links[t] & prob.available;
             let linked = |a: usize, b: usize| {
                 (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
             };

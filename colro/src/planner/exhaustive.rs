@@ -228,7 +228,6 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
         available: all & !1,
         peer_plans: Vec::new(),
         peer_link_either: false,
-        incoming: [0; crate::config::MAX_HORIZON],
     }
 }
 

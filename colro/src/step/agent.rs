@@ -4,7 +4,7 @@
 use super::{Beacon, Done, Sense, Share, SharedFix};
 use crate::assign;
 use crate::cluster;
-use crate::config::{LinkRule, MAX_HORIZON, MAX_TARGETS, Mode, Settings};
+use crate::config::{LinkRule, MAX_TARGETS, Mode, Settings};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, State, Vec2};
@@ -59,10 +59,6 @@ pub struct Agent {
     peer_energy: Vec<f64>,
     /// Links requested for the current step.
     requests: u64,
-    /// Links planned for the steps after it (the beacon's `announced`), and
-    /// each peer's announcement heard this step.
-    announced: [u64; MAX_HORIZON],
-    peer_announced: Vec<[u64; MAX_HORIZON]>,
     /// Several targets: the target ids this UAV follows (announced in its
     /// beacon; 0 before its first assignment), the targets it holds for
     /// coverage, and each peer's announcement heard this step.
@@ -137,8 +133,6 @@ impl Agent {
             peers: starts,
             peer_energy: vec![l.uav.battery; n],
             requests: 0,
-            announced: [0; MAX_HORIZON],
-            peer_announced: vec![[0; MAX_HORIZON]; n],
             following: 0,
             held: 0,
             peer_following: vec![None; n],
@@ -249,11 +243,6 @@ impl Agent {
             held: self.held,
             centroid: self.flying.0,
             centroid_velocity: self.flying.1,
-            announced: if self.mode() == Mode::Colro && self.can_pay(self.energy) {
-                self.announced
-            } else {
-                [0; MAX_HORIZON]
-            },
         }
     }
 
@@ -295,7 +284,6 @@ impl Agent {
             }
             let Some(b) = beacons.get(j).copied().flatten() else {
                 lost |= 1 << j;
-                self.peer_announced[j] = [0; MAX_HORIZON];
                 self.peer_following[j] = None;
                 self.peer_plans[j] = None;
                 // Dead reckoning keeps the planner's picture of a silent peer.
@@ -308,7 +296,6 @@ impl Agent {
                 velocity: b.velocity,
             };
             self.peer_energy[j] = b.energy_left;
-            self.peer_announced[j] = b.announced;
             // 0: nothing chosen yet, which covers nothing.
             self.peer_following[j] = (b.targets != 0).then_some(assign::Announced {
                 targets: b.targets,
@@ -562,7 +549,6 @@ impl Agent {
                 Vec::new()
             },
             peer_link_either: l.planner.link_rule == LinkRule::Either,
-            incoming: self.incoming(),
         })
     }
 
@@ -661,26 +647,6 @@ impl Agent {
         });
     }
 
-    /// Under `link-rule = "either"` in colro mode, per horizon step the
-    /// peers whose announced plan requests a link with this UAV: links it
-    /// gets whatever it decides (docs/protocol.md, "Announced links").
-    fn incoming(&self) -> [u64; MAX_HORIZON] {
-        let mut inc = [0u64; MAX_HORIZON];
-        if self.mode() != Mode::Colro || self.settings.launch.planner.link_rule != LinkRule::Either
-        {
-            return inc;
-        }
-        for (j, a) in self.peer_announced.iter().enumerate() {
-            if j == self.id {
-                continue;
-            }
-            for (t, x) in inc.iter_mut().enumerate() {
-                *x |= (a[t] >> self.id & 1) << j;
-            }
-        }
-        inc
-    }
-
     /// Step 5: solve eq. 4 (the caller times this call).
     pub fn plan(&mut self) {
         if self.settings.m() > 1 {
@@ -726,17 +692,6 @@ impl Agent {
             _ => (self.me.position, Vec2::zeros(), 0),
         };
         self.requests = next_links;
-        self.announced = match &self.solution {
-            Some((prob, sol)) => {
-                let h = prob.horizon;
-                let mut a = [0; MAX_HORIZON];
-                for (t, x) in a.iter_mut().enumerate().take(h) {
-                    *x = sol.plan.links[(t + 1).min(h - 1)] & prob.available;
-                }
-                a
-            }
-            None => [0; MAX_HORIZON],
-        };
         self.flying = (centroid, cvel);
         let (next, safety) = control::fly(
             &self.field,
@@ -931,7 +886,6 @@ pub(crate) mod tests {
             held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
-            announced: [0; MAX_HORIZON],
         }
     }
 

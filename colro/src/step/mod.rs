@@ -21,7 +21,6 @@ mod sim;
 pub use agent::{Agent, LinkState, check_content};
 pub use sim::TargetSim;
 
-use crate::config::MAX_HORIZON;
 use crate::linalg::{Mat2, Vec2};
 
 /// One position fix of one target.
@@ -60,10 +59,6 @@ pub struct Beacon {
     /// with which peers predict it (zero with one target).
     pub centroid: Vec2,
     pub centroid_velocity: Vec2,
-    /// Bit j of entry t: a link with j planned for step k+1+t (from the
-    /// sender's plan at k−1, shifted; its last step repeated). Peers plan
-    /// with the links announced to them under `link-rule = "either"`.
-    pub announced: [u64; MAX_HORIZON],
 }
 
 /// One measurement inside a share: the sender's fix and the R it computed.
