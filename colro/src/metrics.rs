@@ -149,32 +149,56 @@ pub fn closest_approach(a0: Vec2, a1: Vec2, b0: Vec2, b1: Vec2) -> f64 {
     (d0 + e * tau).norm()
 }
 
-/// The run's smallest separation (continuous, [`closest_approach`] per
-/// step) and the pair-steps under `d_safe`, from the agents' positions.
-fn separation(agents: &[Vec<AgentRecord>], d_safe: f64) -> (Option<f64>, u64) {
+/// Closest approaches between the agents ([`closest_approach`] per step):
+/// step k counts the straight flight from k to k+1 (its instant alone when
+/// either agent has no record at k+1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Separation {
+    /// The smallest over every pair (None with fewer than two agents).
+    pub min: Option<f64>,
+    /// Pair-steps under d_safe.
+    pub violations: u64,
+    /// `per_agent[i]`: the smallest over the pairs agent i is in.
+    pub per_agent: Vec<Option<f64>>,
+}
+
+/// [`Separation`] over the steps k for which `counts(k)`: the whole run for
+/// summary.json, a step range for `colro inspect` (over disjoint ranges the
+/// violations add up).
+pub fn separation(
+    agents: &[Vec<AgentRecord>],
+    d_safe: f64,
+    counts: impl Fn(u64) -> bool,
+) -> Separation {
     use std::collections::BTreeMap;
     // Position of each agent at each step it recorded.
     let at: Vec<BTreeMap<u64, Vec2>> = agents
         .iter()
         .map(|recs| recs.iter().map(|r| (r.k, Vec2::from(r.position))).collect())
         .collect();
-    let (mut min, mut violations) = (None::<f64>, 0u64);
+    let lower = |m: &mut Option<f64>, d: f64| *m = Some(m.map_or(d, |m| m.min(d)));
+    let mut s = Separation {
+        min: None,
+        violations: 0,
+        per_agent: vec![None; agents.len()],
+    };
     for i in 0..at.len() {
         for j in i + 1..at.len() {
-            for (&k, &a0) in &at[i] {
+            for (&k, &a0) in at[i].iter().filter(|(k, _)| counts(**k)) {
                 let Some(&b0) = at[j].get(&k) else { continue };
-                // The last step (or a gap): its instant only.
                 let (a1, b1) = match (at[i].get(&(k + 1)), at[j].get(&(k + 1))) {
                     (Some(&a1), Some(&b1)) => (a1, b1),
                     _ => (a0, b0),
                 };
                 let d = closest_approach(a0, a1, b0, b1);
-                min = Some(min.map_or(d, |m| m.min(d)));
-                violations += (d < d_safe) as u64;
+                lower(&mut s.min, d);
+                lower(&mut s.per_agent[i], d);
+                lower(&mut s.per_agent[j], d);
+                s.violations += (d < d_safe) as u64;
             }
         }
     }
-    (min, violations)
+    s
 }
 
 /// Battery spent at each of an agent's steps, from its `energy_left`
@@ -468,7 +492,7 @@ pub fn summarize(
     let all_us: Vec<f64> = timing_us.iter().flatten().copied().collect();
     let all_recs: Vec<&AgentRecord> = agents.iter().flatten().collect();
     let pairs = (n * n.saturating_sub(1) / 2) as f64;
-    let sep = separation(agents, l.uav.d_safe);
+    let sep = separation(agents, l.uav.d_safe, |_| true);
     Summary {
         scenario: l.scenario.clone(),
         seed: l.seed,
@@ -501,8 +525,8 @@ pub fn summarize(
             rejected: rej,
             missed,
             planner: planner_stats(solver, &all_us, &all_recs),
-            min_separation_m: sep.0,
-            separation_violations: sep.1,
+            min_separation_m: sep.min,
+            separation_violations: sep.violations,
             safety_bound: agents
                 .iter()
                 .flatten()

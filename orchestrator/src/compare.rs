@@ -406,6 +406,10 @@ mod tests {
                 messages_sent: 0,
                 link_duty: 0.0,
                 lost_agents: 0,
+                min_separation_m: Some(25.0),
+                separation_violations: 0,
+                link_requests: 0,
+                links_granted: 0,
             },
         )
     }

@@ -11,11 +11,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use colro::config::Settings;
-use colro::metrics::quantile;
-use colro::trace::{AgentRecord, TargetRecord, TruthRecord, TruthTarget};
+use colro::metrics::{self, Separation, quantile};
+use colro::trace::{AgentRecord, SafetyRecord, TargetRecord, TruthRecord, TruthTarget};
 use serde::{Deserialize, Serialize};
 
 use crate::files::read_jsonl;
+use crate::report::{grant_pct, metres_cell, metres_text, pct_cell};
 
 #[derive(Args, Debug)]
 pub struct InspectArgs {
@@ -236,6 +237,10 @@ struct StepRow {
     /// Planner wall time, µs (null when the timing file has no line for k).
     planner_us: Option<f64>,
     rejected: u64,
+    /// The safety layer's step, as traced: the peers whose constraint
+    /// changed the command, those within d-safe, and whether it had to
+    /// relax (`unmet`, `relaxed`) or brake.
+    safety: SafetyRecord,
 }
 
 #[derive(Debug, Serialize)]
@@ -262,6 +267,39 @@ struct AgentTotals {
     planner_p99_us: Option<f64>,
     planner_total_ms: f64,
     rejected: u64,
+    /// Requested link-steps that were active at their step, and their share
+    /// of the requests, % (null without a request).
+    links_granted: u64,
+    link_grant_pct: Option<f64>,
+    /// The closest this agent came to any peer, m, continuous as in
+    /// summary.json (null when no peer's trace overlaps).
+    min_separation_m: Option<f64>,
+    /// Steps whose command the safety layer changed, and steps it could
+    /// not meet a pair's demand in full.
+    safety_bound: u64,
+    safety_unmet: u64,
+}
+
+/// The run over the selected steps, every agent pooled: what summary.json's
+/// `totals` holds over the whole run.
+#[derive(Debug, PartialEq, Serialize)]
+struct RunTotals {
+    /// The smallest distance between two UAVs over the steps k in the
+    /// range, each step's straight flight from k to k+1 included, m (null
+    /// with one UAV).
+    min_separation_m: Option<f64>,
+    /// Pair-steps whose closest approach is under `uav.d-safe`.
+    separation_violations: u64,
+    d_safe_m: f64,
+    /// Agent-steps whose command the safety layer changed, or whose pair
+    /// demands it could not meet in full.
+    safety_bound: u64,
+    safety_unmet: u64,
+    /// Link requests (link-steps) and those active at their step, and the
+    /// grant rate, % (null without a request).
+    link_requests: u64,
+    links_granted: u64,
+    link_grant_pct: Option<f64>,
 }
 
 // The JSON documents are structs, not `json!` maps, so that their keys keep
@@ -284,6 +322,7 @@ struct TotalsDoc<'a> {
     steps_start: u64,
     steps_end: Option<u64>,
     agents: &'a [AgentTotals],
+    totals: &'a RunTotals,
 }
 
 pub fn run(args: InspectArgs) -> Result<()> {
@@ -319,11 +358,13 @@ pub fn run(args: InspectArgs) -> Result<()> {
             }
         }
         None => {
+            let sep = separation(&data.agents, data.settings.launch.uav.d_safe, range);
             let totals: Vec<AgentTotals> = agents
                 .iter()
                 .zip(&timing)
-                .map(|(&i, t)| agent_totals(&data, i, t, range))
+                .map(|(&i, t)| agent_totals(&data, i, t, range, sep.per_agent[i]))
                 .collect();
+            let run_totals = run_totals(&data, &totals, &sep);
             if args.json {
                 let doc = TotalsDoc {
                     run: data.dir.display().to_string(),
@@ -332,10 +373,11 @@ pub fn run(args: InspectArgs) -> Result<()> {
                     steps_start: range.start,
                     steps_end: range.end,
                     agents: &totals,
+                    totals: &run_totals,
                 };
                 serde_json::to_string_pretty(&doc)? + "\n"
             } else {
-                totals_table(&data, &totals)
+                totals_table(&data, &totals, &run_totals)
             }
         }
     };
@@ -410,6 +452,7 @@ fn step_rows(data: &RunData, a: usize, timing: &[TimingRecord], r: StepRange) ->
             evaluations: rec.planner.evaluations,
             planner_us: timing_at(timing, rec.k),
             rejected: rec.rejected.total,
+            safety: rec.safety.clone(),
         })
         .collect()
 }
@@ -418,7 +461,34 @@ fn mean(xs: &[f64]) -> Option<f64> {
     (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
 }
 
-fn agent_totals(data: &RunData, i: usize, timing: &[TimingRecord], r: StepRange) -> AgentTotals {
+/// Closest approaches over the steps k in a range: `colro::metrics`'s, as
+/// in summary.json (over the whole run the numbers are summary.json's).
+fn separation(agents: &[Vec<AgentRecord>], d_safe: f64, r: StepRange) -> Separation {
+    metrics::separation(agents, d_safe, |k| r.contains(k))
+}
+
+fn run_totals(data: &RunData, agents: &[AgentTotals], sep: &Separation) -> RunTotals {
+    let requests = agents.iter().map(|a| a.links_requested).sum();
+    let granted = agents.iter().map(|a| a.links_granted).sum();
+    RunTotals {
+        min_separation_m: sep.min,
+        separation_violations: sep.violations,
+        d_safe_m: data.settings.launch.uav.d_safe,
+        safety_bound: agents.iter().map(|a| a.safety_bound).sum(),
+        safety_unmet: agents.iter().map(|a| a.safety_unmet).sum(),
+        link_requests: requests,
+        links_granted: granted,
+        link_grant_pct: grant_pct(requests, granted),
+    }
+}
+
+fn agent_totals(
+    data: &RunData,
+    i: usize,
+    timing: &[TimingRecord],
+    r: StepRange,
+    min_separation_m: Option<f64>,
+) -> AgentTotals {
     let all = &data.agents[i];
     let recs: Vec<&AgentRecord> = all.iter().filter(|x| r.contains(x.k)).collect();
     let (mut errs, mut traces) = (Vec::new(), Vec::new());
@@ -443,6 +513,16 @@ fn agent_totals(data: &RunData, i: usize, timing: &[TimingRecord], r: StepRange)
     let mut us: Vec<f64> = recs.iter().filter_map(|x| timing_at(timing, x.k)).collect();
     let total_ms = us.iter().sum::<f64>() / 1e3;
     let objectives: Vec<f64> = recs.iter().map(|x| x.planner.objective).collect();
+    let links_requested = recs.iter().map(|x| x.links_requested.len() as u64).sum();
+    let links_granted = recs
+        .iter()
+        .map(|x| {
+            x.links_requested
+                .iter()
+                .filter(|j| x.links_active.contains(j))
+                .count() as u64
+        })
+        .sum();
     AgentTotals {
         id: i as u32,
         steps: recs.len() as u64,
@@ -452,7 +532,7 @@ fn agent_totals(data: &RunData, i: usize, timing: &[TimingRecord], r: StepRange)
         rmse_position_m: mean(&errs.iter().map(|e| e * e).collect::<Vec<_>>()).map(f64::sqrt),
         max_error_m: errs.iter().copied().reduce(f64::max),
         mean_trace_p_m2: mean(&traces),
-        links_requested: recs.iter().map(|x| x.links_requested.len() as u64).sum(),
+        links_requested,
         links_active: recs.iter().map(|x| x.links_active.len() as u64).sum(),
         sent: recs.iter().map(|x| x.sent).sum(),
         received: recs.iter().map(|x| x.received).sum(),
@@ -463,6 +543,11 @@ fn agent_totals(data: &RunData, i: usize, timing: &[TimingRecord], r: StepRange)
         planner_p99_us: (!us.is_empty()).then(|| quantile(&mut us, 0.99)),
         planner_total_ms: total_ms,
         rejected: recs.iter().map(|x| x.rejected.total).sum(),
+        links_granted,
+        link_grant_pct: grant_pct(links_requested, links_granted),
+        min_separation_m,
+        safety_bound: recs.iter().filter(|x| !x.safety.bound.is_empty()).count() as u64,
+        safety_unmet: recs.iter().filter(|x| x.safety.unmet).count() as u64,
     }
 }
 
@@ -522,8 +607,18 @@ fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
     }
     let _ = writeln!(
         s,
-        " {:>8} {:>8} {:>4} {:>4} {:>8} {:>10} {:>9} {:>4}",
-        "req", "active", "out", "in", "energy", "objective", "plan_us", "rej"
+        " {:>8} {:>8} {:>4} {:>4} {:>8} {:>10} {:>9} {:>4} {:>6} {:>6} {:>5}",
+        "req",
+        "active",
+        "out",
+        "in",
+        "energy",
+        "objective",
+        "plan_us",
+        "rej",
+        "bound",
+        "inside",
+        "unmet"
     );
     for r in rows {
         let _ = write!(
@@ -542,7 +637,7 @@ fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
         }
         let _ = writeln!(
             s,
-            " {:>8} {:>8} {:>4} {:>4} {:>8.2} {:>10.3} {:>9} {:>4}",
+            " {:>8} {:>8} {:>4} {:>4} {:>8.2} {:>10.3} {:>9} {:>4} {:>6} {:>6} {:>5}",
             ids(&r.links_requested),
             ids(&r.links_active),
             r.sent,
@@ -550,13 +645,25 @@ fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
             r.energy_left,
             r.objective,
             opt(r.planner_us, 0),
-            r.rejected
+            r.rejected,
+            ids(&r.safety.bound),
+            ids(&r.safety.inside),
+            unmet(&r.safety)
         );
     }
     s
 }
 
-fn totals_table(data: &RunData, t: &[AgentTotals]) -> String {
+/// The safety layer's verdict on a step: `brake`, `yes` (relaxed), or `-`.
+fn unmet(s: &SafetyRecord) -> &'static str {
+    match (s.braked, s.unmet) {
+        (true, _) => "brake",
+        (false, true) => "yes",
+        (false, false) => "-",
+    }
+}
+
+fn totals_table(data: &RunData, t: &[AgentTotals], run: &RunTotals) -> String {
     let mut s = header(data);
     let _ = writeln!(
         s,
@@ -564,7 +671,12 @@ fn totals_table(data: &RunData, t: &[AgentTotals]) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4}",
+        "grant: requests active at their step; min_sep: closest approach to any peer, m; \
+         bound, unmet: steps the safety layer changed the command, could not meet a demand"
+    );
+    let _ = writeln!(
+        s,
+        "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4} {:>7} {:>8} {:>5} {:>5}",
         "agent",
         "steps",
         "mean_err",
@@ -580,12 +692,16 @@ fn totals_table(data: &RunData, t: &[AgentTotals]) -> String {
         "mean_obj",
         "plan_med",
         "plan_p99",
-        "rej"
+        "rej",
+        "grant",
+        "min_sep",
+        "bound",
+        "unmet"
     );
     for a in t {
         let _ = writeln!(
             s,
-            "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4}",
+            "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4} {:>7} {:>8} {:>5} {:>5}",
             a.id,
             a.steps,
             opt(a.mean_error_m, 3),
@@ -601,9 +717,26 @@ fn totals_table(data: &RunData, t: &[AgentTotals]) -> String {
             opt(a.mean_objective, 3),
             opt(a.planner_median_us, 0),
             opt(a.planner_p99_us, 0),
-            a.rejected
+            a.rejected,
+            pct_cell(a.link_grant_pct),
+            metres_cell(a.min_separation_m),
+            a.safety_bound,
+            a.safety_unmet
         );
     }
+    let _ = writeln!(
+        s,
+        "run: min separation {}, {} pair-step(s) under d-safe = {} m\n     \
+         safety layer bound {}, unmet {} agent-step(s); links granted {} of {} requested ({})",
+        metres_text(run.min_separation_m),
+        run.separation_violations,
+        run.d_safe_m,
+        run.safety_bound,
+        run.safety_unmet,
+        run.links_granted,
+        run.link_requests,
+        pct_cell(run.link_grant_pct)
+    );
     s
 }
 
@@ -653,6 +786,138 @@ mod tests {
         for bad in ["7..3", "3..3", "a..b", "1..x", "-1..4", "", "1...4"] {
             assert!(parse_steps(bad).is_err(), "{bad}");
         }
+    }
+
+    /// A record at step k, position `at`, with these links and safety
+    /// fields; the rest empty.
+    fn rec(
+        k: u64,
+        at: [f64; 2],
+        requested: &[u32],
+        active: &[u32],
+        bound: &[u32],
+        unmet: bool,
+    ) -> AgentRecord {
+        serde_json::from_value(serde_json::json!({
+            "k": k, "position": at, "velocity": [0.0, 0.0], "targets": [], "fused": [],
+            "links_requested": requested, "links_active": active, "peers_lost": [], "missed": [],
+            "sent": 0, "received": 0, "bytes_sent": 0, "bytes_received": 0, "energy_left": 1000.0,
+            "planner": {"solver": "dp", "objective": 0.0, "track": 0.0, "energy": 0.0,
+                        "evaluations": 0, "centroid": [0.0, 0.0], "next_links": []},
+            "rejected": {"total": 0, "non_finite": 0, "bad_covariance": 0, "wrong_step": 0,
+                         "unexpected_sender": 0, "duplicate": 0, "unknown_target": 0,
+                         "malformed": 0, "spoofed": 0},
+            "repairs": 0,
+            "safety": {"bound": bound, "inside": [], "unmet": unmet, "relaxed": 0.0, "braked": unmet},
+        }))
+        .unwrap()
+    }
+
+    /// Three UAVs. A flies (0,0) → (10,0) over step 0 and stays; B flies
+    /// (10,−5) → (0,−5) and stays: their offset A − B goes from (−10,5) to
+    /// (10,5), so they are √125 ≈ 11.18 m apart at both instants and 5 m
+    /// apart halfway (τ = ½), under d-safe = 6 m: one violation, which the
+    /// instants alone would miss. C sits at (100,100) and its trace ends
+    /// at k = 1, so its step 1 counts the instant only; it comes closest
+    /// to A at A's (10,0): √(90² + 100²) = √18100 ≈ 134.5 m.
+    fn three() -> Vec<Vec<AgentRecord>> {
+        vec![
+            vec![
+                rec(0, [0.0, 0.0], &[1], &[1], &[1], false),
+                rec(1, [10.0, 0.0], &[1, 2], &[1], &[], true),
+                rec(2, [10.0, 0.0], &[], &[], &[], false),
+            ],
+            vec![
+                rec(0, [10.0, -5.0], &[], &[1], &[0], false),
+                rec(1, [0.0, -5.0], &[], &[0], &[], false),
+                rec(2, [0.0, -5.0], &[], &[], &[], false),
+            ],
+            vec![
+                rec(0, [100.0, 100.0], &[], &[], &[], false),
+                rec(1, [100.0, 100.0], &[], &[], &[], false),
+            ],
+        ]
+    }
+
+    #[test]
+    fn separation_counts_the_closest_approach_inside_a_step() {
+        let all = StepRange {
+            start: 0,
+            end: None,
+        };
+        let s = separation(&three(), 6.0, all);
+        assert_eq!(s.min, Some(5.0));
+        assert_eq!(s.violations, 1);
+        assert_eq!(s.per_agent[..2], [Some(5.0), Some(5.0)]);
+        assert!((s.per_agent[2].unwrap() - 18100f64.sqrt()).abs() < 1e-12);
+        // From step 1 on, A and B no longer move: √125 apart, no violation.
+        let later = separation(&three(), 6.0, parse_steps("1..").unwrap());
+        assert!((later.min.unwrap() - 125f64.sqrt()).abs() < 1e-12);
+        assert_eq!(later.violations, 0);
+        // One UAV: no pair, no separation.
+        let one = separation(&three()[..1], 6.0, all);
+        assert_eq!((one.min, one.violations), (None, 0));
+    }
+
+    #[test]
+    fn totals_pool_the_safety_layer_and_the_link_grants() {
+        let file = format!("{}/../launch/single-3uav.toml", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&file).unwrap();
+        let data = RunData {
+            dir: PathBuf::from("hand-made"),
+            settings: colro::config::parse(&file, &text, &["uav.d-safe=6.0".into()]).unwrap(),
+            truth: Vec::new(),
+            agents: three(),
+        };
+        let all = StepRange {
+            start: 0,
+            end: None,
+        };
+        let sep = separation(&data.agents, data.settings.launch.uav.d_safe, all);
+        let agents: Vec<AgentTotals> = (0..3)
+            .map(|i| agent_totals(&data, i, &[], all, sep.per_agent[i]))
+            .collect();
+        // A: requests 1 + 2 = 3, of which 1 (k 0) + 1 (k 1: peer 1, not 2)
+        // were active: 2 of 3; bound at k 0, unmet (braked) at k 1.
+        let a = &agents[0];
+        assert_eq!((a.links_requested, a.links_granted), (3, 2));
+        assert!((a.link_grant_pct.unwrap() - 200.0 / 3.0).abs() < 1e-12);
+        assert_eq!((a.safety_bound, a.safety_unmet), (1, 1));
+        assert_eq!(a.min_separation_m, Some(5.0));
+        // B requested nothing (its links were A's): no grant rate.
+        assert_eq!(
+            (agents[1].link_grant_pct, agents[1].safety_bound),
+            (None, 1)
+        );
+        let run = run_totals(&data, &agents, &sep);
+        assert_eq!(
+            run,
+            RunTotals {
+                min_separation_m: Some(5.0),
+                separation_violations: 1,
+                d_safe_m: 6.0,
+                safety_bound: 2,
+                safety_unmet: 1,
+                link_requests: 3,
+                links_granted: 2,
+                link_grant_pct: grant_pct(3, 2),
+            }
+        );
+        let table = totals_table(&data, &agents, &run);
+        assert!(table.contains("66.7 %"), "{table}");
+        assert!(
+            table.contains("run: min separation 5.00 m, 1 pair-step(s) under d-safe = 6 m"),
+            "{table}"
+        );
+        assert!(
+            table.contains("links granted 2 of 3 requested (66.7 %)"),
+            "{table}"
+        );
+        // The per-step view flags the braked step.
+        let rows = step_rows(&data, 0, &[], all);
+        assert_eq!(rows[0].safety.bound, [1]);
+        assert_eq!(unmet(&rows[1].safety), "brake");
+        assert_eq!(unmet(&rows[2].safety), "-");
     }
 
     #[test]

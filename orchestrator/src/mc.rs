@@ -7,7 +7,9 @@
 //! Writes `DIR/runs.csv` (one row per run and solver; `colro plot DIR` reads
 //! it for Fig. 13), `DIR/summary.json` (per solver: mean and sd of each run's
 //! average normed position error and RMSE, mean planning time and
-//! evaluations; a paired Wilcoxon signed-rank test on the per-run errors
+//! evaluations; the smallest separation, the violations of d-safe and the
+//! pooled link grant rate over the runs; a paired Wilcoxon signed-rank
+//! test on the per-run errors
 //! between each pair of solvers, `colro::stats`; the same test on each
 //! quarter of the run, `phases`), `DIR/steps.csv` (per solver and step, the
 //! mean over runs: [`crate::mc_time`]) and `DIR/launch.toml` (the resolved
@@ -24,6 +26,7 @@ use colro::metrics::Summary;
 use colro::stats::{Wilcoxon, mean, paired_runs_for_power, sd, wilcoxon_signed_rank};
 use serde::{Deserialize, Serialize};
 
+use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::{batch, progress};
 
 #[derive(Args, Debug)]
@@ -50,10 +53,85 @@ pub struct McArgs {
     pub quiet: bool,
 }
 
-/// The header of runs.csv; `colro plot` reads these columns by name.
+/// The header of runs.csv, the fields of [`RunRow`] in order; `colro plot`
+/// reads these columns by name. Columns added later go at the end.
 pub const HEADER: &str = "solver,run,seed,mean_error_m,rmse_position_m,mean_trace_position_m2,\
                           link_duty,messages_sent,energy_used,planner_median_us,planner_p99_us,\
-                          evaluations_mean";
+                          evaluations_mean,min_separation_m,separation_violations,\
+                          link_requests,links_granted";
+
+/// One line of runs.csv: one run of one solver (its summary's totals).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunRow {
+    pub solver: String,
+    pub run: u64,
+    pub seed: u64,
+    pub mean_error_m: f64,
+    pub rmse_position_m: f64,
+    pub mean_trace_position_m2: f64,
+    pub link_duty: f64,
+    pub messages_sent: u64,
+    pub energy_used: f64,
+    pub planner_median_us: f64,
+    pub planner_p99_us: f64,
+    pub evaluations_mean: f64,
+    /// The closest two UAVs came, m (`None`, an empty cell, with one UAV).
+    pub min_separation_m: Option<f64>,
+    /// Pair-steps under `uav.d-safe`.
+    pub separation_violations: u64,
+    /// Link requests in the beacons, and those that became active links.
+    pub link_requests: u64,
+    pub links_granted: u64,
+}
+
+impl RunRow {
+    pub fn from_summary(solver: &str, run: u64, s: &Summary) -> RunRow {
+        let t = &s.totals;
+        RunRow {
+            solver: solver.to_string(),
+            run,
+            seed: s.seed,
+            mean_error_m: t.mean_error_m,
+            rmse_position_m: t.rmse_position_m,
+            mean_trace_position_m2: t.mean_trace_position_m2,
+            link_duty: t.link_duty,
+            messages_sent: t.messages_sent,
+            energy_used: t.energy_used,
+            planner_median_us: t.planner.median_us,
+            planner_p99_us: t.planner.p99_us,
+            evaluations_mean: t.planner.mean_evaluations,
+            min_separation_m: t.min_separation_m,
+            separation_violations: t.separation_violations,
+            link_requests: t.link_requests,
+            links_granted: t.links_granted,
+        }
+    }
+
+    /// The row as a line of runs.csv (no newline), in [`HEADER`]'s order.
+    pub fn csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            self.solver,
+            self.run,
+            self.seed,
+            self.mean_error_m,
+            self.rmse_position_m,
+            self.mean_trace_position_m2,
+            self.link_duty,
+            self.messages_sent,
+            self.energy_used,
+            self.planner_median_us,
+            self.planner_p99_us,
+            self.evaluations_mean,
+            self.min_separation_m
+                .map(|d| d.to_string())
+                .unwrap_or_default(),
+            self.separation_violations,
+            self.link_requests,
+            self.links_granted
+        )
+    }
+}
 
 /// Mean and sample standard deviation over the runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -91,6 +169,21 @@ pub struct SolverStats {
     pub evaluations_mean: f64,
     /// Runs in which an agent was lost (none expected in process).
     pub runs_with_lost_agents: usize,
+    /// The smallest of the runs' `min_separation_m`, m (null with one UAV
+    /// and in studies from before it was recorded).
+    #[serde(default)]
+    pub min_separation_m: Option<f64>,
+    /// Pair-steps under `uav.d-safe`, summed over the runs.
+    #[serde(default)]
+    pub separation_violations: u64,
+    /// Link requests and grants summed over the runs, and the pooled grant
+    /// rate, % (null without a request).
+    #[serde(default)]
+    pub link_requests: u64,
+    #[serde(default)]
+    pub links_granted: u64,
+    #[serde(default)]
+    pub link_grant_pct: Option<f64>,
 }
 
 /// The paired test of solver `a` against `b` on one per-run metric.
@@ -165,26 +258,10 @@ pub struct McSummary {
     pub phases: Vec<crate::mc_time::Phase>,
 }
 
-/// One line of runs.csv.
-fn csv_row(solver: &str, run: u64, s: &Summary) -> String {
-    let t = &s.totals;
-    format!(
-        "{solver},{run},{},{},{},{},{},{},{},{},{},{}",
-        s.seed,
-        t.mean_error_m,
-        t.rmse_position_m,
-        t.mean_trace_position_m2,
-        t.link_duty,
-        t.messages_sent,
-        t.energy_used,
-        t.planner.median_us,
-        t.planner.p99_us,
-        t.planner.mean_evaluations
-    )
-}
-
 fn solver_stats(solver: &str, runs: &[&Summary]) -> SolverStats {
     let col = |f: &dyn Fn(&Summary) -> f64| -> Vec<f64> { runs.iter().map(|s| f(s)).collect() };
+    let requests = runs.iter().map(|s| s.totals.link_requests).sum();
+    let granted = runs.iter().map(|s| s.totals.links_granted).sum();
     SolverStats {
         solver: solver.to_string(),
         runs: runs.len(),
@@ -198,6 +275,11 @@ fn solver_stats(solver: &str, runs: &[&Summary]) -> SolverStats {
         planner_p99_us: mean(&col(&|s| s.totals.planner.p99_us)),
         evaluations_mean: mean(&col(&|s| s.totals.planner.mean_evaluations)),
         runs_with_lost_agents: runs.iter().filter(|s| !s.lost_agents.is_empty()).count(),
+        min_separation_m: min_separation(runs.iter().map(|s| s.totals.min_separation_m)),
+        separation_violations: runs.iter().map(|s| s.totals.separation_violations).sum(),
+        link_requests: requests,
+        links_granted: granted,
+        link_grant_pct: grant_pct(requests, granted),
     }
 }
 
@@ -310,7 +392,7 @@ pub fn run(args: McArgs) -> Result<()> {
     let mut csv = String::from(HEADER) + "\n";
     for (idx, o) in outcomes.iter().enumerate() {
         let (r, si) = (idx / k, idx % k);
-        csv += &csv_row(&names[si], r as u64, &o.summary);
+        csv += &RunRow::from_summary(&names[si], r as u64, &o.summary).csv();
         csv.push('\n');
     }
     let csv_path = out.join("runs.csv");
@@ -405,7 +487,7 @@ pub fn table(s: &McSummary) -> String {
     );
     let _ = writeln!(
         o,
-        "{:>11} {:>10} {:>8} {:>9} {:>8} {:>11} {:>10} {:>9} {:>6} {:>8}",
+        "{:>11} {:>10} {:>8} {:>9} {:>8} {:>11} {:>10} {:>9} {:>6} {:>8} {:>9} {:>5} {:>7}",
         "solver",
         "err_mean_m",
         "err_sd",
@@ -415,12 +497,15 @@ pub fn table(s: &McSummary) -> String {
         "plan_p99",
         "evals",
         "duty",
-        "energy"
+        "energy",
+        "min_sep_m",
+        "viol",
+        "grant"
     );
     for v in &s.solvers {
         let _ = writeln!(
             o,
-            "{:>11} {:>10.3} {:>8.3} {:>9.3} {:>8.3} {:>11.0} {:>10.0} {:>9.0} {:>6.3} {:>8.1}",
+            "{:>11} {:>10.3} {:>8.3} {:>9.3} {:>8.3} {:>11.0} {:>10.0} {:>9.0} {:>6.3} {:>8.1} {:>9} {:>5} {:>7}",
             v.solver,
             v.mean_error_m.mean,
             v.mean_error_m.sd,
@@ -430,7 +515,10 @@ pub fn table(s: &McSummary) -> String {
             v.planner_p99_us,
             v.evaluations_mean,
             v.link_duty,
-            v.energy_used
+            v.energy_used,
+            metres_cell(v.min_separation_m),
+            v.separation_violations,
+            pct_cell(v.link_grant_pct)
         );
     }
     if !s.paired.is_empty() {
@@ -491,10 +579,177 @@ fn read_column(path: &std::path::Path, name: &str) -> Result<Vec<(String, Vec<f6
     Ok(out)
 }
 
+/// Read runs.csv back into rows (the columns by name).
+#[cfg(test)]
+fn read_runs(path: &std::path::Path) -> Result<Vec<RunRow>> {
+    let t = crate::plot::Csv::read(path)?;
+    let mut rows = Vec::new();
+    for row in &t.rows {
+        let num = |name: &str| -> Result<Option<f64>> { t.number(row, t.column(name)?) };
+        let val = |name: &str| -> Result<f64> { Ok(num(name)?.unwrap_or(f64::NAN)) };
+        rows.push(RunRow {
+            solver: row.1[t.column("solver")?].clone(),
+            run: val("run")? as u64,
+            seed: val("seed")? as u64,
+            mean_error_m: val("mean_error_m")?,
+            rmse_position_m: val("rmse_position_m")?,
+            mean_trace_position_m2: val("mean_trace_position_m2")?,
+            link_duty: val("link_duty")?,
+            messages_sent: val("messages_sent")? as u64,
+            energy_used: val("energy_used")?,
+            planner_median_us: val("planner_median_us")?,
+            planner_p99_us: val("planner_p99_us")?,
+            evaluations_mean: val("evaluations_mean")?,
+            min_separation_m: num("min_separation_m")?,
+            separation_violations: val("separation_violations")? as u64,
+            link_requests: val("link_requests")? as u64,
+            links_granted: val("links_granted")? as u64,
+        });
+    }
+    Ok(rows)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::Parser;
+    use colro::metrics::{PlannerStats, Totals};
+
+    /// A summary whose totals are what solver_stats pools; the rest zero.
+    fn summary(
+        seed: u64,
+        sep: Option<f64>,
+        violations: u64,
+        requests: u64,
+        granted: u64,
+    ) -> Summary {
+        Summary {
+            scenario: "hand-made".into(),
+            seed,
+            mode: "colro".into(),
+            steps: 10,
+            n: 3,
+            in_process: true,
+            wall_s: 0.0,
+            lost_agents: Vec::new(),
+            restarts: Vec::new(),
+            agents: Vec::new(),
+            totals: Totals {
+                rmse_position_m: 2.0,
+                mean_error_m: 1.5,
+                mean_trace_position_m2: 4.0,
+                messages_sent: 2 * granted,
+                energy_used: 0.5 * granted as f64,
+                link_duty: 0.25,
+                link_requests: requests,
+                links_granted: granted,
+                rejected: 0,
+                missed: 0,
+                planner: PlannerStats {
+                    name: "dp".into(),
+                    median_us: 400.0,
+                    p99_us: 900.0,
+                    mean_evaluations: 180.0,
+                },
+                min_separation_m: sep,
+                separation_violations: violations,
+                safety_bound: 0,
+                safety_unmet: 0,
+            },
+            targets: Vec::new(),
+            communication_cost_by_step: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn solver_stats_pool_separation_violations_and_grants() {
+        // Run 0: closest approach 22.5 m, no violation, 30 of 40 requests
+        // granted (75 %); run 1: 17.75 m, 2 pair-steps under d-safe, 20 of
+        // 20 (100 %). Over the runs: min 17.75 m, 0 + 2 = 2 violations,
+        // and (30 + 20)/(40 + 20) = 50/60 = 83.33… % pooled, not the mean
+        // of the rates (87.5 %).
+        let (a, b) = (
+            summary(1, Some(22.5), 0, 40, 30),
+            summary(2, Some(17.75), 2, 20, 20),
+        );
+        let v = solver_stats("dp", &[&a, &b]);
+        assert_eq!(v.min_separation_m, Some(17.75));
+        assert_eq!(v.separation_violations, 2);
+        assert_eq!((v.link_requests, v.links_granted), (60, 50));
+        assert!((v.link_grant_pct.unwrap() - 250.0 / 3.0).abs() < 1e-12);
+        assert!(
+            table(&McSummary {
+                launch: "x".into(),
+                scenario: "hand-made".into(),
+                base_seed: 1,
+                runs: 2,
+                steps: 10,
+                n: 3,
+                threads: 1,
+                wall_s: 0.0,
+                solvers: vec![v],
+                paired: Vec::new(),
+                phases: Vec::new(),
+            })
+            .contains("17.75     2  83.3 %")
+        );
+        // One UAV (no separation) and no request: nothing to pool.
+        let c = summary(3, None, 0, 0, 0);
+        let v = solver_stats("dp", &[&c]);
+        assert_eq!((v.min_separation_m, v.link_grant_pct), (None, None));
+    }
+
+    #[test]
+    fn run_rows_round_trip_through_runs_csv() {
+        let mut a = RunRow::from_summary(
+            "dp",
+            0,
+            &summary(1, Some(20.019_950_149_657_57), 3, 139, 120),
+        );
+        a.link_duty = 0.231_111_111_111_111_1;
+        let b = RunRow::from_summary("pso", 0, &summary(1, None, 0, 0, 0));
+        assert_eq!(
+            (
+                a.seed,
+                a.separation_violations,
+                a.link_requests,
+                a.links_granted
+            ),
+            (1, 3, 139, 120)
+        );
+        let dir = scratch("rows");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("runs.csv");
+        std::fs::write(&path, format!("{HEADER}\n{}\n{}\n", a.csv(), b.csv())).unwrap();
+        assert_eq!(read_runs(&path).unwrap(), vec![a, b]);
+        // The first twelve columns are those runs.csv always had.
+        assert!(HEADER.starts_with(
+            "solver,run,seed,mean_error_m,rmse_position_m,mean_trace_position_m2,\
+             link_duty,messages_sent,energy_used,planner_median_us,planner_p99_us,\
+             evaluations_mean,"
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_summary_from_before_the_safety_fields_still_reads() {
+        // time_fig.rs reads summary.json back: the new fields are optional.
+        let v = solver_stats("dp", &[&summary(1, Some(30.0), 1, 4, 2)]);
+        let mut json = serde_json::to_value(&v).unwrap();
+        let obj = json.as_object_mut().unwrap();
+        for k in [
+            "min_separation_m",
+            "separation_violations",
+            "link_requests",
+            "links_granted",
+            "link_grant_pct",
+        ] {
+            assert!(obj.remove(k).is_some(), "{k}");
+        }
+        let old: SolverStats = serde_json::from_value(json).unwrap();
+        assert_eq!((old.min_separation_m, old.separation_violations), (None, 0));
+        assert_eq!(old.link_grant_pct, None);
+    }
 
     #[derive(Parser)]
     struct Cli {
@@ -546,7 +801,7 @@ mod tests {
         let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
         let mut lines = csv.lines();
         assert_eq!(lines.next(), Some(HEADER.replace(' ', "").as_str()));
-        assert_eq!(HEADER.split(',').count(), 12);
+        assert_eq!(HEADER.split(',').count(), 16);
         let rows: Vec<Vec<String>> = lines
             .map(|l| l.split(',').map(String::from).collect())
             .collect();
@@ -555,7 +810,7 @@ mod tests {
         for row in &rows {
             let run: u64 = row[1].parse().unwrap();
             assert_eq!(row[2], (1 + run).to_string());
-            assert_eq!(row.len(), 12);
+            assert_eq!(row.len(), 16);
         }
 
         let s: McSummary =
@@ -577,6 +832,25 @@ mod tests {
         }
         // PSO's budget: 8 particles × 5 generations + 2 constant policies.
         assert_eq!(s.solvers[1].evaluations_mean, 42.0);
+        // Each solver's separation, violations and grant rate are those of
+        // its rows in runs.csv: the least, the sum, the pooled ratio.
+        let rows = read_runs(&out.join("runs.csv")).unwrap();
+        for v in &s.solvers {
+            let mine: Vec<&RunRow> = rows.iter().filter(|r| r.solver == v.solver).collect();
+            let least = mine
+                .iter()
+                .filter_map(|r| r.min_separation_m)
+                .reduce(f64::min);
+            assert!(least.is_some(), "three UAVs: a separation every run");
+            assert_eq!(v.min_separation_m, least);
+            let viol: u64 = mine.iter().map(|r| r.separation_violations).sum();
+            assert_eq!(v.separation_violations, viol);
+            let req: u64 = mine.iter().map(|r| r.link_requests).sum();
+            let got: u64 = mine.iter().map(|r| r.links_granted).sum();
+            assert_eq!((v.link_requests, v.links_granted), (req, got));
+            assert_eq!(v.link_grant_pct, grant_pct(req, got));
+            assert!(got <= req);
+        }
         // One pair, every metric, the paper's first.
         let metrics: Vec<&str> = s.paired.iter().map(|p| p.metric.as_str()).collect();
         assert_eq!(metrics, METRICS);

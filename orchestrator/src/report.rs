@@ -1,5 +1,6 @@
 //! Summaries: traces + truth → `summary.json` and the printed table.
 
+use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -46,8 +47,42 @@ pub fn write(dir: &Path, s: &Summary) -> Result<()> {
         .with_context(|| format!("writing {}", p.display()))
 }
 
+/// The link grant rate, `links_granted / link_requests`, in percent;
+/// `None` without a request.
+pub fn grant_pct(requests: u64, granted: u64) -> Option<f64> {
+    (requests > 0).then(|| 100.0 * granted as f64 / requests as f64)
+}
+
+/// A grant rate for a table: `97.3 %`, or `—` without a request.
+pub fn pct_cell(pct: Option<f64>) -> String {
+    pct.map_or_else(|| "—".to_string(), |p| format!("{p:.1} %"))
+}
+
+/// A separation for a table, m: `—` without one (a run with one UAV).
+pub fn metres_cell(d: Option<f64>) -> String {
+    d.map_or_else(|| "—".to_string(), |d| format!("{d:.2}"))
+}
+
+/// A separation in a sentence: `20.02 m`, or `—`.
+pub fn metres_text(d: Option<f64>) -> String {
+    d.map_or_else(|| "—".to_string(), |d| format!("{d:.2} m"))
+}
+
+/// The smallest of the runs' minimum separations (runs with one UAV have
+/// none; `None` when no run has one).
+pub fn min_separation(runs: impl IntoIterator<Item = Option<f64>>) -> Option<f64> {
+    runs.into_iter().flatten().reduce(f64::min)
+}
+
 pub fn print(s: &Summary) {
-    println!(
+    print!("{}", table(s));
+}
+
+/// The table `colro run` and `colro summary` print.
+pub fn table(s: &Summary) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
         "colro run: {}  seed {}  mode {}  {} steps  {} UAVs  {}  wall {:.2} s",
         s.scenario,
         s.seed,
@@ -61,13 +96,24 @@ pub fn print(s: &Summary) {
         },
         s.wall_s
     );
-    println!(
-        "{:>6} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9}",
-        "agent", "rmse_m", "trP_m2", "sent", "energy", "duty", "rejected", "plan_med", "plan_p99"
+    let _ = writeln!(
+        o,
+        "{:>6} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9} {:>8}",
+        "agent",
+        "rmse_m",
+        "trP_m2",
+        "sent",
+        "energy",
+        "duty",
+        "rejected",
+        "plan_med",
+        "plan_p99",
+        "granted"
     );
     for a in &s.agents {
-        println!(
-            "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us",
+        let _ = writeln!(
+            o,
+            "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
             a.id,
             a.rmse_position_m,
             a.mean_trace_position_m2,
@@ -76,12 +122,14 @@ pub fn print(s: &Summary) {
             a.link_duty,
             a.rejected,
             a.planner.median_us,
-            a.planner.p99_us
+            a.planner.p99_us,
+            pct_cell(grant_pct(a.link_requests, a.links_granted))
         );
     }
     let t = &s.totals;
-    println!(
-        "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us",
+    let _ = writeln!(
+        o,
+        "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
         "all",
         t.rmse_position_m,
         t.mean_trace_position_m2,
@@ -90,11 +138,23 @@ pub fn print(s: &Summary) {
         t.link_duty,
         t.rejected,
         t.planner.median_us,
-        t.planner.p99_us
+        t.planner.p99_us,
+        pct_cell(grant_pct(t.link_requests, t.links_granted))
+    );
+    let _ = writeln!(
+        o,
+        "separation: min {}, {} pair-step(s) under d-safe; safety layer: bound {}, unmet {} agent-step(s); links: {} of {} requests granted",
+        metres_text(t.min_separation_m),
+        t.separation_violations,
+        t.safety_bound,
+        t.safety_unmet,
+        t.links_granted,
+        t.link_requests
     );
     if !s.lost_agents.is_empty() {
-        println!("lost agents: {:?}", s.lost_agents);
+        let _ = writeln!(o, "lost agents: {:?}", s.lost_agents);
     }
+    o
 }
 
 /// `colro summary DIR`: recompute from the files of a finished run.
@@ -112,4 +172,103 @@ pub fn print_existing(dir: &Path) -> Result<()> {
     let s = summarize_dir(dir, &settings, in_process, wall, &failed)?;
     print(&s);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use colro::metrics::{AgentStats, PlannerStats, Totals};
+
+    fn planner() -> PlannerStats {
+        PlannerStats {
+            name: "dp".into(),
+            median_us: 450.0,
+            p99_us: 4500.0,
+            mean_evaluations: 180.0,
+        }
+    }
+
+    fn agent(id: u32, requests: u64, granted: u64) -> AgentStats {
+        AgentStats {
+            id,
+            steps: 10,
+            rmse_position_m: 4.0,
+            mean_error_m: 2.0,
+            mean_trace_position_m2: 24.0,
+            messages_sent: 2 * granted,
+            messages_received: 2 * granted,
+            energy_used: 0.5 * granted as f64,
+            link_duty: 0.2,
+            link_requests: requests,
+            links_granted: granted,
+            rejected: 0,
+            missed: 0,
+            planner: planner(),
+        }
+    }
+
+    #[test]
+    fn the_table_shows_grant_rates_separation_and_the_safety_layer() {
+        // Agent 0 had 3 of 4 requests granted (75 %), agent 1 requested
+        // nothing (—); pooled, 3 of 4 (75 %).
+        let s = Summary {
+            scenario: "hand-made".into(),
+            seed: 1,
+            mode: "colro".into(),
+            steps: 10,
+            n: 2,
+            in_process: true,
+            wall_s: 0.1,
+            lost_agents: Vec::new(),
+            restarts: Vec::new(),
+            agents: vec![agent(0, 4, 3), agent(1, 0, 0)],
+            totals: Totals {
+                rmse_position_m: 4.0,
+                mean_error_m: 2.0,
+                mean_trace_position_m2: 24.0,
+                messages_sent: 6,
+                energy_used: 1.5,
+                link_duty: 0.3,
+                link_requests: 4,
+                links_granted: 3,
+                rejected: 0,
+                missed: 0,
+                planner: planner(),
+                min_separation_m: Some(19.876),
+                separation_violations: 2,
+                safety_bound: 7,
+                safety_unmet: 1,
+            },
+            targets: Vec::new(),
+            communication_cost_by_step: Vec::new(),
+        };
+        let t = table(&s);
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(lines[1].ends_with("granted"), "{t}");
+        assert!(lines[2].ends_with("  75.0 %"), "{t}");
+        assert!(lines[3].ends_with("       —"), "{t}");
+        assert!(
+            lines[4].starts_with("   all") && lines[4].ends_with("  75.0 %"),
+            "{t}"
+        );
+        assert_eq!(
+            lines[5],
+            "separation: min 19.88 m, 2 pair-step(s) under d-safe; safety layer: bound 7, \
+             unmet 1 agent-step(s); links: 3 of 4 requests granted"
+        );
+    }
+
+    #[test]
+    fn grant_rates_and_least_separations() {
+        assert_eq!(grant_pct(0, 0), None);
+        assert_eq!(grant_pct(8, 6), Some(75.0));
+        assert_eq!(pct_cell(None), "—");
+        assert_eq!(pct_cell(Some(200.0 / 3.0)), "66.7 %");
+        assert_eq!(metres_cell(None), "—");
+        assert_eq!(metres_cell(Some(20.019_95)), "20.02");
+        assert_eq!(metres_text(Some(20.019_95)), "20.02 m");
+        assert_eq!(metres_text(None), "—");
+        assert_eq!(min_separation([Some(3.5), None, Some(2.25)]), Some(2.25));
+        assert_eq!(min_separation([None, None]), None);
+    }
 }

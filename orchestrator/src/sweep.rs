@@ -15,6 +15,7 @@ use colro::metrics::Summary;
 use serde::Serialize;
 
 use crate::plot::{ParetoPoint, write_pareto};
+use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::{batch, progress};
 
 #[derive(Args, Debug)]
@@ -68,10 +69,20 @@ pub struct Row {
     pub messages_sent: u64,
     pub link_duty: f64,
     pub lost_agents: usize,
+    /// The closest two UAVs came, m (`None`, an empty cell, with one UAV).
+    pub min_separation_m: Option<f64>,
+    /// Pair-steps under `uav.d-safe`.
+    pub separation_violations: u64,
+    /// Link requests in the beacons, and those that became active links.
+    pub link_requests: u64,
+    pub links_granted: u64,
 }
 
+/// The header of sweep.csv; readers take the columns by name, and the
+/// ones added since the first sweeps are at the end (optional on reading).
 const HEADER: &str = "p,seed,mode,mean_error_m,rmse_position_m,mean_trace_position_m2,\
-                      energy_used,messages_sent,link_duty,lost_agents";
+                      energy_used,messages_sent,link_duty,lost_agents,\
+                      min_separation_m,separation_violations,link_requests,links_granted";
 
 impl Row {
     fn from_summary(p: Option<f64>, s: &Summary) -> Row {
@@ -87,12 +98,16 @@ impl Row {
             messages_sent: t.messages_sent,
             link_duty: t.link_duty,
             lost_agents: s.lost_agents.len(),
+            min_separation_m: t.min_separation_m,
+            separation_violations: t.separation_violations,
+            link_requests: t.link_requests,
+            links_granted: t.links_granted,
         }
     }
 
     fn csv(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.p.map(|p| p.to_string()).unwrap_or_default(),
             self.seed,
             self.mode,
@@ -102,7 +117,13 @@ impl Row {
             self.energy_used,
             self.messages_sent,
             self.link_duty,
-            self.lost_agents
+            self.lost_agents,
+            self.min_separation_m
+                .map(|d| d.to_string())
+                .unwrap_or_default(),
+            self.separation_violations,
+            self.link_requests,
+            self.links_granted
         )
     }
 }
@@ -137,6 +158,15 @@ pub struct Point {
     pub mean_trace_position_m2: f64,
     pub messages_sent: f64,
     pub link_duty: f64,
+    /// The smallest of the runs' `min_separation_m`, m (null with one UAV).
+    pub min_separation_m: Option<f64>,
+    /// Pair-steps under `uav.d-safe`, summed over the runs.
+    pub separation_violations: u64,
+    /// Link requests and grants summed over the runs, and the pooled grant
+    /// rate, % (null without a request).
+    pub link_requests: u64,
+    pub links_granted: u64,
+    pub link_grant_pct: Option<f64>,
     /// For a p point: the other p values that dominate it. For a reference:
     /// the p values it dominates (for information; the verdict is over the
     /// p points alone).
@@ -166,6 +196,8 @@ pub fn aggregate(rows: &[Row]) -> Vec<Point> {
             let g: Vec<&Row> = rows.iter().filter(|r| r.p == p && r.mode == mode).collect();
             let (e, se) = mean_se(g.iter().map(|r| r.mean_error_m));
             let (en, sen) = mean_se(g.iter().map(|r| r.energy_used));
+            let requests = g.iter().map(|r| r.link_requests).sum();
+            let granted = g.iter().map(|r| r.links_granted).sum();
             Point {
                 p,
                 mode,
@@ -178,6 +210,11 @@ pub fn aggregate(rows: &[Row]) -> Vec<Point> {
                 mean_trace_position_m2: mean_se(g.iter().map(|r| r.mean_trace_position_m2)).0,
                 messages_sent: mean_se(g.iter().map(|r| r.messages_sent as f64)).0,
                 link_duty: mean_se(g.iter().map(|r| r.link_duty)).0,
+                min_separation_m: min_separation(g.iter().map(|r| r.min_separation_m)),
+                separation_violations: g.iter().map(|r| r.separation_violations).sum(),
+                link_requests: requests,
+                links_granted: granted,
+                link_grant_pct: grant_pct(requests, granted),
                 dominated_by: Vec::new(),
                 dominates: Vec::new(),
             }
@@ -433,8 +470,8 @@ fn report(v: &Verdict) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>12} {:>14} {:>16} {:>10} {:>6}  dominated by",
-        "point", "mean_err_m", "energy_used", "messages", "duty"
+        "{:>12} {:>14} {:>16} {:>10} {:>6} {:>9} {:>5} {:>7}  dominated by",
+        "point", "mean_err_m", "energy_used", "messages", "duty", "min_sep_m", "viol", "grant"
     );
     for p in v.points.iter().chain(&v.references) {
         let by = if p.p.is_none() {
@@ -450,14 +487,17 @@ fn report(v: &Verdict) -> String {
         };
         let _ = writeln!(
             s,
-            "{:>12} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3}  {by}",
+            "{:>12} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3} {:>9} {:>5} {:>7}  {by}",
             fmt_p(p),
             p.mean_error_m,
             p.se_error_m,
             p.energy_used,
             p.se_energy_used,
             p.messages_sent,
-            p.link_duty
+            p.link_duty,
+            metres_cell(p.min_separation_m),
+            p.separation_violations,
+            pct_cell(p.link_grant_pct)
         );
     }
     if !v.paired.is_empty() {
@@ -564,7 +604,20 @@ pub(crate) fn read_csv(path: &Path) -> Result<Vec<Row>> {
         col("messages_sent")?,
         col("link_duty")?,
     );
+    // Columns added after the first sweeps: absent from older files.
     let cl = t.column("lost_agents").ok();
+    let (csep, cviol, creq, cgrant) = (
+        t.column("min_separation_m").ok(),
+        t.column("separation_violations").ok(),
+        t.column("link_requests").ok(),
+        t.column("links_granted").ok(),
+    );
+    let count = |row, c: Option<usize>| -> Result<u64> {
+        Ok(match c {
+            Some(c) => t.number(row, c)?.unwrap_or(0.0) as u64,
+            None => 0,
+        })
+    };
     let num = |row, c| -> Result<f64> { Ok(t.number(row, c)?.unwrap_or(f64::NAN)) };
     let mut rows = Vec::new();
     for row in &t.rows {
@@ -578,10 +631,14 @@ pub(crate) fn read_csv(path: &Path) -> Result<Vec<Row>> {
             energy_used: num(row, cen)?,
             messages_sent: num(row, cmsg)? as u64,
             link_duty: num(row, cd)?,
-            lost_agents: match cl {
-                Some(c) => num(row, c)? as usize,
-                None => 0,
+            lost_agents: count(row, cl)? as usize,
+            min_separation_m: match csep {
+                Some(c) => t.number(row, c)?,
+                None => None,
             },
+            separation_violations: count(row, cviol)?,
+            link_requests: count(row, creq)?,
+            links_granted: count(row, cgrant)?,
         });
     }
     Ok(rows)
@@ -619,7 +676,107 @@ mod tests {
             messages_sent: 0,
             link_duty: 0.0,
             lost_agents: 0,
+            min_separation_m: Some(25.0),
+            separation_violations: 0,
+            link_requests: 0,
+            links_granted: 0,
         }
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("colro-sweep-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn rows_round_trip_through_sweep_csv() {
+        let mut a = row(Some(0.2), "colro", 3, 2.5, 41.25);
+        a.rmse_position_m = 3.125;
+        a.mean_trace_position_m2 = 17.0625;
+        a.messages_sent = 208;
+        a.link_duty = 0.231_111_111_111_111_1;
+        a.lost_agents = 1;
+        a.min_separation_m = Some(20.019_950_149_657_57);
+        a.separation_violations = 4;
+        a.link_requests = 139;
+        a.links_granted = 120;
+        // A reference run with one UAV: no separation (an empty cell).
+        let mut b = row(None, "no-comm", 4, 7.0, 0.0);
+        b.min_separation_m = None;
+        let dir = scratch("round-trip");
+        let path = dir.join("sweep.csv");
+        let text = format!("{HEADER}\n{}\n{}\n", a.csv(), b.csv());
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(read_csv(&path).unwrap(), vec![a, b]);
+        // The new columns are the last four, in this order.
+        let header: Vec<&str> = HEADER.split(',').collect();
+        assert_eq!(
+            header[header.len() - 4..],
+            [
+                "min_separation_m",
+                "separation_violations",
+                "link_requests",
+                "links_granted"
+            ]
+        );
+        assert!(text.lines().nth(2).unwrap().ends_with(",,0,0,0"), "{text}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_sweep_csv_from_before_the_safety_columns_still_reads() {
+        let dir = scratch("old");
+        let path = dir.join("sweep.csv");
+        std::fs::write(
+            &path,
+            "p,seed,mode,mean_error_m,rmse_position_m,mean_trace_position_m2,\
+             energy_used,messages_sent,link_duty,lost_agents\n\
+             0.5,1,colro,2.5,3,9,40,160,0.25,0\n",
+        )
+        .unwrap();
+        let rows = read_csv(&path).unwrap();
+        assert_eq!(rows.len(), 1);
+        let r = &rows[0];
+        assert_eq!((r.p, r.seed, r.messages_sent), (Some(0.5), 1, 160));
+        assert_eq!(r.min_separation_m, None);
+        assert_eq!(
+            (r.separation_violations, r.link_requests, r.links_granted),
+            (0, 0, 0)
+        );
+        // No requests recorded: no grant rate, shown as a dash.
+        let pts = aggregate(&rows);
+        assert_eq!(pts[0].link_grant_pct, None);
+        assert_eq!(pct_cell(pts[0].link_grant_pct), "—");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_point_pools_its_runs_separation_violations_and_grants() {
+        // Two seeds at p = 0.2: min separations 31.5 and 18.25 m (the point's
+        // is the smaller, 18.25), 0 + 3 = 3 violations; requests 40 + 10 =
+        // 50, grants 30 + 10 = 40, so the pooled rate is 40/50 = 80 % (the
+        // mean of the per-run rates, (75 + 100)/2 = 87.5 %, would weigh the
+        // short run as much as the long one). A third run at p = 0.5 has
+        // one UAV: no separation at all.
+        let mut a = row(Some(0.2), "colro", 1, 5.0, 10.0);
+        (a.min_separation_m, a.separation_violations) = (Some(31.5), 0);
+        (a.link_requests, a.links_granted) = (40, 30);
+        let mut b = row(Some(0.2), "colro", 2, 4.0, 12.0);
+        (b.min_separation_m, b.separation_violations) = (Some(18.25), 3);
+        (b.link_requests, b.links_granted) = (10, 10);
+        let mut c = row(Some(0.5), "colro", 1, 3.0, 30.0);
+        c.min_separation_m = None;
+        let pts = aggregate(&[a, b, c]);
+        let p = &pts[0];
+        assert_eq!((p.p, p.runs), (Some(0.2), 2));
+        assert_eq!(p.min_separation_m, Some(18.25));
+        assert_eq!(p.separation_violations, 3);
+        assert_eq!((p.link_requests, p.links_granted), (50, 40));
+        assert_eq!(p.link_grant_pct, Some(80.0));
+        assert_eq!(pts[1].min_separation_m, None);
+        assert_eq!(pts[1].link_grant_pct, None);
     }
 
     #[test]

@@ -369,6 +369,8 @@ fn inspect_shows_what_the_traces_hold() {
             .as_f64()
             .unwrap();
         assert!(close(row["planner_us"].as_f64().unwrap(), ns / 1e3));
+        // The safety layer's record, as traced.
+        assert_eq!(row["safety"], rec["safety"], "k {k}");
     }
 
     // Totals: one row per agent, the trace's sums.
@@ -382,6 +384,60 @@ fn inspect_shows_what_the_traces_hold() {
         let sent: u64 = recs.iter().map(|r| r["sent"].as_u64().unwrap()).sum();
         assert_eq!(a["sent"].as_u64(), Some(sent), "agent {i}");
         assert_eq!(a["steps"].as_u64(), Some(30));
+        let bound = recs
+            .iter()
+            .filter(|r| !r["safety"]["bound"].as_array().unwrap().is_empty())
+            .count() as u64;
+        assert_eq!(a["safety_bound"].as_u64(), Some(bound), "agent {i}");
+    }
+    // Over the whole run, the run's totals are summary.json's: the same
+    // closest approach (inside steps too), violations, safety counts and
+    // link grants, computed again from the traces.
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let (got, want) = (&doc["totals"], &summary["totals"]);
+    for key in [
+        "min_separation_m",
+        "separation_violations",
+        "safety_bound",
+        "safety_unmet",
+        "link_requests",
+        "links_granted",
+    ] {
+        assert_eq!(got[key], want[key], "{key}");
+    }
+    assert!(got["min_separation_m"].as_f64().unwrap() > 0.0);
+    let (req, granted) = (
+        want["link_requests"].as_u64().unwrap(),
+        want["links_granted"].as_u64().unwrap(),
+    );
+    if req > 0 {
+        let pct = 100.0 * granted as f64 / req as f64;
+        assert!(close(got["link_grant_pct"].as_f64().unwrap(), pct));
+    } else {
+        assert!(got["link_grant_pct"].is_null());
+    }
+    let per_agent: u64 = agents
+        .iter()
+        .map(|a| a["links_granted"].as_u64().unwrap())
+        .sum();
+    assert_eq!(per_agent, granted);
+    // Over disjoint ranges the violations add up to the run's.
+    let viol = |steps: &str| -> u64 {
+        let o = colro(&["inspect", dir, "--steps", steps, "--json"]);
+        assert_ok(&o);
+        let d: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        d["totals"]["separation_violations"].as_u64().unwrap()
+    };
+    assert_eq!(
+        viol("0..15") + viol("15.."),
+        want["separation_violations"].as_u64().unwrap()
+    );
+    let o = colro(&["inspect", dir]);
+    assert_ok(&o);
+    let text = stdout(&o);
+    for col in ["grant", "min_sep", "bound", "unmet", "run: min separation"] {
+        assert!(text.contains(col), "{col} missing:\n{text}");
     }
 
     // The table names its columns and has one line per step.
@@ -487,9 +543,16 @@ fn sweep_writes_one_row_per_p_and_seed() {
         "energy_used",
         "messages_sent",
         "link_duty",
+        "min_separation_m",
+        "separation_violations",
+        "link_requests",
+        "links_granted",
     ] {
         assert!(header.contains(&col), "sweep.csv lacks {col}");
     }
+    // The columns added later come last, the older ones keep their places.
+    assert_eq!(header[..3], ["p", "seed", "mode"]);
+    assert_eq!(header[header.len() - 1], "links_granted");
     let at = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let mut keys: Vec<(String, String, String)> = rows
@@ -522,7 +585,13 @@ fn sweep_writes_one_row_per_p_and_seed() {
         assert!(e.is_finite() && e > 0.0);
         if r[at("mode")] == "no-comm" {
             assert_eq!(r[at("messages_sent")], "0");
+            assert_eq!(r[at("link_requests")], "0");
         }
+        let sep: f64 = r[at("min_separation_m")].parse().unwrap();
+        assert!(sep.is_finite() && sep > 0.0);
+        let req: u64 = r[at("link_requests")].parse().unwrap();
+        let granted: u64 = r[at("links_granted")].parse().unwrap();
+        assert!(granted <= req);
     }
     let v: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
@@ -534,6 +603,29 @@ fn sweep_writes_one_row_per_p_and_seed() {
     assert_eq!(points.len(), 2);
     assert_eq!(points[0]["p"].as_f64(), Some(0.01));
     assert_eq!(points[0]["runs"].as_u64(), Some(2));
+    // A point's separation is the least of its runs', its violations and
+    // grants their sums.
+    for pt in points {
+        let p = pt["p"].as_f64().unwrap().to_string();
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[at("p")] == p).collect();
+        assert_eq!(mine.len(), 2);
+        let least = mine
+            .iter()
+            .map(|r| r[at("min_separation_m")].parse::<f64>().unwrap())
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(pt["min_separation_m"].as_f64(), Some(least), "{pt}");
+        let sum = |col: &str| -> u64 {
+            mine.iter()
+                .map(|r| r[at(col)].parse::<u64>().unwrap())
+                .sum()
+        };
+        assert_eq!(
+            pt["separation_violations"].as_u64(),
+            Some(sum("separation_violations"))
+        );
+        assert_eq!(pt["link_requests"].as_u64(), Some(sum("link_requests")));
+        assert_eq!(pt["links_granted"].as_u64(), Some(sum("links_granted")));
+    }
     assert_eq!(v["references"].as_array().unwrap().len(), 2);
     assert!(stdout(&o).contains("front over p"), "{}", stdout(&o));
     assert_figure(&out.join("pareto.png"));
