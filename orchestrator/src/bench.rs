@@ -10,7 +10,10 @@
 //! beam rule, on the same instances; `pso` at its launch-file
 //! defaults (the paper-like budget); `pso@dp` — the same swarm with as many
 //! generations as make particles × iterations ≈ dp's evaluations on that
-//! instance, i.e. PSO given dp's budget; `exhaustive` where feasible.
+//! instance, i.e. PSO given dp's budget; `exhaustive` where feasible;
+//! `dp-safety-off`, dp on the same instances with the safety layer off
+//! (`controller.safety = "off"`: the roll-outs fly the field alone), the
+//! layer's cost in the planner.
 //! Times are wall-clock medians and 99th percentiles over repeated
 //! decisions (each repeat the same seeded decision), ratios are against dp
 //! in the same run. Timing belongs here, never in tests: the machine is
@@ -21,7 +24,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use colro::config::PlannerCfg;
+use colro::config::{PlannerCfg, Safety};
 use colro::metrics::quantile;
 use colro::nbo::Problem;
 use colro::planner::dp::BeamRule;
@@ -239,6 +242,8 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
     if with_exhaustive {
         accs.push(Acc::new("exhaustive"));
     }
+    accs.push(Acc::new("dp-safety-off"));
+    let off = accs.len() - 1;
     for v in 0..args.variants {
         let prob = instance(n, h, v);
         let seed = 1000 + v;
@@ -259,6 +264,10 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
             let x = time_decision(&mut ex, &prob, seed, 1, &mut accs[4].times);
             accs[4].push(&x);
         }
+        let mut field_alone = prob.clone();
+        field_alone.field.safety = Safety::Off;
+        let f = time_decision(&mut dp, &field_alone, seed, args.repeats, &mut accs[off].times);
+        accs[off].push(&f);
     }
     let opt: Option<Vec<f64>> = with_exhaustive.then(|| accs[4].objectives.clone());
     let dp_obj = accs[0].objectives.clone();
