@@ -19,6 +19,24 @@ pub const MAX_TARGETS: usize = 16;
 /// Longest horizon a planner accepts (fixed-size plan buffers).
 pub const MAX_HORIZON: usize = 32;
 
+/// Bounds on launch values that are finite but would overflow a deadline,
+/// an allocation or the planner's arithmetic (docs/model.md, "Limits").
+/// Steps of one run.
+pub const MAX_STEPS: u64 = 10_000_000;
+/// Any protocol timeout: one hour.
+pub const MAX_TIMEOUT_MS: u64 = 3_600_000;
+/// |coordinate| of a start position, m (10,000 km: any scenario on Earth;
+/// squared distances stay far from overflow).
+pub const MAX_COORDINATE: f64 = 1e7;
+/// |component| of a start velocity or acceleration, m/s (m/s²).
+pub const MAX_START_RATE: f64 = 1e4;
+/// PSO particles, PSO iterations, dp's beam width and centroid rounds: each
+/// bounds one factor of a decision's evaluations (and the beam its memory).
+pub const MAX_PSO_PARTICLES: usize = 10_000;
+pub const MAX_PSO_ITERATIONS: usize = 10_000;
+pub const MAX_BEAM_WIDTH: usize = 1_000;
+pub const MAX_CENTROID_ROUNDS: usize = 1_000;
+
 /// A launch file that could not be turned into settings.
 #[derive(Debug, Error)]
 pub enum ConfigError {
@@ -531,6 +549,21 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         key: key.into(),
         reason,
     };
+    let check_start = |key: &str, pos: &[f64; 2], rates: &[&[f64; 2]]| {
+        if pos.iter().any(|x| x.abs() > MAX_COORDINATE) {
+            return Err(bad(
+                key,
+                format!("position {pos:?} is beyond ±{MAX_COORDINATE:e} m"),
+            ));
+        }
+        if rates.iter().any(|r| r.iter().any(|x| x.abs() > MAX_START_RATE)) {
+            return Err(bad(
+                key,
+                format!("a velocity or acceleration component is beyond ±{MAX_START_RATE:e}"),
+            ));
+        }
+        Ok(())
+    };
     let finite_pos = |key: &str, v: f64| -> Result<(), ConfigError> {
         if !v.is_finite() || v <= 0.0 {
             Err(bad(key, format!("must be a finite number > 0, got {v}")))
@@ -546,8 +579,11 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         }
     };
     let l = &launch;
-    if l.steps == 0 {
-        return Err(bad("steps", "must be at least 1".into()));
+    if l.steps == 0 || l.steps > MAX_STEPS {
+        return Err(bad(
+            "steps",
+            format!("must be 1..={MAX_STEPS}, got {}", l.steps),
+        ));
     }
     finite_pos("dt", l.dt)?;
     finite_nonneg("target-model.q", l.target_model.q)?;
@@ -588,8 +624,15 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     if let Some(phi) = p.link_cost_per_m {
         finite_nonneg("planner.link-cost-per-m", phi)?;
     }
-    if p.beam_width == 0 {
-        return Err(bad("planner.beam-width", "must be at least 1".into()));
+    for (k, v, max) in [
+        ("planner.beam-width", p.beam_width, MAX_BEAM_WIDTH),
+        ("planner.centroid-rounds", p.centroid_rounds, MAX_CENTROID_ROUNDS),
+        ("planner.pso-particles", p.pso_particles, MAX_PSO_PARTICLES),
+        ("planner.pso-iterations", p.pso_iterations, MAX_PSO_ITERATIONS),
+    ] {
+        if v == 0 || v > max {
+            return Err(bad(k, format!("must be 1..={max}, got {v}")));
+        }
     }
     // planner.beam-rule: a name other than "spread" or "cheapest" fails the
     // parse, naming the key; either rule is valid at every width.
@@ -604,12 +647,6 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     }
     finite_pos("planner.pso-vmax", p.pso_vmax)?;
     finite_pos("planner.pso-vmax-binary", p.pso_vmax_binary)?;
-    if p.pso_particles == 0 {
-        return Err(bad("planner.pso-particles", "must be at least 1".into()));
-    }
-    if p.pso_iterations == 0 {
-        return Err(bad("planner.pso-iterations", "must be at least 1".into()));
-    }
     let peers = l.uavs.len().saturating_sub(1);
     if p.solver == Solver::Exhaustive && !crate::planner::exhaustive::feasible(peers, p.horizon) {
         return Err(bad(
@@ -630,8 +667,8 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         ("protocol.step-timeout-ms", l.protocol.step_timeout_ms),
         ("protocol.startup-timeout-ms", l.protocol.startup_timeout_ms),
     ] {
-        if v == 0 {
-            return Err(bad(k, "must be at least 1".into()));
+        if v == 0 || v > MAX_TIMEOUT_MS {
+            return Err(bad(k, format!("must be 1..={MAX_TIMEOUT_MS} (one hour), got {v}")));
         }
     }
     // Agents give target-sim twice the step timeout, and target-sim may
@@ -675,6 +712,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
                 ));
             }
         }
+        check_start(&format!("uavs[{i}]"), &u.position, &[&u.velocity])?;
     }
     let m = l.targets.len();
     if m == 0 {
@@ -731,6 +769,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
                 "a component is not finite".into(),
             ));
         }
+        check_start(&format!("targets[{i}]"), &t.position, &[&t.velocity, &t.acceleration])?;
     }
     let motion = match l.target_model.kind {
         ModelKind::Ca => Motion::Ca(ConstantAcceleration {
@@ -801,10 +840,34 @@ mod tests {
             ("planner.horizon=0", "planner.horizon"),
             ("sensor.eta-r=-0.1", "sensor.eta-r"),
             ("sensor.r0=nan", "sensor.r0"),
+            // Finite but overflowing (issue #15, items 9 and 10).
+            ("steps=10000001", "steps"),
+            ("protocol.step-timeout-ms=9223372036854775807", "protocol.step-timeout-ms"),
+            ("protocol.peer-timeout-ms=3600001", "protocol.peer-timeout-ms"),
+            ("planner.pso-particles=1000000000", "planner.pso-particles"),
+            ("planner.pso-iterations=10001", "planner.pso-iterations"),
+            ("planner.centroid-rounds=1000000000000", "planner.centroid-rounds"),
+            ("planner.beam-width=1001", "planner.beam-width"),
         ] {
             let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
             assert!(e.to_string().contains(key), "{set}: {e}");
         }
+    }
+
+    #[test]
+    fn huge_start_coordinates_are_refused() {
+        // Finite but huge (issue #15, item 8): dp's arithmetic squares them.
+        for (text, key) in [
+            (MINIMAL.replace("[-100.0, 0.0]", "[1e100, 1e100]"), "uavs[0]"),
+            (MINIMAL.replace("[0.0, 0.0]", "[0.0, 1.0000001e7]"), "targets[0]"),
+            (MINIMAL.replace("[10.0, 0.0]", "[10001.0, 0.0]"), "targets[0]"),
+        ] {
+            let e = parse("t.toml", &text, &[]).unwrap_err();
+            assert!(e.to_string().contains(key), "{e}");
+        }
+        // The bounds themselves are allowed.
+        let edge = MINIMAL.replace("[-100.0, 0.0]", "[-1e7, 1e7]");
+        assert!(parse("t.toml", &edge, &[]).is_ok());
     }
 
     #[test]

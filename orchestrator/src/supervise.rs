@@ -235,12 +235,19 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     }
 
     // Every process bounds its own waits; this deadline only catches a bug.
-    let steps = settings.launch.steps as u32;
     // Start-up, then step 0 (which may take another start-up: the first
     // exchange connects every publisher to every subscriber), then a step
-    // timeout per step.
-    let deadline =
-        Instant::now() + 2 * startup + Duration::from_millis(proto.step_timeout_ms) * steps.max(1);
+    // timeout per step. The launch bounds (steps, timeouts) keep this far
+    // from overflow; saturating anyway, a deadline past reach is none.
+    let steps = settings.launch.steps.max(1);
+    let budget_ms = proto
+        .step_timeout_ms
+        .saturating_mul(steps)
+        .saturating_add(2 * proto.startup_timeout_ms);
+    let far = Instant::now() + Duration::from_secs(100 * 365 * 86_400);
+    let deadline = Instant::now()
+        .checked_add(Duration::from_millis(budget_ms))
+        .map_or(far, |d| d.min(far));
     let mut outcome = Outcome {
         failed: Vec::new(),
         restarts: Vec::new(),

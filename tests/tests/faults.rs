@@ -606,6 +606,37 @@ fn bad_launch_files_fail_before_any_process_starts() {
             "this is not toml = = =".to_string(),
             vec!["bad.toml"],
         ),
+        // Finite but past what the run can hold (issue #15, items 8–10):
+        // before the bounds these panicked inside dp, overflowed a Duration
+        // after every process had started, or allocated ~96 GB.
+        (
+            "huge coordinates",
+            base.replace("position = [-1000.0, 450.0]", "position = [1e100, 1e100]"),
+            vec!["uavs[0]", "position"],
+        ),
+        (
+            "huge step timeout",
+            format!("{base}
+[protocol]
+step-timeout-ms = 9223372036854775807
+"),
+            vec!["protocol.step-timeout-ms"],
+        ),
+        (
+            "steps beyond the bound",
+            base.replace("steps = 150", "steps = 4294967296"),
+            vec!["steps"],
+        ),
+        (
+            "a billion particles",
+            base.replace("solver = \"dp\"", "solver = \"pso\"\npso-particles = 1000000000"),
+            vec!["planner.pso-particles"],
+        ),
+        (
+            "a trillion centroid rounds",
+            base.replace("horizon = 6", "horizon = 6\ncentroid-rounds = 1000000000000"),
+            vec!["planner.centroid-rounds"],
+        ),
     ];
     for (what, text, words) in cases {
         assert_ne!(text, base, "{what}: the case must change the file");
