@@ -370,11 +370,35 @@ pub fn prefix(run: &str) -> String {
     format!("colro_{run}_")
 }
 
-/// The node of one process of run `run` (its own iceoryx2 prefix).
-pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, BusError> {
+fn run_config(run: &str) -> Result<Config, BusError> {
     check_run_id(run)?;
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix(run).as_bytes()).map_err(ipc("iceoryx2 prefix"))?;
+    Ok(config)
+}
+
+/// How many of run `run`'s iceoryx2 nodes are alive, and how many are dead
+/// (their process is gone; iceoryx2's own liveness check).
+pub fn nodes_of(run: &str) -> Result<(usize, usize), BusError> {
+    let config = run_config(run)?;
+    let (mut alive, mut dead) = (0, 0);
+    Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(_) => dead += 1,
+            // Inaccessible or undefined: counted as alive, so that nothing
+            // of a run we cannot see into is ever removed.
+            _ => alive += 1,
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ipc("listing iceoryx2 nodes"))?;
+    Ok((alive, dead))
+}
+
+/// The node of one process of run `run` (its own iceoryx2 prefix).
+pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, BusError> {
+    let config = run_config(run)?;
     let node_name = NodeName::new(name).map_err(ipc("node name"))?;
     NodeBuilder::new()
         .name(&node_name)

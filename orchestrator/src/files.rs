@@ -48,7 +48,8 @@ fn shm_dirs() -> [PathBuf; 2] {
     [PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")]
 }
 
-fn remove_matching(dir: &Path, prefix: &str, removed: &mut usize) {
+/// Every shared-memory file whose name starts with `prefix`, below `dir`.
+fn matching(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
     let Ok(entries) = fs::read_dir(dir) else {
         return;
     };
@@ -56,25 +57,87 @@ fn remove_matching(dir: &Path, prefix: &str, removed: &mut usize) {
         let path = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
         if path.is_dir() {
-            remove_matching(&path, prefix, removed);
-        } else if name.starts_with(prefix) && fs::remove_file(&path).is_ok() {
-            *removed += 1;
+            matching(&path, prefix, out);
+        } else if name.starts_with(prefix) {
+            out.push(path);
         }
     }
 }
 
-/// Remove the shared-memory files of run `run` (or of every colro run).
-pub fn clean(run: Option<&str>) -> Result<usize> {
-    let prefix = match run {
+/// The run ids that have files in shared memory (`colro_<id>_…`).
+fn runs_in_shm() -> Vec<String> {
+    let mut files = Vec::new();
+    for d in shm_dirs() {
+        matching(&d, "colro_", &mut files);
+    }
+    let mut ids: Vec<String> = files
+        .iter()
+        .filter_map(|p| {
+            let name = p.file_name()?.to_str()?;
+            let rest = name.strip_prefix("colro_")?;
+            let id = &rest[..rest.find('_')?];
+            msgs::check_run_id(id).is_ok().then(|| id.to_string())
+        })
+        .collect();
+    ids.sort();
+    ids.dedup();
+    ids
+}
+
+/// What `clean` did (or, dry, would do).
+#[derive(Debug, Default, PartialEq)]
+pub struct Cleaned {
+    /// Per run whose processes are all gone: its id and files removed.
+    pub removed: Vec<(String, usize)>,
+    /// Per run with live processes: its id and how many; nothing removed.
+    pub kept: Vec<(String, usize)>,
+}
+
+impl Cleaned {
+    pub fn print(&self, dry: bool) {
+        let verb = if dry { "would remove" } else { "removed" };
+        let files: usize = self.removed.iter().map(|(_, n)| n).sum();
+        println!("{verb} {files} file(s) of {} ended run(s)", self.removed.len());
+        for (id, n) in &self.removed {
+            println!("  {id}: {n} file(s)");
+        }
+        for (id, live) in &self.kept {
+            println!("kept run {id}: {live} live process(es)");
+        }
+    }
+}
+
+/// Remove the shared-memory files of ended runs: run `run`, or every colro
+/// run. A run with a live iceoryx2 node (`Node::list`) is kept whole:
+/// removing a live run's files corrupts it. `dry`: only say what would go.
+pub fn clean(run: Option<&str>, dry: bool) -> Result<Cleaned> {
+    let ids = match run {
         Some(r) => {
             msgs::check_run_id(r)?;
-            msgs::prefix(r)
+            vec![r.to_string()]
         }
-        None => "colro_".to_string(),
+        None => runs_in_shm(),
     };
-    let mut removed = 0;
-    for d in shm_dirs() {
-        remove_matching(&d, &prefix, &mut removed);
+    let mut done = Cleaned::default();
+    for id in ids {
+        let (alive, _dead) = msgs::nodes_of(&id)?;
+        if alive > 0 {
+            done.kept.push((id, alive));
+            continue;
+        }
+        let mut files = Vec::new();
+        for d in shm_dirs() {
+            matching(&d, &msgs::prefix(&id), &mut files);
+        }
+        let mut n = 0;
+        for f in &files {
+            if dry || fs::remove_file(f).is_ok() {
+                n += 1;
+            }
+        }
+        if n > 0 || run.is_some() {
+            done.removed.push((id, n));
+        }
     }
-    Ok(removed)
+    Ok(done)
 }

@@ -18,6 +18,7 @@ mod plot;
 mod progress;
 mod report;
 mod run;
+mod rundir;
 mod supervise;
 mod sweep;
 
@@ -52,6 +53,9 @@ enum Command {
         /// Only this run id (default: every colro run's files).
         #[arg(long)]
         run_id: Option<String>,
+        /// Say what would be removed, remove nothing.
+        #[arg(long)]
+        dry_run: bool,
     },
     /// Recompute and print the summary of an existing run directory.
     Summary { dir: PathBuf },
@@ -80,10 +84,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<ExitCode> = match cli.command {
         Command::Run(args) => run::run(args),
-        Command::Clean { run_id } => files::clean(run_id.as_deref()).map(|removed| {
-            println!("removed {removed} file(s)");
-            ExitCode::SUCCESS
-        }),
+        Command::Clean { run_id, dry_run } => {
+            files::clean(run_id.as_deref(), dry_run).map(|done| {
+                done.print(dry_run);
+                ExitCode::SUCCESS
+            })
+        }
         Command::Summary { dir } => report::print_existing(&dir).map(|_| ExitCode::SUCCESS),
         Command::Inspect(args) => inspect::run(args).map(|_| ExitCode::SUCCESS),
         Command::Plot(args) => plot::run(args).map(|_| ExitCode::SUCCESS),
@@ -98,7 +104,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("colro: error: {e:#}");
-            if e.downcast_ref::<colro::config::ConfigError>().is_some() {
+            if e.downcast_ref::<colro::config::ConfigError>().is_some()
+                || e.downcast_ref::<rundir::RunDirError>().is_some()
+                || matches!(e.downcast_ref::<msgs::BusError>(), Some(msgs::BusError::RunId(_)))
+            {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::from(EXIT_ERROR)

@@ -52,6 +52,10 @@ pub struct RunArgs {
     /// Write the figures (`colro plot`) into RUN_DIR/figures at the end.
     #[arg(long)]
     pub plot: bool,
+    /// Replace an earlier run in RUN_DIR (only a run's own files are
+    /// removed; without it, a directory holding a run is refused).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Read and validate the launch file with the command line's overrides.
@@ -88,25 +92,35 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
             l.seed
         ))
     });
-    prepare_dir(&out)?;
+    // A run id is one run's: a live run under it (its iceoryx2 nodes) and
+    // the two would talk to each other.
+    let run_id = match &args.run_id {
+        Some(r) => r.clone(),
+        None => fresh_run_id(),
+    };
+    if !args.in_process {
+        msgs::check_run_id(&run_id).map_err(|e| crate::rundir::RunDirError::BadRunId(e.to_string()))?;
+        let (alive, _) = msgs::nodes_of(&run_id)?;
+        if alive > 0 {
+            return Err(crate::rundir::RunDirError::RunIdInUse { run_id, alive }.into());
+        }
+    }
+    // Held until the run ends: a second run into `out` refuses meanwhile.
+    let _claim = crate::rundir::claim(&out, args.force)?;
     fs::write(out.join("launch.toml"), settings.to_toml()).context("writing launch.toml")?;
     let t0 = Instant::now();
     let outcome = if args.in_process {
         in_process(&settings, &out)?;
         None
     } else {
-        let run_id = match &args.run_id {
-            Some(r) => r.clone(),
-            None => fresh_run_id(),
-        };
-        msgs::check_run_id(&run_id)?;
         let result = supervise(
             &settings,
             &out,
             &run_id,
             args.restart || settings.launch.restart,
         );
-        files::clean(Some(&run_id))?;
+        // Our own processes have ended: the run's files go.
+        files::clean(Some(&run_id), false)?;
         Some(result?)
     };
     if let Some(o) = &outcome {
@@ -144,27 +158,6 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     } else {
         ExitCode::from(EXIT_DEGRADED)
     })
-}
-
-/// Create the run directory and remove the files of an earlier run in it
-/// (traces, logs, summary, figures), so nothing stale mixes with the new run.
-fn prepare_dir(out: &Path) -> Result<()> {
-    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    for e in fs::read_dir(out)?.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let path = e.path();
-        let ours = name.starts_with("agent-")
-            || matches!(
-                name.as_str(),
-                "truth.jsonl" | "summary.json" | "target-sim.log"
-            );
-        if ours && path.is_file() {
-            fs::remove_file(&path)?;
-        } else if name == "figures" && path.is_dir() {
-            fs::remove_dir_all(&path)?;
-        }
-    }
-    Ok(())
 }
 
 fn fresh_run_id() -> String {
