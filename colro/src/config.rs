@@ -556,7 +556,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
                 format!("position {pos:?} is beyond ±{MAX_COORDINATE:e} m"),
             ));
         }
-        if rates.iter().any(|r| r.iter().any(|x| x.abs() > MAX_START_RATE)) {
+        if rates
+            .iter()
+            .any(|r| r.iter().any(|x| x.abs() > MAX_START_RATE))
+        {
             return Err(bad(
                 key,
                 format!("a velocity or acceleration component is beyond ±{MAX_START_RATE:e}"),
@@ -626,9 +629,17 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     }
     for (k, v, max) in [
         ("planner.beam-width", p.beam_width, MAX_BEAM_WIDTH),
-        ("planner.centroid-rounds", p.centroid_rounds, MAX_CENTROID_ROUNDS),
+        (
+            "planner.centroid-rounds",
+            p.centroid_rounds,
+            MAX_CENTROID_ROUNDS,
+        ),
         ("planner.pso-particles", p.pso_particles, MAX_PSO_PARTICLES),
-        ("planner.pso-iterations", p.pso_iterations, MAX_PSO_ITERATIONS),
+        (
+            "planner.pso-iterations",
+            p.pso_iterations,
+            MAX_PSO_ITERATIONS,
+        ),
     ] {
         if v == 0 || v > max {
             return Err(bad(k, format!("must be 1..={max}, got {v}")));
@@ -668,7 +679,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         ("protocol.startup-timeout-ms", l.protocol.startup_timeout_ms),
     ] {
         if v == 0 || v > MAX_TIMEOUT_MS {
-            return Err(bad(k, format!("must be 1..={MAX_TIMEOUT_MS} (one hour), got {v}")));
+            return Err(bad(
+                k,
+                format!("must be 1..={MAX_TIMEOUT_MS} (one hour), got {v}"),
+            ));
         }
     }
     // Agents give target-sim twice the step timeout, and target-sim may
@@ -769,7 +783,11 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
                 "a component is not finite".into(),
             ));
         }
-        check_start(&format!("targets[{i}]"), &t.position, &[&t.velocity, &t.acceleration])?;
+        check_start(
+            &format!("targets[{i}]"),
+            &t.position,
+            &[&t.velocity, &t.acceleration],
+        )?;
     }
     let motion = match l.target_model.kind {
         ModelKind::Ca => Motion::Ca(ConstantAcceleration {
@@ -842,11 +860,20 @@ mod tests {
             ("sensor.r0=nan", "sensor.r0"),
             // Finite but overflowing (issue #15, items 9 and 10).
             ("steps=10000001", "steps"),
-            ("protocol.step-timeout-ms=9223372036854775807", "protocol.step-timeout-ms"),
-            ("protocol.peer-timeout-ms=3600001", "protocol.peer-timeout-ms"),
+            (
+                "protocol.step-timeout-ms=9223372036854775807",
+                "protocol.step-timeout-ms",
+            ),
+            (
+                "protocol.peer-timeout-ms=3600001",
+                "protocol.peer-timeout-ms",
+            ),
             ("planner.pso-particles=1000000000", "planner.pso-particles"),
             ("planner.pso-iterations=10001", "planner.pso-iterations"),
-            ("planner.centroid-rounds=1000000000000", "planner.centroid-rounds"),
+            (
+                "planner.centroid-rounds=1000000000000",
+                "planner.centroid-rounds",
+            ),
             ("planner.beam-width=1001", "planner.beam-width"),
         ] {
             let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
@@ -858,9 +885,18 @@ mod tests {
     fn huge_start_coordinates_are_refused() {
         // Finite but huge (issue #15, item 8): dp's arithmetic squares them.
         for (text, key) in [
-            (MINIMAL.replace("[-100.0, 0.0]", "[1e100, 1e100]"), "uavs[0]"),
-            (MINIMAL.replace("[0.0, 0.0]", "[0.0, 1.0000001e7]"), "targets[0]"),
-            (MINIMAL.replace("[10.0, 0.0]", "[10001.0, 0.0]"), "targets[0]"),
+            (
+                MINIMAL.replace("[-100.0, 0.0]", "[1e100, 1e100]"),
+                "uavs[0]",
+            ),
+            (
+                MINIMAL.replace("[0.0, 0.0]", "[0.0, 1.0000001e7]"),
+                "targets[0]",
+            ),
+            (
+                MINIMAL.replace("[10.0, 0.0]", "[10001.0, 0.0]"),
+                "targets[0]",
+            ),
         ] {
             let e = parse("t.toml", &text, &[]).unwrap_err();
             assert!(e.to_string().contains(key), "{e}");

@@ -206,7 +206,8 @@ impl Shared {
         let bound = |x: f64| l.dt * (x * x * (0.5 / a_step) + x);
         let mean = (0..n).map(&velocities).sum::<Vec2>() / n.max(1) as f64;
         self.dev.clear();
-        self.dev.extend((0..n).map(|i| (velocities(i) - mean).norm()));
+        self.dev
+            .extend((0..n).map(|i| (velocities(i) - mean).norm()));
         for a in 0..n {
             let (pa, va) = (positions(a), velocities(a));
             for b in a + 1..n {
@@ -443,7 +444,11 @@ fn relax(x: Vec2, disks: &[(Vec2, f64); 2], lines: &mut [Line]) -> Option<(Vec2,
 /// The predictable fallback: lower the speed by A along the velocity.
 pub fn brake(v: Vec2, a_step: f64) -> Vec2 {
     let s = v.norm();
-    if s <= a_step { Vec2::zeros() } else { v * ((s - a_step) / s) }
+    if s <= a_step {
+        Vec2::zeros()
+    } else {
+        v * ((s - a_step) / s)
+    }
 }
 
 fn feasible(u: Vec2, disks: &[(Vec2, f64); 2], lines: &[Line]) -> bool {
@@ -566,7 +571,10 @@ mod tests {
         for k in 0..2000 {
             let g = k as f64 * 0.37;
             let c = allowed_closing(g, A, 1.0);
-            assert!((braking_distance(c, A, 1.0) - g).abs() < 1e-9 * (1.0 + g), "g = {g}");
+            assert!(
+                (braking_distance(c, A, 1.0) - g).abs() < 1e-9 * (1.0 + g),
+                "g = {g}"
+            );
             // Never more than one step's worth of gap (the in-step bound).
             assert!(c * 1.0 <= g + 1e-12);
         }
@@ -598,7 +606,9 @@ mod tests {
         // v_max, the capacities sum to at least min(A, c).
         let mut s = 12345u64;
         let mut unif = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let n = Vec2::new(0.6, 0.8);
@@ -646,8 +656,7 @@ mod tests {
                         let mut cmd = v + clip(raw - v, A);
                         cmd = clip(cmd, V);
                         let silent_to_me = silent & !(1 << i);
-                        let (u, rep) =
-                            filter(&l, |j| s[j].0, |j| s[j].1, n, i, cmd, silent_to_me);
+                        let (u, rep) = filter(&l, |j| s[j].0, |j| s[j].1, n, i, cmd, silent_to_me);
                         brakes += rep.unmet as usize;
                         assert!((u - v).norm() <= A + 1e-6, "a_max");
                         assert!(u.norm() <= V + 1e-6, "v_max");
@@ -769,7 +778,9 @@ mod tests {
         // and random goals that pull them through each other.
         let mut seed = 99u64;
         let mut unif = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..300 {
@@ -792,9 +803,21 @@ mod tests {
         // Against a brute-force grid search over the feasible set.
         let disks = [(p(3.0, 1.0), 6.0), (p(0.0, 0.0), 7.0)];
         let lines = [
-            Line { n: p(1.0, 0.0), b: 4.0, peer: 1 },
-            Line { n: p(0.0, 1.0), b: 3.0, peer: 2 },
-            Line { n: p(-0.6, 0.8), b: 1.0, peer: 3 },
+            Line {
+                n: p(1.0, 0.0),
+                b: 4.0,
+                peer: 1,
+            },
+            Line {
+                n: p(0.0, 1.0),
+                b: 3.0,
+                peer: 2,
+            },
+            Line {
+                n: p(-0.6, 0.8),
+                b: 1.0,
+                peer: 3,
+            },
         ];
         for x in [p(10.0, 10.0), p(-5.0, 8.0), p(6.0, -6.0), p(2.0, 0.0)] {
             let u = project(x, &disks, &lines).unwrap();
@@ -808,12 +831,23 @@ mod tests {
                 }
             }
             assert!(feasible(u, &disks, &lines));
-            assert!((u - x).norm() <= best + 1e-9 && (u - x).norm() >= best - 0.02, "{x:?}");
+            assert!(
+                (u - x).norm() <= best + 1e-9 && (u - x).norm() >= best - 0.02,
+                "{x:?}"
+            );
         }
         // Empty: two opposite half-planes.
         let bad = [
-            Line { n: p(1.0, 0.0), b: -1.0, peer: 1 },
-            Line { n: p(-1.0, 0.0), b: -1.0, peer: 2 },
+            Line {
+                n: p(1.0, 0.0),
+                b: -1.0,
+                peer: 1,
+            },
+            Line {
+                n: p(-1.0, 0.0),
+                b: -1.0,
+                peer: 2,
+            },
         ];
         assert_eq!(project(p(0.0, 0.0), &disks, &bad), None);
     }

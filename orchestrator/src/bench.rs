@@ -266,7 +266,13 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
         }
         let mut field_alone = prob.clone();
         field_alone.field.safety = Safety::Off;
-        let f = time_decision(&mut dp, &field_alone, seed, args.repeats, &mut accs[off].times);
+        let f = time_decision(
+            &mut dp,
+            &field_alone,
+            seed,
+            args.repeats,
+            &mut accs[off].times,
+        );
         accs[off].push(&f);
     }
     let opt: Option<Vec<f64>> = with_exhaustive.then(|| accs[4].objectives.clone());

@@ -97,7 +97,10 @@ impl Cleaned {
     pub fn print(&self, dry: bool) {
         let verb = if dry { "would remove" } else { "removed" };
         let files: usize = self.removed.iter().map(|(_, n)| n).sum();
-        println!("{verb} {files} file(s) of {} ended run(s)", self.removed.len());
+        println!(
+            "{verb} {files} file(s) of {} ended run(s)",
+            self.removed.len()
+        );
         for (id, n) in &self.removed {
             println!("  {id}: {n} file(s)");
         }

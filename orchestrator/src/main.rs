@@ -106,7 +106,10 @@ fn main() -> ExitCode {
             eprintln!("colro: error: {e:#}");
             if e.downcast_ref::<colro::config::ConfigError>().is_some()
                 || e.downcast_ref::<rundir::RunDirError>().is_some()
-                || matches!(e.downcast_ref::<msgs::BusError>(), Some(msgs::BusError::RunId(_)))
+                || matches!(
+                    e.downcast_ref::<msgs::BusError>(),
+                    Some(msgs::BusError::RunId(_))
+                )
             {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {

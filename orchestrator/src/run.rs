@@ -99,7 +99,8 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         None => fresh_run_id(),
     };
     if !args.in_process {
-        msgs::check_run_id(&run_id).map_err(|e| crate::rundir::RunDirError::BadRunId(e.to_string()))?;
+        msgs::check_run_id(&run_id)
+            .map_err(|e| crate::rundir::RunDirError::BadRunId(e.to_string()))?;
         let (alive, _) = msgs::nodes_of(&run_id)?;
         if alive > 0 {
             return Err(crate::rundir::RunDirError::RunIdInUse { run_id, alive }.into());

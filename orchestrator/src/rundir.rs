@@ -25,7 +25,9 @@ pub enum RunDirError {
         "{dir}: holds an earlier run ({names}); add --force to replace it (only a run's own files are removed), or choose another --out"
     )]
     Earlier { dir: String, names: String },
-    #[error("--run-id {run_id}: a live run uses it ({alive} process(es)); choose another, or none for a fresh one")]
+    #[error(
+        "--run-id {run_id}: a live run uses it ({alive} process(es)); choose another, or none for a fresh one"
+    )]
     RunIdInUse { run_id: String, alive: usize },
     #[error("--run-id: {0}")]
     BadRunId(String),
@@ -63,7 +65,9 @@ pub fn is_run_file(name: &str) -> bool {
     let Some(rest) = name.strip_prefix("agent-") else {
         return false;
     };
-    let id_end = rest.find(|c: char| !c.is_ascii_digit()).unwrap_or(rest.len());
+    let id_end = rest
+        .find(|c: char| !c.is_ascii_digit())
+        .unwrap_or(rest.len());
     id_end > 0 && matches!(&rest[id_end..], ".jsonl" | ".timing.jsonl" | ".log")
 }
 
@@ -154,7 +158,12 @@ pub fn claim(out: &Path, force: bool) -> anyhow::Result<Claim> {
     }
     if !force {
         earlier.sort();
-        let mut names = earlier.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
+        let mut names = earlier
+            .iter()
+            .take(4)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(", ");
         if earlier.len() > 4 {
             names.push_str(&format!(", … {} files", earlier.len()));
         }
@@ -218,7 +227,13 @@ mod tests {
     fn an_earlier_run_needs_force_and_only_its_files_go() {
         let d = tmp("earlier");
         fs::create_dir_all(d.join("figures")).unwrap();
-        for n in ["agent-0.jsonl", "summary.json", "agent-notes.txt", "figures/links.png", "figures/mine.png"] {
+        for n in [
+            "agent-0.jsonl",
+            "summary.json",
+            "agent-notes.txt",
+            "figures/links.png",
+            "figures/mine.png",
+        ] {
             fs::write(d.join(n), "x").unwrap();
         }
         let e = claim(&d, false).unwrap_err();
@@ -244,8 +259,15 @@ mod tests {
         // PID 1 is always alive.
         fs::write(d.join(LOCK), "1\n").unwrap();
         let e = claim(&d, true).unwrap_err();
-        assert!(matches!(e.downcast_ref::<RunDirError>(), Some(RunDirError::InUse { pid: 1, .. })));
-        assert_eq!(fs::read_to_string(d.join(LOCK)).unwrap(), "1\n", "not ours to remove");
+        assert!(matches!(
+            e.downcast_ref::<RunDirError>(),
+            Some(RunDirError::InUse { pid: 1, .. })
+        ));
+        assert_eq!(
+            fs::read_to_string(d.join(LOCK)).unwrap(),
+            "1\n",
+            "not ours to remove"
+        );
         // A pid above the kernel's pid_max (2^22) belongs to nobody.
         fs::write(d.join(LOCK), "99999999\n").unwrap();
         let c = claim(&d, false).unwrap();

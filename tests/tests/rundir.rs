@@ -18,8 +18,18 @@ fn a_second_run_into_a_live_run_directory_refuses() {
     let mut first = Command::new(bin_dir().join("colro"))
         .current_dir(workspace())
         .args([
-            "run", LAUNCH, "--out", &out, "--run-id", &id, "--quiet", "--realtime", "--set",
-            "dt=0.05", "--set", "steps=40",
+            "run",
+            LAUNCH,
+            "--out",
+            &out,
+            "--run-id",
+            &id,
+            "--quiet",
+            "--realtime",
+            "--set",
+            "dt=0.05",
+            "--set",
+            "steps=40",
         ])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -28,7 +38,10 @@ fn a_second_run_into_a_live_run_directory_refuses() {
     let lock = dir.join(".colro.lock");
     let t0 = Instant::now();
     while !dir.join("truth.jsonl").exists() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "the first run never started");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the first run never started"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     assert_eq!(
@@ -62,7 +75,16 @@ fn an_earlier_run_is_replaced_only_with_force_and_user_files_stay() {
     let dir = fresh_dir("rundir-force").join("run");
     let out = dir.to_str().unwrap();
     let run = |extra: &[&str]| {
-        let mut args = vec!["run", LAUNCH, "--out", out, "--in-process", "--quiet", "--set", "steps=10"];
+        let mut args = vec![
+            "run",
+            LAUNCH,
+            "--out",
+            out,
+            "--in-process",
+            "--quiet",
+            "--set",
+            "steps=10",
+        ];
         args.extend_from_slice(extra);
         colro(&args)
     };
@@ -74,17 +96,43 @@ fn an_earlier_run_is_replaced_only_with_force_and_user_files_stay() {
     let o = run(&["--seed", "5"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("holds an earlier run") && err.contains("--force"), "{err}");
-    assert_eq!(fs::read(dir.join("summary.json")).unwrap(), before, "refusing touched nothing");
+    assert!(
+        err.contains("holds an earlier run") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        fs::read(dir.join("summary.json")).unwrap(),
+        before,
+        "refusing touched nothing"
+    );
     let o = run(&["--seed", "5", "--force"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_ne!(fs::read(dir.join("summary.json")).unwrap(), before, "replaced");
-    assert_eq!(fs::read_to_string(dir.join("agent-notes.txt")).unwrap(), "mine");
-    assert_eq!(fs::read_to_string(dir.join("notes.md")).unwrap(), "mine too");
+    assert_ne!(
+        fs::read(dir.join("summary.json")).unwrap(),
+        before,
+        "replaced"
+    );
+    assert_eq!(
+        fs::read_to_string(dir.join("agent-notes.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(
+        fs::read_to_string(dir.join("notes.md")).unwrap(),
+        "mine too"
+    );
     // A directory of the user's with no run in it is used as it is.
     let mine = fresh_dir("rundir-mine");
     fs::write(mine.join("README"), "x").unwrap();
-    let o = colro(&["run", LAUNCH, "--out", mine.to_str().unwrap(), "--in-process", "-q", "--set", "steps=5"]);
+    let o = colro(&[
+        "run",
+        LAUNCH,
+        "--out",
+        mine.to_str().unwrap(),
+        "--in-process",
+        "-q",
+        "--set",
+        "steps=5",
+    ]);
     assert!(o.status.success());
     assert!(mine.join("README").exists() && mine.join("summary.json").exists());
 }
@@ -99,8 +147,18 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
     let mut first = Command::new(bin_dir().join("colro"))
         .current_dir(workspace())
         .args([
-            "run", LAUNCH, "--out", &out, "--run-id", &id, "--quiet", "--realtime", "--set",
-            "dt=0.05", "--set", "steps=60",
+            "run",
+            LAUNCH,
+            "--out",
+            &out,
+            "--run-id",
+            &id,
+            "--quiet",
+            "--realtime",
+            "--set",
+            "dt=0.05",
+            "--set",
+            "steps=60",
         ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -108,12 +166,23 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
         .unwrap();
     let t0 = Instant::now();
     while !dir.join("truth.jsonl").exists() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "the first run never started");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the first run never started"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     // The same run id into another directory: refused, nothing created.
     let other = fresh_dir("runid-live-2").join("run");
-    let o = colro(&["run", LAUNCH, "--out", other.to_str().unwrap(), "--run-id", &id, "-q"]);
+    let o = colro(&[
+        "run",
+        LAUNCH,
+        "--out",
+        other.to_str().unwrap(),
+        "--run-id",
+        &id,
+        "-q",
+    ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("a live run uses it"), "{err}");

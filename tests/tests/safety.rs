@@ -66,12 +66,18 @@ fn summary(dir: &Path) -> serde_json::Value {
 #[test]
 fn closest_approach_by_hand() {
     // Head-on, 10 m apart at the start, swapping places: they meet at τ = ½.
-    assert_eq!(closest([0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 0.0]), 0.0);
+    assert_eq!(
+        closest([0.0, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 0.0]),
+        0.0
+    );
     // Passing 3 m abreast: 3 m at τ = ½.
     let d = closest([0.0, 0.0], [10.0, 0.0], [10.0, 3.0], [0.0, 3.0]);
     assert!((d - 3.0).abs() < 1e-12);
     // Diverging: the start is the closest.
-    assert_eq!(closest([0.0, 0.0], [-1.0, 0.0], [5.0, 0.0], [6.0, 0.0]), 5.0);
+    assert_eq!(
+        closest([0.0, 0.0], [-1.0, 0.0], [5.0, 0.0], [6.0, 0.0]),
+        5.0
+    );
 }
 
 #[test]
@@ -116,7 +122,13 @@ fn no_pair_under_d_safe_over_processes() {
     let off = e2e::run_launch(
         "launch/single-3uav.toml",
         "safety-off",
-        &["--seed", "7", "--in-process", "--set", "controller.safety=\"off\""],
+        &[
+            "--seed",
+            "7",
+            "--in-process",
+            "--set",
+            "controller.safety=\"off\"",
+        ],
         false,
     );
     let (least, under) = separation(&positions(&off, 3));
@@ -149,7 +161,10 @@ fn requested_links_are_granted_over_processes() {
         }
     }
     assert!(asked > 50, "{asked} requests");
-    assert!(granted as f64 >= 0.95 * asked as f64, "{granted} of {asked}");
+    assert!(
+        granted as f64 >= 0.95 * asked as f64,
+        "{granted} of {asked}"
+    );
     let t = &summary(&dir)["totals"];
     assert_eq!(t["link_requests"].as_u64(), Some(asked));
     assert_eq!(t["links_granted"].as_u64(), Some(granted));

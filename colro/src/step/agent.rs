@@ -911,7 +911,10 @@ pub(crate) mod tests {
         // Agent 0 requests peer 1 only; peer 1 requests nobody; peer 2
         // requests agent 0. Each link is one-sided.
         let peers = [beacon_of(1, p1, 1000.0, 0), beacon_of(2, p2, 1000.0, 0b001)];
-        assert_eq!(colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active, 0);
+        assert_eq!(
+            colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active,
+            0
+        );
         let either = colro_links(&["planner.link-rule=\"either\""], 0b010, peers);
         assert_eq!(either.active, 0b110);
         // Both ends request 0–1; 0–2 stays one-sided.
@@ -919,7 +922,10 @@ pub(crate) mod tests {
             beacon_of(1, p1, 1000.0, 0b001),
             beacon_of(2, p2, 1000.0, 0b001),
         ];
-        assert_eq!(colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active, 0b010);
+        assert_eq!(
+            colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active,
+            0b010
+        );
         // A request for a link between two others is not a request to us.
         let peers = [
             beacon_of(1, p1, 1000.0, 0b100),
@@ -947,7 +953,10 @@ pub(crate) mod tests {
             beacon_of(1, p1, 0.4, 0b001),
             beacon_of(2, far, 1000.0, 0b001),
         ];
-        assert_eq!(colro_links(&["planner.link-rule=\"both\""], 0b110, peers).active, 0);
+        assert_eq!(
+            colro_links(&["planner.link-rule=\"both\""], 0b110, peers).active,
+            0
+        );
         // Our own battery empty: we request nothing and take no link.
         let peers = [
             beacon_of(1, p1, 1000.0, 0b001),
@@ -1107,12 +1116,27 @@ pub(crate) mod tests {
         );
         // Agent 0: peer 1's beacon came, peer 2's did not → lost = {2}.
         let beacons = [None, Some(beacon_of(1, p1, 1000.0, 0)), None];
-        assert_eq!(colro_links_as(0, &["planner.link-rule=\"both\""], 0, &beacons).1.lost, 0b100);
+        assert_eq!(
+            colro_links_as(0, &["planner.link-rule=\"both\""], 0, &beacons)
+                .1
+                .lost,
+            0b100
+        );
         // Agent 1: peer 0's missing, peer 2's came → lost = {0}.
         let beacons = [None, None, Some(beacon_of(2, p2, 1000.0, 0))];
-        assert_eq!(colro_links_as(1, &["planner.link-rule=\"both\""], 0, &beacons).1.lost, 0b001);
+        assert_eq!(
+            colro_links_as(1, &["planner.link-rule=\"both\""], 0, &beacons)
+                .1
+                .lost,
+            0b001
+        );
         // Agent 2: both missing → lost = {0, 1}; none missing → {}.
-        assert_eq!(colro_links_as(2, &["planner.link-rule=\"both\""], 0, &[None, None, None]).1.lost, 0b011);
+        assert_eq!(
+            colro_links_as(2, &["planner.link-rule=\"both\""], 0, &[None, None, None])
+                .1
+                .lost,
+            0b011
+        );
         let beacons = [
             Some(beacon_of(0, p0, 1000.0, 0)),
             Some(beacon_of(1, p1, 1000.0, 0)),
@@ -1164,7 +1188,12 @@ pub(crate) mod tests {
         b1.centroid_velocity = Vec2::new(3.0, -4.0);
         let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
         b2.centroid = Vec2::new(7.0, 7.0);
-        let (mut a, _) = colro_links_as(0, &["planner.link-rule=\"both\""], 0, &[None, Some(b1), Some(b2)]);
+        let (mut a, _) = colro_links_as(
+            0,
+            &["planner.link-rule=\"both\""],
+            0,
+            &[None, Some(b1), Some(b2)],
+        );
         let said = assign::Announced {
             targets: 0b101,
             held: 0,
@@ -1201,7 +1230,12 @@ pub(crate) mod tests {
             None,
             Some(beacon_of(2, p2, 1000.0, 0b011)),
         ];
-        assert_eq!(colro_links_as(1, &["planner.link-rule=\"both\""], 0b001, &beacons).1.active, 0b001);
+        assert_eq!(
+            colro_links_as(1, &["planner.link-rule=\"both\""], 0b001, &beacons)
+                .1
+                .active,
+            0b001
+        );
         let either = ["planner.link-rule=\"either\""];
         assert_eq!(colro_links_as(1, &either, 0, &beacons).1.active, 0b101);
         // Peer 2 requesting agent 0 only (bit 0) is no request to agent 1.
@@ -1218,7 +1252,12 @@ pub(crate) mod tests {
             Some(beacon_of(1, p1, 1000.0, 0b100)),
             None,
         ];
-        assert_eq!(colro_links_as(2, &["planner.link-rule=\"both\""], 0b010, &beacons).1.active, 0b010);
+        assert_eq!(
+            colro_links_as(2, &["planner.link-rule=\"both\""], 0b010, &beacons)
+                .1
+                .active,
+            0b010
+        );
         assert_eq!(colro_links_as(2, &either, 0, &beacons).1.active, 0b010);
     }
 
