@@ -46,7 +46,7 @@ pub struct RunArgs {
     /// `protocol.pacing = "realtime"`); the traces are the same.
     #[arg(long)]
     pub realtime: bool,
-    /// Don't print the summary table.
+    /// Don't print the summary table (the run directory is still printed).
     #[arg(long, short)]
     pub quiet: bool,
     /// Write the figures (`colro plot`) into RUN_DIR/figures at the end.
@@ -149,8 +149,9 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
     report::write(&out, &summary)?;
     if !args.quiet {
         report::print(&summary);
-        println!("run directory: {}", out.display());
     }
+    // Even quiet, a run says where it went (the default --out is derived).
+    println!("run directory: {}", out.display());
     if args.plot {
         crate::plot::after_run(&out, args.quiet);
     }

@@ -106,6 +106,19 @@ fn spawn(role: &str, args: &[String], log: &Path, append: bool, stdout: Stdio) -
         .with_context(|| format!("starting {} {role}", bin.display()))
 }
 
+/// Whether a child ended as an interrupt ends it: killed by SIGINT or
+/// SIGTERM, or exiting with the interrupted code.
+fn by_interrupt(status: &std::io::Result<std::process::ExitStatus>) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    match status {
+        Ok(s) => {
+            matches!(s.signal(), Some(libc::SIGINT | libc::SIGTERM))
+                || s.code() == Some(i32::from(crate::EXIT_INTERRUPTED))
+        }
+        Err(_) => false,
+    }
+}
+
 fn signal(pid: u32, sig: libc::c_int) {
     // SAFETY: kill(2) on a pid we spawned; at worst it is already gone.
     unsafe {
@@ -132,6 +145,22 @@ impl Supervisor {
 
     fn forget(&mut self, name: &str) {
         self.pids.retain(|(n, _)| n != name);
+    }
+
+    /// Whether our own interrupt arrives within `grace` (blocking on the
+    /// events; the children that exit meanwhile are forgotten).
+    fn interrupted_within(&mut self, grace: Duration) -> bool {
+        let deadline = Instant::now() + grace;
+        loop {
+            match self
+                .rx
+                .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+            {
+                Ok(Event::Interrupted) => return true,
+                Ok(Event::Exited { name, .. }) => self.forget(&name),
+                Err(_) => return false,
+            }
+        }
     }
 
     /// End every live child: SIGTERM, then SIGKILL after a grace period.
@@ -268,6 +297,19 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
             Ok(Event::Exited { name, status }) => {
                 sup.forget(&name);
                 let ok = matches!(&status, Ok(s) if s.success());
+                // A signal to the whole process group (Ctrl-C in a terminal,
+                // `kill -TERM -PGID`) reaches the children as well as us, and
+                // a child's death can arrive first: then it is the run's
+                // interrupt, not the child's failure.
+                if !ok
+                    && by_interrupt(&status)
+                    && sup.interrupted_within(Duration::from_millis(500))
+                {
+                    eprintln!("colro: interrupted; ending every process");
+                    outcome.interrupted = true;
+                    sup.end_all(Duration::from_secs(2));
+                    break;
+                }
                 let agent = name
                     .strip_prefix("agent-")
                     .and_then(|s| s.parse::<usize>().ok());

@@ -304,6 +304,57 @@ fn killing_target_sim_ends_the_run_with_a_clear_error() {
 }
 
 #[test]
+fn a_signal_to_the_whole_process_group_is_an_interrupt() {
+    // Ctrl-C in a terminal, or `kill -TERM -PGID`, reaches the children
+    // too, and a child's death could arrive before colro's own signal: it
+    // exited 1, "target-sim ended with signal 15", about 1 run in 10
+    // (issue #15, items 6 and 7). Each signal, three times.
+    use std::io::Read;
+    use std::os::unix::process::CommandExt;
+    for sig in ["INT", "TERM"] {
+        for round in 0..3 {
+            let dir = fresh_dir(&format!("pgrp-{sig}-{round}"));
+            let out = dir.join("run");
+            let id = run_id(&format!("pg{}{round}", sig.to_lowercase()));
+            let mut run = Command::new(bin_dir().join("colro"))
+                .args([
+                    "run",
+                    LAUNCH,
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--run-id",
+                    &id,
+                    "--quiet",
+                    "--set",
+                    "steps=100000",
+                ])
+                .current_dir(workspace())
+                .env_remove("COLRO_BIN_DIR")
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .process_group(0)
+                .spawn()
+                .expect("starting colro");
+            wait_records(&out, 2, 3);
+            // The negative pid: the whole group, colro and its children.
+            let group = format!("-{}", run.id());
+            let ok = Command::new("kill")
+                .args([&format!("-{sig}"), "--", &group])
+                .status()
+                .unwrap();
+            assert!(ok.success());
+            let status = run.wait().unwrap();
+            let mut err = String::new();
+            run.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+            assert_eq!(status.code(), Some(130), "SIG{sig} round {round}: {err}");
+            assert!(err.contains("interrupted"), "{err}");
+            assert!(!err.contains("ended with"), "SIG{sig} round {round}: {err}");
+            assert_eq!(processes_of(&id), 0, "every child ended");
+        }
+    }
+}
+
+#[test]
 fn sigint_and_sigterm_end_every_child_and_remove_shared_memory() {
     for sig in ["-INT", "-TERM"] {
         let dir = fresh_dir(&format!("sig{sig}"));

@@ -120,6 +120,11 @@ fn an_earlier_run_is_replaced_only_with_force_and_user_files_stay() {
         fs::read_to_string(dir.join("notes.md")).unwrap(),
         "mine too"
     );
+    // Quiet still says where the run went (issue #15, item 12).
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).trim(),
+        format!("run directory: {out}")
+    );
     // A directory of the user's with no run in it is used as it is.
     let mine = fresh_dir("rundir-mine");
     fs::write(mine.join("README"), "x").unwrap();
