@@ -87,7 +87,11 @@ fn spawn(role: &str, args: &[String], log: &Path, append: bool, stdout: Stdio) -
         .stdout(stdout)
         .stderr(err);
     // A child must not outlive the orchestrator, even one killed with
-    // SIGKILL: the kernel sends it SIGTERM when its parent dies.
+    // SIGKILL: the kernel sends it SIGKILL when its parent dies. SIGKILL,
+    // not SIGTERM: a stopped child (SIGSTOP, a debugger) would hold a
+    // SIGTERM pending and live on under PID 1 with the run's shared memory.
+    // The children write every trace record straight to its file, so
+    // nothing written is lost; `colro clean` removes the shared memory.
     #[cfg(target_os = "linux")]
     {
         use std::os::unix::process::CommandExt;
@@ -95,7 +99,7 @@ fn spawn(role: &str, args: &[String], log: &Path, append: bool, stdout: Stdio) -
         // fork and exec here.
         unsafe {
             cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
                     return Err(std::io::Error::last_os_error());
                 }
                 Ok(())

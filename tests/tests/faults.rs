@@ -404,6 +404,32 @@ fn clean_removes_what_a_sigkilled_run_left() {
 }
 
 #[test]
+fn a_stopped_agent_does_not_outlive_a_sigkilled_orchestrator() {
+    // Issue #15, item 5: with SIGTERM as the parent-death signal a stopped
+    // agent kept it pending and lived on under PID 1.
+    let dir = fresh_dir("sigkill-stopped");
+    let out = dir.join("run");
+    let id = run_id("sigkill-stop");
+    let mut run = start(&out, &id, &["--set", "steps=100000"]);
+    wait_records(&out, 2, 5);
+    let agent = pid_of(&id, "agent", "--id 1");
+    kill(agent, "-STOP");
+    kill(run.id(), "-KILL");
+    run.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while processes_of(&id) > 0 {
+        assert!(
+            Instant::now() < deadline,
+            "{} process(es) outlived a SIGKILLed orchestrator",
+            processes_of(&id)
+        );
+        sleep(Duration::from_millis(20));
+    }
+    assert_ok(&colro(&["clean", "--run-id", &id]));
+    assert!(shm_files_of(&id).is_empty(), "{:?}", shm_files_of(&id));
+}
+
+#[test]
 fn two_runs_at_once_never_see_each_others_messages() {
     let dir = fresh_dir("twin");
     let (oa, ob) = (dir.join("a"), dir.join("b"));
