@@ -86,7 +86,7 @@ impl Mode {
     }
 }
 
-/// How steps follow each other in wall time (DESIGN.md, "Protocol"). The
+/// How steps follow each other in wall time (docs/protocol.md). The
 /// planners' budgets count evaluations in both, so a seed gives the same
 /// traces either way; `realtime` only waits for the clock.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -8,7 +8,7 @@
 //! then embedded into the 6-state.
 //!
 //! * [`ConstantAcceleration`]: white jerk (Wiener-process acceleration),
-//!   DESIGN.md "Model", the default.
+//!   docs/model.md "Target", the default.
 //! * [`ConstantVelocity`]: white acceleration on `(p, v)`; the acceleration
 //!   states are structurally zero (their rows and columns of `F` and `Q` are
 //!   zero), so one 6-state type serves both models and the filter never

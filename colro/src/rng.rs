@@ -1,6 +1,6 @@
 //! Seeded, portable random streams.
 //!
-//! Every stream is derived from the run seed and a fixed label (DESIGN.md,
+//! Every stream is derived from the run seed and a fixed label (docs/model.md,
 //! "Randomness"): `truth`, `sensor` + UAV index, `planner` + UAV index. Adding a
 //! UAV therefore never changes the draws another UAV or the truth sees. The
 //! generator is ChaCha8 (a named algorithm that will not change between

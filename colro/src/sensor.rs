@@ -62,7 +62,7 @@ pub struct SensorModel {
 }
 
 impl Default for SensorModel {
-    /// DESIGN.md defaults: `ηr = 0.10`, `σθ = 0.01π rad`, `r0 = 10 m`;
+    /// The design's defaults (docs/model.md, "Sensor"): `ηr = 0.10`, `σθ = 0.01π rad`, `r0 = 10 m`;
     /// fixes fused with the expected `R`.
     fn default() -> Self {
         SensorModel {

@@ -4,7 +4,7 @@
 //! of a run agrees on them (iceoryx2 fixes a service's limits when it is
 //! first created).
 //!
-//! Services of run `R` with `n` UAVs (DESIGN.md, "Protocol"):
+//! Services of run `R` with `n` UAVs (docs/protocol.md):
 //!
 //! | service             | payload       | publishers      | subscribers |
 //! |---------------------|---------------|-----------------|-------------|

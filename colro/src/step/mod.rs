@@ -1,4 +1,4 @@
-//! The step logic of target-sim and of one agent (DESIGN.md, "Protocol"),
+//! The step logic of target-sim and of one agent (docs/protocol.md),
 //! free of any transport. The `target-sim` and `agent` binaries move these
 //! messages over iceoryx2; [`crate::inproc`] moves them in memory. Both call
 //! exactly these functions in the same order, so one seed gives one trace.
