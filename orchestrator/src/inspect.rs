@@ -122,10 +122,11 @@ impl RunData {
         let all: Vec<usize> = (0..n).collect();
         for &i in which.unwrap_or(&all) {
             if i >= n {
-                bail!(
-                    "agent {i}: the run has {n} agent(s) (0..{})",
+                return Err(crate::Usage(format!(
+                    "--agent {i}: the run has {n} agent(s) (0..={})",
                     n.saturating_sub(1)
-                );
+                ))
+                .into());
             }
             agents[i] = read_jsonl(&existing(&dir.join(format!("agent-{i}.jsonl")))?)?;
         }

@@ -33,6 +33,12 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_DEGRADED: u8 = 3;
 pub const EXIT_INTERRUPTED: u8 = 130;
 
+/// A bad argument found after parsing (a directory of the wrong kind, an
+/// agent the run does not have): exit 2, like clap's own usage errors.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Usage(pub String);
+
 #[derive(Parser)]
 #[command(
     name = "colro",
@@ -110,6 +116,7 @@ fn main() -> ExitCode {
                     e.downcast_ref::<msgs::BusError>(),
                     Some(msgs::BusError::RunId(_))
                 )
+                || e.downcast_ref::<Usage>().is_some()
             {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {

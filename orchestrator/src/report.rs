@@ -159,6 +159,23 @@ pub fn table(s: &Summary) -> String {
 
 /// `colro summary DIR`: recompute from the files of a finished run.
 pub fn print_existing(dir: &Path) -> Result<()> {
+    // A study's directory is not a run's: say which it is and what reads it.
+    if dir.join("sweep.csv").is_file() {
+        return Err(crate::Usage(format!(
+            "{} is a sweep directory (sweep.csv, sweep.json), not a run's: its table was printed by \
+             `colro sweep`; `colro plot {0}` draws its front, `colro compare {0} OTHER` pairs it",
+            dir.display()
+        ))
+        .into());
+    }
+    if dir.join("runs.csv").is_file() {
+        return Err(crate::Usage(format!(
+            "{} is a Monte Carlo directory (runs.csv, steps.csv, summary.json), not a run's: \
+             its tests are in summary.json; `colro plot {0}` draws Fig. 13",
+            dir.display()
+        ))
+        .into());
+    }
     let launch = dir.join("launch.toml");
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;

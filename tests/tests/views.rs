@@ -458,6 +458,50 @@ fn inspect_shows_what_the_traces_hold() {
         })
         .count();
     assert_eq!(lines, 5, "{text}");
+
+    // An agent the run does not have is a bad argument: exit 2 (issue #15,
+    // item 11), naming the agents it has.
+    let o = colro(&["inspect", dir, "--agent", "9"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--agent 9") && err.contains("0..=2"), "{err}");
+}
+
+#[test]
+fn summary_of_a_study_directory_says_what_it_is() {
+    // Issue #15, item 15: `colro summary` of a Monte Carlo or sweep
+    // directory is a bad argument that names the directory's kind.
+    let base = fresh_dir("summary-kinds");
+    let mc = base.join("mc");
+    assert_ok(&colro(&[
+        "monte-carlo",
+        LAUNCH,
+        "--runs",
+        "1",
+        "--set",
+        "steps=5",
+        "--out",
+        mc.to_str().unwrap(),
+    ]));
+    let sw = base.join("sweep");
+    assert_ok(&colro(&[
+        "sweep",
+        LAUNCH,
+        "--p",
+        "0.2",
+        "--seeds",
+        "1",
+        "--set",
+        "steps=5",
+        "--out",
+        sw.to_str().unwrap(),
+    ]));
+    for (dir, kind) in [(&mc, "a Monte Carlo directory"), (&sw, "a sweep directory")] {
+        let o = colro(&["summary", dir.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(kind) && err.contains("colro plot"), "{err}");
+    }
 }
 
 #[test]
