@@ -495,20 +495,96 @@ impl Settings {
 
 /// Parse and validate a launch file's text; `file` names it in errors.
 pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, ConfigError> {
-    let mut value: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
+    let base: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
         file: file.into(),
-        message: e.to_string(),
+        message: cut(&e.to_string()),
     })?;
+    let mut value = base.clone();
     for arg in overrides {
         apply_override(&mut value, arg)?;
     }
-    let launch: Launch = value
-        .try_into()
-        .map_err(|e: toml::de::Error| ConfigError::Parse {
-            file: file.into(),
-            message: e.to_string(),
-        })?;
+    let launch: Launch = match value.try_into() {
+        Ok(l) => l,
+        Err(e) => return Err(blame(file, &base, overrides, &e)),
+    };
     validate(file, launch)
+}
+
+/// A parse error is the file's unless the file alone parses: then it is
+/// the first `--set` that breaks it, with a "did you mean" for a mistyped
+/// key.
+fn blame(file: &str, base: &toml::Table, overrides: &[String], e: &toml::de::Error) -> ConfigError {
+    let fits = |t: toml::Table| t.try_into::<Launch>().map_err(|e| e.to_string());
+    if !overrides.is_empty() && fits(base.clone()).is_ok() {
+        for arg in overrides {
+            let mut one = base.clone();
+            if apply_override(&mut one, arg).is_err() {
+                continue;
+            }
+            if let Err(message) = fits(one) {
+                let key = arg.split_once('=').map_or(arg.as_str(), |(k, _)| k.trim());
+                let mut reason = cut(&message);
+                if let Some(near) = did_you_mean(key, &message) {
+                    reason.push_str(&format!("; did you mean `{near}`?"));
+                }
+                return ConfigError::Override {
+                    arg: arg.clone(),
+                    reason,
+                };
+            }
+        }
+    }
+    ConfigError::Parse {
+        file: file.into(),
+        message: cut(&e.to_string()),
+    }
+}
+
+/// The known key nearest to `key`'s last part, from serde's "unknown field
+/// `x`, expected one of `a`, `b`" message, within an edit distance of 2.
+fn did_you_mean(key: &str, message: &str) -> Option<String> {
+    let (head, last) = key.rsplit_once('.').map_or(("", key), |(h, l)| (h, l));
+    let expected = message.split("expected").nth(1)?;
+    let names = expected.split('`').skip(1).step_by(2);
+    let (best, d) = names
+        .map(|n| (n, edit_distance(last, n)))
+        .min_by_key(|&(_, d)| d)?;
+    (d <= 2 && d > 0).then(|| {
+        if head.is_empty() {
+            best.to_string()
+        } else {
+            format!("{head}.{best}")
+        }
+    })
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+/// A parser's message cut to a screenful: a deeply nested file makes the
+/// toml crate print its whole context (~400 KB on one line).
+fn cut(message: &str) -> String {
+    const MAX: usize = 2000;
+    if message.len() <= MAX {
+        return message.to_string();
+    }
+    let mut end = MAX;
+    while !message.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}… ({} more bytes)", &message[..end], message.len() - end)
 }
 
 /// `--set key.path=value`: the value is parsed as a TOML value (so `0.01`,
@@ -904,6 +980,37 @@ mod tests {
         // The bounds themselves are allowed.
         let edge = MINIMAL.replace("[-100.0, 0.0]", "[-1e7, 1e7]");
         assert!(parse("t.toml", &edge, &[]).is_ok());
+    }
+
+    #[test]
+    fn a_mistyped_set_is_blamed_with_a_suggestion() {
+        // The file is fine; the --set is not (issue #15, item 11).
+        let e = parse("t.toml", MINIMAL, &["planner.pp=0.1".into()]).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("--set planner.pp=0.1"), "{msg}");
+        assert!(msg.contains("did you mean `planner.p`?"), "{msg}");
+        let e = parse("t.toml", MINIMAL, &["stpes=10".into()]).unwrap_err();
+        assert!(e.to_string().contains("did you mean `steps`?"), "{e}");
+        // Far from any key: no guess.
+        let e = parse("t.toml", MINIMAL, &["planner.zzzzzz=1".into()]).unwrap_err();
+        assert!(!e.to_string().contains("did you mean"), "{e}");
+        // A broken file is still the file's, --set or not.
+        let bad = format!("bogus = 1\n{MINIMAL}");
+        let e = parse("t.toml", &bad, &["steps=10".into()]).unwrap_err();
+        assert!(
+            e.to_string().contains("t.toml") && e.to_string().contains("bogus"),
+            "{e}"
+        );
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("pp", "p"), 1);
+    }
+
+    #[test]
+    fn a_deeply_nested_file_gets_a_short_error() {
+        let text = format!("x = {}1{}", "[".repeat(50_000), "]".repeat(50_000));
+        let e = parse("deep.toml", &text, &[]).unwrap_err();
+        assert!(e.to_string().len() < 2200, "{} bytes", e.to_string().len());
+        assert!(e.to_string().contains("deep.toml"));
     }
 
     #[test]
