@@ -193,14 +193,21 @@ const Z_80: f64 = 0.841_621_233_572_914_3;
 /// efficiency relative to it for normal differences (Hodges & Lehmann 1956).
 /// A planning number from the observed effect, not a test: `None` when the
 /// difference is zero or the inputs are not finite.
+/// The fewest pairs with which the exact signed-rank test can reach
+/// p < 0.05 (two-sided).
+pub const MIN_WILCOXON_PAIRS: u64 = 6;
+
 pub fn paired_runs_for_power(mean_diff: f64, sd_diff: f64) -> Option<u64> {
     if !(mean_diff.is_finite() && sd_diff.is_finite()) || mean_diff == 0.0 {
         return None;
     }
     let k = (Z_975 + Z_80) * sd_diff / mean_diff;
     let n = (k * k / (3.0 / std::f64::consts::PI)).ceil();
-    // At least two pairs, and no absurd counts from a tiny difference.
-    Some(n.clamp(2.0, u64::MAX as f64) as u64)
+    // At least six pairs: the exact two-sided test's smallest p with n
+    // pairs is 2/2ⁿ (every difference of one sign), below 0.05 only from
+    // n = 6 (2/64 = 0.031; n = 5 gives 2/32 = 0.0625). No absurd counts
+    // from a tiny difference either.
+    Some(n.clamp(MIN_WILCOXON_PAIRS as f64, u64::MAX as f64) as u64)
 }
 
 /// Median (NaN when empty).
@@ -271,6 +278,17 @@ mod tests {
         // (σ/μ)²: μ/σ = 0.05 gives 100 × 32.877 = 3287.7 → 3288.
         assert_eq!(paired_runs_for_power(-0.05, 1.0), Some(3288));
         assert_eq!(paired_runs_for_power(0.0, 1.0), None);
+        // A large effect (μ/σ = 10: 0.082 by the approximation) still needs
+        // the 6 pairs the exact test needs to reach p < 0.05: with 5, all
+        // of one sign, p = 2/2⁵ = 0.0625.
+        assert_eq!(paired_runs_for_power(10.0, 1.0), Some(6));
+        // And the exact test agrees: five differences of one sign give
+        // 2/32, six give 2/64.
+        let p = |n: usize| {
+            let a: Vec<f64> = (1..=n).map(|i| i as f64).collect();
+            wilcoxon_signed_rank(&a, &vec![0.0; n]).p_value
+        };
+        assert!((p(5) - 0.0625).abs() < 1e-12 && (p(6) - 0.03125).abs() < 1e-12);
         assert_eq!(paired_runs_for_power(f64::NAN, 1.0), None);
     }
 

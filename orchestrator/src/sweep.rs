@@ -470,6 +470,10 @@ fn report(v: &Verdict) -> String {
     );
     let _ = writeln!(
         s,
+        "(each ± is the standard error of the mean over the seeds, as in the figure)"
+    );
+    let _ = writeln!(
+        s,
         "{:>12} {:>14} {:>16} {:>10} {:>6} {:>9} {:>5} {:>7}  dominated by",
         "point", "mean_err_m", "energy_used", "messages", "duty", "min_sep_m", "viol", "grant"
     );
