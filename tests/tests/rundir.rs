@@ -2,12 +2,47 @@
 //! files (issue #15, items 3 and 4; docs/traces.md, "The run directory").
 
 use std::fs;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use e2e::{bin_dir, colro, fresh_dir, run_id, workspace};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
+
+/// A paced run over real processes (`steps` steps of 50 ms) into `out`,
+/// returned once it has written its first truth record.
+fn start_paced(out: &str, id: &str, steps: u32) -> Child {
+    let steps = format!("steps={steps}");
+    let child = Command::new(bin_dir().join("colro"))
+        .current_dir(workspace())
+        .args([
+            "run",
+            LAUNCH,
+            "--out",
+            out,
+            "--run-id",
+            id,
+            "--quiet",
+            "--realtime",
+            "--set",
+            "dt=0.05",
+            "--set",
+            &steps,
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !std::path::Path::new(out).join("truth.jsonl").exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child
+}
 
 #[test]
 fn a_second_run_into_a_live_run_directory_refuses() {
@@ -15,35 +50,8 @@ fn a_second_run_into_a_live_run_directory_refuses() {
     let out = dir.to_str().unwrap().to_string();
     let id = run_id("rundir-live");
     // A paced run of ~2 s (40 steps of 50 ms), real processes.
-    let mut first = Command::new(bin_dir().join("colro"))
-        .current_dir(workspace())
-        .args([
-            "run",
-            LAUNCH,
-            "--out",
-            &out,
-            "--run-id",
-            &id,
-            "--quiet",
-            "--realtime",
-            "--set",
-            "dt=0.05",
-            "--set",
-            "steps=40",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut first = start_paced(&out, &id, 40);
     let lock = dir.join(".colro.lock");
-    let t0 = Instant::now();
-    while !dir.join("truth.jsonl").exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the first run never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
     assert_eq!(
         fs::read_to_string(&lock).unwrap().trim(),
         first.id().to_string(),
@@ -149,34 +157,7 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
     let dir = fresh_dir("runid-live").join("run");
     let out = dir.to_str().unwrap().to_string();
     let id = run_id("live");
-    let mut first = Command::new(bin_dir().join("colro"))
-        .current_dir(workspace())
-        .args([
-            "run",
-            LAUNCH,
-            "--out",
-            &out,
-            "--run-id",
-            &id,
-            "--quiet",
-            "--realtime",
-            "--set",
-            "dt=0.05",
-            "--set",
-            "steps=60",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while !dir.join("truth.jsonl").exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the first run never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut first = start_paced(&out, &id, 60);
     // The same run id into another directory: refused, nothing created.
     let other = fresh_dir("runid-live-2").join("run");
     let o = colro(&[
