@@ -120,7 +120,7 @@ pub fn capacity(v: Vec2, n: Vec2, a_step: f64, v_max: f64) -> f64 {
 /// The range beyond which a pair's constraint cannot bind in this step:
 /// the closing speed is at most 2·v_max, and i's half-plane only matters
 /// when its share exceeds −A, i.e. c_max(g) < 2·v_max + 2A.
-pub fn reach(l: &Limits) -> f64 {
+fn reach(l: &Limits) -> f64 {
     let a = l.a_max * l.dt;
     l.d_safe + MARGIN + braking_distance(2.0 * l.v_max + 2.0 * a, a, l.dt) + 1e-6
 }
@@ -145,7 +145,7 @@ struct Pair {
 }
 
 /// At most this many neighbour constraints per UAV and step; beyond it the
-/// nearest are kept (the far ones are the slackest). 16 is more than a
+/// tightest are kept (least slack at the UAV's velocity). 16 is more than a
 /// braking-distance neighbourhood holds at d_safe spacing in the scenarios.
 const MAX_LINES: usize = 16;
 
@@ -174,6 +174,8 @@ pub struct Shared {
     w: Vec<Vec2>,
     /// Each UAV's deviation from the swarm's mean velocity (scratch).
     dev: Vec<f64>,
+    /// The CSR fill cursor (scratch).
+    fill: Vec<usize>,
     inside: Vec<u64>,
     silent: u64,
     /// The pairs' largest excess at w when the rounds ran out (m/s).
@@ -261,12 +263,15 @@ impl Shared {
         }
         self.of.clear();
         self.of.resize(self.start[n], 0);
-        let mut fill = self.start.clone();
+        // Each UAV's next free slot, reusing `fill` (the roll-outs call this
+        // thousands of times per decision: no allocation after the first).
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start);
         for (k, p) in self.pairs.iter().enumerate() {
-            self.of[fill[p.a]] = k;
-            fill[p.a] += 1;
-            self.of[fill[p.b]] = k;
-            fill[p.b] += 1;
+            self.of[self.fill[p.a]] = k;
+            self.fill[p.a] += 1;
+            self.of[self.fill[p.b]] = k;
+            self.fill[p.b] += 1;
         }
         self.w.clear();
         self.w.extend((0..n).map(&velocities));
@@ -394,21 +399,6 @@ impl Shared {
     }
 }
 
-/// [`Shared::prepare`] and [`Shared::filter`] for one UAV (its own scratch).
-pub fn filter(
-    l: &Limits,
-    positions: impl Fn(usize) -> Vec2,
-    velocities: impl Fn(usize) -> Vec2,
-    n: usize,
-    i: usize,
-    desired: Vec2,
-    silent: u64,
-) -> (Vec2, Report) {
-    let mut s = Shared::default();
-    s.prepare(l, &positions, &velocities, n, silent & !(1 << i));
-    s.filter(l, i, velocities(i), desired)
-}
-
 /// The least common slack s ≥ 0 with which the half-planes n·u ≤ b + s meet
 /// inside the disks (bisection to 1e-9 m/s), and the point closest to `x`
 /// there; None when the disks themselves do not meet.
@@ -442,7 +432,7 @@ fn relax(x: Vec2, disks: &[(Vec2, f64); 2], lines: &mut [Line]) -> Option<(Vec2,
 }
 
 /// The predictable fallback: lower the speed by A along the velocity.
-pub fn brake(v: Vec2, a_step: f64) -> Vec2 {
+fn brake(v: Vec2, a_step: f64) -> Vec2 {
     let s = v.norm();
     if s <= a_step {
         Vec2::zeros()
@@ -622,6 +612,21 @@ mod tests {
             let sum = capacity(vi, n, A, V) + capacity(vj, -n, A, V);
             assert!(sum >= c.min(A) - 1e-12, "vi {vi:?} vj {vj:?}");
         }
+    }
+
+    /// [`Shared::prepare`] and [`Shared::filter`] for one UAV (its own scratch).
+    fn filter(
+        l: &Limits,
+        positions: impl Fn(usize) -> Vec2,
+        velocities: impl Fn(usize) -> Vec2,
+        n: usize,
+        i: usize,
+        desired: Vec2,
+        silent: u64,
+    ) -> (Vec2, Report) {
+        let mut s = Shared::default();
+        s.prepare(l, &positions, &velocities, n, silent & !(1 << i));
+        s.filter(l, i, velocities(i), desired)
     }
 
     fn limits() -> Limits {
