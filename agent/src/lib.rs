@@ -15,8 +15,12 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use colro_core::control::UavState;
-use colro_core::step::Agent;
+use colro_core::step::{Agent, neighbours};
 use colro_core::trace::{TimingRecord, to_line};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::ipc;
 use mailbox::{Mailbox, Ports};
 use msgs::{BeaconMsg, DoneMsg, Identities, SHARE_BYTES, ShareMsg, Wake, done_kind};
 
@@ -106,23 +110,37 @@ fn run(args: Args) -> Result<ExitCode> {
         .publisher_builder()
         .create()
         .context("beacon publisher")?;
-    // Publishers to the peers' inboxes are opened on the first active link
-    // with each peer, not up front: most pairs of a large swarm never link,
-    // and each open costs start-up time (64 agents open ~8000 services).
-    let mut share_pubs: Vec<Option<_>> = (0..n).map(|_| None).collect();
-    let mut wake_peers = Vec::with_capacity(n);
-    for j in 0..n {
-        if j == id {
-            wake_peers.push(None);
-            continue;
+    // A publisher on a peer's inbox and a notifier of its wake service
+    // (a share is the only message that wakes a peer; docs/protocol.md).
+    let open_link = |j: usize| -> Result<Link> {
+        let publisher = msgs::share_service(&node, run, n, j)?
+            .publisher_builder()
+            .create()
+            .context("share publisher")?;
+        // Connect to the inbox's subscriber now, not on the first send.
+        publisher
+            .update_connections()
+            .context("share publisher connections")?;
+        let wake = msgs::wake_service(&node, run, n, Wake::Agent(j))?
+            .notifier_builder()
+            .create()
+            .context("peer notifier")?;
+        Ok(Link { publisher, wake })
+    };
+    let mut inboxes: Vec<Option<Link>> = (0..n).map(|_| None).collect();
+    // Open the inboxes of `peers` not yet open. A publisher is opened at
+    // least a step before its first share (docs/protocol.md,
+    // "Neighbourhoods"): a share sent in the step its publisher was opened
+    // was lost in debug builds (16 agents, 4 of 4 runs; 0 of 3 opened a
+    // step ahead), below anything colro can see.
+    let open_ahead = |inboxes: &mut Vec<Option<Link>>, peers: u64| -> Result<()> {
+        for j in (0..n).filter(|&j| peers >> j & 1 == 1) {
+            if inboxes[j].is_none() {
+                inboxes[j] = Some(open_link(j)?);
+            }
         }
-        wake_peers.push(Some(
-            msgs::wake_service(&node, run, n, Wake::Agent(j))?
-                .notifier_builder()
-                .create()
-                .context("peer notifier")?,
-        ));
-    }
+        Ok(())
+    };
     let done_pub = msgs::done_service(&node, run, n)?
         .publisher_builder()
         .create()
@@ -155,13 +173,14 @@ fn run(args: Args) -> Result<ExitCode> {
     // `planner.deadline-ms` only; validated when the launch file is read).
     let decision_budget = settings.launch.planner.deadline();
     let start = agent.state();
-    done_pub.send_copy(DoneMsg {
+    let done_msg = |kind: u32| DoneMsg {
         sender: id as u32,
-        kind: done_kind::READY,
+        kind,
         k: 0,
         position: start.position.into(),
         velocity: start.velocity.into(),
-    })?;
+    };
+    done_pub.send_copy(done_msg(done_kind::READY))?;
     wake_sim.notify()?;
 
     let mut mail = Mailbox::new(id, n, settings.m());
@@ -181,28 +200,68 @@ fn run(args: Args) -> Result<ExitCode> {
                 msgs::wait(&listener, deadline - now)?;
             }
         };
+    let others = colro_core::low_bits(n) & !(1u64 << id);
+    // Publish our beacon of step k. It wakes nobody: it is published
+    // before our done(k − 1), so it is in every peer's queue before
+    // target-sim's measurements of step k wake them.
+    let send_beacon = |agent: &Agent, k: u64| -> Result<()> {
+        beacon_pub.send_copy(BeaconMsg::from_beacon(&agent.beacon(k)))?;
+        Ok(())
+    };
+    // The step whose beacon we last published.
+    let mut beacon_sent: Option<u64> = None;
+
+    // The connect phase (docs/protocol.md, "Start-up"): target-sim says
+    // who is up once every agent reported ready; then every publisher
+    // connects to its subscribers here, before step 0, with our real
+    // beacon of step 0 as the first message on the beacon service. A
+    // restarted agent skips it: target-sim sends it a step's measurements.
+    // target-sim may wait a start-up timeout for the slowest agent, in each
+    // phase, from about when we started: we give it twice that.
+    let startup = Duration::from_millis(proto.startup_timeout_ms);
+    if !wait_for(&mut mail, 2 * startup, &|m| {
+        m.connect.is_some() || !m.senses.is_empty()
+    })? {
+        tracing::error!(
+            "target-sim started neither the connect phase nor a step within {:?}; ending",
+            2 * startup
+        );
+        return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
+    }
+    // Peers not up at the connect phase are not waited for at step 0; one
+    // that comes up later is re-admitted when its beacon arrives.
+    let mut lost: u64 = others & !mail.connect.unwrap_or(others);
+    let mut first = true;
+    if let Some(up) = mail.connect.filter(|_| mail.senses.is_empty()) {
+        // The inboxes of the peers we may link with at step 0 (or 1).
+        let peers: Vec<_> = (0..n)
+            .filter(|&j| j != id && up >> j & 1 == 1)
+            .map(|j| (j, settings.uav_start(j).0))
+            .collect();
+        open_ahead(&mut inboxes, neighbours(&settings, start.position, &peers))?;
+        send_beacon(&agent, 0)?;
+        beacon_sent = Some(0);
+        done_pub.send_copy(done_msg(done_kind::CONNECTED))?;
+        wake_sim.notify()?;
+        // target-sim starts step 0 once the slowest agent is connected.
+        if !wait_for(&mut mail, 2 * startup, &|m| !m.senses.is_empty())? {
+            tracing::error!(
+                "target-sim did not start step 0 within {:?} of the connect phase; ending",
+                2 * startup
+            );
+            return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
+        }
+        first = false;
+    }
 
     let steps = settings.launch.steps;
     let mut next_k = 0u64;
-    let mut lost: u64 = 0;
-    let mut first = true;
     while next_k < steps {
         // 1. our measurement from target-sim: step next_k, or later if we
         //    were frozen and target-sim moved on (we jump to its step).
-        // The first message may take as long as start-up: target-sim waits
-        // for every agent first, or, for a restarted agent, ends the step
-        // it is in before re-admitting it.
-        // And target-sim may spend up to the start-up timeout on step 0
-        // (the first exchange, below), so step 1's message may take that
-        // much longer.
-        let startup = Duration::from_millis(proto.startup_timeout_ms);
-        let timeout = if first {
-            startup
-        } else if next_k == 1 {
-            startup + step_timeout
-        } else {
-            step_timeout
-        };
+        //    A restarted agent's first one may take as long as start-up:
+        //    target-sim ends the step it is in before re-admitting it.
+        let timeout = if first { startup } else { step_timeout };
         if !wait_for(&mut mail, timeout, &|m| {
             m.senses.iter().any(|s| s.0.k >= next_k)
         })? {
@@ -228,30 +287,21 @@ fn run(args: Args) -> Result<ExitCode> {
             });
             tracing::info!(k, "rejoined the run");
         }
-        // The first exchange may take as long as start-up too: each
-        // publisher connects to every subscriber on its first send, and
-        // with 64 agents on 2 cores those n² connections took up to 9 s
-        // here — beyond the peer timeout, which then dropped live peers
-        // from step 0 and broke the traces' determinism.
-        let exchange_timeout = if first {
-            Duration::from_millis(proto.startup_timeout_ms)
-        } else {
-            peer_timeout
-        };
         first = false;
         mail.advance_to(k);
 
-        // 2. beacons: ours out, every live peer's in.
-        beacon_pub.send_copy(BeaconMsg::from_beacon(&agent.beacon(k)))?;
-        for w in wake_peers.iter().flatten() {
-            w.notify()?;
+        // 2. beacons: ours out (already, unless we jumped steps or are
+        //    new), every live peer's in.
+        if beacon_sent != Some(k) {
+            send_beacon(&agent, k)?;
+            beacon_sent = Some(k);
         }
         let want = |m: &Mailbox| {
             (0..n)
                 .filter(|&j| j != id && lost >> j & 1 == 0)
                 .all(|j| m.has_beacon(k, j))
         };
-        wait_for(&mut mail, exchange_timeout, &want)?;
+        wait_for(&mut mail, peer_timeout, &want)?;
         let beacons = mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
@@ -266,19 +316,13 @@ fn run(args: Args) -> Result<ExitCode> {
         // 3. our measurement to every active peer's inbox.
         let (share, to) = agent.outgoing();
         let wire = ShareMsg::from_share(&share);
-        for j in to {
-            if share_pubs[j].is_none() && j != id {
-                share_pubs[j] = Some(
-                    msgs::share_service(&node, run, n, j)?
-                        .publisher_builder()
-                        .create()
-                        .context("share publisher")?,
-                );
+        for j in to.into_iter().filter(|&j| j != id) {
+            if inboxes[j].is_none() {
+                inboxes[j] = Some(open_link(j)?);
             }
-            if let (Some(p), Some(w)) = (&share_pubs[j], &wake_peers[j]) {
-                p.send_copy(wire)?;
-                w.notify()?;
-            }
+            let link = inboxes[j].as_ref().expect("opened");
+            link.publisher.send_copy(wire)?;
+            link.wake.notify()?;
         }
 
         // 4. the measurements we are owed, then fuse.
@@ -288,7 +332,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|j| expected >> j & 1 == 1)
                 .all(|j| m.has_share(k, j))
         };
-        wait_for(&mut mail, exchange_timeout, &got)?;
+        wait_for(&mut mail, peer_timeout, &got)?;
         for r in mail.rejected.drain(..) {
             agent.reject(r);
         }
@@ -302,13 +346,43 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         let planner_ns = t0.elapsed().as_nanos() as u64;
         let (record, done) = agent.conclude(SHARE_BYTES);
-        write_line(&mut trace, &to_line(&record))?;
-        write_line(&mut timing, &to_line(&TimingRecord::planner(k, planner_ns)))?;
+        next_k = k + 1;
+        // 7. the beacon of k+1, before done(k): everything in it (state at
+        //    k+1, requests and plan decided at k) is known, and published
+        //    now it is in every peer's queue before target-sim, which waits
+        //    for our done(k), wakes them for step k+1 — so no beacon round
+        //    and no beacon wake-up (docs/protocol.md). Our window moves
+        //    first, so that a peer's share of k+1 (sent once it has this
+        //    beacon) is taken.
+        if next_k < steps {
+            mail.advance_to(next_k);
+            send_beacon(&agent, next_k)?;
+            beacon_sent = Some(next_k);
+        }
         done_pub.send_copy(DoneMsg::from_done(&done))?;
         wake_sim.notify()?;
-        next_k = k + 1;
+        // Off the critical path: the inboxes of the next step's possible
+        // links, then the trace.
+        let peers: Vec<_> = beacons
+            .iter()
+            .flatten()
+            .filter(|b| b.sender as usize != id)
+            .map(|b| (b.sender as usize, b.position))
+            .collect();
+        open_ahead(
+            &mut inboxes,
+            neighbours(&settings, agent.state().position, &peers),
+        )?;
+        write_line(&mut trace, &to_line(&record))?;
+        write_line(&mut timing, &to_line(&TimingRecord::planner(k, planner_ns)))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What an agent holds to reach one peer's inbox.
+struct Link {
+    publisher: Publisher<ipc::Service, ShareMsg, ()>,
+    wake: Notifier<ipc::Service>,
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {

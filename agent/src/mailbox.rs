@@ -47,6 +47,9 @@ pub struct Mailbox {
     /// target-sim's messages: the fixes, and the position and velocity it
     /// knows for us.
     pub senses: Vec<SenseMail>,
+    /// The connect phase's start, once target-sim sent it: the agents up
+    /// (bit j).
+    pub connect: Option<u64>,
     pub beacons: Vec<Beacon>,
     pub shares: Vec<Share>,
     /// Rejections not yet written to a step's record.
@@ -63,6 +66,7 @@ impl Mailbox {
             n,
             targets,
             senses: Vec::new(),
+            connect: None,
             beacons: Vec::new(),
             shares: Vec::new(),
             rejected: Vec::new(),
@@ -81,6 +85,10 @@ impl Mailbox {
     pub fn drain(&mut self, ports: &mut Ports) -> Result<()> {
         while let Some(s) = ports.sense.receive()? {
             let from_target_sim = ports.ids.is_target_sim(msgs::publisher_node(&s));
+            if s.kind == msgs::sense_kind::CONNECT {
+                self.admit_connect(from_target_sim, s.peers);
+                continue;
+            }
             let sense = s
                 .to_sense()
                 .map(|x| (x, Vec2::from(s.position), Vec2::from(s.velocity)));
@@ -109,6 +117,15 @@ impl Mailbox {
             Ok(x) if x.0.k >= self.window_lo => self.senses.push(x),
             Ok(_) => {}
             Err(_) => self.rejected.push(Reason::Malformed),
+        }
+    }
+
+    /// The connect phase's start; `from_target_sim` as for a sense.
+    pub fn admit_connect(&mut self, from_target_sim: bool, peers: u64) {
+        if from_target_sim {
+            self.connect = Some(peers);
+        } else {
+            self.rejected.push(Reason::Spoofed);
         }
     }
 
@@ -630,6 +647,37 @@ mod tests {
         m.admit_sense(true, malformed_sense());
         assert_eq!(m.rejected, vec![Reason::Malformed]);
         assert!(m.senses.is_empty());
+    }
+
+    #[test]
+    fn a_connect_from_target_sim_is_kept_with_its_peers() {
+        let mut m = mailbox();
+        m.admit_connect(true, 0b101);
+        assert_eq!(m.connect, Some(0b101));
+        assert!(m.rejected.is_empty() && m.senses.is_empty());
+    }
+
+    #[test]
+    fn a_connect_not_from_target_sim_is_spoofed_and_ignored() {
+        let mut m = mailbox();
+        m.admit_connect(false, 0b111);
+        assert_eq!(m.connect, None);
+        assert_eq!(m.rejected, vec![Reason::Spoofed]);
+    }
+
+    #[test]
+    fn a_connect_message_is_not_a_sense() {
+        // A hostile or confused sender that marks a message CONNECT cannot
+        // have its fixes fused as a step's measurements.
+        let w = SenseMsg::connect(0b11);
+        assert_eq!(
+            w.to_sense(),
+            Err(WireError::Kind(msgs::sense_kind::CONNECT))
+        );
+        let (s, p, v) = sense(0);
+        let mut w = SenseMsg::from_sense(&s, p, v);
+        w.kind = 0;
+        assert_eq!(w.to_sense(), Err(WireError::Kind(0)));
     }
 
     #[test]

@@ -178,11 +178,6 @@ fn hungarian(a: &[f64], rows: usize, cols: usize) -> Vec<usize> {
     out
 }
 
-/// Bits `0..n` of a u64.
-fn low_mask(n: usize) -> u64 {
-    if n >= 64 { u64::MAX } else { (1u64 << n) - 1 }
-}
-
 /// One anchor UAV per cluster (module doc): `costs[j][c]` for every UAV j
 /// (a row is ignored unless bit j of `alive` is set) and every cluster c.
 /// If the alive UAVs are at least as many as the clusters, returns for each
@@ -325,7 +320,7 @@ pub fn decide(
     );
     assert!(m <= 64, "decide: {m} targets, a u64 mask holds 64");
     assert!(clusters.len() <= 64, "decide: more than 64 clusters");
-    let alive = alive & low_mask(n);
+    let alive = alive & crate::low_bits(n);
 
     // 1. Base.
     let mut anchor = false;
@@ -353,7 +348,7 @@ pub fn decide(
             .fold(0, |acc, a| acc | a.targets)
     };
     let all_announced = (0..n).filter_map(heard).fold(0, |acc, a| acc | a.targets);
-    let uncovered = low_mask(m) & !all_announced;
+    let uncovered = crate::low_bits(m) & !all_announced;
     let mut repair = 0;
     if uncovered != 0 {
         let candidates: Vec<usize> = (0..n).filter(|&j| heard(j).is_some()).collect();

@@ -23,3 +23,20 @@ pub mod safety;
 pub mod sensor;
 pub mod step;
 pub mod trace;
+
+/// Bits `0..n` of a u64: the swarm as a set of agents (every bitmask over
+/// agents in colro has bit j for agent j; n ≤ 64).
+pub fn low_bits(n: usize) -> u64 {
+    if n >= 64 { u64::MAX } else { (1u64 << n) - 1 }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn low_bits_by_hand() {
+        assert_eq!(super::low_bits(0), 0);
+        assert_eq!(super::low_bits(3), 0b111);
+        assert_eq!(super::low_bits(63), u64::MAX >> 1);
+        assert_eq!(super::low_bits(64), u64::MAX);
+    }
+}

@@ -51,14 +51,27 @@ pub struct WireFix {
     pub r: [f64; 4],
 }
 
-/// target-sim → agent i: its measurements at step k.
+/// What a [`SenseMsg`] carries.
+pub mod sense_kind {
+    /// The measurements of step `k`.
+    pub const FIXES: u32 = 1;
+    /// The connect phase's start (docs/protocol.md, "Start-up"): every
+    /// agent in `peers` is up, so every subscriber of the run exists.
+    pub const CONNECT: u32 = 2;
+}
+
+/// target-sim → agent i: its measurements at step k, or (once, before step
+/// 0) the start of the connect phase.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
 #[type_name("colro_core::SenseMsg")]
 pub struct SenseMsg {
     pub k: u64,
     pub count: u32,
-    pub _pad: u32,
+    /// A [`sense_kind`].
+    pub kind: u32,
+    /// With [`sense_kind::CONNECT`]: bit j, agent j is up (0 otherwise).
+    pub peers: u64,
     pub fixes: [WireFix; MAX_TARGETS],
     /// The UAV's position and velocity as the system last knew them (its own
     /// report): what a restarted agent resumes from (a GPS fix).
@@ -105,6 +118,9 @@ pub mod done_kind {
     pub const READY: u32 = 1;
     /// Step `k` is over; `position` is where the UAV is at k+1.
     pub const DONE: u32 = 2;
+    /// The connect phase is over for this agent: its beacon of step 0 went
+    /// to every peer that is up, and it has theirs (or waited them out).
+    pub const CONNECTED: u32 = 3;
 }
 
 /// Agent → target-sim.
@@ -137,6 +153,8 @@ fn mat_to(r: &Mat2) -> [f64; 4] {
 pub enum WireError {
     #[error("count {0} exceeds the {MAX_TARGETS} slots")]
     Count(u32),
+    #[error("kind {0} is not one of the message's kinds")]
+    Kind(u32),
 }
 
 impl SenseMsg {
@@ -153,13 +171,30 @@ impl SenseMsg {
         SenseMsg {
             k: s.k,
             count: s.fixes.len().min(MAX_TARGETS) as u32,
-            _pad: 0,
+            kind: sense_kind::FIXES,
+            peers: 0,
             fixes,
             position: position.into(),
             velocity: velocity.into(),
         }
     }
+    /// The connect phase's start: `peers` (bit j) are the agents up.
+    pub fn connect(peers: u64) -> Self {
+        SenseMsg {
+            k: 0,
+            count: 0,
+            kind: sense_kind::CONNECT,
+            peers,
+            fixes: [WireFix::default(); MAX_TARGETS],
+            position: [0.0; 2],
+            velocity: [0.0; 2],
+        }
+    }
+    /// The measurements, if this is a [`sense_kind::FIXES`] message.
     pub fn to_sense(&self) -> Result<Sense, WireError> {
+        if self.kind != sense_kind::FIXES {
+            return Err(WireError::Kind(self.kind));
+        }
         let n = self.count as usize;
         if n > MAX_TARGETS {
             return Err(WireError::Count(self.count));
@@ -293,22 +328,23 @@ impl Identities {
     /// The name of the live node `node_id`, if it has one.
     pub fn name_of(&mut self, node_id: u128) -> Option<&str> {
         if !self.known.contains_key(&node_id) {
-            let mut found = None;
+            // One listing learns every live node, not just this one: the
+            // first beacons of a swarm come from n − 1 new nodes at once,
+            // and a listing per node (each reading every node's files) took
+            // 64 agents tens of seconds in the connect phase.
+            let known = &mut self.known;
             let _ = Node::<ipc::Service>::list(&self.config, |state| {
                 if let NodeState::Alive(view) = &state
-                    && view.id().value() == node_id
+                    && let Some(d) = view.details().as_ref()
                 {
-                    found = view
-                        .details()
-                        .as_ref()
-                        .map(|d| d.name().as_str().to_string());
-                    return CallbackProgression::Stop;
+                    known
+                        .entry(view.id().value())
+                        .or_insert_with(|| d.name().as_str().to_string());
                 }
                 CallbackProgression::Continue
             });
-            // Cache only what was found: a node seen before it registered
-            // its details is looked up again next time.
-            self.known.insert(node_id, found?);
+            // Only what was found is cached: a node seen before it
+            // registered its details is looked up again next time.
         }
         self.known.get(&node_id).map(String::as_str)
     }

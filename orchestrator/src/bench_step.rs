@@ -572,7 +572,8 @@ fn ping(pings: u64) -> Result<(f64, f64)> {
             let msg = SenseMsg {
                 k,
                 count: 0,
-                _pad: 0,
+                kind: msgs::sense_kind::FIXES,
+                peers: 0,
                 fixes: [WireFix::default(); MAX_TARGETS],
                 position: [0.0; 2],
                 velocity: [0.0; 2],

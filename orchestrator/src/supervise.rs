@@ -268,15 +268,15 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     }
 
     // Every process bounds its own waits; this deadline only catches a bug.
-    // Start-up, then step 0 (which may take another start-up: the first
-    // exchange connects every publisher to every subscriber), then a step
-    // timeout per step. The launch bounds (steps, timeouts) keep this far
+    // Start-up of target-sim, then the agents' (ready, then the connect
+    // phase: a start-up timeout each, and the agents allow twice that), then
+    // a step timeout per step. The launch bounds (steps, timeouts) keep this far
     // from overflow; saturating anyway, a deadline past reach is none.
     let steps = settings.launch.steps.max(1);
     let budget_ms = proto
         .step_timeout_ms
         .saturating_mul(steps)
-        .saturating_add(2 * proto.startup_timeout_ms);
+        .saturating_add(4 * proto.startup_timeout_ms);
     let far = Instant::now() + Duration::from_secs(100 * 365 * 86_400);
     let deadline = Instant::now()
         .checked_add(Duration::from_millis(budget_ms))
@@ -289,9 +289,16 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     };
     let mut restarts = vec![0u32; settings.n()];
     let mut sim_done = false;
+    // Once target-sim has ended, an agent needs at most this long to see
+    // that no step will come (its longest wait) and exit; one still running
+    // after it (hung, or never started) is ended, so it cannot hold the run.
+    let linger =
+        Duration::from_millis((2 * proto.step_timeout_ms).max(2 * proto.startup_timeout_ms) + 1000);
+    let mut linger_until: Option<Instant> = None;
     while !sup.pids.is_empty() {
         let now = Instant::now();
-        match sup.rx.recv_timeout(deadline.saturating_duration_since(now)) {
+        let until = linger_until.map_or(deadline, |l| l.min(deadline));
+        match sup.rx.recv_timeout(until.saturating_duration_since(now)) {
             Ok(Event::Interrupted) => {
                 eprintln!("colro: interrupted; ending every process");
                 outcome.interrupted = true;
@@ -320,6 +327,7 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
                 match agent {
                     None => {
                         sim_done = true;
+                        linger_until = Some(Instant::now() + linger);
                         // Exit 4: it finished, having lost an agent — the
                         // agents' own statuses tell which.
                         let finished = ok
@@ -368,6 +376,21 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
                     }
                     Some(_) => {}
                 }
+            }
+            Err(_) if linger_until.is_some_and(|l| Instant::now() >= l) => {
+                for (name, _) in &sup.pids {
+                    eprintln!(
+                        "colro: {name} still running {linger:?} after target-sim ended; ending it"
+                    );
+                    if let Some(i) = name
+                        .strip_prefix("agent-")
+                        .and_then(|s| s.parse::<u32>().ok())
+                        && !outcome.failed.contains(&i)
+                    {
+                        outcome.failed.push(i);
+                    }
+                }
+                sup.end_all(Duration::from_secs(1));
             }
             Err(_) => {
                 eprintln!("colro: run exceeded its deadline; ending every process");

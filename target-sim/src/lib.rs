@@ -2,7 +2,8 @@
 //!
 //! Creates every service of the run with the swarm's limits (so that they
 //! are fixed before any agent opens them), prints `READY` on stdout, waits for
-//! every agent's ready message, then runs the lockstep: truth(k) to
+//! every agent's ready message, runs the connect phase (every agent up
+//! connects its publishers, then reports connected), then the lockstep: truth(k) to
 //! `truth.jsonl`, each live UAV's measurement from the position it reported,
 //! then every live agent's done(k). An agent silent past the step timeout is
 //! declared lost and no longer waited for; one that speaks again (a frozen
@@ -69,6 +70,17 @@ impl Pacer {
     }
 }
 
+/// What target-sim waits for from the agents.
+#[derive(Clone, Copy, Debug)]
+enum Phase {
+    /// Ready: ports open.
+    Ready,
+    /// Connected: the connect phase is over.
+    Connected,
+    /// Done with step k.
+    Step(u64),
+}
+
 pub fn main_with(args: Args) -> ExitCode {
     match run(args) {
         Ok(code) => code,
@@ -133,10 +145,10 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut alive: u64 = 0;
     // Agents that spoke while not alive: re-admitted at the next step.
     let mut rejoining: u64 = 0;
-    // Wait (blocking) until every agent in `need` reported done(k) — or, at
-    // start-up (k = None), ready.
+    // Wait (blocking) until every agent in `need` reported what `phase`
+    // asks for.
     let mut collect = |need: u64,
-                       k: Option<u64>,
+                       phase: Phase,
                        timeout: Duration,
                        alive: u64,
                        rejoining: &mut u64,
@@ -157,9 +169,10 @@ fn run(args: Args) -> Result<ExitCode> {
                     continue;
                 }
                 let bit = 1u64 << i;
-                match (k, d.kind) {
-                    (None, done_kind::READY) => got |= bit,
-                    (Some(_), done_kind::READY) => {
+                match (phase, d.kind) {
+                    (Phase::Ready, done_kind::READY) => got |= bit,
+                    (Phase::Connected, done_kind::CONNECTED) if need & bit != 0 => got |= bit,
+                    (Phase::Connected | Phase::Step(_), done_kind::READY) => {
                         // A restarted agent: it resumes from the position
                         // we know, at rest. If it still counted as alive
                         // (its old process died during this step), it
@@ -172,12 +185,12 @@ fn run(args: Args) -> Result<ExitCode> {
                             *rejoining |= bit;
                         }
                     }
-                    (Some(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
+                    (Phase::Step(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
                         got |= bit;
                         positions[i] = Vec2::from(d.position);
                         velocities[i] = Vec2::from(d.velocity);
                     }
-                    (Some(_), done_kind::DONE) if alive & bit == 0 => {
+                    (Phase::Step(_), done_kind::DONE) if alive & bit == 0 => {
                         // A lost agent speaks again (a frozen one resumed):
                         // it knows where it is.
                         positions[i] = Vec2::from(d.position);
@@ -194,20 +207,45 @@ fn run(args: Args) -> Result<ExitCode> {
             msgs::wait(&listener, deadline - now)?;
         }
     };
-    let everyone = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
-    alive |= collect(
-        everyone,
-        None,
-        startup_timeout,
-        alive,
-        &mut rejoining,
-        &mut positions,
-        &mut velocities,
-    )?;
+    let everyone = colro_core::low_bits(n);
+    // Ready, then the connect phase (docs/protocol.md, "Start-up"): once
+    // every agent up has all its subscribers, every connection can be made
+    // before step 0, which then runs under the ordinary timeouts.
+    for phase in [Phase::Ready, Phase::Connected] {
+        let need = if let Phase::Connected = phase {
+            for i in (0..n).filter(|i| alive >> i & 1 == 1) {
+                sense_pubs[i].send_copy(SenseMsg::connect(alive))?;
+                wakes[i].notify()?;
+            }
+            alive
+        } else {
+            everyone
+        };
+        let t = Instant::now();
+        alive = collect(
+            need,
+            phase,
+            startup_timeout,
+            alive,
+            &mut rejoining,
+            &mut positions,
+            &mut velocities,
+        )?;
+        tracing::info!(
+            agents = alive.count_ones(),
+            ms = t.elapsed().as_millis() as u64,
+            "agents {}",
+            if let Phase::Ready = phase {
+                "ready"
+            } else {
+                "connected"
+            }
+        );
+    }
     if alive != everyone {
         tracing::error!(
             missing = everyone & !alive,
-            "agents did not come up in {startup_timeout:?}"
+            "agents did not come up and connect in {startup_timeout:?} each"
         );
     }
     let mut ever_lost = everyone & !alive;
@@ -241,17 +279,10 @@ fn run(args: Args) -> Result<ExitCode> {
             ))?;
             wakes[i].notify()?;
         }
-        // Step 0 includes the agents' first exchange, in which every
-        // publisher connects to every subscriber (seconds with 64 agents on
-        // 2 cores; the agents allow it the start-up timeout too).
         let got = collect(
             alive,
-            Some(k),
-            if k == 0 {
-                startup_timeout
-            } else {
-                step_timeout
-            },
+            Phase::Step(k),
+            step_timeout,
             alive,
             &mut rejoining,
             &mut positions,

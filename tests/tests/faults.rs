@@ -183,6 +183,61 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
     );
 }
 
+/// The connect phase with an agent that never comes up (its process sleeps
+/// instead of starting): target-sim waits the start-up timeout for its
+/// ready, then the other two connect and run every step without it.
+#[test]
+fn an_agent_that_never_comes_up_is_left_out_and_the_others_run() {
+    use std::os::unix::fs::{PermissionsExt, symlink};
+    let dir = fresh_dir("never-up");
+    let bin = dir.join("bin");
+    fs::create_dir_all(&bin).unwrap();
+    symlink(bin_dir().join("target-sim"), bin.join("target-sim")).unwrap();
+    let agent = bin.join("agent");
+    fs::write(
+        &agent,
+        format!(
+            "#!/bin/sh\ncase \" $* \" in *\" --id 1 \"*) exec sleep 600;; esac\nexec {} \"$@\"\n",
+            bin_dir().join("agent").display()
+        ),
+    )
+    .unwrap();
+    fs::set_permissions(&agent, fs::Permissions::from_mode(0o755)).unwrap();
+    let out = dir.join("run");
+    let id = run_id("never-up");
+    let status = Command::new(bin_dir().join("colro"))
+        .args([
+            "run",
+            LAUNCH,
+            "--out",
+            out.to_str().unwrap(),
+            "--run-id",
+            &id,
+        ])
+        .args(["--quiet", "--set", "steps=20"])
+        .args(["--set", "protocol.startup-timeout-ms=1500"])
+        .args(FAST)
+        .current_dir(workspace())
+        .env("COLRO_BIN_DIR", &bin)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert_eq!(status.code(), Some(3), "exit status reports the lost agent");
+    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
+    for i in [0, 2] {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), (0..20).collect::<Vec<_>>(), "agent {i}");
+        for r in &recs {
+            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
+        }
+    }
+    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 20);
+    let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
+    assert!(log.contains("agents connected agents=2"), "{log}");
+    assert_eq!(processes_of(&id), 0, "the sleeper was ended with the run");
+}
+
 #[test]
 fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     let dir = fresh_dir("restart");

@@ -5,9 +5,8 @@
 use std::fs;
 
 const LAUNCH: &str = "launch/swarm-16.toml";
-/// Step 0, where every publisher connects to every subscriber, and two
-/// ordinary steps after it: the share inboxes open lazily at a pair's first
-/// link, in steps 1 and 2 here.
+/// Three steps after the connect phase: the first share on every link
+/// opened in it (step 0), and two ordinary steps.
 const STEPS: &str = "steps=3";
 
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
@@ -39,14 +38,11 @@ fn sixteen_agents_run_over_processes_to_the_end() {
     );
 }
 
-/// The agents' traces as well. Ignored: with the debug build, agent 15
-/// misses at step 2 the first share of 4–7 of the peers that open a
-/// publisher on its inbox in that step (reproduced in 4 of 4 debug runs,
-/// also with `protocol.peer-timeout-ms=20000`, so the shares are lost, not
-/// late; 0 of 4 release runs). Un-ignore with the connect phase of issue
-/// #13, which opens the inboxes before step 0.
+/// The agents' traces as well. Before the connect phase opened the inboxes
+/// a step ahead, this failed in 4 of 4 debug runs: agent 15 missed at step 2
+/// the first share of the 6 peers that opened a publisher on its inbox in
+/// that step (docs/protocol.md, "Neighbourhoods").
 #[test]
-#[ignore = "lazily opened share inboxes lose first shares in debug builds (issue #13)"]
 fn sixteen_agents_over_processes_match_in_process() {
     let multi = run("swarm16-multi", &[]);
     let inproc = run("swarm16-in", &["--in-process"]);

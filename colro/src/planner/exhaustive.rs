@@ -208,7 +208,7 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
     let mut mean = State::zeros();
     mean[2] = tv.x;
     mean[3] = tv.y;
-    let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    let all = crate::low_bits(n);
     Problem {
         me: 0,
         swarm,

@@ -21,7 +21,23 @@ mod sim;
 pub use agent::{Agent, LinkState, check_content};
 pub use sim::TargetSim;
 
+use crate::config::{Mode, Settings};
 use crate::linalg::{Mat2, Vec2};
+
+/// The peers an agent may link with at the next step, from where it and
+/// they are now (docs/protocol.md, "Neighbourhoods"): every peer in
+/// centralized mode, whose links range does not limit; otherwise those
+/// within `r_comm + 2·v_max·dt`. Two UAVs close in by at most `2·v_max·dt`
+/// in one step, so a peer beyond that cannot be in range at the next step.
+/// The agent binary opens its inbox publishers for these a step ahead.
+pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> u64 {
+    let l = &settings.launch;
+    let reach = l.uav.r_comm + 2.0 * l.uav.v_max * l.dt;
+    peers
+        .iter()
+        .filter(|(_, p)| l.mode == Mode::Centralized || (p - me).norm() <= reach)
+        .fold(0, |mask, (j, _)| mask | 1 << j)
+}
 
 /// One position fix of one target.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,4 +100,40 @@ pub struct Done {
     pub k: u64,
     pub position: Vec2,
     pub velocity: Vec2,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(sets: &[&str]) -> Settings {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        crate::config::parse(
+            "test.toml",
+            include_str!("../../../launch/single-3uav.toml"),
+            &sets,
+        )
+        .expect("valid")
+    }
+
+    #[test]
+    fn neighbours_reach_r_comm_plus_two_steps_of_top_speed() {
+        // r_comm 100 m, v_max 10 m/s, dt 1 s: reach 100 + 2·10·1 = 120 m.
+        let s = settings(&["uav.r-comm=100", "uav.v-max=10", "dt=1"]);
+        let me = Vec2::new(0.0, 0.0);
+        let peers = [
+            (1, Vec2::new(119.9, 0.0)),  // inside
+            (2, Vec2::new(0.0, -120.1)), // just beyond
+            (3, Vec2::new(72.0, 96.0)),  // 3-4-5: exactly 120 m, inside
+            (5, Vec2::new(500.0, 0.0)),  // far
+        ];
+        assert_eq!(neighbours(&s, me, &peers), 0b1010);
+    }
+
+    #[test]
+    fn in_centralized_mode_every_peer_is_a_neighbour() {
+        let s = settings(&["uav.r-comm=100", "mode=\"centralized\""]);
+        let peers = [(1, Vec2::new(1e6, 0.0)), (2, Vec2::new(0.0, 5.0))];
+        assert_eq!(neighbours(&s, Vec2::zeros(), &peers), 0b110);
+    }
 }
