@@ -90,6 +90,12 @@ fn run(args: Args) -> Result<ExitCode> {
     );
 
     let node = msgs::node(run, &msgs::agent_node_name(id))?;
+    if args.rejoin {
+        // Our old node died with its ports still registered: free them
+        // before opening ours (docs/reliability.md).
+        let cleaned = msgs::cleanup_dead_nodes(&node);
+        tracing::info!(cleaned, "dead nodes of the run cleaned up");
+    }
     let beacon_svc = msgs::beacon_service(&node, run, n)?;
     let mut ports = Ports {
         sense: msgs::sense_service(&node, run, n, id)?
@@ -272,6 +278,7 @@ fn run(args: Args) -> Result<ExitCode> {
             return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
         }
         let sense_msg = mail.take_sense(next_k).expect("present");
+        let sensed = msgs::host_clock_us();
         let k = sense_msg.0.k;
         if k != next_k {
             tracing::warn!(
@@ -316,6 +323,7 @@ fn run(args: Args) -> Result<ExitCode> {
         // 3. our measurement to every active peer's inbox.
         let (share, to) = agent.outgoing();
         let wire = ShareMsg::from_share(&share);
+        let shared = msgs::host_clock_us();
         for j in to.into_iter().filter(|&j| j != id) {
             if inboxes[j].is_none() {
                 inboxes[j] = Some(open_link(j)?);
@@ -333,6 +341,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .all(|j| m.has_share(k, j))
         };
         wait_for(&mut mail, peer_timeout, &got)?;
+        let shares_in = msgs::host_clock_us();
         for r in mail.rejected.drain(..) {
             agent.reject(r);
         }
@@ -359,6 +368,7 @@ fn run(args: Args) -> Result<ExitCode> {
             send_beacon(&agent, next_k)?;
             beacon_sent = Some(next_k);
         }
+        let done_at = msgs::host_clock_us();
         done_pub.send_copy(DoneMsg::from_done(&done))?;
         wake_sim.notify()?;
         // Off the critical path: the inboxes of the next step's possible
@@ -374,7 +384,14 @@ fn run(args: Args) -> Result<ExitCode> {
             neighbours(&settings, agent.state().position, &peers),
         )?;
         write_line(&mut trace, &to_line(&record))?;
-        write_line(&mut timing, &to_line(&TimingRecord::planner(k, planner_ns)))?;
+        let marks = TimingRecord {
+            sensed_clock_us: Some(sensed),
+            shared_clock_us: Some(shared),
+            shares_in_clock_us: Some(shares_in),
+            done_clock_us: Some(done_at),
+            ..TimingRecord::planner(k, planner_ns)
+        };
+        write_line(&mut timing, &to_line(&marks))?;
     }
     Ok(ExitCode::SUCCESS)
 }

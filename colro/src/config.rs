@@ -134,6 +134,9 @@ pub enum Solver {
     Pso,
     /// Every link sequence (small instances only): the reference optimum.
     Exhaustive,
+    /// No search: zero centroid offsets, every available link (for
+    /// measuring the rest of a step; `colro bench step`).
+    Fixed,
 }
 
 impl std::fmt::Display for Solver {
@@ -148,6 +151,7 @@ impl Solver {
             Solver::Dp => "dp",
             Solver::Pso => "pso",
             Solver::Exhaustive => "exhaustive",
+            Solver::Fixed => "fixed",
         }
     }
 }
@@ -949,7 +953,7 @@ mod tests {
         check::<Mode>(|m| m.as_str());
         check::<Solver>(|s| s.as_str());
         assert_eq!(Mode::value_variants().len(), 3);
-        assert_eq!(Solver::value_variants().len(), 3);
+        assert_eq!(Solver::value_variants().len(), 4);
         // A name clap does not know is refused with the ones it does.
         let e = Solver::from_str("bogus", false).unwrap_err();
         assert!(e.contains("bogus"), "{e}");

@@ -208,9 +208,11 @@ pub struct TruthTarget {
 
 /// One line of a `*.timing.jsonl` file: wall times, kept apart from the
 /// deterministic traces. An agent's lines carry `planner_ns`, target-sim's
-/// `start_us`; the other field is absent (not null), as the files always
-/// had it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// `start_us`; fields a line does not have are absent (not null). The
+/// multi-process run also stamps each step's hops on the host's monotonic
+/// clock (`*_clock_us`, µs, one clock for all processes of a host), which
+/// `colro bench step` lays side by side (docs/protocol.md, "One step").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TimingRecord {
     pub k: u64,
     /// The planner's wall time at step k, ns (`agent-<i>.timing.jsonl`).
@@ -219,6 +221,24 @@ pub struct TimingRecord {
     /// When step k started, µs after step 0 (`target-sim.timing.jsonl`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_us: Option<u64>,
+    /// target-sim: about to publish the first measurement of k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sending_clock_us: Option<u64>,
+    /// target-sim: every live agent's done(k) is in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collected_clock_us: Option<u64>,
+    /// Agent: its measurement of k taken from the mailbox.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensed_clock_us: Option<u64>,
+    /// Agent: about to publish its first share of k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shared_clock_us: Option<u64>,
+    /// Agent: every share it was owed at k is in (or the wait timed out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shares_in_clock_us: Option<u64>,
+    /// Agent: about to publish done(k).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub done_clock_us: Option<u64>,
 }
 
 impl TimingRecord {
@@ -226,15 +246,15 @@ impl TimingRecord {
         TimingRecord {
             k,
             planner_ns: Some(planner_ns),
-            start_us: None,
+            ..Default::default()
         }
     }
 
     pub fn start(k: u64, start_us: u64) -> Self {
         TimingRecord {
             k,
-            planner_ns: None,
             start_us: Some(start_us),
+            ..Default::default()
         }
     }
 }

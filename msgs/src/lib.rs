@@ -294,6 +294,24 @@ impl DoneMsg {
     }
 }
 
+// ---- the host's clock -------------------------------------------------------
+
+/// The host's monotonic clock (`CLOCK_MONOTONIC`), µs: one clock for every
+/// process of the host, so that the timing files of target-sim and the
+/// agents can be laid side by side (`colro bench step`'s hops). Not part of
+/// any deterministic trace.
+pub fn host_clock_us() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer;
+    // CLOCK_MONOTONIC exists on every Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_MONOTONIC)");
+    ts.tv_sec as u64 * 1_000_000 + ts.tv_nsec as u64 / 1_000
+}
+
 // ---- who sent it ------------------------------------------------------------
 
 /// The node name of agent `i`: a message claiming to come from agent i must
@@ -410,6 +428,15 @@ fn run_config(run: &str) -> Result<Config, BusError> {
     check_run_id(run)?;
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix(run).as_bytes()).map_err(ipc("iceoryx2 prefix"))?;
+    // No dead-node scans on every open, node creation and node drop: a scan
+    // checks the liveness of every node attached to the service, so n
+    // agents opening n inboxes cost O(n³) checks (64 agents: most of a
+    // 17 s start-up). A run's ids are fresh, so only a restarted agent can
+    // meet a dead node of its run, and it cleans up once
+    // ([`cleanup_dead_nodes`]); `colro clean` removes what a killed run left.
+    config.global.service.cleanup_dead_nodes_on_open = false;
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
     Ok(config)
 }
 
@@ -430,6 +457,13 @@ pub fn nodes_of(run: &str) -> Result<(usize, usize), BusError> {
     })
     .map_err(ipc("listing iceoryx2 nodes"))?;
     Ok((alive, dead))
+}
+
+/// Remove what the run's dead nodes left (ports, connections): for a
+/// restarted agent, whose old node died with its ports still registered.
+/// Returns how many dead nodes were cleaned up.
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
+    node.try_cleanup_dead_nodes().cleanups
 }
 
 /// The node of one process of run `run` (its own iceoryx2 prefix).

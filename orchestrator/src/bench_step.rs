@@ -10,11 +10,16 @@
 //! 2. a real multi-process run (`supervise`, as `colro run`) of the swarm
 //!    layout of `launch/swarm-64.toml` with n UAVs, in a temporary
 //!    directory removed afterwards, under a run id of its own. Planning is
-//!    excluded by subtraction: there is no fixed-plan solver, so the
-//!    protocol cost of step k is target-sim's step period
-//!    (`target-sim.timing.jsonl`, start(k+1) − start(k)) minus the slowest
-//!    agent's planner time at k (`agent-*.timing.jsonl`). Step 0 (where every
-//!    publisher connects to every subscriber) is reported apart;
+//!    excluded by subtraction (and, with `--solver fixed`, by a planner
+//!    that does not search: one evaluation, every available link): the
+//!    protocol cost of step k
+//!    is target-sim's step period (`target-sim.timing.jsonl`, start(k+1) −
+//!    start(k)) minus the slowest agent's planner time at k
+//!    (`agent-*.timing.jsonl`). On 2 cores the subtraction leaves in what
+//!    the planners cost the protocol by keeping a woken agent off the cores. Step 0 is
+//!    reported apart. The same files stamp each hop of a step on the host's
+//!    monotonic clock, which gives the hop costs (the `hop_*`, `agent_*` and
+//!    `sim_us` fields: docs/protocol.md's sequence diagram);
 //! 3. the same settings in process, for steps per second and to check the
 //!    traces are the multi-process ones byte for byte.
 //!
@@ -32,7 +37,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail, ensure};
 use clap::Args;
-use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Settings};
+use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Settings, Solver};
 use colro_core::inproc::{Collect, Timer};
 use colro_core::metrics::quantile;
 use colro_core::trace::{TimingRecord, to_line};
@@ -52,6 +57,13 @@ pub struct StepBenchArgs {
     /// Pings of the raw publish→wake measurement (after 10 not counted).
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
     pub pings: u64,
+    /// The agents' solver. With `dp` (the system as it runs) the planners
+    /// compete with the protocol for the cores, and subtracting the
+    /// planner time does not remove what that costs the protocol; `fixed`
+    /// (no search, one evaluation, every available link: the messaging of
+    /// a fully linked swarm) leaves the cores to the protocol.
+    #[arg(long, default_value = "dp")]
+    pub solver: Solver,
     /// Print the rows as a JSON array instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -62,6 +74,10 @@ pub struct StepBenchArgs {
 pub struct StepRow {
     pub agents: usize,
     pub steps: u64,
+    /// The agents' solver (`--solver`; rows written before it existed were
+    /// dp's).
+    #[serde(default = "solver_dp")]
+    pub solver: Solver,
     /// The multi-process run's iceoryx2 run id.
     pub run_id: String,
     /// Ordinary step periods measured (steps 1 … N − 2).
@@ -82,10 +98,42 @@ pub struct StepRow {
     pub latency_p99_us: f64,
     /// protocol_median_us / latency_median_us.
     pub protocol_vs_latency: f64,
-    /// From spawning target-sim to step 0's start (every agent ready), s,
-    /// polled every `POLL` (10 ms).
+    /// One ordinary step along its critical path, medians over the steps,
+    /// µs, from the processes' stamps on the host's monotonic clock
+    /// (docs/protocol.md, "One step"). The path runs through the agent whose
+    /// done came last; per step its parts add up to the step period:
+    /// target-sim starts publishing the measurements → that agent has its
+    /// own (the sense hop, with target-sim's publishing before it);
+    #[serde(default)]
+    pub path_sense_us: Option<f64>,
+    /// → it starts publishing its shares (links from the beacons);
+    #[serde(default)]
+    pub path_links_us: Option<f64>,
+    /// → it has every share it is owed (its own publishing, then the wait
+    /// for the slowest peer);
+    #[serde(default)]
+    pub path_shares_us: Option<f64>,
+    /// its planner;
+    #[serde(default)]
+    pub path_planner_us: Option<f64>,
+    /// the rest until it publishes done (fuse, fly, the next beacon);
+    #[serde(default)]
+    pub path_fuse_us: Option<f64>,
+    /// → target-sim has every done (the done hop);
+    #[serde(default)]
+    pub path_done_us: Option<f64>,
+    /// → target-sim starts the next step (the truth file, the targets'
+    /// motion; pacing, if realtime).
+    #[serde(default)]
+    pub path_sim_us: Option<f64>,
+    /// Within `path_shares_us`: from the start of publishing of the peer
+    /// whose share came last to having it (the share hop).
+    #[serde(default)]
+    pub hop_share_us: Option<f64>,
+    /// From spawning target-sim to step 0's first measurement (every agent
+    /// ready and connected), s, on the host's monotonic clock.
     pub startup_s: f64,
-    /// Step 0's period (the first exchange: every connection made), s.
+    /// Step 0's period, s: since the connect phase, an ordinary step.
     pub step0_s: f64,
     /// The multi-process run from spawn to the last process's exit, s.
     pub wall_s: f64,
@@ -107,6 +155,10 @@ pub struct StepRow {
     /// The machine's 1-minute load average as the row started
     /// (`/proc/loadavg`): on a shared machine, what the times ran against.
     pub load_1m: f64,
+}
+
+fn solver_dp() -> Solver {
+    Solver::Dp
 }
 
 /// The scale scenario: `launch/swarm-64.toml`'s target, sensor and planner,
@@ -162,7 +214,10 @@ pub fn run(args: StepBenchArgs) -> Result<()> {
 
 fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
     let load_1m = load_1m()?;
-    let sets = [format!("steps={}", args.steps)];
+    let sets = [
+        format!("steps={}", args.steps),
+        format!("planner.solver=\"{}\"", args.solver),
+    ];
     let settings = colro_core::config::parse(&format!("swarm-{n}"), &swarm_launch(n)?, &sets)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
@@ -170,8 +225,9 @@ fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
 
     let k_max = args.steps as usize;
     let sim_timing = multi.dir.join("target-sim.timing.jsonl");
-    let start_us: Vec<u64> = crate::files::read_jsonl::<TimingRecord>(&sim_timing)?
-        .into_iter()
+    let sim_lines = crate::files::read_jsonl::<TimingRecord>(&sim_timing)?;
+    let start_us: Vec<u64> = sim_lines
+        .iter()
         .map(|l| {
             l.start_us
                 .with_context(|| format!("{}: k = {} has no start_us", sim_timing.display(), l.k))
@@ -227,9 +283,15 @@ fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
     });
     let mut rss: Vec<u64> = multi.rss_kib.clone();
     let protocol_median_us = quantile(&mut protocol.clone(), 0.5);
+    let path = critical_path(&multi.dir, n, &sim_lines, ordinary.clone())?;
+    let startup_us = sim_lines[0]
+        .sending_clock_us
+        .context("target-sim's step 0 has no sending_clock_us")?
+        .saturating_sub(multi.spawn_clock_us);
     Ok(StepRow {
         agents: n,
         steps: args.steps,
+        solver: args.solver,
         run_id: multi.run_id.clone(),
         periods: periods.len(),
         step_median_ms: quantile(&mut periods.clone(), 0.5) / 1e3,
@@ -242,7 +304,15 @@ fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
         latency_median_us,
         latency_p99_us,
         protocol_vs_latency: protocol_median_us / latency_median_us,
-        startup_s: multi.startup_s,
+        path_sense_us: path.sense,
+        path_links_us: path.links,
+        path_shares_us: path.shares,
+        path_planner_us: path.planner,
+        path_fuse_us: path.fuse,
+        path_done_us: path.done,
+        path_sim_us: path.sim,
+        hop_share_us: path.share_hop,
+        startup_s: startup_us as f64 / 1e6,
         step0_s: period_us(0) / 1e6,
         wall_s: multi.wall_s,
         steps_per_s: (k_max - 2) as f64 / ordinary_s,
@@ -255,6 +325,109 @@ fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
         lost_agents: summary.lost_agents.len(),
         traces_match,
         load_1m,
+    })
+}
+
+/// Medians of the parts of the ordinary steps' critical paths, µs (see
+/// [`StepRow`]).
+struct CriticalPath {
+    sense: Option<f64>,
+    links: Option<f64>,
+    shares: Option<f64>,
+    planner: Option<f64>,
+    fuse: Option<f64>,
+    done: Option<f64>,
+    sim: Option<f64>,
+    share_hop: Option<f64>,
+}
+
+fn critical_path(
+    dir: &Path,
+    n: usize,
+    sim: &[TimingRecord],
+    ordinary: std::ops::Range<usize>,
+) -> Result<CriticalPath> {
+    let need = |v: Option<u64>, what: &str, k: usize| {
+        v.with_context(|| format!("a timing line of k = {k} has no {what}"))
+    };
+    // Each agent's stamps by step, and whom it fused a share from (its trace).
+    let mut marks: Vec<Vec<Option<TimingRecord>>> = vec![vec![None; sim.len()]; n];
+    let mut senders: Vec<Vec<Vec<usize>>> = vec![vec![Vec::new(); sim.len()]; n];
+    for i in 0..n {
+        let path = dir.join(format!("agent-{i}.timing.jsonl"));
+        if !path.exists() {
+            continue;
+        }
+        for l in crate::files::read_timing(&path)? {
+            if let Some(slot) = marks[i].get_mut(l.k as usize) {
+                *slot = Some(l);
+            }
+        }
+        let trace = fs::read_to_string(dir.join(format!("agent-{i}.jsonl")))?;
+        for line in trace.lines() {
+            let r: serde_json::Value = serde_json::from_str(line)?;
+            let k = r["k"].as_u64().unwrap_or(u64::MAX) as usize;
+            if let (Some(slot), Some(fused)) = (senders[i].get_mut(k), r["fused"].as_array()) {
+                *slot = fused
+                    .iter()
+                    .filter_map(|f| f["sender"].as_u64().map(|s| s as usize))
+                    .filter(|&s| s != i)
+                    .collect();
+            }
+        }
+    }
+    let mut parts: [Vec<f64>; 8] = Default::default();
+    let diff = |a: u64, b: u64| a as f64 - b as f64;
+    for k in ordinary {
+        let Some(next) = sim.get(k + 1) else { continue };
+        let sending = need(sim[k].sending_clock_us, "sending_clock_us", k)?;
+        let collected = need(sim[k].collected_clock_us, "collected_clock_us", k)?;
+        let next_sending = need(next.sending_clock_us, "sending_clock_us", k + 1)?;
+        // The agent whose done came last.
+        let mut last: Option<(usize, TimingRecord, u64)> = None;
+        for (i, m) in (0..n).filter_map(|i| Some((i, marks[i][k]?))) {
+            let done_at = need(m.done_clock_us, "done_clock_us", k)?;
+            if last.is_none_or(|(_, _, t)| done_at > t) {
+                last = Some((i, m, done_at));
+            }
+        }
+        let Some((c, m, done_at)) = last else {
+            continue;
+        };
+        let sensed = need(m.sensed_clock_us, "sensed_clock_us", k)?;
+        let shared = need(m.shared_clock_us, "shared_clock_us", k)?;
+        let shares_in = need(m.shares_in_clock_us, "shares_in_clock_us", k)?;
+        let planner = crate::files::planner_us(&m);
+        for (part, v) in parts.iter_mut().zip([
+            diff(sensed, sending),
+            diff(shared, sensed),
+            diff(shares_in, shared),
+            planner,
+            diff(done_at, shares_in) - planner,
+            diff(collected, done_at),
+            diff(next_sending, collected),
+        ]) {
+            part.push(v);
+        }
+        let last_share = senders[c][k]
+            .iter()
+            .filter_map(|&j| marks.get(j)?.get(k).copied().flatten()?.shared_clock_us)
+            .max();
+        if let Some(t) = last_share {
+            parts[7].push(diff(shares_in, t));
+        }
+    }
+    let [sense, links, shares, planner, fuse, done, sim, share_hop] =
+        parts.map(|mut v| (!v.is_empty()).then(|| quantile(&mut v, 0.5)));
+    Ok(CriticalPath {
+        sense,
+        links,
+        shares,
+        planner,
+        fuse,
+        done,
+        sim,
+        share_hop,
     })
 }
 
@@ -278,7 +451,8 @@ struct Multi {
     run_id: String,
     wall_s: f64,
     failed: Vec<u32>,
-    startup_s: f64,
+    /// The host clock as target-sim was spawned.
+    spawn_clock_us: u64,
     rss_kib: Vec<u64>,
     shm_files: usize,
 }
@@ -293,9 +467,10 @@ fn multi_process(settings: &Settings) -> Result<Multi> {
     fs::write(dir.join("launch.toml"), settings.to_toml()).context("writing launch.toml")?;
     let stop = Arc::new(AtomicBool::new(false));
     let t0 = Instant::now();
+    let spawn_clock_us = msgs::host_clock_us();
     let sampler = {
-        let (stop, dir, prefix) = (stop.clone(), dir.clone(), msgs::prefix(&run_id));
-        std::thread::spawn(move || sample(&stop, t0, &dir, &prefix))
+        let (stop, prefix) = (stop.clone(), msgs::prefix(&run_id));
+        std::thread::spawn(move || sample(&stop, &prefix))
     };
     let result = crate::supervise::supervise(settings, &dir, &run_id, false);
     let wall_s = t0.elapsed().as_secs_f64();
@@ -315,41 +490,29 @@ fn multi_process(settings: &Settings) -> Result<Multi> {
         run_id,
         wall_s,
         failed: outcome.failed,
-        startup_s: samples
-            .startup
-            .context("target-sim never started step 0")?
-            .as_secs_f64(),
+        spawn_clock_us,
         rss_kib: samples.rss_kib.into_iter().map(|(_, kib)| kib).collect(),
         shm_files: samples.shm_files,
     })
 }
 
-/// How often the sampler looks for step 0's start; RSS and /dev/shm are
-/// read every `SAMPLE_EVERY` polls (50 ms). Both only grow while a run
-/// lasts (VmHWM is a high-water mark; the inboxes open lazily and stay
-/// open), so the last sample before the processes exit is the peak; a run
-/// whose steps take less than 50 ms in all (n = 3) may end between two.
-const POLL: Duration = Duration::from_millis(10);
-const SAMPLE_EVERY: u32 = 5;
+/// How often RSS and /dev/shm are read. Both only grow while a run lasts
+/// (VmHWM is a high-water mark; the inboxes, once open, stay open), so the
+/// last sample before the processes exit is the peak; a run whose steps
+/// take less than 50 ms in all (n = 3) may end between two.
+const SAMPLE_EVERY: Duration = Duration::from_millis(50);
 
 #[derive(Default)]
 struct Samples {
-    /// Spawn → target-sim's first timing line (step 0's start).
-    startup: Option<Duration>,
     /// Last VmHWM read of each agent process, by pid.
     rss_kib: Vec<(u32, u64)>,
     shm_files: usize,
 }
 
-fn sample(stop: &AtomicBool, t0: Instant, dir: &Path, prefix: &str) -> Samples {
+fn sample(stop: &AtomicBool, prefix: &str) -> Samples {
     let mut s = Samples::default();
-    let timing = dir.join("target-sim.timing.jsonl");
-    let mut tick = 0u32;
     while !stop.load(Ordering::Relaxed) {
-        if s.startup.is_none() && fs::metadata(&timing).is_ok_and(|m| m.len() > 0) {
-            s.startup = Some(t0.elapsed());
-        }
-        if tick.is_multiple_of(SAMPLE_EVERY) {
+        {
             for pid in agent_children() {
                 if let Some(kib) = vm_hwm_kib(pid) {
                     match s.rss_kib.iter_mut().find(|(p, _)| *p == pid) {
@@ -360,8 +523,7 @@ fn sample(stop: &AtomicBool, t0: Instant, dir: &Path, prefix: &str) -> Samples {
             }
             s.shm_files = s.shm_files.max(shm_count(prefix));
         }
-        tick = tick.wrapping_add(1);
-        std::thread::sleep(POLL);
+        std::thread::sleep(SAMPLE_EVERY);
     }
     s
 }
@@ -599,13 +761,20 @@ fn ping(pings: u64) -> Result<(f64, f64)> {
     ))
 }
 
+/// A median in whole µs, or `-` where there was nothing to measure (no
+/// share at all, say).
+fn us(v: Option<f64>) -> String {
+    v.map_or("-".into(), |x| format!("{x:.0}"))
+}
+
 fn table(rows: &[StepRow]) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "colro bench step: protocol = target-sim's step period − the slowest agent's planner \
+        "colro bench step (solver {}): protocol = target-sim's step period − the slowest agent's planner \
          time, per step (steps 1 … N−2); latency = one publish→wake over iceoryx2, the same \
-         invocation; RSS = agents' VmHWM"
+         invocation; RSS = agents' VmHWM",
+        rows.first().map_or("-", |r| r.solver.as_str())
     );
     let _ = writeln!(
         o,
@@ -651,6 +820,31 @@ fn table(rows: &[StepRow]) -> String {
             r.lost_agents,
             if r.traces_match { "yes" } else { "NO" },
             r.load_1m
+        );
+    }
+    let _ = writeln!(
+        o,
+        "\nan ordinary step along its critical path (through the agent whose done came last), \
+         medians, µs, host clock; docs/protocol.md, \"One step\":"
+    );
+    let _ = writeln!(
+        o,
+        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+        "n", "sense", "links", "shares", "planner", "fuse", "done", "sim", "share_hop"
+    );
+    for r in rows {
+        let _ = writeln!(
+            o,
+            "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+            r.agents,
+            us(r.path_sense_us),
+            us(r.path_links_us),
+            us(r.path_shares_us),
+            us(r.path_planner_us),
+            us(r.path_fuse_us),
+            us(r.path_done_us),
+            us(r.path_sim_us),
+            us(r.hop_share_us)
         );
     }
     o

@@ -993,7 +993,7 @@ mod tests {
         let msg = e.to_string();
         assert!(
             msg.contains("invalid value 'bogus' for '--solvers")
-                && msg.contains("[possible values: dp, pso, exhaustive]"),
+                && msg.contains("[possible values: dp, pso, exhaustive, fixed]"),
             "{msg}"
         );
         // A repeated one: a ConfigError, which main maps to 2.

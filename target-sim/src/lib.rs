@@ -263,7 +263,6 @@ fn run(args: Args) -> Result<ExitCode> {
     for k in 0..settings.launch.steps {
         pacer.wait(k);
         let start_us = t0.elapsed().as_micros() as u64;
-        timing.write_all(format!("{}\n", to_line(&TimingRecord::start(k, start_us))).as_bytes())?;
         if rejoining != 0 {
             tracing::info!(k, agents = rejoining, "re-admitting agents");
             alive |= rejoining;
@@ -271,6 +270,7 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         // One whole line per write: a kill leaves only complete records.
         truth.write_all(format!("{}\n", to_line(&sim.truth_record())).as_bytes())?;
+        let sending = msgs::host_clock_us();
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
             sense_pubs[i].send_copy(SenseMsg::from_sense(
                 &sim.sense(i, positions[i]),
@@ -288,6 +288,14 @@ fn run(args: Args) -> Result<ExitCode> {
             &mut positions,
             &mut velocities,
         )?;
+        let collected = msgs::host_clock_us();
+        // Written when the step ends, with its hops' clock stamps.
+        let line = TimingRecord {
+            sending_clock_us: Some(sending),
+            collected_clock_us: Some(collected),
+            ..TimingRecord::start(k, start_us)
+        };
+        timing.write_all(format!("{}\n", to_line(&line)).as_bytes())?;
         if got != alive {
             tracing::warn!(
                 k,

@@ -21,6 +21,7 @@ fn bench_step_gives_consistent_rows_and_leaves_nothing_behind() {
     let rows: Vec<Value> = serde_json::from_slice(&out.stdout).expect("stdout is one JSON array");
     assert_eq!(rows.len(), 1);
     let r = &rows[0];
+    assert_eq!(r["solver"], "dp", "the system's own solver by default: {r}");
     let f = |key: &str| {
         r[key]
             .as_f64()
@@ -58,6 +59,28 @@ fn bench_step_gives_consistent_rows_and_leaves_nothing_behind() {
     // both medians are the same step's.
     assert!(
         (f("protocol_share") + f("planner_share") - 1.0).abs() < 1e-9,
+        "{r}"
+    );
+    // Each hop ends on a message that its start caused (or, for the fuse
+    // part, holds the planner's time), so none is negative; the stamps are
+    // whole µs and the planner's time is not: -1 µs of rounding.
+    let path = [
+        "path_sense_us",
+        "path_links_us",
+        "path_shares_us",
+        "path_planner_us",
+        "path_fuse_us",
+        "path_done_us",
+        "path_sim_us",
+    ];
+    for part in path.iter().chain(&["hop_share_us"]) {
+        assert!(f(part) >= -1.0, "{part}: {r}");
+    }
+    // The share hop is a part of the wait for shares, and the critical
+    // agent's planner no slower than the slowest planner.
+    assert!(f("hop_share_us") <= f("path_shares_us") + 1.0, "{r}");
+    assert!(
+        f("path_planner_us") <= 1e3 * f("planner_max_median_ms") + 1.0,
         "{r}"
     );
     assert!(f("startup_s") > 0.0 && f("startup_s") <= f("wall_s"), "{r}");
@@ -105,4 +128,25 @@ fn bench_step_refuses_bad_arguments_with_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         assert!(out.stdout.is_empty(), "{args:?}");
     }
+}
+
+/// With the solver that does not search, every available link is on: the
+/// run's traces still equal the in-process ones, nothing is missed, and
+/// the row says which solver ran.
+#[test]
+fn bench_step_runs_the_fixed_solver_when_asked() {
+    let out = colro(&[
+        "bench", "step", "--agents", "3", "--steps", "4", "--solver", "fixed", "--json",
+    ]);
+    e2e::assert_ok(&out);
+    let rows: Vec<Value> = serde_json::from_slice(&out.stdout).expect("stdout is one JSON array");
+    let r = &rows[0];
+    assert_eq!(r["solver"], "fixed", "{r}");
+    assert_eq!(r["traces_match"], Value::Bool(true), "{r}");
+    assert_eq!(
+        (r["missed"].as_u64(), r["lost_agents"].as_u64()),
+        (Some(0), Some(0))
+    );
+    let bad = colro(&["bench", "step", "--solver", "greedy"]);
+    assert_eq!(bad.status.code(), Some(2));
 }

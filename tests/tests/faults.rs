@@ -246,6 +246,19 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     let mut run = start(&out, &id, &["--restart"]);
     wait_records(&out, 1, 20);
     kill(pid_of(&id, "agent", "--id 1"), "-KILL");
+    // The killed agent's node is dead until the restarted one, which
+    // comes up with its replacement, removes it (the run's processes do
+    // not scan for dead nodes on every open: docs/protocol.md).
+    let t0 = Instant::now();
+    loop {
+        let log = fs::read_to_string(out.join("agent-1.log")).unwrap_or_default();
+        if log.contains("dead nodes of the run cleaned up cleaned=1") {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "no cleanup: {log}");
+        sleep(Duration::from_millis(20));
+    }
+    assert_eq!(msgs::nodes_of(&id).unwrap().1, 0, "a dead node is left");
     let status = run.wait().unwrap();
     assert_eq!(status.code(), Some(3), "the failure is still reported");
     let recs = jsonl(&out.join("agent-1.jsonl"));
@@ -570,6 +583,10 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
     let out = dir.join("run");
     let id = run_id("rogue");
     let mut run = start_patient(&out, &id, &[]);
+    // The rogues join a run under way: started with it, one could create
+    // the run's node before `colro run` checks that the run id is free
+    // (exit 2), or a service before target-sim fixes its limits.
+    wait_records(&out, 0, 1);
     let rogue = |victim: &str, name: &str, claim: &str, attack: &str, rate: &str, count: &str| {
         Command::new(bin_dir().join("rogue"))
             .args([

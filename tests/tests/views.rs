@@ -819,7 +819,7 @@ fn an_unknown_solver_or_mode_is_refused_with_the_known_ones() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("invalid value 'greedy' for '--solvers")
-            && stderr(&o).contains("[possible values: dp, pso, exhaustive]"),
+            && stderr(&o).contains("[possible values: dp, pso, exhaustive, fixed]"),
         "{}",
         stderr(&o)
     );

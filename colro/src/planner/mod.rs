@@ -8,11 +8,13 @@
 //!
 //! Solvers: [`dp::Dp`] (the main one), [`pso::Pso`] (the paper's PSO,
 //! eqs. 16–19) and [`exhaustive::Exhaustive`] (the reference optimum for
-//! small instances). Select with `planner.solver` in the launch file;
+//! small instances), and [`fixed::Fixed`] (no search: for measuring the
+//! rest of a step). Select with `planner.solver` in the launch file;
 //! [`from_config`] builds the one asked for.
 
 pub mod dp;
 pub mod exhaustive;
+pub mod fixed;
 pub mod pso;
 
 use crate::config::{PlannerCfg, Solver};
@@ -108,6 +110,7 @@ pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
             3 * cfg.centroid_rounds,
             cfg.max_offset,
         )),
+        Solver::Fixed => Box::new(fixed::Fixed),
     }
 }
 

@@ -94,7 +94,11 @@ fn main() {
                 claim,
             ),
             "unknown-target" => (Vec2::new(1.0, 2.0), good_r, k, 9, claim),
-            "stale" => (Vec2::new(1.0, 2.0), good_r, k.saturating_sub(1), 0, claim),
+            // k is the newest beacon's step: an agent that has finished
+            // step k − 1 publishes beacon(k) at once (docs/protocol.md), while
+            // the victim may still be at k − 1, so k − 2 is what is surely
+            // past.
+            "stale" => (Vec2::new(1.0, 2.0), good_r, k.saturating_sub(2), 0, claim),
             "future" => (Vec2::new(1.0, 2.0), good_r, k + 1000, 0, claim),
             "unknown-sender" => (Vec2::new(1.0, 2.0), good_r, k, 0, 40),
             // Valid content from a node that is not the claimed agent's.
