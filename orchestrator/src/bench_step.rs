@@ -126,8 +126,9 @@ pub struct StepRow {
     /// motion; pacing, if realtime).
     #[serde(default)]
     pub path_sim_us: Option<f64>,
-    /// Within `path_shares_us`: from the start of publishing of the peer
-    /// whose share came last to having it (the share hop).
+    /// Within `path_shares_us`, the share hop: from the later of the last
+    /// share's publishing (its sender's start of publishing) and this
+    /// agent's own, to having every share.
     #[serde(default)]
     pub hop_share_us: Option<f64>,
     /// From spawning target-sim to step 0's first measurement (every agent
@@ -413,8 +414,10 @@ fn critical_path(
             .iter()
             .filter_map(|&j| marks.get(j)?.get(k).copied().flatten()?.shared_clock_us)
             .max();
+        // The share hop: from the later of "the last share is published"
+        // and "this agent has sent its own and waits" to having them all.
         if let Some(t) = last_share {
-            parts[7].push(diff(shares_in, t));
+            parts[7].push(diff(shares_in, t.max(shared)));
         }
     }
     let [sense, links, shares, planner, fuse, done, sim, share_hop] =

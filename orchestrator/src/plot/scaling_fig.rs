@@ -52,8 +52,10 @@ pub(super) fn time_series(rows: &[StepRow]) -> Vec<Series> {
         of("slowest agent's planner (median)", &|r| {
             r.planner_max_median_ms
         }),
-        of("step 0 (first exchange)", &|r| r.step0_s * 1e3),
-        of("start-up to step 0", &|r| r.startup_s * 1e3),
+        of("step 0", &|r| r.step0_s * 1e3),
+        of("start-up to step 0 (ready + connect)", &|r| {
+            r.startup_s * 1e3
+        }),
     ]
 }
 
@@ -184,9 +186,9 @@ mod tests {
 
     #[test]
     fn the_time_curves_are_the_rows_in_ms() {
-        // The first two rows of docs/scaling.json, converted by hand:
-        // protocol 1026.323 µs = 1.026323 ms, step 0 0.047151 s = 47.151
-        // ms, start-up 0.203596725 s = 203.596725 ms.
+        // The first row of docs/scaling.json (n = 3), converted by hand:
+        // protocol 575.566 µs = 0.575566 ms, step 0 0.001321 s = 1.321 ms,
+        // start-up 0.071302 s = 71.302 ms.
         let text = std::fs::read_to_string(
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scaling.json"),
         )
@@ -199,11 +201,11 @@ mod tests {
                 .unwrap()
                 .points[0]
         };
-        assert_eq!(at("step period"), (3.0, 1.58));
-        assert!((at("protocol").1 - 1.026323).abs() < 1e-12);
-        assert_eq!(at("slowest"), (3.0, 0.528053));
-        assert!((at("step 0").1 - 47.151).abs() < 1e-9);
-        assert!((at("start-up").1 - 203.596725).abs() < 1e-9);
+        assert_eq!(at("step period"), (3.0, 1.021));
+        assert!((at("protocol").1 - 0.575566).abs() < 1e-12);
+        assert_eq!(at("slowest"), (3.0, 0.428933));
+        assert!((at("step 0").1 - 1.321).abs() < 1e-9);
+        assert!((at("start-up").1 - 71.302).abs() < 1e-9);
     }
 
     #[test]
