@@ -116,8 +116,7 @@ fn run(args: Args) -> Result<ExitCode> {
         .publisher_builder()
         .create()
         .context("beacon publisher")?;
-    // A publisher on a peer's inbox and a notifier of its wake service
-    // (a share is the only message that wakes a peer; docs/protocol.md).
+    // A publisher on a peer's inbox (docs/protocol.md, "Neighbourhoods").
     let open_link = |j: usize| -> Result<Link> {
         let publisher = msgs::share_service(&node, run, n, j)?
             .publisher_builder()
@@ -127,11 +126,22 @@ fn run(args: Args) -> Result<ExitCode> {
         publisher
             .update_connections()
             .context("share publisher connections")?;
-        let wake = msgs::wake_service(&node, run, n, Wake::Agent(j))?
+        Ok(Link {
+            publisher,
+            wake: None,
+        })
+    };
+    // A notifier of a peer's wake service (a share is the only message that
+    // wakes a peer). Opened for a link we request, a step ahead, or at the
+    // first share on a link a peer requested: it is half of what a link
+    // costs to open, and a pair that never links never pays it. Unlike a
+    // publisher it may be opened in the step it is first used (a share
+    // whose wake-up were lost would still be drained at the wait's end).
+    let open_wake = |j: usize| -> Result<Notifier<ipc::Service>> {
+        msgs::wake_service(&node, run, n, Wake::Agent(j))?
             .notifier_builder()
             .create()
-            .context("peer notifier")?;
-        Ok(Link { publisher, wake })
+            .context("peer notifier")
     };
     let mut inboxes: Vec<Option<Link>> = (0..n).map(|_| None).collect();
     // Open the inboxes of `peers` not yet open. A publisher is opened at
@@ -328,9 +338,12 @@ fn run(args: Args) -> Result<ExitCode> {
             if inboxes[j].is_none() {
                 inboxes[j] = Some(open_link(j)?);
             }
-            let link = inboxes[j].as_ref().expect("opened");
+            let link = inboxes[j].as_mut().expect("opened");
             link.publisher.send_copy(wire)?;
-            link.wake.notify()?;
+            if link.wake.is_none() {
+                link.wake = Some(open_wake(j)?);
+            }
+            link.wake.as_ref().expect("opened").notify()?;
         }
 
         // 4. the measurements we are owed, then fuse.
@@ -383,6 +396,17 @@ fn run(args: Args) -> Result<ExitCode> {
             &mut inboxes,
             neighbours(&settings, agent.state().position, &peers),
         )?;
+        // And the notifiers of the links we asked for at k+1; those a
+        // peer asks for are opened at their first share.
+        let asked = agent.beacon(next_k).requests;
+        for (j, link) in inboxes.iter_mut().enumerate() {
+            if let Some(link) = link
+                && asked >> j & 1 == 1
+                && link.wake.is_none()
+            {
+                link.wake = Some(open_wake(j)?);
+            }
+        }
         write_line(&mut trace, &to_line(&record))?;
         let marks = TimingRecord {
             sensed_clock_us: Some(sensed),
@@ -399,7 +423,8 @@ fn run(args: Args) -> Result<ExitCode> {
 /// What an agent holds to reach one peer's inbox.
 struct Link {
     publisher: Publisher<ipc::Service, ShareMsg, ()>,
-    wake: Notifier<ipc::Service>,
+    /// Opened at the first share: see `open_wake`.
+    wake: Option<Notifier<ipc::Service>>,
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
