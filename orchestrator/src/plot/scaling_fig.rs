@@ -187,8 +187,8 @@ mod tests {
     #[test]
     fn the_time_curves_are_the_rows_in_ms() {
         // The first row of docs/scaling.json (n = 3), converted by hand:
-        // protocol 575.566 µs = 0.575566 ms, step 0 0.001321 s = 1.321 ms,
-        // start-up 0.071302 s = 71.302 ms.
+        // protocol 889.97 µs = 0.88997 ms, step 0 0.001681 s = 1.681 ms,
+        // start-up 0.065483 s = 65.483 ms.
         let text = std::fs::read_to_string(
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scaling.json"),
         )
@@ -201,11 +201,11 @@ mod tests {
                 .unwrap()
                 .points[0]
         };
-        assert_eq!(at("step period"), (3.0, 1.021));
-        assert!((at("protocol").1 - 0.575566).abs() < 1e-12);
-        assert_eq!(at("slowest"), (3.0, 0.428933));
-        assert!((at("step 0").1 - 1.321).abs() < 1e-9);
-        assert!((at("start-up").1 - 71.302).abs() < 1e-9);
+        assert_eq!(at("step period"), (3.0, 1.555));
+        assert!((at("protocol").1 - 0.88997).abs() < 1e-12);
+        assert_eq!(at("slowest"), (3.0, 0.624996));
+        assert!((at("step 0").1 - 1.681).abs() < 1e-9);
+        assert!((at("start-up").1 - 65.483).abs() < 1e-9);
     }
 
     #[test]
