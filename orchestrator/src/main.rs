@@ -21,6 +21,7 @@ mod progress;
 mod report;
 mod run;
 mod rundir;
+mod shard;
 mod stats;
 mod supervise;
 mod sweep;
@@ -140,6 +141,9 @@ enum Command {
     /// paired Wilcoxon test (paper III-C, Fig. 13).
     #[command(after_help = MC_EXAMPLES)]
     MonteCarlo(mc::McArgs),
+    /// Join the shard directories of a `monte-carlo` or `sweep` run with
+    /// `--shard K/N` into the files the whole study writes.
+    Merge(shard::MergeArgs),
     /// Benchmarks: `bench planner` times the solvers and measures their gaps;
     /// `bench step` the step protocol over real processes.
     Bench(bench::BenchArgs),
@@ -191,6 +195,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
         Command::Compare(args) => compare::run(args).map(|_| ExitCode::SUCCESS),
         Command::MonteCarlo(args) => mc::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Merge(args) => shard::merge(args).map(|_| ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(args).map(|_| ExitCode::SUCCESS),
         Command::BenchEcho(args) => bench_step::echo(args).map(|_| ExitCode::SUCCESS),
         Command::Completions { shell } => {

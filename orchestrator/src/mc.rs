@@ -16,21 +16,25 @@
 //! launch file before the per-run seed and solver), and prints a short table.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::stats::{Wilcoxon, mean, paired_runs_for_power, sd, wilcoxon_signed_rank};
 use anyhow::{Context, Result};
 use clap::Args;
 use colro_core::config::{ConfigError, Settings, Solver};
-use colro_core::metrics::Summary;
+use colro_core::metrics::{StepPoint, Summary};
 use serde::{Deserialize, Serialize};
 
 #[cfg(test)]
 use crate::files::read_csv;
 use crate::files::{float, opt_float, write_csv};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
+use crate::shard::{self, Manifest, Shard};
 use crate::{batch, progress};
+
+/// The command, as shard.json names the study.
+pub const STUDY: &str = "monte-carlo";
 
 #[derive(Args, Debug)]
 pub struct McArgs {
@@ -58,6 +62,12 @@ pub struct McArgs {
     /// stdout and nothing else; the table and notes go to stderr.
     #[arg(long)]
     pub json: bool,
+    /// Run only the K-th of N shares (K in 1..=N): run r (0-based, every
+    /// solver's) is share (r mod N) + 1's, with the seed and settings the
+    /// whole study gives it. Writes the runs' rows and shard.json instead
+    /// of the study's files; `colro merge` joins the N directories into them.
+    #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
+    pub shard: Option<Shard>,
 }
 
 /// One line of runs.csv: one run of one solver (its summary's totals). The
@@ -96,6 +106,51 @@ pub struct RunRow {
     pub link_requests: u64,
     #[serde(default)]
     pub links_granted: u64,
+}
+
+/// One run of one solver as the study's files need it: its runs.csv row,
+/// and what summary.json and steps.csv take beyond it.
+#[derive(Clone, Debug)]
+pub struct McRun {
+    pub row: RunRow,
+    pub lost_agents: usize,
+    pub by_step: Vec<StepPoint>,
+}
+
+impl McRun {
+    fn of(solver: Solver, run: u64, o: &batch::Outcome) -> McRun {
+        McRun {
+            row: RunRow::from_summary(solver, run, &o.summary),
+            lost_agents: o.summary.lost_agents.len(),
+            by_step: o.by_step.clone(),
+        }
+    }
+}
+
+/// A shard's shard-runs.csv line: a run's [`McRun::lost_agents`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct ShardRun {
+    solver: Solver,
+    run: u64,
+    lost_agents: usize,
+}
+
+/// A shard's shard-steps.csv line: one [`StepPoint`] of a run. Floats as
+/// Display writes them, which reads back to the same bits (NaN as `NaN`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct ShardStep {
+    solver: Solver,
+    run: u64,
+    k: u64,
+    estimates: u64,
+    #[serde(serialize_with = "float")]
+    mean_error_m: f64,
+    #[serde(serialize_with = "float")]
+    mean_sq_error_m2: f64,
+    #[serde(serialize_with = "float")]
+    mean_trace_position_m2: f64,
+    #[serde(serialize_with = "float")]
+    active_links: f64,
 }
 
 impl RunRow {
@@ -219,15 +274,15 @@ impl Metric {
         Metric::CostEq4,
     ];
 
-    /// This metric of a run whose eq. 4 weight was `p`.
-    fn of(self, s: &Summary, p: f64) -> f64 {
-        let t = &s.totals;
+    /// This metric of a run of `n` UAVs and `steps` steps whose eq. 4
+    /// weight was `p`.
+    fn of(self, r: &RunRow, n: usize, steps: u64, p: f64) -> f64 {
         match self {
-            Metric::MeanErrorM => t.mean_error_m,
-            Metric::RmsePositionM => t.rmse_position_m,
-            Metric::MeanTracePositionM2 => t.mean_trace_position_m2,
-            Metric::EnergyUsed => t.energy_used,
-            Metric::CostEq4 => cost_eq4(s, p),
+            Metric::MeanErrorM => r.mean_error_m,
+            Metric::RmsePositionM => r.rmse_position_m,
+            Metric::MeanTracePositionM2 => r.mean_trace_position_m2,
+            Metric::EnergyUsed => r.energy_used,
+            Metric::CostEq4 => cost_eq4(r, n, steps, p),
         }
     }
 }
@@ -256,9 +311,9 @@ impl std::fmt::Display for Metric {
 /// f̃energy counts both messages of each of its links, as the planner does;
 /// summed over the UAVs that is twice the swarm's battery spent (each
 /// message is paid once, by its sender).
-fn cost_eq4(s: &Summary, p: f64) -> f64 {
-    let per_uav_step = 2.0 * s.totals.energy_used / (s.n as f64 * s.steps.max(1) as f64);
-    p * s.totals.mean_trace_position_m2 + (1.0 - p) * per_uav_step
+fn cost_eq4(r: &RunRow, n: usize, steps: u64, p: f64) -> f64 {
+    let per_uav_step = 2.0 * r.energy_used / (n as f64 * steps.max(1) as f64);
+    p * r.mean_trace_position_m2 + (1.0 - p) * per_uav_step
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -278,25 +333,25 @@ pub struct McSummary {
     pub phases: Vec<crate::mc_time::Phase>,
 }
 
-fn solver_stats(solver: Solver, runs: &[&Summary]) -> SolverStats {
-    let col = |f: &dyn Fn(&Summary) -> f64| -> Vec<f64> { runs.iter().map(|s| f(s)).collect() };
-    let requests = runs.iter().map(|s| s.totals.link_requests).sum();
-    let granted = runs.iter().map(|s| s.totals.links_granted).sum();
+fn solver_stats(solver: Solver, runs: &[&McRun]) -> SolverStats {
+    let col = |f: &dyn Fn(&RunRow) -> f64| -> Vec<f64> { runs.iter().map(|r| f(&r.row)).collect() };
+    let requests = runs.iter().map(|r| r.row.link_requests).sum();
+    let granted = runs.iter().map(|r| r.row.links_granted).sum();
     SolverStats {
         solver,
         runs: runs.len(),
-        mean_error_m: MeanSd::of(&col(&|s| s.totals.mean_error_m)),
-        rmse_position_m: MeanSd::of(&col(&|s| s.totals.rmse_position_m)),
-        mean_trace_position_m2: mean(&col(&|s| s.totals.mean_trace_position_m2)),
-        link_duty: mean(&col(&|s| s.totals.link_duty)),
-        messages_sent: mean(&col(&|s| s.totals.messages_sent as f64)),
-        energy_used: mean(&col(&|s| s.totals.energy_used)),
-        planner_median_us: mean(&col(&|s| s.totals.planner.median_us)),
-        planner_p99_us: mean(&col(&|s| s.totals.planner.p99_us)),
-        evaluations_mean: mean(&col(&|s| s.totals.planner.mean_evaluations)),
-        runs_with_lost_agents: runs.iter().filter(|s| !s.lost_agents.is_empty()).count(),
-        min_separation_m: min_separation(runs.iter().map(|s| s.totals.min_separation_m)),
-        separation_violations: runs.iter().map(|s| s.totals.separation_violations).sum(),
+        mean_error_m: MeanSd::of(&col(&|r| r.mean_error_m)),
+        rmse_position_m: MeanSd::of(&col(&|r| r.rmse_position_m)),
+        mean_trace_position_m2: mean(&col(&|r| r.mean_trace_position_m2)),
+        link_duty: mean(&col(&|r| r.link_duty)),
+        messages_sent: mean(&col(&|r| r.messages_sent as f64)),
+        energy_used: mean(&col(&|r| r.energy_used)),
+        planner_median_us: mean(&col(&|r| r.planner_median_us)),
+        planner_p99_us: mean(&col(&|r| r.planner_p99_us)),
+        evaluations_mean: mean(&col(&|r| r.evaluations_mean)),
+        runs_with_lost_agents: runs.iter().filter(|r| r.lost_agents > 0).count(),
+        min_separation_m: min_separation(runs.iter().map(|r| r.row.min_separation_m)),
+        separation_violations: runs.iter().map(|r| r.row.separation_violations).sum(),
         link_requests: requests,
         links_granted: granted,
         link_grant_pct: grant_pct(requests, granted),
@@ -379,13 +434,29 @@ pub fn run(args: McArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-mc")));
+    let picked: Vec<u64> = match args.shard {
+        Some(sh) => sh.select(args.runs)?,
+        None => (0..args.runs).collect(),
+    };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(out.join("launch.toml"), base.to_toml()).context("writing launch.toml")?;
+    let study = McStudy {
+        launch: args.launch.display().to_string(),
+        scenario,
+        base_seed,
+        runs: args.runs,
+        steps: base.launch.steps,
+        n: base.n(),
+        p: base.launch.planner.p,
+        solvers: solvers.iter().map(|(n, _)| *n).collect(),
+        sets: args.set.clone(),
+        settings: base.to_toml(),
+    };
+    std::fs::write(out.join("launch.toml"), &study.settings).context("writing launch.toml")?;
 
     // Run r of every solver side by side, so that a study cut short still
     // has pairs, and the bar moves evenly.
     let mut jobs: Vec<Settings> = Vec::new();
-    for r in 0..args.runs {
+    for &r in &picked {
         for (_, s) in &solvers {
             let mut job = s.clone();
             job.launch.seed = base_seed + r;
@@ -403,51 +474,93 @@ pub fn run(args: McArgs) -> Result<()> {
     let wall_s = t0.elapsed().as_secs_f64();
 
     let k = solvers.len();
-    let names: Vec<Solver> = solvers.iter().map(|(n, _)| *n).collect();
-    let rows: Vec<RunRow> = outcomes
+    let runs: Vec<McRun> = outcomes
         .iter()
         .enumerate()
-        .map(|(idx, o)| {
-            let (r, si) = (idx / k, idx % k);
-            RunRow::from_summary(names[si], r as u64, &o.summary)
-        })
+        .map(|(idx, o)| McRun::of(study.solvers[idx % k], picked[idx / k], o))
         .collect();
+    match args.shard {
+        Some(sh) => write_shard(&out, study, sh, threads, wall_s, &runs, args.quiet),
+        None => {
+            let summary = write_study(&out, &study, threads, wall_s, &runs, args.json, args.quiet)?;
+            let lost: usize = summary
+                .solvers
+                .iter()
+                .map(|s| s.runs_with_lost_agents)
+                .sum();
+            if lost > 0 {
+                eprintln!("colro monte-carlo: warning: {lost} run(s) lost an agent (see runs.csv)");
+            }
+            Ok(())
+        }
+    }
+}
+
+/// What decides a study's runs and files: equal in every shard of one
+/// study (shard.json's `args`), and all that merge needs besides the rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct McStudy {
+    /// The launch file as given, the resolved settings (launch.toml), the
+    /// `--set` overrides and the solvers compared.
+    pub launch: String,
+    pub settings: String,
+    pub sets: Vec<String>,
+    pub solvers: Vec<Solver>,
+    pub scenario: String,
+    pub base_seed: u64,
+    pub runs: u64,
+    pub steps: u64,
+    pub n: usize,
+    /// planner.p, for the realized eq. 4 cost.
+    pub p: f64,
+}
+
+/// The study's files from its runs (run-major, solvers in order within a
+/// run): runs.csv, steps.csv and summary.json; then the report. Both a
+/// whole study and `colro merge` write through here.
+fn write_study(
+    out: &Path,
+    st: &McStudy,
+    threads: usize,
+    wall_s: f64,
+    runs: &[McRun],
+    json: bool,
+    quiet: bool,
+) -> Result<McSummary> {
+    let names = &st.solvers;
+    let k = names.len();
+    let rows: Vec<RunRow> = runs.iter().map(|r| r.row.clone()).collect();
     let csv_path = out.join("runs.csv");
     write_csv(&csv_path, &rows)?;
 
-    // Jobs alternate solvers run by run: solver si's are every k-th.
-    let per_solver_outcomes: Vec<Vec<&batch::Outcome>> = (0..k)
-        .map(|si| outcomes.iter().skip(si).step_by(k).collect())
+    // Runs alternate solvers run by run: solver si's are every k-th.
+    let per_solver: Vec<Vec<&McRun>> = (0..k)
+        .map(|si| runs.iter().skip(si).step_by(k).collect())
         .collect();
-    let per_solver: Vec<Vec<&Summary>> = per_solver_outcomes
+    let per_solver_steps: Vec<Vec<&[StepPoint]>> = per_solver
         .iter()
-        .map(|v| v.iter().map(|o| &o.summary).collect())
-        .collect();
-    let per_solver_steps: Vec<Vec<&[colro_core::metrics::StepPoint]>> = per_solver_outcomes
-        .iter()
-        .map(|v| v.iter().map(|o| o.by_step.as_slice()).collect())
+        .map(|v| v.iter().map(|r| r.by_step.as_slice()).collect())
         .collect();
     let steps_path = out.join("steps.csv");
     write_csv(
         &steps_path,
-        &crate::mc_time::step_rows(&names, &per_solver_steps, base.launch.steps),
+        &crate::mc_time::step_rows(names, &per_solver_steps, st.steps),
     )?;
-    let p = base.launch.planner.p;
     let mut paired = Vec::new();
     for m in Metric::ALL {
         let values: Vec<Vec<f64>> = per_solver
             .iter()
-            .map(|v| v.iter().map(|s| m.of(s, p)).collect())
+            .map(|v| v.iter().map(|r| m.of(&r.row, st.n, st.steps, st.p)).collect())
             .collect();
-        paired.extend(paired_tests(&names, m, &values));
+        paired.extend(paired_tests(names, m, &values));
     }
     let summary = McSummary {
-        launch: args.launch.display().to_string(),
-        scenario,
-        base_seed,
-        runs: args.runs,
-        steps: base.launch.steps,
-        n: base.n(),
+        launch: st.launch.clone(),
+        scenario: st.scenario.clone(),
+        base_seed: st.base_seed,
+        runs: st.runs,
+        steps: st.steps,
+        n: st.n,
         threads,
         wall_s,
         solvers: names
@@ -456,7 +569,7 @@ pub fn run(args: McArgs) -> Result<()> {
             .map(|(n, v)| solver_stats(*n, v))
             .collect(),
         paired,
-        phases: crate::mc_time::phases(&names, &per_solver_steps, base.launch.steps),
+        phases: crate::mc_time::phases(names, &per_solver_steps, st.steps),
     };
     let json_path = out.join("summary.json");
     std::fs::write(&json_path, crate::json::to_string_pretty(&summary)? + "\n")
@@ -467,22 +580,129 @@ pub fn run(args: McArgs) -> Result<()> {
         steps_path.display(),
         json_path.display()
     );
-    crate::json::report_study(
-        args.json,
-        args.quiet,
-        &table(&summary),
-        &wrote,
-        &summary,
-        &out,
-    )?;
-    let lost: usize = summary
-        .solvers
+    crate::json::report_study(json, quiet, &table(&summary), &wrote, &summary, out)?;
+    Ok(summary)
+}
+
+/// A shard's files: its runs' rows (runs.csv), what summary.json and
+/// steps.csv need beyond them (shard-runs.csv, shard-steps.csv), and
+/// shard.json; no study aggregate, which needs every run.
+fn write_shard(
+    out: &Path,
+    study: McStudy,
+    shard: Shard,
+    threads: usize,
+    wall_s: f64,
+    runs: &[McRun],
+    quiet: bool,
+) -> Result<()> {
+    let rows: Vec<RunRow> = runs.iter().map(|r| r.row.clone()).collect();
+    write_csv(&out.join("runs.csv"), &rows)?;
+    let lost: Vec<ShardRun> = runs
         .iter()
-        .map(|s| s.runs_with_lost_agents)
-        .sum();
-    if lost > 0 {
-        eprintln!("colro monte-carlo: warning: {lost} run(s) lost an agent (see runs.csv)");
+        .map(|r| ShardRun {
+            solver: r.row.solver,
+            run: r.row.run,
+            lost_agents: r.lost_agents,
+        })
+        .collect();
+    write_csv(&out.join("shard-runs.csv"), &lost)?;
+    let steps: Vec<ShardStep> = runs
+        .iter()
+        .flat_map(|r| {
+            r.by_step.iter().map(|p| ShardStep {
+                solver: r.row.solver,
+                run: r.row.run,
+                k: p.k,
+                estimates: p.estimates,
+                mean_error_m: p.mean_error_m,
+                mean_sq_error_m2: p.mean_sq_error_m2,
+                mean_trace_position_m2: p.mean_trace_position_m2,
+                active_links: p.active_links,
+            })
+        })
+        .collect();
+    write_csv(&out.join("shard-steps.csv"), &steps)?;
+    let path = shard::write_manifest(
+        out,
+        &Manifest {
+            study: STUDY.into(),
+            shard,
+            args: study,
+            threads,
+            wall_s,
+        },
+    )?;
+    if !quiet {
+        eprintln!(
+            "colro monte-carlo: shard {}/{}: {} run(s); wrote {}",
+            shard.k,
+            shard.n,
+            runs.len(),
+            path.display()
+        );
     }
+    Ok(())
+}
+
+/// `colro merge` of Monte Carlo shards: the study's files, as the whole
+/// study writes them. `wall_s` is the shards' summed wall time and
+/// `threads` the most any shard used (neither decides a result).
+pub fn merge(args: &shard::MergeArgs) -> Result<()> {
+    let ms = shard::read_all::<McStudy>(&args.dirs)?;
+    let st = &ms[0].args;
+    let k = st.solvers.len();
+    let steps = st.steps as usize;
+    // A run's place in the study: run-major, solvers in order.
+    let place = |solver: Solver, run: u64| -> Option<usize> {
+        let si = st.solvers.iter().position(|s| *s == solver)?;
+        (run < st.runs).then(|| run as usize * k + si)
+    };
+    let len = st.runs as usize * k;
+    let rows = shard::in_order(
+        shard::read_rows::<RunRow>(&args.dirs, "runs.csv")?,
+        len,
+        |r| place(r.solver, r.run),
+        "runs.csv",
+    )?;
+    let lost = shard::in_order(
+        shard::read_rows::<ShardRun>(&args.dirs, "shard-runs.csv")?,
+        len,
+        |r| place(r.solver, r.run),
+        "shard-runs.csv",
+    )?;
+    let points = shard::in_order(
+        shard::read_rows::<ShardStep>(&args.dirs, "shard-steps.csv")?,
+        len * steps,
+        |p| Some(place(p.solver, p.run)? * steps + usize::try_from(p.k).ok().filter(|&k| k < steps)?),
+        "shard-steps.csv",
+    )?;
+    let runs: Vec<McRun> = rows
+        .into_iter()
+        .zip(lost)
+        .zip(points.chunks(steps.max(1)))
+        .map(|((row, l), pts)| McRun {
+            row,
+            lost_agents: l.lost_agents,
+            by_step: pts
+                .iter()
+                .map(|p| StepPoint {
+                    k: p.k,
+                    estimates: p.estimates,
+                    mean_error_m: p.mean_error_m,
+                    mean_sq_error_m2: p.mean_sq_error_m2,
+                    mean_trace_position_m2: p.mean_trace_position_m2,
+                    active_links: p.active_links,
+                })
+                .collect(),
+        })
+        .collect();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::write(args.out.join("launch.toml"), &st.settings).context("writing launch.toml")?;
+    let wall_s = ms.iter().map(|m| m.wall_s).sum();
+    let threads = ms.iter().map(|m| m.threads).max().unwrap_or(1);
+    write_study(&args.out, st, threads, wall_s, &runs, args.json, args.quiet)?;
     Ok(())
 }
 
@@ -633,6 +853,15 @@ mod tests {
         }
     }
 
+    /// A summary's run, as solver_stats takes it.
+    fn run_of(s: &Summary) -> McRun {
+        McRun {
+            row: RunRow::from_summary(Solver::Dp, 0, s),
+            lost_agents: s.lost_agents.len(),
+            by_step: Vec::new(),
+        }
+    }
+
     #[test]
     fn solver_stats_pool_separation_violations_and_grants() {
         // Run 0: closest approach 22.5 m, no violation, 30 of 40 requests
@@ -644,7 +873,7 @@ mod tests {
             summary(1, Some(22.5), 0, 40, 30),
             summary(2, Some(17.75), 2, 20, 20),
         );
-        let v = solver_stats(Solver::Dp, &[&a, &b]);
+        let v = solver_stats(Solver::Dp, &[&run_of(&a), &run_of(&b)]);
         assert_eq!(v.min_separation_m, Some(17.75));
         assert_eq!(v.separation_violations, 2);
         assert_eq!((v.link_requests, v.links_granted), (60, 50));
@@ -667,7 +896,7 @@ mod tests {
         );
         // One UAV (no separation) and no request: nothing to pool.
         let c = summary(3, None, 0, 0, 0);
-        let v = solver_stats(Solver::Dp, &[&c]);
+        let v = solver_stats(Solver::Dp, &[&run_of(&c)]);
         assert_eq!((v.min_separation_m, v.link_grant_pct), (None, None));
     }
 
@@ -770,7 +999,7 @@ mod tests {
     #[test]
     fn a_summary_from_before_the_safety_fields_still_reads() {
         // time_fig.rs reads summary.json back: the new fields are optional.
-        let v = solver_stats(Solver::Dp, &[&summary(1, Some(30.0), 1, 4, 2)]);
+        let v = solver_stats(Solver::Dp, &[&run_of(&summary(1, Some(30.0), 1, 4, 2))]);
         let mut json = serde_json::to_value(&v).unwrap();
         let obj = json.as_object_mut().unwrap();
         for k in [

@@ -20,7 +20,11 @@ use crate::files::{self, float, opt_float, write_csv};
 use crate::mc::Metric;
 use crate::plot::{ParetoPoint, write_pareto};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
+use crate::shard::{self, Manifest, Shard};
 use crate::{batch, progress, stats};
+
+/// The command, as shard.json names the study.
+pub const STUDY: &str = "sweep";
 
 #[derive(Args, Debug)]
 pub struct SweepArgs {
@@ -50,6 +54,13 @@ pub struct SweepArgs {
     /// stdout and nothing else; the table and notes go to stderr.
     #[arg(long)]
     pub json: bool,
+    /// Run only the K-th of N shares (K in 1..=N): job i (0-based, in
+    /// sweep.csv's row order: each p's seeds in ascending p, then
+    /// centralized's and no-comm's) is share (i mod N) + 1's, with the seed
+    /// and settings the whole sweep gives it. Writes the runs' rows and
+    /// shard.json instead of the sweep's files; `colro merge` joins them.
+    #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
+    pub shard: Option<Shard>,
 }
 
 fn parse_p(s: &str) -> Result<f64, String> {
@@ -407,35 +418,100 @@ pub fn run(args: SweepArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-sweep")));
+    let picked = match args.shard {
+        Some(sh) => sh.select(jobs.len() as u64)?,
+        None => (0..jobs.len() as u64).collect(),
+    };
+    let jobs: Vec<(Option<f64>, Settings)> =
+        picked.iter().map(|&i| jobs[i as usize].clone()).collect();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
 
     let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
     let bar = progress::bar(settings.len() as u64, "sweep");
     let threads = args.threads.unwrap_or_else(batch::default_threads);
+    let t0 = std::time::Instant::now();
     let summaries: Vec<_> =
         batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64))
             .into_iter()
             .map(|o| o.summary)
             .collect();
     bar.finish_and_clear();
+    let wall_s = t0.elapsed().as_secs_f64();
 
     let rows: Vec<Row> = jobs
         .iter()
         .zip(&summaries)
         .map(|((p, job), s)| Row::from_summary(*p, job.launch.mode, s))
         .collect();
-    let csv_path = out.join("sweep.csv");
-    write_csv(&csv_path, &rows)?;
-
-    let points = aggregate(&rows);
-    let verdict = SweepSummary {
+    let study = SweepStudy {
         launch: args.launch.display().to_string(),
-        scenario: scenario.clone(),
-        solver: Some(base.launch.planner.solver),
+        settings: base.to_toml(),
         sets: args.set.clone(),
+        solver: base.launch.planner.solver,
+        scenario,
         base_seed,
         seeds: args.seeds,
-        p: ps.clone(),
+        p: ps,
+    };
+    let Some(sh) = args.shard else {
+        return write_study(&out, &study, &rows, args.json);
+    };
+    let csv_path = out.join("sweep.csv");
+    write_csv(&csv_path, &rows)?;
+    let path = shard::write_manifest(
+        &out,
+        &Manifest {
+            study: STUDY.into(),
+            shard: sh,
+            args: study,
+            threads,
+            wall_s,
+        },
+    )?;
+    eprintln!(
+        "colro sweep: shard {}/{}: {} run(s); wrote {}, {}",
+        sh.k,
+        sh.n,
+        rows.len(),
+        csv_path.display(),
+        path.display()
+    );
+    Ok(())
+}
+
+/// What decides a sweep's runs and files: equal in every shard of one
+/// sweep (shard.json's `args`), and all that merge needs besides the rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepStudy {
+    /// The launch file as given, the resolved settings, the `--set`
+    /// overrides and the solver.
+    pub launch: String,
+    pub settings: String,
+    pub sets: Vec<String>,
+    pub solver: Solver,
+    pub scenario: String,
+    pub base_seed: u64,
+    pub seeds: u64,
+    /// The p values, ascending, each once.
+    pub p: Vec<f64>,
+}
+
+/// The sweep's files from its rows (in the sweep's job order): sweep.csv,
+/// sweep.json and pareto.png; then the report. Both a whole sweep and
+/// `colro merge` write through here.
+fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool) -> Result<()> {
+    let csv_path = out.join("sweep.csv");
+    write_csv(&csv_path, rows)?;
+
+    let points = aggregate(rows);
+    let verdict = SweepSummary {
+        launch: st.launch.clone(),
+        scenario: st.scenario.clone(),
+        solver: Some(st.solver),
+        sets: st.sets.clone(),
+        base_seed: st.base_seed,
+        seeds: st.seeds,
+        p: st.p.clone(),
         criterion: CRITERION.into(),
         non_dominated: points.iter().all(|p| p.dominated_by.is_empty()),
         dominated: points
@@ -445,7 +521,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
             .collect(),
         points: points.iter().filter(|p| p.p.is_some()).cloned().collect(),
         references: points.iter().filter(|p| p.p.is_none()).cloned().collect(),
-        paired: paired(&rows, &ps),
+        paired: paired(rows, &st.p),
     };
     let json_path = out.join("sweep.json");
     std::fs::write(&json_path, crate::json::to_string_pretty(&verdict)? + "\n")
@@ -453,9 +529,9 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let png = out.join("pareto.png");
     write_pareto(
         &png,
-        &scenario,
-        args.seeds,
-        &front_label(Some(&verdict), &out),
+        &st.scenario,
+        st.seeds,
+        &front_label(Some(&verdict), out),
         &points,
         &[],
     )?;
@@ -465,12 +541,43 @@ pub fn run(args: SweepArgs) -> Result<()> {
         json_path.display(),
         png.display()
     );
-    crate::json::report_study(args.json, false, &report(&verdict), &wrote, &verdict, &out)?;
+    crate::json::report_study(json, false, &report(&verdict), &wrote, &verdict, out)?;
     let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
     if lost > 0 {
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see sweep.csv)");
     }
     Ok(())
+}
+
+/// `colro merge` of sweep shards: the sweep's files, as the whole sweep
+/// writes them.
+pub fn merge(args: &shard::MergeArgs) -> Result<()> {
+    let ms = shard::read_all::<SweepStudy>(&args.dirs)?;
+    let st = &ms[0].args;
+    let seeds = st.seeds as usize;
+    // A row's place in the sweep's job order: each p's seeds, then each
+    // reference mode's.
+    let place = |r: &Row| -> Option<usize> {
+        let s = usize::try_from(r.seed.checked_sub(st.base_seed)?)
+            .ok()
+            .filter(|&s| s < seeds)?;
+        let group = match (r.p, r.mode) {
+            (Some(p), Mode::Colro) => st.p.iter().position(|x| *x == p)?,
+            (None, Mode::Centralized) => st.p.len(),
+            (None, Mode::NoComm) => st.p.len() + 1,
+            _ => return None,
+        };
+        Some(group * seeds + s)
+    };
+    let rows = shard::in_order(
+        shard::read_rows::<Row>(&args.dirs, "sweep.csv")?,
+        (st.p.len() + 2) * seeds,
+        place,
+        "sweep.csv",
+    )?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    write_study(&args.out, st, &rows, args.json)
 }
 
 fn fmt_p(p: &Point) -> String {

@@ -9,7 +9,7 @@ use serde_json::Value;
 
 /// The subcommands a user sees (`colro --help`); `agent` and `target-sim`
 /// are the hidden process roles.
-const VISIBLE: [&str; 11] = [
+const VISIBLE: [&str; 12] = [
     "run",
     "clean",
     "summary",
@@ -18,6 +18,7 @@ const VISIBLE: [&str; 11] = [
     "sweep",
     "compare",
     "monte-carlo",
+    "merge",
     "bench",
     "completions",
     "help",

@@ -1,0 +1,255 @@
+//! Studies across machines (issue #14): `--shard K/N` runs one share of a
+//! Monte Carlo study or a sweep, and `colro merge` joins the shares into the
+//! files the whole study would have written.
+//!
+//! A shard runs exactly the jobs of the whole study that are its share, with
+//! the same seeds and settings, so each run's results are the same bits; it
+//! writes its runs' rows (and what the study's aggregates need beyond them)
+//! and `shard.json`, which says which study it is part of. `merge` checks
+//! the shards belong together, puts the rows back in the study's order and
+//! calls the study's own aggregation, so the merged files are the study's.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context as _, Result};
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+use crate::Usage;
+
+/// The file a shard directory is recognized by.
+pub const MANIFEST: &str = "shard.json";
+
+/// `--shard K/N`: the K-th of N shares, K in 1..=N.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub k: u64,
+    pub n: u64,
+}
+
+impl Shard {
+    /// Whether job `i` of the whole study is this share's.
+    pub fn has(self, i: u64) -> bool {
+        i % self.n == self.k - 1
+    }
+
+    /// The indices of this share among `0..jobs`; a usage error if the study
+    /// has fewer jobs than shares (a share would run nothing).
+    pub fn select(self, jobs: u64) -> Result<Vec<u64>> {
+        if self.n > jobs {
+            return Err(Usage(format!(
+                "--shard {}/{}: the study has {jobs} job(s), fewer than {} shares",
+                self.k, self.n, self.n
+            ))
+            .into());
+        }
+        Ok((0..jobs).filter(|&i| self.has(i)).collect())
+    }
+}
+
+/// clap's parser for `K/N`.
+pub fn parse_shard(s: &str) -> Result<Shard, String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("`{s}` is not K/N (e.g. 2/3)"))?;
+    let num = |x: &str| -> Result<u64, String> {
+        x.trim()
+            .parse()
+            .map_err(|_| format!("`{x}` in `{s}` is not a whole number"))
+    };
+    let (k, n) = (num(k)?, num(n)?);
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("share {k} of {n}: K must be in 1..=N and N at least 1"));
+    }
+    Ok(Shard { k, n })
+}
+
+/// `shard.json`: which study a shard directory is part of. `study` is the
+/// command, `args` everything that decides the study's runs and files
+/// (equal in every shard of one study); `threads` and `wall_s` are the
+/// shard's own.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Manifest<A> {
+    pub study: String,
+    pub shard: Shard,
+    pub args: A,
+    pub threads: usize,
+    pub wall_s: f64,
+}
+
+/// Write `dir/shard.json`.
+pub fn write_manifest<A: Serialize>(dir: &Path, m: &Manifest<A>) -> Result<PathBuf> {
+    let path = dir.join(MANIFEST);
+    std::fs::write(&path, crate::json::to_string_pretty(m)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// The study a shard directory belongs to, from its manifest alone.
+#[derive(Deserialize)]
+struct Kind {
+    study: String,
+}
+
+fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
+    let path = dir.join(MANIFEST);
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        Usage(format!(
+            "{}: not a shard directory ({e}; `--shard K/N` writes it)",
+            path.display()
+        ))
+    })?;
+    Ok((path, text))
+}
+
+/// Read every shard's manifest and check they are the N shares of one
+/// study: the same study and arguments, each K of 1..=N once.
+pub fn read_all<A>(dirs: &[PathBuf]) -> Result<Vec<Manifest<A>>>
+where
+    A: for<'de> Deserialize<'de> + PartialEq,
+{
+    let mut out: Vec<Manifest<A>> = Vec::new();
+    for dir in dirs {
+        let (path, text) = read_text(dir)?;
+        let m: Manifest<A> = serde_json::from_str(&text)
+            .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
+        if let Some(first) = out.first() {
+            if m.study != first.study || m.args != first.args || m.shard.n != first.shard.n {
+                return Err(Usage(format!(
+                    "{}: shard {}/{} of a different study than {} (study, arguments or N differ)",
+                    path.display(),
+                    m.shard.k,
+                    m.shard.n,
+                    dirs[0].join(MANIFEST).display()
+                ))
+                .into());
+            }
+        }
+        if let Some(i) = out.iter().position(|o| o.shard.k == m.shard.k) {
+            return Err(Usage(format!(
+                "{}: shard {}/{} given twice (also {})",
+                path.display(),
+                m.shard.k,
+                m.shard.n,
+                dirs[i].join(MANIFEST).display()
+            ))
+            .into());
+        }
+        out.push(m);
+    }
+    let n = out[0].shard.n;
+    let missing: Vec<String> = (1..=n)
+        .filter(|k| !out.iter().any(|m| m.shard.k == *k))
+        .map(|k| format!("{k}/{n}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(Usage(format!("missing shard(s) {}", missing.join(", "))).into());
+    }
+    Ok(out)
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard directories (written by `monte-carlo --shard` or `sweep --shard`), all N of one study.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output directory: must not exist or be empty.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Don't print the table.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Print the study's summary object (with `out`) on stdout and nothing
+    /// else, as the study's own `--json` does.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `colro merge`: the study the first shard names decides which merge runs.
+pub fn merge(args: MergeArgs) -> Result<()> {
+    let (path, text) = read_text(&args.dirs[0])?;
+    let kind: Kind = serde_json::from_str(&text)
+        .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
+    let nonempty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
+    if nonempty || args.out.is_file() {
+        return Err(Usage(format!(
+            "--out {}: exists and is not empty; merge writes only into a new or empty directory",
+            args.out.display()
+        ))
+        .into());
+    }
+    match kind.study.as_str() {
+        crate::mc::STUDY => crate::mc::merge(&args),
+        crate::sweep::STUDY => crate::sweep::merge(&args),
+        other => Err(Usage(format!("{}: unknown study `{other}`", path.display())).into()),
+    }
+}
+
+/// Put `rows` (from all shards) in the study's order: `index` is a row's
+/// place among the study's `len` rows (`None`: not one of them), and every
+/// place must be filled exactly once.
+pub fn in_order<R>(
+    rows: Vec<R>,
+    len: usize,
+    index: impl Fn(&R) -> Option<usize>,
+    file: &str,
+) -> Result<Vec<R>> {
+    let mut slots: Vec<Option<R>> = (0..len).map(|_| None).collect();
+    for r in rows {
+        let i = index(&r)
+            .filter(|&i| i < len)
+            .ok_or_else(|| Usage(format!("{file}: a row that is not one of the study's")))?;
+        if slots[i].replace(r).is_some() {
+            return Err(Usage(format!("{file}: row {i} of the study is in more than one shard")).into());
+        }
+    }
+    slots
+        .into_iter()
+        .enumerate()
+        .map(|(i, s)| s.ok_or_else(|| Usage(format!("{file}: no shard has row {i} of the study")).into()))
+        .collect()
+}
+
+/// Read `file` from every shard directory, rows in shard order.
+pub fn read_rows<R: serde::de::DeserializeOwned>(dirs: &[PathBuf], file: &str) -> Result<Vec<R>> {
+    let mut out = Vec::new();
+    for d in dirs {
+        out.extend(crate::files::read_csv::<R>(&d.join(file))?);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shares_are_k_of_n_and_cover_every_job_once() {
+        assert_eq!(parse_shard("2/3"), Ok(Shard { k: 2, n: 3 }));
+        for bad in ["0/3", "4/3", "x", "1/0", "1/x", "-1/3", "1/3/2"] {
+            assert!(parse_shard(bad).is_err(), "{bad}");
+        }
+        // 7 jobs in 3 shares: 0,3,6 | 1,4 | 2,5.
+        let parts: Vec<Vec<u64>> = (1..=3)
+            .map(|k| Shard { k, n: 3 }.select(7).unwrap())
+            .collect();
+        assert_eq!(parts, [vec![0, 3, 6], vec![1, 4], vec![2, 5]]);
+        assert!(Shard { k: 1, n: 8 }.select(7).is_err());
+    }
+
+    #[test]
+    fn rows_go_back_in_order_and_gaps_or_doubles_are_refused() {
+        // Rows 10, 20, 30 are places 0, 1, 2.
+        let place = |r: &u64| (r % 10 == 0).then(|| (*r / 10) as usize - 1);
+        assert_eq!(
+            in_order(vec![30, 10, 20], 3, place, "f").unwrap(),
+            [10, 20, 30]
+        );
+        let e = in_order(vec![30, 10], 3, place, "f").unwrap_err();
+        assert!(e.to_string().contains("f: no shard has row 1 "), "{e}");
+        let e = in_order(vec![10, 10, 20, 30], 3, place, "f").unwrap_err();
+        assert!(e.to_string().contains("row 0 of the study is in more than one shard"), "{e}");
+        assert!(in_order(vec![10, 40], 3, place, "f").is_err());
+        assert!(in_order(vec![15], 3, place, "f").is_err());
+    }
+}
