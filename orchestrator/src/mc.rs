@@ -550,7 +550,11 @@ fn write_study(
     for m in Metric::ALL {
         let values: Vec<Vec<f64>> = per_solver
             .iter()
-            .map(|v| v.iter().map(|r| m.of(&r.row, st.n, st.steps, st.p)).collect())
+            .map(|v| {
+                v.iter()
+                    .map(|r| m.of(&r.row, st.n, st.steps, st.p))
+                    .collect()
+            })
             .collect();
         paired.extend(paired_tests(names, m, &values));
     }
@@ -649,7 +653,7 @@ fn write_shard(
 /// study writes them. `wall_s` is the shards' summed wall time and
 /// `threads` the most any shard used (neither decides a result).
 pub fn merge(args: &shard::MergeArgs) -> Result<()> {
-    let ms = shard::read_all::<McStudy>(&args.dirs)?;
+    let ms = shard::read_all::<McStudy>(STUDY, &args.dirs)?;
     let st = &ms[0].args;
     let k = st.solvers.len();
     let steps = st.steps as usize;
@@ -674,7 +678,12 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     let points = shard::in_order(
         shard::read_rows::<ShardStep>(&args.dirs, "shard-steps.csv")?,
         len * steps,
-        |p| Some(place(p.solver, p.run)? * steps + usize::try_from(p.k).ok().filter(|&k| k < steps)?),
+        |p| {
+            Some(
+                place(p.solver, p.run)? * steps
+                    + usize::try_from(p.k).ok().filter(|&k| k < steps)?,
+            )
+        },
         "shard-steps.csv",
     )?;
     let runs: Vec<McRun> = rows

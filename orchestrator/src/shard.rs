@@ -59,7 +59,9 @@ pub fn parse_shard(s: &str) -> Result<Shard, String> {
     };
     let (k, n) = (num(k)?, num(n)?);
     if n == 0 || k == 0 || k > n {
-        return Err(format!("share {k} of {n}: K must be in 1..=N and N at least 1"));
+        return Err(format!(
+            "share {k} of {n}: K must be in 1..=N and N at least 1"
+        ));
     }
     Ok(Shard { k, n })
 }
@@ -104,13 +106,24 @@ fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
 
 /// Read every shard's manifest and check they are the N shares of one
 /// study: the same study and arguments, each K of 1..=N once.
-pub fn read_all<A>(dirs: &[PathBuf]) -> Result<Vec<Manifest<A>>>
+pub fn read_all<A>(study: &str, dirs: &[PathBuf]) -> Result<Vec<Manifest<A>>>
 where
     A: for<'de> Deserialize<'de> + PartialEq,
 {
     let mut out: Vec<Manifest<A>> = Vec::new();
     for dir in dirs {
         let (path, text) = read_text(dir)?;
+        let kind: Kind = serde_json::from_str(&text)
+            .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
+        if kind.study != study {
+            return Err(Usage(format!(
+                "{}: a shard of a `{}` study, not of the `{study}` study in {}",
+                path.display(),
+                kind.study,
+                dirs[0].display()
+            ))
+            .into());
+        }
         let m: Manifest<A> = serde_json::from_str(&text)
             .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
         if let Some(first) = out.first() {
@@ -143,7 +156,12 @@ where
         .map(|k| format!("{k}/{n}"))
         .collect();
     if !missing.is_empty() {
-        return Err(Usage(format!("missing shard(s) {}", missing.join(", "))).into());
+        return Err(Usage(format!(
+            "missing shard(s) {} of the study in {}",
+            missing.join(", "),
+            dirs[0].display()
+        ))
+        .into());
     }
     Ok(out)
 }
@@ -200,13 +218,18 @@ pub fn in_order<R>(
             .filter(|&i| i < len)
             .ok_or_else(|| Usage(format!("{file}: a row that is not one of the study's")))?;
         if slots[i].replace(r).is_some() {
-            return Err(Usage(format!("{file}: row {i} of the study is in more than one shard")).into());
+            return Err(Usage(format!(
+                "{file}: row {i} of the study is in more than one shard"
+            ))
+            .into());
         }
     }
     slots
         .into_iter()
         .enumerate()
-        .map(|(i, s)| s.ok_or_else(|| Usage(format!("{file}: no shard has row {i} of the study")).into()))
+        .map(|(i, s)| {
+            s.ok_or_else(|| Usage(format!("{file}: no shard has row {i} of the study")).into())
+        })
         .collect()
 }
 
@@ -248,7 +271,11 @@ mod tests {
         let e = in_order(vec![30, 10], 3, place, "f").unwrap_err();
         assert!(e.to_string().contains("f: no shard has row 1 "), "{e}");
         let e = in_order(vec![10, 10, 20, 30], 3, place, "f").unwrap_err();
-        assert!(e.to_string().contains("row 0 of the study is in more than one shard"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("row 0 of the study is in more than one shard"),
+            "{e}"
+        );
         assert!(in_order(vec![10, 40], 3, place, "f").is_err());
         assert!(in_order(vec![15], 3, place, "f").is_err());
     }

@@ -552,7 +552,7 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool) -> Result<
 /// `colro merge` of sweep shards: the sweep's files, as the whole sweep
 /// writes them.
 pub fn merge(args: &shard::MergeArgs) -> Result<()> {
-    let ms = shard::read_all::<SweepStudy>(&args.dirs)?;
+    let ms = shard::read_all::<SweepStudy>(STUDY, &args.dirs)?;
     let st = &ms[0].args;
     let seeds = st.seeds as usize;
     // A row's place in the sweep's job order: each p's seeds, then each
