@@ -126,17 +126,17 @@ where
         }
         let m: Manifest<A> = serde_json::from_str(&text)
             .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
-        if let Some(first) = out.first() {
-            if m.study != first.study || m.args != first.args || m.shard.n != first.shard.n {
-                return Err(Usage(format!(
-                    "{}: shard {}/{} of a different study than {} (study, arguments or N differ)",
-                    path.display(),
-                    m.shard.k,
-                    m.shard.n,
-                    dirs[0].join(MANIFEST).display()
-                ))
-                .into());
-            }
+        if let Some(first) = out.first()
+            && (m.study != first.study || m.args != first.args || m.shard.n != first.shard.n)
+        {
+            return Err(Usage(format!(
+                "{}: shard {}/{} of a different study than {} (study, arguments or N differ)",
+                path.display(),
+                m.shard.k,
+                m.shard.n,
+                dirs[0].join(MANIFEST).display()
+            ))
+            .into());
         }
         if let Some(i) = out.iter().position(|o| o.shard.k == m.shard.k) {
             return Err(Usage(format!(
@@ -263,7 +263,7 @@ mod tests {
     #[test]
     fn rows_go_back_in_order_and_gaps_or_doubles_are_refused() {
         // Rows 10, 20, 30 are places 0, 1, 2.
-        let place = |r: &u64| (r % 10 == 0).then(|| (*r / 10) as usize - 1);
+        let place = |r: &u64| r.is_multiple_of(10).then(|| (*r / 10) as usize - 1);
         assert_eq!(
             in_order(vec![30, 10, 20], 3, place, "f").unwrap(),
             [10, 20, 30]
