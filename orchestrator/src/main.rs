@@ -75,6 +75,12 @@ Examples:
   $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 6 --set steps=20 --solvers dp --out runs/mc-dp -q
   $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 6 --set steps=20 --out runs/mc-json --json | jq .paired
   (paper III-C, Fig. 13: `--runs 100` and the file's own 100 steps)";
+const MERGE_EXAMPLES: &str = "\
+Examples:
+  $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 4 --set steps=20 --shard 1/2 --out runs/mc-1 -q
+  $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 4 --set steps=20 --shard 2/2 --out runs/mc-2 -q
+  $ colro merge runs/mc-1 runs/mc-2 --out runs/mc-all
+  (docs/cluster.md: the sharding rule and a Slurm job array)";
 const SUMMARY_EXAMPLES: &str = "\
 Examples:
   $ colro summary runs/demo
@@ -143,6 +149,7 @@ enum Command {
     MonteCarlo(mc::McArgs),
     /// Join the shard directories of a `monte-carlo` or `sweep` run with
     /// `--shard K/N` into the files the whole study writes.
+    #[command(after_help = MERGE_EXAMPLES)]
     Merge(shard::MergeArgs),
     /// Benchmarks: `bench planner` times the solvers and measures their gaps;
     /// `bench step` the step protocol over real processes.

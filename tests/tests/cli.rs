@@ -130,6 +130,7 @@ fn the_help_examples_work_from_the_project_root() {
         "run",
         "sweep",
         "monte-carlo",
+        "merge",
         "summary",
         "inspect",
         "plot",
