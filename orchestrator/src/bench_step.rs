@@ -364,14 +364,13 @@ fn critical_path(
                 *slot = Some(l);
             }
         }
-        let trace = fs::read_to_string(dir.join(format!("agent-{i}.jsonl")))?;
-        for line in trace.lines() {
-            let r: serde_json::Value = serde_json::from_str(line)?;
-            let k = r["k"].as_u64().unwrap_or(u64::MAX) as usize;
-            if let (Some(slot), Some(fused)) = (senders[i].get_mut(k), r["fused"].as_array()) {
-                *slot = fused
+        let trace = dir.join(format!("agent-{i}.jsonl"));
+        for r in crate::files::read_jsonl::<colro_core::trace::AgentRecord>(&trace)? {
+            if let Some(slot) = senders[i].get_mut(r.k as usize) {
+                *slot = r
+                    .fused
                     .iter()
-                    .filter_map(|f| f["sender"].as_u64().map(|s| s as usize))
+                    .map(|f| f.sender as usize)
                     .filter(|&s| s != i)
                     .collect();
             }
