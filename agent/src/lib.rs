@@ -1,4 +1,5 @@
-//! `agent`: one UAV as its own process — colro's step logic over iceoryx2.
+//! `agent`: one UAV as its own process — colro's step logic over the run's
+//! transport (`msgs::bus`: iceoryx2 on one host, or zenoh).
 //!
 //! Spawned by the orchestrator (`colro run`); see docs/protocol.md for the
 //! step protocol and exit codes. All math is in `colro_core::step::Agent`; this is
@@ -17,12 +18,9 @@ use clap::Parser;
 use colro_core::control::UavState;
 use colro_core::step::{Agent, neighbours};
 use colro_core::trace::{TimingRecord, to_line};
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::ipc;
-use mailbox::{Mailbox, Ports};
-use msgs::{BeaconMsg, DoneMsg, Identities, SHARE_BYTES, ShareMsg, Wake, done_kind};
+use mailbox::Mailbox;
+use msgs::bus::AgentBus;
+use msgs::{BeaconMsg, DoneMsg, SHARE_BYTES, ShareMsg, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent.
@@ -89,86 +87,14 @@ fn run(args: Args) -> Result<ExitCode> {
         Duration::from_millis(2 * proto.step_timeout_ms),
     );
 
-    let node = msgs::node(run, &msgs::agent_node_name(id))?;
-    if args.rejoin {
-        // Our old node died with its ports still registered: free them
-        // before opening ours (docs/reliability.md).
-        let cleaned = msgs::cleanup_dead_nodes(&node);
+    let opened = msgs::bus::open_agent(&settings, run, id, args.rejoin)?;
+    if let Some(cleaned) = opened.cleaned {
         tracing::info!(cleaned, "dead nodes of the run cleaned up");
     }
-    let beacon_svc = msgs::beacon_service(&node, run, n)?;
     let mut ports = Ports {
-        sense: msgs::sense_service(&node, run, n, id)?
-            .subscriber_builder()
-            .create()
-            .context("sense subscriber")?,
-        beacon: beacon_svc
-            .subscriber_builder()
-            .create()
-            .context("beacon subscriber")?,
-        inbox: msgs::share_service(&node, run, n, id)?
-            .subscriber_builder()
-            .create()
-            .context("inbox")?,
-        ids: Identities::new(&node),
+        bus: opened.bus,
+        mail: Mailbox::new(id, n, settings.m()),
     };
-    let beacon_pub = beacon_svc
-        .publisher_builder()
-        .create()
-        .context("beacon publisher")?;
-    // A publisher on a peer's inbox (docs/protocol.md, "Neighbourhoods").
-    let open_link = |j: usize| -> Result<Link> {
-        let publisher = msgs::share_service(&node, run, n, j)?
-            .publisher_builder()
-            .create()
-            .context("share publisher")?;
-        // Connect to the inbox's subscriber now, not on the first send.
-        publisher
-            .update_connections()
-            .context("share publisher connections")?;
-        Ok(Link {
-            publisher,
-            wake: None,
-        })
-    };
-    // A notifier of a peer's wake service (a share is the only message that
-    // wakes a peer). Opened for a link we request, a step ahead, or at the
-    // first share on a link a peer requested: it is half of what a link
-    // costs to open, and a pair that never links never pays it. Unlike a
-    // publisher it may be opened in the step it is first used (a share
-    // whose wake-up were lost would still be drained at the wait's end).
-    let open_wake = |j: usize| -> Result<Notifier<ipc::Service>> {
-        msgs::wake_service(&node, run, n, Wake::Agent(j))?
-            .notifier_builder()
-            .create()
-            .context("peer notifier")
-    };
-    let mut inboxes: Vec<Option<Link>> = (0..n).map(|_| None).collect();
-    // Open the inboxes of `peers` not yet open. A publisher is opened at
-    // least a step before its first share (docs/protocol.md,
-    // "Neighbourhoods"): a share sent in the step its publisher was opened
-    // was lost in debug builds (16 agents, 4 of 4 runs; 0 of 3 opened a
-    // step ahead), below anything colro can see.
-    let open_ahead = |inboxes: &mut Vec<Option<Link>>, peers: u64| -> Result<()> {
-        for j in (0..n).filter(|&j| peers >> j & 1 == 1) {
-            if inboxes[j].is_none() {
-                inboxes[j] = Some(open_link(j)?);
-            }
-        }
-        Ok(())
-    };
-    let done_pub = msgs::done_service(&node, run, n)?
-        .publisher_builder()
-        .create()
-        .context("done publisher")?;
-    let wake_sim = msgs::wake_service(&node, run, n, Wake::Sim)?
-        .notifier_builder()
-        .create()
-        .context("sim notifier")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Agent(id))?
-        .listener_builder()
-        .create()
-        .context("listener")?;
 
     let open = |name: String| -> Result<File> {
         let p = args.out.join(name);
@@ -196,34 +122,9 @@ fn run(args: Args) -> Result<ExitCode> {
         position: start.position.into(),
         velocity: start.velocity.into(),
     };
-    done_pub.send_copy(done_msg(done_kind::READY))?;
-    wake_sim.notify()?;
+    ports.bus.send_done(&done_msg(done_kind::READY))?;
 
-    let mut mail = Mailbox::new(id, n, settings.m());
-    // Block until `ready(mail)` or `timeout`; false on timeout.
-    let mut wait_for =
-        |mail: &mut Mailbox, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool| -> Result<bool> {
-            let deadline = Instant::now() + timeout;
-            loop {
-                mail.drain(&mut ports)?;
-                if ready(mail) {
-                    return Ok(true);
-                }
-                let now = Instant::now();
-                if now >= deadline {
-                    return Ok(false);
-                }
-                msgs::wait(&listener, deadline - now)?;
-            }
-        };
     let others = colro_core::low_bits(n) & !(1u64 << id);
-    // Publish our beacon of step k. It wakes nobody: it is published
-    // before our done(k − 1), so it is in every peer's queue before
-    // target-sim's measurements of step k wake them.
-    let send_beacon = |agent: &Agent, k: u64| -> Result<()> {
-        beacon_pub.send_copy(BeaconMsg::from_beacon(&agent.beacon(k)))?;
-        Ok(())
-    };
     // The step whose beacon we last published.
     let mut beacon_sent: Option<u64> = None;
 
@@ -235,7 +136,7 @@ fn run(args: Args) -> Result<ExitCode> {
     // target-sim may wait a start-up timeout for the slowest agent, in each
     // phase, from about when we started: we give it twice that.
     let startup = Duration::from_millis(proto.startup_timeout_ms);
-    if !wait_for(&mut mail, 2 * startup, &|m| {
+    if !ports.wait_for(2 * startup, &|m| {
         m.connect.is_some() || !m.senses.is_empty()
     })? {
         tracing::error!(
@@ -246,21 +147,28 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     // Peers not up at the connect phase are not waited for at step 0; one
     // that comes up later is re-admitted when its beacon arrives.
-    let mut lost: u64 = others & !mail.connect.unwrap_or(others);
+    let mut lost: u64 = others & !ports.mail.connect.unwrap_or(others);
     let mut first = true;
-    if let Some(up) = mail.connect.filter(|_| mail.senses.is_empty()) {
+    if let Some(up) = ports.mail.connect.filter(|_| ports.mail.senses.is_empty()) {
         // The inboxes of the peers we may link with at step 0 (or 1).
         let peers: Vec<_> = (0..n)
             .filter(|&j| j != id && up >> j & 1 == 1)
             .map(|j| (j, settings.uav_start(j).0))
             .collect();
-        open_ahead(&mut inboxes, neighbours(&settings, start.position, &peers))?;
-        send_beacon(&agent, 0)?;
+        ports.open_inboxes(neighbours(&settings, start.position, &peers))?;
+        // Where the transport needs it (zenoh), until a message to every
+        // peer up will reach it; a peer not reached then is waited for at
+        // step 0 like any other, under the peer timeout. Half a start-up
+        // timeout, so that our connected still reaches target-sim within
+        // the start-up timeout it allows from its connect message.
+        if !ports.bus.connect(up & others, startup / 2)? {
+            tracing::warn!("not every peer up was reachable by the end of the connect phase");
+        }
+        ports.send_beacon(&agent, 0)?;
         beacon_sent = Some(0);
-        done_pub.send_copy(done_msg(done_kind::CONNECTED))?;
-        wake_sim.notify()?;
+        ports.bus.send_done(&done_msg(done_kind::CONNECTED))?;
         // target-sim starts step 0 once the slowest agent is connected.
-        if !wait_for(&mut mail, 2 * startup, &|m| !m.senses.is_empty())? {
+        if !ports.wait_for(2 * startup, &|m| !m.senses.is_empty())? {
             tracing::error!(
                 "target-sim did not start step 0 within {:?} of the connect phase; ending",
                 2 * startup
@@ -278,16 +186,14 @@ fn run(args: Args) -> Result<ExitCode> {
         //    A restarted agent's first one may take as long as start-up:
         //    target-sim ends the step it is in before re-admitting it.
         let timeout = if first { startup } else { step_timeout };
-        if !wait_for(&mut mail, timeout, &|m| {
-            m.senses.iter().any(|s| s.0.k >= next_k)
-        })? {
+        if !ports.wait_for(timeout, &|m| m.senses.iter().any(|s| s.0.k >= next_k))? {
             tracing::error!(
                 k = next_k,
                 "target-sim sent no measurement within {timeout:?}; ending"
             );
             return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
         }
-        let sense_msg = mail.take_sense(next_k).expect("present");
+        let sense_msg = ports.mail.take_sense(next_k).expect("present");
         let sensed = msgs::host_clock_us();
         let k = sense_msg.0.k;
         if k != next_k {
@@ -305,12 +211,12 @@ fn run(args: Args) -> Result<ExitCode> {
             tracing::info!(k, "rejoined the run");
         }
         first = false;
-        mail.advance_to(k);
+        ports.mail.advance_to(k);
 
         // 2. beacons: ours out (already, unless we jumped steps or are
         //    new), every live peer's in.
         if beacon_sent != Some(k) {
-            send_beacon(&agent, k)?;
+            ports.send_beacon(&agent, k)?;
             beacon_sent = Some(k);
         }
         let want = |m: &Mailbox| {
@@ -318,8 +224,8 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|&j| j != id && lost >> j & 1 == 0)
                 .all(|j| m.has_beacon(k, j))
         };
-        wait_for(&mut mail, peer_timeout, &want)?;
-        let beacons = mail.take_beacons(k);
+        ports.wait_for(peer_timeout, &want)?;
+        let beacons = ports.mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
             tracing::warn!(
@@ -335,15 +241,7 @@ fn run(args: Args) -> Result<ExitCode> {
         let wire = ShareMsg::from_share(&share);
         let shared = msgs::host_clock_us();
         for j in to.into_iter().filter(|&j| j != id) {
-            if inboxes[j].is_none() {
-                inboxes[j] = Some(open_link(j)?);
-            }
-            let link = inboxes[j].as_mut().expect("opened");
-            link.publisher.send_copy(wire)?;
-            if link.wake.is_none() {
-                link.wake = Some(open_wake(j)?);
-            }
-            link.wake.as_ref().expect("opened").notify()?;
+            ports.bus.send_share(j, &wire)?;
         }
 
         // 4. the measurements we are owed, then fuse.
@@ -353,12 +251,12 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|j| expected >> j & 1 == 1)
                 .all(|j| m.has_share(k, j))
         };
-        wait_for(&mut mail, peer_timeout, &got)?;
+        ports.wait_for(peer_timeout, &got)?;
         let shares_in = msgs::host_clock_us();
-        for r in mail.rejected.drain(..) {
+        for r in ports.mail.rejected.drain(..) {
             agent.reject(r);
         }
-        agent.fuse(&mail.take_shares(k));
+        agent.fuse(&ports.mail.take_shares(k));
 
         // 5–6. plan (timed), fly, record, report.
         let t0 = Instant::now();
@@ -377,13 +275,12 @@ fn run(args: Args) -> Result<ExitCode> {
         //    first, so that a peer's share of k+1 (sent once it has this
         //    beacon) is taken.
         if next_k < steps {
-            mail.advance_to(next_k);
-            send_beacon(&agent, next_k)?;
+            ports.mail.advance_to(next_k);
+            ports.send_beacon(&agent, next_k)?;
             beacon_sent = Some(next_k);
         }
         let done_at = msgs::host_clock_us();
-        done_pub.send_copy(DoneMsg::from_done(&done))?;
-        wake_sim.notify()?;
+        ports.bus.send_done(&DoneMsg::from_done(&done))?;
         // Off the critical path: the inboxes of the next step's possible
         // links, then the trace.
         let peers: Vec<_> = beacons
@@ -392,20 +289,13 @@ fn run(args: Args) -> Result<ExitCode> {
             .filter(|b| b.sender as usize != id)
             .map(|b| (b.sender as usize, b.position))
             .collect();
-        open_ahead(
-            &mut inboxes,
-            neighbours(&settings, agent.state().position, &peers),
-        )?;
-        // And the notifiers of the links we asked for at k+1; those a
-        // peer asks for are opened at their first share.
+        ports.open_inboxes(neighbours(&settings, agent.state().position, &peers))?;
+        // And the means to wake the peers of the links we asked for at
+        // k+1 (iceoryx2's notifiers); those a peer asks for are opened at
+        // their first share.
         let asked = agent.beacon(next_k).requests;
-        for (j, link) in inboxes.iter_mut().enumerate() {
-            if let Some(link) = link
-                && asked >> j & 1 == 1
-                && link.wake.is_none()
-            {
-                link.wake = Some(open_wake(j)?);
-            }
+        for j in (0..n).filter(|&j| asked >> j & 1 == 1) {
+            ports.bus.open_wake(j)?;
         }
         write_line(&mut trace, &to_line(&record))?;
         let marks = TimingRecord {
@@ -420,11 +310,49 @@ fn run(args: Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// What an agent holds to reach one peer's inbox.
-struct Link {
-    publisher: Publisher<ipc::Service, ShareMsg, ()>,
-    /// Opened at the first share: see `open_wake`.
-    wake: Option<Notifier<ipc::Service>>,
+/// An agent's endpoints (over whichever transport the launch file names)
+/// and what they delivered and it has not used yet.
+struct Ports {
+    bus: Box<dyn AgentBus>,
+    mail: Mailbox,
+}
+
+impl Ports {
+    /// Block until `ready(mail)` or `timeout`; false on timeout. Drains
+    /// after every wake-up (they coalesce) and never spins.
+    fn wait_for(&mut self, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool) -> Result<bool> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let mail = &mut self.mail;
+            self.bus.drain(&mut |r| mail.admit(r))?;
+            if ready(&self.mail) {
+                return Ok(true);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(false);
+            }
+            self.bus.wait(deadline - now)?;
+        }
+    }
+
+    /// Publish our beacon of step k. It wakes nobody: it is published
+    /// before our done(k − 1), so it is in every peer's queue before
+    /// target-sim's measurements of step k wake them.
+    fn send_beacon(&mut self, agent: &Agent, k: u64) -> Result<()> {
+        self.bus
+            .send_beacon(&BeaconMsg::from_beacon(&agent.beacon(k)))?;
+        Ok(())
+    }
+
+    /// Open the inboxes of `peers` (bit j) not yet open, a step before
+    /// their first share (docs/protocol.md, "Neighbourhoods").
+    fn open_inboxes(&mut self, peers: u64) -> Result<()> {
+        for j in (0..64).filter(|&j| peers >> j & 1 == 1) {
+            self.bus.open_inbox(j)?;
+        }
+        Ok(())
+    }
 }
 
 fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {

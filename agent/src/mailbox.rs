@@ -3,9 +3,11 @@
 //!
 //! Every subscriber is drained into the mailbox after each wake-up. A message
 //! is dropped and counted (and so never fused) when:
-//! * its payload does not decode (`malformed`);
+//! * its payload does not decode (`malformed`: a bad count or kind, or
+//!   over zenoh bytes that are not the layout of `msgs::wire`);
 //! * its publisher is not the agent it claims to be (`spoofed`): the
-//!   iceoryx2 node that published it must be `agent-<sender>`;
+//!   iceoryx2 node that published it must be `agent-<sender>`, the zenoh
+//!   key's last segment `<sender>` (`msgs::bus::Received`);
 //! * a share is not for the step being processed (`wrong_step`), or is a
 //!   second one from its sender (`duplicate`), or its content cannot be
 //!   fused (`non_finite`, `bad_covariance`, `unknown_target`) — so the inbox
@@ -15,31 +17,23 @@
 //! Whether the sender has an active link is judged by
 //! `colro_core::step::Agent::fuse`, which checks everything again.
 
-use anyhow::Result;
 use colro_core::linalg::Vec2;
 use colro_core::step::{Beacon, Sense, Share, check_content};
 use colro_core::trace::Reason;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use msgs::{BeaconMsg, Identities, SenseMsg, ShareMsg, WireError};
-
-/// What the mailbox reads from shared memory: the three subscribers, and
-/// who their publishers are.
-pub struct Ports {
-    pub sense: Subscriber<ipc::Service, SenseMsg, ()>,
-    pub beacon: Subscriber<ipc::Service, BeaconMsg, ()>,
-    pub inbox: Subscriber<ipc::Service, ShareMsg, ()>,
-    pub ids: Identities,
-}
+use msgs::WireError;
+use msgs::bus::Received;
+#[cfg(test)]
+use msgs::{SenseMsg, ShareMsg};
 
 /// What target-sim tells an agent at a step: the fixes, and the position
 /// and velocity it knows for the agent.
 pub type SenseMail = (Sense, Vec2, Vec2);
 
-/// The messages received and not yet used. It knows nothing of iceoryx2:
-/// [`Mailbox::drain`] receives, resolves each publisher and hands it to an
-/// `admit_*` method, which decides alone (and so is testable without
-/// shared memory).
+/// The messages received and not yet used. It knows nothing of the
+/// transport: the bus (`msgs::bus::AgentBus::drain`) receives and
+/// authenticates each publisher, and [`Mailbox::admit`] hands the message
+/// to an `admit_*` method, which decides alone (and so is testable without
+/// any transport).
 pub struct Mailbox {
     id: u32,
     n: usize,
@@ -81,28 +75,36 @@ impl Mailbox {
         k >= self.window_lo
     }
 
-    /// Receive everything waiting on the ports and admit or reject each.
-    pub fn drain(&mut self, ports: &mut Ports) -> Result<()> {
-        while let Some(s) = ports.sense.receive()? {
-            let from_target_sim = ports.ids.is_target_sim(msgs::publisher_node(&s));
-            if s.kind == msgs::sense_kind::CONNECT {
+    /// Admit or reject one received message (from `AgentBus::drain`).
+    pub fn admit(&mut self, r: Received) {
+        match r {
+            Received::Sense {
+                from_target_sim,
+                msg: Ok(s),
+            } if s.kind == msgs::sense_kind::CONNECT => {
                 self.admit_connect(from_target_sim, s.peers);
-                continue;
             }
-            let sense = s
-                .to_sense()
-                .map(|x| (x, Vec2::from(s.position), Vec2::from(s.velocity)));
-            self.admit_sense(from_target_sim, sense);
+            Received::Sense {
+                from_target_sim,
+                msg,
+            } => {
+                let sense = msg.and_then(|s| {
+                    s.to_sense()
+                        .map(|x| (x, Vec2::from(s.position), Vec2::from(s.velocity)))
+                });
+                self.admit_sense(from_target_sim, sense);
+            }
+            Received::Beacon {
+                publisher,
+                msg: Ok(b),
+            } => self.admit_beacon(publisher, b.to_beacon()),
+            // Bytes that are no beacon (zenoh: a bad layout): whoever sent
+            // them, nothing of them can be used.
+            Received::Beacon { msg: Err(_), .. } => self.rejected.push(Reason::Malformed),
+            Received::Share { publisher, msg } => {
+                self.admit_share(publisher, msg.and_then(|s| s.to_share()));
+            }
         }
-        while let Some(b) = ports.beacon.receive()? {
-            let publisher = ports.ids.agent_of(msgs::publisher_node(&b));
-            self.admit_beacon(publisher, b.to_beacon());
-        }
-        while let Some(s) = ports.inbox.receive()? {
-            let publisher = ports.ids.agent_of(msgs::publisher_node(&s));
-            self.admit_share(publisher, s.to_share());
-        }
-        Ok(())
     }
 
     /// A measurement message; `from_target_sim`: whether its publisher is

@@ -177,6 +177,12 @@ pub struct Launch {
     pub filter: FilterCfg,
     pub clustering: ClusteringCfg,
     pub protocol: ProtocolCfg,
+    pub network: crate::network::NetworkCfg,
+    /// The wire between the processes, and zenoh's endpoints
+    /// (crate::transport, docs/protocol.md "Transports").
+    pub transport: crate::transport::Transport,
+    #[serde(skip_serializing_if = "crate::transport::ZenohCfg::is_default")]
+    pub zenoh: crate::transport::ZenohCfg,
     pub targets: Vec<TargetCfg>,
     pub uavs: Vec<UavStartCfg>,
 }
@@ -198,6 +204,9 @@ impl Default for Launch {
             filter: FilterCfg::default(),
             clustering: ClusteringCfg::default(),
             protocol: ProtocolCfg::default(),
+            network: Default::default(),
+            transport: Default::default(),
+            zenoh: Default::default(),
             targets: Vec::new(),
             uavs: Vec::new(),
         }
@@ -498,6 +507,8 @@ pub struct Settings {
     pub launch: Launch,
     pub motion: Motion,
     pub sensor: SensorModel,
+    pub network: crate::network::Network,
+    pub transport: crate::transport::TransportSettings,
 }
 
 impl Settings {
@@ -925,10 +936,14 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         max_range: l.sensor.max_range,
         fusion_r: l.sensor.fusion_r,
     };
+    let network = crate::network::Network::from_cfg(file, &l.network, n, l.dt)?;
+    let transport = crate::transport::validate(file, l.transport, &l.zenoh, n)?;
     Ok(Settings {
         launch,
         motion,
         sensor,
+        network,
+        transport,
     })
 }
 

@@ -20,7 +20,7 @@
 //! `controller.safety`), which keeps every pair at d_safe or more; the UAV
 //! flies the filtered velocity, in a straight line over the step.
 
-use crate::config::{ControllerCfg, Safety, UavCfg};
+use crate::config::{ControllerCfg, MAX_AGENTS, Safety, UavCfg};
 use crate::linalg::Vec2;
 use crate::safety;
 
@@ -89,48 +89,78 @@ pub fn acceleration(
     centroid_velocity: Vec2,
     linked: impl Fn(usize) -> bool,
 ) -> Vec2 {
-    let me = swarm[i];
-    let mut a =
-        f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity);
-    // Beyond both the spread and the collision distance an unlinked peer
-    // exerts no force (both terms are exactly zero there), so it is skipped
-    // before the square root: in a large swarm most pairs are that far
-    // apart, and this loop is most of a planner's roll-out at n = 64. The
-    // margin keeps the skip strictly inside the zero region despite
-    // rounding, so the result is the same as the full sum.
-    let reach = f.spread_distance.max(2.0 * f.d_safe) * (1.0 + 1e-9);
-    let reach2 = reach * reach;
-    for (j, other) in swarm.iter().enumerate() {
-        if j == i {
-            continue;
-        }
-        let d = other.position - me.position;
-        let is_linked = linked(j);
-        if !is_linked && d.norm_squared() > reach2 {
-            continue;
-        }
-        let dist = d.norm();
-        let dir = if dist > 1e-3 {
-            d / dist
-        } else {
-            // Coincident: a fixed direction by id order, opposite for the pair.
-            let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
-            let u = Vec2::new(ang.cos(), ang.sin());
-            if i < j { u } else { -u }
-        };
-        if is_linked {
-            a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
-        } else if f.spread_distance > 0.0 {
-            a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
-        }
-        if f.d_safe > 0.0 {
-            let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
-            if r > 0.0 {
-                a -= f.k_collision * r.min(1e3) * dir;
-            }
+    let mut a = attraction(f, swarm[i], centroid, centroid_velocity);
+    for j in 0..swarm.len() {
+        if j != i {
+            add_pair_term(&mut a, f, swarm, i, j, linked(j));
         }
     }
     clamp_norm(a, f.a_max)
+}
+
+/// [`acceleration`] visiting only the peers in `near` (a superset of those
+/// within [`Field::reach`], from [`crate::near::within`]) and in `links`
+/// (bit j: G(i, j) = 1), in increasing order: every other peer's term is
+/// exactly zero, so the sum is bit for bit [`acceleration`]'s.
+fn acceleration_near(
+    f: &Field,
+    swarm: &[UavState],
+    i: usize,
+    centroid: Vec2,
+    centroid_velocity: Vec2,
+    links: u64,
+    near: u64,
+) -> Vec2 {
+    let mut a = attraction(f, swarm[i], centroid, centroid_velocity);
+    for j in crate::near::bits((near | links) & !(1 << i)) {
+        add_pair_term(&mut a, f, swarm, i, j, links >> j & 1 == 1);
+    }
+    clamp_norm(a, f.a_max)
+}
+
+fn attraction(f: &Field, me: UavState, centroid: Vec2, centroid_velocity: Vec2) -> Vec2 {
+    f.k_centroid * (centroid - me.position) + f.k_velocity * (centroid_velocity - me.velocity)
+}
+
+impl Field {
+    /// The range beyond which an unlinked peer exerts no force: both the
+    /// spread and the collision terms are exactly zero there. The margin
+    /// keeps it strictly inside the zero region despite rounding.
+    fn reach(&self) -> f64 {
+        self.spread_distance.max(2.0 * self.d_safe) * (1.0 + 1e-9)
+    }
+}
+
+/// Add peer j's term to UAV i's command `a` (nothing for an unlinked peer
+/// beyond [`Field::reach`], skipped before the square root: in a large
+/// swarm most pairs are that far apart). Added term by term into `a`, in
+/// this order, so that both loops round alike.
+fn add_pair_term(a: &mut Vec2, f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) {
+    let d = swarm[j].position - swarm[i].position;
+    let reach = f.reach();
+    if !is_linked && d.norm_squared() > reach * reach {
+        return;
+    }
+    let dist = d.norm();
+    let dir = if dist > 1e-3 {
+        d / dist
+    } else {
+        // Coincident: a fixed direction by id order, opposite for the pair.
+        let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
+        let u = Vec2::new(ang.cos(), ang.sin());
+        if i < j { u } else { -u }
+    };
+    if is_linked {
+        *a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
+    } else if f.spread_distance > 0.0 {
+        *a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
+    }
+    if f.d_safe > 0.0 {
+        let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
+        if r > 0.0 {
+            *a -= f.k_collision * r.min(1e3) * dir;
+        }
+    }
 }
 
 /// Integrate one UAV over `dt` under command `a` (no safety layer).
@@ -218,36 +248,43 @@ pub fn step_one(
 }
 
 /// One synchronous step of the whole swarm, every UAV flying the same law
-/// toward the same centroid (the planner's prediction). `linked(i, j)` is the
-/// planned graph. Writes into `out` (no allocation).
+/// toward the same centroid (the planner's prediction). `links(i)` is UAV
+/// i's row of the planned graph (bit j: G(i, j) = 1; symmetric). Writes
+/// into `out` (no allocation).
 pub fn step_swarm(
     f: &Field,
     swarm: &[UavState],
     centroid: Vec2,
     centroid_velocity: Vec2,
-    linked: impl Fn(usize, usize) -> bool,
+    links: impl Fn(usize) -> u64,
     dt: f64,
     out: &mut [UavState],
 ) {
-    step_swarm_each(f, swarm, |_| (centroid, centroid_velocity), linked, dt, out);
+    step_swarm_each(f, swarm, |_| (centroid, centroid_velocity), links, dt, out);
 }
 
 /// [`step_swarm`] with a centroid and centroid velocity per UAV
 /// (`centroid(i)`): several targets, where each peer flies toward the
 /// centroid of its own cluster. The safety layer's shared part is computed
-/// once for the step, as every UAV would compute it.
+/// once for the step, as every UAV would compute it. Each UAV's field sums
+/// over its candidates from [`crate::near::within`] only: the same sum as
+/// [`acceleration`]'s over every peer.
 pub fn step_swarm_each(
     f: &Field,
     swarm: &[UavState],
     centroid: impl Fn(usize) -> (Vec2, Vec2),
-    linked: impl Fn(usize, usize) -> bool,
+    links: impl Fn(usize) -> u64,
     dt: f64,
     out: &mut [UavState],
 ) {
+    let n = swarm.len();
+    let mut near = [0u64; MAX_AGENTS];
+    crate::near::within(|j| swarm[j].position, n, f.reach(), &mut near);
     let mut each = |shared: Option<&safety::Shared>| {
-        for (i, o) in out.iter_mut().enumerate().take(swarm.len()) {
+        for (i, o) in out.iter_mut().enumerate().take(n) {
             let (c, v) = centroid(i);
-            let want = desired(f, swarm, i, c, v, |j| linked(i, j), dt);
+            let a = acceleration_near(f, swarm, i, c, v, links(i), near[i]);
+            let want = clamp_norm(swarm[i].velocity + a * dt, f.v_max);
             let velocity = match shared {
                 None => want,
                 Some(s) => s.filter(&f.limits(dt), i, swarm[i].velocity, want).0,
@@ -309,6 +346,49 @@ mod tests {
     }
 
     #[test]
+    fn the_swarm_step_over_candidates_is_bit_for_bit_the_sum_over_every_peer() {
+        // The reference: each UAV's command summed over every peer
+        // (`acceleration`), then integrated as `integrate` does. Random
+        // swarms from 2 to 64 UAVs, dense to sparse, random symmetric links:
+        // a pair the grid of `near::within` missed would change a sum.
+        use crate::rng::{stream, uniform01};
+        let f = Field {
+            safety: Safety::Off,
+            ..field()
+        };
+        let mut rng = stream(3, "control-test", 0);
+        for trial in 0..100 {
+            let n = 2 + trial % 63;
+            let side = 30.0 + 3000.0 * uniform01(&mut rng).powi(2);
+            let swarm: Vec<UavState> = (0..n)
+                .map(|_| UavState {
+                    position: Vec2::new(side * uniform01(&mut rng), side * uniform01(&mut rng)),
+                    velocity: Vec2::new(uniform01(&mut rng) - 0.5, uniform01(&mut rng) - 0.5)
+                        * 30.0,
+                })
+                .collect();
+            let mut rows = vec![0u64; n];
+            for a in 0..n {
+                for b in a + 1..n {
+                    if uniform01(&mut rng) < 0.1 {
+                        rows[a] |= 1 << b;
+                        rows[b] |= 1 << a;
+                    }
+                }
+            }
+            let c = Vec2::new(side / 2.0, side / 3.0);
+            let v = Vec2::new(5.0, -2.0);
+            let mut got = swarm.clone();
+            step_swarm(&f, &swarm, c, v, |i| rows[i], 1.0, &mut got);
+            for i in 0..n {
+                let a = acceleration(&f, &swarm, i, c, v, |j| rows[i] >> j & 1 == 1);
+                let want = integrate(&f, swarm[i], a, 1.0);
+                assert_eq!(got[i], want, "trial {trial}, UAV {i} of {n}");
+            }
+        }
+    }
+
+    #[test]
     fn collision_field_keeps_uavs_apart() {
         // Three UAVs sent to one point settle no closer than d_safe.
         let f = field();
@@ -320,7 +400,7 @@ mod tests {
                 &swarm,
                 Vec2::new(100.0, 100.0),
                 Vec2::zeros(),
-                |_, _| false,
+                |_| 0,
                 1.0,
                 &mut next,
             );

@@ -17,12 +17,15 @@ pub mod linalg;
 pub mod metrics;
 pub mod model;
 pub mod nbo;
+pub mod near;
+pub mod network;
 pub mod planner;
 pub mod rng;
 pub mod safety;
 pub mod sensor;
 pub mod step;
 pub mod trace;
+pub mod transport;
 
 /// Bits `0..n` of a u64: the swarm as a set of agents (every bitmask over
 /// agents in colro has bit j for agent j; n ≤ 64).

@@ -57,6 +57,12 @@ pub struct AgentStats {
     pub links_granted: u64,
     pub rejected: u64,
     pub missed: u64,
+    /// Shares to this UAV (to any, in the totals) the link model lost, and
+    /// those it made late (docs/model.md, "Link impairments").
+    #[serde(default)]
+    pub shares_lost: u64,
+    #[serde(default)]
+    pub shares_late: u64,
     pub planner: PlannerStats,
 }
 
@@ -74,6 +80,12 @@ pub struct Totals {
     pub links_granted: u64,
     pub rejected: u64,
     pub missed: u64,
+    /// Shares to this UAV (to any, in the totals) the link model lost, and
+    /// those it made late (docs/model.md, "Link impairments").
+    #[serde(default)]
+    pub shares_lost: u64,
+    #[serde(default)]
+    pub shares_late: u64,
     pub planner: PlannerStats,
     /// The smallest distance between two UAVs over the run, continuous:
     /// inside each step as well as at its instants (null with one UAV).
@@ -419,6 +431,7 @@ pub fn summarize(
     let (mut sq, mut err, mut cnt, mut tr) = (0.0, 0.0, 0u64, 0.0);
     let (mut active_sum, mut msgs, mut energy, mut rej, mut missed) = (0u64, 0u64, 0.0, 0u64, 0u64);
     let (mut requests_sum, mut granted_sum) = (0u64, 0u64);
+    let (mut lost_sum, mut late_sum) = (0u64, 0u64);
     let mut lost: Vec<u32> = failed.to_vec();
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
@@ -452,6 +465,10 @@ pub fn summarize(
         };
         let r_total: u64 = recs.iter().map(|r| r.rejected.total).sum();
         let m_total: u64 = recs.iter().map(|r| r.missed.len() as u64).sum();
+        let s_lost: u64 = recs.iter().map(|r| r.shares_lost.len() as u64).sum();
+        let s_late: u64 = recs.iter().map(|r| r.shares_late.len() as u64).sum();
+        lost_sum += s_lost;
+        late_sum += s_late;
         msgs += sent;
         energy += used;
         rej += r_total;
@@ -487,6 +504,8 @@ pub fn summarize(
             links_granted: granted,
             rejected: r_total,
             missed: m_total,
+            shares_lost: s_lost,
+            shares_late: s_late,
             planner: planner_stats(
                 solver,
                 timing_us.get(i).map(|v| v.as_slice()).unwrap_or(&[]),
@@ -530,6 +549,8 @@ pub fn summarize(
             links_granted: granted_sum,
             rejected: rej,
             missed,
+            shares_lost: lost_sum,
+            shares_late: late_sum,
             planner: planner_stats(solver, &all_us, &all_recs),
             min_separation_m: sep.min,
             separation_violations: sep.violations,

@@ -216,20 +216,55 @@ impl Problem {
         let (mut cur, mut next) = (&mut a[..n], &mut b[..n]);
         cur.copy_from_slice(&self.swarm);
         let me = self.me;
+        // A peer's announced centroid moves on with its velocity; two peers
+        // are linked as their announced requests say (the same all along
+        // the horizon: one row per peer, computed once).
+        let mut peer_links = [0u64; MAX_AGENTS];
+        if !self.peer_plans.is_empty() {
+            let plan_of = |u: usize| {
+                self.peer_plans
+                    .get(u)
+                    .copied()
+                    .flatten()
+                    .filter(|_| u != me)
+            };
+            let planned = (0..n)
+                .filter(|&u| plan_of(u).is_some())
+                .fold(0u64, |m, u| m | 1 << u);
+            // asked_by[a] bit b: peer b requested a.
+            let mut asked_by = [0u64; MAX_AGENTS];
+            for b in crate::near::bits(planned) {
+                let req = plan_of(b).map_or(0, |p| p.requests) & planned;
+                for a in crate::near::bits(req) {
+                    asked_by[a] |= 1 << b;
+                }
+            }
+            for a in crate::near::bits(planned) {
+                let req = plan_of(a).map_or(0, |p| p.requests) & planned;
+                peer_links[a] = if self.peer_link_either {
+                    req | asked_by[a]
+                } else {
+                    req & asked_by[a]
+                };
+            }
+        }
         for t in 0..self.horizon {
             r.centroid[t] += plan.offsets[t];
             let links = plan.links[t] & self.available;
             // Only i's links are planned; the peers' other links are unknown
-            // and taken as off.
-            let linked = |a: usize, b: usize| {
-                (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
+            // and taken as off (unless announced, above).
+            let row = |a: usize| {
+                peer_links[a]
+                    | if a == me {
+                        links
+                    } else {
+                        (links >> a & 1) << me
+                    }
             };
             let (c, v) = (r.centroid[t], r.centroid_velocity[t]);
             if self.peer_plans.is_empty() {
-                control::step_swarm(&self.field, cur, c, v, linked, self.dt, next);
+                control::step_swarm(&self.field, cur, c, v, row, self.dt, next);
             } else {
-                // A peer's announced centroid moves on with its velocity;
-                // two peers are linked as their announced requests say.
                 let ahead = (t + 1) as f64 * self.dt;
                 let plans = &self.peer_plans;
                 let plan_of = |u: usize| plans.get(u).copied().flatten().filter(|_| u != me);
@@ -237,19 +272,7 @@ impl Problem {
                     Some(p) => (p.centroid + p.velocity * ahead, p.velocity),
                     None => (c, v),
                 };
-                let either = self.peer_link_either;
-                let linked = |a: usize, b: usize| {
-                    linked(a, b)
-                        || match (plan_of(a), plan_of(b)) {
-                            (Some(pa), Some(pb)) => {
-                                let (ab, ba) =
-                                    (pa.requests >> b & 1 == 1, pb.requests >> a & 1 == 1);
-                                if either { ab || ba } else { ab && ba }
-                            }
-                            _ => false,
-                        }
-                };
-                control::step_swarm_each(&self.field, cur, centroid, linked, self.dt, next);
+                control::step_swarm_each(&self.field, cur, centroid, row, self.dt, next);
             }
             std::mem::swap(&mut cur, &mut next);
             for (p, u) in r.positions[t].iter_mut().zip(cur.iter()) {

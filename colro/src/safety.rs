@@ -176,6 +176,8 @@ pub struct Shared {
     dev: Vec<f64>,
     /// The CSR fill cursor (scratch).
     fill: Vec<usize>,
+    /// Each UAV's candidate neighbours, `near::within` (scratch).
+    near: Vec<u64>,
     inside: Vec<u64>,
     silent: u64,
     /// The pairs' largest excess at w when the rounds ran out (m/s).
@@ -210,9 +212,18 @@ impl Shared {
         self.dev.clear();
         self.dev
             .extend((0..n).map(|i| (velocities(i) - mean).norm()));
+        // Both tests below skip a pair beyond min(reach, the largest
+        // `near`): only the pairs `near::within` finds inside that range
+        // are visited, in the same order, so the pairs found are the same.
+        let dev_max = self.dev.iter().copied().fold(0.0, f64::max);
+        let near_max = l.d_safe + MARGIN + bound(2.0 * dev_max + 2.0 * a_step);
+        self.near.clear();
+        self.near.resize(n, 0);
+        crate::near::within(&positions, n, reach2.sqrt().min(near_max), &mut self.near);
         for a in 0..n {
             let (pa, va) = (positions(a), velocities(a));
-            for b in a + 1..n {
+            let later = self.near[a] & !crate::low_bits(a + 1);
+            for b in crate::near::bits(later) {
                 let d = positions(b) - pa;
                 let r2 = d.norm_squared();
                 if r2 > reach2 {
@@ -533,6 +544,58 @@ mod tests {
 
     const A: f64 = 6.0; // a_max 6 m/s² · dt 1 s
     const V: f64 = 35.0;
+
+    #[test]
+    fn prepare_finds_exactly_the_pairs_that_can_bind_in_lexicographic_order() {
+        // The reference, from the definition and no shortcut: a pair a < b
+        // within `reach` is kept when its excess at the current velocities,
+        // n·(v_a − v_b) − c_max(gap), exceeds −2A (each end can change its
+        // speed along n by at most A). Random swarms, dense to sparse, with
+        // velocities from a common one plus a spread: the grid's candidates
+        // and the deviation bound must lose none and add none.
+        use crate::rng::{stream, uniform01};
+        let l = Limits {
+            d_safe: 20.0,
+            v_max: V,
+            a_max: A,
+            dt: 1.0,
+        };
+        let mut rng = stream(5, "safety-test", 0);
+        let mut shared = Shared::default();
+        for trial in 0..120 {
+            let n = 2 + trial % 63;
+            let side = 100.0 + 3000.0 * uniform01(&mut rng).powi(2);
+            let spread = 20.0 * uniform01(&mut rng);
+            let common = Vec2::new(10.0, 4.0);
+            let p: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(side * uniform01(&mut rng), side * uniform01(&mut rng)))
+                .collect();
+            let v: Vec<Vec2> = (0..n)
+                .map(|_| {
+                    common
+                        + Vec2::new(uniform01(&mut rng) - 0.5, uniform01(&mut rng) - 0.5) * spread
+                })
+                .collect();
+            shared.prepare(&l, |j| p[j], |j| v[j], n, 0);
+            let got: Vec<(usize, usize)> = shared.pairs.iter().map(|q| (q.a, q.b)).collect();
+            let mut want = Vec::new();
+            for a in 0..n {
+                for b in a + 1..n {
+                    let d = p[b] - p[a];
+                    let r = d.norm();
+                    if r > reach(&l) {
+                        continue;
+                    }
+                    let gap = r - l.d_safe - MARGIN;
+                    let excess = (d / r).dot(&(v[a] - v[b])) - allowed_closing(gap, A, 1.0);
+                    if excess > -2.0 * A {
+                        want.push((a, b));
+                    }
+                }
+            }
+            assert_eq!(got, want, "trial {trial}: {n} UAVs over {side:.0} m");
+        }
+    }
 
     #[test]
     fn braking_distance_by_hand() {

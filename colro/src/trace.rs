@@ -60,7 +60,8 @@ pub struct Rejected {
     pub bad_covariance: u64,
     /// A step other than the current one (late, early or replayed).
     pub wrong_step: u64,
-    /// A sender that has no active link to us, is unknown, or is ourselves.
+    /// A sender that has no active link to us, is unknown, or is ourselves
+    /// (or whose share the link model lost or made late this step).
     pub unexpected_sender: u64,
     /// A second message from the same sender for the same step.
     pub duplicate: u64,
@@ -120,7 +121,16 @@ pub struct AgentRecord {
     pub peers_lost: Vec<u32>,
     /// Peers that owed a measurement this step and did not deliver it.
     pub missed: Vec<u32>,
-    /// Measurement messages sent and received (accepted) this step.
+    /// Peers whose share to this UAV the link model lost this step, and
+    /// those whose share came after the fusion deadline (docs/model.md,
+    /// "Link impairments"); neither is fused nor counted as missed. Absent
+    /// when empty, so unimpaired traces keep their bytes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shares_lost: Vec<u32>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shares_late: Vec<u32>,
+    /// Measurement messages sent (transmitted and paid for, lost or not)
+    /// and received (accepted) this step.
     pub sent: u64,
     pub received: u64,
     pub bytes_sent: u64,

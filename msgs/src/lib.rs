@@ -20,6 +20,12 @@
 //! Each process has one listener (`wake/…`) and blocks on it; a sender
 //! publishes, then notifies the receiver's wake service.
 
+pub mod bus;
+pub mod ipc_bus;
+pub mod wire;
+#[cfg(feature = "zenoh")]
+pub mod zenoh_bus;
+
 use core::time::Duration;
 
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS};
@@ -155,6 +161,14 @@ pub enum WireError {
     Count(u32),
     #[error("kind {0} is not one of the message's kinds")]
     Kind(u32),
+    #[error("{got} bytes where the layout has {expected}")]
+    Length { expected: usize, got: usize },
+    #[error("not a colro message (bad magic)")]
+    Magic,
+    #[error("layout version {0}, not this build's")]
+    Version(u16),
+    #[error("payload tag {0} is not this message's")]
+    Tag(u16),
 }
 
 impl SenseMsg {
@@ -394,9 +408,13 @@ pub enum BusError {
     RunId(String),
     #[error("{what}: {detail}")]
     Ipc { what: String, detail: String },
+    #[error("this build has no zenoh transport: rebuild with `--features zenoh`")]
+    NoZenoh,
 }
 
-fn ipc<E: core::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusError {
+pub(crate) fn ipc_error<E: core::fmt::Debug>(
+    what: impl Into<String>,
+) -> impl FnOnce(E) -> BusError {
     let what = what.into();
     move |e| BusError::Ipc {
         what,
@@ -427,7 +445,8 @@ pub fn prefix(run: &str) -> String {
 fn run_config(run: &str) -> Result<Config, BusError> {
     check_run_id(run)?;
     let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix(run).as_bytes()).map_err(ipc("iceoryx2 prefix"))?;
+    config.global.prefix =
+        FileName::new(prefix(run).as_bytes()).map_err(ipc_error("iceoryx2 prefix"))?;
     // No dead-node scans on every open, node creation and node drop: a scan
     // checks the liveness of every node attached to the service, so n
     // agents opening n inboxes cost O(n³) checks (64 agents: most of a
@@ -455,7 +474,7 @@ pub fn nodes_of(run: &str) -> Result<(usize, usize), BusError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(ipc("listing iceoryx2 nodes"))?;
+    .map_err(ipc_error("listing iceoryx2 nodes"))?;
     Ok((alive, dead))
 }
 
@@ -469,19 +488,19 @@ pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
 /// The node of one process of run `run` (its own iceoryx2 prefix).
 pub fn node(run: &str, name: &str) -> Result<Node<ipc::Service>, BusError> {
     let config = run_config(run)?;
-    let node_name = NodeName::new(name).map_err(ipc("node name"))?;
+    let node_name = NodeName::new(name).map_err(ipc_error("node name"))?;
     NodeBuilder::new()
         .name(&node_name)
         .config(&config)
         // Our processes handle SIGINT/SIGTERM themselves (they end the run).
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(ipc("iceoryx2 node"))
+        .map_err(ipc_error("iceoryx2 node"))
 }
 
 fn name(run: &str, suffix: &str) -> Result<ServiceName, BusError> {
     ServiceName::new(&format!("colro/{run}/{suffix}"))
-        .map_err(ipc(format!("service name {suffix}")))
+        .map_err(ipc_error(format!("service name {suffix}")))
 }
 
 /// Nodes that may attach to any one service: the swarm, target-sim, a
@@ -490,7 +509,7 @@ fn max_nodes(n: usize) -> usize {
     n + 2 + SPARE_PORTS
 }
 
-type Pubsub<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
+pub(crate) type Pubsub<T> = publish_subscribe::PortFactory<ipc::Service, T, ()>;
 type Event = event::PortFactory<ipc::Service>;
 
 fn pubsub<T: core::fmt::Debug + ZeroCopySend>(
@@ -510,7 +529,7 @@ fn pubsub<T: core::fmt::Debug + ZeroCopySend>(
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(ipc(format!("service {suffix}")))
+        .map_err(ipc_error(format!("service {suffix}")))
 }
 
 /// `sense/i`: target-sim → agent i.
@@ -575,7 +594,7 @@ pub fn wake_service(
         .max_listeners(1 + SPARE_PORTS)
         .max_nodes(max_nodes(n))
         .open_or_create()
-        .map_err(ipc(format!("service {suffix}")))
+        .map_err(ipc_error(format!("service {suffix}")))
 }
 
 /// Block until the listener is notified or `timeout` passes; returns whether
@@ -591,7 +610,7 @@ pub fn wait(
     match listener.timed_wait(|_| any = true, timeout) {
         Ok(_) => Ok(any),
         Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
-        Err(e) => Err(ipc("waiting on the wake event")(e)),
+        Err(e) => Err(ipc_error("waiting on the wake event")(e)),
     }
 }
 

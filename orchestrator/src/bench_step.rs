@@ -41,6 +41,7 @@ use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Settings, Solver};
 use colro_core::inproc::{Collect, Timer};
 use colro_core::metrics::quantile;
 use colro_core::trace::{TimingRecord, to_line};
+use colro_core::transport::Transport;
 use msgs::{DoneMsg, SenseMsg, Wake, WireFix};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +65,12 @@ pub struct StepBenchArgs {
     /// a fully linked swarm) leaves the cores to the protocol.
     #[arg(long, default_value = "dp")]
     pub solver: Solver,
+    /// The transports, each swarm size run on each: `iceoryx2,zenoh`
+    /// measures zenoh on loopback (free ports on 127.0.0.1) against
+    /// iceoryx2 in one invocation and prints the ratio (zenoh needs a build
+    /// with `--features zenoh`).
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2")]
+    pub transport: Vec<Transport>,
     /// Print the rows as a JSON array instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -78,6 +85,10 @@ pub struct StepRow {
     /// dp's).
     #[serde(default = "solver_dp")]
     pub solver: Solver,
+    /// The multi-process run's transport (`--transport`; iceoryx2 before it
+    /// existed).
+    #[serde(default)]
+    pub transport: Transport,
     /// The multi-process run's iceoryx2 run id.
     pub run_id: String,
     /// Ordinary step periods measured (steps 1 … N − 2).
@@ -200,25 +211,77 @@ pub fn swarm_launch(n: usize) -> Result<String> {
 pub fn run(args: StepBenchArgs) -> Result<()> {
     let mut rows = Vec::new();
     for &n in &args.agents {
-        if !args.json {
-            eprintln!("bench step: n = {n} …");
+        for &t in &args.transport {
+            if !args.json {
+                eprintln!("bench step: n = {n}, {} …", t.as_str());
+            }
+            rows.push(
+                row(n as usize, t, &args)
+                    .with_context(|| format!("bench step, n = {n}, {}", t.as_str()))?,
+            );
         }
-        rows.push(row(n as usize, &args).with_context(|| format!("bench step, n = {n}"))?);
     }
     if args.json {
         println!("{}", crate::json::to_string_pretty(&rows)?);
     } else {
         print!("{}", table(&rows));
+        print!("{}", transport_ratios(&rows));
     }
     Ok(())
 }
 
-fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
+/// Per swarm size measured on both transports: zenoh's protocol cost per
+/// step over iceoryx2's, the same invocation.
+fn transport_ratios(rows: &[StepRow]) -> String {
+    let mut o = String::new();
+    for z in rows.iter().filter(|r| r.transport == Transport::Zenoh) {
+        let ice = rows
+            .iter()
+            .find(|r| r.transport == Transport::Iceoryx2 && r.agents == z.agents);
+        if let Some(i) = ice {
+            let _ = writeln!(
+                o,
+                "n = {}: protocol per step, zenoh (loopback) / iceoryx2 = {:.0} / {:.0} µs = {:.2}; step period {:.2} / {:.2} ms",
+                z.agents,
+                z.protocol_median_us,
+                i.protocol_median_us,
+                z.protocol_median_us / i.protocol_median_us,
+                z.step_median_ms,
+                i.step_median_ms
+            );
+        }
+    }
+    o
+}
+
+/// `--set`s putting the run on zenoh at free loopback ports: target-sim's
+/// and each agent's, all held at once so that no two coincide, then freed
+/// for the run's processes to listen on.
+fn zenoh_loopback(n: usize) -> Result<Vec<String>> {
+    let held = (0..=n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<std::io::Result<Vec<_>>>()
+        .context("finding free loopback ports")?;
+    let ep = |l: &std::net::TcpListener| -> Result<String> {
+        Ok(format!("\"tcp/127.0.0.1:{}\"", l.local_addr()?.port()))
+    };
+    let agents = held[1..].iter().map(ep).collect::<Result<Vec<_>>>()?;
+    Ok(vec![
+        "transport=\"zenoh\"".into(),
+        format!("zenoh.target-sim={}", ep(&held[0])?),
+        format!("zenoh.agents=[{}]", agents.join(",")),
+    ])
+}
+
+fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> {
     let load_1m = load_1m()?;
-    let sets = [
+    let mut sets = vec![
         format!("steps={}", args.steps),
         format!("planner.solver=\"{}\"", args.solver),
     ];
+    if transport == Transport::Zenoh {
+        sets.extend(zenoh_loopback(n)?);
+    }
     let settings = colro_core::config::parse(&format!("swarm-{n}"), &swarm_launch(n)?, &sets)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
@@ -293,6 +356,7 @@ fn row(n: usize, args: &StepBenchArgs) -> Result<StepRow> {
         agents: n,
         steps: args.steps,
         solver: args.solver,
+        transport,
         run_id: multi.run_id.clone(),
         periods: periods.len(),
         step_median_ms: quantile(&mut periods.clone(), 0.5) / 1e3,
@@ -780,7 +844,7 @@ fn table(rows: &[StepRow]) -> String {
     );
     let _ = writeln!(
         o,
-        "{:>3} {:>9} {:>10} {:>11} {:>11} {:>8} {:>7} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>5} {:>5}",
+        "{:>3} {:>9} {:>10} {:>11} {:>11} {:>8} {:>7} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>5} {:>5} {:>9}",
         "n",
         "step_ms",
         "planner_ms",
@@ -798,12 +862,13 @@ fn table(rows: &[StepRow]) -> String {
         "missed",
         "lost",
         "same",
-        "load"
+        "load",
+        "transport"
     );
     for r in rows {
         let _ = writeln!(
             o,
-            "{:>3} {:>9.2} {:>10.2} {:>11.0} {:>11.0} {:>8.1} {:>7.1} {:>7.1} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.1} {:>8} {:>6} {:>6} {:>5} {:>5.1}",
+            "{:>3} {:>9.2} {:>10.2} {:>11.0} {:>11.0} {:>8.1} {:>7.1} {:>7.1} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.1} {:>8} {:>6} {:>6} {:>5} {:>5.1} {:>9}",
             r.agents,
             r.step_median_ms,
             r.planner_max_median_ms,
@@ -821,7 +886,8 @@ fn table(rows: &[StepRow]) -> String {
             r.missed,
             r.lost_agents,
             if r.traces_match { "yes" } else { "NO" },
-            r.load_1m
+            r.load_1m,
+            r.transport.as_str()
         );
     }
     let _ = writeln!(

@@ -224,6 +224,12 @@ struct StepRow {
     targets: Vec<TargetRow>,
     links_requested: Vec<u32>,
     links_active: Vec<u32>,
+    /// Peers whose share the link model lost or made late (docs/model.md,
+    /// "Link impairments"); absent when empty, as in the trace.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    shares_lost: Vec<u32>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    shares_late: Vec<u32>,
     sent: u64,
     received: u64,
     energy_left: f64,
@@ -254,6 +260,11 @@ struct AgentTotals {
     /// Link-steps: requested by this agent, and active.
     links_requested: u64,
     links_active: u64,
+    /// Shares to this agent the link model lost or made late; absent when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    shares_lost: u64,
+    #[serde(skip_serializing_if = "is_zero")]
+    shares_late: u64,
     sent: u64,
     received: u64,
     energy_left: Option<f64>,
@@ -440,6 +451,8 @@ fn step_rows(data: &RunData, a: usize, timing: &[TimingRecord], r: StepRange) ->
                 .collect(),
             links_requested: rec.links_requested.clone(),
             links_active: rec.links_active.clone(),
+            shares_lost: rec.shares_lost.clone(),
+            shares_late: rec.shares_late.clone(),
             sent: rec.sent,
             received: rec.received,
             energy_left: rec.energy_left,
@@ -532,6 +545,8 @@ fn agent_totals(
         mean_trace_p_m2: mean(&traces),
         links_requested,
         links_active: recs.iter().map(|x| x.links_active.len() as u64).sum(),
+        shares_lost: recs.iter().map(|x| x.shares_lost.len() as u64).sum(),
+        shares_late: recs.iter().map(|x| x.shares_late.len() as u64).sum(),
         sent: recs.iter().map(|x| x.sent).sum(),
         received: recs.iter().map(|x| x.received).sum(),
         energy_left: left,
@@ -547,6 +562,10 @@ fn agent_totals(
         safety_bound: recs.iter().filter(|x| !x.safety.bound.is_empty()).count() as u64,
         safety_unmet: recs.iter().filter(|x| x.safety.unmet).count() as u64,
     }
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 fn opt(v: Option<f64>, prec: usize) -> String {

@@ -4,7 +4,11 @@
 //! * 0 — the run finished and every process exited cleanly;
 //! * 1 — an error (I/O, iceoryx2, a process that could not start);
 //! * 2 — bad arguments or a bad launch file (nothing was started);
-//! * 3 — the run finished but an agent was lost or a process failed;
+//! * 3 — the run finished but an agent was lost or a process failed (a
+//!   `--only` part: one of its processes failed or its target-sim lost an
+//!   agent; `gather`: the gathered run lost an agent);
+//! * `colro agent` and `colro target-sim` exit with their process's own
+//!   codes (docs/protocol.md), and 2 for bad input;
 //! * 130 — interrupted (SIGINT or SIGTERM): every child ended, shared memory removed.
 
 mod batch;
@@ -12,6 +16,8 @@ mod bench;
 mod bench_step;
 mod compare;
 mod files;
+mod gather;
+mod hosts;
 mod inspect;
 mod json;
 mod mc;
@@ -68,7 +74,8 @@ const SWEEP_EXAMPLES: &str = "\
 Examples:
   $ colro sweep launch/single-3uav.toml --p 0.01,0.2,1 --seeds 2 --set steps=50 --out runs/sweep
   $ colro sweep launch/single-3uav.toml --p 0.2 --seeds 1 --set planner.solver=pso --set steps=50 --out runs/sweep-pso --threads 1
-  $ colro sweep launch/single-3uav.toml --p 0.2,1 --seeds 1 --set steps=20 --out runs/sweep-json --json | jq .points";
+  $ colro sweep launch/single-3uav.toml --p 0.2,1 --seeds 1 --set steps=20 --out runs/sweep-json --json | jq .points
+  $ colro sweep launch/single-3uav.toml --loss 0,0.5 --seeds 1 --set steps=20 --out runs/sweep-loss";
 const MC_EXAMPLES: &str = "\
 Examples:
   $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 6 --set steps=30 --out runs/mc
@@ -81,6 +88,23 @@ Examples:
   $ colro monte-carlo launch/mc-dp-vs-pso.toml --runs 4 --set steps=20 --shard 2/2 --out runs/mc-2 -q
   $ colro merge runs/mc-1 runs/mc-2 --out runs/mc-all
   (docs/cluster.md: the sharding rule and a Slurm job array)";
+// One run over two hosts, here on one: the part with target-sim first
+// (its agents' peers may start once it says target-sim is up).
+const GATHER_EXAMPLES: &str = "\
+Examples:
+  $ colro run launch/single-3uav.toml --only target-sim,agents=0-1 --run-id flight-1 --out runs/host-a &
+  $ colro run launch/single-3uav.toml --only agents=2 --run-id flight-1 --out runs/host-b
+  $ wait && colro gather runs/host-a runs/host-b --out runs/flight-1
+  (once every part has ended; on two computers: each part's directory copied to one, then gathered; docs/hosts.md)";
+// The processes of one run started by hand: target-sim first (it prints
+// READY), then the agents, each on any host, all with the same run id.
+const ROLE_EXAMPLES: &str = "\
+Examples:
+  $ colro target-sim --launch launch/single-3uav.toml --run-id flight-2 &
+  $ colro agent --launch launch/single-3uav.toml --id 0 --run-id flight-2 &
+  $ colro agent --launch launch/single-3uav.toml --id 1 --run-id flight-2 &
+  $ colro agent --launch launch/single-3uav.toml --id 2 --run-id flight-2
+  (each writes into runs/flight-2; on several computers, `colro run --only` and `colro gather`: docs/hosts.md)";
 const SUMMARY_EXAMPLES: &str = "\
 Examples:
   $ colro summary runs/demo
@@ -110,9 +134,21 @@ Examples:
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run one scenario: target-sim and one agent process per UAV over iceoryx2.
+    /// Run one scenario: target-sim and one agent process per UAV over iceoryx2
+    /// (with --only, this host's share of them).
     #[command(after_help = RUN_EXAMPLES)]
     Run(run::RunArgs),
+    /// Join the part directories of one run over several hosts (`run --only`)
+    /// into one run directory.
+    #[command(after_help = GATHER_EXAMPLES)]
+    Gather(gather::GatherArgs),
+    /// One UAV process, started by hand (what `colro run` starts per UAV).
+    #[command(after_help = ROLE_EXAMPLES)]
+    Agent(hosts::AgentCmd),
+    /// The ground-truth and sensing process, started by hand (what `colro run`
+    /// starts first).
+    #[command(after_help = ROLE_EXAMPLES)]
+    TargetSim(hosts::TargetSimCmd),
     /// Remove the shared-memory files a killed run left behind.
     #[command(after_help = CLEAN_EXAMPLES)]
     Clean {
@@ -160,20 +196,14 @@ enum Command {
         /// The shell to complete in.
         shell: clap_complete::Shell,
     },
-    /// One UAV process (what `colro run` spawns; same as the `agent` binary).
-    #[command(hide = true)]
-    Agent(agent::Args),
-    /// The ground-truth process (same as the `target-sim` binary).
-    #[command(hide = true)]
-    TargetSim(target_sim::Args),
     /// The echo process of `bench step`'s publish→wake ping.
     #[command(hide = true)]
     BenchEcho(bench_step::EchoArgs),
 }
 
 /// The command line the completion scripts know: the parser's own, without
-/// the hidden process roles (`agent`, `target-sim`), which clap_complete
-/// would offer (it does not skip hidden subcommands, clap#1335). clap has no
+/// the hidden `bench-echo`, which clap_complete would offer (it does not
+/// skip hidden subcommands, clap#1335). clap has no
 /// way to remove a subcommand, so the root is assembled anew from the
 /// parser's arguments and visible subcommands: nothing is restated.
 fn completion_command() -> clap::Command {
@@ -194,11 +224,16 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             })
         }
-        Command::Summary { dir, json } => {
-            report::print_existing(&dir, json).map(|_| ExitCode::SUCCESS)
-        }
-        Command::Inspect(args) => inspect::run(args).map(|_| ExitCode::SUCCESS),
-        Command::Plot(args) => plot::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Gather(args) => gather::gather(args),
+        Command::Summary { dir, json } => hosts::refuse_part(&dir)
+            .and_then(|_| report::print_existing(&dir, json))
+            .map(|_| ExitCode::SUCCESS),
+        Command::Inspect(args) => hosts::refuse_part(&args.dir)
+            .and_then(|_| inspect::run(args))
+            .map(|_| ExitCode::SUCCESS),
+        Command::Plot(args) => hosts::refuse_part(&args.dir)
+            .and_then(|_| plot::run(args))
+            .map(|_| ExitCode::SUCCESS),
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
         Command::Compare(args) => compare::run(args).map(|_| ExitCode::SUCCESS),
         Command::MonteCarlo(args) => mc::run(args).map(|_| ExitCode::SUCCESS),
@@ -215,8 +250,8 @@ fn main() -> ExitCode {
                 .context("writing the completion script")
                 .map(|_| ExitCode::SUCCESS)
         }
-        Command::Agent(args) => return agent::main_with(args),
-        Command::TargetSim(args) => return target_sim::main_with(args),
+        Command::Agent(cmd) => hosts::agent(cmd),
+        Command::TargetSim(cmd) => hosts::target_sim(cmd),
     };
     match result {
         Ok(code) => code,

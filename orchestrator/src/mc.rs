@@ -845,6 +845,8 @@ mod tests {
                 links_granted: granted,
                 rejected: 0,
                 missed: 0,
+                shares_lost: 0,
+                shares_late: 0,
                 planner: PlannerStats {
                     name: "dp".into(),
                     median_us: 400.0,

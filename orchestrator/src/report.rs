@@ -231,6 +231,14 @@ pub fn table(s: &Summary) -> String {
         t.links_granted,
         t.link_requests
     );
+    // Only impaired runs have the line, so unimpaired tables keep theirs.
+    if t.shares_lost + t.shares_late > 0 {
+        let _ = writeln!(
+            o,
+            "link impairments: {} share(s) lost, {} late, of {} sent",
+            t.shares_lost, t.shares_late, t.messages_sent
+        );
+    }
     if !s.lost_agents.is_empty() {
         let _ = writeln!(o, "lost agents: {:?}", s.lost_agents);
     }
@@ -307,6 +315,8 @@ mod tests {
             links_granted: granted,
             rejected: 0,
             missed: 0,
+            shares_lost: 0,
+            shares_late: 0,
             planner: planner(),
         }
     }
@@ -334,6 +344,8 @@ mod tests {
                 links_granted: 3,
                 rejected: 0,
                 missed: 0,
+                shares_lost: 0,
+                shares_late: 0,
                 planner: planner(),
                 min_separation_m: Some(19.876),
                 separation_violations: 2,

@@ -14,7 +14,8 @@ use colro_core::config::{Mode, Settings};
 use colro_core::inproc::Sink;
 use colro_core::trace::{AgentRecord, TimingRecord, TruthRecord, to_line};
 
-use crate::supervise::supervise;
+use crate::hosts::{Part, Roles, parse_only};
+use crate::supervise::supervise_part;
 use crate::{EXIT_DEGRADED, EXIT_INTERRUPTED, files, report};
 
 #[derive(Args, Debug)]
@@ -36,9 +37,16 @@ pub struct RunArgs {
     /// Override any launch-file key, e.g. `--set planner.p=0.01`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// iceoryx2 run id (default: unique per invocation).
+    /// iceoryx2 run id (default: unique per invocation; with --only, the
+    /// one every host's part shares).
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Start only these processes of the run, on this host: `target-sim`,
+    /// `agents=I`, `agents=A-B`, comma-separated (e.g.
+    /// `target-sim,agents=0-4`); the other hosts start the rest under the
+    /// same --run-id, and `colro gather` joins the parts (docs/hosts.md).
+    #[arg(long, value_name = "SPEC", requires = "run_id", conflicts_with_all = ["in_process", "plot"])]
+    pub only: Option<String>,
     /// Respawn agents that die (as `restart = true` in the launch file).
     #[arg(long)]
     pub restart: bool,
@@ -62,13 +70,21 @@ pub struct RunArgs {
     pub force: bool,
 }
 
+/// Read and validate a launch file with `--set` overrides (`sets`).
+pub fn resolve(launch: &Path, sets: &[String]) -> Result<Settings> {
+    let text = fs::read_to_string(launch).map_err(|e| colro_core::config::ConfigError::Parse {
+        file: launch.display().to_string(),
+        message: format!("cannot read: {e}"),
+    })?;
+    Ok(colro_core::config::parse(
+        &launch.display().to_string(),
+        &text,
+        sets,
+    )?)
+}
+
 /// Read and validate the launch file with the command line's overrides.
 pub fn load(args: &RunArgs) -> Result<Settings> {
-    let text =
-        fs::read_to_string(&args.launch).map_err(|e| colro_core::config::ConfigError::Parse {
-            file: args.launch.display().to_string(),
-            message: format!("cannot read: {e}"),
-        })?;
     let mut sets = args.set.clone();
     if let Some(s) = args.seed {
         sets.push(format!("seed={s}"));
@@ -79,36 +95,57 @@ pub fn load(args: &RunArgs) -> Result<Settings> {
     if args.realtime {
         sets.push("protocol.pacing=\"realtime\"".into());
     }
-    Ok(colro_core::config::parse(
-        &args.launch.display().to_string(),
-        &text,
-        &sets,
-    )?)
+    resolve(&args.launch, &sets)
 }
 
 pub fn run(args: RunArgs) -> Result<ExitCode> {
     let settings = load(&args)?;
     let l = &settings.launch;
-    let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!(
-            "runs/{}-{}-seed{}",
-            l.scenario,
-            l.mode.as_str(),
-            l.seed
-        ))
-    });
+    let roles = match &args.only {
+        Some(spec) => parse_only(spec, settings.n())?,
+        None => Roles::all(settings.n()),
+    };
     // A run id is one run's: a live run under it (its iceoryx2 nodes) and
     // the two would talk to each other.
     let run_id = match &args.run_id {
         Some(r) => r.clone(),
         None => fresh_run_id(),
     };
+    // One host's part of a run lives under the run's id, the same on every
+    // host; a whole run under its scenario, mode and seed.
+    let out = args.out.clone().unwrap_or_else(|| {
+        if args.only.is_some() {
+            PathBuf::from("runs").join(&run_id)
+        } else {
+            PathBuf::from(format!(
+                "runs/{}-{}-seed{}",
+                l.scenario,
+                l.mode.as_str(),
+                l.seed
+            ))
+        }
+    });
     if !args.in_process {
         msgs::check_run_id(&run_id)
             .map_err(|e| crate::rundir::RunDirError::BadRunId(e.to_string()))?;
-        let (alive, _) = msgs::nodes_of(&run_id)?;
-        if alive > 0 {
-            return Err(crate::rundir::RunDirError::RunIdInUse { run_id, alive }.into());
+        // A part without target-sim joins a run whose other processes may
+        // already be up (on this host too): that is the point of its id.
+        // One that starts target-sim starts the run, so nothing may be live.
+        if roles.target_sim {
+            let (alive, _) = msgs::nodes_of(&run_id)?;
+            if alive > 0 && args.only.is_some() {
+                // Most likely another part's agents, started too early:
+                // their ready was said before any target-sim could hear it.
+                return Err(crate::Usage(format!(
+                    "--run-id {run_id}: {alive} live process(es) of the run on this host already; \
+                     the part with target-sim must start first, the other parts once it says \
+                     target-sim is up (docs/hosts.md), or the id is another run's"
+                ))
+                .into());
+            }
+            if alive > 0 {
+                return Err(crate::rundir::RunDirError::RunIdInUse { run_id, alive }.into());
+            }
         }
     }
     // Held until the run ends: a second run into `out` refuses meanwhile.
@@ -119,11 +156,12 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         in_process(&settings, &out)?;
         None
     } else {
-        let result = supervise(
+        let result = supervise_part(
             &settings,
             &out,
             &run_id,
             args.restart || settings.launch.restart,
+            &roles,
         );
         // Our own processes have ended: the run's files go.
         files::clean(Some(&run_id), false)?;
@@ -146,6 +184,23 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         .map(|o| o.failed.clone())
         .unwrap_or_default();
     let wall = t0.elapsed().as_secs_f64();
+    if let (Some(spec), Some(o)) = (&args.only, &outcome) {
+        let part = Part {
+            run_id,
+            only: spec.clone(),
+            target_sim: roles.target_sim,
+            agents: roles.agents.clone(),
+            scenario: l.scenario.clone(),
+            seed: l.seed,
+            n: settings.n(),
+            host: crate::hosts::host_name(),
+            wall_s: wall,
+            failed: failed.clone(),
+            restarts: o.restarts.clone(),
+            target_sim_exit: o.sim_exit,
+        };
+        return report_part(&part, &out, args.json, args.quiet);
+    }
     let mut summary = report::summarize_dir(&out, &settings, args.in_process, wall, &failed)?;
     summary.restarts = outcome
         .as_ref()
@@ -168,6 +223,59 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         crate::plot::after_run(&out, args.quiet, args.json);
     }
     Ok(if summary.lost_agents.is_empty() && failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_DEGRADED)
+    })
+}
+
+/// The end of one host's part: `part.json`, and what this part can say on
+/// its own (its processes' ends, its traces' lengths). Whether the run was
+/// whole is `colro gather`'s to say. Exit 3 if one of its processes failed
+/// or target-sim lost an agent.
+fn report_part(part: &Part, out: &Path, json: bool, quiet: bool) -> Result<ExitCode> {
+    part.write(out)?;
+    let records = |name: &str| -> usize {
+        fs::read_to_string(out.join(name)).map_or(0, |t| t.lines().count())
+    };
+    if json {
+        let text = serde_json::to_string(part).context("serializing part.json")?;
+        println!("{text}");
+    } else if !quiet {
+        println!(
+            "colro run --only {}: {}  seed {}  run {}  wall {:.2} s",
+            part.only, part.scenario, part.seed, part.run_id, part.wall_s
+        );
+        if let Some(code) = part.target_sim_exit {
+            println!(
+                "  target-sim  exit {code}  {} step(s) in truth.jsonl",
+                records("truth.jsonl")
+            );
+        }
+        for &i in &part.agents {
+            let state = if part.failed.contains(&(i as u32)) {
+                "failed"
+            } else {
+                "ok"
+            };
+            println!(
+                "  agent {i:<4}  {state:<6}  {} record(s) in agent-{i}.jsonl",
+                records(&format!("agent-{i}.jsonl"))
+            );
+        }
+    }
+    let say = format!(
+        "run directory: {} (one part of run {}: gather it with the other hosts' parts, `colro gather`)",
+        out.display(),
+        part.run_id
+    );
+    if json {
+        eprintln!("{say}");
+    } else {
+        println!("{say}");
+    }
+    let sim_ok = part.target_sim_exit.is_none_or(|c| c == 0);
+    Ok(if part.failed.is_empty() && sim_ok {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_DEGRADED)

@@ -59,6 +59,7 @@ pub fn is_run_file(name: &str) -> bool {
             | "launch.toml"
             | "target-sim.log"
             | "target-sim.timing.jsonl"
+            | crate::hosts::PART
     ) {
         return true;
     }
@@ -100,6 +101,19 @@ fn alive(pid: u32) -> bool {
     // EPERM means it exists but belongs to someone else.
     let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
     r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// Refuse `out` while a live colro run other than `allowed` (the pid of
+/// the `colro run` that started this process, if one did) holds its lock:
+/// a process started by hand must not write into another run's directory.
+pub fn check_not_held(out: &Path, allowed: u32) -> Result<(), RunDirError> {
+    match read_pid(&out.join(LOCK)) {
+        Some(pid) if pid != allowed && alive(pid) => Err(RunDirError::InUse {
+            dir: out.display().to_string(),
+            pid,
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// Claim `out` for a run: create it, take its lock, and clear an earlier
@@ -199,6 +213,7 @@ mod tests {
             "launch.toml",
             "target-sim.log",
             "target-sim.timing.jsonl",
+            "part.json",
         ] {
             assert!(is_run_file(n), "{n}");
         }

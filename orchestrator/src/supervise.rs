@@ -19,6 +19,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use colro_core::config::Settings;
 
+use crate::hosts::Roles;
+
 /// How many times one agent may be restarted in a run.
 pub const MAX_RESTARTS: u32 = 3;
 
@@ -53,6 +55,8 @@ pub struct Outcome {
     pub restarts: Vec<u32>,
     /// target-sim's failure, if it failed.
     pub sim_failure: Option<String>,
+    /// target-sim's exit code, when it was ours and exited.
+    pub sim_exit: Option<i32>,
     pub interrupted: bool,
 }
 
@@ -206,6 +210,18 @@ impl Drop for Supervisor {
 
 /// Run the processes of one run to the end.
 pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -> Result<Outcome> {
+    supervise_part(settings, out, run_id, restart, &Roles::all(settings.n()))
+}
+
+/// Run the processes of one run, or of this host's part of it (`roles`),
+/// to the end.
+pub fn supervise_part(
+    settings: &Settings,
+    out: &Path,
+    run_id: &str,
+    restart: bool,
+    roles: &Roles,
+) -> Result<Outcome> {
     // Paths go to the children as OS strings: a directory whose name is
     // not UTF-8 must reach them unchanged, not with U+FFFD in it.
     let common = |extra: &[&str]| -> Vec<OsString> {
@@ -225,31 +241,18 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     let proto = &settings.launch.protocol;
     let startup = Duration::from_millis(proto.startup_timeout_ms);
 
-    let mut sim = spawn(
-        "target-sim",
-        &common(&[]),
-        &out.join("target-sim.log"),
-        false,
-        Stdio::piped(),
-    )?;
-    let stdout = sim.stdout.take().expect("piped");
-    let (ready_tx, ready_rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if line.trim() == "READY" {
-                let _ = ready_tx.send(());
-            }
+    if roles.target_sim {
+        start_target_sim(&mut sup, &common(&[]), out, startup)?;
+        if !roles.is_all(settings.n()) {
+            // The other hosts' agents may start now (not before: an agent
+            // says ready once, and target-sim must be there to hear it).
+            eprintln!(
+                "colro: target-sim is up (run {run_id}); the other parts' agents have \
+                 {startup:?} (protocol.startup-timeout-ms) to start"
+            );
         }
-    });
-    sup.watch("target-sim".into(), sim);
-    if ready_rx.recv_timeout(startup).is_err() {
-        sup.end_all(Duration::from_secs(1));
-        bail!(
-            "target-sim did not become ready within {startup:?} (see {})",
-            out.join("target-sim.log").display()
-        );
     }
-    for i in 0..settings.n() {
+    for &i in &roles.agents {
         let name = format!("agent-{i}");
         let id = i.to_string();
         match spawn(
@@ -285,6 +288,7 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
         failed: Vec::new(),
         restarts: Vec::new(),
         sim_failure: None,
+        sim_exit: None,
         interrupted: false,
     };
     let mut restarts = vec![0u32; settings.n()];
@@ -327,6 +331,7 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
                 match agent {
                     None => {
                         sim_done = true;
+                        outcome.sim_exit = status.as_ref().ok().and_then(|s| s.code());
                         linger_until = Some(Instant::now() + linger);
                         // Exit 4: it finished, having lost an agent — the
                         // agents' own statuses tell which.
@@ -401,4 +406,38 @@ pub fn supervise(settings: &Settings, out: &Path, run_id: &str, restart: bool) -
     }
     outcome.failed.sort_unstable();
     Ok(outcome)
+}
+
+/// Start target-sim and wait for its `READY` (it has made every service).
+fn start_target_sim(
+    sup: &mut Supervisor,
+    args: &[OsString],
+    out: &Path,
+    startup: Duration,
+) -> Result<()> {
+    let mut sim = spawn(
+        "target-sim",
+        args,
+        &out.join("target-sim.log"),
+        false,
+        Stdio::piped(),
+    )?;
+    let stdout = sim.stdout.take().expect("piped");
+    let (ready_tx, ready_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.trim() == "READY" {
+                let _ = ready_tx.send(());
+            }
+        }
+    });
+    sup.watch("target-sim".into(), sim);
+    if ready_rx.recv_timeout(startup).is_err() {
+        sup.end_all(Duration::from_secs(1));
+        bail!(
+            "target-sim did not become ready within {startup:?} (see {})",
+            out.join("target-sim.log").display()
+        );
+    }
+    Ok(())
 }

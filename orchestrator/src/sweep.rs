@@ -23,6 +23,8 @@ use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::shard::{self, Manifest, Shard};
 use crate::{batch, progress, stats};
 
+pub mod loss;
+
 /// The command, as shard.json names the study.
 pub const STUDY: &str = "sweep";
 
@@ -38,6 +40,11 @@ pub struct SweepArgs {
         default_value = "0.001,0.01,0.05,0.2,0.5,1"
     )]
     pub p: Vec<f64>,
+    /// Sweep the link loss rate (`network.loss`, each in [0, 1]) at the
+    /// launch file's p instead of p: writes loss.csv, loss.json and
+    /// loss.png (docs/views.md, "Loss sweep").
+    #[arg(long, value_delimiter = ',', value_parser = loss::parse_loss, conflicts_with = "p")]
+    pub loss: Vec<f64>,
     /// Seeds per p: launch seed + 0, …, + N−1.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
@@ -64,14 +71,19 @@ pub struct SweepArgs {
 }
 
 fn parse_p(s: &str) -> Result<f64, String> {
-    let p: f64 = s
+    parse_unit("p", s)
+}
+
+/// A number in [0, 1] named `name` in its error (p, a loss rate).
+fn parse_unit(name: &str, s: &str) -> Result<f64, String> {
+    let v: f64 = s
         .trim()
         .parse()
         .map_err(|_| format!("`{s}` is not a number"))?;
-    if !(0.0..=1.0).contains(&p) {
-        return Err(format!("p = {p} is outside [0, 1]"));
+    if !(0.0..=1.0).contains(&v) {
+        return Err(format!("{name} = {v} is outside [0, 1]"));
     }
-    Ok(p)
+    Ok(v)
 }
 
 /// One run of the sweep: one line of sweep.csv. The fields are the
@@ -381,39 +393,67 @@ fn load(
     colro_core::config::parse(&file.display().to_string(), text, &all)
 }
 
-pub fn run(args: SweepArgs) -> Result<()> {
+/// A sweep's launch file: its text, and its settings under `--set`.
+fn read_launch(args: &SweepArgs) -> Result<(String, Settings)> {
     let text = std::fs::read_to_string(&args.launch).map_err(|e| ConfigError::Parse {
         file: args.launch.display().to_string(),
         message: format!("cannot read: {e}"),
     })?;
     let base = load(&args.launch, &text, &args.set, &[])?;
-    let base_seed = base.launch.seed;
-    let scenario = base.launch.scenario.clone();
-    let mut ps = args.p.clone();
-    ps.sort_by(f64::total_cmp);
-    ps.dedup();
-    // Each job: (p, settings). `{:?}` keeps a decimal point (1 → 1.0), so
-    // every override reads as a TOML float.
-    let mut jobs: Vec<(Option<f64>, Settings)> = Vec::new();
-    for &p in &ps {
+    Ok((text, base))
+}
+
+/// A sweep's jobs, (value, settings): a colro run per value of `key` and
+/// seed (value-major), then a run per reference mode and seed (value
+/// `None`). `{:?}` keeps a decimal point (1 → 1.0), so every value reads
+/// as a TOML float.
+fn jobs_over(
+    args: &SweepArgs,
+    text: &str,
+    base_seed: u64,
+    (key, values): (&str, &[f64]),
+    refs: &[Mode],
+) -> Result<Vec<(Option<f64>, Settings)>> {
+    let mut jobs = Vec::new();
+    for &v in values {
         for s in 0..args.seeds {
             let extra = [
-                format!("planner.p={p:?}"),
+                format!("{key}={v:?}"),
                 format!("seed={}", base_seed + s),
                 format!("mode=\"{}\"", Mode::Colro),
             ];
-            jobs.push((Some(p), load(&args.launch, &text, &args.set, &extra)?));
+            jobs.push((Some(v), load(&args.launch, text, &args.set, &extra)?));
         }
     }
-    for mode in [Mode::Centralized, Mode::NoComm] {
+    for mode in refs {
         for s in 0..args.seeds {
             let extra = [
                 format!("seed={}", base_seed + s),
                 format!("mode=\"{mode}\""),
             ];
-            jobs.push((None, load(&args.launch, &text, &args.set, &extra)?));
+            jobs.push((None, load(&args.launch, text, &args.set, &extra)?));
         }
     }
+    Ok(jobs)
+}
+
+pub fn run(args: SweepArgs) -> Result<()> {
+    if !args.loss.is_empty() {
+        return loss::run(&args);
+    }
+    let (text, base) = read_launch(&args)?;
+    let base_seed = base.launch.seed;
+    let scenario = base.launch.scenario.clone();
+    let mut ps = args.p.clone();
+    ps.sort_by(f64::total_cmp);
+    ps.dedup();
+    let jobs = jobs_over(
+        &args,
+        &text,
+        base_seed,
+        ("planner.p", &ps),
+        &[Mode::Centralized, Mode::NoComm],
+    )?;
     let out = args
         .out
         .clone()

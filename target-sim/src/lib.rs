@@ -1,7 +1,9 @@
-//! `target-sim`: ground truth and noisy sensing for one run, over iceoryx2.
+//! `target-sim`: ground truth and noisy sensing for one run, over the run's
+//! transport (`msgs::bus`: iceoryx2 on one host, or zenoh).
 //!
-//! Creates every service of the run with the swarm's limits (so that they
-//! are fixed before any agent opens them), prints `READY` on stdout, waits for
+//! Opens its endpoints — on iceoryx2 it creates every service of the run
+//! with the swarm's limits, so that they are fixed before any agent opens
+//! them —, prints `READY` on stdout, waits for
 //! every agent's ready message, runs the connect phase (every agent up
 //! connects its publishers, then reports connected), then the lockstep: truth(k) to
 //! `truth.jsonl`, each live UAV's measurement from the position it reported,
@@ -23,8 +25,8 @@ use colro_core::config::Pacing;
 use colro_core::linalg::Vec2;
 use colro_core::step::TargetSim;
 use colro_core::trace::{TimingRecord, to_line};
-use msgs::Identities;
-use msgs::{SenseMsg, Wake, done_kind};
+use msgs::bus::{DoneIn, SimBus};
+use msgs::{SenseMsg, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
 /// agent was lost or never came up.
@@ -107,39 +109,12 @@ fn run(args: Args) -> Result<ExitCode> {
     let step_timeout = Duration::from_millis(proto.step_timeout_ms);
     let startup_timeout = Duration::from_millis(proto.startup_timeout_ms);
 
-    let node = msgs::node(run, msgs::TARGET_SIM_NODE)?;
-    // Create every service first, with the swarm's limits.
-    let beacon = msgs::beacon_service(&node, run, n)?;
-    let mut sense_pubs = Vec::with_capacity(n);
-    let mut wakes = Vec::with_capacity(n);
-    let mut inboxes = Vec::with_capacity(n);
-    for i in 0..n {
-        sense_pubs.push(
-            msgs::sense_service(&node, run, n, i)?
-                .publisher_builder()
-                .create()
-                .context("sense publisher")?,
-        );
-        wakes.push(
-            msgs::wake_service(&node, run, n, Wake::Agent(i))?
-                .notifier_builder()
-                .create()
-                .context("notifier")?,
-        );
-        inboxes.push(msgs::share_service(&node, run, n, i)?);
-    }
-    let done_sub = msgs::done_service(&node, run, n)?
-        .subscriber_builder()
-        .create()
-        .context("done subscriber")?;
-    let listener = msgs::wake_service(&node, run, n, Wake::Sim)?
-        .listener_builder()
-        .create()
-        .context("listener")?;
+    // Every service of the run first, with the swarm's limits (iceoryx2),
+    // or the listening session (zenoh).
+    let mut bus = msgs::bus::open_sim(&settings, run)?;
     println!("READY");
     std::io::Write::flush(&mut std::io::stdout())?;
 
-    let mut ids = Identities::new(&node);
     let mut positions: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).0).collect();
     let mut velocities: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).1).collect();
     let mut alive: u64 = 0;
@@ -147,21 +122,29 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut rejoining: u64 = 0;
     // Wait (blocking) until every agent in `need` reported what `phase`
     // asks for.
-    let mut collect = |need: u64,
-                       phase: Phase,
-                       timeout: Duration,
-                       alive: u64,
-                       rejoining: &mut u64,
-                       positions: &mut [Vec2],
-                       velocities: &mut [Vec2]|
+    let collect = |bus: &mut dyn SimBus,
+                   need: u64,
+                   phase: Phase,
+                   timeout: Duration,
+                   alive: u64,
+                   rejoining: &mut u64,
+                   positions: &mut [Vec2],
+                   velocities: &mut [Vec2]|
      -> Result<u64> {
         let deadline = Instant::now() + timeout;
         let mut got = 0u64;
         loop {
-            while let Some(d) = done_sub.receive()? {
+            let mut arrived = Vec::new();
+            bus.drain(&mut |d| arrived.push(d))?;
+            for DoneIn { publisher, msg } in arrived {
+                let Ok(d) = msg else {
+                    tracing::warn!(?publisher, "done message that does not decode: ignored");
+                    continue;
+                };
                 let i = d.sender as usize;
-                // Only agent i's own node may speak for agent i.
-                if i >= n || ids.agent_of(msgs::publisher_node(&d)) != Some(d.sender) {
+                // Only agent i may speak for agent i (its iceoryx2 node or
+                // its zenoh key: the bus authenticates the publisher).
+                if i >= n || publisher != Some(d.sender) {
                     tracing::warn!(
                         claimed = d.sender,
                         "done message from a node that is not that agent: ignored"
@@ -204,7 +187,7 @@ fn run(args: Args) -> Result<ExitCode> {
             if got == need || now >= deadline {
                 return Ok(got);
             }
-            msgs::wait(&listener, deadline - now)?;
+            bus.wait(deadline - now)?;
         }
     };
     let everyone = colro_core::low_bits(n);
@@ -213,9 +196,13 @@ fn run(args: Args) -> Result<ExitCode> {
     // before step 0, which then runs under the ordinary timeouts.
     for phase in [Phase::Ready, Phase::Connected] {
         let need = if let Phase::Connected = phase {
+            // Where the transport needs it (zenoh), until a message to
+            // every agent up will reach it.
+            if !bus.connect(alive, startup_timeout)? {
+                tracing::warn!("not every agent up was reachable before the connect phase");
+            }
             for i in (0..n).filter(|i| alive >> i & 1 == 1) {
-                sense_pubs[i].send_copy(SenseMsg::connect(alive))?;
-                wakes[i].notify()?;
+                bus.send_sense(i, &SenseMsg::connect(alive))?;
             }
             alive
         } else {
@@ -223,6 +210,7 @@ fn run(args: Args) -> Result<ExitCode> {
         };
         let t = Instant::now();
         alive = collect(
+            bus.as_mut(),
             need,
             phase,
             startup_timeout,
@@ -272,14 +260,13 @@ fn run(args: Args) -> Result<ExitCode> {
         truth.write_all(format!("{}\n", to_line(&sim.truth_record())).as_bytes())?;
         let sending = msgs::host_clock_us();
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
-            sense_pubs[i].send_copy(SenseMsg::from_sense(
-                &sim.sense(i, positions[i]),
-                positions[i],
-                velocities[i],
-            ))?;
-            wakes[i].notify()?;
+            bus.send_sense(
+                i,
+                &SenseMsg::from_sense(&sim.sense(i, positions[i]), positions[i], velocities[i]),
+            )?;
         }
         let got = collect(
+            bus.as_mut(),
             alive,
             Phase::Step(k),
             step_timeout,
@@ -307,8 +294,7 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         sim.advance();
     }
-    drop(beacon);
-    drop(inboxes);
+    drop(bus);
     Ok(if ever_lost == 0 {
         ExitCode::SUCCESS
     } else {

@@ -21,18 +21,17 @@ pub fn bin_dir() -> &'static Path {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args([
-            "build",
-            "--quiet",
-            "-p",
-            "agent",
-            "-p",
-            "target-sim",
-            "-p",
-            "orchestrator",
-        ]);
+        // The whole workspace's binaries, so that features unify as in
+        // the `cargo test --workspace` that built these tests and the
+        // dependencies are not built a second time with other features.
+        cmd.args(["build", "--quiet", "--workspace", "--bins"]);
         if release {
             cmd.arg("--release");
+        }
+        // The zenoh tests spawn binaries that carry the transport (msgs'
+        // feature; every binary links msgs).
+        if cfg!(feature = "zenoh") {
+            cmd.args(["--features", "msgs/zenoh"]);
         }
         cmd.current_dir(workspace());
         let status = cmd.status().expect("running cargo build");

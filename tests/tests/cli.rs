@@ -2,15 +2,17 @@
 //! scripts, the examples in `--help`, and `--json` on stdout.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
 
 use e2e::{assert_ok, bin_dir, colro, fresh_dir, run_id, workspace};
 use serde_json::Value;
 
-/// The subcommands a user sees (`colro --help`); `agent` and `target-sim`
-/// are the hidden process roles.
-const VISIBLE: [&str; 12] = [
+/// The subcommands a user sees (`colro --help`); `bench-echo` is hidden.
+const VISIBLE: [&str; 15] = [
     "run",
+    "gather",
+    "agent",
+    "target-sim",
     "clean",
     "summary",
     "inspect",
@@ -43,15 +45,13 @@ fn completion_scripts_know_the_subcommands_and_a_bad_shell_exits_2() {
         }
         // A flag of a subcommand, so the scripts go below the top level.
         assert!(script.contains("in-process"), "{shell}: no --in-process");
-        // The hidden roles are not offered: neither `agent`'s own flag nor
-        // `target-sim` (but in `run`'s description, "target-sim and one
-        // agent process per UAV").
-        assert!(!script.contains("rejoin"), "{shell}: offers `agent`");
+        // The process roles are public, with their own flags; the hidden
+        // echo process of `bench step` is not offered.
+        assert!(script.contains("rejoin"), "{shell}: no `agent --rejoin`");
+        assert!(script.contains("only"), "{shell}: no `run --only`");
         assert!(
-            !script
-                .replace("target-sim and one agent", "")
-                .contains("target-sim"),
-            "{shell}: offers `target-sim`"
+            !script.contains("bench-echo"),
+            "{shell}: offers `bench-echo`"
         );
         if shell == "bash" {
             bash_completes(&script);
@@ -70,7 +70,7 @@ fn completion_scripts_know_the_subcommands_and_a_bad_shell_exits_2() {
 }
 
 /// bash (on every machine this runs on) loads the script, and its `_colro`
-/// completes a subcommand, a flag, and not the hidden `agent`.
+/// completes subcommands, a flag, and not the hidden `bench-echo`.
 fn bash_completes(script: &str) {
     let f = fresh_dir("completions").join("colro.bash");
     std::fs::write(&f, script).unwrap();
@@ -82,6 +82,8 @@ fn bash_completes(script: &str) {
         complete_at colro mon
         complete_at colro run --in
         complete_at colro a
+        complete_at colro target
+        complete_at colro bench-e
     "#;
     let o = Command::new("bash")
         .args(["-c", probe, "probe"])
@@ -90,7 +92,12 @@ fn bash_completes(script: &str) {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let lines: Vec<String> = stdout(&o).lines().map(str::to_string).collect();
-    assert_eq!(lines, ["monte-carlo", "--in-process", ""], "{}", stderr(&o));
+    assert_eq!(
+        lines,
+        ["monte-carlo", "--in-process", "agent", "target-sim", ""],
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// The example lines of `colro SUB --help`: `  $ …`, without the `$ `.
@@ -104,19 +111,84 @@ fn examples(sub: &str) -> Vec<String> {
         .collect()
 }
 
-/// The `colro …` command of an example line: its arguments up to a pipe,
-/// a redirection, `)` of a process substitution, or `&&`.
-fn colro_args(line: &str) -> Vec<String> {
+/// The `colro …` command of an example line (after a leading `wait &&`):
+/// its arguments up to a pipe,
+/// a redirection, `)` of a process substitution, `&&` or a final `&`; and
+/// whether it is started in the background (`… &`).
+fn colro_args(line: &str) -> (Vec<String>, bool) {
     let at = line
         .find("colro ")
         .unwrap_or_else(|| panic!("no colro in {line}"));
     let rest = &line[at + "colro ".len()..];
+    let (rest, background) = match rest.trim_end().strip_suffix(" &") {
+        Some(r) => (r, true),
+        None => (rest, false),
+    };
     let end = ["|", ">", ")", "&&"]
         .iter()
         .filter_map(|s| rest.find(s))
         .min()
         .unwrap_or(rest.len());
-    rest[..end].split_whitespace().map(str::to_string).collect()
+    let args = rest[..end].split_whitespace().map(str::to_string).collect();
+    (args, background)
+}
+
+/// An example's `--run-id X` made this test process's own (`X` stays in
+/// it), so that no other run on the machine shares it.
+fn own_run_id(args: &mut [String], ids: &mut Vec<String>) {
+    for i in 1..args.len() {
+        if args[i - 1] == "--run-id" {
+            args[i] = run_id(&args[i]);
+            if !ids.contains(&args[i]) {
+                ids.push(args[i].clone());
+            }
+        }
+    }
+}
+
+/// Start an example in the background and wait until it says it is up:
+/// target-sim prints READY, a `run --only` with target-sim says so on
+/// stderr (the next line's processes may start then, not before); a
+/// background agent is not waited for.
+fn start_background(root: &Path, args: &[String]) -> std::process::Child {
+    use std::io::{BufRead, BufReader, Read};
+    let mut cmd = Command::new(bin_dir().join("colro"));
+    cmd.args(args).current_dir(root).stdin(Stdio::null());
+    let marker = if args[0] == "target-sim" {
+        cmd.stdout(Stdio::piped()).stderr(Stdio::null());
+        Some("READY")
+    } else if args.iter().any(|a| a.contains("target-sim")) {
+        cmd.stderr(Stdio::piped()).stdout(Stdio::null());
+        Some("target-sim is up")
+    } else {
+        cmd.stdout(Stdio::null()).stderr(Stdio::null());
+        None
+    };
+    let mut child = cmd.spawn().unwrap();
+    let Some(marker) = marker else {
+        return child;
+    };
+    let stream: Box<dyn Read + Send> = match child.stdout.take() {
+        Some(s) => Box::new(s),
+        None => Box::new(child.stderr.take().unwrap()),
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    loop {
+        match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+            Ok(line) if line.contains(marker) => return child,
+            Ok(_) => {}
+            Err(_) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{args:?}: no `{marker}` within 60 s");
+            }
+        }
+    }
 }
 
 #[test]
@@ -125,12 +197,18 @@ fn the_help_examples_work_from_the_project_root() {
     // what the examples write (runs/…) lands in the test's directory.
     let root = fresh_dir("examples");
     std::os::unix::fs::symlink(workspace().join("launch"), root.join("launch")).unwrap();
+    // `agent` and `target-sim` show the same examples, one run by hand:
+    // it is run once.
+    assert_eq!(examples("agent"), examples("target-sim"));
+    let mut ids = Vec::new();
     // In order: later examples read the directories earlier ones wrote.
     for sub in [
         "run",
         "sweep",
         "monte-carlo",
         "merge",
+        "gather",
+        "agent",
         "summary",
         "inspect",
         "plot",
@@ -143,11 +221,24 @@ fn the_help_examples_work_from_the_project_root() {
             "{sub}: {} examples",
             lines.len()
         );
+        let mut background: Vec<(String, std::process::Child)> = Vec::new();
         for line in lines {
-            let args = colro_args(&line);
+            let (mut args, in_background) = colro_args(&line);
             // A bare `colro clean` would also clear the ended runs of
             // other test processes on this machine; its --dry-run runs.
             if args == ["clean"] {
+                continue;
+            }
+            own_run_id(&mut args, &mut ids);
+            // `wait && colro …`: the shell's wait for the background lines.
+            if line.starts_with("wait ") {
+                for (line, mut child) in background.drain(..) {
+                    let status = child.wait().unwrap();
+                    assert!(status.success(), "{line}: {status:?}");
+                }
+            }
+            if in_background {
+                background.push((line.clone(), start_background(&root, &args)));
                 continue;
             }
             let o = Command::new(bin_dir().join("colro"))
@@ -161,7 +252,24 @@ fn the_help_examples_work_from_the_project_root() {
                     .unwrap_or_else(|e| panic!("{line}: stdout is not JSON: {e}\n{}", stdout(&o)));
             }
         }
+        for (line, mut child) in background {
+            let status = child.wait().unwrap();
+            assert!(status.success(), "{line}: {status:?}");
+        }
     }
+    // The runs the examples left (a run by hand cleans up nobody's files).
+    for id in &ids {
+        let o = Command::new(bin_dir().join("colro"))
+            .args(["clean", "--run-id", id])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "clean {id}: {}", stderr(&o));
+    }
+    assert!(
+        root.join(format!("runs/{}/agent-2.jsonl", run_id("flight-2")))
+            .is_file()
+    );
+    assert!(root.join("runs/flight-1/summary.json").is_file());
     assert!(root.join("runs/demo/summary.json").is_file());
     assert!(root.join("runs/demo/vs-central/links.png").is_file());
     assert!(root.join("runs/mc/figures/mc-error.png").is_file());

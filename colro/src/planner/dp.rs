@@ -458,15 +458,19 @@ impl<'a> Suffix<'a> {
         let (mut track, mut energy) = (base.track[t0], base.energy[t0]);
         for t in t0..prob.horizon {
             let links = plan.links[t] & prob.available;
-            let linked = |a: usize, b: usize| {
-                (a == me && links >> b & 1 == 1) || (b == me && links >> a & 1 == 1)
+            let row = |a: usize| {
+                if a == me {
+                    links
+                } else {
+                    (links >> a & 1) << me
+                }
             };
             control::step_swarm(
                 &prob.field,
                 &self.cur,
                 self.reference[t] + plan.offsets[t],
                 self.rollout.centroid_velocity[t],
-                linked,
+                row,
                 prob.dt,
                 &mut self.next,
             );

@@ -10,6 +10,7 @@ use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::TransitionModel;
 use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
+use crate::network::Fate;
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
 use crate::trace::{
@@ -41,6 +42,18 @@ pub struct LinkState {
     pub active: u64,
     /// Peers whose beacon for k was missing.
     pub lost: u64,
+}
+
+/// What the link model (`crate::network`) decided for this step's shares
+/// over the active links, both directions.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Impaired {
+    /// Peers whose share to us is lost, or late.
+    lost_in: u64,
+    late_in: u64,
+    /// Peers our share will not reach in time (lost or late): not handed
+    /// to the transport, though paid for.
+    undelivered_out: u64,
 }
 
 /// One UAV: its filter, its planner, its battery and its motion.
@@ -77,11 +90,14 @@ pub struct Agent {
     plan: Option<Plan>,
     planner: Box<dyn Planner>,
     planner_rng: Stream,
+    /// The run's seed: the link model's draws are keyed by it.
+    seed: u64,
     /// The last step this agent processed (None before its first).
     last_k: Option<u64>,
     // Per-step scratch, reset by `links`.
     k: u64,
     links: LinkState,
+    impaired: Impaired,
     own: Sense,
     priors: Vec<Option<Gaussian>>,
     fused: Vec<FusedRecord>,
@@ -159,9 +175,11 @@ impl Agent {
             plan: None,
             planner: planner::from_config(p),
             planner_rng: rng::stream(seed, "planner", id as u64),
+            seed,
             last_k: None,
             k: 0,
             links: LinkState { active: 0, lost: 0 },
+            impaired: Impaired::default(),
             own: Sense {
                 k: 0,
                 fixes: Vec::new(),
@@ -343,7 +361,27 @@ impl Agent {
             }
         }
         self.links = LinkState { active, lost };
+        self.impaired = self.impair(k, active);
         self.links
+    }
+
+    /// Both ends of a link draw its shares' fates from the same key (seed,
+    /// k, sender, receiver), so a sender skips what will not arrive and a
+    /// receiver waits for none of it, whatever the transport.
+    fn impair(&self, k: u64, active: u64) -> Impaired {
+        let net = &self.settings.network;
+        let mut out = Impaired::default();
+        for j in (0..self.n).filter(|j| active >> j & 1 == 1) {
+            match net.fate(self.seed, k, j, self.id) {
+                Fate::Delivered => {}
+                Fate::Lost => out.lost_in |= 1 << j,
+                Fate::Late => out.late_in |= 1 << j,
+            }
+            if net.fate(self.seed, k, self.id, j) != Fate::Delivered {
+                out.undelivered_out |= 1 << j;
+            }
+        }
+        out
     }
 
     /// R of one of our own fixes. The agent never knows the true target
@@ -382,7 +420,9 @@ impl Agent {
     }
 
     /// Step 3: the share to send to each active peer (the same share to
-    /// each); pays for each message.
+    /// each); pays for each message. The peers returned are those the link
+    /// model lets it reach in time; a lost or late message is paid for all
+    /// the same (it was transmitted) but not handed to the transport.
     pub fn outgoing(&mut self) -> (Share, Vec<usize>) {
         let share = Share {
             sender: self.id as u32,
@@ -404,12 +444,18 @@ impl Agent {
         if self.mode() != Mode::Centralized {
             self.energy = self.energy.max(0.0);
         }
+        let undelivered = self.impaired.undelivered_out;
+        let to = to
+            .into_iter()
+            .filter(|j| undelivered >> j & 1 == 0)
+            .collect();
         (share, to)
     }
 
-    /// Peers that owe us a measurement at this step.
+    /// Peers that owe us a measurement at this step: the active links whose
+    /// share the link model delivers in time.
     pub fn expected(&self) -> u64 {
-        self.links.active
+        self.links.active & !(self.impaired.lost_in | self.impaired.late_in)
     }
 
     /// Check one received share; `None` if it is acceptable.
@@ -418,7 +464,7 @@ impl Agent {
         if s.k != self.k {
             return Some(Reason::WrongStep);
         }
-        if j >= self.n || j == self.id || self.links.active >> j & 1 == 0 {
+        if j >= self.n || j == self.id || self.expected() >> j & 1 == 0 {
             return Some(Reason::UnexpectedSender);
         }
         if seen >> j & 1 == 1 {
@@ -448,7 +494,7 @@ impl Agent {
         }
         accepted.sort_by_key(|s| s.sender);
         self.received = accepted.len() as u64;
-        self.missed = self.links.active & !seen;
+        self.missed = self.expected() & !seen;
         let own = Share {
             sender: self.id as u32,
             k: self.k,
@@ -767,6 +813,8 @@ impl Agent {
             links_active: bits(self.links.active),
             peers_lost: bits(self.links.lost),
             missed: bits(self.missed),
+            shares_lost: bits(self.impaired.lost_in),
+            shares_late: bits(self.impaired.late_in),
             sent: self.sent,
             received: self.received,
             bytes_sent: self.sent * share_bytes,

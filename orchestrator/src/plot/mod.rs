@@ -1,10 +1,12 @@
 //! `colro plot DIR`: PNG figures of a run (the paper's Figs. 3–12), of a
 //! Monte Carlo study (Fig. 13, from `runs.csv`, and the study over time,
 //! from `steps.csv`), of a sweep over p (the Pareto front, from
-//! `sweep.csv`), or of `colro bench step --json`'s rows (`scaling.png`). plotters draws into memory; the `png`
+//! `sweep.csv`) or over the loss rate (from `loss.csv`), or of `colro
+//! bench step --json`'s rows (`scaling.png`). plotters draws into memory; the `png`
 //! crate writes the file. No external tools, no system fonts.
 
 mod canvas;
+mod loss_fig;
 mod multi_figs;
 mod run_figs;
 mod scaling_fig;
@@ -24,7 +26,8 @@ use crate::inspect::RunData;
 #[derive(Args, Debug)]
 pub struct PlotArgs {
     /// A run directory, a Monte Carlo directory (runs.csv), a sweep
-    /// directory (sweep.csv), or the JSON file of `colro bench step --json`.
+    /// directory (sweep.csv), a loss sweep's (loss.csv), or the JSON file
+    /// of `colro bench step --json`.
     pub dir: PathBuf,
     /// Where to write the PNGs (default: DIR/figures; for a bench file, the
     /// figures/ directory beside it).
@@ -60,6 +63,10 @@ pub fn run(args: PlotArgs) -> Result<()> {
             figs.push(time_fig::monte_carlo_over_time(&args.dir, &out)?);
         }
         figs
+    } else if args.dir.join("loss.csv").is_file() {
+        baseline_unused(&args);
+        prepare(&out)?;
+        vec![crate::sweep::loss::replot(&args.dir, &out)?]
     } else if args.dir.join("sweep.csv").is_file() {
         prepare(&out)?;
         vec![crate::sweep::replot(
@@ -151,6 +158,15 @@ pub fn write_pareto(
         &pts,
         &others,
     )
+}
+
+/// The loss sweep's figure (`colro sweep --loss`, or `colro plot LOSS_DIR`).
+pub fn write_loss(
+    path: &Path,
+    study: &crate::sweep::loss::LossStudy,
+    rows: &[crate::sweep::loss::LossRow],
+) -> Result<()> {
+    loss_fig::loss(path, study, rows)
 }
 
 /// `colro run --plot`: the run's figures into RUN_DIR/figures. A figure

@@ -1,0 +1,314 @@
+//! The launch file's `transport` key and `[zenoh]` table, validated once
+//! into typed [`TransportSettings`] (docs/protocol.md, "Transports").
+//!
+//! `transport = "iceoryx2"` (default): shared memory, one host. `transport
+//! = "zenoh"`: TCP between the processes, each at an address the launch
+//! file names — so that no traffic leaves those addresses, multicast
+//! scouting is always off and every connection is one the file lists:
+//!
+//! ```toml
+//! transport = "zenoh"
+//! [zenoh]
+//! mode = "peer"                                   # or "client"
+//! target-sim = "tcp/127.0.0.1:7447"               # where target-sim listens
+//! agents = ["tcp/127.0.0.1:7448", "tcp/127.0.0.1:7449"]  # agent i listens at agents[i]
+//! ```
+//!
+//! In `peer` mode every process listens at its endpoint and connects to
+//! those of target-sim and of the agents with a lower id: a full mesh, one
+//! TCP connection per pair, every message one hop. In `client` mode the
+//! agents listen nowhere and connect to target-sim alone, which routes
+//! (`agents` must then be empty). Pure: no IO; the `zenoh` cargo feature
+//! (turned on by msgs' `zenoh` feature) says whether this build carries the
+//! transport, and a launch file asking for it in a build without it is
+//! refused here, before anything starts.
+
+use std::net::SocketAddr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ConfigError;
+
+/// The wire between the run's processes (`transport`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Transport {
+    /// iceoryx2 shared memory: every process on one host (default).
+    #[default]
+    Iceoryx2,
+    /// zenoh over TCP: the processes may be on different hosts.
+    Zenoh,
+}
+
+impl Transport {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Zenoh => "zenoh",
+        }
+    }
+}
+
+/// How the zenoh sessions of a run connect (`zenoh.mode`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ZenohMode {
+    /// A full mesh of peers (default).
+    #[default]
+    Peer,
+    /// Agents are clients of target-sim, which routes.
+    Client,
+}
+
+/// The `[zenoh]` table as written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct ZenohCfg {
+    pub mode: ZenohMode,
+    /// target-sim's endpoint, `tcp/<ip>:<port>`.
+    pub target_sim: Option<String>,
+    /// Agent i's endpoint at index i (peer mode; empty in client mode).
+    pub agents: Vec<String>,
+}
+
+impl ZenohCfg {
+    /// Whether the table is absent (it is then left out of the resolved
+    /// launch file).
+    pub fn is_default(&self) -> bool {
+        *self == ZenohCfg::default()
+    }
+}
+
+/// A TCP endpoint at one named address.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Endpoint(pub SocketAddr);
+
+impl Endpoint {
+    /// The zenoh locator: `tcp/127.0.0.1:7447`, `tcp/[::1]:7447`.
+    pub fn locator(&self) -> String {
+        format!("tcp/{}", self.0)
+    }
+}
+
+/// The validated zenoh settings.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ZenohSettings {
+    pub mode: ZenohMode,
+    pub target_sim: Endpoint,
+    /// One per agent in peer mode, none in client mode.
+    pub agents: Vec<Endpoint>,
+}
+
+/// The validated transport of a run.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct TransportSettings {
+    pub kind: Transport,
+    /// Some exactly when `kind` is zenoh.
+    pub zenoh: Option<ZenohSettings>,
+}
+
+/// Whether this build carries the zenoh transport.
+pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
+
+/// Validate `transport` and `[zenoh]` for a swarm of `n`; `file` names the
+/// launch file in errors.
+pub fn validate(
+    file: &str,
+    kind: Transport,
+    cfg: &ZenohCfg,
+    n: usize,
+) -> Result<TransportSettings, ConfigError> {
+    let bad = |key: &str, reason: String| ConfigError::Invalid {
+        file: file.into(),
+        key: key.into(),
+        reason,
+    };
+    if kind == Transport::Iceoryx2 {
+        // A `[zenoh]` table beside iceoryx2 is kept but unused, so that
+        // `--set transport=iceoryx2` switches a zenoh launch file back.
+        return Ok(TransportSettings::default());
+    }
+    if !ZENOH_BUILT {
+        return Err(bad(
+            "transport",
+            "this build has no zenoh transport: rebuild with `--features zenoh` \
+             (e.g. `cargo build --release -p orchestrator --features zenoh`)"
+                .into(),
+        ));
+    }
+    let target_sim = match &cfg.target_sim {
+        Some(s) => endpoint(s).map_err(|r| bad("zenoh.target-sim", r))?,
+        None => {
+            return Err(bad(
+                "zenoh.target-sim",
+                "missing: transport = \"zenoh\" needs target-sim's endpoint, e.g. \"tcp/127.0.0.1:7447\"".into(),
+            ));
+        }
+    };
+    let mut agents = Vec::with_capacity(cfg.agents.len());
+    match cfg.mode {
+        ZenohMode::Peer => {
+            if cfg.agents.len() != n {
+                return Err(bad(
+                    "zenoh.agents",
+                    format!(
+                        "peer mode needs one endpoint per UAV ({n}), got {}",
+                        cfg.agents.len()
+                    ),
+                ));
+            }
+            for (i, s) in cfg.agents.iter().enumerate() {
+                let e = endpoint(s).map_err(|r| bad(&format!("zenoh.agents[{i}]"), r))?;
+                if e == target_sim || agents.contains(&e) {
+                    return Err(bad(
+                        &format!("zenoh.agents[{i}]"),
+                        format!("{} is already another process's endpoint", e.locator()),
+                    ));
+                }
+                agents.push(e);
+            }
+        }
+        ZenohMode::Client => {
+            if !cfg.agents.is_empty() {
+                return Err(bad(
+                    "zenoh.agents",
+                    "client mode: agents listen nowhere (they connect to target-sim); remove the list or use mode = \"peer\"".into(),
+                ));
+            }
+        }
+    }
+    Ok(TransportSettings {
+        kind,
+        zenoh: Some(ZenohSettings {
+            mode: cfg.mode,
+            target_sim,
+            agents,
+        }),
+    })
+}
+
+/// `tcp/<ip>:<port>` at a named address: neither an unspecified address
+/// (0.0.0.0 or ::, which would listen on every interface) nor port 0
+/// (the others must know where to connect).
+fn endpoint(s: &str) -> Result<Endpoint, String> {
+    let addr = s
+        .strip_prefix("tcp/")
+        .ok_or_else(|| format!("`{s}`: expected tcp/<ip>:<port>, e.g. tcp/127.0.0.1:7447"))?;
+    let addr: SocketAddr = addr
+        .parse()
+        .map_err(|_| format!("`{s}`: `{addr}` is not an <ip>:<port> (IPv6 as [::1]:7447)"))?;
+    if addr.ip().is_unspecified() {
+        return Err(format!(
+            "`{s}`: an unspecified address listens on every interface; name the one to use"
+        ));
+    }
+    if addr.port() == 0 {
+        return Err(format!(
+            "`{s}`: port 0; name the port the others connect to"
+        ));
+    }
+    Ok(Endpoint(addr))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(mode: ZenohMode, sim: &str, agents: &[&str]) -> ZenohCfg {
+        ZenohCfg {
+            mode,
+            target_sim: Some(sim.into()),
+            agents: agents.iter().map(|s| s.to_string()).collect(),
+        }
+    }
+
+    fn reason(e: ConfigError) -> (String, String) {
+        match e {
+            ConfigError::Invalid { key, reason, .. } => (key, reason),
+            other => panic!("{other}"),
+        }
+    }
+
+    #[test]
+    fn iceoryx2_needs_no_table() {
+        let t = validate("f", Transport::Iceoryx2, &ZenohCfg::default(), 3).unwrap();
+        assert_eq!(t, TransportSettings::default());
+    }
+
+    #[test]
+    fn endpoints_are_checked_by_hand() {
+        assert_eq!(
+            endpoint("tcp/127.0.0.1:7447").unwrap().locator(),
+            "tcp/127.0.0.1:7447"
+        );
+        assert_eq!(endpoint("tcp/[::1]:9").unwrap().locator(), "tcp/[::1]:9");
+        for bad in [
+            "udp/127.0.0.1:7447",
+            "tcp/localhost:7447",
+            "tcp/127.0.0.1",
+            "tcp/0.0.0.0:7447",
+            "tcp/[::]:7447",
+            "tcp/127.0.0.1:0",
+        ] {
+            assert!(endpoint(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[cfg(not(feature = "zenoh"))]
+    #[test]
+    fn zenoh_without_the_feature_says_to_rebuild() {
+        let c = cfg(ZenohMode::Client, "tcp/127.0.0.1:7447", &[]);
+        let (key, why) = reason(validate("f", Transport::Zenoh, &c, 1).unwrap_err());
+        assert_eq!(key, "transport");
+        assert!(why.contains("--features zenoh"), "{why}");
+    }
+
+    #[cfg(feature = "zenoh")]
+    #[test]
+    fn peer_mode_needs_one_distinct_endpoint_per_agent() {
+        let sim = "tcp/127.0.0.1:7447";
+        let ok = cfg(
+            ZenohMode::Peer,
+            sim,
+            &["tcp/127.0.0.1:7448", "tcp/127.0.0.1:7449"],
+        );
+        let t = validate("f", Transport::Zenoh, &ok, 2).unwrap();
+        let z = t.zenoh.unwrap();
+        assert_eq!(z.agents.len(), 2);
+        assert_eq!(z.target_sim.locator(), sim);
+        let (key, _) = reason(validate("f", Transport::Zenoh, &ok, 3).unwrap_err());
+        assert_eq!(key, "zenoh.agents");
+        let dup = cfg(ZenohMode::Peer, sim, &["tcp/127.0.0.1:7448", sim]);
+        let (key, why) = reason(validate("f", Transport::Zenoh, &dup, 2).unwrap_err());
+        assert_eq!(key, "zenoh.agents[1]");
+        assert!(why.contains("already"), "{why}");
+        let bad = cfg(ZenohMode::Peer, sim, &["tcp/0.0.0.0:7448"]);
+        let (key, _) = reason(validate("f", Transport::Zenoh, &bad, 1).unwrap_err());
+        assert_eq!(key, "zenoh.agents[0]");
+    }
+
+    #[cfg(feature = "zenoh")]
+    #[test]
+    fn client_mode_lists_no_agents_and_target_sim_is_required() {
+        let c = cfg(
+            ZenohMode::Client,
+            "tcp/127.0.0.1:7447",
+            &["tcp/127.0.0.1:7448"],
+        );
+        let (key, _) = reason(validate("f", Transport::Zenoh, &c, 1).unwrap_err());
+        assert_eq!(key, "zenoh.agents");
+        let none = ZenohCfg::default();
+        let (key, _) = reason(validate("f", Transport::Zenoh, &none, 1).unwrap_err());
+        assert_eq!(key, "zenoh.target-sim");
+        let c = cfg(ZenohMode::Client, "tcp/127.0.0.1:7447", &[]);
+        assert!(
+            validate("f", Transport::Zenoh, &c, 5)
+                .unwrap()
+                .zenoh
+                .unwrap()
+                .agents
+                .is_empty()
+        );
+    }
+}

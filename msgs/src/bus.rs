@@ -1,0 +1,151 @@
+//! The transport seam: what an agent and target-sim need from the wire,
+//! whichever transport carries it (docs/protocol.md, "Transports").
+//!
+//! A process's endpoints are one value — an [`AgentBus`] or a [`SimBus`],
+//! opened by [`open_agent`] / [`open_sim`] from the launch file's
+//! `transport` — with one method per protocol action: publish a beacon, a
+//! share to peer j, a done, a measurement to agent i; open an inbox a step
+//! ahead; drain what arrived, each message with its *authenticated
+//! publisher*; block until something arrives. The agent and target-sim code
+//! above it is the same for every transport; the payloads are the
+//! `#[repr(C)]` types of this crate on every transport.
+//!
+//! Backends: [`crate::ipc_bus`] (iceoryx2, one host, the default) and, with
+//! the `zenoh` feature, `crate::zenoh_bus` (across hosts).
+
+use core::time::Duration;
+
+use colro_core::config::Settings;
+use colro_core::transport::Transport;
+
+use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg, WireError};
+
+/// One message an agent received, with who published it as the transport
+/// authenticated it — the iceoryx2 node's name, or the zenoh key
+/// expression's sender segment — not as the payload claims. Judging the
+/// claim against the publisher is the mailbox's job.
+#[derive(Debug, Clone, Copy)]
+pub enum Received {
+    /// On the agent's `sense` service: from the run's target-sim or not.
+    Sense {
+        from_target_sim: bool,
+        msg: Result<SenseMsg, WireError>,
+    },
+    /// On the beacon service; `publisher`: the agent id of its publisher
+    /// (None: no agent's).
+    Beacon {
+        publisher: Option<u32>,
+        msg: Result<BeaconMsg, WireError>,
+    },
+    /// On the agent's inbox; `publisher` as for a beacon.
+    Share {
+        publisher: Option<u32>,
+        msg: Result<ShareMsg, WireError>,
+    },
+}
+
+/// One done-service message target-sim received; `publisher` as in
+/// [`Received`].
+#[derive(Debug, Clone, Copy)]
+pub struct DoneIn {
+    pub publisher: Option<u32>,
+    pub msg: Result<DoneMsg, WireError>,
+}
+
+/// An agent's endpoints (docs/protocol.md, "Services").
+pub trait AgentBus {
+    /// Publish `msg` on the done service and wake target-sim.
+    fn send_done(&mut self, msg: &DoneMsg) -> Result<(), BusError>;
+    /// Publish our beacon (it wakes nobody).
+    fn send_beacon(&mut self, msg: &BeaconMsg) -> Result<(), BusError>;
+    /// Open peer j's inbox ahead of the first share to it, if not open yet
+    /// (docs/protocol.md, "Neighbourhoods"); a no-op where the transport
+    /// needs nothing opened.
+    fn open_inbox(&mut self, j: usize) -> Result<(), BusError>;
+    /// Open the means to wake peer j, if its inbox is open and that is not
+    /// open yet (iceoryx2's lazy notifiers); a no-op elsewhere.
+    fn open_wake(&mut self, j: usize) -> Result<(), BusError>;
+    /// Publish a share on peer j's inbox and wake j (opening whatever is
+    /// not open yet).
+    fn send_share(&mut self, j: usize, msg: &ShareMsg) -> Result<(), BusError>;
+    /// The connect phase, before our beacon of step 0: wait (up to
+    /// `timeout`) until a message to each agent in `up` will reach it.
+    /// iceoryx2 needs nothing here (its publishers connect when opened or
+    /// on their first send); zenoh drops a message published before the
+    /// subscriber's declaration reached the publisher. False on timeout.
+    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
+    /// Hand every message waiting to `sink`, without blocking.
+    fn drain(&mut self, sink: &mut dyn FnMut(Received)) -> Result<(), BusError>;
+    /// Block until something may have arrived or `timeout` passes; whether
+    /// anything did. Wake-ups may be spurious or coalesced: drain after each.
+    fn wait(&mut self, timeout: Duration) -> Result<bool, BusError>;
+}
+
+/// target-sim's endpoints.
+pub trait SimBus {
+    /// Publish a measurement (or connect) message to agent i and wake it.
+    fn send_sense(&mut self, i: usize, msg: &SenseMsg) -> Result<(), BusError>;
+    /// Before the connect phase: wait (up to `timeout`) until a message to
+    /// each agent in `up` will reach it (as [`AgentBus::connect`]).
+    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
+    /// Hand every done message waiting to `sink`, without blocking.
+    fn drain(&mut self, sink: &mut dyn FnMut(DoneIn)) -> Result<(), BusError>;
+    /// As [`AgentBus::wait`].
+    fn wait(&mut self, timeout: Duration) -> Result<bool, BusError>;
+}
+
+/// What opening an agent's bus did besides opening it.
+pub struct AgentOpened {
+    pub bus: Box<dyn AgentBus>,
+    /// Dead nodes of the run removed (a restarted agent on iceoryx2).
+    pub cleaned: Option<u64>,
+}
+
+/// Open agent `id`'s endpoints on the launch file's transport. `rejoin`:
+/// a restarted agent (on iceoryx2 it first frees what its dead node left).
+pub fn open_agent(
+    settings: &Settings,
+    run: &str,
+    id: usize,
+    rejoin: bool,
+) -> Result<AgentOpened, BusError> {
+    match settings.transport.kind {
+        Transport::Iceoryx2 => crate::ipc_bus::IpcAgent::open(settings.n(), run, id, rejoin),
+        Transport::Zenoh => open_zenoh_agent(settings, run, id),
+    }
+}
+
+/// Open target-sim's endpoints, creating every service of the run where
+/// the transport has services to create.
+pub fn open_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, BusError> {
+    match settings.transport.kind {
+        Transport::Iceoryx2 => Ok(Box::new(crate::ipc_bus::IpcSim::open(settings.n(), run)?)),
+        Transport::Zenoh => open_zenoh_sim(settings, run),
+    }
+}
+
+#[cfg(feature = "zenoh")]
+fn open_zenoh_agent(settings: &Settings, run: &str, id: usize) -> Result<AgentOpened, BusError> {
+    Ok(AgentOpened {
+        bus: Box::new(crate::zenoh_bus::ZenohAgent::open(settings, run, id)?),
+        cleaned: None,
+    })
+}
+
+#[cfg(feature = "zenoh")]
+fn open_zenoh_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, BusError> {
+    Ok(Box::new(crate::zenoh_bus::ZenohSim::open(settings, run)?))
+}
+
+// Launch-file validation already refuses zenoh in a build without it
+// (colro_core::transport); this is the same refusal for a caller that
+// skipped it.
+#[cfg(not(feature = "zenoh"))]
+fn open_zenoh_agent(_: &Settings, _: &str, _: usize) -> Result<AgentOpened, BusError> {
+    Err(BusError::NoZenoh)
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn open_zenoh_sim(_: &Settings, _: &str) -> Result<Box<dyn SimBus>, BusError> {
+    Err(BusError::NoZenoh)
+}
