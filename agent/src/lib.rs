@@ -358,9 +358,8 @@ impl Ports {
 fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(colro_core::config::parse(
-        &path.display().to_string(),
-        &text,
-        &[],
-    )?)
+    let file = path.display().to_string();
+    let settings = colro_core::config::parse(&file, &text, &[])?;
+    msgs::bus::check_built(&file, &settings)?;
+    Ok(settings)
 }

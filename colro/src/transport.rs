@@ -18,10 +18,10 @@
 //! those of target-sim and of the agents with a lower id: a full mesh, one
 //! TCP connection per pair, every message one hop. In `client` mode the
 //! agents listen nowhere and connect to target-sim alone, which routes
-//! (`agents` must then be empty). Pure: no IO; the `zenoh` cargo feature
-//! (turned on by msgs' `zenoh` feature) says whether this build carries the
-//! transport, and a launch file asking for it in a build without it is
-//! refused here, before anything starts.
+//! (`agents` must then be empty). Pure: no IO. Whether a build carries the
+//! transport is msgs' business (its `zenoh` feature, `msgs::bus::check_built`):
+//! these settings are checked the same in every build, so that a zenoh run
+//! can be inspected, plotted or gathered by a build without the transport.
 
 use std::net::SocketAddr;
 
@@ -108,9 +108,6 @@ pub struct TransportSettings {
     pub zenoh: Option<ZenohSettings>,
 }
 
-/// Whether this build carries the zenoh transport.
-pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
-
 /// Validate `transport` and `[zenoh]` for a swarm of `n`; `file` names the
 /// launch file in errors.
 pub fn validate(
@@ -128,14 +125,6 @@ pub fn validate(
         // A `[zenoh]` table beside iceoryx2 is kept but unused, so that
         // `--set transport=iceoryx2` switches a zenoh launch file back.
         return Ok(TransportSettings::default());
-    }
-    if !ZENOH_BUILT {
-        return Err(bad(
-            "transport",
-            "this build has no zenoh transport: rebuild with `--features zenoh` \
-             (e.g. `cargo build --release -p orchestrator --features zenoh`)"
-                .into(),
-        ));
     }
     let target_sim = match &cfg.target_sim {
         Some(s) => endpoint(s).map_err(|r| bad("zenoh.target-sim", r))?,
@@ -255,16 +244,6 @@ mod tests {
         }
     }
 
-    #[cfg(not(feature = "zenoh"))]
-    #[test]
-    fn zenoh_without_the_feature_says_to_rebuild() {
-        let c = cfg(ZenohMode::Client, "tcp/127.0.0.1:7447", &[]);
-        let (key, why) = reason(validate("f", Transport::Zenoh, &c, 1).unwrap_err());
-        assert_eq!(key, "transport");
-        assert!(why.contains("--features zenoh"), "{why}");
-    }
-
-    #[cfg(feature = "zenoh")]
     #[test]
     fn peer_mode_needs_one_distinct_endpoint_per_agent() {
         let sim = "tcp/127.0.0.1:7447";
@@ -288,7 +267,6 @@ mod tests {
         assert_eq!(key, "zenoh.agents[0]");
     }
 
-    #[cfg(feature = "zenoh")]
     #[test]
     fn client_mode_lists_no_agents_and_target_sim_is_required() {
         let c = cfg(

@@ -15,7 +15,7 @@
 
 use core::time::Duration;
 
-use colro_core::config::Settings;
+use colro_core::config::{ConfigError, Settings};
 use colro_core::transport::Transport;
 
 use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg, WireError};
@@ -101,6 +101,31 @@ pub struct AgentOpened {
     pub cleaned: Option<u64>,
 }
 
+/// Whether this build carries the zenoh transport (msgs' `zenoh` feature).
+pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
+
+/// Refuse, before anything starts, a launch file whose transport this
+/// build does not carry; `file` names it in the error (exit 2). Only what
+/// opens a transport asks: reading a finished zenoh run needs no zenoh.
+pub fn check_built(file: &str, settings: &Settings) -> Result<(), ConfigError> {
+    check_carried(file, settings, ZENOH_BUILT)
+}
+
+/// [`check_built`] for a build that carries zenoh or not (`zenoh`), so
+/// that both answers are tested in either build.
+fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), ConfigError> {
+    if settings.transport.kind == Transport::Zenoh && !zenoh {
+        return Err(ConfigError::Invalid {
+            file: file.into(),
+            key: "transport".into(),
+            reason: "this build has no zenoh transport: rebuild with `--features zenoh` \
+                     (e.g. `cargo build --release -p orchestrator --features zenoh`)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 /// Open agent `id`'s endpoints on the launch file's transport. `rejoin`:
 /// a restarted agent (on iceoryx2 it first frees what its dead node left).
 pub fn open_agent(
@@ -137,9 +162,8 @@ fn open_zenoh_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, Bus
     Ok(Box::new(crate::zenoh_bus::ZenohSim::open(settings, run)?))
 }
 
-// Launch-file validation already refuses zenoh in a build without it
-// (colro_core::transport); this is the same refusal for a caller that
-// skipped it.
+// `check_built` refuses zenoh in a build without it before anything
+// starts; this is the same refusal for a caller that skipped it.
 #[cfg(not(feature = "zenoh"))]
 fn open_zenoh_agent(_: &Settings, _: &str, _: usize) -> Result<AgentOpened, BusError> {
     Err(BusError::NoZenoh)
@@ -148,4 +172,47 @@ fn open_zenoh_agent(_: &Settings, _: &str, _: usize) -> Result<AgentOpened, BusE
 #[cfg(not(feature = "zenoh"))]
 fn open_zenoh_sim(_: &Settings, _: &str) -> Result<Box<dyn SimBus>, BusError> {
     Err(BusError::NoZenoh)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings(sets: &[&str]) -> Settings {
+        let text = include_str!("../../launch/single-3uav.toml");
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        colro_core::config::parse("single-3uav.toml", text, &sets).unwrap()
+    }
+
+    #[test]
+    fn iceoryx2_is_in_every_build() {
+        for built in [false, true] {
+            assert!(check_carried("f", &settings(&[]), built).is_ok());
+        }
+        assert!(check_built("f", &settings(&[])).is_ok());
+    }
+
+    /// Zenoh settings parse in every build; only a build that carries the
+    /// transport lets them through, and a build without it says how to
+    /// get one, naming the file and the key.
+    #[test]
+    fn zenoh_needs_the_feature() {
+        let s = settings(&[
+            "transport=\"zenoh\"",
+            "zenoh.mode=\"client\"",
+            "zenoh.target-sim=\"tcp/127.0.0.1:7447\"",
+        ]);
+        assert!(check_carried("single-3uav.toml", &s, true).is_ok());
+        match check_carried("single-3uav.toml", &s, false) {
+            Err(ConfigError::Invalid { file, key, reason }) => {
+                assert_eq!(
+                    (file.as_str(), key.as_str()),
+                    ("single-3uav.toml", "transport")
+                );
+                assert!(reason.contains("--features zenoh"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(check_built("f", &s).is_ok(), ZENOH_BUILT);
+    }
 }

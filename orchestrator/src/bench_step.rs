@@ -283,6 +283,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         sets.extend(zenoh_loopback(n)?);
     }
     let settings = colro_core::config::parse(&format!("swarm-{n}"), &swarm_launch(n)?, &sets)?;
+    msgs::bus::check_built(&format!("swarm-{n}"), &settings)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
     let inproc = in_process(&settings);

@@ -76,11 +76,10 @@ pub fn resolve(launch: &Path, sets: &[String]) -> Result<Settings> {
         file: launch.display().to_string(),
         message: format!("cannot read: {e}"),
     })?;
-    Ok(colro_core::config::parse(
-        &launch.display().to_string(),
-        &text,
-        sets,
-    )?)
+    let file = launch.display().to_string();
+    let settings = colro_core::config::parse(&file, &text, sets)?;
+    msgs::bus::check_built(&file, &settings)?;
+    Ok(settings)
 }
 
 /// Read and validate the launch file with the command line's overrides.

@@ -96,7 +96,9 @@ pub fn main_with(args: Args) -> ExitCode {
 fn run(args: Args) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.launch)
         .with_context(|| format!("reading {}", args.launch.display()))?;
-    let settings = colro_core::config::parse(&args.launch.display().to_string(), &text, &[])?;
+    let file = args.launch.display().to_string();
+    let settings = colro_core::config::parse(&file, &text, &[])?;
+    msgs::bus::check_built(&file, &settings)?;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)

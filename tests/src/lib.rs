@@ -1,9 +1,17 @@
 //! Helpers for the end-to-end tests: build the real binaries once, run
 //! `colro` in a fresh directory with a run id of the test's own.
 
+use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 use std::sync::OnceLock;
+use std::thread::sleep;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The launch file of the fault tests.
+const FAULT_LAUNCH: &str = "launch/single-3uav.toml";
 
 /// The directory holding `colro`, `agent` and `target-sim`, built for the
 /// profile these tests were built with. `cargo test` builds only the
@@ -21,17 +29,23 @@ pub fn bin_dir() -> &'static Path {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        // The whole workspace's binaries, so that features unify as in
-        // the `cargo test --workspace` that built these tests and the
-        // dependencies are not built a second time with other features.
-        cmd.args(["build", "--quiet", "--workspace", "--bins"]);
+        // The whole workspace's binaries, with the features of the `cargo
+        // test --workspace` that built these tests, so that no dependency
+        // is built a second time with other ones. `--examples` (there are
+        // none) is what makes cargo resolve features with the
+        // dev-dependencies, as a test build does: without it, the features
+        // that criterion's tree turns on (regex-automata, zerocopy, …)
+        // are off, and 12 crates were compiled again (1 min 47 s, a fresh
+        // clone's CI at e6836cb).
+        cmd.args(["build", "--quiet", "--workspace", "--bins", "--examples"]);
         if release {
             cmd.arg("--release");
         }
-        // The zenoh tests spawn binaries that carry the transport (msgs'
-        // feature; every binary links msgs).
+        // The zenoh tests spawn binaries that carry the transport. The
+        // README's test command is `cargo test --workspace --all-features`:
+        // the same flag here builds nothing again.
         if cfg!(feature = "zenoh") {
-            cmd.args(["--features", "msgs/zenoh"]);
+            cmd.arg("--all-features");
         }
         cmd.current_dir(workspace());
         let status = cmd.status().expect("running cargo build");
@@ -117,4 +131,153 @@ pub fn assert_ok(out: &Output) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+// The fault tests' helpers (tests/tests/faults.rs, and zenoh.rs over the
+// other transport).
+
+/// Short timeouts: a lost peer costs 300 ms, a lost agent 1.5 s.
+pub const FAST: [&str; 4] = [
+    "--set",
+    "protocol.peer-timeout-ms=300",
+    "--set",
+    "protocol.step-timeout-ms=1500",
+];
+
+/// `colro run LAUNCH` (single-3uav) in the background into `out` with run
+/// id `id`, quiet, with `timeouts` and then `extra` as arguments; stderr
+/// piped.
+pub fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Child {
+    let mut args = vec![
+        "run",
+        FAULT_LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        id,
+        "--quiet",
+    ];
+    args.extend_from_slice(timeouts);
+    args.extend_from_slice(extra);
+    Command::new(bin_dir().join("colro"))
+        .args(&args)
+        .current_dir(workspace())
+        .env_remove("COLRO_BIN_DIR")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting colro")
+}
+
+/// The pid of the process of this run whose command line matches `role`
+/// (e.g. "agent" with "--id 1"), waiting for it to appear.
+pub fn pid_of(id: &str, role: &str, extra: &str) -> u32 {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let out = Command::new("pgrep")
+            .args(["-f", &format!("colro {role} .*--run-id {id} .*{extra}")])
+            .output()
+            .unwrap();
+        if let Some(p) = String::from_utf8_lossy(&out.stdout).lines().next() {
+            return p.trim().parse().unwrap();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{role} {extra} of {id} never appeared"
+        );
+        sleep(Duration::from_millis(20));
+    }
+}
+
+/// Wait until agent `i`'s trace has at least `k` records (the run is under way).
+pub fn wait_records(out: &Path, i: usize, k: usize) {
+    let p = out.join(format!("agent-{i}.jsonl"));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while fs::read_to_string(&p)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < k
+    {
+        assert!(
+            Instant::now() < deadline,
+            "{} never reached {k} records",
+            p.display()
+        );
+        sleep(Duration::from_millis(10));
+    }
+}
+
+/// Send `sig` (e.g. "-KILL") to `pid`.
+pub fn kill(pid: u32, sig: &str) {
+    assert!(
+        Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+}
+
+/// The run's summary.json.
+pub fn summary(out: &Path) -> Value {
+    serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// The steps `k` of a trace's records, in order.
+pub fn steps_of(recs: &[Value]) -> Vec<u64> {
+    recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
+}
+
+/// How many processes of run `id` are alive.
+pub fn processes_of(id: &str) -> usize {
+    // `--` ends pgrep's options: the pattern itself starts with dashes.
+    let out = Command::new("pgrep")
+        .args(["-f", "--", &format!("--run-id {id}")])
+        .output()
+        .unwrap();
+    // pgrep exits 1 when nothing matches, 2 or 3 on a usage error.
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "pgrep failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).lines().count()
+}
+
+/// The impaired network of the impairment tests (impair.rs, zenoh.rs).
+/// Loss 0.1 on every link, 0.5 on the link 0–2; delays of 50 ms plus an
+/// exponential of mean 40 ms against a 200 ms deadline: late with
+/// probability exp(−150/40) = 2.4 % of the messages not lost.
+pub const IMPAIRED: [&str; 10] = [
+    "--set",
+    "network.loss=0.1",
+    "--set",
+    "network.latency-ms=50",
+    "--set",
+    "network.jitter-ms=40",
+    "--set",
+    "network.deadline-ms=200",
+    "--set",
+    "network.links=[{pair=[0, 2], loss=0.5}]",
+];
+
+/// A directory for COLRO_BIN_DIR whose `agent` sleeps instead of starting
+/// when its id is `id` (an agent that never comes up) and is the real one
+/// otherwise; `target-sim` is the real one.
+pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
+    use std::os::unix::fs::{PermissionsExt, symlink};
+    let bin = dir.join("bin");
+    fs::create_dir_all(&bin).unwrap();
+    symlink(bin_dir().join("target-sim"), bin.join("target-sim")).unwrap();
+    let agent = bin.join("agent");
+    fs::write(
+        &agent,
+        format!(
+            "#!/bin/sh\ncase \" $* \" in *\" --id {id} \"*) exec sleep 600;; esac\nexec {} \"$@\"\n",
+            bin_dir().join("agent").display()
+        ),
+    )
+    .unwrap();
+    fs::set_permissions(&agent, fs::Permissions::from_mode(0o755)).unwrap();
+    bin
 }

@@ -9,17 +9,13 @@ use std::process::{Child, Command, Stdio};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-use e2e::{assert_ok, bin_dir, colro, fresh_dir, jsonl, run_id, workspace};
+use e2e::{
+    FAST, assert_ok, bin_dir, colro, fresh_dir, jsonl, kill, pid_of, processes_of, run_id,
+    start_with, steps_of, summary, wait_records, workspace,
+};
 use serde_json::Value;
 
 const LAUNCH: &str = "launch/single-3uav.toml";
-/// Short timeouts: a lost peer costs 300 ms, a lost agent 1.5 s.
-const FAST: [&str; 4] = [
-    "--set",
-    "protocol.peer-timeout-ms=300",
-    "--set",
-    "protocol.step-timeout-ms=1500",
-];
 
 /// `colro run` in the background, with the short timeouts of a fault test.
 fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
@@ -31,99 +27,6 @@ fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
 /// loaded CI machine cannot turn a slow peer into a lost one.
 fn start_patient(out: &Path, id: &str, extra: &[&str]) -> Child {
     start_with(out, id, extra, &[])
-}
-
-fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Child {
-    let mut args = vec![
-        "run",
-        LAUNCH,
-        "--out",
-        out.to_str().unwrap(),
-        "--run-id",
-        id,
-        "--quiet",
-    ];
-    args.extend_from_slice(timeouts);
-    args.extend_from_slice(extra);
-    Command::new(bin_dir().join("colro"))
-        .args(&args)
-        .current_dir(workspace())
-        .env_remove("COLRO_BIN_DIR")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starting colro")
-}
-
-/// The pid of the process of this run whose command line matches `role`
-/// (e.g. "agent" with "--id 1"), waiting for it to appear.
-fn pid_of(id: &str, role: &str, extra: &str) -> u32 {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        let out = Command::new("pgrep")
-            .args(["-f", &format!("colro {role} .*--run-id {id} .*{extra}")])
-            .output()
-            .unwrap();
-        if let Some(p) = String::from_utf8_lossy(&out.stdout).lines().next() {
-            return p.trim().parse().unwrap();
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{role} {extra} of {id} never appeared"
-        );
-        sleep(Duration::from_millis(20));
-    }
-}
-
-/// Wait until agent `i`'s trace has at least `k` records (the run is under way).
-fn wait_records(out: &Path, i: usize, k: usize) {
-    let p = out.join(format!("agent-{i}.jsonl"));
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while fs::read_to_string(&p)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
-        < k
-    {
-        assert!(
-            Instant::now() < deadline,
-            "{} never reached {k} records",
-            p.display()
-        );
-        sleep(Duration::from_millis(10));
-    }
-}
-
-fn kill(pid: u32, sig: &str) {
-    assert!(
-        Command::new("kill")
-            .args([sig, &pid.to_string()])
-            .status()
-            .unwrap()
-            .success()
-    );
-}
-
-fn summary(out: &Path) -> Value {
-    serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
-}
-
-fn steps_of(recs: &[Value]) -> Vec<u64> {
-    recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
-}
-
-fn processes_of(id: &str) -> usize {
-    // `--` ends pgrep's options: the pattern itself starts with dashes.
-    let out = Command::new("pgrep")
-        .args(["-f", "--", &format!("--run-id {id}")])
-        .output()
-        .unwrap();
-    // pgrep exits 1 when nothing matches, 2 or 3 on a usage error.
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "pgrep failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).lines().count()
 }
 
 fn shm_files_of(id: &str) -> Vec<PathBuf> {
@@ -188,21 +91,8 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
 /// ready, then the other two connect and run every step without it.
 #[test]
 fn an_agent_that_never_comes_up_is_left_out_and_the_others_run() {
-    use std::os::unix::fs::{PermissionsExt, symlink};
     let dir = fresh_dir("never-up");
-    let bin = dir.join("bin");
-    fs::create_dir_all(&bin).unwrap();
-    symlink(bin_dir().join("target-sim"), bin.join("target-sim")).unwrap();
-    let agent = bin.join("agent");
-    fs::write(
-        &agent,
-        format!(
-            "#!/bin/sh\ncase \" $* \" in *\" --id 1 \"*) exec sleep 600;; esac\nexec {} \"$@\"\n",
-            bin_dir().join("agent").display()
-        ),
-    )
-    .unwrap();
-    fs::set_permissions(&agent, fs::Permissions::from_mode(0o755)).unwrap();
+    let bin = e2e::sleeper_bin_dir(&dir, 1);
     let out = dir.join("run");
     let id = run_id("never-up");
     let status = Command::new(bin_dir().join("colro"))

@@ -7,25 +7,9 @@
 use std::fs;
 use std::path::Path;
 
-use e2e::{colro, fresh_dir, jsonl};
+use e2e::{IMPAIRED, colro, fresh_dir, jsonl};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
-
-/// Loss 0.1 on every link, 0.5 on the link 0–2; delays of 50 ms plus an
-/// exponential of mean 40 ms against a 200 ms deadline: late with
-/// probability exp(−150/40) = 2.4 % of the messages not lost.
-const IMPAIRED: [&str; 10] = [
-    "--set",
-    "network.loss=0.1",
-    "--set",
-    "network.latency-ms=50",
-    "--set",
-    "network.jitter-ms=40",
-    "--set",
-    "network.deadline-ms=200",
-    "--set",
-    "network.links=[{pair=[0, 2], loss=0.5}]",
-];
 
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
     let mut args: Vec<&str> = IMPAIRED.to_vec();

@@ -137,3 +137,140 @@ fn zenoh_in_a_build_without_it_says_to_rebuild() {
     );
     assert!(!out.exists(), "a run directory was made");
 }
+
+/// `--set` arguments for `sets`.
+#[cfg(feature = "zenoh")]
+fn set_args(sets: &[String]) -> Vec<&str> {
+    sets.iter().flat_map(|s| ["--set", s.as_str()]).collect()
+}
+
+/// Impaired links (docs/model.md, "Link impairments"): which shares are
+/// lost or late is drawn from the network's own stream, not left to the
+/// transport, so a zenoh run gives the iceoryx2 run's traces, losses and
+/// all.
+#[cfg(feature = "zenoh")]
+#[test]
+fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
+    let ice = e2e::run_launch(LAUNCH, "zimp-ice", &e2e::IMPAIRED, false);
+    let sets = zenoh_sets("peer", 3);
+    let mut args = e2e::IMPAIRED.to_vec();
+    args.extend(set_args(&sets));
+    let z = e2e::run_launch(LAUNCH, "zimp-z", &args, false);
+    for name in traces() {
+        let a = fs::read(ice.join(&name)).unwrap();
+        assert!(a == fs::read(z.join(&name)).unwrap(), "{name} differs");
+    }
+    // The network really was impaired: shares were lost and some late
+    // (loss 0.1 to 0.5 per link over 150 steps; 2.4 % of the rest late).
+    let s = e2e::summary(&z);
+    let (lost, late) = (&s["totals"]["shares_lost"], &s["totals"]["shares_late"]);
+    assert!(
+        lost.as_u64().unwrap() > 0 && late.as_u64().unwrap() > 0,
+        "{s}"
+    );
+}
+
+/// A peer lost mid-run (SIGKILL) over zenoh, as over iceoryx2
+/// (docs/reliability.md): the others time it out, finish every step, and
+/// the run reports it lost (exit 3).
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_killed_agent_over_zenoh_is_lost_and_the_others_finish() {
+    use e2e::{FAST, jsonl, kill, pid_of, start_with, steps_of, summary, wait_records};
+    let dir = fresh_dir("zkill");
+    let out = dir.join("run");
+    let id = e2e::run_id("zkill");
+    let sets = zenoh_sets("peer", 3);
+    let mut run = start_with(&out, &id, &set_args(&sets), &FAST);
+    wait_records(&out, 1, 20);
+    kill(pid_of(&id, "agent", "--id 1"), "-KILL");
+    assert_eq!(run.wait().unwrap().code(), Some(3), "the lost agent");
+    for i in [0, 2] {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), (0..150).collect::<Vec<_>>(), "agent {i}");
+        // At the end it linked with agent 1 no more.
+        let last = recs.last().unwrap();
+        assert!(
+            last["links_active"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|v| v != 1),
+            "{last}"
+        );
+    }
+    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 150);
+    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
+}
+
+/// A peer unreachable at start over zenoh: agent 1's process sleeps, so
+/// nothing listens at its endpoint and the agent above it connects to
+/// nobody there. target-sim waits the start-up timeout for its ready; the
+/// other two run every step without it.
+#[cfg(feature = "zenoh")]
+#[test]
+fn an_agent_unreachable_at_start_over_zenoh_is_left_out() {
+    use e2e::{FAST, bin_dir, jsonl, processes_of, steps_of, summary, workspace};
+    let dir = fresh_dir("znever");
+    let bin = e2e::sleeper_bin_dir(&dir, 1);
+    let out = dir.join("run");
+    let id = e2e::run_id("znever");
+    let sets = zenoh_sets("peer", 3);
+    let status = std::process::Command::new(bin_dir().join("colro"))
+        .args(["run", LAUNCH, "--out", out.to_str().unwrap()])
+        .args(["--run-id", &id, "--quiet", "--set", "steps=20"])
+        .args(["--set", "protocol.startup-timeout-ms=3000"])
+        .args(FAST)
+        .args(set_args(&sets))
+        .current_dir(workspace())
+        .env("COLRO_BIN_DIR", &bin)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert_eq!(status.code(), Some(3), "the lost agent");
+    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
+    for i in [0, 2] {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), (0..20).collect::<Vec<_>>(), "agent {i}");
+        for r in &recs {
+            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
+        }
+    }
+    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 20);
+    assert_eq!(processes_of(&id), 0, "the sleeper was ended with the run");
+}
+
+/// A frozen peer (SIGSTOP) over zenoh: its TCP connections stay open but
+/// nothing is read. The others wait one step timeout, go on without it,
+/// and it catches up when resumed (as over iceoryx2).
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_frozen_agent_over_zenoh_is_not_waited_for() {
+    use e2e::{FAST, jsonl, kill, pid_of, start_with, steps_of, wait_records};
+    let dir = fresh_dir("zfreeze");
+    let out = dir.join("run");
+    let id = e2e::run_id("zfreeze");
+    let mut sets = zenoh_sets("peer", 3);
+    sets.extend(["steps=1500".to_string(), "target-model.q=1e-6".to_string()]);
+    let mut run = start_with(&out, &id, &set_args(&sets), &FAST);
+    wait_records(&out, 1, 20);
+    let pid = pid_of(&id, "agent", "--id 1");
+    kill(pid, "-STOP");
+    let frozen_at = fs::read_to_string(out.join("agent-0.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    wait_records(&out, 0, frozen_at + 50);
+    kill(pid, "-CONT");
+    assert_eq!(
+        run.wait().unwrap().code(),
+        Some(3),
+        "the freeze is reported"
+    );
+    let ks = steps_of(&jsonl(&out.join("agent-1.jsonl")));
+    assert_eq!(*ks.last().unwrap(), 1499, "resumed and caught up");
+    for i in [0, 2] {
+        assert_eq!(jsonl(&out.join(format!("agent-{i}.jsonl"))).len(), 1500);
+    }
+}
