@@ -34,7 +34,12 @@ fn colro_cmd(args: &[&str]) -> Command {
 /// the child never blocks on a full pipe. Returns the child and the lines
 /// read up to the marker.
 fn start_until(args: &[&str], marker: &str, on_stdout: bool) -> (Child, Vec<String>) {
-    let mut cmd = colro_cmd(args);
+    start_cmd_until(colro_cmd(args), marker, on_stdout)
+}
+
+/// [`start_until`] for any command.
+fn start_cmd_until(mut cmd: Command, marker: &str, on_stdout: bool) -> (Child, Vec<String>) {
+    let args: Vec<String> = cmd.get_args().map(|a| a.to_string_lossy().into()).collect();
     if on_stdout {
         cmd.stdout(Stdio::piped()).stderr(Stdio::null());
     } else {
@@ -554,5 +559,172 @@ fn processes_started_by_hand_complete_a_run_with_each_other() {
         bytes(&out.join("launch.toml")),
         bytes(&p.plain.join("launch.toml"))
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Network namespaces for a test, removed (with every process in them)
+/// when dropped, also on a panic.
+#[cfg(feature = "zenoh")]
+struct Netns(Vec<String>);
+
+#[cfg(feature = "zenoh")]
+impl Drop for Netns {
+    fn drop(&mut self) {
+        for ns in &self.0 {
+            let _ = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                    let _ = Command::new("kill").args(["-KILL", pid]).status();
+                }
+            });
+            let _ = Command::new("ip").args(["netns", "del", ns]).status();
+        }
+    }
+}
+
+/// `ip ARGS`, which must succeed.
+#[cfg(feature = "zenoh")]
+fn ip(args: &[&str]) {
+    let o = Command::new("ip").args(args).output().expect("running ip");
+    assert!(
+        o.status.success(),
+        "ip {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Hosts `names` on one machine: a network namespace each, joined by veth
+/// pairs to a bridge in a namespace of its own (the "switch"), host `h`
+/// at 10.77.0.(h + 1)/24 on its `eth0` and nothing else but its own `lo`:
+/// no route out, so a process in one can reach only the others'
+/// addresses. None when this machine cannot make namespaces (not root, no
+/// `ip`), with the reason.
+#[cfg(feature = "zenoh")]
+fn hosts_on_one_machine(names: &[&str]) -> Result<Netns, String> {
+    let probe = format!("colro-probe-{}", std::process::id());
+    match Command::new("ip").args(["netns", "add", &probe]).output() {
+        Err(e) => return Err(format!("no `ip` command ({e})")),
+        Ok(o) if !o.status.success() => {
+            return Err(format!(
+                "`ip netns add` failed: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ));
+        }
+        Ok(_) => {
+            let _ = Command::new("ip").args(["netns", "del", &probe]).status();
+        }
+    }
+    let tag = format!("c{:x}", std::process::id());
+    let switch = format!("{tag}-sw");
+    let mut all = Netns(vec![switch.clone()]);
+    ip(&["netns", "add", &switch]);
+    ip(&["-n", &switch, "link", "add", "br0", "type", "bridge"]);
+    ip(&["-n", &switch, "link", "set", "br0", "up"]);
+    for (h, name) in names.iter().enumerate() {
+        let ns = format!("{tag}-{name}");
+        all.0.push(ns.clone());
+        ip(&["netns", "add", &ns]);
+        let port = format!("p{h}");
+        ip(&[
+            "-n", &switch, "link", "add", &port, "type", "veth", "peer", "name", "eth0", "netns",
+            &ns,
+        ]);
+        ip(&["-n", &switch, "link", "set", &port, "master", "br0", "up"]);
+        let addr = format!("10.77.0.{}/24", h + 1);
+        ip(&["-n", &ns, "addr", "add", &addr, "dev", "eth0"]);
+        ip(&["-n", &ns, "link", "set", "eth0", "up"]);
+        ip(&["-n", &ns, "link", "set", "lo", "up"]);
+    }
+    Ok(all)
+}
+
+/// Bytes that left namespace `ns` through its `eth0`.
+#[cfg(feature = "zenoh")]
+fn tx_bytes(ns: &str) -> u64 {
+    let o = Command::new("ip")
+        .args(["netns", "exec", ns, "cat", "/sys/class/net/eth0/statistics/tx_bytes"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
+}
+
+/// Several hosts on one machine (issue #14): target-sim and each agent in
+/// a network namespace of its own, joined only by veth pairs, one `colro
+/// run --only` per "host" over zenoh in peer mode at the namespaces'
+/// addresses, then `colro gather`: the run completes, every host sent its
+/// messages through its own link, and the traces are the plain iceoryx2
+/// run's, byte for byte. Skipped, saying why, where namespaces cannot be
+/// made (they need root).
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
+    let names = ["sim", "a0", "a1", "a2"];
+    let hosts = match hosts_on_one_machine(&names) {
+        Ok(h) => h,
+        Err(why) => {
+            eprintln!("skipped: cannot make network namespaces here: {why}");
+            return;
+        }
+    };
+    let ns = |h: usize| hosts.0[h + 1].clone();
+    let p = parts();
+    let dir = fresh_dir("hosts-netns");
+    let id = run_id("netns");
+    let port = 7447;
+    let sets = [
+        "transport=\"zenoh\"".to_string(),
+        "zenoh.mode=\"peer\"".to_string(),
+        format!("zenoh.target-sim=\"tcp/10.77.0.1:{port}\""),
+        format!(
+            "zenoh.agents=[{}]",
+            (0..3)
+                .map(|i| format!("\"tcp/10.77.0.{}:{port}\"", i + 2))
+                .collect::<Vec<_>>()
+                .join(",")
+        ),
+    ];
+    // `colro run --only SPEC` inside host h's namespace.
+    let part = |h: usize, spec: &str| -> Command {
+        let out = dir.join(names[h]);
+        let mut cmd = Command::new("ip");
+        cmd.args(["netns", "exec", &ns(h)])
+            .arg(bin_dir().join("colro"))
+            .args(part_args(spec, &id, &out, &[]))
+            .current_dir(workspace())
+            .env_remove("COLRO_BIN_DIR")
+            .env_remove("COLRO_RUN_ID");
+        for s in &sets {
+            cmd.args(["--set", s]);
+        }
+        cmd
+    };
+    let (sim, _) = start_cmd_until(part(0, "target-sim"), "target-sim is up", false);
+    let agents: Vec<Child> = (0..3)
+        .map(|i| {
+            let mut cmd = part(i + 1, &format!("agents={i}"));
+            cmd.stdout(Stdio::null()).stderr(Stdio::null());
+            cmd.spawn().unwrap()
+        })
+        .collect();
+    for (i, a) in agents.into_iter().enumerate() {
+        wait_ok(a, &format!("the part of agent {i}"));
+    }
+    wait_ok(sim, "the part with target-sim");
+    // Each host's messages left through its own link: nothing else joins
+    // the namespaces, so the run's traffic went over these addresses.
+    for h in 0..names.len() {
+        assert!(tx_bytes(&ns(h)) > 10_000, "{}: sent nothing", names[h]);
+    }
+    let g = dir.join("gathered");
+    let mut args = vec!["gather".to_string()];
+    args.extend(names.iter().map(|n| dir.join(n).display().to_string()));
+    args.extend(["--out".into(), g.display().to_string()]);
+    assert_ok(&colro(&strs(&args)));
+    for f in ["truth.jsonl", "agent-0.jsonl", "agent-1.jsonl", "agent-2.jsonl"] {
+        assert!(
+            bytes(&g.join(f)) == bytes(&p.plain.join(f)),
+            "{f}: the run across namespaces differs from the plain run"
+        );
+    }
+    drop(hosts);
     let _ = std::fs::remove_dir_all(&dir);
 }
