@@ -281,3 +281,20 @@ pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
     fs::set_permissions(&agent, fs::Permissions::from_mode(0o755)).unwrap();
     bin
 }
+
+/// What a 3-UAV run of `steps` steps whose agent 1 never came up
+/// ([`sleeper_bin_dir`]) left: agent 1 lost in summary.json, agents 0 and
+/// 2 ran every step with 1 among their lost peers throughout, target-sim
+/// every step, and no process of run `id` is left.
+pub fn assert_never_up_left_out(out: &Path, id: &str, steps: u64) {
+    assert_eq!(summary(out)["lost_agents"], serde_json::json!([1]));
+    for i in [0, 2] {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), (0..steps).collect::<Vec<_>>(), "agent {i}");
+        for r in &recs {
+            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
+        }
+    }
+    assert_eq!(jsonl(&out.join("truth.jsonl")).len() as u64, steps);
+    assert_eq!(processes_of(id), 0, "the sleeper was ended with the run");
+}

@@ -114,18 +114,9 @@ fn an_agent_that_never_comes_up_is_left_out_and_the_others_run() {
         .status()
         .unwrap();
     assert_eq!(status.code(), Some(3), "exit status reports the lost agent");
-    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
-    for i in [0, 2] {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        assert_eq!(steps_of(&recs), (0..20).collect::<Vec<_>>(), "agent {i}");
-        for r in &recs {
-            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
-        }
-    }
-    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 20);
+    e2e::assert_never_up_left_out(&out, &id, 20);
     let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
     assert!(log.contains("agents connected agents=2"), "{log}");
-    assert_eq!(processes_of(&id), 0, "the sleeper was ended with the run");
 }
 
 #[test]

@@ -210,7 +210,7 @@ fn a_killed_agent_over_zenoh_is_lost_and_the_others_finish() {
 #[cfg(feature = "zenoh")]
 #[test]
 fn an_agent_unreachable_at_start_over_zenoh_is_left_out() {
-    use e2e::{FAST, bin_dir, jsonl, processes_of, steps_of, summary, workspace};
+    use e2e::{FAST, bin_dir, workspace};
     let dir = fresh_dir("znever");
     let bin = e2e::sleeper_bin_dir(&dir, 1);
     let out = dir.join("run");
@@ -229,16 +229,7 @@ fn an_agent_unreachable_at_start_over_zenoh_is_left_out() {
         .status()
         .unwrap();
     assert_eq!(status.code(), Some(3), "the lost agent");
-    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
-    for i in [0, 2] {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        assert_eq!(steps_of(&recs), (0..20).collect::<Vec<_>>(), "agent {i}");
-        for r in &recs {
-            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
-        }
-    }
-    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 20);
-    assert_eq!(processes_of(&id), 0, "the sleeper was ended with the run");
+    e2e::assert_never_up_left_out(&out, &id, 20);
 }
 
 /// A frozen peer (SIGSTOP) over zenoh: its TCP connections stay open but
