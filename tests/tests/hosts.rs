@@ -719,9 +719,13 @@ fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
     }
     wait_ok(sim, "the part with target-sim");
     // Each host's messages left through its own link: nothing else joins
-    // the namespaces, so the run's traffic went over these addresses.
-    for h in 0..names.len() {
-        assert!(tx_bytes(&ns(h)) > 10_000, "{}: sent nothing", names[h]);
+    // the namespaces, so the run's traffic went over these addresses. A
+    // floor, not a measurement: every process sends at least one message
+    // a step for 150 steps (a done and a beacon for an agent, a fix for
+    // target-sim), each in a TCP segment of at least 66 bytes of headers
+    // on Ethernet: 150 × 66 = 9,900.
+    for (h, name) in names.iter().enumerate() {
+        assert!(tx_bytes(&ns(h)) >= 9_900, "{name}: sent nothing");
     }
     let g = dir.join("gathered");
     let mut args = vec!["gather".to_string()];
