@@ -199,6 +199,7 @@ pub fn merge(args: MergeArgs) -> Result<()> {
     match kind.study.as_str() {
         crate::mc::STUDY => crate::mc::merge(&args),
         crate::sweep::STUDY => crate::sweep::merge(&args),
+        crate::sweep::loss::STUDY => crate::sweep::loss::merge(&args),
         other => Err(Usage(format!("{}: unknown study `{other}`", path.display())).into()),
     }
 }

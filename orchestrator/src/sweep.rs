@@ -63,9 +63,11 @@ pub struct SweepArgs {
     pub json: bool,
     /// Run only the K-th of N shares (K in 1..=N): job i (0-based, in
     /// sweep.csv's row order: each p's seeds in ascending p, then
-    /// centralized's and no-comm's) is share (i mod N) + 1's, with the seed
-    /// and settings the whole sweep gives it. Writes the runs' rows and
-    /// shard.json instead of the sweep's files; `colro merge` joins them.
+    /// centralized's and no-comm's; with --loss, each rate's seeds in
+    /// ascending rate, then no-comm's) is share (i mod N) + 1's, with the
+    /// seed and settings the whole sweep gives it. Writes the runs' rows
+    /// (sweep.csv or loss.csv) and shard.json instead of the sweep's files;
+    /// `colro merge` joins them.
     #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
     pub shard: Option<Shard>,
 }

@@ -1,5 +1,5 @@
-//! End to end: studies across machines (issue #14). A Monte Carlo study
-//! and a sweep run in shards (`--shard K/N`) and joined by `colro merge`
+//! End to end: studies across machines (issue #14). A Monte Carlo study,
+//! a sweep and a loss sweep run in shards (`--shard K/N`) and joined by `colro merge`
 //! give the files the whole study writes; merge refuses shards that are not
 //! the N shares of one study.
 
@@ -152,27 +152,32 @@ fn a_monte_carlo_study_in_two_shards_merges_into_the_whole_studys_files() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn a_sweep_in_three_shards_merges_into_the_whole_sweeps_files() {
-    let dir = fresh_dir("shard-sweep");
-    // 2 p values and 2 references, 2 seeds each: 8 jobs, shares of 3, 3, 2.
-    let study = ["--p", "0.2,1", "--seeds", "2"];
+/// `colro sweep` with `study` whole and in `rows.len()` shards (in `dir`),
+/// the shards' `csv` having `rows` rows, merged: every file of the merge
+/// the same bytes as the whole sweep's, the figure too (a sweep has no
+/// clock field). Returns the shard directories.
+fn sweep_shards_merge_to_whole(
+    dir: &Path,
+    study: &[&str],
+    csv: &str,
+    rows: &[usize],
+) -> Vec<std::path::PathBuf> {
+    let n = rows.len();
     let whole = dir.join("whole");
-    assert_ok(&run("sweep", &study, &[], &whole));
-    let shards: Vec<_> = (1..=3).map(|k| dir.join(format!("s{k}"))).collect();
+    assert_ok(&run("sweep", study, &[], &whole));
+    let shards: Vec<_> = (1..=n).map(|k| dir.join(format!("s{k}"))).collect();
     for (k, s) in shards.iter().enumerate() {
-        let share = format!("{}/3", k + 1);
-        assert_ok(&run("sweep", &study, &["--shard", &share], s));
+        let share = format!("{}/{n}", k + 1);
+        assert_ok(&run("sweep", study, &["--shard", &share], s));
     }
-    let rows: Vec<usize> = shards
+    let got: Vec<usize> = shards
         .iter()
-        .map(|s| text(s, "sweep.csv").lines().count() - 1)
+        .map(|s| text(s, csv).lines().count() - 1)
         .collect();
-    assert_eq!(rows, [3, 3, 2]);
+    assert_eq!(got, rows);
     let merged = dir.join("merged");
     let refs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
     assert_ok(&merge(&refs, &merged));
-    // Every file the same bytes, the figure too: a sweep has no clock field.
     assert_eq!(names(&merged), names(&whole));
     for f in names(&whole) {
         let (a, b) = (
@@ -181,6 +186,15 @@ fn a_sweep_in_three_shards_merges_into_the_whole_sweeps_files() {
         );
         assert!(a == b, "{f} differs");
     }
+    shards
+}
+
+#[test]
+fn a_sweep_in_three_shards_merges_into_the_whole_sweeps_files() {
+    let dir = fresh_dir("shard-sweep");
+    // 2 p values and 2 references, 2 seeds each: 8 jobs, shares of 3, 3, 2.
+    let study = ["--p", "0.2,1", "--seeds", "2"];
+    let shards = sweep_shards_merge_to_whole(&dir, &study, "sweep.csv", &[3, 3, 2]);
     // A sweep shard and a Monte Carlo one do not merge.
     let mc = dir.join("mc");
     assert_ok(&run(
@@ -194,6 +208,34 @@ fn a_sweep_in_three_shards_merges_into_the_whole_sweeps_files() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("a shard of a `monte-carlo` study, not of the `sweep`"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_loss_sweep_in_two_shards_merges_into_the_whole_sweeps_files() {
+    let dir = fresh_dir("shard-loss");
+    // 2 loss rates and no-comm, 2 seeds each: 6 jobs, shares of 3 and 3.
+    let study = ["--loss", "0,0.5", "--seeds", "2"];
+    let shards = sweep_shards_merge_to_whole(&dir, &study, "loss.csv", &[3, 3]);
+    assert_eq!(
+        names(&dir.join("merged")),
+        ["loss.csv", "loss.json", "loss.png"]
+    );
+    // A loss-sweep shard and a p-sweep shard do not merge.
+    let p = dir.join("p");
+    assert_ok(&run(
+        "sweep",
+        &["--p", "1", "--seeds", "1"],
+        &["--shard", "1/2"],
+        &p,
+    ));
+    let o = merge(&[&shards[0], &p], &dir.join("mixed"));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("a shard of a `sweep` study, not of the `sweep-loss`"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);

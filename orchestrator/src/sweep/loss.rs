@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{SweepArgs, jobs_over, read_launch};
 use crate::files::{self, float, opt_float, write_csv};
+use crate::shard::{self, Manifest};
 use crate::{batch, progress, stats};
 
 /// `--loss`'s values: probabilities.
@@ -171,19 +172,35 @@ pub fn aggregate(rows: &[LossRow]) -> (Vec<LossPoint>, Option<LossPoint>) {
     (points, reference)
 }
 
+/// The study name in a loss sweep's shard.json (`colro merge`).
+pub const STUDY: &str = "sweep-loss";
+
+/// What decides a loss sweep's runs and files: equal in every shard of one
+/// sweep (shard.json's `args`), and all that merge needs besides the rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossArgs {
+    /// The launch file as given, the resolved settings and the `--set`
+    /// overrides.
+    pub launch: String,
+    pub settings: String,
+    pub sets: Vec<String>,
+    pub scenario: String,
+    pub base_seed: u64,
+    pub seeds: u64,
+    pub p: f64,
+    /// The loss rates, ascending, each once.
+    pub loss: Vec<f64>,
+}
+
 pub fn run(args: &SweepArgs) -> Result<()> {
-    if args.shard.is_some() {
-        return Err(crate::Usage(
-            "--loss does not take --shard: a loss sweep runs on one machine".into(),
-        )
-        .into());
-    }
     let (text, base) = read_launch(args)?;
     let base_seed = base.launch.seed;
     let scenario = base.launch.scenario.clone();
     let mut rates = args.loss.clone();
     rates.sort_by(f64::total_cmp);
     rates.dedup();
+    // Job order (what a shard's share and merge's order refer to): each
+    // rate's seeds, ascending rates, then no-comm's seeds.
     let jobs = jobs_over(
         args,
         &text,
@@ -195,28 +212,74 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-loss")));
+    let picked = match args.shard {
+        Some(sh) => sh.select(jobs.len() as u64)?,
+        None => (0..jobs.len() as u64).collect(),
+    };
+    let jobs: Vec<&(Option<f64>, Settings)> = picked.iter().map(|&i| &jobs[i as usize]).collect();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
     let bar = progress::bar(settings.len() as u64, "loss sweep");
     let threads = args.threads.unwrap_or_else(batch::default_threads);
+    let t0 = std::time::Instant::now();
     let outcomes = batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64));
     bar.finish_and_clear();
+    let wall_s = t0.elapsed().as_secs_f64();
     let rows: Vec<LossRow> = jobs
         .iter()
         .zip(&outcomes)
         .map(|((l, job), o)| LossRow::from_summary(*l, job.launch.mode, &o.summary))
         .collect();
-    let csv_path = out.join("loss.csv");
-    write_csv(&csv_path, &rows)?;
-    let (points, reference) = aggregate(&rows);
-    let study = LossStudy {
+    let st = LossArgs {
         launch: args.launch.display().to_string(),
-        scenario,
+        settings: base.to_toml(),
         sets: args.set.clone(),
+        scenario,
         base_seed,
         seeds: args.seeds,
         p: base.launch.planner.p,
         loss: rates,
+    };
+    let Some(sh) = args.shard else {
+        return write_study(&out, &st, &rows, args.json);
+    };
+    let csv_path = out.join("loss.csv");
+    write_csv(&csv_path, &rows)?;
+    let path = shard::write_manifest(
+        &out,
+        &Manifest {
+            study: STUDY.into(),
+            shard: sh,
+            args: st,
+            threads,
+            wall_s,
+        },
+    )?;
+    eprintln!(
+        "colro sweep --loss: shard {}/{}: {} run(s); wrote {}, {}",
+        sh.k,
+        sh.n,
+        rows.len(),
+        csv_path.display(),
+        path.display()
+    );
+    Ok(())
+}
+
+/// The whole study's files from all its rows, in job order: loss.csv,
+/// loss.json, loss.png, the report (or `--json`'s object).
+fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool) -> Result<()> {
+    let csv_path = out.join("loss.csv");
+    write_csv(&csv_path, rows)?;
+    let (points, reference) = aggregate(rows);
+    let study = LossStudy {
+        launch: st.launch.clone(),
+        scenario: st.scenario.clone(),
+        sets: st.sets.clone(),
+        base_seed: st.base_seed,
+        seeds: st.seeds,
+        p: st.p,
+        loss: st.loss.clone(),
         points,
         reference,
     };
@@ -224,19 +287,47 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     std::fs::write(&json_path, crate::json::to_string_pretty(&study)? + "\n")
         .with_context(|| format!("writing {}", json_path.display()))?;
     let png = out.join("loss.png");
-    crate::plot::write_loss(&png, &study, &rows)?;
+    crate::plot::write_loss(&png, &study, rows)?;
     let wrote = format!(
         "wrote {}, {}, {}",
         csv_path.display(),
         json_path.display(),
         png.display()
     );
-    crate::json::report_study(args.json, false, &report(&study), &wrote, &study, &out)?;
+    crate::json::report_study(json, false, &report(&study), &wrote, &study, out)?;
     let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
     if lost > 0 {
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see loss.csv)");
     }
     Ok(())
+}
+
+/// `colro merge` of loss-sweep shards: the sweep's files, as the whole
+/// sweep writes them.
+pub fn merge(args: &shard::MergeArgs) -> Result<()> {
+    let ms = shard::read_all::<LossArgs>(STUDY, &args.dirs)?;
+    let st = &ms[0].args;
+    let seeds = st.seeds as usize;
+    let place = |r: &LossRow| -> Option<usize> {
+        let s = usize::try_from(r.seed.checked_sub(st.base_seed)?)
+            .ok()
+            .filter(|&s| s < seeds)?;
+        let group = match (r.loss, r.mode) {
+            (Some(l), Mode::Colro) => st.loss.iter().position(|x| *x == l)?,
+            (None, Mode::NoComm) => st.loss.len(),
+            _ => return None,
+        };
+        Some(group * seeds + s)
+    };
+    let rows = shard::in_order(
+        shard::read_rows::<LossRow>(&args.dirs, "loss.csv")?,
+        (st.loss.len() + 1) * seeds,
+        place,
+        "loss.csv",
+    )?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    write_study(&args.out, st, &rows, args.json)
 }
 
 fn report(v: &LossStudy) -> String {
