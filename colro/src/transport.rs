@@ -22,6 +22,25 @@
 //! transport is msgs' business (its `zenoh` feature, `msgs::bus::check_built`):
 //! these settings are checked the same in every build, so that a zenoh run
 //! can be inspected, plotted or gathered by a build without the transport.
+//!
+//! An optional `[zenoh.tls]` table puts every link on mutually
+//! authenticated TLS, each process with a certificate of its own, and
+//! makes every process enforce zenoh's access control by the peer's
+//! certificate name (msgs' `zenoh_bus`, docs/protocol.md "Transports"):
+//!
+//! ```toml
+//! [zenoh.tls]
+//! ca = "/etc/colro/ca.pem"                  # the run's CA certificate (PEM)
+//! certificate = "/etc/colro/{name}.pem"     # {name}: target-sim, agent-0, agent-1, …
+//! key = "/etc/colro/{name}.key"
+//! ```
+//!
+//! The endpoints stay `tcp/<ip>:<port>` (TLS runs over that TCP address);
+//! the table switches their links to zenoh's `tls/`. Relative paths are
+//! relative to each process's working directory (a launch file names no
+//! other files, and its resolved copy in the run directory is what the
+//! processes read). Here only the strings are checked; the files are read,
+//! and a missing one named, where the session opens.
 
 use std::net::SocketAddr;
 
@@ -70,7 +89,53 @@ pub struct ZenohCfg {
     pub target_sim: Option<String>,
     /// Agent i's endpoint at index i (peer mode; empty in client mode).
     pub agents: Vec<String>,
+    /// `[zenoh.tls]`: TLS with a certificate per process, and access control.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tls: Option<TlsCfg>,
 }
+
+/// The `[zenoh.tls]` table as written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct TlsCfg {
+    /// The CA certificate (PEM) every process's certificate chains to.
+    pub ca: Option<String>,
+    /// Each process's certificate (PEM), `{name}` standing for its name.
+    pub certificate: Option<String>,
+    /// Each process's private key (PEM), `{name}` as in `certificate`.
+    pub key: Option<String>,
+}
+
+/// The placeholder for a process's name in `certificate` and `key`.
+pub const NAME: &str = "{name}";
+
+/// The validated `[zenoh.tls]`: paths as written, `{name}` still in the
+/// per-process ones.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TlsSettings {
+    pub ca: String,
+    pub certificate: String,
+    pub key: String,
+}
+
+impl TlsSettings {
+    /// The certificate and key paths of the process `name` (`target-sim`,
+    /// `agent-<i>`: also its certificate's common name).
+    pub fn identity(&self, name: &str) -> (String, String) {
+        (
+            self.certificate.replace(NAME, name),
+            self.key.replace(NAME, name),
+        )
+    }
+}
+
+/// The certificate name of agent i (and of its zenoh identity).
+pub fn agent_name(i: usize) -> String {
+    format!("agent-{i}")
+}
+
+/// The certificate name of target-sim.
+pub const TARGET_SIM_NAME: &str = "target-sim";
 
 impl ZenohCfg {
     /// Whether the table is absent (it is then left out of the resolved
@@ -85,7 +150,7 @@ impl ZenohCfg {
 pub struct Endpoint(pub SocketAddr);
 
 impl Endpoint {
-    /// The zenoh locator: `tcp/127.0.0.1:7447`, `tcp/[::1]:7447`.
+    /// The zenoh TCP locator: `tcp/127.0.0.1:7447`, `tcp/[::1]:7447`.
     pub fn locator(&self) -> String {
         format!("tcp/{}", self.0)
     }
@@ -98,6 +163,19 @@ pub struct ZenohSettings {
     pub target_sim: Endpoint,
     /// One per agent in peer mode, none in client mode.
     pub agents: Vec<Endpoint>,
+    /// Some: every link is TLS with these identities.
+    pub tls: Option<TlsSettings>,
+}
+
+impl ZenohSettings {
+    /// The locator of `e` on this run's links: `tls/<ip>:<port>` with
+    /// `[zenoh.tls]`, else `tcp/<ip>:<port>`.
+    pub fn locator(&self, e: &Endpoint) -> String {
+        match self.tls {
+            Some(_) => format!("tls/{}", e.0),
+            None => e.locator(),
+        }
+    }
 }
 
 /// The validated transport of a run.
@@ -167,14 +245,65 @@ pub fn validate(
             }
         }
     }
+    let tls = match &cfg.tls {
+        None => None,
+        Some(t) => Some(tls(t).map_err(|(k, r)| bad(&format!("zenoh.tls.{k}"), r))?),
+    };
     Ok(TransportSettings {
         kind,
         zenoh: Some(ZenohSettings {
             mode: cfg.mode,
             target_sim,
             agents,
+            tls,
         }),
     })
+}
+
+/// `[zenoh.tls]`: all three paths, `{name}` in each per-process one (one
+/// certificate shared by all would let any process speak as any other)
+/// and not in the CA's; on error the key and the reason.
+fn tls(t: &TlsCfg) -> Result<TlsSettings, (&'static str, String)> {
+    let path = |key: &'static str, v: &Option<String>, per_process: bool| {
+        let v = v.as_deref().ok_or_else(|| {
+            (
+                key,
+                "missing: [zenoh.tls] needs ca, certificate and key".to_string(),
+            )
+        })?;
+        if v.trim().is_empty() {
+            return Err((key, "an empty path".to_string()));
+        }
+        let named = v.contains(NAME);
+        // Any brace but the placeholder's is a typo (`{nmae}`, `{id}`).
+        if v.replace(NAME, "").contains(['{', '}']) {
+            return Err((key, format!("`{v}`: the only placeholder is {NAME}")));
+        }
+        if per_process && !named {
+            return Err((
+                key,
+                format!(
+                    "`{v}`: needs {NAME} (target-sim, agent-0, …): each process has a certificate of its own"
+                ),
+            ));
+        }
+        if !per_process && named {
+            return Err((
+                key,
+                format!("`{v}`: the CA is the run's, one for every process: no {NAME}"),
+            ));
+        }
+        Ok(v.to_string())
+    };
+    let s = TlsSettings {
+        ca: path("ca", &t.ca, false)?,
+        certificate: path("certificate", &t.certificate, true)?,
+        key: path("key", &t.key, true)?,
+    };
+    if s.certificate == s.key {
+        return Err(("key", "the same path as the certificate".into()));
+    }
+    Ok(s)
 }
 
 /// `tcp/<ip>:<port>` at a named address: neither an unspecified address
@@ -209,6 +338,7 @@ mod tests {
             mode,
             target_sim: Some(sim.into()),
             agents: agents.iter().map(|s| s.to_string()).collect(),
+            tls: None,
         }
     }
 
@@ -288,5 +418,73 @@ mod tests {
                 .agents
                 .is_empty()
         );
+    }
+
+    #[test]
+    fn tls_needs_three_paths_and_a_name_in_each_identity() {
+        let good = TlsCfg {
+            ca: Some("pki/ca.pem".into()),
+            certificate: Some("pki/{name}.pem".into()),
+            key: Some("pki/{name}.key".into()),
+        };
+        let mut c = cfg(ZenohMode::Client, "tcp/127.0.0.1:7447", &[]);
+        c.tls = Some(good.clone());
+        let z = validate("f", Transport::Zenoh, &c, 2).unwrap().zenoh.unwrap();
+        assert_eq!(z.locator(&z.target_sim), "tls/127.0.0.1:7447");
+        let t = z.tls.unwrap();
+        assert_eq!(
+            t.identity(&agent_name(1)),
+            ("pki/agent-1.pem".to_string(), "pki/agent-1.key".to_string())
+        );
+        // (the table, the key the error names)
+        let cases = [
+            (
+                TlsCfg {
+                    ca: None,
+                    ..good.clone()
+                },
+                "zenoh.tls.ca",
+            ),
+            (
+                TlsCfg {
+                    ca: Some("pki/{name}-ca.pem".into()),
+                    ..good.clone()
+                },
+                "zenoh.tls.ca",
+            ),
+            (
+                TlsCfg {
+                    certificate: Some("pki/swarm.pem".into()),
+                    ..good.clone()
+                },
+                "zenoh.tls.certificate",
+            ),
+            (
+                TlsCfg {
+                    certificate: Some("pki/{id}.pem".into()),
+                    ..good.clone()
+                },
+                "zenoh.tls.certificate",
+            ),
+            (
+                TlsCfg {
+                    key: Some(" ".into()),
+                    ..good.clone()
+                },
+                "zenoh.tls.key",
+            ),
+            (
+                TlsCfg {
+                    key: good.certificate.clone(),
+                    ..good.clone()
+                },
+                "zenoh.tls.key",
+            ),
+        ];
+        for (t, want) in cases {
+            c.tls = Some(t.clone());
+            let (key, _) = reason(validate("f", Transport::Zenoh, &c, 2).unwrap_err());
+            assert_eq!(key, want, "{t:?}");
+        }
     }
 }

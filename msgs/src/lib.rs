@@ -410,6 +410,13 @@ pub enum BusError {
     Ipc { what: String, detail: String },
     #[error("this build has no zenoh transport: rebuild with `--features zenoh`")]
     NoZenoh,
+    /// A `[zenoh.tls]` file that cannot be read.
+    #[error("[zenoh.tls] {what} `{path}`: {detail}")]
+    TlsFile {
+        what: String,
+        path: String,
+        detail: String,
+    },
 }
 
 pub(crate) fn ipc_error<E: core::fmt::Debug>(

@@ -13,10 +13,14 @@
 //!
 //! A message's publisher is taken from its key's last segment, not from the
 //! payload's claim; the mailbox compares the two as it compares the
-//! iceoryx2 node's name. (A host that joins the mesh can still publish on
-//! any key: zenoh's access control, not in this build, is what would bind
-//! a key to a certificate.) Payloads travel in the checked byte layout of
-//! [`crate::wire`].
+//! iceoryx2 node's name. Without `[zenoh.tls]` a host that reaches an
+//! endpoint can publish on any key. With it, every link is TLS 1.3 with a
+//! certificate on both sides, chained to the run's CA, and every process
+//! runs zenoh's access control ([`acl`]): a put is accepted only from the
+//! neighbour whose certificate's common name is the key's publisher
+//! (`agent-<j>` for `.../<j>`, `target-sim`), so that the key's last
+//! segment is authenticated as the iceoryx2 node's name is. Payloads
+//! travel in the checked byte layout of [`crate::wire`].
 //!
 //! Waiting: every subscriber's callback (on zenoh's threads) decodes the
 //! sample and sends it into one channel, which the process blocks on with
@@ -31,7 +35,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Instant;
 
 use colro_core::config::Settings;
-use colro_core::transport::{ZenohMode, ZenohSettings};
+use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
@@ -41,8 +45,8 @@ use crate::bus::{AgentBus, DoneIn, Received, SimBus};
 use crate::wire::Wire;
 use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg};
 
-/// The last key segment of target-sim's messages.
-const TARGET_SIM: &str = "target-sim";
+/// The last key segment of target-sim's messages (its certificate's name).
+const TARGET_SIM: &str = TARGET_SIM_NAME;
 
 fn zerr(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
     let what = what.into();
@@ -59,10 +63,25 @@ enum Event<M> {
     Matching,
 }
 
+/// Who a session is, for TLS and access control: the process's name
+/// (its certificate's common name), the run and its swarm size.
+struct Identity<'a> {
+    tls: &'a TlsSettings,
+    name: String,
+    run: &'a str,
+    n: usize,
+}
+
 /// The session configuration of one process: its mode, where it listens
 /// and what it connects to, all from the launch file; no multicast or
-/// gossip scouting, so a session meets only the endpoints named.
-fn config(mode: &str, listen: &[String], connect: &[String]) -> Result<zenoh::Config, BusError> {
+/// gossip scouting, so a session meets only the endpoints named. With
+/// `id`, TLS links only and the run's access control.
+fn config(
+    mode: &str,
+    listen: &[String],
+    connect: &[String],
+    id: Option<&Identity>,
+) -> Result<zenoh::Config, BusError> {
     let list = |v: &[String]| {
         let quoted: Vec<String> = v.iter().map(|s| format!("\"{s}\"")).collect();
         format!("[{}]", quoted.join(","))
@@ -83,7 +102,131 @@ fn config(mode: &str, listen: &[String], connect: &[String]) -> Result<zenoh::Co
         "connect/retry",
         "{period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2}".into(),
     )?;
+    if let Some(id) = id {
+        let (cert, key) = id.tls.identity(&id.name);
+        let ca = readable("CA certificate (ca)", &id.tls.ca)?;
+        let cert = readable("certificate", &cert)?;
+        let key = readable("private key (key)", &key)?;
+        // No tcp link at all: a session that cannot speak TLS speaks not.
+        set("transport/link/protocols", "[\"tls\"]".into())?;
+        // One identity for both directions, so that whichever side of a
+        // pair connected, each learns the other's common name. The name
+        // is not checked against the endpoint's address
+        // (verify_name_on_connect): the CA vouches for the certificate,
+        // and the access control for the name in it.
+        set(
+            "transport/link/tls",
+            format!(
+                "{{root_ca_certificate: {ca}, listen_certificate: {cert}, listen_private_key: {key}, \
+                 connect_certificate: {cert}, connect_private_key: {key}, \
+                 enable_mtls: true, verify_name_on_connect: false}}",
+                ca = json_str(&ca),
+                cert = json_str(&cert),
+                key = json_str(&key),
+            ),
+        )?;
+        set("access_control", acl(id.run, id.n))?;
+    }
     Ok(c)
+}
+
+/// `path` made absolute (zenoh reads it later, on its own threads) after
+/// checking that it can be read, so that a wrong path is named here.
+fn readable(what: &str, path: &str) -> Result<String, BusError> {
+    let fail = |e: std::io::Error| BusError::TlsFile {
+        what: what.into(),
+        path: path.into(),
+        detail: e.to_string(),
+    };
+    std::fs::File::open(path).map_err(fail)?;
+    let abs = std::path::absolute(path).map_err(fail)?;
+    abs.into_os_string()
+        .into_string()
+        .map_err(|_| BusError::TlsFile {
+            what: what.into(),
+            path: path.into(),
+            detail: "not UTF-8".into(),
+        })
+}
+
+/// A JSON5 string literal.
+fn json_str(s: &str) -> String {
+    let mut out = String::from("\"");
+    for ch in s.chars() {
+        match ch {
+            '"' | '\\' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            c if c.is_control() => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// The access control of run `run` with agents 0..n, the same in every
+/// process: default deny, and subjects by certificate common name only.
+/// Each process checks what its direct neighbours send it (ingress) and
+/// what it sends them (egress):
+///
+/// * ingress put on `colro/<run>/beacon/<j>`, `share/*/<j>`, `done/<j>`
+///   only from `agent-<j>`; on `sense/*/target-sim` only from `target-sim`;
+/// * ingress subscriber declarations, and egress puts and subscriber
+///   declarations, on `colro/<run>/**` from and to the swarm's names only
+///   (without them nothing flows: a publisher sends only to neighbours
+///   whose subscriptions it accepted).
+///
+/// Anything else — another run's keys, deletes, queries, liveliness — is
+/// denied, and a neighbour whose name is none of these (no certificate
+/// gets this far without one from the run's CA) matches no subject.
+fn acl(run: &str, n: usize) -> String {
+    let names: Vec<String> = std::iter::once(TARGET_SIM_NAME.to_string())
+        .chain((0..n).map(agent_name))
+        .collect();
+    let q = |s: &str| format!("\"{s}\"");
+    let mut rules = vec![
+        format!(
+            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\"], flows: [\"egress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        ),
+        format!(
+            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\"], flows: [\"ingress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        ),
+        format!(
+            "{{id: \"pub_target_sim\", messages: [\"put\"], flows: [\"ingress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/sense/*/{TARGET_SIM_NAME}\"]}}"
+        ),
+    ];
+    let mut policies = vec![
+        format!(
+            "{{rules: [\"swarm_out\", \"swarm_subs\"], subjects: [{}]}}",
+            names.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ")
+        ),
+        format!("{{rules: [\"pub_target_sim\"], subjects: [\"{TARGET_SIM_NAME}\"]}}"),
+    ];
+    for j in 0..n {
+        rules.push(format!(
+            "{{id: \"pub_agent_{j}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", \
+             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
+        ));
+        policies.push(format!(
+            "{{rules: [\"pub_agent_{j}\"], subjects: [\"{}\"]}}",
+            agent_name(j)
+        ));
+    }
+    let subjects: Vec<String> = names
+        .iter()
+        .map(|s| format!("{{id: {}, cert_common_names: [{}]}}", q(s), q(s)))
+        .collect();
+    format!(
+        "{{enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}]}}",
+        rules.join(", "),
+        subjects.join(", "),
+        policies.join(", ")
+    )
 }
 
 fn open_session(c: zenoh::Config) -> Result<Session, BusError> {
@@ -228,17 +371,23 @@ impl ZenohAgent {
     /// ready message is not published into the void.
     pub fn open(settings: &Settings, run: &str, id: usize) -> Result<Self, BusError> {
         let z = zenoh_settings(settings);
-        let sim = z.target_sim.locator();
+        let sim = z.locator(&z.target_sim);
+        let who = z.tls.as_ref().map(|tls| Identity {
+            tls,
+            name: agent_name(id),
+            run,
+            n: settings.n(),
+        });
         let c = match z.mode {
             ZenohMode::Peer => {
                 // A full mesh: we connect to target-sim and to the agents
                 // below us; those above connect to us.
                 let connect: Vec<String> = std::iter::once(sim)
-                    .chain(z.agents[..id].iter().map(|e| e.locator()))
+                    .chain(z.agents[..id].iter().map(|e| z.locator(e)))
                     .collect();
-                config("peer", &[z.agents[id].locator()], &connect)?
+                config("peer", &[z.locator(&z.agents[id])], &connect, who.as_ref())?
             }
-            ZenohMode::Client => config("client", &[], &[sim])?,
+            ZenohMode::Client => config("client", &[], &[sim], who.as_ref())?,
         };
         let session = open_session(c)?;
         let inbox = Inbox::new();
@@ -359,7 +508,14 @@ impl ZenohSim {
             ZenohMode::Peer => "peer",
             ZenohMode::Client => "router",
         };
-        let session = open_session(config(mode, &[z.target_sim.locator()], &[])?)?;
+        let who = z.tls.as_ref().map(|tls| Identity {
+            tls,
+            name: TARGET_SIM_NAME.into(),
+            run,
+            n: settings.n(),
+        });
+        let listen = [z.locator(&z.target_sim)];
+        let session = open_session(config(mode, &listen, &[], who.as_ref())?)?;
         let inbox = Inbox::new();
         let tx = inbox.tx.clone();
         let done_sub = session
@@ -420,5 +576,21 @@ mod tests {
             assert_eq!(agent_id(no), None, "{no}");
         }
         assert_eq!(key("r1", "share/0/2"), "colro/r1/share/0/2");
+    }
+
+    /// zenoh itself accepts the access control we build: the config's
+    /// fields, and at open every list present, the ids unique, every
+    /// policy's rules and subjects defined. A path with a quote stays one
+    /// string.
+    #[test]
+    fn the_access_control_is_one_zenoh_accepts() {
+        let mut c = config("peer", &[], &[], None).unwrap();
+        c.insert_json5("access_control", &acl("r-1", 3)).unwrap();
+        drop(open_session(c).unwrap());
+        let text = acl("r-1", 3);
+        for j in 0..3 {
+            assert!(text.contains(&format!("\"colro/r-1/share/*/{j}\"")), "{text}");
+        }
+        assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
     }
 }

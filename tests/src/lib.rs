@@ -281,3 +281,37 @@ pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
     fs::set_permissions(&agent, fs::Permissions::from_mode(0o755)).unwrap();
     bin
 }
+
+/// Free loopback endpoints for a zenoh run: target-sim's and `agents`
+/// agents', `tcp/127.0.0.1:<port>`.
+pub fn zenoh_endpoints(agents: usize) -> (String, Vec<String>) {
+    // Ports the kernel hands out now, all held until every one is chosen so
+    // that no two coincide; freed for the run's processes to listen on.
+    let held: Vec<std::net::TcpListener> = (0..=agents)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0").expect("a free port"))
+        .collect();
+    let ep =
+        |l: &std::net::TcpListener| format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port());
+    (ep(&held[0]), held[1..].iter().map(ep).collect())
+}
+
+/// `transport = "zenoh"` (as `--set`s) in `mode` at these endpoints (the
+/// agents' only in peer mode).
+pub fn zenoh_sets_at(mode: &str, sim: &str, agents: &[String]) -> Vec<String> {
+    let mut sets = vec![
+        "transport=\"zenoh\"".to_string(),
+        format!("zenoh.mode=\"{mode}\""),
+        format!("zenoh.target-sim=\"{sim}\""),
+    ];
+    if mode == "peer" {
+        let list: Vec<String> = agents.iter().map(|e| format!("\"{e}\"")).collect();
+        sets.push(format!("zenoh.agents=[{}]", list.join(",")));
+    }
+    sets
+}
+
+/// [`zenoh_sets_at`] free loopback endpoints for `agents` agents.
+pub fn zenoh_sets(mode: &str, agents: usize) -> Vec<String> {
+    let (sim, list) = zenoh_endpoints(agents);
+    zenoh_sets_at(mode, &sim, &list)
+}

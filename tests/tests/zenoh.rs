@@ -12,28 +12,8 @@ use e2e::{colro, fresh_dir};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
-/// `transport = "zenoh"` (as `--set`s) with target-sim and, in peer mode,
-/// each of `agents` agents at a free loopback port.
 #[cfg(feature = "zenoh")]
-fn zenoh_sets(mode: &str, agents: usize) -> Vec<String> {
-    // Ports the kernel hands out now, all held until every one is chosen so
-    // that no two coincide; freed for the run's processes to listen on.
-    let held: Vec<std::net::TcpListener> = (0..=agents)
-        .map(|_| std::net::TcpListener::bind("127.0.0.1:0").expect("a free port"))
-        .collect();
-    let ep =
-        |l: &std::net::TcpListener| format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port());
-    let mut sets = vec![
-        "transport=\"zenoh\"".to_string(),
-        format!("zenoh.mode=\"{mode}\""),
-        format!("zenoh.target-sim=\"{}\"", ep(&held[0])),
-    ];
-    if mode == "peer" {
-        let list: Vec<String> = held[1..].iter().map(|l| format!("\"{}\"", ep(l))).collect();
-        sets.push(format!("zenoh.agents=[{}]", list.join(",")));
-    }
-    sets
-}
+use e2e::zenoh_sets;
 
 #[cfg(feature = "zenoh")]
 fn run_with(name: &str, sets: &[String]) -> std::path::PathBuf {

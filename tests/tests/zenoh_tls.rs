@@ -1,0 +1,292 @@
+//! Only the swarm can speak (docs/protocol.md, "Transports"): zenoh with
+//! `[zenoh.tls]` — mutual TLS, a certificate per process, access control by
+//! the certificate's name — gives the iceoryx2 traces, and a rogue zenoh
+//! peer (src/bin/zrogue.rs) that forges a share into agent 0's inbox while
+//! the run is under way is refused without a certificate of the run's CA
+//! and not heard with another agent's. The same forgery into a run without
+//! TLS is heard: the check can fail. Certificates are made with the
+//! `openssl` command in each test's own directory.
+#![cfg(feature = "zenoh")]
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use e2e::{fresh_dir, run_id, start_with, wait_records, zenoh_endpoints, zenoh_sets_at};
+use serde_json::Value;
+
+const LAUNCH: &str = "launch/single-3uav.toml";
+
+fn openssl(dir: &Path, args: &[&str]) {
+    let o = Command::new("openssl")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("running openssl");
+    assert!(
+        o.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// A CA `<ca>.pem`/`<ca>.key` in `dir`.
+fn make_ca(dir: &Path, ca: &str) {
+    let key = format!("{ca}.key");
+    openssl(
+        dir,
+        &[
+            "genpkey",
+            "-algorithm",
+            "EC",
+            "-pkeyopt",
+            "ec_paramgen_curve:P-256",
+            "-out",
+            &key,
+        ],
+    );
+    openssl(
+        dir,
+        &[
+            "req",
+            "-x509",
+            "-new",
+            "-key",
+            &key,
+            "-sha256",
+            "-days",
+            "30",
+            "-subj",
+            &format!("/CN={ca}"),
+            "-addext",
+            "basicConstraints=critical,CA:TRUE",
+            "-addext",
+            "keyUsage=critical,keyCertSign,cRLSign",
+            "-out",
+            &format!("{ca}.pem"),
+        ],
+    );
+}
+
+/// `<file>.pem`/`<file>.key` in `dir`: common name `cn`, signed by CA `ca`.
+/// X.509 v3, not a CA, for both ends of a link (webpki insists on all three).
+fn make_cert(dir: &Path, ca: &str, file: &str, cn: &str) {
+    let (key, csr, ext) = (
+        format!("{file}.key"),
+        format!("{file}.csr"),
+        format!("{file}.ext"),
+    );
+    openssl(
+        dir,
+        &[
+            "genpkey",
+            "-algorithm",
+            "EC",
+            "-pkeyopt",
+            "ec_paramgen_curve:P-256",
+            "-out",
+            &key,
+        ],
+    );
+    openssl(
+        dir,
+        &[
+            "req",
+            "-new",
+            "-key",
+            &key,
+            "-subj",
+            &format!("/CN={cn}"),
+            "-out",
+            &csr,
+        ],
+    );
+    fs::write(
+        dir.join(&ext),
+        "basicConstraints=critical,CA:FALSE\nkeyUsage=critical,digitalSignature\n\
+         extendedKeyUsage=serverAuth,clientAuth\nsubjectAltName=IP:127.0.0.1\n",
+    )
+    .unwrap();
+    openssl(
+        dir,
+        &[
+            "x509",
+            "-req",
+            "-in",
+            &csr,
+            "-CA",
+            &format!("{ca}.pem"),
+            "-CAkey",
+            &format!("{ca}.key"),
+            "-CAcreateserial",
+            "-days",
+            "30",
+            "-sha256",
+            "-extfile",
+            &ext,
+            "-out",
+            &format!("{file}.pem"),
+        ],
+    );
+}
+
+/// The run's CA and a certificate for target-sim and each of 3 agents in
+/// `dir/pki`, and a foreign CA's certificate named agent-2
+/// (`foreign-agent-2`); the `[zenoh.tls]` settings for the run's.
+fn pki(dir: &Path) -> (PathBuf, Vec<String>) {
+    let p = dir.join("pki");
+    fs::create_dir_all(&p).unwrap();
+    make_ca(&p, "ca");
+    for name in ["target-sim", "agent-0", "agent-1", "agent-2"] {
+        make_cert(&p, "ca", name, name);
+    }
+    make_ca(&p, "foreign-ca");
+    make_cert(&p, "foreign-ca", "foreign-agent-2", "agent-2");
+    let s = |k: &str, v: String| format!("zenoh.tls.{k}=\"{v}\"");
+    let sets = vec![
+        s("ca", p.join("ca.pem").display().to_string()),
+        s("certificate", p.join("{name}.pem").display().to_string()),
+        s("key", p.join("{name}.key").display().to_string()),
+    ];
+    (p, sets)
+}
+
+fn set_args(sets: &[String]) -> Vec<&str> {
+    sets.iter().flat_map(|s| ["--set", s.as_str()]).collect()
+}
+
+/// The trace files of a 3-UAV run, which must match byte for byte.
+fn traces() -> Vec<String> {
+    (0..3)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+        .collect()
+}
+
+fn assert_same_traces(a: &Path, b: &Path, what: &str) {
+    for name in traces() {
+        let x = fs::read(a.join(&name)).unwrap();
+        assert!(!x.is_empty(), "{name}: empty");
+        assert!(x == fs::read(b.join(&name)).unwrap(), "{what}: {name} differs");
+    }
+}
+
+#[test]
+fn three_agents_over_tls_give_the_iceoryx2_traces_in_peer_and_client_mode() {
+    let dir = fresh_dir("ztls");
+    let (_, tls) = pki(&dir);
+    let ice = e2e::run_launch(LAUNCH, "ztls-ice", &[], false);
+    for mode in ["peer", "client"] {
+        let (sim, agents) = zenoh_endpoints(3);
+        let mut sets = zenoh_sets_at(mode, &sim, &agents);
+        sets.extend(tls.iter().cloned());
+        let z = e2e::run_launch(LAUNCH, &format!("ztls-{mode}"), &set_args(&sets), false);
+        let launch = fs::read_to_string(z.join("launch.toml")).unwrap();
+        assert!(launch.contains("[zenoh.tls]"), "{launch}");
+        assert_same_traces(&ice, &z, mode);
+    }
+}
+
+/// What a rogue printed.
+fn report(child: std::process::Child) -> Value {
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "zrogue: {out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
+}
+
+/// Long enough for the rogues to do their work while it is under way;
+/// the target drifts slowly, so it stays in the region for all the steps
+/// (as the freeze test's).
+const STEPS: usize = 1000;
+
+fn long_run() -> Vec<String> {
+    vec![
+        format!("steps={STEPS}"),
+        "target-model.q=1e-6".to_string(),
+    ]
+}
+
+/// The rogue's forged share is for agent 0 and claims agent 1.
+fn rogue(id: &str, connect: &str, creds: &[&str]) -> std::process::Child {
+    Command::new(e2e::bin_dir().join("zrogue"))
+        .args(["--run-id", id, "--connect", connect])
+        .args(["--victim", "0", "--claim", "1"])
+        .args(["--count", "100", "--rate", "100"])
+        .args(creds)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("zrogue")
+}
+
+/// Records in agent 0's trace now.
+fn records(out: &Path) -> usize {
+    fs::read_to_string(out.join("agent-0.jsonl"))
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
+    let dir = fresh_dir("ztlsrogue");
+    let (p, tls) = pki(&dir);
+    let pem = |f: &str| p.join(f).display().to_string();
+    let ice = e2e::run_launch(LAUNCH, "ztlsrogue-ice", &set_args(&long_run()), false);
+
+    // Without TLS the rogue is heard: agent 0 counts or fuses the forgery,
+    // so its trace is not the clean run's. (The check below can fail.)
+    {
+        let out = dir.join("plain");
+        let id = run_id("ztrp");
+        let (sim, agents) = zenoh_endpoints(3);
+        let mut sets = zenoh_sets_at("peer", &sim, &agents);
+        sets.extend(long_run());
+        let mut run = start_with(&out, &id, &set_args(&sets), &[]);
+        wait_records(&out, 0, 1);
+        let r = report(rogue(&id, &agents[0], &[]));
+        let during = records(&out);
+        assert!(run.wait().unwrap().success());
+        assert_eq!(r["session"], "open", "{r}");
+        assert_eq!(r["matched"], true, "{r}");
+        assert!(during < STEPS, "the run was over before the rogue was");
+        let clean = fs::read(ice.join("agent-0.jsonl")).unwrap();
+        let got = fs::read(out.join("agent-0.jsonl")).unwrap();
+        assert!(clean != got, "the forgery was not heard without TLS");
+    }
+
+    // With TLS: no certificate, and one of a foreign CA, are refused at
+    // the handshake; agent 2's genuine certificate opens a session, but
+    // its puts as agent 1 are denied by agent 0's access control.
+    let out = dir.join("tls");
+    let id = run_id("ztrt");
+    let (sim, agents) = zenoh_endpoints(3);
+    let tls_at = agents[0].replacen("tcp/", "tls/", 1);
+    let mut sets = zenoh_sets_at("peer", &sim, &agents);
+    sets.extend(long_run());
+    sets.extend(tls);
+    let mut run = start_with(&out, &id, &set_args(&sets), &[]);
+    wait_records(&out, 0, 1);
+    let ca = pem("ca.pem");
+    let (a2, a2k) = (pem("agent-2.pem"), pem("agent-2.key"));
+    let (f2, f2k) = (pem("foreign-agent-2.pem"), pem("foreign-agent-2.key"));
+    let none = rogue(&id, &tls_at, &["--ca", &ca]);
+    let foreign = rogue(&id, &tls_at, &["--ca", &ca, "--cert", &f2, "--key", &f2k]);
+    let stolen = rogue(&id, &tls_at, &["--ca", &ca, "--cert", &a2, "--key", &a2k]);
+    let (none, foreign, stolen) = (report(none), report(foreign), report(stolen));
+    let during = records(&out);
+    assert!(run.wait().unwrap().success());
+    assert_eq!(none["session"], "refused", "no certificate: {none}");
+    assert_eq!(foreign["session"], "refused", "foreign CA: {foreign}");
+    // In the mesh, subscribed to agent 0's inbox, 100 puts sent: denied
+    // on arrival, not lost on the way.
+    assert_eq!(stolen["session"], "open", "agent 2's certificate: {stolen}");
+    assert_eq!(stolen["matched"], true, "{stolen}");
+    assert_eq!(stolen["sent"], 100, "{stolen}");
+    assert!(during < STEPS, "the run was over before the rogues were");
+    assert_same_traces(&ice, &out, "TLS run with rogues");
+}
