@@ -310,6 +310,11 @@ fn tls(t: &TlsCfg) -> Result<TlsSettings, (&'static str, String)> {
 /// (0.0.0.0 or ::, which would listen on every interface) nor port 0
 /// (the others must know where to connect).
 fn endpoint(s: &str) -> Result<Endpoint, String> {
+    if s.starts_with("tls/") {
+        return Err(format!(
+            "`{s}`: write tcp/<ip>:<port>; a [zenoh.tls] table puts every link on TLS"
+        ));
+    }
     let addr = s
         .strip_prefix("tcp/")
         .ok_or_else(|| format!("`{s}`: expected tcp/<ip>:<port>, e.g. tcp/127.0.0.1:7447"))?;
@@ -364,6 +369,7 @@ mod tests {
         assert_eq!(endpoint("tcp/[::1]:9").unwrap().locator(), "tcp/[::1]:9");
         for bad in [
             "udp/127.0.0.1:7447",
+            "tls/127.0.0.1:7447",
             "tcp/localhost:7447",
             "tcp/127.0.0.1",
             "tcp/0.0.0.0:7447",

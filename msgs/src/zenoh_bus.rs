@@ -70,6 +70,8 @@ struct Identity<'a> {
     name: String,
     run: &'a str,
     n: usize,
+    /// A client-mode agent: its one neighbour is target-sim, the router.
+    behind_router: bool,
 }
 
 /// The session configuration of one process: its mode, where it listens
@@ -125,7 +127,12 @@ fn config(
                 key = json_str(&key),
             ),
         )?;
-        set("access_control", acl(id.run, id.n))?;
+        let rules = if id.behind_router {
+            router_acl(id.run)
+        } else {
+            acl(id.run, id.n)
+        };
+        set("access_control", rules)?;
     }
     Ok(c)
 }
@@ -181,6 +188,22 @@ fn json_str(s: &str) -> String {
 /// Anything else — another run's keys, deletes, queries, liveliness — is
 /// denied, and a neighbour whose name is none of these (no certificate
 /// gets this far without one from the run's CA) matches no subject.
+/// The access control of a client-mode agent: everything reaches it
+/// through the router, so the router's name is all it can check (and the
+/// router checked each publisher's). It still refuses anything from a
+/// neighbour that is not target-sim — say, a host with a publicly
+/// certified key at the router's address, which zenoh's connecting side
+/// would trust (it adds the web's roots to the run's CA).
+fn router_acl(run: &str) -> String {
+    format!(
+        "{{enabled: true, default_permission: \"deny\", \
+         rules: [{{id: \"router\", messages: [\"put\", \"declare_subscriber\"], \
+         flows: [\"ingress\", \"egress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}], \
+         subjects: [{{id: \"{TARGET_SIM_NAME}\", cert_common_names: [\"{TARGET_SIM_NAME}\"]}}], \
+         policies: [{{rules: [\"router\"], subjects: [\"{TARGET_SIM_NAME}\"]}}]}}"
+    )
+}
+
 fn acl(run: &str, n: usize) -> String {
     let names: Vec<String> = std::iter::once(TARGET_SIM_NAME.to_string())
         .chain((0..n).map(agent_name))
@@ -377,6 +400,7 @@ impl ZenohAgent {
             name: agent_name(id),
             run,
             n: settings.n(),
+            behind_router: z.mode == ZenohMode::Client,
         });
         let c = match z.mode {
             ZenohMode::Peer => {
@@ -513,6 +537,7 @@ impl ZenohSim {
             name: TARGET_SIM_NAME.into(),
             run,
             n: settings.n(),
+            behind_router: false,
         });
         let listen = [z.locator(&z.target_sim)];
         let session = open_session(config(mode, &listen, &[], who.as_ref())?)?;
@@ -584,9 +609,11 @@ mod tests {
     /// string.
     #[test]
     fn the_access_control_is_one_zenoh_accepts() {
-        let mut c = config("peer", &[], &[], None).unwrap();
-        c.insert_json5("access_control", &acl("r-1", 3)).unwrap();
-        drop(open_session(c).unwrap());
+        for rules in [acl("r-1", 3), router_acl("r-1")] {
+            let mut c = config("peer", &[], &[], None).unwrap();
+            c.insert_json5("access_control", &rules).unwrap();
+            drop(open_session(c).unwrap());
+        }
         let text = acl("r-1", 3);
         for j in 0..3 {
             assert!(text.contains(&format!("\"colro/r-1/share/*/{j}\"")), "{text}");

@@ -8,8 +8,8 @@
 //!
 //! `tcp/` locators connect in the clear; `tls/` ones trust `--ca` for the
 //! server and present `--cert` (none without it). It prints one JSON line:
-//! `{"session":"refused","error":…}` when no session opened (the link or
-//! its handshake failed), else `{"session":"open","matched":M,"sent":S,
+//! `{"session":"refused","error":…}` when no link to the victim opened
+//! (its handshake failed), else `{"session":"open","matched":M,"sent":S,
 //! "beacons":B}` — M: the victim's inbox subscription reached us, so the
 //! puts were sent to it (whether it accepts them is its own business); B:
 //! the run's beacons we overheard.
@@ -94,16 +94,23 @@ fn main() -> Result<()> {
     let count: u64 = arg(&args, "--count").map_or(Ok(100), |s| s.parse().context("--count"))?;
     let rate: f64 = arg(&args, "--rate").map_or(Ok(100.0), |s| s.parse().context("--rate"))?;
 
+    let refused = |why: &str| {
+        println!("{{\"session\":\"refused\",\"error\":{}}}", json(why));
+    };
     let session = match zenoh::open(config(&args, &connect)?).wait() {
         Ok(s) => s,
         Err(e) => {
-            println!(
-                "{{\"session\":\"refused\",\"error\":{}}}",
-                json(&e.to_string())
-            );
+            refused(&e.to_string());
             return Ok(());
         }
     };
+    // A peer's open may succeed with no link at all (zenoh 1.10 ignores a
+    // peer's failed connect once its retries are spent), so a link to the
+    // victim is what counts.
+    if session.info().peers_zid().wait().next().is_none() {
+        refused("no link to the victim was opened");
+        return Ok(());
+    }
     // The newest step overheard, so that the forgery is for the step the
     // victim is at (the most harmful one) when the beacons reach us.
     let k = Arc::new(Mutex::new(0u64));
