@@ -173,21 +173,6 @@ fn json_str(s: &str) -> String {
     out
 }
 
-/// The access control of run `run` with agents 0..n, the same in every
-/// process: default deny, and subjects by certificate common name only.
-/// Each process checks what its direct neighbours send it (ingress) and
-/// what it sends them (egress):
-///
-/// * ingress put on `colro/<run>/beacon/<j>`, `share/*/<j>`, `done/<j>`
-///   only from `agent-<j>`; on `sense/*/target-sim` only from `target-sim`;
-/// * ingress subscriber declarations, and egress puts and subscriber
-///   declarations, on `colro/<run>/**` from and to the swarm's names only
-///   (without them nothing flows: a publisher sends only to neighbours
-///   whose subscriptions it accepted).
-///
-/// Anything else — another run's keys, deletes, queries, liveliness — is
-/// denied, and a neighbour whose name is none of these (no certificate
-/// gets this far without one from the run's CA) matches no subject.
 /// The access control of a client-mode agent: everything reaches it
 /// through the router, so the router's name is all it can check (and the
 /// router checked each publisher's). It still refuses anything from a
@@ -204,6 +189,22 @@ fn router_acl(run: &str) -> String {
     )
 }
 
+
+/// The access control of run `run` with agents 0..n, the same in every
+/// process: default deny, and subjects by certificate common name only.
+/// Each process checks what its direct neighbours send it (ingress) and
+/// what it sends them (egress):
+///
+/// * ingress put on `colro/<run>/beacon/<j>`, `share/*/<j>`, `done/<j>`
+///   only from `agent-<j>`; on `sense/*/target-sim` only from `target-sim`;
+/// * ingress subscriber declarations, and egress puts and subscriber
+///   declarations, on `colro/<run>/**` from and to the swarm's names only
+///   (without them nothing flows: a publisher sends only to neighbours
+///   whose subscriptions it accepted).
+///
+/// Anything else — another run's keys, deletes, queries, liveliness — is
+/// denied, and a neighbour whose name is none of these (no certificate
+/// gets this far without one from the run's CA) matches no subject.
 fn acl(run: &str, n: usize) -> String {
     let names: Vec<String> = std::iter::once(TARGET_SIM_NAME.to_string())
         .chain((0..n).map(agent_name))

@@ -290,3 +290,69 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     assert!(during < STEPS, "the run was over before the rogues were");
     assert_same_traces(&ice, &out, "TLS run with rogues");
 }
+
+/// A `[zenoh.tls]` value that cannot be right exits 2 naming its key
+/// before anything starts; a file that is not there is named by the
+/// process that reads it, and the run fails.
+#[test]
+fn bad_tls_settings_fail_naming_the_key_or_the_file() {
+    let dir = fresh_dir("ztlsbad");
+    let (sim, agents) = zenoh_endpoints(3);
+    let base = zenoh_sets_at("peer", &sim, &agents);
+    let cases = [
+        (
+            vec!["zenoh.tls.ca=\"ca.pem\"", "zenoh.tls.key=\"{name}.key\""],
+            "zenoh.tls.certificate",
+        ),
+        (
+            vec![
+                "zenoh.tls.ca=\"ca.pem\"",
+                "zenoh.tls.certificate=\"swarm.pem\"",
+                "zenoh.tls.key=\"{name}.key\"",
+            ],
+            "zenoh.tls.certificate",
+        ),
+        (
+            vec![
+                "zenoh.tls.ca=\"ca.pem\"",
+                "zenoh.tls.certificate=\"{name}.pem\"",
+                "zenoh.tls.key=\"{name}.key\"",
+                "zenoh.tls.crl=\"x\"",
+            ],
+            "crl",
+        ),
+    ];
+    let out = dir.join("run");
+    for (tls, key) in cases {
+        let mut sets = base.clone();
+        sets.extend(tls.iter().map(|s| s.to_string()));
+        let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
+        args.extend(set_args(&sets));
+        let o = e2e::colro(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{tls:?}: {err}");
+        assert!(err.contains(key), "{tls:?}: {err}");
+        assert!(!out.exists(), "{tls:?}: a run directory was made");
+    }
+    // Valid strings, but no such files.
+    let missing = dir.join("nowhere");
+    let mut sets = base;
+    for (k, f) in [("ca", "ca.pem"), ("certificate", "{name}.pem"), ("key", "{name}.key")] {
+        sets.push(format!(
+            "zenoh.tls.{k}=\"{}\"",
+            missing.join(f).display()
+        ));
+    }
+    let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
+    args.extend(set_args(&sets));
+    let o = e2e::colro(&args);
+    assert!(!o.status.success());
+    let mut said = String::from_utf8_lossy(&o.stderr).to_string();
+    for e in fs::read_dir(&out).into_iter().flatten().flatten() {
+        if e.path().extension().is_some_and(|x| x == "log") {
+            said.push_str(&fs::read_to_string(e.path()).unwrap_or_default());
+        }
+    }
+    let ca = missing.join("ca.pem").display().to_string();
+    assert!(said.contains(&ca), "the missing CA is not named: {said}");
+}
