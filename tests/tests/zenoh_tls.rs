@@ -175,11 +175,12 @@ fn assert_same_traces(a: &Path, b: &Path, what: &str) {
 fn three_agents_over_tls_give_the_iceoryx2_traces_in_peer_and_client_mode() {
     let dir = fresh_dir("ztls");
     let (_, tls) = pki(&dir);
-    let ice = e2e::run_launch(LAUNCH, "ztls-ice", &[], false);
+    let ice = e2e::run_launch(LAUNCH, "ztls-ice", &set_args(&patient()), false);
     for mode in ["peer", "client"] {
         let (sim, agents) = zenoh_endpoints(3);
         let mut sets = zenoh_sets_at(mode, &sim, &agents);
         sets.extend(tls.iter().cloned());
+        sets.extend(patient());
         let z = e2e::run_launch(LAUNCH, &format!("ztls-{mode}"), &set_args(&sets), false);
         let launch = fs::read_to_string(z.join("launch.toml")).unwrap();
         assert!(launch.contains("[zenoh.tls]"), "{launch}");
@@ -199,16 +200,29 @@ fn report(child: std::process::Child) -> Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-/// Long enough for the rogues to do their work while it is under way;
-/// the target drifts slowly, so it stays in the region for all the steps
-/// (as the freeze test's).
-const STEPS: usize = 1000;
+/// Long enough for the rogues to do their work while it is under way
+/// (the refused ones try for 3 s; about 30 steps a second here); the
+/// target drifts slowly, so it stays in the region for all the steps (as
+/// the freeze test's).
+const STEPS: usize = 600;
+
+/// Timeouts far above any stall of this shared machine (2 s stalls were
+/// seen while another build ran), so that no peer or agent is timed out
+/// and the traces depend on the rogue alone.
+fn patient() -> Vec<String> {
+    vec![
+        "protocol.peer-timeout-ms=15000".to_string(),
+        "protocol.step-timeout-ms=30000".to_string(),
+    ]
+}
 
 fn long_run() -> Vec<String> {
-    vec![
+    let mut v = vec![
         format!("steps={STEPS}"),
         "target-model.q=1e-6".to_string(),
-    ]
+    ];
+    v.extend(patient());
+    v
 }
 
 /// The rogue's forged share is for agent 0 and claims agent 1.
@@ -278,6 +292,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     let foreign = rogue(&id, &tls_at, &["--ca", &ca, "--cert", &f2, "--key", &f2k]);
     let stolen = rogue(&id, &tls_at, &["--ca", &ca, "--cert", &a2, "--key", &a2k]);
     let (none, foreign, stolen) = (report(none), report(foreign), report(stolen));
+    eprintln!("rogues: {none}\n{foreign}\n{stolen}");
     let during = records(&out);
     assert!(run.wait().unwrap().success());
     assert_eq!(none["session"], "refused", "no certificate: {none}");
