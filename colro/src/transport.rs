@@ -435,7 +435,10 @@ mod tests {
         };
         let mut c = cfg(ZenohMode::Client, "tcp/127.0.0.1:7447", &[]);
         c.tls = Some(good.clone());
-        let z = validate("f", Transport::Zenoh, &c, 2).unwrap().zenoh.unwrap();
+        let z = validate("f", Transport::Zenoh, &c, 2)
+            .unwrap()
+            .zenoh
+            .unwrap();
         assert_eq!(z.locator(&z.target_sim), "tls/127.0.0.1:7447");
         let t = z.tls.unwrap();
         assert_eq!(

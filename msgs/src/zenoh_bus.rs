@@ -189,7 +189,6 @@ fn router_acl(run: &str) -> String {
     )
 }
 
-
 /// The access control of run `run` with agents 0..n, the same in every
 /// process: default deny, and subjects by certificate common name only.
 /// Each process checks what its direct neighbours send it (ingress) and
@@ -617,7 +616,10 @@ mod tests {
         }
         let text = acl("r-1", 3);
         for j in 0..3 {
-            assert!(text.contains(&format!("\"colro/r-1/share/*/{j}\"")), "{text}");
+            assert!(
+                text.contains(&format!("\"colro/r-1/share/*/{j}\"")),
+                "{text}"
+            );
         }
         assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
     }

@@ -571,11 +571,14 @@ struct Netns(Vec<String>);
 impl Drop for Netns {
     fn drop(&mut self) {
         for ns in &self.0 {
-            let _ = Command::new("ip").args(["netns", "pids", ns]).output().map(|o| {
-                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
-                    let _ = Command::new("kill").args(["-KILL", pid]).status();
-                }
-            });
+            let _ = Command::new("ip")
+                .args(["netns", "pids", ns])
+                .output()
+                .map(|o| {
+                    for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                        let _ = Command::new("kill").args(["-KILL", pid]).status();
+                    }
+                });
             let _ = Command::new("ip").args(["netns", "del", ns]).status();
         }
     }
@@ -641,7 +644,13 @@ fn hosts_on_one_machine(names: &[&str]) -> Result<Netns, String> {
 #[cfg(feature = "zenoh")]
 fn tx_bytes(ns: &str) -> u64 {
     let o = Command::new("ip")
-        .args(["netns", "exec", ns, "cat", "/sys/class/net/eth0/statistics/tx_bytes"])
+        .args([
+            "netns",
+            "exec",
+            ns,
+            "cat",
+            "/sys/class/net/eth0/statistics/tx_bytes",
+        ])
         .output()
         .unwrap();
     String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
@@ -719,7 +728,12 @@ fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
     args.extend(names.iter().map(|n| dir.join(n).display().to_string()));
     args.extend(["--out".into(), g.display().to_string()]);
     assert_ok(&colro(&strs(&args)));
-    for f in ["truth.jsonl", "agent-0.jsonl", "agent-1.jsonl", "agent-2.jsonl"] {
+    for f in [
+        "truth.jsonl",
+        "agent-0.jsonl",
+        "agent-1.jsonl",
+        "agent-2.jsonl",
+    ] {
         assert!(
             bytes(&g.join(f)) == bytes(&p.plain.join(f)),
             "{f}: the run across namespaces differs from the plain run"

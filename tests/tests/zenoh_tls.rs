@@ -167,7 +167,10 @@ fn assert_same_traces(a: &Path, b: &Path, what: &str) {
     for name in traces() {
         let x = fs::read(a.join(&name)).unwrap();
         assert!(!x.is_empty(), "{name}: empty");
-        assert!(x == fs::read(b.join(&name)).unwrap(), "{what}: {name} differs");
+        assert!(
+            x == fs::read(b.join(&name)).unwrap(),
+            "{what}: {name} differs"
+        );
     }
 }
 
@@ -217,10 +220,7 @@ fn patient() -> Vec<String> {
 }
 
 fn long_run() -> Vec<String> {
-    let mut v = vec![
-        format!("steps={STEPS}"),
-        "target-model.q=1e-6".to_string(),
-    ];
+    let mut v = vec![format!("steps={STEPS}"), "target-model.q=1e-6".to_string()];
     v.extend(patient());
     v
 }
@@ -352,11 +352,12 @@ fn bad_tls_settings_fail_naming_the_key_or_the_file() {
     // Valid strings, but no such files.
     let missing = dir.join("nowhere");
     let mut sets = base;
-    for (k, f) in [("ca", "ca.pem"), ("certificate", "{name}.pem"), ("key", "{name}.key")] {
-        sets.push(format!(
-            "zenoh.tls.{k}=\"{}\"",
-            missing.join(f).display()
-        ));
+    for (k, f) in [
+        ("ca", "ca.pem"),
+        ("certificate", "{name}.pem"),
+        ("key", "{name}.key"),
+    ] {
+        sets.push(format!("zenoh.tls.{k}=\"{}\"", missing.join(f).display()));
     }
     let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
     args.extend(set_args(&sets));
