@@ -3,8 +3,8 @@
 //! into a victim's inbox, valid in every byte, claiming to be agent
 //! `--claim` on the key `colro/<run>/share/<victim>/<claim>`.
 //!
-//! zrogue --run-id R --connect LOCATOR --victim I --claim J [--ca PEM]
-//!        [--cert PEM --key PEM] [--count C] [--rate HZ]
+//! zrogue --run-id R --connect LOCATOR --victim I --claim J [--sender S]
+//!        [--ca PEM] [--cert PEM --key PEM] [--count C] [--rate HZ]
 //!
 //! `tcp/` locators connect in the clear; `tls/` ones trust `--ca` for the
 //! server and present `--cert` (none without it). It prints one JSON line:
@@ -91,6 +91,11 @@ fn main() -> Result<()> {
     let connect = need("--connect")?;
     let victim: usize = need("--victim")?.parse().context("--victim")?;
     let claim: u32 = need("--claim")?.parse().context("--claim")?;
+    // The payload's sender: the key's claim unless told otherwise (a
+    // payload that disagrees with its key is `spoofed` on arrival, which
+    // no genuine message ever is: a marker that one got through).
+    let sender: u32 =
+        arg(&args, "--sender").map_or(Ok(claim), |s| s.parse().context("--sender"))?;
     let count: u64 = arg(&args, "--count").map_or(Ok(100), |s| s.parse().context("--count"))?;
     let rate: f64 = arg(&args, "--rate").map_or(Ok(100.0), |s| s.parse().context("--rate"))?;
 
@@ -147,7 +152,7 @@ fn main() -> Result<()> {
     let mut sent = 0;
     while sent < count {
         let share = Share {
-            sender: claim,
+            sender,
             k: *k.lock().unwrap(),
             fixes: vec![SharedFix {
                 target: 0,
