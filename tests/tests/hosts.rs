@@ -720,8 +720,8 @@ fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
     wait_ok(sim, "the part with target-sim");
     // Each host's messages left through its own link: nothing else joins
     // the namespaces, so the run's traffic went over these addresses.
-    for h in 0..names.len() {
-        assert!(tx_bytes(&ns(h)) > 10_000, "{}: sent nothing", names[h]);
+    for (h, name) in names.iter().enumerate() {
+        assert!(tx_bytes(&ns(h)) > 10_000, "{name}: sent nothing");
     }
     let g = dir.join("gathered");
     let mut args = vec!["gather".to_string()];
