@@ -614,6 +614,14 @@ mod tests {
             c.insert_json5("access_control", &rules).unwrap();
             drop(open_session(c).unwrap());
         }
+        // ... and checks it: a policy naming a subject that is not there
+        // makes the open fail.
+        let broken =
+            acl("r-1", 3).replacen("subjects: [\"agent-0\"]", "subjects: [\"agent-9\"]", 1);
+        assert_ne!(broken, acl("r-1", 3));
+        let mut c = config("peer", &[], &[], None).unwrap();
+        c.insert_json5("access_control", &broken).unwrap();
+        assert!(open_session(c).is_err());
         let text = acl("r-1", 3);
         for j in 0..3 {
             assert!(
