@@ -16,7 +16,7 @@
 //! iceoryx2 node's name. Without `[zenoh.tls]` a host that reaches an
 //! endpoint can publish on any key. With it, every link is TLS 1.3 with a
 //! certificate on both sides, chained to the run's CA, and every process
-//! runs zenoh's access control ([`acl`]): a put is accepted only from the
+//! runs zenoh's access control (`acl` below): a put is accepted only from the
 //! neighbour whose certificate's common name is the key's publisher
 //! (`agent-<j>` for `.../<j>`, `target-sim`), so that the key's last
 //! segment is authenticated as the iceoryx2 node's name is. Payloads
