@@ -179,7 +179,8 @@ fn assert_same_traces(a: &Path, b: &Path, what: &str) {
 // same link (seen in peer and client mode: the lockstep then waits for it,
 // a peer or an agent is timed out, and the traces part from iceoryx2's).
 // zenoh-link-tls writes without flushing (unicast.rs, `write_all`), and
-// tokio-rustls may keep records buffered when the socket is not writable.
+// tokio-rustls may keep records buffered when the socket is not writable;
+// a TLS run without the access control stalled the same way.
 // docs/protocol.md, "TLS and access control", "Known problem".
 #[test]
 #[ignore = "zenoh 1.10.2's TLS link holds messages back now and then (docs/protocol.md)"]
