@@ -47,6 +47,29 @@ pub fn bin_dir() -> &'static Path {
         if cfg!(feature = "zenoh") {
             cmd.arg("--all-features");
         }
+        // What cargo set for this test process describes the e2e package
+        // (CARGO_MANIFEST_DIR, CARGO_PKG_NAME, …), not the build: ring's
+        // build script reruns when those change (`rerun-if-env-changed`),
+        // and with them rustls and zenoh's tree were compiled again here
+        // (2 min of a fresh clone's CI at af3e67f). The nested cargo gets
+        // the environment the outer one had.
+        for (key, _) in std::env::vars_os() {
+            let k = key.to_string_lossy();
+            if k.starts_with("CARGO_PKG_")
+                || k.starts_with("CARGO_BIN_EXE_")
+                || matches!(
+                    &*k,
+                    "CARGO_MANIFEST_DIR"
+                        | "CARGO_MANIFEST_PATH"
+                        | "CARGO_CRATE_NAME"
+                        | "CARGO_PRIMARY_PACKAGE"
+                        | "CARGO_TARGET_TMPDIR"
+                        | "OUT_DIR"
+                )
+            {
+                cmd.env_remove(&key);
+            }
+        }
         cmd.current_dir(workspace());
         let status = cmd.status().expect("running cargo build");
         assert!(status.success(), "building the binaries failed");
