@@ -406,6 +406,17 @@ fn read_launch(args: &SweepArgs) -> Result<(String, Settings)> {
     Ok((text, base))
 }
 
+/// The place in [`jobs_over`]'s order of the job of `group` (a value's
+/// index, then the references' after the values) and `seed`; `None` for a
+/// seed outside the study's `seeds` from `base_seed`. Merges put shards'
+/// rows back in this order.
+fn job_index(group: usize, seed: u64, base_seed: u64, seeds: usize) -> Option<usize> {
+    let s = usize::try_from(seed.checked_sub(base_seed)?)
+        .ok()
+        .filter(|&s| s < seeds)?;
+    Some(group * seeds + s)
+}
+
 /// A sweep's jobs, (value, settings): a colro run per value of `key` and
 /// seed (value-major), then a run per reference mode and seed (value
 /// `None`). `{:?}` keeps a decimal point (1 → 1.0), so every value reads
@@ -601,16 +612,13 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     // A row's place in the sweep's job order: each p's seeds, then each
     // reference mode's.
     let place = |r: &Row| -> Option<usize> {
-        let s = usize::try_from(r.seed.checked_sub(st.base_seed)?)
-            .ok()
-            .filter(|&s| s < seeds)?;
         let group = match (r.p, r.mode) {
             (Some(p), Mode::Colro) => st.p.iter().position(|x| *x == p)?,
             (None, Mode::Centralized) => st.p.len(),
             (None, Mode::NoComm) => st.p.len() + 1,
             _ => return None,
         };
-        Some(group * seeds + s)
+        job_index(group, r.seed, st.base_seed, seeds)
     };
     let rows = shard::in_order(
         shard::read_rows::<Row>(&args.dirs, "sweep.csv")?,

@@ -14,7 +14,7 @@ use colro_core::config::{Mode, Settings};
 use colro_core::metrics::Summary;
 use serde::{Deserialize, Serialize};
 
-use super::{SweepArgs, jobs_over, read_launch};
+use super::{SweepArgs, job_index, jobs_over, read_launch};
 use crate::files::{self, float, opt_float, write_csv};
 use crate::shard::{self, Manifest};
 use crate::{batch, progress, stats};
@@ -309,15 +309,12 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     let st = &ms[0].args;
     let seeds = st.seeds as usize;
     let place = |r: &LossRow| -> Option<usize> {
-        let s = usize::try_from(r.seed.checked_sub(st.base_seed)?)
-            .ok()
-            .filter(|&s| s < seeds)?;
         let group = match (r.loss, r.mode) {
             (Some(l), Mode::Colro) => st.loss.iter().position(|x| *x == l)?,
             (None, Mode::NoComm) => st.loss.len(),
             _ => return None,
         };
-        Some(group * seeds + s)
+        job_index(group, r.seed, st.base_seed, seeds)
     };
     let rows = shard::in_order(
         shard::read_rows::<LossRow>(&args.dirs, "loss.csv")?,
