@@ -116,6 +116,20 @@ pub enum Safety {
     Off,
 }
 
+/// Whether the planner's roll-outs fly the safety layer
+/// (`planner.rollout-safety`, docs/model.md "Collision freedom").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RolloutSafety {
+    /// The roll-outs predict the motion as flown, layer included (default).
+    #[default]
+    AsFlown,
+    /// The roll-outs predict with the field alone; the UAVs still fly the
+    /// layer. Most of a decision's time in a dense swarm is the layer's
+    /// pair search (docs/scaling.md): this trades that prediction for speed.
+    Off,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ModelKind {
@@ -375,6 +389,9 @@ pub struct PlannerCfg {
     /// default), decisions are bounded by their evaluation budgets alone and
     /// a seed fixes every plan; set, plans depend on the machine's speed.
     pub deadline_ms: Option<f64>,
+    /// Whether the roll-outs fly the safety layer (`controller.safety`) or
+    /// the field alone.
+    pub rollout_safety: RolloutSafety,
 }
 
 impl PlannerCfg {
@@ -416,6 +433,7 @@ impl Default for PlannerCfg {
             pso_vmax_binary: 4.0,
             pso_warm_start: true,
             deadline_ms: None,
+            rollout_safety: RolloutSafety::AsFlown,
         }
     }
 }
@@ -983,6 +1001,27 @@ mod tests {
         id = 0
         position = [-100.0, 0.0]
     "#;
+
+    #[test]
+    fn rollout_safety_reads_its_two_values_and_names_the_key_otherwise() {
+        let read = |sets: &[&str]| {
+            parse(
+                "t.toml",
+                MINIMAL,
+                &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+            )
+            .map(|s| s.launch.planner.rollout_safety)
+        };
+        assert_eq!(read(&[]).unwrap(), RolloutSafety::AsFlown);
+        let off = read(&["planner.rollout-safety=\"off\""]).unwrap();
+        assert_eq!(off, RolloutSafety::Off);
+        let e = read(&["planner.rollout-safety=\"barrier\""]).unwrap_err();
+        let text = e.to_string();
+        assert!(
+            text.contains("planner.rollout-safety") && text.contains("as-flown"),
+            "{text}"
+        );
+    }
 
     #[test]
     fn a_decision_deadline_needs_realtime_pacing_and_room_in_the_step() {

@@ -180,3 +180,25 @@ fn requested_links_are_granted_over_processes() {
     let rate = t["links_granted"].as_f64().unwrap() / t["link_requests"].as_f64().unwrap();
     assert!(rate < 0.95, "both: {rate}");
 }
+
+#[test]
+fn roll_outs_without_the_layer_still_fly_it() {
+    // `planner.rollout-safety = "off"` changes what the planner predicts,
+    // not what the UAVs fly: seed 7's squeeze (above) stays outside d_safe,
+    // the layer still binds, and the plans, so the traces, differ from the
+    // as-flown prediction's.
+    let run = |name: &str, extra: &[&str]| {
+        let mut args = vec!["--seed", "7", "--in-process"];
+        args.extend_from_slice(extra);
+        e2e::run_launch("launch/single-3uav.toml", name, &args, false)
+    };
+    let off = run("rollout-off", &["--set", "planner.rollout-safety=\"off\""]);
+    let flown = run("rollout-as-flown", &[]);
+    let (least, under) = separation(&positions(&off, 3));
+    assert!(least >= D_SAFE, "{least} m");
+    assert_eq!(under, 0);
+    let t = &summary(&off)["totals"];
+    assert_eq!(t["safety_unmet"].as_u64(), Some(0));
+    assert!(t["safety_bound"].as_u64().unwrap() > 0);
+    assert_ne!(positions(&off, 3), positions(&flown, 3));
+}

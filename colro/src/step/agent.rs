@@ -4,7 +4,7 @@
 use super::{Beacon, Done, Sense, Share, SharedFix};
 use crate::assign;
 use crate::cluster;
-use crate::config::{LinkRule, MAX_TARGETS, Mode, Settings};
+use crate::config::{LinkRule, MAX_TARGETS, Mode, RolloutSafety, Safety, Settings};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, State, Vec2};
@@ -139,6 +139,18 @@ fn motion_field(l: &crate::config::Launch) -> Field {
         f.k_link = 0.0;
     }
     f
+}
+
+/// The field the planner's roll-outs fly: the one flown, or without the
+/// safety layer (`planner.rollout-safety = "off"`).
+fn predicted_field(flown: Field, rollout: RolloutSafety) -> Field {
+    match rollout {
+        RolloutSafety::AsFlown => flown,
+        RolloutSafety::Off => Field {
+            safety: Safety::Off,
+            ..flown
+        },
+    }
 }
 
 impl Agent {
@@ -594,7 +606,7 @@ impl Agent {
             f: self.f,
             q: self.q,
             sensor: self.settings.sensor,
-            field: self.field,
+            field: predicted_field(self.field, l.planner.rollout_safety),
             dt: l.dt,
             horizon: l.planner.horizon,
             p,
