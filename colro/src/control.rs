@@ -136,10 +136,54 @@ impl Field {
 /// swarm most pairs are that far apart). Added term by term into `a`, in
 /// this order, so that both loops round alike.
 fn add_pair_term(a: &mut Vec2, f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) {
+    pair_term(f, swarm, i, j, is_linked).add_to(a, false);
+}
+
+/// Peer j's part of UAV i's command as [`add_pair_term`] adds it: the link
+/// or spread term (added or subtracted), then the collision term
+/// (subtracted). i's term of the pair is exactly the negation of j's: the
+/// offsets are negations (s_i − s_j = −(s_j − s_i) in floating point),
+/// their norms equal, the coincident direction flips with the id order,
+/// and a − (−x) = a + x; so one computation serves both ends
+/// ([`accelerations_near`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct PairTerm {
+    first: Vec2,
+    second: Vec2,
+    /// `HAS_FIRST`, `SUBTRACT_FIRST`, `HAS_SECOND`.
+    ops: u8,
+}
+
+const HAS_FIRST: u8 = 1;
+const SUBTRACT_FIRST: u8 = 2;
+const HAS_SECOND: u8 = 4;
+
+impl PairTerm {
+    /// Add the term to `a` as seen from i (`flip` false) or from j (`flip`
+    /// true: the vectors negated, the same operations).
+    #[inline(always)]
+    fn add_to(&self, a: &mut Vec2, flip: bool) {
+        let side = |v: Vec2| if flip { -v } else { v };
+        if self.ops & HAS_FIRST != 0 {
+            if self.ops & SUBTRACT_FIRST != 0 {
+                *a -= side(self.first);
+            } else {
+                *a += side(self.first);
+            }
+        }
+        if self.ops & HAS_SECOND != 0 {
+            *a -= side(self.second);
+        }
+    }
+}
+
+#[inline(always)]
+fn pair_term(f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) -> PairTerm {
+    let mut t = PairTerm::default();
     let d = swarm[j].position - swarm[i].position;
     let reach = f.reach();
     if !is_linked && d.norm_squared() > reach * reach {
-        return;
+        return t;
     }
     let dist = d.norm();
     let dir = if dist > 1e-3 {
@@ -151,16 +195,87 @@ fn add_pair_term(a: &mut Vec2, f: &Field, swarm: &[UavState], i: usize, j: usize
         if i < j { u } else { -u }
     };
     if is_linked {
-        *a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
+        t.first = f.k_link * (dist - f.link_distance).max(0.0) * dir;
+        t.ops |= HAS_FIRST;
     } else if f.spread_distance > 0.0 {
-        *a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
+        t.first = f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
+        t.ops |= HAS_FIRST | SUBTRACT_FIRST;
     }
     if f.d_safe > 0.0 {
         let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
         if r > 0.0 {
-            *a -= f.k_collision * r.min(1e3) * dir;
+            t.second = f.k_collision * r.min(1e3) * dir;
+            t.ops |= HAS_SECOND;
         }
     }
+    t
+}
+
+thread_local! {
+    /// The pair terms of one swarm step (scratch of `accelerations_near`).
+    static TERMS: std::cell::RefCell<Vec<PairTerm>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Every UAV's [`acceleration_near`] at once, bit for bit, computing each
+/// pair's term once for both ends ([`PairTerm`]): in a packed swarm the
+/// pair terms are most of a roll-out (a square root and three divisions
+/// each). Needs the candidate sets and the link rows symmetric, as
+/// `near::within` and a planned graph are; otherwise it sums per UAV.
+fn accelerations_near(
+    f: &Field,
+    swarm: &[UavState],
+    centroid: &impl Fn(usize) -> (Vec2, Vec2),
+    links: &impl Fn(usize) -> u64,
+    near: &[u64],
+    out: &mut [Vec2],
+) {
+    let n = swarm.len();
+    let (mut row, mut peers) = ([0u64; MAX_AGENTS], [0u64; MAX_AGENTS]);
+    for i in 0..n {
+        row[i] = links(i);
+        peers[i] = (near[i] | row[i]) & !(1 << i);
+    }
+    let symmetric = (0..n).all(|i| {
+        crate::near::bits(peers[i])
+            .all(|j| peers[j] >> i & 1 == 1 && row[i] >> j & 1 == row[j] >> i & 1)
+    });
+    if !symmetric {
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            let (c, v) = centroid(i);
+            *o = acceleration_near(f, swarm, i, c, v, row[i], near[i]);
+        }
+        return;
+    }
+    TERMS.with_borrow_mut(|terms| {
+        // i's pairs with later peers, in increasing order, from start[i].
+        terms.clear();
+        let mut start = [0usize; MAX_AGENTS];
+        for i in 0..n {
+            start[i] = terms.len();
+            for j in crate::near::bits(peers[i] & !crate::low_bits(i + 1)) {
+                terms.push(pair_term(f, swarm, i, j, row[i] >> j & 1 == 1));
+            }
+        }
+        // Summed in increasing peer order as `acceleration_near` does: a
+        // pair (j, i) with j < i is the next unread of j's pairs, since
+        // the UAVs after j read them in order.
+        let mut next = start;
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            let (c, v) = centroid(i);
+            let mut a = attraction(f, swarm[i], c, v);
+            let mut own = start[i];
+            for j in crate::near::bits(peers[i]) {
+                if j < i {
+                    terms[next[j]].add_to(&mut a, true);
+                    next[j] += 1;
+                } else {
+                    terms[own].add_to(&mut a, false);
+                    own += 1;
+                }
+            }
+            *o = clamp_norm(a, f.a_max);
+        }
+    });
 }
 
 /// Integrate one UAV over `dt` under command `a` (no safety layer).
@@ -280,10 +395,11 @@ pub fn step_swarm_each(
     let n = swarm.len();
     let mut near = [0u64; MAX_AGENTS];
     crate::near::within(|j| swarm[j].position, n, f.reach(), &mut near);
+    let mut acc = [Vec2::zeros(); MAX_AGENTS];
+    accelerations_near(f, swarm, &centroid, &links, &near, &mut acc);
     let mut each = |shared: Option<&safety::Shared>| {
         for (i, o) in out.iter_mut().enumerate().take(n) {
-            let (c, v) = centroid(i);
-            let a = acceleration_near(f, swarm, i, c, v, links(i), near[i]);
+            let a = acc[i];
             let want = clamp_norm(swarm[i].velocity + a * dt, f.v_max);
             let velocity = match shared {
                 None => want,
@@ -350,7 +466,8 @@ mod tests {
         // The reference: each UAV's command summed over every peer
         // (`acceleration`), then integrated as `integrate` does. Random
         // swarms from 2 to 64 UAVs, dense to sparse, random symmetric links:
-        // a pair the grid of `near::within` missed would change a sum.
+        // a pair the grid of `near::within` missed, or a pair term read for
+        // the wrong pair or with the wrong sign, would change a sum.
         use crate::rng::{stream, uniform01};
         let f = Field {
             safety: Safety::Off,
@@ -360,7 +477,7 @@ mod tests {
         for trial in 0..100 {
             let n = 2 + trial % 63;
             let side = 30.0 + 3000.0 * uniform01(&mut rng).powi(2);
-            let swarm: Vec<UavState> = (0..n)
+            let mut swarm: Vec<UavState> = (0..n)
                 .map(|_| UavState {
                     position: Vec2::new(side * uniform01(&mut rng), side * uniform01(&mut rng)),
                     velocity: Vec2::new(uniform01(&mut rng) - 0.5, uniform01(&mut rng) - 0.5)
@@ -375,6 +492,14 @@ mod tests {
                         rows[b] |= 1 << a;
                     }
                 }
+            }
+            // Coincident UAVs (the fixed direction by ids), and now and
+            // then a one-way link (rows not symmetric: summed per UAV).
+            if trial % 5 == 0 {
+                swarm[n - 1].position = swarm[0].position;
+            }
+            if trial % 7 == 0 {
+                rows[0] |= 1 << (n - 1);
             }
             let c = Vec2::new(side / 2.0, side / 3.0);
             let v = Vec2::new(5.0, -2.0);
