@@ -35,8 +35,10 @@
 //! key = "/etc/colro/{name}.key"
 //! ```
 //!
-//! The endpoints stay `tcp/<ip>:<port>` (TLS runs over that TCP address);
-//! the table switches their links to zenoh's `tls/`. Relative paths are
+//! The endpoints stay `tcp/<ip>:<port>` in the file; the table switches
+//! their links to zenoh's `quic/` at the same address and port, over UDP
+//! (QUIC carries TLS 1.3 itself; zenoh 1.10.2's `tls/` link loses messages:
+//! docs/protocol.md, "Why QUIC, not zenoh's tls/ link"). Relative paths are
 //! relative to each process's working directory (a launch file names no
 //! other files, and its resolved copy in the run directory is what the
 //! processes read). Here only the strings are checked; the files are read,
@@ -163,16 +165,16 @@ pub struct ZenohSettings {
     pub target_sim: Endpoint,
     /// One per agent in peer mode, none in client mode.
     pub agents: Vec<Endpoint>,
-    /// Some: every link is TLS with these identities.
+    /// Some: every link is QUIC (TLS 1.3) with these identities.
     pub tls: Option<TlsSettings>,
 }
 
 impl ZenohSettings {
-    /// The locator of `e` on this run's links: `tls/<ip>:<port>` with
-    /// `[zenoh.tls]`, else `tcp/<ip>:<port>`.
+    /// The locator of `e` on this run's links: `quic/<ip>:<port>` (UDP)
+    /// with `[zenoh.tls]`, else `tcp/<ip>:<port>`.
     pub fn locator(&self, e: &Endpoint) -> String {
         match self.tls {
-            Some(_) => format!("tls/{}", e.0),
+            Some(_) => format!("quic/{}", e.0),
             None => e.locator(),
         }
     }
@@ -310,7 +312,7 @@ fn tls(t: &TlsCfg) -> Result<TlsSettings, (&'static str, String)> {
 /// (0.0.0.0 or ::, which would listen on every interface) nor port 0
 /// (the others must know where to connect).
 fn endpoint(s: &str) -> Result<Endpoint, String> {
-    if s.starts_with("tls/") {
+    if s.starts_with("tls/") || s.starts_with("quic/") {
         return Err(format!(
             "`{s}`: write tcp/<ip>:<port>; a [zenoh.tls] table puts every link on TLS"
         ));
@@ -370,6 +372,7 @@ mod tests {
         for bad in [
             "udp/127.0.0.1:7447",
             "tls/127.0.0.1:7447",
+            "quic/127.0.0.1:7447",
             "tcp/localhost:7447",
             "tcp/127.0.0.1",
             "tcp/0.0.0.0:7447",
@@ -439,7 +442,7 @@ mod tests {
             .unwrap()
             .zenoh
             .unwrap();
-        assert_eq!(z.locator(&z.target_sim), "tls/127.0.0.1:7447");
+        assert_eq!(z.locator(&z.target_sim), "quic/127.0.0.1:7447");
         let t = z.tls.unwrap();
         assert_eq!(
             t.identity(&agent_name(1)),

@@ -14,8 +14,8 @@
 //! A message's publisher is taken from its key's last segment, not from the
 //! payload's claim; the mailbox compares the two as it compares the
 //! iceoryx2 node's name. Without `[zenoh.tls]` a host that reaches an
-//! endpoint can publish on any key. With it, every link is TLS 1.3 with a
-//! certificate on both sides, chained to the run's CA, and every process
+//! endpoint can publish on any key. With it, every link is QUIC (TLS 1.3)
+//! with a certificate on both sides, chained to the run's CA, and every process
 //! runs zenoh's access control (`acl` below): a put is accepted only from the
 //! neighbour whose certificate's common name is the key's publisher
 //! (`agent-<j>` for `.../<j>`, `target-sim`), so that the key's last
@@ -110,7 +110,10 @@ fn config(
         let cert = readable("certificate", &cert)?;
         let key = readable("private key (key)", &key)?;
         // No tcp link at all: a session that cannot speak TLS speaks not.
-        set("transport/link/protocols", "[\"tls\"]".into())?;
+        // QUIC (TLS 1.3 in QUIC), not zenoh 1.10.2's tls/ link, which
+        // reads and writes one rustls connection from two threads at once
+        // and so drops links and their messages (docs/protocol.md).
+        set("transport/link/protocols", "[\"quic\"]".into())?;
         // One identity for both directions, so that whichever side of a
         // pair connected, each learns the other's common name. The name
         // is not checked against the endpoint's address

@@ -323,15 +323,20 @@ pub fn assert_never_up_left_out(out: &Path, id: &str, steps: u64) {
 }
 
 /// Free loopback endpoints for a zenoh run: target-sim's and `agents`
-/// agents', `tcp/127.0.0.1:<port>`.
+/// agents', `tcp/127.0.0.1:<port>`, each port free for UDP too (with
+/// `[zenoh.tls]` the links are QUIC at the same port).
 pub fn zenoh_endpoints(agents: usize) -> (String, Vec<String>) {
     // Ports the kernel hands out now, all held until every one is chosen so
     // that no two coincide; freed for the run's processes to listen on.
-    let held: Vec<std::net::TcpListener> = (0..=agents)
-        .map(|_| std::net::TcpListener::bind("127.0.0.1:0").expect("a free port"))
-        .collect();
-    let ep =
-        |l: &std::net::TcpListener| format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port());
+    let free = || loop {
+        let tcp = std::net::TcpListener::bind("127.0.0.1:0").expect("a free port");
+        let port = tcp.local_addr().unwrap().port();
+        if let Ok(udp) = std::net::UdpSocket::bind(("127.0.0.1", port)) {
+            return (port, tcp, udp);
+        }
+    };
+    let held: Vec<_> = (0..=agents).map(|_| free()).collect();
+    let ep = |h: &(u16, _, _)| format!("tcp/127.0.0.1:{}", h.0);
     (ep(&held[0]), held[1..].iter().map(ep).collect())
 }
 

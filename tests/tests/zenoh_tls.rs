@@ -174,16 +174,10 @@ fn assert_same_traces(a: &Path, b: &Path, what: &str) {
     }
 }
 
-// Fails on this machine today, and is kept to say so: over zenoh 1.10.2's
-// TLS link a message is now and then held back until the next one on the
-// same link (seen in peer and client mode: the lockstep then waits for it,
-// a peer or an agent is timed out, and the traces part from iceoryx2's).
-// zenoh-link-tls writes without flushing (unicast.rs, `write_all`), and
-// tokio-rustls may keep records buffered when the socket is not writable;
-// a TLS run without the access control stalled the same way.
-// docs/protocol.md, "TLS and access control", "Known problem".
+// Over zenoh's tls/ link this failed in most runs (a link dropped, its
+// message lost, a peer timed out); over quic/ it passes. docs/protocol.md,
+// "Why QUIC, not zenoh's tls/ link".
 #[test]
-#[ignore = "zenoh 1.10.2's TLS link holds messages back now and then (docs/protocol.md)"]
 fn three_agents_over_tls_give_the_iceoryx2_traces_in_peer_and_client_mode() {
     let dir = fresh_dir("ztls");
     let (_, tls) = pki(&dir);
@@ -302,7 +296,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     let out = dir.join("tls");
     let id = run_id("ztrt");
     let (sim, agents) = zenoh_endpoints(3);
-    let tls_at = agents[0].replacen("tcp/", "tls/", 1);
+    let tls_at = agents[0].replacen("tcp/", "quic/", 1);
     let mut sets = zenoh_sets_at("peer", &sim, &agents);
     sets.extend(long_run());
     sets.extend(tls);
@@ -338,15 +332,14 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     assert!(during < STEPS, "the run was over before the rogues were");
     // The marker's 100 puts, each counted `spoofed` without TLS, never
     // arrived; the perfect forgery went on the same key from the same
-    // certificate, and the access control never reads a payload. (That
-    // agent 0's whole trace is byte for byte the clean run's, the
-    // stronger check, waits for zenoh's TLS link: see the ignored test
-    // above.)
+    // certificate, and the access control never reads a payload: so
+    // every trace is byte for byte the clean run's.
     assert_eq!(
         rejected(&out, "spoofed"),
         0,
         "a forged share reached agent 0"
     );
+    assert_same_traces(&ice, &out, "tls with rogues");
 }
 
 /// How many messages agent 0 rejected as `why` over the whole run.

@@ -6,8 +6,8 @@
 //! zrogue --run-id R --connect LOCATOR --victim I --claim J [--sender S]
 //!        [--ca PEM] [--cert PEM --key PEM] [--count C] [--rate HZ]
 //!
-//! `tcp/` locators connect in the clear; `tls/` ones trust `--ca` for the
-//! server and present `--cert` (none without it). It prints one JSON line:
+//! `tcp/` locators connect in the clear; `quic/` ones (the runs' TLS)
+//! trust `--ca` for the server and present `--cert` (none without it). It prints one JSON line:
 //! `{"session":"refused","error":…}` when no link to the victim opened
 //! (its handshake failed), else `{"session":"open","matched":M,"sent":S,
 //! "beacons":B}` — M: the victim's inbox subscription reached us, so the
@@ -63,8 +63,8 @@ fn config(args: &[String], connect: &str) -> Result<zenoh::Config> {
     // than retrying for ever as a peer does by default.
     set("connect/timeout_ms", "3000".into())?;
     set("connect/exit_on_failure", "true".into())?;
-    if connect.starts_with("tls/") {
-        let ca = arg(args, "--ca").context("--ca is required with a tls/ locator")?;
+    if connect.starts_with("quic/") {
+        let ca = arg(args, "--ca").context("--ca is required with a quic/ locator")?;
         let mut tls = format!(
             "root_ca_certificate: {}, verify_name_on_connect: false",
             json(&ca)
@@ -78,7 +78,7 @@ fn config(args: &[String], connect: &str) -> Result<zenoh::Config> {
             (None, None) => {}
             _ => bail!("--cert and --key go together"),
         }
-        set("transport/link/protocols", "[\"tls\"]".into())?;
+        set("transport/link/protocols", "[\"quic\"]".into())?;
         set("transport/link/tls", format!("{{{tls}}}"))?;
     }
     Ok(c)
