@@ -307,6 +307,8 @@ fn run(args: Args) -> Result<ExitCode> {
         };
         write_line(&mut timing, &to_line(&marks))?;
     }
+    // target-sim may wait a step timeout for another agent's last done.
+    ports.bus.finish(step_timeout)?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -79,6 +79,12 @@ pub trait AgentBus {
     /// Block until something may have arrived or `timeout` passes; whether
     /// anything did. Wake-ups may be spurious or coalesced: drain after each.
     fn wait(&mut self, timeout: Duration) -> Result<bool, BusError>;
+    /// After our last done, before the process ends: wait (up to
+    /// `timeout`) until it has reached target-sim. iceoryx2 needs nothing;
+    /// zenoh's QUIC link drops what a closing connection has not sent yet.
+    fn finish(&mut self, _timeout: Duration) -> Result<(), BusError> {
+        Ok(())
+    }
 }
 
 /// target-sim's endpoints.

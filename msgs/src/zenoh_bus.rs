@@ -366,11 +366,42 @@ impl<M: Send + 'static> Inbox<M> {
     }
 }
 
+impl<M: Send + 'static> Inbox<M> {
+    /// Block until `p` matches no subscriber, or `timeout`.
+    fn until_unmatched(
+        &mut self,
+        p: &Publisher<'static>,
+        timeout: Duration,
+    ) -> Result<(), BusError> {
+        let deadline = Instant::now() + timeout;
+        let tx = self.tx.clone();
+        p.matching_listener()
+            .callback(move |_| {
+                let _ = tx.send(Event::Matching);
+            })
+            .background()
+            .wait()
+            .map_err(zerr("zenoh matching listener"))?;
+        loop {
+            let matched = p
+                .matching_status()
+                .wait()
+                .map_err(zerr("zenoh matching status"))?
+                .matching();
+            let now = Instant::now();
+            if !matched || now >= deadline {
+                return Ok(());
+            }
+            self.wait(deadline - now);
+        }
+    }
+}
+
 /// Agent i's session, subscribers and publishers.
 ///
 /// Fields drop in order: the subscribers and publishers are undeclared
-/// first, then the session (last) closes gracefully, so that what we
-/// published last (our final done) leaves before the process does.
+/// first, then the session (last) closes. That our final done left before
+/// the process does is [`AgentBus::finish`]'s business.
 pub struct ZenohAgent {
     run: String,
     id: usize,
@@ -515,6 +546,14 @@ impl AgentBus for ZenohAgent {
 
     fn wait(&mut self, timeout: Duration) -> Result<bool, BusError> {
         Ok(self.inbox.wait(timeout))
+    }
+
+    /// Until target-sim's done subscriber is gone: target-sim ends (and
+    /// closes its session) only once it has every agent's last done. A
+    /// QUIC link's close discards unsent data (zenoh-link-quic closes the
+    /// connection at once), so closing first could lose our last done.
+    fn finish(&mut self, timeout: Duration) -> Result<(), BusError> {
+        self.inbox.until_unmatched(&self.done_pub, timeout)
     }
 }
 
