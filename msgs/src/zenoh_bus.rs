@@ -14,8 +14,8 @@
 //! A message's publisher is taken from its key's last segment, not from the
 //! payload's claim; the mailbox compares the two as it compares the
 //! iceoryx2 node's name. Without `[zenoh.tls]` a host that reaches an
-//! endpoint can publish on any key. With it, every link is TLS 1.3 with a
-//! certificate on both sides, chained to the run's CA, and every process
+//! endpoint can publish on any key. With it, every link is QUIC (TLS 1.3)
+//! with a certificate on both sides, chained to the run's CA, and every process
 //! runs zenoh's access control (`acl` below): a put is accepted only from the
 //! neighbour whose certificate's common name is the key's publisher
 //! (`agent-<j>` for `.../<j>`, `target-sim`), so that the key's last
@@ -110,7 +110,10 @@ fn config(
         let cert = readable("certificate", &cert)?;
         let key = readable("private key (key)", &key)?;
         // No tcp link at all: a session that cannot speak TLS speaks not.
-        set("transport/link/protocols", "[\"tls\"]".into())?;
+        // QUIC (TLS 1.3 in QUIC), not zenoh 1.10.2's tls/ link, which
+        // reads and writes one rustls connection from two threads at once
+        // and so drops links and their messages (docs/protocol.md).
+        set("transport/link/protocols", "[\"quic\"]".into())?;
         // One identity for both directions, so that whichever side of a
         // pair connected, each learns the other's common name. The name
         // is not checked against the endpoint's address
@@ -363,11 +366,42 @@ impl<M: Send + 'static> Inbox<M> {
     }
 }
 
+impl<M: Send + 'static> Inbox<M> {
+    /// Block until `p` matches no subscriber, or `timeout`.
+    fn until_unmatched(
+        &mut self,
+        p: &Publisher<'static>,
+        timeout: Duration,
+    ) -> Result<(), BusError> {
+        let deadline = Instant::now() + timeout;
+        let tx = self.tx.clone();
+        p.matching_listener()
+            .callback(move |_| {
+                let _ = tx.send(Event::Matching);
+            })
+            .background()
+            .wait()
+            .map_err(zerr("zenoh matching listener"))?;
+        loop {
+            let matched = p
+                .matching_status()
+                .wait()
+                .map_err(zerr("zenoh matching status"))?
+                .matching();
+            let now = Instant::now();
+            if !matched || now >= deadline {
+                return Ok(());
+            }
+            self.wait(deadline - now);
+        }
+    }
+}
+
 /// Agent i's session, subscribers and publishers.
 ///
 /// Fields drop in order: the subscribers and publishers are undeclared
-/// first, then the session (last) closes gracefully, so that what we
-/// published last (our final done) leaves before the process does.
+/// first, then the session (last) closes. That our final done left before
+/// the process does is [`AgentBus::finish`]'s business.
 pub struct ZenohAgent {
     run: String,
     id: usize,
@@ -512,6 +546,14 @@ impl AgentBus for ZenohAgent {
 
     fn wait(&mut self, timeout: Duration) -> Result<bool, BusError> {
         Ok(self.inbox.wait(timeout))
+    }
+
+    /// Until target-sim's done subscriber is gone: target-sim ends (and
+    /// closes its session) only once it has every agent's last done. A
+    /// QUIC link's close discards unsent data (zenoh-link-quic closes the
+    /// connection at once), so closing first could lose our last done.
+    fn finish(&mut self, timeout: Duration) -> Result<(), BusError> {
+        self.inbox.until_unmatched(&self.done_pub, timeout)
     }
 }
 
