@@ -339,14 +339,7 @@ impl<M: Send + 'static> Inbox<M> {
     ) -> Result<bool, BusError> {
         let deadline = Instant::now() + timeout;
         for p in publishers.clone() {
-            let tx = self.tx.clone();
-            p.matching_listener()
-                .callback(move |_| {
-                    let _ = tx.send(Event::Matching);
-                })
-                .background()
-                .wait()
-                .map_err(zerr("zenoh matching listener"))?;
+            self.wake_on_matching(p)?;
         }
         loop {
             let mut all = true;
@@ -367,13 +360,8 @@ impl<M: Send + 'static> Inbox<M> {
 }
 
 impl<M: Send + 'static> Inbox<M> {
-    /// Block until `p` matches no subscriber, or `timeout`.
-    fn until_unmatched(
-        &mut self,
-        p: &Publisher<'static>,
-        timeout: Duration,
-    ) -> Result<(), BusError> {
-        let deadline = Instant::now() + timeout;
+    /// Wake this inbox's waits whenever `p`'s matching status changes.
+    fn wake_on_matching(&self, p: &Publisher<'static>) -> Result<(), BusError> {
         let tx = self.tx.clone();
         p.matching_listener()
             .callback(move |_| {
@@ -381,7 +369,17 @@ impl<M: Send + 'static> Inbox<M> {
             })
             .background()
             .wait()
-            .map_err(zerr("zenoh matching listener"))?;
+            .map_err(zerr("zenoh matching listener"))
+    }
+
+    /// Block until `p` matches no subscriber, or `timeout`.
+    fn until_unmatched(
+        &mut self,
+        p: &Publisher<'static>,
+        timeout: Duration,
+    ) -> Result<(), BusError> {
+        let deadline = Instant::now() + timeout;
+        self.wake_on_matching(p)?;
         loop {
             let matched = p
                 .matching_status()

@@ -186,14 +186,12 @@ mod tests {
 
     #[test]
     fn the_time_curves_are_the_rows_in_ms() {
-        // The first row of docs/scaling.json (n = 3), converted by hand:
-        // protocol 889.97 µs = 0.88997 ms, step 0 0.001681 s = 1.681 ms,
-        // start-up 0.065483 s = 65.483 ms.
-        let text = std::fs::read_to_string(
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/scaling.json"),
-        )
-        .unwrap();
-        let rows: Vec<StepRow> = serde_json::from_str(&text).unwrap();
+        // A row of `colro bench step --json` (n = 3, docs/scaling.json at
+        // 47d364f; kept here so that re-running the bench does not move the
+        // test), converted by hand: protocol 889.97 µs = 0.88997 ms, step 0
+        // 0.001681 s = 1.681 ms, start-up 0.065483 s = 65.483 ms.
+        let text = r#"[{"agents": 3, "steps": 20, "solver": "dp", "run_id": "r4ed0-1905f2ab", "periods": 18, "step_median_ms": 1.555, "step_p99_ms": 3.952, "planner_max_median_ms": 0.624996, "protocol_median_us": 889.97, "protocol_p99_us": 2448.224, "protocol_share": 0.5862781228433402, "planner_share": 0.4037643818849449, "latency_median_us": 18.533, "latency_p99_us": 47.574999999999996, "protocol_vs_latency": 48.02082771272865, "path_sense_us": 72.0, "path_links_us": 3.0, "path_shares_us": 765.0, "path_planner_us": 599.483, "path_fuse_us": 16.517000000000053, "path_done_us": 63.0, "path_sim_us": 12.0, "hop_share_us": 726.0, "startup_s": 0.065483, "step0_s": 0.001681, "wall_s": 0.103432264, "steps_per_s": 596.7576169479163, "in_process_steps_per_s": 745.7326381945118, "rss_peak_max_kib": 8908, "rss_peak_median_kib": 8812, "rss_agents": 3, "shm_files": 41, "missed": 0, "lost_agents": 0, "traces_match": true, "load_1m": 0.24}]"#;
+        let rows: Vec<StepRow> = serde_json::from_str(text).unwrap();
         let s = time_series(&rows[..1]);
         let at = |label: &str| {
             s.iter()
