@@ -600,12 +600,7 @@ mod tests {
         // velocities from a common one plus a spread: the grid's candidates
         // and the deviation bound must lose none and add none.
         use crate::rng::{stream, uniform01};
-        let l = Limits {
-            d_safe: 20.0,
-            v_max: V,
-            a_max: A,
-            dt: 1.0,
-        };
+        let l = limits();
         let mut rng = stream(5, "safety-test", 0);
         let mut shared = Shared::default();
         for trial in 0..120 {
@@ -755,12 +750,7 @@ mod tests {
         // Dense swarms with velocities set against each other (many pairs
         // bind, several rounds): the same references, bit for bit.
         use crate::rng::{stream, uniform01};
-        let l = Limits {
-            d_safe: 20.0,
-            v_max: V,
-            a_max: A,
-            dt: 1.0,
-        };
+        let l = limits();
         let mut rng = stream(9, "rounds-test", 0);
         let mut shared = Shared::default();
         let mut rounds_seen = 0;
