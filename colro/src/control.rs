@@ -133,82 +133,126 @@ impl Field {
 
 /// Add peer j's term to UAV i's command `a` (nothing for an unlinked peer
 /// beyond [`Field::reach`], skipped before the square root: in a large
-/// swarm most pairs are that far apart). Added term by term into `a`, in
-/// this order, so that both loops round alike.
+/// swarm most pairs are that far apart): the link or spread term, then the
+/// collision term, each added or subtracted into `a` in this order. This is
+/// the law as the agent flies it; [`accelerations_near`] sums the same
+/// terms faster, bit for bit.
 fn add_pair_term(a: &mut Vec2, f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) {
-    pair_term(f, swarm, i, j, is_linked).add_to(a, false);
-}
-
-/// Peer j's part of UAV i's command as [`add_pair_term`] adds it: the link
-/// or spread term (added or subtracted), then the collision term
-/// (subtracted). i's term of the pair is exactly the negation of j's: the
-/// offsets are negations (s_i − s_j = −(s_j − s_i) in floating point),
-/// their norms equal, the coincident direction flips with the id order,
-/// and a − (−x) = a + x; so one computation serves both ends
-/// ([`accelerations_near`]).
-#[derive(Clone, Copy, Debug, Default)]
-struct PairTerm {
-    first: Vec2,
-    second: Vec2,
-    /// `HAS_FIRST`, `SUBTRACT_FIRST`, `HAS_SECOND`.
-    ops: u8,
-}
-
-const HAS_FIRST: u8 = 1;
-const SUBTRACT_FIRST: u8 = 2;
-const HAS_SECOND: u8 = 4;
-
-impl PairTerm {
-    /// Add the term to `a` as seen from i (`flip` false) or from j (`flip`
-    /// true: the vectors negated, the same operations).
-    #[inline(always)]
-    fn add_to(&self, a: &mut Vec2, flip: bool) {
-        let side = |v: Vec2| if flip { -v } else { v };
-        if self.ops & HAS_FIRST != 0 {
-            if self.ops & SUBTRACT_FIRST != 0 {
-                *a -= side(self.first);
-            } else {
-                *a += side(self.first);
-            }
-        }
-        if self.ops & HAS_SECOND != 0 {
-            *a -= side(self.second);
-        }
-    }
-}
-
-#[inline(always)]
-fn pair_term(f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) -> PairTerm {
-    let mut t = PairTerm::default();
     let d = swarm[j].position - swarm[i].position;
     let reach = f.reach();
     if !is_linked && d.norm_squared() > reach * reach {
-        return t;
+        return;
     }
     let dist = d.norm();
-    let dir = if dist > 1e-3 {
-        d / dist
-    } else {
-        // Coincident: a fixed direction by id order, opposite for the pair.
-        let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
-        let u = Vec2::new(ang.cos(), ang.sin());
-        if i < j { u } else { -u }
-    };
+    let dir = direction(d, dist, i, j);
     if is_linked {
-        t.first = f.k_link * (dist - f.link_distance).max(0.0) * dir;
-        t.ops |= HAS_FIRST;
+        *a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
     } else if f.spread_distance > 0.0 {
-        t.first = f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
-        t.ops |= HAS_FIRST | SUBTRACT_FIRST;
+        *a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
     }
     if f.d_safe > 0.0 {
         let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
         if r > 0.0 {
-            t.second = f.k_collision * r.min(1e3) * dir;
-            t.ops |= HAS_SECOND;
+            *a -= f.k_collision * r.min(1e3) * dir;
         }
     }
-    t
+}
+
+/// d̂ = d/|d|, or for coincident UAVs a fixed direction by id order,
+/// opposite for the two ends of the pair.
+#[inline(always)]
+fn direction(d: Vec2, dist: f64, i: usize, j: usize) -> Vec2 {
+    if dist > 1e-3 {
+        d / dist
+    } else {
+        let ang = (i.min(j) * 7 + i.max(j) * 13) as f64;
+        let u = Vec2::new(ang.cos(), ang.sin());
+        if i < j { u } else { -u }
+    }
+}
+
+/// The sign bit of an f64.
+const SIGN: u64 = 1 << 63;
+
+/// Peer j's part of UAV i's command as [`add_pair_term`] adds it, as two
+/// vectors to *add*: `a − x` is `a + (−x)` exactly (IEEE 754 defines
+/// subtraction so), and a part the law leaves out is −0, which leaves
+/// every `a` as it is (`a + (−0) = a`, also for a = −0). So the sum needs
+/// no branch on which parts a pair has: in a packed swarm they mispredict
+/// (the collision part holds within 2·d_safe only).
+///
+/// i's term of the pair is exactly the negation of j's: the offsets are
+/// negations (s_i − s_j = −(s_j − s_i) in floating point), their norms
+/// equal, the coincident direction flips with the id order; so one
+/// computation serves both ends ([`accelerations_near`]), seen from j with
+/// the sign bits of the parts present flipped (`flip`: [`SIGN`] for a part
+/// the law adds, 0 for the −0 that stands for a missing one).
+#[derive(Clone, Copy, Debug)]
+struct PairTerm {
+    first: Vec2,
+    second: Vec2,
+    flip: [u64; 2],
+}
+
+impl PairTerm {
+    /// Add the term to `a` as seen from i (`FROM_J` false) or from j.
+    #[inline(always)]
+    fn add_to<const FROM_J: bool>(&self, a: &mut Vec2) {
+        let side = |v: Vec2, m: u64| {
+            if FROM_J {
+                Vec2::new(
+                    f64::from_bits(v.x.to_bits() ^ m),
+                    f64::from_bits(v.y.to_bits() ^ m),
+                )
+            } else {
+                v
+            }
+        };
+        *a += side(self.first, self.flip[0]);
+        *a += side(self.second, self.flip[1]);
+    }
+}
+
+/// `v` if `keep`, else (−0, −0), without a branch.
+#[inline(always)]
+fn or_neg_zero(v: Vec2, keep: bool) -> Vec2 {
+    let m = (keep as u64).wrapping_neg();
+    let pick = |x: f64| f64::from_bits((x.to_bits() & m) | (SIGN & !m));
+    Vec2::new(pick(v.x), pick(v.y))
+}
+
+/// [`add_pair_term`]'s term of a pair it does not skip, as a [`PairTerm`].
+#[inline(always)]
+fn pair_term(f: &Field, d: Vec2, i: usize, j: usize, is_linked: bool) -> PairTerm {
+    let dist = d.norm();
+    let dir = direction(d, dist, i, j);
+    let neg_zero = Vec2::new(-0.0, -0.0);
+    let (first, has_first) = if is_linked {
+        (f.k_link * (dist - f.link_distance).max(0.0) * dir, true)
+    } else if f.spread_distance > 0.0 {
+        (
+            -(f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir),
+            true,
+        )
+    } else {
+        (neg_zero, false)
+    };
+    let (second, has_second) = if f.d_safe > 0.0 {
+        let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
+        let present = r > 0.0;
+        (
+            or_neg_zero(-(f.k_collision * r.min(1e3) * dir), present),
+            present,
+        )
+    } else {
+        (neg_zero, false)
+    };
+    let bit = |present: bool| SIGN & (present as u64).wrapping_neg();
+    PairTerm {
+        first,
+        second,
+        flip: [bit(has_first), bit(has_second)],
+    }
 }
 
 thread_local! {
@@ -218,7 +262,7 @@ thread_local! {
 
 /// Every UAV's [`acceleration_near`] at once, bit for bit, computing each
 /// pair's term once for both ends ([`PairTerm`]): in a packed swarm the
-/// pair terms are most of a roll-out (a square root and three divisions
+/// pair terms are most of a roll-out (a square root and four divisions
 /// each). Needs the candidate sets and the link rows symmetric, as
 /// `near::within` and a planned graph are; otherwise it sums per UAV.
 fn accelerations_near(
@@ -246,14 +290,31 @@ fn accelerations_near(
         }
         return;
     }
+    let reach = f.reach();
+    let reach2 = reach * reach;
     TERMS.with_borrow_mut(|terms| {
-        // i's pairs with later peers, in increasing order, from start[i].
+        // i's pairs with later peers that the law does not skip, in
+        // increasing order, from start[i]; `kept` marks both ends of each.
         terms.clear();
         let mut start = [0usize; MAX_AGENTS];
+        let mut kept = [0u64; MAX_AGENTS];
         for i in 0..n {
             start[i] = terms.len();
-            for j in crate::near::bits(peers[i] & !crate::low_bits(i + 1)) {
-                terms.push(pair_term(f, swarm, i, j, row[i] >> j & 1 == 1));
+            let pi = swarm[i].position;
+            // Which pairs the law skips, decided for all of them first:
+            // the test is cheap and would mispredict as a branch.
+            // A linked peer is never skipped.
+            let later = peers[i] & !crate::low_bits(i + 1);
+            let mut keep = row[i] & later;
+            for j in crate::near::bits(later) {
+                let skip = (swarm[j].position - pi).norm_squared() > reach2;
+                keep |= (!skip as u64) << j;
+            }
+            kept[i] |= keep;
+            for j in crate::near::bits(keep) {
+                kept[j] |= 1 << i;
+                let d = swarm[j].position - pi;
+                terms.push(pair_term(f, d, i, j, row[i] >> j & 1 == 1));
             }
         }
         // Summed in increasing peer order as `acceleration_near` does: a
@@ -263,15 +324,14 @@ fn accelerations_near(
         for (i, o) in out.iter_mut().enumerate().take(n) {
             let (c, v) = centroid(i);
             let mut a = attraction(f, swarm[i], c, v);
-            let mut own = start[i];
-            for j in crate::near::bits(peers[i]) {
-                if j < i {
-                    terms[next[j]].add_to(&mut a, true);
-                    next[j] += 1;
-                } else {
-                    terms[own].add_to(&mut a, false);
-                    own += 1;
-                }
+            for j in crate::near::bits(kept[i] & crate::low_bits(i)) {
+                terms[next[j]].add_to::<true>(&mut a);
+                next[j] += 1;
+            }
+            for t in &terms
+                [start[i]..start[i] + (kept[i] & !crate::low_bits(i + 1)).count_ones() as usize]
+            {
+                t.add_to::<false>(&mut a);
             }
             *o = clamp_norm(a, f.a_max);
         }

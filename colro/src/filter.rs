@@ -136,6 +136,40 @@ pub fn update_cov(p: &Cov, r: &Mat2) -> Cov {
     joseph(p, r).1
 }
 
+/// `position_trace(&update_cov(p, r))`, bit for bit, computing only the
+/// entries of [`joseph`] that the position block needs: rows 0–1 of the
+/// gain, the top-left 2×2 of A = P − K H P and of A − (A Hᵀ) Kᵀ + K R Kᵀ,
+/// each with the operations nalgebra's products do, in the same order (a
+/// product's entry is Σ_k x_k·y_k summed from k = 0, the first term alone).
+/// `dp`'s greedy link order ranks every peer's fix by this trace; the full
+/// 6×6 update is ~5× the work (tested equal on random beliefs).
+pub fn updated_position_trace(p: &Cov, r: &Mat2) -> f64 {
+    let rs = [
+        [(r[(0, 0)] + r[(0, 0)]) * 0.5, (r[(0, 1)] + r[(1, 0)]) * 0.5],
+        [(r[(1, 0)] + r[(0, 1)]) * 0.5, (r[(1, 1)] + r[(1, 1)]) * 0.5],
+    ];
+    let (s00, s11) = (p[(0, 0)] + rs[0][0], p[(1, 1)] + rs[1][1]);
+    let off = 0.5 * ((p[(0, 1)] + rs[0][1]) + (p[(1, 0)] + rs[1][0]));
+    let det = s00 * s11 - off * off;
+    let si = [[s11 / det, -off / det], [-off / det, s00 / det]];
+    // K rows 0 and 1: K = C S⁻¹ with C = P Hᵀ (P's first two columns).
+    let k = |i: usize, j: usize| p[(i, 0)] * si[0][j] + p[(i, 1)] * si[1][j];
+    let k = [[k(0, 0), k(0, 1)], [k(1, 0), k(1, 1)]];
+    // A = P − K (H P), top-left block.
+    let a = |i: usize, j: usize| p[(i, j)] - (k[i][0] * p[(0, j)] + k[i][1] * p[(1, j)]);
+    let a = [[a(0, 0), a(0, 1)], [a(1, 0), a(1, 1)]];
+    // K R, rows 0 and 1, then the diagonal of A − (A Hᵀ) Kᵀ + (K R) Kᵀ.
+    let kr = |i: usize, j: usize| k[i][0] * rs[0][j] + k[i][1] * rs[1][j];
+    let kr = [[kr(0, 0), kr(0, 1)], [kr(1, 0), kr(1, 1)]];
+    let diag = |i: usize| {
+        let apa = a[i][i] - (a[i][0] * k[i][0] + a[i][1] * k[i][1]);
+        let x = apa + (kr[i][0] * k[i][0] + kr[i][1] * k[i][1]);
+        // `symmetrize`'s diagonal: (x + x)·0.5.
+        (x + x) * 0.5
+    };
+    diag(0) + diag(1)
+}
+
 /// The position block of `p`: the spread the fused R is evaluated with
 /// (`SensorModel::fusion_covariance`).
 pub fn position_cov(p: &Cov) -> Mat2 {
@@ -268,6 +302,33 @@ mod tests {
 
     fn max_abs(m: &Cov) -> f64 {
         m.abs().max()
+    }
+
+    #[test]
+    fn the_position_trace_of_an_update_is_the_full_updates_bit_for_bit() {
+        // Random SPD beliefs (L Lᵀ plus a floor, so some strongly
+        // correlated) and measurement covariances (a rotated diagonal, with
+        // the slight asymmetry of a fused R): the shortcut must give the
+        // position trace of the full Joseph update exactly, or `dp`'s greedy
+        // link order would change.
+        let mut rng = stream(11, "trace-test", 0);
+        let mut g = || standard_normal(&mut rng);
+        for trial in 0..2000 {
+            let l = SMatrix::<f64, 6, 6>::from_fn(|_, _| g() * 10.0);
+            let p = symmetrize(&(l * l.transpose() + Cov::identity() * 1e-3));
+            let (a, b) = (g().abs() * 50.0 + 0.1, g().abs() * 5.0 + 0.01);
+            let th = g();
+            let rot = Mat2::new(th.cos(), -th.sin(), th.sin(), th.cos());
+            let mut r = rot * Mat2::new(a, 0.0, 0.0, b) * rot.transpose();
+            r[(0, 1)] *= 1.0 + 1e-15 * (trial % 3) as f64;
+            let want = position_trace(&update_cov(&p, &r));
+            let got = updated_position_trace(&p, &r);
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "trial {trial}: {got} vs {want}"
+            );
+        }
     }
 
     #[test]

@@ -24,7 +24,7 @@
 use crate::config::{MAX_AGENTS, MAX_HORIZON, MAX_TARGETS};
 use crate::control::{self, Field, UavState};
 use crate::filter;
-use crate::linalg::{Cov, State, Vec2};
+use crate::linalg::{Cov, Mat2, State, Vec2};
 use crate::sensor::{SensorModel, Spread};
 
 /// The covariance before a stage, predicted to it ([`Problem::stage_prior`]),
@@ -383,6 +383,31 @@ impl Problem {
         } else {
             *p
         }
+    }
+
+    /// The R of every fix of stage t that [`Problem::fuse_fix`] would fuse,
+    /// per target l and peer j in `peers` (`None`: the target is outside
+    /// j's sensing range, or j is not in `peers`): what a caller fusing
+    /// many sets of the same fixes computes once.
+    pub fn stage_fixes(
+        &self,
+        r: &Rollout,
+        t: usize,
+        peers: u64,
+        prior: &[StagePrior],
+    ) -> [[Option<Mat2>; MAX_AGENTS]; MAX_TARGETS] {
+        let mut out = [[None; MAX_AGENTS]; MAX_TARGETS];
+        for (l, prior) in prior.iter().enumerate().take(self.beliefs.len()) {
+            let m = &r.means[t][l];
+            let target = Vec2::new(m[0], m[1]);
+            for j in crate::near::bits(peers) {
+                let s = r.positions[t][j];
+                if self.sensor.in_range(s, target) {
+                    out[l][j] = Some(self.sensor.fused_r(s, target, &prior.spread));
+                }
+            }
+        }
+        out
     }
 
     /// f̃track of one stage from its posterior covariances (one per target).

@@ -93,6 +93,11 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
     // Out-of-range peers bring nothing: leave them out of the chain (a set
     // containing one would be skipped, and with it every larger set).
     let mut left = prob.effective_links(r, t, avail);
+    // Each peer's fix (its R, or none out of sensing range) is the same in
+    // every round: computed once. Peers are ranked by the position trace
+    // alone ([`filter::updated_position_trace`]); both give what
+    // `Problem::fuse_fix` would, bit for bit.
+    let fixes = prob.stage_fixes(r, t, left, &prior[..m]);
     let mut s = 0u64;
     out.push(s);
     while left != 0 {
@@ -103,8 +108,11 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
             bits &= bits - 1;
             let v: f64 = (0..m)
                 .map(|l| {
-                    let p = prob.fuse_fix(r, t, j, l, &prior[l], &cur[l]);
-                    prob.beliefs[l].weight * filter::position_trace(&p)
+                    let trace = match &fixes[l][j] {
+                        Some(r) => filter::updated_position_trace(&cur[l], r),
+                        None => filter::position_trace(&cur[l]),
+                    };
+                    prob.beliefs[l].weight * trace
                 })
                 .sum();
             if v < best_v {
@@ -112,7 +120,9 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
             }
         }
         for l in 0..m {
-            cur[l] = prob.fuse_fix(r, t, best_j, l, &prior[l], &cur[l]);
+            if let Some(r) = &fixes[l][best_j] {
+                cur[l] = filter::update_cov(&cur[l], r);
+            }
         }
         left &= !(1 << best_j);
         s |= 1 << best_j;
