@@ -255,72 +255,122 @@ fn pair_term(f: &Field, d: Vec2, i: usize, j: usize, is_linked: bool) -> PairTer
     }
 }
 
-thread_local! {
-    /// The pair terms of one swarm step (scratch of `accelerations_near`).
-    static TERMS: std::cell::RefCell<Vec<PairTerm>> = const { std::cell::RefCell::new(Vec::new()) };
+/// What one step of the swarm computes from the UAVs' states and the
+/// links alone, before any centroid enters: the field's pair terms
+/// ([`PairTerm`], each pair's once for both ends) and the safety layer's
+/// shared part. A roll-out that changes only the centroids from step t on
+/// reuses the step t of the roll-out it varies (`planner/dp.rs`, `Trail`):
+/// same states, same links, so the same terms.
+#[derive(Clone, Debug)]
+pub struct StepPairs {
+    n: usize,
+    /// i's pairs with later peers that the law does not skip, in
+    /// increasing order, from `start[i]`.
+    terms: Vec<PairTerm>,
+    start: [usize; MAX_AGENTS],
+    /// Both ends of each pair in `terms`.
+    kept: [u64; MAX_AGENTS],
+    /// The rows and candidates, for the per-UAV sum when a row is one-way.
+    row: [u64; MAX_AGENTS],
+    near: [u64; MAX_AGENTS],
+    symmetric: bool,
+    /// Prepared under `Safety::Barrier` only.
+    shared: safety::Shared,
 }
 
-/// Every UAV's [`acceleration_near`] at once, bit for bit, computing each
-/// pair's term once for both ends ([`PairTerm`]): in a packed swarm the
-/// pair terms are most of a roll-out (a square root and four divisions
-/// each). Needs the candidate sets and the link rows symmetric, as
-/// `near::within` and a planned graph are; otherwise it sums per UAV.
-fn accelerations_near(
-    f: &Field,
-    swarm: &[UavState],
-    centroid: &impl Fn(usize) -> (Vec2, Vec2),
-    links: &impl Fn(usize) -> u64,
-    near: &[u64],
-    out: &mut [Vec2],
-) {
-    let n = swarm.len();
-    let (mut row, mut peers) = ([0u64; MAX_AGENTS], [0u64; MAX_AGENTS]);
-    for i in 0..n {
-        row[i] = links(i);
-        peers[i] = (near[i] | row[i]) & !(1 << i);
-    }
-    let symmetric = (0..n).all(|i| {
-        crate::near::bits(peers[i])
-            .all(|j| peers[j] >> i & 1 == 1 && row[i] >> j & 1 == row[j] >> i & 1)
-    });
-    if !symmetric {
-        for (i, o) in out.iter_mut().enumerate().take(n) {
-            let (c, v) = centroid(i);
-            *o = acceleration_near(f, swarm, i, c, v, row[i], near[i]);
+impl Default for StepPairs {
+    fn default() -> Self {
+        StepPairs {
+            n: 0,
+            terms: Vec::new(),
+            start: [0; MAX_AGENTS],
+            kept: [0; MAX_AGENTS],
+            row: [0; MAX_AGENTS],
+            near: [0; MAX_AGENTS],
+            symmetric: true,
+            shared: safety::Shared::default(),
         }
-        return;
     }
-    let reach = f.reach();
-    let reach2 = reach * reach;
-    TERMS.with_borrow_mut(|terms| {
-        // i's pairs with later peers that the law does not skip, in
-        // increasing order, from start[i]; `kept` marks both ends of each.
+}
+
+impl StepPairs {
+    /// Prepare the step of `swarm` with link rows `links(i)` (bit j:
+    /// G(i, j) = 1).
+    pub fn prepare(
+        &mut self,
+        f: &Field,
+        swarm: &[UavState],
+        links: impl Fn(usize) -> u64,
+        dt: f64,
+    ) {
+        let n = swarm.len();
+        self.n = n;
+        crate::near::within(|j| swarm[j].position, n, f.reach(), &mut self.near);
+        let (row, near) = (&mut self.row, &self.near);
+        for (i, r) in row.iter_mut().enumerate().take(n) {
+            *r = links(i);
+        }
+        // `near` is symmetric (grid adjacency is), so the pairs are once the
+        // rows are; checked over the links alone, which are few.
+        debug_assert!((0..n).all(|i| crate::near::bits(near[i]).all(|j| near[j] >> i & 1 == 1)));
+        self.symmetric =
+            (0..n).all(|i| crate::near::bits(row[i] & !(1 << i)).all(|j| row[j] >> i & 1 == 1));
+        if self.symmetric {
+            self.prepare_terms(f, swarm);
+        }
+        if f.safety == Safety::Barrier {
+            prepare(f, &mut self.shared, swarm, 0, dt);
+        }
+    }
+
+    fn prepare_terms(&mut self, f: &Field, swarm: &[UavState]) {
+        let reach = f.reach();
+        let reach2 = reach * reach;
+        let (terms, row) = (&mut self.terms, &self.row);
         terms.clear();
-        let mut start = [0usize; MAX_AGENTS];
-        let mut kept = [0u64; MAX_AGENTS];
-        for i in 0..n {
-            start[i] = terms.len();
+        self.kept = [0; MAX_AGENTS];
+        for i in 0..self.n {
+            self.start[i] = terms.len();
             let pi = swarm[i].position;
             // Which pairs the law skips, decided for all of them first:
-            // the test is cheap and would mispredict as a branch.
-            // A linked peer is never skipped.
-            let later = peers[i] & !crate::low_bits(i + 1);
+            // the test is cheap and would mispredict as a branch. A
+            // linked peer is never skipped.
+            let later = (self.near[i] | row[i]) & !crate::low_bits(i + 1);
             let mut keep = row[i] & later;
             for j in crate::near::bits(later) {
                 let skip = (swarm[j].position - pi).norm_squared() > reach2;
                 keep |= (!skip as u64) << j;
             }
-            kept[i] |= keep;
+            self.kept[i] |= keep;
             for j in crate::near::bits(keep) {
-                kept[j] |= 1 << i;
+                self.kept[j] |= 1 << i;
                 let d = swarm[j].position - pi;
                 terms.push(pair_term(f, d, i, j, row[i] >> j & 1 == 1));
             }
         }
-        // Summed in increasing peer order as `acceleration_near` does: a
-        // pair (j, i) with j < i is the next unread of j's pairs, since
+    }
+
+    /// Every UAV's [`acceleration_near`] toward `centroid(i)`, bit for bit:
+    /// the pair terms summed in increasing peer order as it sums them.
+    fn accelerations(
+        &self,
+        f: &Field,
+        swarm: &[UavState],
+        centroid: &impl Fn(usize) -> (Vec2, Vec2),
+        out: &mut [Vec2],
+    ) {
+        let n = self.n;
+        if !self.symmetric {
+            for (i, o) in out.iter_mut().enumerate().take(n) {
+                let (c, v) = centroid(i);
+                *o = acceleration_near(f, swarm, i, c, v, self.row[i], self.near[i]);
+            }
+            return;
+        }
+        // A pair (j, i) with j < i is the next unread of j's pairs, since
         // the UAVs after j read them in order.
-        let mut next = start;
+        let (terms, kept) = (&self.terms, &self.kept);
+        let mut next = self.start;
         for (i, o) in out.iter_mut().enumerate().take(n) {
             let (c, v) = centroid(i);
             let mut a = attraction(f, swarm[i], c, v);
@@ -328,14 +378,39 @@ fn accelerations_near(
                 terms[next[j]].add_to::<true>(&mut a);
                 next[j] += 1;
             }
-            for t in &terms
-                [start[i]..start[i] + (kept[i] & !crate::low_bits(i + 1)).count_ones() as usize]
-            {
+            let own = (kept[i] & !crate::low_bits(i + 1)).count_ones() as usize;
+            for t in &terms[self.start[i]..self.start[i] + own] {
                 t.add_to::<false>(&mut a);
             }
             *o = clamp_norm(a, f.a_max);
         }
-    });
+    }
+
+    /// The step of the prepared `swarm` toward `centroid(i)`: the field's
+    /// next velocity, through the safety layer, integrated; into `out`.
+    pub fn step(
+        &self,
+        f: &Field,
+        swarm: &[UavState],
+        centroid: impl Fn(usize) -> (Vec2, Vec2),
+        dt: f64,
+        out: &mut [UavState],
+    ) {
+        let mut acc = [Vec2::zeros(); MAX_AGENTS];
+        self.accelerations(f, swarm, &centroid, &mut acc);
+        for (i, o) in out.iter_mut().enumerate().take(self.n) {
+            let want = clamp_norm(swarm[i].velocity + acc[i] * dt, f.v_max);
+            let velocity = match f.safety {
+                Safety::Off => want,
+                Safety::Barrier => {
+                    self.shared
+                        .filter(&f.limits(dt), i, swarm[i].velocity, want)
+                        .0
+                }
+            };
+            *o = advance(swarm[i], velocity, dt);
+        }
+    }
 }
 
 /// Integrate one UAV over `dt` under command `a` (no safety layer).
@@ -452,29 +527,16 @@ pub fn step_swarm_each(
     dt: f64,
     out: &mut [UavState],
 ) {
-    let n = swarm.len();
-    let mut near = [0u64; MAX_AGENTS];
-    crate::near::within(|j| swarm[j].position, n, f.reach(), &mut near);
-    let mut acc = [Vec2::zeros(); MAX_AGENTS];
-    accelerations_near(f, swarm, &centroid, &links, &near, &mut acc);
-    let mut each = |shared: Option<&safety::Shared>| {
-        for (i, o) in out.iter_mut().enumerate().take(n) {
-            let a = acc[i];
-            let want = clamp_norm(swarm[i].velocity + a * dt, f.v_max);
-            let velocity = match shared {
-                None => want,
-                Some(s) => s.filter(&f.limits(dt), i, swarm[i].velocity, want).0,
-            };
-            *o = advance(swarm[i], velocity, dt);
-        }
-    };
-    match f.safety {
-        Safety::Off => each(None),
-        Safety::Barrier => SHARED.with_borrow_mut(|shared| {
-            prepare(f, shared, swarm, 0, dt);
-            each(Some(shared));
-        }),
-    }
+    STEP.with_borrow_mut(|pairs| {
+        pairs.prepare(f, swarm, links, dt);
+        pairs.step(f, swarm, centroid, dt, out);
+    });
+}
+
+thread_local! {
+    /// The scratch of [`step_swarm_each`], reused so that the planner's
+    /// roll-outs do not allocate.
+    static STEP: std::cell::RefCell<StepPairs> = Default::default();
 }
 
 #[cfg(test)]

@@ -386,6 +386,14 @@ struct Trail {
     states: Vec<UavState>,
     /// `H × n`: positions at step t (the roll-out's `positions[t]`).
     pos: Vec<Vec2>,
+    /// Step t's pair terms and safety pairs (`H` entries), which depend on
+    /// the states before step t and the links only: a candidate changing
+    /// the plan from t0 on has step t0's states and links, so it reuses
+    /// them. `valid` bit t: entry t belongs to this trail's states, with
+    /// UAV i's links `pair_links[t]`.
+    pairs: Vec<control::StepPairs>,
+    pair_links: [u64; MAX_HORIZON],
+    valid: u64,
 }
 
 impl Trail {
@@ -404,12 +412,21 @@ impl Trail {
             energy: vec![0.0; h + 1],
             states,
             pos: vec![Vec2::zeros(); h * n],
+            pairs: vec![control::StepPairs::default(); h],
+            pair_links: [0; MAX_HORIZON],
+            valid: 0,
         }
     }
 
-    /// Adopt `other`'s steps from `t0` on (after accepting its plan).
-    fn take_from(&mut self, other: &Trail, t0: usize) {
+    /// Adopt `other`'s steps from `t0` on (after accepting its plan); the
+    /// pair terms it prepared are swapped in, not copied.
+    fn take_from(&mut self, other: &mut Trail, t0: usize) {
         let (m, n) = (self.m, self.n);
+        for t in crate::near::bits(other.valid & !crate::low_bits(t0)) {
+            std::mem::swap(&mut self.pairs[t], &mut other.pairs[t]);
+            self.pair_links[t] = other.pair_links[t];
+            self.valid |= 1 << t;
+        }
         self.covs[(t0 + 1) * m..].copy_from_slice(&other.covs[(t0 + 1) * m..]);
         self.track[t0 + 1..].copy_from_slice(&other.track[t0 + 1..]);
         self.energy[t0 + 1..].copy_from_slice(&other.energy[t0 + 1..]);
@@ -466,6 +483,7 @@ impl<'a> Suffix<'a> {
         self.cur.copy_from_slice(&base.states[t0 * n..(t0 + 1) * n]);
         self.work[..m].copy_from_slice(&base.covs[t0 * m..(t0 + 1) * m]);
         let (mut track, mut energy) = (base.track[t0], base.energy[t0]);
+        self.cand.valid = 0;
         for t in t0..prob.horizon {
             let links = plan.links[t] & prob.available;
             let row = |a: usize| {
@@ -475,15 +493,22 @@ impl<'a> Suffix<'a> {
                     (links >> a & 1) << me
                 }
             };
-            control::step_swarm(
-                &prob.field,
-                &self.cur,
+            // Step t0's states are the base's: so are its pairs if the
+            // links are too (a pattern-search move changes centroids only).
+            let pairs = if t == t0 && base.valid >> t & 1 == 1 && base.pair_links[t] == links {
+                &base.pairs[t]
+            } else {
+                let p = &mut self.cand.pairs[t];
+                p.prepare(&prob.field, &self.cur, row, prob.dt);
+                self.cand.pair_links[t] = links;
+                self.cand.valid |= 1 << t;
+                &*p
+            };
+            let (c, v) = (
                 self.reference[t] + plan.offsets[t],
                 self.rollout.centroid_velocity[t],
-                row,
-                prob.dt,
-                &mut self.next,
             );
+            pairs.step(&prob.field, &self.cur, |_| (c, v), prob.dt, &mut self.next);
             std::mem::swap(&mut self.cur, &mut self.next);
             for (j, u) in self.cur.iter().enumerate() {
                 self.rollout.positions[t][j] = u.position;
@@ -562,7 +587,7 @@ fn search_with(
     // evaluation, counted).
     let _ = sx.eval_from(prob, &best, 0, &trail);
     *evals += 1;
-    trail.take_from(&sx.cand, 0);
+    trail.take_from(&mut sx.cand, 0);
     // One candidate: `t0` is the first step it changes.
     let mut try_move = |best: &mut Plan,
                         best_e: &mut Eval,
@@ -578,7 +603,7 @@ fn search_with(
         *evals += 1;
         if e.objective < best_e.objective {
             (*best, *best_e) = (cand, e);
-            trail.take_from(&sx.cand, t0);
+            trail.take_from(&mut sx.cand, t0);
             true
         } else {
             false
@@ -868,15 +893,23 @@ mod tests {
     fn suffix_evaluation_is_bit_for_bit_evaluate() {
         // A plan changed from step t0 on, evaluated from the incumbent's
         // stages before t0, gives exactly Problem::evaluate's Eval.
-        for variant in 0..3 {
-            let prob = crate::planner::exhaustive::instance(4, 6, variant);
+        // Variants 3.. squeeze the swarm to a tenth (10–50 m apart): the
+        // field's spread and collision terms and the safety layer's pairs
+        // then act, and a move that keeps step t0's links reuses them.
+        for variant in 0..6 {
+            let mut prob = crate::planner::exhaustive::instance(4, 6, variant % 3);
+            if variant >= 3 {
+                for u in &mut prob.swarm {
+                    u.position *= 0.1;
+                }
+            }
             let mut base = Plan::empty().with_links(6, 0b0110);
             base.offsets[2] = Vec2::new(30.0, -20.0);
             let mut rollout = Rollout::zeroed();
             let mut sx = Suffix::new(&prob, &mut rollout);
             let mut trail = Trail::new(&prob);
             assert_eq!(sx.eval_from(&prob, &base, 0, &trail), prob.evaluate(&base));
-            trail.take_from(&sx.cand, 0);
+            trail.take_from(&mut sx.cand, 0);
             // A chain of moves, each accepted: the trail follows the
             // incumbent, and stale scratch from an earlier candidate never
             // leaks into a later one.
@@ -901,7 +934,7 @@ mod tests {
                 );
                 if k % 3 != 2 {
                     base = cand;
-                    trail.take_from(&sx.cand, t0);
+                    trail.take_from(&mut sx.cand, t0);
                 }
             }
         }
