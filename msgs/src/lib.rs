@@ -27,6 +27,7 @@ pub mod wire;
 pub mod zenoh_bus;
 
 use core::time::Duration;
+use iceoryx2::prelude::Path;
 
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS};
 use colro_core::linalg::{Mat2, Vec2};
@@ -463,8 +464,24 @@ fn run_config(run: &str) -> Result<Config, BusError> {
     config.global.service.cleanup_dead_nodes_on_open = false;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
+    if let Some(root) = ROOT {
+        config
+            .global
+            .set_root_path(&Path::new(root.as_bytes()).map_err(ipc_error("iceoryx2 root path"))?);
+    }
     Ok(config)
 }
+
+/// Where iceoryx2 keeps the files that are not shared memory (a node's
+/// details and a tag file per port, the services' static configs): on
+/// Linux in tmpfs beside the segments, not iceoryx2's default /tmp/iceoryx2,
+/// which is on disk on many machines (ext4 here). At n = 64 a run creates
+/// ~4,200 port tags at start-up; on ext4 the inode allocator was most of
+/// the start-up's system time (docs/scaling.md).
+#[cfg(target_os = "linux")]
+pub const ROOT: Option<&str> = Some("/dev/shm/colro-iceoryx2/");
+#[cfg(not(target_os = "linux"))]
+pub const ROOT: Option<&str> = None;
 
 /// How many of run `run`'s iceoryx2 nodes are alive, and how many are dead
 /// (their process is gone; iceoryx2's own liveness check).
