@@ -257,7 +257,7 @@ fn pair_term(f: &Field, d: Vec2, i: usize, j: usize, is_linked: bool) -> PairTer
 
 /// What one step of the swarm computes from the UAVs' states and the
 /// links alone, before any centroid enters: the field's pair terms
-/// ([`PairTerm`], each pair's once for both ends) and the safety layer's
+/// (`PairTerm`, each pair's once for both ends) and the safety layer's
 /// shared part. A roll-out that changes only the centroids from step t on
 /// reuses the step t of the roll-out it varies (`planner/dp.rs`, `Trail`):
 /// same states, same links, so the same terms.

@@ -137,7 +137,7 @@ pub fn update_cov(p: &Cov, r: &Mat2) -> Cov {
 }
 
 /// `position_trace(&update_cov(p, r))`, bit for bit, computing only the
-/// entries of [`joseph`] that the position block needs: rows 0–1 of the
+/// entries of `joseph` that the position block needs: rows 0–1 of the
 /// gain, the top-left 2×2 of A = P − K H P and of A − (A Hᵀ) Kᵀ + K R Kᵀ,
 /// each with the operations nalgebra's products do, in the same order (a
 /// product's entry is Σ_k x_k·y_k summed from k = 0, the first term alone).
