@@ -464,7 +464,7 @@ fn run_config(run: &str) -> Result<Config, BusError> {
     config.global.service.cleanup_dead_nodes_on_open = false;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
-    if let Some(root) = ROOT {
+    if let Some(root) = root() {
         config
             .global
             .set_root_path(&Path::new(root.as_bytes()).map_err(ipc_error("iceoryx2 root path"))?);
@@ -477,11 +477,21 @@ fn run_config(run: &str) -> Result<Config, BusError> {
 /// Linux in tmpfs beside the segments, not iceoryx2's default /tmp/iceoryx2,
 /// which is on disk on many machines (ext4 here). At n = 64 a run creates
 /// ~4,200 port tags at start-up; on ext4 the inode allocator was most of
-/// the start-up's system time (docs/scaling.md).
-#[cfg(target_os = "linux")]
-pub const ROOT: Option<&str> = Some("/dev/shm/colro-iceoryx2/");
-#[cfg(not(target_os = "linux"))]
-pub const ROOT: Option<&str> = None;
+/// the start-up's system time (docs/scaling.md). One directory per user:
+/// iceoryx2 makes it readable by its owner's group only, so a directory
+/// shared by users would lock out all but the first.
+pub fn root() -> Option<String> {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: getuid has no preconditions and cannot fail.
+        let uid = unsafe { libc::getuid() };
+        Some(format!("/dev/shm/colro-iceoryx2-{uid}/"))
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
 
 /// How many of run `run`'s iceoryx2 nodes are alive, and how many are dead
 /// (their process is gone; iceoryx2's own liveness check).

@@ -144,7 +144,7 @@ pub fn opt_float<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error
 }
 
 /// Directories where iceoryx2 keeps a run's files on Linux: the segments
-/// in /dev/shm, the rest below it too (`msgs::ROOT`); /tmp/iceoryx2 held
+/// in /dev/shm, the rest below it too (`msgs::root`); /tmp/iceoryx2 held
 /// the rest before, and may still hold an older build's.
 fn shm_dirs() -> [PathBuf; 2] {
     [PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")]
