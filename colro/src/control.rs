@@ -134,28 +134,15 @@ impl Field {
 /// Add peer j's term to UAV i's command `a` (nothing for an unlinked peer
 /// beyond [`Field::reach`], skipped before the square root: in a large
 /// swarm most pairs are that far apart): the link or spread term, then the
-/// collision term, each added or subtracted into `a` in this order. This is
-/// the law as the agent flies it; [`accelerations_near`] sums the same
-/// terms faster, bit for bit.
+/// collision term (`PairTerm`). The law as the agent flies it;
+/// `StepPairs` sums the same terms for the whole swarm at once.
 fn add_pair_term(a: &mut Vec2, f: &Field, swarm: &[UavState], i: usize, j: usize, is_linked: bool) {
     let d = swarm[j].position - swarm[i].position;
     let reach = f.reach();
     if !is_linked && d.norm_squared() > reach * reach {
         return;
     }
-    let dist = d.norm();
-    let dir = direction(d, dist, i, j);
-    if is_linked {
-        *a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
-    } else if f.spread_distance > 0.0 {
-        *a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
-    }
-    if f.d_safe > 0.0 {
-        let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
-        if r > 0.0 {
-            *a -= f.k_collision * r.min(1e3) * dir;
-        }
-    }
+    pair_term(f, d, i, j, is_linked).add_to::<false>(a);
 }
 
 /// d̂ = d/|d|, or for coincident UAVs a fixed direction by id order,
@@ -174,8 +161,9 @@ fn direction(d: Vec2, dist: f64, i: usize, j: usize) -> Vec2 {
 /// The sign bit of an f64.
 const SIGN: u64 = 1 << 63;
 
-/// Peer j's part of UAV i's command as [`add_pair_term`] adds it, as two
-/// vectors to *add*: `a − x` is `a + (−x)` exactly (IEEE 754 defines
+/// Peer j's part of UAV i's command (the module's law for one pair: the
+/// link or spread term added or subtracted, then the collision term
+/// subtracted), as two vectors to *add*: `a − x` is `a + (−x)` exactly (IEEE 754 defines
 /// subtraction so), and a part the law leaves out is −0, which leaves
 /// every `a` as it is (`a + (−0) = a`, also for a = −0). So the sum needs
 /// no branch on which parts a pair has: in a packed swarm they mispredict
@@ -221,7 +209,7 @@ fn or_neg_zero(v: Vec2, keep: bool) -> Vec2 {
     Vec2::new(pick(v.x), pick(v.y))
 }
 
-/// [`add_pair_term`]'s term of a pair it does not skip, as a [`PairTerm`].
+/// The term of a pair within reach (or linked), as a [`PairTerm`].
 #[inline(always)]
 fn pair_term(f: &Field, d: Vec2, i: usize, j: usize, is_linked: bool) -> PairTerm {
     let dist = d.norm();
@@ -583,6 +571,41 @@ mod tests {
         assert!((s.position - c).norm() < 25.0, "{:?}", s.position - c);
     }
 
+    /// The law of the module docs for UAV i, written out plainly (each
+    /// part added or subtracted where the law has it, nothing for a part
+    /// it leaves out), as the reference of the fast sums.
+    fn reference_acceleration(
+        f: &Field,
+        swarm: &[UavState],
+        i: usize,
+        c: Vec2,
+        v: Vec2,
+        linked: impl Fn(usize) -> bool,
+    ) -> Vec2 {
+        let mut a = f.k_centroid * (c - swarm[i].position) + f.k_velocity * (v - swarm[i].velocity);
+        let reach = f.reach();
+        for j in (0..swarm.len()).filter(|&j| j != i) {
+            let d = swarm[j].position - swarm[i].position;
+            if !linked(j) && d.norm_squared() > reach * reach {
+                continue;
+            }
+            let dist = d.norm();
+            let dir = direction(d, dist, i, j);
+            if linked(j) {
+                a += f.k_link * (dist - f.link_distance).max(0.0) * dir;
+            } else if f.spread_distance > 0.0 {
+                a -= f.k_unlink * (1.0 - dist / f.spread_distance).max(0.0) * dir;
+            }
+            if f.d_safe > 0.0 {
+                let r = (2.0 * f.d_safe / dist.max(1e-3)).powi(2) - 1.0;
+                if r > 0.0 {
+                    a -= f.k_collision * r.min(1e3) * dir;
+                }
+            }
+        }
+        clamp_norm(a, f.a_max)
+    }
+
     #[test]
     fn the_swarm_step_over_candidates_is_bit_for_bit_the_sum_over_every_peer() {
         // The reference: each UAV's command summed over every peer
@@ -628,7 +651,11 @@ mod tests {
             let mut got = swarm.clone();
             step_swarm(&f, &swarm, c, v, |i| rows[i], 1.0, &mut got);
             for i in 0..n {
-                let a = acceleration(&f, &swarm, i, c, v, |j| rows[i] >> j & 1 == 1);
+                let linked = |j: usize| rows[i] >> j & 1 == 1;
+                let a = reference_acceleration(&f, &swarm, i, c, v, linked);
+                // The law the agent flies, and the swarm step, are it.
+                let flown = acceleration(&f, &swarm, i, c, v, linked);
+                assert_eq!(flown, a, "trial {trial}, UAV {i} of {n}: the flown law");
                 let want = integrate(&f, swarm[i], a, 1.0);
                 assert_eq!(got[i], want, "trial {trial}, UAV {i} of {n}");
             }

@@ -375,14 +375,21 @@ impl Problem {
         prior: &StagePrior,
         p: &Cov,
     ) -> Cov {
+        match self.fix_r(r, t, j, l, prior) {
+            Some(rj) => filter::update_cov(p, &rj),
+            None => *p,
+        }
+    }
+
+    /// The R of UAV j's fix of target l at step t (evaluated with the
+    /// stage's `prior`), or `None` if the target is outside j's range.
+    fn fix_r(&self, r: &Rollout, t: usize, j: usize, l: usize, prior: &StagePrior) -> Option<Mat2> {
         let m = &r.means[t][l];
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
-        if self.sensor.in_range(s, target) {
-            filter::update_cov(p, &self.sensor.fused_r(s, target, &prior.spread))
-        } else {
-            *p
-        }
+        self.sensor
+            .in_range(s, target)
+            .then(|| self.sensor.fused_r(s, target, &prior.spread))
     }
 
     /// The R of every fix of stage t that [`Problem::fuse_fix`] would fuse,
@@ -398,13 +405,8 @@ impl Problem {
     ) -> [[Option<Mat2>; MAX_AGENTS]; MAX_TARGETS] {
         let mut out = [[None; MAX_AGENTS]; MAX_TARGETS];
         for (l, prior) in prior.iter().enumerate().take(self.beliefs.len()) {
-            let m = &r.means[t][l];
-            let target = Vec2::new(m[0], m[1]);
             for j in crate::near::bits(peers) {
-                let s = r.positions[t][j];
-                if self.sensor.in_range(s, target) {
-                    out[l][j] = Some(self.sensor.fused_r(s, target, &prior.spread));
-                }
+                out[l][j] = self.fix_r(r, t, j, l, prior);
             }
         }
         out
