@@ -303,6 +303,7 @@ fn run(args: Args) -> Result<ExitCode> {
             shared_clock_us: Some(shared),
             shares_in_clock_us: Some(shares_in),
             done_clock_us: Some(done_at),
+            cpu_us: Some(msgs::process_cpu_us()),
             ..TimingRecord::planner(k, planner_ns)
         };
         write_line(&mut timing, &to_line(&marks))?;

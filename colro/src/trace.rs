@@ -249,6 +249,11 @@ pub struct TimingRecord {
     /// Agent: about to publish done(k).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub done_clock_us: Option<u64>,
+    /// The process's CPU time (user + system, every thread) when it wrote
+    /// this line, µs since it started: between two lines, what its step
+    /// cost the cores (`colro bench step`'s `cpu_us`). Multi-process runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_us: Option<u64>,
 }
 
 impl TimingRecord {

@@ -3,10 +3,12 @@
 //! raw cost of one iceoryx2 hop measured in the same invocation (issue #13).
 //!
 //! Per swarm size n, in this order:
-//! 1. a ping between two threads over the sense and done services of a run
-//!    id of its own (the two hops target-sim ↔ agent of every step):
-//!    publish, notify, the other side wakes from its listener and answers;
-//!    half the round trip is one publish→wake latency;
+//! 1. a ping between this process and a child (`colro bench-echo`) over
+//!    the sense and done services of a run id of its own (the two hops
+//!    target-sim ↔ agent of every step): publish, notify, the other side
+//!    wakes from its listener and answers; half the round trip is one
+//!    publish→wake latency. A ping every millisecond, so that each finds
+//!    the other process asleep, as a step's hops do;
 //! 2. a real multi-process run (`supervise`, as `colro run`) of the swarm
 //!    layout of `launch/swarm-64.toml` with n UAVs, in a temporary
 //!    directory removed afterwards, under a run id of its own. Planning is
@@ -19,7 +21,9 @@
 //!    the planners cost the protocol by keeping a woken agent off the cores. Step 0 is
 //!    reported apart. The same files stamp each hop of a step on the host's
 //!    monotonic clock, which gives the hop costs (the `hop_*`, `agent_*` and
-//!    `sim_us` fields: docs/protocol.md's sequence diagram);
+//!    `sim_us` fields: docs/protocol.md's sequence diagram), and each
+//!    line carries its process's CPU time, which gives what a step costs
+//!    the cores (`cpu_median_us`, `cores_busy`);
 //! 3. the same settings in process, for steps per second and to check the
 //!    traces are the multi-process ones byte for byte.
 //!
@@ -142,6 +146,20 @@ pub struct StepRow {
     /// agent's own, to having every share.
     #[serde(default)]
     pub hop_share_us: Option<f64>,
+    /// The CPU time (user + system) of target-sim and every agent together
+    /// per ordinary step, median, µs: the differences of their timing
+    /// lines' `cpu_us` (rows before it existed have none).
+    #[serde(default)]
+    pub cpu_median_us: Option<f64>,
+    /// Per ordinary step, that CPU time over the step period, median: how
+    /// many of the machine's `cores` the step kept busy. Near `cores`, the
+    /// step is bound by the CPU its processes need, not by how soon a
+    /// woken process runs: the period cannot fall below cpu / cores.
+    #[serde(default)]
+    pub cores_busy: Option<f64>,
+    /// The cores this process may run on (`available_parallelism`).
+    #[serde(default)]
+    pub cores: usize,
     /// From spawning target-sim to step 0's first measurement (every agent
     /// ready and connected), s, on the host's monotonic clock.
     pub startup_s: f64,
@@ -306,16 +324,29 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
     // The slowest agent's planner per step (a lost agent's missing steps
     // simply do not count).
     let mut planner_max_us = vec![0.0f64; k_max];
+    // Each process's CPU stamps by step: target-sim's, then the agents'.
+    let stamps = |lines: &[TimingRecord]| {
+        let mut v = vec![None; k_max];
+        for l in lines {
+            if let Some(slot) = v.get_mut(l.k as usize) {
+                *slot = l.cpu_us;
+            }
+        }
+        v
+    };
+    let mut cpu_stamps = vec![stamps(&sim_lines)];
     for i in 0..n {
         let path = multi.dir.join(format!("agent-{i}.timing.jsonl"));
         if !path.exists() {
             continue;
         }
-        for l in crate::files::read_timing(&path)? {
+        let lines = crate::files::read_timing(&path)?;
+        for l in &lines {
             if let Some(m) = planner_max_us.get_mut(l.k as usize) {
-                *m = m.max(crate::files::planner_us(&l));
+                *m = m.max(crate::files::planner_us(l));
             }
         }
+        cpu_stamps.push(stamps(&lines));
     }
     let period_us = |k: usize| (start_us[k + 1] - start_us[k]) as f64;
     let ordinary = 1..k_max - 1;
@@ -333,6 +364,14 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         .clone()
         .map(|k| planner_max_us[k] / period_us(k))
         .collect();
+    let cpu: Vec<(f64, f64)> = ordinary
+        .clone()
+        .filter_map(|k| Some((cpu_of_step(&cpu_stamps, k)?, period_us(k))))
+        .collect();
+    let cpu_median_us =
+        (!cpu.is_empty()).then(|| quantile(&mut cpu.iter().map(|c| c.0).collect::<Vec<_>>(), 0.5));
+    let cores_busy = (!cpu.is_empty())
+        .then(|| quantile(&mut cpu.iter().map(|(c, p)| c / p).collect::<Vec<_>>(), 0.5));
     let ordinary_s = (start_us[k_max - 1] - start_us[1]) as f64 / 1e6;
     let in_ordinary_s = inproc.starts[k_max - 1]
         .duration_since(inproc.starts[1])
@@ -378,6 +417,9 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         path_done_us: path.done,
         path_sim_us: path.sim,
         hop_share_us: path.share_hop,
+        cpu_median_us,
+        cores_busy,
+        cores: std::thread::available_parallelism().map_or(1, |c| c.get()),
         startup_s: startup_us as f64 / 1e6,
         step0_s: period_us(0) / 1e6,
         wall_s: multi.wall_s,
@@ -495,6 +537,18 @@ fn critical_path(
         done,
         sim,
         share_hop,
+    })
+}
+
+/// The CPU time all processes spent on step k, µs: the sum over processes
+/// of their stamp at k less their stamp at k − 1 (each writes its line as
+/// its step ends). None unless every process has both stamps: a lost
+/// agent's step is not half counted.
+fn cpu_of_step(stamps: &[Vec<Option<u64>>], k: usize) -> Option<f64> {
+    let prev = k.checked_sub(1)?;
+    stamps.iter().try_fold(0.0, |sum, s| {
+        let (a, b) = (s.get(prev).copied()??, s.get(k).copied()??);
+        Some(sum + b.checked_sub(a)? as f64)
     })
 }
 
@@ -894,17 +948,31 @@ fn table(rows: &[StepRow]) -> String {
     let _ = writeln!(
         o,
         "\nan ordinary step along its critical path (through the agent whose done came last), \
-         medians, µs, host clock; docs/protocol.md, \"One step\":"
+         medians, µs, host clock; docs/protocol.md, \"One step\"; cpu = every process's CPU \
+         time in the step, busy = cpu / period of the cores:"
     );
     let _ = writeln!(
         o,
-        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
-        "n", "sense", "links", "shares", "planner", "fuse", "done", "sim", "share_hop"
+        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>9} {:>8}",
+        "n",
+        "sense",
+        "links",
+        "shares",
+        "planner",
+        "fuse",
+        "done",
+        "sim",
+        "share_hop",
+        "cpu",
+        "busy"
     );
     for r in rows {
+        let busy = r
+            .cores_busy
+            .map_or("-".into(), |b| format!("{b:.2}/{}", r.cores));
         let _ = writeln!(
             o,
-            "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11}",
+            "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>9} {:>8}",
             r.agents,
             us(r.path_sense_us),
             us(r.path_links_us),
@@ -913,7 +981,9 @@ fn table(rows: &[StepRow]) -> String {
             us(r.path_fuse_us),
             us(r.path_done_us),
             us(r.path_sim_us),
-            us(r.hop_share_us)
+            us(r.hop_share_us),
+            us(r.cpu_median_us),
+            busy
         );
     }
     o
@@ -952,5 +1022,21 @@ mod tests {
                 }
             }
         }
+    }
+    /// A step's CPU is each process's stamp at k less its stamp at k − 1,
+    /// summed: target-sim 100 → 130 and agents 50 → 70, 10 → 55 give
+    /// 30 + 20 + 45 = 95 µs at k = 1; a process without the stamp of k or
+    /// k − 1 (lost, or a line from before `cpu_us`) leaves the step out.
+    #[test]
+    fn a_steps_cpu_is_every_process_s_difference_of_stamps() {
+        let stamps = vec![
+            vec![Some(100), Some(130), Some(131)],
+            vec![Some(50), Some(70), None],
+            vec![Some(10), Some(55), Some(60)],
+        ];
+        assert_eq!(cpu_of_step(&stamps, 1), Some(95.0));
+        assert_eq!(cpu_of_step(&stamps, 2), None);
+        assert_eq!(cpu_of_step(&stamps, 0), None);
+        assert_eq!(cpu_of_step(&stamps, 3), None);
     }
 }

@@ -4,6 +4,7 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use colro_core::trace::TimingRecord;
@@ -193,6 +194,8 @@ pub struct Cleaned {
     pub removed: Vec<(String, usize)>,
     /// Per run with live processes: its id and how many; nothing removed.
     pub kept: Vec<(String, usize)>,
+    /// Empty iceoryx2 node directories removed ([`node_dirs`]).
+    pub node_dirs: usize,
 }
 
 impl Cleaned {
@@ -205,6 +208,9 @@ impl Cleaned {
         );
         for (id, n) in &self.removed {
             println!("  {id}: {n} file(s)");
+        }
+        if self.node_dirs > 0 {
+            println!("{verb} {} empty node directory(ies)", self.node_dirs);
         }
         for (id, live) in &self.kept {
             println!("kept run {id}: {live} live process(es)");
@@ -243,13 +249,123 @@ pub fn clean(run: Option<&str>, dry: bool) -> Result<Cleaned> {
         if n > 0 || run.is_some() {
             done.removed.push((id, n));
         }
+        // The directories of the run's nodes, now empty.
+        let mut dirs: Vec<&Path> = files
+            .iter()
+            .filter_map(|f| f.parent())
+            .filter(|d| is_node_dir(d))
+            .collect();
+        dirs.sort();
+        dirs.dedup();
+        done.node_dirs += if dry {
+            // Those whose every entry is one of the run's files.
+            dirs.into_iter()
+                .filter(|d| {
+                    fs::read_dir(d).is_ok_and(|r| r.flatten().all(|e| files.contains(&e.path())))
+                })
+                .count()
+        } else {
+            dirs.into_iter()
+                .filter(|d| fs::remove_dir(d).is_ok())
+                .count()
+        };
+    }
+    // What earlier builds left: only in colro's own root, and only dirs
+    // empty for a minute (a node being created fills its directory at
+    // once; nobody else's iceoryx2 directory is ever touched).
+    if run.is_none()
+        && let Some(root) = msgs::root()
+    {
+        done.node_dirs += node_dirs(Path::new(&root), Duration::from_secs(60))
+            .iter()
+            .filter(|d| remove_empty(d, dry))
+            .count();
     }
     Ok(done)
+}
+
+/// `<root>/nodes/<node id>`: where iceoryx2 keeps one node's files (its
+/// details, a tag per port), each named with the node's run prefix. Once a
+/// run's files are removed its nodes' directories are empty, and at
+/// thousands (each a killed process's) they slowed every node listing,
+/// hence every start-up: 20,000 made a 3-step run take 1.7 s, not 0.08 s.
+fn is_node_dir(d: &Path) -> bool {
+    d.parent()
+        .and_then(|p| p.file_name())
+        .is_some_and(|n| n == "nodes")
+        && d.file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// The empty node directories below `root` last changed at least `age` ago.
+fn node_dirs(root: &Path, age: Duration) -> Vec<PathBuf> {
+    let Ok(entries) = fs::read_dir(root.join("nodes")) else {
+        return Vec::new();
+    };
+    let now = std::time::SystemTime::now();
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|d| is_node_dir(d))
+        .filter(|d| {
+            let old = fs::metadata(d)
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| now.duration_since(t).is_ok_and(|a| a >= age));
+            old && fs::read_dir(d).is_ok_and(|mut r| r.next().is_none())
+        })
+        .collect()
+}
+
+/// Remove `d` if it is empty (`remove_dir` refuses otherwise, so a node
+/// that is alive after all keeps its directory); dry: whether it is empty.
+fn remove_empty(d: &Path, dry: bool) -> bool {
+    if dry {
+        fs::read_dir(d).is_ok_and(|mut r| r.next().is_none())
+    } else {
+        fs::remove_dir(d).is_ok()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Only node directories (numeric names below `nodes/`) that are empty
+    /// and unchanged for the given age are swept: not a fresh one (a node
+    /// being created), not one with a file, not another name.
+    #[test]
+    fn the_sweep_takes_only_old_empty_node_directories() {
+        let root = tempfile::tempdir().unwrap();
+        let nodes = root.path().join("nodes");
+        let old = std::time::SystemTime::now() - Duration::from_secs(120);
+        let make = |name: &str, file: bool, aged: bool| {
+            let d = nodes.join(name);
+            fs::create_dir_all(&d).unwrap();
+            if file {
+                fs::write(d.join("colro_x_node.details"), "").unwrap();
+            }
+            if aged {
+                fs::File::open(&d).unwrap().set_modified(old).unwrap();
+            }
+            d
+        };
+        let swept = make("1234", false, true);
+        make("5678", false, false);
+        make("9012", true, true);
+        make("not-a-node", false, true);
+        assert_eq!(
+            node_dirs(root.path(), Duration::from_secs(60)),
+            std::slice::from_ref(&swept)
+        );
+        assert!(remove_empty(&swept, true) && swept.exists(), "dry keeps it");
+        assert!(remove_empty(&swept, false) && !swept.exists());
+        assert!(
+            !remove_empty(&nodes.join("9012"), false),
+            "a node with a file stays"
+        );
+        assert!(!is_node_dir(root.path()) && !is_node_dir(&nodes));
+    }
 
     #[test]
     fn an_agents_timing_file_needs_planner_ns_on_every_line() {

@@ -282,6 +282,7 @@ fn run(args: Args) -> Result<ExitCode> {
         let line = TimingRecord {
             sending_clock_us: Some(sending),
             collected_clock_us: Some(collected),
+            cpu_us: Some(msgs::process_cpu_us()),
             ..TimingRecord::start(k, start_us)
         };
         timing.write_all(format!("{}\n", to_line(&line)).as_bytes())?;

@@ -48,6 +48,23 @@ fn shm_files_of(id: &str) -> Vec<PathBuf> {
     found
 }
 
+/// The iceoryx2 node directories (`<root>/nodes/<node id>`) holding run
+/// `id`'s files.
+fn node_dirs_of(id: &str) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = shm_files_of(id)
+        .into_iter()
+        .filter_map(|f| Some(f.parent()?.to_path_buf()))
+        .filter(|d| {
+            d.parent()
+                .and_then(Path::file_name)
+                .is_some_and(|n| n == "nodes")
+        })
+        .collect();
+    dirs.sort();
+    dirs.dedup();
+    dirs
+}
+
 #[test]
 fn a_killed_agent_is_lost_and_the_others_finish() {
     let dir = fresh_dir("kill");
@@ -336,6 +353,9 @@ fn clean_removes_what_a_sigkilled_run_left() {
     let mut run = start(&out, &id, &["--set", "steps=100000"]);
     wait_records(&out, 2, 10);
     assert_eq!(processes_of(&id), 5, "the run is up");
+    // target-sim's node and the agents' (the orchestrator has none).
+    let nodes = node_dirs_of(&id);
+    assert_eq!(nodes.len(), 4, "{nodes:?}");
     kill(run.id(), "-KILL");
     run.wait().unwrap();
     // The children die with their parent (PR_SET_PDEATHSIG)…
@@ -347,9 +367,13 @@ fn clean_removes_what_a_sigkilled_run_left() {
         );
         sleep(Duration::from_millis(20));
     }
-    // …and `colro clean` removes their shared memory.
+    // …and `colro clean` removes their shared memory, and the nodes'
+    // directories it leaves empty (thousands slowed every start-up).
     assert_ok(&colro(&["clean", "--run-id", &id]));
     assert!(shm_files_of(&id).is_empty(), "{:?}", shm_files_of(&id));
+    for d in &nodes {
+        assert!(!d.exists(), "{} is left", d.display());
+    }
 }
 
 #[test]
