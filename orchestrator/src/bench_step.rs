@@ -619,9 +619,11 @@ fn multi_process(settings: &Settings) -> Result<Multi> {
 
 /// How often RSS and /dev/shm are read. Both only grow while a run lasts
 /// (VmHWM is a high-water mark; the inboxes, once open, stay open), so the
-/// last sample before the processes exit is the peak; a run whose steps
-/// take less than 50 ms in all (n = 3) may end between two.
+/// last sample before the processes exit is the peak. Every 5 ms for the
+/// first 200 ms: a 20-step run of 3 UAVs is over in about 40 ms, and at
+/// 50 ms from the start it was seen by no sample (RSS 0, no files).
 const SAMPLE_EVERY: Duration = Duration::from_millis(50);
+const SAMPLE_FIRST: (Duration, u32) = (Duration::from_millis(5), 40);
 
 #[derive(Default)]
 struct Samples {
@@ -632,6 +634,7 @@ struct Samples {
 
 fn sample(stop: &AtomicBool, prefix: &str) -> Samples {
     let mut s = Samples::default();
+    let mut round = 0;
     while !stop.load(Ordering::Relaxed) {
         {
             for pid in agent_children() {
@@ -644,7 +647,12 @@ fn sample(stop: &AtomicBool, prefix: &str) -> Samples {
             }
             s.shm_files = s.shm_files.max(shm_count(prefix));
         }
-        std::thread::sleep(SAMPLE_EVERY);
+        round += 1;
+        std::thread::sleep(if round <= SAMPLE_FIRST.1 {
+            SAMPLE_FIRST.0
+        } else {
+            SAMPLE_EVERY
+        });
     }
     s
 }
