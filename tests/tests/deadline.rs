@@ -89,3 +89,59 @@ fn without_a_deadline_the_trace_has_no_deadline_field() {
         Some(0)
     );
 }
+
+/// docs/scaling.md: a realtime run whose deadline cut no decision has the
+/// traces of the lockstep run byte for byte (the 64-UAV run there was
+/// compared by hand). Here over real processes: 3 UAVs, 20 paced steps of
+/// 50 ms under a 40 ms deadline, against the lockstep in-process run
+/// without one. A decision takes about 0.3 ms (README, "Performance"), so
+/// nothing should be cut; should a stall of the machine cut one anyway,
+/// the records before the first cut are compared (a cut changes its plan
+/// and everything after it, never what came before).
+#[test]
+fn a_deadline_that_cuts_nothing_keeps_the_lockstep_traces() {
+    let steps = format!("steps={STEPS}");
+    let paced = run_launch(
+        LAUNCH,
+        "deadline-loose",
+        &[
+            "--realtime",
+            "--set",
+            "dt=0.05",
+            "--set",
+            &steps,
+            "--set",
+            "planner.deadline-ms=40",
+        ],
+        false,
+    );
+    let lockstep = run_launch(
+        LAUNCH,
+        "deadline-lockstep",
+        &["--in-process", "--set", "dt=0.05", "--set", &steps],
+        false,
+    );
+    let lines = |dir: &std::path::Path, i: usize| -> Vec<String> {
+        fs::read_to_string(dir.join(format!("agent-{i}.jsonl")))
+            .unwrap()
+            .lines()
+            .map(String::from)
+            .collect()
+    };
+    // The first step any agent's decision was cut at (none: every step).
+    let first_cut = (0..N)
+        .filter_map(|i| {
+            jsonl(&paced.join(format!("agent-{i}.jsonl")))
+                .iter()
+                .position(|r| r["planner"]["deadline_missed"] == serde_json::json!(true))
+        })
+        .min()
+        .unwrap_or(STEPS);
+    for i in 0..N {
+        let (p, l) = (lines(&paced, i), lines(&lockstep, i));
+        assert_eq!((p.len(), l.len()), (STEPS, STEPS), "agent {i}");
+        assert_eq!(p[..first_cut], l[..first_cut], "agent {i}");
+    }
+    let truth = |dir: &std::path::Path| fs::read_to_string(dir.join("truth.jsonl")).unwrap();
+    assert_eq!(truth(&paced), truth(&lockstep));
+}
