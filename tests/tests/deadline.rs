@@ -11,6 +11,20 @@ const LAUNCH: &str = "launch/single-3uav.toml";
 const N: usize = 3;
 const STEPS: usize = 20;
 
+/// The flags of a realtime run of `steps` paced steps of 50 ms under the
+/// deadline `deadline` (a `planner.deadline-ms=…` setting).
+fn paced<'a>(steps: &'a str, deadline: &'a str) -> Vec<&'a str> {
+    vec![
+        "--realtime",
+        "--set",
+        "dt=0.05",
+        "--set",
+        steps,
+        "--set",
+        deadline,
+    ]
+}
+
 fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -21,17 +35,8 @@ fn an_absurdly_short_deadline_cuts_every_decision_and_is_counted() {
     // "Performance"), so every decision with a problem to solve is cut.
     // 20 paced steps of 50 ms.
     let steps = format!("steps={STEPS}");
-    let sets = [
-        "--realtime",
-        "--set",
-        "dt=0.05",
-        "--set",
-        &steps,
-        "--set",
-        "planner.deadline-ms=0.001",
-    ];
     for (name, in_process) in [("deadline-mp", false), ("deadline-ip", true)] {
-        let mut extra = sets.to_vec();
+        let mut extra = paced(&steps, "planner.deadline-ms=0.001");
         if in_process {
             extra.push("--in-process");
         }
@@ -101,18 +106,10 @@ fn without_a_deadline_the_trace_has_no_deadline_field() {
 #[test]
 fn a_deadline_that_cuts_nothing_keeps_the_lockstep_traces() {
     let steps = format!("steps={STEPS}");
-    let paced = run_launch(
+    let loose = run_launch(
         LAUNCH,
         "deadline-loose",
-        &[
-            "--realtime",
-            "--set",
-            "dt=0.05",
-            "--set",
-            &steps,
-            "--set",
-            "planner.deadline-ms=40",
-        ],
+        &paced(&steps, "planner.deadline-ms=40"),
         false,
     );
     let lockstep = run_launch(
@@ -131,17 +128,17 @@ fn a_deadline_that_cuts_nothing_keeps_the_lockstep_traces() {
     // The first step any agent's decision was cut at (none: every step).
     let first_cut = (0..N)
         .filter_map(|i| {
-            jsonl(&paced.join(format!("agent-{i}.jsonl")))
+            jsonl(&loose.join(format!("agent-{i}.jsonl")))
                 .iter()
                 .position(|r| r["planner"]["deadline_missed"] == serde_json::json!(true))
         })
         .min()
         .unwrap_or(STEPS);
     for i in 0..N {
-        let (p, l) = (lines(&paced, i), lines(&lockstep, i));
+        let (p, l) = (lines(&loose, i), lines(&lockstep, i));
         assert_eq!((p.len(), l.len()), (STEPS, STEPS), "agent {i}");
         assert_eq!(p[..first_cut], l[..first_cut], "agent {i}");
     }
     let truth = |dir: &std::path::Path| fs::read_to_string(dir.join("truth.jsonl")).unwrap();
-    assert_eq!(truth(&paced), truth(&lockstep));
+    assert_eq!(truth(&loose), truth(&lockstep));
 }
