@@ -265,9 +265,7 @@ pub fn clean(run: Option<&str>, dry: bool) -> Result<Cleaned> {
                 })
                 .count()
         } else {
-            dirs.into_iter()
-                .filter(|d| fs::remove_dir(d).is_ok())
-                .count()
+            dirs.into_iter().filter(|d| remove_empty(d, false)).count()
         };
     }
     // What earlier builds left: only in colro's own root, and only dirs
