@@ -334,19 +334,23 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         }
         v
     };
+    // Each agent's timing lines, read once (None: no file, a lost agent).
+    let agent_timing = (0..n)
+        .map(|i| {
+            let path = multi.dir.join(format!("agent-{i}.timing.jsonl"));
+            path.exists()
+                .then(|| crate::files::read_timing(&path))
+                .transpose()
+        })
+        .collect::<Result<Vec<_>>>()?;
     let mut cpu_stamps = vec![stamps(&sim_lines)];
-    for i in 0..n {
-        let path = multi.dir.join(format!("agent-{i}.timing.jsonl"));
-        if !path.exists() {
-            continue;
-        }
-        let lines = crate::files::read_timing(&path)?;
-        for l in &lines {
+    for lines in agent_timing.iter().flatten() {
+        for l in lines {
             if let Some(m) = planner_max_us.get_mut(l.k as usize) {
                 *m = m.max(crate::files::planner_us(l));
             }
         }
-        cpu_stamps.push(stamps(&lines));
+        cpu_stamps.push(stamps(lines));
     }
     let period_us = |k: usize| (start_us[k + 1] - start_us[k]) as f64;
     let ordinary = 1..k_max - 1;
@@ -387,7 +391,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
     });
     let mut rss: Vec<u64> = multi.rss_kib.clone();
     let protocol_median_us = quantile(&mut protocol.clone(), 0.5);
-    let path = critical_path(&multi.dir, n, &sim_lines, ordinary.clone())?;
+    let path = critical_path(&multi.dir, &agent_timing, &sim_lines, ordinary.clone())?;
     let startup_us = sim_lines[0]
         .sending_clock_us
         .context("target-sim's step 0 has no sending_clock_us")?
@@ -451,24 +455,22 @@ struct CriticalPath {
 
 fn critical_path(
     dir: &Path,
-    n: usize,
+    agent_timing: &[Option<Vec<TimingRecord>>],
     sim: &[TimingRecord],
     ordinary: std::ops::Range<usize>,
 ) -> Result<CriticalPath> {
     let need = |v: Option<u64>, what: &str, k: usize| {
         v.with_context(|| format!("a timing line of k = {k} has no {what}"))
     };
+    let n = agent_timing.len();
     // Each agent's stamps by step, and whom it fused a share from (its trace).
     let mut marks: Vec<Vec<Option<TimingRecord>>> = vec![vec![None; sim.len()]; n];
     let mut senders: Vec<Vec<Vec<usize>>> = vec![vec![Vec::new(); sim.len()]; n];
-    for i in 0..n {
-        let path = dir.join(format!("agent-{i}.timing.jsonl"));
-        if !path.exists() {
-            continue;
-        }
-        for l in crate::files::read_timing(&path)? {
+    for (i, lines) in agent_timing.iter().enumerate() {
+        let Some(lines) = lines else { continue };
+        for l in lines {
             if let Some(slot) = marks[i].get_mut(l.k as usize) {
-                *slot = Some(l);
+                *slot = Some(*l);
             }
         }
         let trace = dir.join(format!("agent-{i}.jsonl"));
