@@ -214,14 +214,15 @@ fn run(args: Args) -> Result<ExitCode> {
         ports.mail.advance_to(k);
 
         // 2. beacons: ours out (already, unless we jumped steps or are
-        //    new), every live peer's in.
+        //    new), every live peer's in that target-sim says we hear.
         if beacon_sent != Some(k) {
             ports.send_beacon(&agent, k)?;
             beacon_sent = Some(k);
         }
+        let heard = sense_msg.0.heard;
         let want = |m: &Mailbox| {
             (0..n)
-                .filter(|&j| j != id && lost >> j & 1 == 0)
+                .filter(|&j| j != id && heard >> j & 1 == 1 && lost >> j & 1 == 0)
                 .all(|j| m.has_beacon(k, j))
         };
         ports.wait_for(peer_timeout, &want)?;

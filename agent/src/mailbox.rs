@@ -302,6 +302,7 @@ mod tests {
                 target: 1,
                 z: Vec2::new(3.0, 4.0),
             }],
+            heard: 0b110,
         };
         (s, Vec2::new(7.0, 8.0), Vec2::new(-1.0, 0.0))
     }

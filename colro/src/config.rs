@@ -286,6 +286,10 @@ pub struct UavCfg {
     pub d_safe: f64,
     /// Communication range: a link is possible only inside it, m.
     pub r_comm: f64,
+    /// Beacon range, m: a UAV hears the beacons of the peers inside it
+    /// (none: every peer, the paper's assumption; docs/protocol.md,
+    /// "Neighbourhoods"). At least `r-comm`, since a link needs a beacon.
+    pub r_beacon: Option<f64>,
     /// Battery E0 in link-cost units.
     pub battery: f64,
 }
@@ -297,6 +301,7 @@ impl Default for UavCfg {
             a_max: 6.0,
             d_safe: 20.0,
             r_comm: 2000.0,
+            r_beacon: None,
             battery: 1000.0,
         }
     }
@@ -729,6 +734,18 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     finite_pos("uav.a-max", l.uav.a_max)?;
     finite_nonneg("uav.d-safe", l.uav.d_safe)?;
     finite_pos("uav.r-comm", l.uav.r_comm)?;
+    if let Some(r) = l.uav.r_beacon {
+        finite_pos("uav.r-beacon", r)?;
+        if r < l.uav.r_comm {
+            return Err(bad(
+                "uav.r-beacon",
+                format!(
+                    "must be at least uav.r-comm ({}), got {r}: a link needs the peer's beacon",
+                    l.uav.r_comm
+                ),
+            ));
+        }
+    }
     finite_nonneg("uav.battery", l.uav.battery)?;
     let c = &l.controller;
     for (k, v) in [
@@ -1102,6 +1119,9 @@ mod tests {
                 "planner.centroid-rounds",
             ),
             ("planner.beam-width=1001", "planner.beam-width"),
+            ("uav.r-beacon=inf", "uav.r-beacon"),
+            // Below r-comm (2,000 m by default): a link needs the beacon.
+            ("uav.r-beacon=1999.9", "uav.r-beacon"),
         ] {
             let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
             assert!(e.to_string().contains(key), "{set}: {e}");

@@ -81,10 +81,8 @@ pub fn run(
     for k in 0..settings.launch.steps {
         timer.pace(k);
         sink.truth(&sim.truth_record());
-        let senses: Vec<_> = agents
-            .iter()
-            .map(|a| sim.sense(a.id(), a.state().position))
-            .collect();
+        let positions: Vec<_> = agents.iter().map(|a| a.state().position).collect();
+        let senses: Vec<_> = (0..n).map(|i| sim.sense(i, &positions)).collect();
         let beacons: Vec<Option<Beacon>> = agents.iter().map(|a| Some(a.beacon(k))).collect();
         for (a, sense) in agents.iter_mut().zip(senses) {
             a.links(k, sense, &beacons);

@@ -119,6 +119,10 @@ pub struct AgentRecord {
     pub links_active: Vec<u32>,
     /// Peers whose beacon did not arrive in time this step.
     pub peers_lost: Vec<u32>,
+    /// Peers beyond beacon range this step (`uav.r-beacon`; never with
+    /// the default, which hears every peer): not heard, so not lost.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peers_unheard: Vec<u32>,
     /// Peers that owed a measurement this step and did not deliver it.
     pub missed: Vec<u32>,
     /// Peers whose share to this UAV the link model lost this step, and

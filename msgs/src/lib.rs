@@ -77,7 +77,9 @@ pub struct SenseMsg {
     pub count: u32,
     /// A [`sense_kind`].
     pub kind: u32,
-    /// With [`sense_kind::CONNECT`]: bit j, agent j is up (0 otherwise).
+    /// With [`sense_kind::CONNECT`]: bit j, agent j is up; with
+    /// [`sense_kind::FIXES`]: bit j, the agent hears agent j's beacon at
+    /// step k (`colro_core::step::heard`).
     pub peers: u64,
     pub fixes: [WireFix; MAX_TARGETS],
     /// The UAV's position and velocity as the system last knew them (its own
@@ -187,7 +189,7 @@ impl SenseMsg {
             k: s.k,
             count: s.fixes.len().min(MAX_TARGETS) as u32,
             kind: sense_kind::FIXES,
-            peers: 0,
+            peers: s.heard,
             fixes,
             position: position.into(),
             velocity: velocity.into(),
@@ -223,6 +225,7 @@ impl SenseMsg {
                     z: Vec2::from(w.z),
                 })
                 .collect(),
+            heard: self.peers,
         })
     }
 }

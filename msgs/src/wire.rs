@@ -257,6 +257,7 @@ mod tests {
                     target: 0,
                     z: Vec2::new(3.0, 4.0),
                 }],
+                heard: 0b1010,
             },
             Vec2::new(7.0, 8.0),
             Vec2::new(-1.0, 0.5),

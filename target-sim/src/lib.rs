@@ -264,7 +264,7 @@ fn run(args: Args) -> Result<ExitCode> {
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
             bus.send_sense(
                 i,
-                &SenseMsg::from_sense(&sim.sense(i, positions[i]), positions[i], velocities[i]),
+                &SenseMsg::from_sense(&sim.sense(i, &positions), positions[i], velocities[i]),
             )?;
         }
         let got = collect(

@@ -40,8 +40,19 @@ pub fn check_content(s: &Share, targets: usize) -> Option<Reason> {
 pub struct LinkState {
     /// Peers with an active link at k (bit j).
     pub active: u64,
-    /// Peers whose beacon for k was missing.
+    /// Peers heard at k whose beacon for k was missing.
     pub lost: u64,
+    /// Peers beyond beacon range at k (`uav.r-beacon`): not heard, so not
+    /// lost either ([`super::heard`]).
+    pub unheard: u64,
+}
+
+impl LinkState {
+    /// The peers this UAV has no beacon of at k, lost or out of range:
+    /// dead-reckoned, unavailable for links, left out of the assignment.
+    fn absent(&self) -> u64 {
+        self.lost | self.unheard
+    }
 }
 
 /// What the link model (`crate::network`) decided for this step's shares
@@ -190,11 +201,16 @@ impl Agent {
             seed,
             last_k: None,
             k: 0,
-            links: LinkState { active: 0, lost: 0 },
+            links: LinkState {
+                active: 0,
+                lost: 0,
+                unheard: 0,
+            },
             impaired: Impaired::default(),
             own: Sense {
                 k: 0,
                 fixes: Vec::new(),
+                heard: 0,
             },
             priors: vec![None; settings.m()],
             fused: Vec::new(),
@@ -293,9 +309,11 @@ impl Agent {
 
     /// Step 2: the active links at k from the beacons received for k
     /// (`beacons[j]` is j's beacon, `None` if it did not arrive; our own slot
-    /// is ignored). Also the start of step k: per-step counters reset and the
-    /// filter predicted to k here.
+    /// is ignored, and so is the beacon of a peer `own.heard` leaves out,
+    /// which a transport may deliver all the same). Also the start of step
+    /// k: per-step counters reset and the filter predicted to k here.
     pub fn links(&mut self, k: u64, own: Sense, beacons: &[Option<Beacon>]) -> LinkState {
+        let heard = own.heard;
         self.k = k;
         self.own = own;
         self.fused.clear();
@@ -322,13 +340,18 @@ impl Agent {
         }
         let mine = self.beacon(k);
         let dt = self.settings.launch.dt;
-        let (mut active, mut lost) = (0u64, 0u64);
+        let (mut active, mut lost, mut unheard) = (0u64, 0u64, 0u64);
         for j in 0..self.n {
             if j == self.id {
                 continue;
             }
-            let Some(b) = beacons.get(j).copied().flatten() else {
-                lost |= 1 << j;
+            let in_reach = heard >> j & 1 == 1;
+            let Some(b) = beacons.get(j).copied().flatten().filter(|_| in_reach) else {
+                if in_reach {
+                    lost |= 1 << j;
+                } else {
+                    unheard |= 1 << j;
+                }
                 self.peer_following[j] = None;
                 self.peer_plans[j] = None;
                 // Dead reckoning keeps the planner's picture of a silent peer.
@@ -372,7 +395,11 @@ impl Agent {
                 active |= 1 << j;
             }
         }
-        self.links = LinkState { active, lost };
+        self.links = LinkState {
+            active,
+            lost,
+            unheard,
+        };
         self.impaired = self.impair(k, active);
         self.links
     }
@@ -586,7 +613,7 @@ impl Agent {
         if self.can_pay(self.energy) {
             for j in 0..self.n {
                 if j != self.id
-                    && self.links.lost >> j & 1 == 0
+                    && self.links.absent() >> j & 1 == 0
                     && self.can_pay(self.peer_energy[j])
                 {
                     available |= 1 << j;
@@ -659,7 +686,7 @@ impl Agent {
             (p / s, v / s)
         };
         let alive = (0..n)
-            .filter(|&j| j == self.id || self.links.lost >> j & 1 == 0)
+            .filter(|&j| j == self.id || self.links.absent() >> j & 1 == 0)
             .fold(0u64, |a, j| a | 1 << j);
         let mut swarm = self.peers.clone();
         swarm[self.id] = self.me;
@@ -780,7 +807,7 @@ impl Agent {
             centroid,
             cvel,
             |j| next_links >> j & 1 == 1,
-            self.links.lost,
+            self.links.absent(),
             dt,
         );
         self.me = next;
@@ -824,6 +851,7 @@ impl Agent {
             links_requested: bits(requested_now),
             links_active: bits(self.links.active),
             peers_lost: bits(self.links.lost),
+            peers_unheard: bits(self.links.unheard),
             missed: bits(self.missed),
             shares_lost: bits(self.impaired.lost_in),
             shares_late: bits(self.impaired.late_in),
@@ -860,6 +888,10 @@ pub(crate) mod tests {
     use crate::linalg::Mat2;
     use crate::step::TargetSim;
 
+    /// `Sense::heard` for the three UAVs of [`LAUNCH`], every peer within
+    /// beacon range (an agent ignores its own bit).
+    const EVERY_PEER: u64 = 0b111;
+
     /// Three UAVs 100 m behind a target (also metrics.rs's test run).
     pub(crate) const LAUNCH: &str = r#"
         [[targets]]
@@ -885,7 +917,7 @@ pub(crate) mod tests {
         let beacons: Vec<Option<Beacon>> = (0..3)
             .map(|j| Some(Agent::new(&s, j, 1).beacon(0)))
             .collect();
-        let links = a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons);
+        let links = a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons);
         assert_eq!(links.active, 0b110);
         (s, a)
     }
@@ -961,7 +993,7 @@ pub(crate) mod tests {
         let sim = TargetSim::new(&s, 1);
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let mut a = Agent::new(&s, 0, 1);
-        a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &none);
+        a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &none);
         a.fuse(&[]);
         let post = a.beliefs[0].unwrap();
         a.links(
@@ -969,6 +1001,7 @@ pub(crate) mod tests {
             Sense {
                 k: 3,
                 fixes: vec![],
+                heard: EVERY_PEER,
             },
             &none,
         );
@@ -1005,7 +1038,7 @@ pub(crate) mod tests {
         a.requests = requests;
         let beacons = [None, Some(peers[0]), Some(peers[1])];
         let sim = TargetSim::new(&s, 1);
-        a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+        a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
     }
 
     // The link rule of docs/protocol.md on hand-made beacons: under "both" a
@@ -1091,7 +1124,7 @@ pub(crate) mod tests {
         ];
         let sim = TargetSim::new(&s, 1);
         assert_eq!(
-            a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+            a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
                 .active,
             0b010
         );
@@ -1127,7 +1160,7 @@ pub(crate) mod tests {
         ];
         let sim = TargetSim::new(&s, 1);
         assert_eq!(
-            a.links(0, sim.sense(0, Vec2::new(-100.0, 0.0)), &beacons)
+            a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
                 .active,
             0b110
         );
@@ -1146,7 +1179,7 @@ pub(crate) mod tests {
         ];
         a.requests = 0b110;
         assert_eq!(
-            a.links(1, sim.sense(0, a.me.position), &beacons).active,
+            a.links(1, sim.sense_at(0, a.me.position), &beacons).active,
             0b010
         );
     }
@@ -1165,7 +1198,7 @@ pub(crate) mod tests {
         let mut a = Agent::new(&s, id, 1);
         a.requests = requests;
         let sim = TargetSim::new(&s, 1);
-        let links = a.links(0, sim.sense(id, a.me.position), beacons);
+        let links = a.links(0, sim.sense_at(id, a.me.position), beacons);
         (a, links)
     }
 
@@ -1193,14 +1226,23 @@ pub(crate) mod tests {
         let sim = TargetSim::new(&s, 1);
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let mut a = Agent::new(&s, 0, 1);
-        let fixes = sim.sense(0, Vec2::new(-100.0, 0.0)).fixes;
+        let fixes = sim.sense_at(0, Vec2::new(-100.0, 0.0)).fixes;
         assert!(!fixes.is_empty());
-        a.links(5, Sense { k: 5, fixes }, &none);
+        a.links(
+            5,
+            Sense {
+                k: 5,
+                fixes,
+                heard: EVERY_PEER,
+            },
+            &none,
+        );
         a.fuse(&[]);
         let post = a.beliefs[0].unwrap();
         let empty = |k| Sense {
             k,
             fixes: Vec::new(),
+            heard: EVERY_PEER,
         };
         a.links(8, empty(8), &none);
         let mut g = post;
@@ -1211,6 +1253,68 @@ pub(crate) mod tests {
         a.fuse(&[]);
         a.links(9, empty(9), &none);
         assert_eq!(a.priors[0].unwrap(), filter::predict(&g, &a.f, &a.q));
+    }
+
+    /// `Sense::heard` decides whose beacons count: a beacon the transport
+    /// delivers from a peer out of beacon range is ignored (no link, even
+    /// with both requests, in range of r-comm and paid for), and a peer out
+    /// of range with no beacon is unheard, not lost.
+    #[test]
+    fn only_the_beacons_heard_count() {
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let sim = TargetSim::new(&s, 1);
+        let mut a = Agent::new(&s, 0, 1);
+        a.requests = 0b110;
+        let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
+        let beacons = [
+            None,
+            Some(beacon_of(1, p1, 1000.0, 0b001)),
+            Some(beacon_of(2, p2, 1000.0, 0b001)),
+        ];
+        let only_1 = Sense {
+            heard: 0b010,
+            ..sim.sense_at(0, a.me.position)
+        };
+        let links = a.links(0, only_1, &beacons);
+        assert_eq!(
+            links,
+            LinkState {
+                active: 0b010,
+                lost: 0,
+                unheard: 0b100,
+            }
+        );
+        // Peer 2 told nothing: no announcement, and no link at planning.
+        assert_eq!(a.peer_following[2], None);
+        assert_eq!(a.peers[2].position, s.uav_start(2).0);
+        // The same beacons with both heard: both links.
+        let mut b = Agent::new(&s, 0, 1);
+        b.requests = 0b110;
+        assert_eq!(
+            b.links(0, sim.sense_at(0, b.me.position), &beacons).active,
+            0b110
+        );
+        // Nobody heard and nothing came: two unheard peers, none lost.
+        let mut c = Agent::new(&s, 0, 1);
+        let nobody = Sense {
+            heard: 0,
+            ..sim.sense_at(0, c.me.position)
+        };
+        assert_eq!(
+            c.links(0, nobody, &[None, None, None]),
+            LinkState {
+                active: 0,
+                lost: 0,
+                unheard: 0b110,
+            }
+        );
+        c.fuse(&[]);
+        c.plan();
+        let (record, _) = c.conclude(0);
+        assert_eq!(
+            (record.peers_lost, record.peers_unheard),
+            (vec![], vec![1, 2])
+        );
     }
 
     #[test]
@@ -1265,7 +1369,11 @@ pub(crate) mod tests {
         let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
         b2.velocity = Vec2::new(4.0, -2.0);
         let b1 = beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0);
-        a.links(0, sim.sense(0, a.me.position), &[None, Some(b1), Some(b2)]);
+        a.links(
+            0,
+            sim.sense_at(0, a.me.position),
+            &[None, Some(b1), Some(b2)],
+        );
         assert_eq!(a.peers[2].position, Vec2::new(-100.0, -50.0));
         let mut b1 = b1;
         for (k, want) in [(1, Vec2::new(-98.0, -51.0)), (2, Vec2::new(-96.0, -52.0))] {
@@ -1275,6 +1383,7 @@ pub(crate) mod tests {
                 Sense {
                     k,
                     fixes: Vec::new(),
+                    heard: EVERY_PEER,
                 },
                 &[None, Some(b1), None],
             );
@@ -1315,6 +1424,7 @@ pub(crate) mod tests {
         let empty = Sense {
             k: 1,
             fixes: Vec::new(),
+            heard: EVERY_PEER,
         };
         a.links(1, empty, &[None, None, Some(b2)]);
         assert_eq!(a.peer_following, vec![None; 3]);

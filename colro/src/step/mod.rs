@@ -39,6 +39,25 @@ pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> u64
         .fold(0, |mask, (j, _)| mask | 1 << j)
 }
 
+/// The peers whose beacons UAV `i` hears at a step, every UAV being at
+/// `positions` (docs/protocol.md, "Neighbourhoods"): every peer in
+/// centralized mode (an ideal channel) or without `uav.r-beacon` (the
+/// paper's assumption: every UAV knows every UAV's state); otherwise those
+/// within `r-beacon` of UAV i. target-sim, which knows every position,
+/// tells each agent this set in its measurement message, as a radio
+/// channel would decide it: the agent waits for these beacons and no
+/// other.
+pub fn heard(settings: &Settings, i: usize, positions: &[Vec2]) -> u64 {
+    let l = &settings.launch;
+    let everyone = crate::low_bits(positions.len()) & !(1 << i);
+    match l.uav.r_beacon {
+        Some(r) if l.mode != Mode::Centralized => (0..positions.len())
+            .filter(|&j| j != i && (positions[j] - positions[i]).norm() <= r)
+            .fold(0, |mask, j| mask | 1 << j),
+        _ => everyone,
+    }
+}
+
 /// One position fix of one target.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fix {
@@ -51,6 +70,8 @@ pub struct Fix {
 pub struct Sense {
     pub k: u64,
     pub fixes: Vec<Fix>,
+    /// Bit j: UAV i hears peer j's beacon at k ([`heard`]).
+    pub heard: u64,
 }
 
 /// What every UAV broadcasts at step k.
@@ -128,6 +149,33 @@ mod tests {
             (5, Vec2::new(500.0, 0.0)),  // far
         ];
         assert_eq!(neighbours(&s, me, &peers), 0b1010);
+    }
+
+    #[test]
+    fn beacons_are_heard_within_r_beacon() {
+        // r-beacon 1000 m; UAV 0 at the origin.
+        let s = settings(&["uav.r-beacon=1000", "uav.r-comm=500"]);
+        let positions = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(999.9, 0.0),   // inside
+            Vec2::new(600.0, 800.0), // 3-4-5: exactly 1000 m, inside
+            Vec2::new(0.0, -1000.1), // just beyond
+        ];
+        assert_eq!(heard(&s, 0, &positions), 0b0110);
+        // UAV 3 at (0, −1000.1) is 1000.1 m from UAV 0, √(999.9² +
+        // 1000.1²) ≈ 1414.2 m from 1, √(600² + 1800.1²) ≈ 1897.5 m from 2.
+        assert_eq!(heard(&s, 3, &positions), 0b0000);
+        assert_eq!(heard(&s, 1, &positions), 0b0101); // 1 → 2: √(399.9² + 800²) ≈ 894.4 m
+        // Without the key every peer is heard, however far; and in
+        // centralized mode too.
+        let far = [Vec2::zeros(), Vec2::new(1e7, 0.0), Vec2::new(0.0, 1e7)];
+        assert_eq!(heard(&settings(&[]), 0, &far), 0b110);
+        let central = settings(&[
+            "uav.r-beacon=1000",
+            "uav.r-comm=500",
+            "mode=\"centralized\"",
+        ]);
+        assert_eq!(heard(&central, 2, &far), 0b011);
     }
 
     #[test]

@@ -66,11 +66,31 @@ impl TargetSim {
         }
     }
 
+    /// What target-sim tells UAV i at the current step, every UAV being at
+    /// `positions` (their last reports): its measurements from where it is,
+    /// and whose beacons it hears ([`super::heard`]).
+    pub fn sense(&self, i: usize, positions: &[Vec2]) -> Sense {
+        Sense {
+            heard: super::heard(&self.settings, i, positions),
+            ..self.fixes(i, positions[i])
+        }
+    }
+
+    /// [`Self::sense`] for tests that place one UAV only: it hears every
+    /// peer.
+    #[cfg(test)]
+    pub fn sense_at(&self, i: usize, position: Vec2) -> Sense {
+        Sense {
+            heard: crate::low_bits(self.settings.n()) & !(1 << i),
+            ..self.fixes(i, position)
+        }
+    }
+
     /// UAV i's measurements at the current step from `position`. Each UAV's
     /// noise comes from its own stream, drawn at step k afresh from
     /// (seed, "sensor", i·2^20 + k), so that a UAV missing a step (a fault)
     /// does not shift anybody's later draws.
-    pub fn sense(&self, i: usize, position: Vec2) -> Sense {
+    fn fixes(&self, i: usize, position: Vec2) -> Sense {
         let mut r = rng::stream(self.seed, "sensor", ((i as u64) << 20) + self.k);
         let fixes = self
             .truth
@@ -84,7 +104,11 @@ impl TargetSim {
                 })
             })
             .collect();
-        Sense { k: self.k, fixes }
+        Sense {
+            k: self.k,
+            fixes,
+            heard: 0,
+        }
     }
 
     /// Truth to the next step, through the motion model with process noise.
