@@ -16,6 +16,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use colro_core::control::UavState;
+use colro_core::linalg::Vec2;
+use colro_core::step::cells::BeaconGrid;
 use colro_core::step::{Agent, neighbours};
 use colro_core::trace::{TimingRecord, to_line};
 use mailbox::Mailbox;
@@ -94,6 +96,7 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut ports = Ports {
         bus: opened.bus,
         mail: Mailbox::new(id, n, settings.m()),
+        grid: BeaconGrid::of(&settings),
     };
 
     let open = |name: String| -> Result<File> {
@@ -115,6 +118,9 @@ fn run(args: Args) -> Result<ExitCode> {
     // `planner.deadline-ms` only; validated when the launch file is read).
     let decision_budget = settings.launch.planner.deadline();
     let start = agent.state();
+    // With beacon cells, those around the start before our ready: they
+    // then exist before any beacon of step 0, 1 or 2 is sent.
+    ports.beacon_cells(start.position)?;
     let done_msg = |kind: u32| DoneMsg {
         sender: id as u32,
         kind,
@@ -136,7 +142,7 @@ fn run(args: Args) -> Result<ExitCode> {
     // target-sim may wait a start-up timeout for the slowest agent, in each
     // phase, from about when we started: we give it twice that.
     let startup = Duration::from_millis(proto.startup_timeout_ms);
-    if !ports.wait_for(2 * startup, &|m| {
+    if !ports.wait_for(2 * startup, Beacons::Later, &|m| {
         m.connect.is_some() || !m.senses.is_empty()
     })? {
         tracing::error!(
@@ -168,7 +174,7 @@ fn run(args: Args) -> Result<ExitCode> {
         beacon_sent = Some(0);
         ports.bus.send_done(&done_msg(done_kind::CONNECTED))?;
         // target-sim starts step 0 once the slowest agent is connected.
-        if !ports.wait_for(2 * startup, &|m| !m.senses.is_empty())? {
+        if !ports.wait_for(2 * startup, Beacons::Later, &|m| !m.senses.is_empty())? {
             tracing::error!(
                 "target-sim did not start step 0 within {:?} of the connect phase; ending",
                 2 * startup
@@ -186,7 +192,9 @@ fn run(args: Args) -> Result<ExitCode> {
         //    A restarted agent's first one may take as long as start-up:
         //    target-sim ends the step it is in before re-admitting it.
         let timeout = if first { startup } else { step_timeout };
-        if !ports.wait_for(timeout, &|m| m.senses.iter().any(|s| s.0.k >= next_k))? {
+        if !ports.wait_for(timeout, Beacons::Later, &|m| {
+            m.senses.iter().any(|s| s.0.k >= next_k)
+        })? {
             tracing::error!(
                 k = next_k,
                 "target-sim sent no measurement within {timeout:?}; ending"
@@ -208,6 +216,9 @@ fn run(args: Args) -> Result<ExitCode> {
                 position: sense_msg.1,
                 velocity: sense_msg.2,
             });
+            // The cells around where we resume (not our start); this
+            // step's beacons were sent before they were open.
+            ports.beacon_cells(sense_msg.1)?;
             tracing::info!(k, "rejoined the run");
         }
         first = false;
@@ -225,7 +236,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|&j| j != id && heard >> j & 1 == 1 && lost >> j & 1 == 0)
                 .all(|j| m.has_beacon(k, j))
         };
-        ports.wait_for(peer_timeout, &want)?;
+        ports.wait_for(peer_timeout, Beacons::Now, &want)?;
         let beacons = ports.mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
@@ -252,7 +263,7 @@ fn run(args: Args) -> Result<ExitCode> {
                 .filter(|j| expected >> j & 1 == 1)
                 .all(|j| m.has_share(k, j))
         };
-        ports.wait_for(peer_timeout, &got)?;
+        ports.wait_for(peer_timeout, Beacons::Later, &got)?;
         let shares_in = msgs::host_clock_us();
         for r in ports.mail.rejected.drain(..) {
             agent.reject(r);
@@ -291,6 +302,7 @@ fn run(args: Args) -> Result<ExitCode> {
             .map(|b| (b.sender as usize, b.position))
             .collect();
         ports.open_inboxes(neighbours(&settings, agent.state().position, &peers))?;
+        ports.beacon_cells(agent.state().position)?;
         // And the means to wake the peers of the links we asked for at
         // k+1 (iceoryx2's notifiers); those a peer asks for are opened at
         // their first share.
@@ -314,21 +326,38 @@ fn run(args: Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Whether a wait reads the beacons: only the beacon wait needs them, and
+/// each beacon subscriber is a read at every wake-up.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Beacons {
+    Now,
+    Later,
+}
+
 /// An agent's endpoints (over whichever transport the launch file names)
 /// and what they delivered and it has not used yet.
 struct Ports {
     bus: Box<dyn AgentBus>,
     mail: Mailbox,
+    /// The beacon cells (`uav.r-beacon`), or None: one beacon service.
+    grid: Option<BeaconGrid>,
 }
 
 impl Ports {
     /// Block until `ready(mail)` or `timeout`; false on timeout. Drains
-    /// after every wake-up (they coalesce) and never spins.
-    fn wait_for(&mut self, timeout: Duration, ready: &dyn Fn(&Mailbox) -> bool) -> Result<bool> {
+    /// after every wake-up (they coalesce) and never spins; the beacons
+    /// only in the beacon wait.
+    fn wait_for(
+        &mut self,
+        timeout: Duration,
+        beacons: Beacons,
+        ready: &dyn Fn(&Mailbox) -> bool,
+    ) -> Result<bool> {
         let deadline = Instant::now() + timeout;
         loop {
             let mail = &mut self.mail;
-            self.bus.drain(&mut |r| mail.admit(r))?;
+            self.bus
+                .drain(beacons == Beacons::Now, &mut |r| mail.admit(r))?;
             if ready(&self.mail) {
                 return Ok(true);
             }
@@ -344,8 +373,20 @@ impl Ports {
     /// before our done(k − 1), so it is in every peer's queue before
     /// target-sim's measurements of step k wake them.
     fn send_beacon(&mut self, agent: &Agent, k: u64) -> Result<()> {
+        let beacon = agent.beacon(k);
+        let cell = self.grid.map(|g| g.cell(beacon.position));
         self.bus
-            .send_beacon(&BeaconMsg::from_beacon(&agent.beacon(k)))?;
+            .send_beacon(cell, &BeaconMsg::from_beacon(&beacon))?;
+        Ok(())
+    }
+
+    /// With beacon cells, the cells' ports for an agent that will be at
+    /// `next` (`colro_core::step::cells`: opened a step ahead, off the
+    /// step's critical path).
+    fn beacon_cells(&mut self, next: Vec2) -> Result<()> {
+        if let Some(g) = self.grid {
+            self.bus.beacon_cells(&g.listen(next), &g.speak(next))?;
+        }
         Ok(())
     }
 

@@ -16,6 +16,7 @@
 use core::time::Duration;
 
 use colro_core::config::{ConfigError, Settings};
+use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::Transport;
 
 use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg, WireError};
@@ -56,8 +57,16 @@ pub struct DoneIn {
 pub trait AgentBus {
     /// Publish `msg` on the done service and wake target-sim.
     fn send_done(&mut self, msg: &DoneMsg) -> Result<(), BusError>;
-    /// Publish our beacon (it wakes nobody).
-    fn send_beacon(&mut self, msg: &BeaconMsg) -> Result<(), BusError>;
+    /// Publish our beacon (it wakes nobody): on the run's one beacon
+    /// service, or with beacon cells (`uav.r-beacon`,
+    /// `colro_core::step::cells`) into `cell`, whose publisher
+    /// [`Self::beacon_cells`] opened a step ahead.
+    fn send_beacon(&mut self, cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError>;
+    /// With beacon cells: hold subscribers on the cells `listen` and
+    /// publishers on the cells `speak`, opening what is missing and
+    /// closing the others. A transport without cells does nothing: zenoh
+    /// delivers every beacon, and the agent ignores those it does not hear.
+    fn beacon_cells(&mut self, listen: &[Cell], speak: &[Cell]) -> Result<(), BusError>;
     /// Open peer j's inbox ahead of the first share to it, if not open yet
     /// (docs/protocol.md, "Neighbourhoods"); a no-op where the transport
     /// needs nothing opened.
@@ -74,8 +83,11 @@ pub trait AgentBus {
     /// on their first send); zenoh drops a message published before the
     /// subscriber's declaration reached the publisher. False on timeout.
     fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
-    /// Hand every message waiting to `sink`, without blocking.
-    fn drain(&mut self, sink: &mut dyn FnMut(Received)) -> Result<(), BusError>;
+    /// Hand every message waiting to `sink`, without blocking; the
+    /// beacons only with `beacons` (iceoryx2 then leaves them queued, one
+    /// per publisher and step, for the beacon wait: each subscriber read is
+    /// a cost at every wake-up).
+    fn drain(&mut self, beacons: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError>;
     /// Block until something may have arrived or `timeout` passes; whether
     /// anything did. Wake-ups may be spurious or coalesced: drain after each.
     fn wait(&mut self, timeout: Duration) -> Result<bool, BusError>;
@@ -141,7 +153,13 @@ pub fn open_agent(
     rejoin: bool,
 ) -> Result<AgentOpened, BusError> {
     match settings.transport.kind {
-        Transport::Iceoryx2 => crate::ipc_bus::IpcAgent::open(settings.n(), run, id, rejoin),
+        Transport::Iceoryx2 => crate::ipc_bus::IpcAgent::open(
+            settings.n(),
+            run,
+            id,
+            rejoin,
+            BeaconGrid::of(settings).is_some(),
+        ),
         Transport::Zenoh => open_zenoh_agent(settings, run, id),
     }
 }
@@ -150,7 +168,11 @@ pub fn open_agent(
 /// the transport has services to create.
 pub fn open_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, BusError> {
     match settings.transport.kind {
-        Transport::Iceoryx2 => Ok(Box::new(crate::ipc_bus::IpcSim::open(settings.n(), run)?)),
+        Transport::Iceoryx2 => Ok(Box::new(crate::ipc_bus::IpcSim::open(
+            settings.n(),
+            run,
+            BeaconGrid::of(settings).is_some(),
+        )?)),
         Transport::Zenoh => open_zenoh_sim(settings, run),
     }
 }

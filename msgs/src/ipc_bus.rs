@@ -4,6 +4,9 @@
 //! name ([`Identities`]); every process blocks on its one listener.
 
 use core::time::Duration;
+use std::collections::BTreeMap;
+
+use colro_core::step::cells::Cell;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -28,18 +31,34 @@ struct Link {
     wake: Option<Notifier<ipc::Service>>,
 }
 
-/// Agent i's ports: its three subscribers and who published to them, its
-/// beacon and done publishers, target-sim's notifier, its listener, and
-/// the inboxes of the peers it may link with.
+/// How an agent's beacons travel: one service every agent reads, or one
+/// per cell (`uav.r-beacon`; `colro_core::step::cells`).
+enum Beacons {
+    Global {
+        subscriber: Sub<BeaconMsg>,
+        publisher: Pub<BeaconMsg>,
+    },
+    Cells {
+        /// Every cell service this agent opened, kept while it runs: a
+        /// service whose last holder drops it is removed, and removing
+        /// one while a peer opens it is a race iceoryx2 may lose.
+        services: BTreeMap<Cell, crate::Pubsub<BeaconMsg>>,
+        subscribers: BTreeMap<Cell, Sub<BeaconMsg>>,
+        publishers: BTreeMap<Cell, Pub<BeaconMsg>>,
+    },
+}
+
+/// Agent i's ports: its subscribers and who published to them, its beacon
+/// and done publishers, target-sim's notifier, its listener, and the
+/// inboxes of the peers it may link with.
 pub struct IpcAgent {
     node: Node<ipc::Service>,
     run: String,
     n: usize,
     sense: Sub<SenseMsg>,
-    beacon: Sub<BeaconMsg>,
+    beacons: Beacons,
     inbox: Sub<ShareMsg>,
     ids: Identities,
-    beacon_pub: Pub<BeaconMsg>,
     done_pub: Pub<DoneMsg>,
     wake_sim: Notifier<ipc::Service>,
     listener: Listener<ipc::Service>,
@@ -47,31 +66,48 @@ pub struct IpcAgent {
 }
 
 impl IpcAgent {
-    /// Open agent `id`'s 7 ports (docs/protocol.md, "Start-up": 3.). A
-    /// restarted agent first removes what its dead node left.
-    pub fn open(n: usize, run: &str, id: usize, rejoin: bool) -> Result<AgentOpened, BusError> {
+    /// Open agent `id`'s 7 ports (docs/protocol.md, "Start-up": 3.; with
+    /// beacon `cells`, 5, and the cells' ports once the agent knows where
+    /// it is). A restarted agent first removes what its dead node left.
+    pub fn open(
+        n: usize,
+        run: &str,
+        id: usize,
+        rejoin: bool,
+        cells: bool,
+    ) -> Result<AgentOpened, BusError> {
         let node = crate::node(run, &crate::agent_node_name(id))?;
         // Our old node died with its ports still registered: free them
         // before opening ours (docs/reliability.md).
         let cleaned = rejoin.then(|| crate::cleanup_dead_nodes(&node));
-        let beacon_svc = crate::beacon_service(&node, run, n)?;
         let sense = crate::sense_service(&node, run, n, id)?
             .subscriber_builder()
             .create()
             .map_err(ipc("sense subscriber"))?;
-        let beacon = beacon_svc
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("beacon subscriber"))?;
+        let beacons = if cells {
+            Beacons::Cells {
+                services: BTreeMap::new(),
+                subscribers: BTreeMap::new(),
+                publishers: BTreeMap::new(),
+            }
+        } else {
+            let svc = crate::beacon_service(&node, run, n)?;
+            Beacons::Global {
+                subscriber: svc
+                    .subscriber_builder()
+                    .create()
+                    .map_err(ipc("beacon subscriber"))?,
+                publisher: svc
+                    .publisher_builder()
+                    .create()
+                    .map_err(ipc("beacon publisher"))?,
+            }
+        };
         let inbox = crate::share_service(&node, run, n, id)?
             .subscriber_builder()
             .create()
             .map_err(ipc("inbox"))?;
         let ids = Identities::new(&node);
-        let beacon_pub = beacon_svc
-            .publisher_builder()
-            .create()
-            .map_err(ipc("beacon publisher"))?;
         let done_pub = crate::done_service(&node, run, n)?
             .publisher_builder()
             .create()
@@ -88,10 +124,9 @@ impl IpcAgent {
             run: run.to_string(),
             n,
             sense,
-            beacon,
+            beacons,
             inbox,
             ids,
-            beacon_pub,
             done_pub,
             wake_sim,
             listener,
@@ -120,6 +155,54 @@ impl IpcAgent {
         })
     }
 
+    /// Open the subscribers of `listen` and the publishers of `speak` not
+    /// open yet; with `close`, close the cells' ports not listed.
+    fn open_cells(&mut self, listen: &[Cell], speak: &[Cell], close: bool) -> Result<(), BusError> {
+        let Beacons::Cells {
+            services,
+            subscribers,
+            publishers,
+        } = &mut self.beacons
+        else {
+            return Ok(());
+        };
+        if close {
+            subscribers.retain(|c, _| listen.contains(c));
+            publishers.retain(|c, _| speak.contains(c));
+        }
+        use std::collections::btree_map::Entry;
+        for &c in listen.iter().chain(speak) {
+            if let Entry::Vacant(e) = services.entry(c) {
+                e.insert(crate::beacon_cell_service(
+                    &self.node, &self.run, self.n, c,
+                )?);
+            }
+        }
+        for &c in listen {
+            if let Entry::Vacant(e) = subscribers.entry(c) {
+                e.insert(
+                    services[&c]
+                        .subscriber_builder()
+                        .create()
+                        .map_err(ipc("beacon cell subscriber"))?,
+                );
+            }
+        }
+        for &c in speak {
+            if let Entry::Vacant(e) = publishers.entry(c) {
+                let publisher = services[&c]
+                    .publisher_builder()
+                    .create()
+                    .map_err(ipc("beacon cell publisher"))?;
+                publisher
+                    .update_connections()
+                    .map_err(ipc("beacon cell publisher connections"))?;
+                e.insert(publisher);
+            }
+        }
+        Ok(())
+    }
+
     fn notifier(&self, j: usize) -> Result<Notifier<ipc::Service>, BusError> {
         crate::wake_service(&self.node, &self.run, self.n, Wake::Agent(j))?
             .notifier_builder()
@@ -135,9 +218,33 @@ impl AgentBus for IpcAgent {
         Ok(())
     }
 
-    fn send_beacon(&mut self, msg: &BeaconMsg) -> Result<(), BusError> {
-        self.beacon_pub.send_copy(*msg).map_err(ipc("beacon"))?;
+    fn send_beacon(&mut self, cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError> {
+        match (&mut self.beacons, cell) {
+            (Beacons::Global { publisher, .. }, _) => {
+                publisher.send_copy(*msg).map_err(ipc("beacon"))?;
+            }
+            (Beacons::Cells { .. }, Some(c)) => {
+                // Opened a step ahead by `beacon_cells`; opened now only
+                // after a jump (a restarted or frozen agent), whose first
+                // beacon may then be missed (docs/protocol.md).
+                self.open_cells(&[], &[c], false)?;
+                let Beacons::Cells { publishers, .. } = &mut self.beacons else {
+                    unreachable!("cells")
+                };
+                publishers[&c].send_copy(*msg).map_err(ipc("beacon"))?;
+            }
+            (Beacons::Cells { .. }, None) => {
+                return Err(BusError::Ipc {
+                    what: "beacon".into(),
+                    detail: "a run with beacon cells sent a beacon without a cell".into(),
+                });
+            }
+        }
         Ok(())
+    }
+
+    fn beacon_cells(&mut self, listen: &[Cell], speak: &[Cell]) -> Result<(), BusError> {
+        self.open_cells(listen, speak, true)
     }
 
     /// A publisher is opened at least a step before its first share
@@ -186,7 +293,7 @@ impl AgentBus for IpcAgent {
         Ok(true)
     }
 
-    fn drain(&mut self, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
+    fn drain(&mut self, beacons: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
         while let Some(s) = self.sense.receive().map_err(ipc("sense"))? {
             let from_target_sim = self.ids.is_target_sim(publisher_node(&s));
             sink(Received::Sense {
@@ -194,12 +301,19 @@ impl AgentBus for IpcAgent {
                 msg: Ok(*s),
             });
         }
-        while let Some(b) = self.beacon.receive().map_err(ipc("beacon"))? {
-            let publisher = self.ids.agent_of(publisher_node(&b));
-            sink(Received::Beacon {
-                publisher,
-                msg: Ok(*b),
-            });
+        let subscribers: Vec<&Sub<BeaconMsg>> = match &self.beacons {
+            _ if !beacons => Vec::new(),
+            Beacons::Global { subscriber, .. } => vec![subscriber],
+            Beacons::Cells { subscribers, .. } => subscribers.values().collect(),
+        };
+        for sub in subscribers {
+            while let Some(b) = sub.receive().map_err(ipc("beacon"))? {
+                let publisher = self.ids.agent_of(publisher_node(&b));
+                sink(Received::Beacon {
+                    publisher,
+                    msg: Ok(*b),
+                });
+            }
         }
         while let Some(s) = self.inbox.receive().map_err(ipc("inbox"))? {
             let publisher = self.ids.agent_of(publisher_node(&s));
@@ -226,16 +340,23 @@ pub struct IpcSim {
     listener: Listener<ipc::Service>,
     ids: Identities,
     _services: (
-        crate::Pubsub<BeaconMsg>,
+        Option<crate::Pubsub<BeaconMsg>>,
         Vec<crate::Pubsub<ShareMsg>>,
         Node<ipc::Service>,
     ),
 }
 
 impl IpcSim {
-    pub fn open(n: usize, run: &str) -> Result<Self, BusError> {
+    /// With beacon `cells` the agents create the cells' services as they
+    /// reach them (with the same limits), and there is no one beacon
+    /// service.
+    pub fn open(n: usize, run: &str, cells: bool) -> Result<Self, BusError> {
         let node = crate::node(run, crate::TARGET_SIM_NODE)?;
-        let beacon = crate::beacon_service(&node, run, n)?;
+        let beacon = if cells {
+            None
+        } else {
+            Some(crate::beacon_service(&node, run, n)?)
+        };
         let mut sense_pubs = Vec::with_capacity(n);
         let mut wakes = Vec::with_capacity(n);
         let mut inboxes = Vec::with_capacity(n);

@@ -598,6 +598,26 @@ pub fn beacon_service(
     pubsub(node, run, "beacon", n, n, n)
 }
 
+/// `beacon/x/y`: the beacons sent from cell (x, y), read by the agents
+/// near it (`uav.r-beacon`; `colro_core::step::cells`). Created by the
+/// first agent to reach the cell, with the limits of the one beacon
+/// service.
+pub fn beacon_cell_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+    cell: colro_core::step::cells::Cell,
+) -> Result<Pubsub<BeaconMsg>, BusError> {
+    pubsub(
+        node,
+        run,
+        &format!("beacon/{}/{}", cell[0], cell[1]),
+        n,
+        n,
+        n,
+    )
+}
+
 /// `share/i`: agent i's measurement inbox.
 pub fn share_service(
     node: &Node<ipc::Service>,

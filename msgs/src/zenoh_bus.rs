@@ -35,6 +35,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Instant;
 
 use colro_core::config::Settings;
+use colro_core::step::cells::Cell;
 use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
@@ -499,8 +500,14 @@ impl AgentBus for ZenohAgent {
         put(&self.done_pub, msg)
     }
 
-    fn send_beacon(&mut self, msg: &BeaconMsg) -> Result<(), BusError> {
+    /// One key per sender, whatever the cell: every agent subscribes to
+    /// all of them (docs/protocol.md, "Neighbourhoods").
+    fn send_beacon(&mut self, _cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError> {
         put(&self.beacon_pub, msg)
+    }
+
+    fn beacon_cells(&mut self, _listen: &[Cell], _speak: &[Cell]) -> Result<(), BusError> {
+        Ok(())
     }
 
     fn open_inbox(&mut self, j: usize) -> Result<(), BusError> {
@@ -537,7 +544,8 @@ impl AgentBus for ZenohAgent {
         self.inbox.until_matched(pubs, timeout)
     }
 
-    fn drain(&mut self, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
+    /// One queue for everything: the beacons come with the rest.
+    fn drain(&mut self, _beacons: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
         self.inbox.drain(sink);
         Ok(())
     }

@@ -75,9 +75,30 @@ pub struct StepBenchArgs {
     /// with `--features zenoh`).
     #[arg(long, value_delimiter = ',', default_value = "iceoryx2")]
     pub transport: Vec<Transport>,
+    /// Where the UAVs start: `ring`, the swarm files' layout (everyone
+    /// within reach of everyone), or `groups`, groups of 4 at 6 km from
+    /// each other, wider than the radios (`uav.r-comm` 2 km).
+    #[arg(long, value_enum, default_value_t = Layout::Ring)]
+    pub layout: Layout,
+    /// Set `uav.r-beacon` (m): beacons heard within it only, over beacon
+    /// cells (docs/protocol.md, "Neighbourhoods"); unset, every agent
+    /// reads every beacon.
+    #[arg(long)]
+    pub r_beacon: Option<f64>,
     /// Print the rows as a JSON array instead of the table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Where the bench's UAVs start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    /// [`swarm_position`]: one ring of rings around the target.
+    #[default]
+    Ring,
+    /// [`groups_position`]: groups of 4, 6 km apart.
+    Groups,
 }
 
 /// One swarm size.
@@ -85,6 +106,12 @@ pub struct StepBenchArgs {
 pub struct StepRow {
     pub agents: usize,
     pub steps: u64,
+    /// `--layout` (rows before it existed: ring).
+    #[serde(default)]
+    pub layout: Layout,
+    /// `--r-beacon`, m (none: every beacon to every agent).
+    #[serde(default)]
+    pub r_beacon: Option<f64>,
     /// The agents' solver (`--solver`; rows written before it existed were
     /// dp's).
     #[serde(default = "solver_dp")]
@@ -209,13 +236,36 @@ pub fn swarm_position(n: usize, i: usize) -> [f64; 2] {
     ]
 }
 
-/// The launch text of the n-UAV swarm (scenario `swarm-n`).
-pub fn swarm_launch(n: usize) -> Result<String> {
+/// UAV i in the `groups` layout: group g = i div 4 centred at
+/// (−1000, 450) + 6 km·(g mod 4, g div 4), the group's 4 UAVs on the
+/// diagonals of its centre at 150 m (212 m apart, more than 2·d-safe).
+/// Groups are 6 km apart: beyond `uav.r-comm` (2 km) plus a step's
+/// motion, so that no UAV can link with, or needs to hear, another group.
+pub fn groups_position(i: usize) -> [f64; 2] {
+    let (g, q) = (i / 4, i % 4);
+    let angle = std::f64::consts::FRAC_PI_4 + q as f64 * std::f64::consts::FRAC_PI_2;
+    let round = |v: f64| (v * 10.0).round() / 10.0;
+    [
+        round(-1000.0 + 6000.0 * (g % 4) as f64 + 150.0 * angle.cos()),
+        round(450.0 + 6000.0 * (g / 4) as f64 + 150.0 * angle.sin()),
+    ]
+}
+
+/// The launch text of the n-UAV swarm in `layout` (scenario `swarm-n`,
+/// or `swarm-n-groups`).
+pub fn launch_of(n: usize, layout: Layout) -> Result<String> {
     let mut table: toml::Table = toml::from_str(SWARM_64).context("launch/swarm-64.toml")?;
-    table.insert("scenario".into(), format!("swarm-{n}").into());
+    let scenario = match layout {
+        Layout::Ring => format!("swarm-{n}"),
+        Layout::Groups => format!("swarm-{n}-groups"),
+    };
+    table.insert("scenario".into(), scenario.into());
     let uavs: Vec<toml::Value> = (0..n)
         .map(|i| {
-            let [x, y] = swarm_position(n, i);
+            let [x, y] = match layout {
+                Layout::Ring => swarm_position(n, i),
+                Layout::Groups => groups_position(i),
+            };
             let mut u = toml::Table::new();
             u.insert("id".into(), (i as i64).into());
             u.insert("position".into(), vec![x, y].into());
@@ -300,7 +350,11 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
     if transport == Transport::Zenoh {
         sets.extend(zenoh_loopback(n)?);
     }
-    let settings = colro_core::config::parse(&format!("swarm-{n}"), &swarm_launch(n)?, &sets)?;
+    if let Some(r) = args.r_beacon {
+        sets.push(format!("uav.r-beacon={r:?}"));
+    }
+    let settings =
+        colro_core::config::parse(&format!("swarm-{n}"), &launch_of(n, args.layout)?, &sets)?;
     msgs::bus::check_built(&format!("swarm-{n}"), &settings)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
@@ -399,6 +453,8 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
     Ok(StepRow {
         agents: n,
         steps: args.steps,
+        layout: args.layout,
+        r_beacon: args.r_beacon,
         solver: args.solver,
         transport,
         run_id: multi.run_id.clone(),
@@ -902,10 +958,17 @@ fn table(rows: &[StepRow]) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "colro bench step (solver {}): protocol = target-sim's step period − the slowest agent's planner \
-         time, per step (steps 1 … N−2); latency = one publish→wake over iceoryx2, the same \
-         invocation; RSS = agents' VmHWM",
-        rows.first().map_or("-", |r| r.solver.as_str())
+        "colro bench step (solver {}, layout {}, r-beacon {}): protocol = target-sim's step period − \
+         the slowest agent's planner time, per step (steps 1 … N−2); latency = one publish→wake \
+         over iceoryx2, the same invocation; RSS = agents' VmHWM",
+        rows.first().map_or("-", |r| r.solver.as_str()),
+        rows.first().map_or("-", |r| match r.layout {
+            Layout::Ring => "ring",
+            Layout::Groups => "groups",
+        }),
+        rows.first()
+            .and_then(|r| r.r_beacon)
+            .map_or("none".to_string(), |r| format!("{r} m")),
     );
     let _ = writeln!(
         o,
@@ -1004,16 +1067,48 @@ mod tests {
     use super::*;
 
     /// The launch files beside swarm-64 are the bench's layout at their n:
-    /// each parses and validates, and equals what `swarm_launch` builds.
+    /// each parses and validates, and equals what `launch_of` builds.
     #[test]
     fn the_swarm_launch_files_are_the_bench_layout() {
         for n in [16, 32, 64] {
             let path = format!("{}/../launch/swarm-{n}.toml", env!("CARGO_MANIFEST_DIR"));
             let text = fs::read_to_string(&path).unwrap();
             let file = colro_core::config::parse(&path, &text, &[]).unwrap();
-            let built = colro_core::config::parse("built", &swarm_launch(n).unwrap(), &[]).unwrap();
+            let built =
+                colro_core::config::parse("built", &launch_of(n, Layout::Ring).unwrap(), &[])
+                    .unwrap();
             assert_eq!(file.n(), n, "{path}");
             assert_eq!(file.launch, built.launch, "{path}");
+        }
+    }
+
+    /// The groups layout by hand: UAV 0 at (−1000 + 150·cos 45°, 450 +
+    /// 150·sin 45°) = (−893.9, 556.1); UAV 6 in group 1, 6 km east, at
+    /// 225°: (5000 − 106.1, 450 − 106.1); UAV 17 in group 4, the second
+    /// row, at 135°: (−1106.1, 6556.1). Groups 6 km apart keep every pair
+    /// of groups beyond r-comm + 2·v-max·dt (2,070 m): the nearest UAVs of
+    /// two groups are 6000 − 2·106.1 m apart.
+    #[test]
+    fn the_groups_layout_by_hand() {
+        assert_eq!(groups_position(0), [-893.9, 556.1]);
+        assert_eq!(groups_position(6), [4893.9, 343.9]);
+        assert_eq!(groups_position(17), [-1106.1, 6556.1]);
+        let text = launch_of(64, Layout::Groups).unwrap();
+        let s = colro_core::config::parse("groups", &text, &[]).unwrap();
+        let p: Vec<[f64; 2]> = (0..64).map(groups_position).collect();
+        for i in 0..64 {
+            assert_eq!(<[f64; 2]>::from(s.uav_start(i).0), p[i]);
+            for j in i + 1..64 {
+                let d = (p[i][0] - p[j][0]).hypot(p[i][1] - p[j][1]);
+                if i / 4 == j / 4 {
+                    // Adjacent corners 150·√2 = 212.1 m, opposite 300 m
+                    // (to the rounding of 0.1 m).
+                    let near = |x: f64| (d - x).abs() < 0.2;
+                    assert!(near(212.13) || near(300.0), "{i}, {j}: {d}");
+                } else {
+                    assert!(d > 5787.0, "{i}, {j}: {d}");
+                }
+            }
         }
     }
 

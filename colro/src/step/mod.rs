@@ -16,6 +16,7 @@
 //! (target-sim) and `agent` (one UAV).
 
 pub(crate) mod agent;
+pub mod cells;
 mod sim;
 
 pub use agent::{Agent, LinkState, check_content};

@@ -1,0 +1,82 @@
+//! Beacon range and beacon cells (`uav.r-beacon`; docs/protocol.md,
+//! "Neighbourhoods") over real processes and iceoryx2.
+
+use std::fs;
+
+fn same_traces(a: &std::path::Path, b: &std::path::Path, n: usize) {
+    for name in (0..n)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+    {
+        // Not assert_eq!: a difference would print two traces as bytes.
+        assert!(
+            fs::read(a.join(&name)).unwrap() == fs::read(b.join(&name)).unwrap(),
+            "{name}: {} differs from {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+/// With a beacon range wider than the swarm every peer is heard, so beacon
+/// cells must change nothing: the traces are the one beacon service's
+/// byte for byte. The three UAVs of single-3uav fly about 1.7 km east in
+/// 60 steps and cross cells: with r-beacon 300 m, v-max 35 m/s and dt 1 s
+/// a cell is 2·(300 + 2·35) = 740 m wide, and each UAV's cell changes
+/// (checked below from the trace, by that width), so the agents open and
+/// close cells as they fly. The UAVs stay within 172 m of each other.
+#[test]
+fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
+    let sets = |extra: &[&'static str]| {
+        let mut v = vec!["--set", "steps=60", "--set", "uav.r-comm=300"];
+        for e in extra {
+            v.extend(["--set", e]);
+        }
+        v
+    };
+    let launch = "launch/single-3uav.toml";
+    let cells = e2e::run_launch(launch, "beacon-cells", &sets(&["uav.r-beacon=300"]), false);
+    let global = e2e::run_launch(launch, "beacon-global", &sets(&[]), false);
+    same_traces(&cells, &global, 3);
+    for i in 0..3 {
+        let recs = e2e::jsonl(&cells.join(format!("agent-{i}.jsonl")));
+        assert_eq!(recs.len(), 60);
+        let cell = |r: &serde_json::Value| {
+            let p = &r["position"];
+            (
+                (p[0].as_f64().unwrap() / 740.0).floor(),
+                (p[1].as_f64().unwrap() / 740.0).floor(),
+            )
+        };
+        let changes = recs.windows(2).filter(|w| cell(&w[0]) != cell(&w[1]));
+        assert!(changes.count() >= 2, "agent {i} stayed in its cells");
+        assert!(
+            recs.iter()
+                .all(|r| r["peers_lost"] == serde_json::json!([]))
+        );
+    }
+}
+
+/// launch/swarm-wide.toml: four groups of four, 6 km apart, with r-comm
+/// and r-beacon 2 km. Each UAV hears the three others of its group and no
+/// one else, at every step, and loses nobody; the multi-process traces are
+/// the in-process ones.
+#[test]
+fn a_swarm_wider_than_its_radios_hears_its_group_only() {
+    let sets = ["--set", "steps=5"];
+    let multi = e2e::run_launch("launch/swarm-wide.toml", "beacon-wide", &sets, false);
+    let inproc = e2e::run_launch(
+        "launch/swarm-wide.toml",
+        "beacon-wide-in",
+        &[&sets[..], &["--in-process"]].concat(),
+        false,
+    );
+    same_traces(&multi, &inproc, 16);
+    for i in 0..16u64 {
+        let others: Vec<u64> = (0..16).filter(|j| j / 4 != i / 4).collect();
+        for r in e2e::jsonl(&multi.join(format!("agent-{i}.jsonl"))) {
+            assert_eq!(r["peers_unheard"], serde_json::json!(others), "agent {i}");
+            assert_eq!(r["peers_lost"], serde_json::json!([]), "agent {i}");
+        }
+    }
+}
