@@ -13,6 +13,7 @@ use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
 use crate::network::Fate;
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
+use crate::safety;
 use crate::trace::{
     AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
     TargetRecord,
@@ -118,8 +119,69 @@ pub struct Agent {
     sent: u64,
     repairs: u64,
     /// This step's planning problem and the planner's answer to it (kept
-    /// so that flying the plan does not rebuild either).
+    /// so that flying the plan does not rebuild either), numbered as
+    /// `view`.
     solution: Option<(Problem, Solution)>,
+    view: View,
+}
+
+/// The UAVs an agent plans and flies among at a step: itself and every
+/// peer it hears (lost ones dead-reckoned), in increasing id order. The
+/// planner and the safety layer see this swarm, numbered 0..m, not the
+/// whole one: peers beyond beacon range cost nothing, and no stale
+/// dead-reckoned picture of them can stand in a roll-out. With every peer
+/// heard (the default) it is the whole swarm and the numbering is the
+/// identity.
+#[derive(Clone, Debug, PartialEq)]
+struct View {
+    /// The members' ids.
+    ids: Vec<usize>,
+}
+
+impl View {
+    fn without(n: usize, unheard: u64) -> Self {
+        View {
+            ids: (0..n).filter(|&j| unheard >> j & 1 == 0).collect(),
+        }
+    }
+
+    /// Where UAV `id` (a member) stands in the view.
+    fn index(&self, id: usize) -> usize {
+        self.ids.binary_search(&id).expect("a member")
+    }
+
+    /// A set of UAVs by id (bit j) as a set of members (bit i: `ids[i]`);
+    /// non-members drop out.
+    fn local(&self, mask: u64) -> u64 {
+        self.ids
+            .iter()
+            .enumerate()
+            .fold(0, |m, (i, &j)| m | (mask >> j & 1) << i)
+    }
+
+    /// The inverse of [`Self::local`].
+    fn global(&self, mask: u64) -> u64 {
+        self.ids
+            .iter()
+            .enumerate()
+            .fold(0, |m, (i, &j)| m | (mask >> i & 1) << j)
+    }
+
+    fn plan_local(&self, plan: &Plan) -> Plan {
+        let mut p = *plan;
+        for l in &mut p.links {
+            *l = self.local(*l);
+        }
+        p
+    }
+
+    fn plan_global(&self, plan: &Plan) -> Plan {
+        let mut p = *plan;
+        for l in &mut p.links {
+            *l = self.global(*l);
+        }
+        p
+    }
 }
 
 fn bits(mask: u64) -> Vec<u32> {
@@ -220,6 +282,7 @@ impl Agent {
             sent: 0,
             repairs: 0,
             solution: None,
+            view: View::without(n, 0),
         }
     }
 
@@ -400,6 +463,7 @@ impl Agent {
             lost,
             unheard,
         };
+        self.view = View::without(self.n, unheard);
         self.impaired = self.impair(k, active);
         self.links
     }
@@ -588,7 +652,17 @@ impl Agent {
         }
     }
 
-    /// The planning problem at this step, from our own estimate.
+    /// The states of the view's members, ours current.
+    fn view_swarm(&self) -> Vec<UavState> {
+        self.view
+            .ids
+            .iter()
+            .map(|&j| if j == self.id { self.me } else { self.peers[j] })
+            .collect()
+    }
+
+    /// The planning problem at this step, from our own estimate, over the
+    /// view (its ids are the view's indices).
     pub fn problem(&self) -> Option<Problem> {
         let l = &self.settings.launch;
         let beliefs: Vec<TargetBelief> = self
@@ -607,8 +681,7 @@ impl Agent {
         if beliefs.is_empty() {
             return None;
         }
-        let mut swarm = self.peers.clone();
-        swarm[self.id] = self.me;
+        let swarm = self.view_swarm();
         let mut available = 0u64;
         if self.can_pay(self.energy) {
             for j in 0..self.n {
@@ -626,8 +699,9 @@ impl Agent {
             Mode::Centralized => (1.0, f64::INFINITY),
             Mode::NoComm => (1.0, l.uav.r_comm),
         };
+        let view = &self.view;
         Some(Problem {
-            me: self.id,
+            me: view.index(self.id),
             swarm,
             beliefs,
             f: self.f,
@@ -640,11 +714,19 @@ impl Agent {
             link_cost: l.planner.link_cost,
             link_cost_per_m: l.planner.link_cost_per_m,
             r_comm,
-            available,
+            available: view.local(available),
             // Several targets: the swarm splits, and each peer is rolled out
             // toward the centroid it announced (docs/model.md).
             peer_plans: if self.settings.m() > 1 {
-                self.peer_plans.clone()
+                view.ids
+                    .iter()
+                    .map(|&j| {
+                        self.peer_plans[j].map(|p| PeerPlan {
+                            requests: view.local(p.requests),
+                            ..p
+                        })
+                    })
+                    .collect()
             } else {
                 Vec::new()
             },
@@ -768,11 +850,14 @@ impl Agent {
             Mode::Centralized => LinkPolicy::AllOn,
             Mode::NoComm => LinkPolicy::AllOff,
         };
-        let warm = self.plan.map(|p| p.shifted(prob.horizon));
+        // The plan is kept by id: the view may differ from the last step's.
+        let warm = self
+            .plan
+            .map(|p| self.view.plan_local(&p).shifted(prob.horizon));
         let sol =
             self.planner
                 .plan_within(&prob, policy, &mut self.planner_rng, warm.as_ref(), stop);
-        self.plan = Some(sol.plan);
+        self.plan = Some(self.view.plan_global(&sol.plan));
         self.solution = Some((prob, sol));
     }
 
@@ -784,8 +869,9 @@ impl Agent {
         let k = self.k;
         let here = self.me;
         let requested_now = self.beacon(k).requests;
-        let mut swarm = self.peers.clone();
-        swarm[self.id] = self.me;
+        let swarm = self.view_swarm();
+        let view = &self.view;
+        // Bit i: a member of the view.
         let (centroid, cvel, next_links) = match &self.solution {
             Some((prob, sol)) => {
                 let r = prob.rollout(&sol.plan);
@@ -798,18 +884,24 @@ impl Agent {
             // No estimate yet: hold position.
             _ => (self.me.position, Vec2::zeros(), 0),
         };
-        self.requests = next_links;
         self.flying = (centroid, cvel);
         let (next, safety) = control::fly(
             &self.field,
             &swarm,
-            self.id,
+            view.index(self.id),
             centroid,
             cvel,
-            |j| next_links >> j & 1 == 1,
-            self.links.absent(),
+            |i| next_links >> i & 1 == 1,
+            view.local(self.links.lost),
             dt,
         );
+        let next_links = view.global(next_links);
+        let safety = safety::Report {
+            bound: view.global(safety.bound),
+            inside: view.global(safety.inside),
+            ..safety
+        };
+        self.requests = next_links;
         self.me = next;
         let planner = match &self.solution {
             Some((_, sol)) => PlannerRecord {
@@ -1315,6 +1407,87 @@ pub(crate) mod tests {
             (record.peers_lost, record.peers_unheard),
             (vec![], vec![1, 2])
         );
+    }
+
+    #[test]
+    fn a_view_numbers_its_members_in_id_order() {
+        // Five UAVs, 1 and 3 unheard: members 0, 2, 4 are 0, 1, 2.
+        let v = View::without(5, 0b01010);
+        assert_eq!(v.ids, vec![0, 2, 4]);
+        assert_eq!(v.index(4), 2);
+        assert_eq!(v.local(0b11111), 0b111);
+        assert_eq!(v.local(0b01010), 0);
+        assert_eq!(v.local(0b10001), 0b101);
+        assert_eq!(v.global(0b110), 0b10100);
+        assert_eq!(v.global(v.local(0b10100)), 0b10100);
+        // Nobody unheard: the identity.
+        let all = View::without(3, 0);
+        assert_eq!((all.local(0b101), all.global(0b011)), (0b101, 0b011));
+    }
+
+    /// An unheard peer is not in the agent's picture at all: agent 0 of a
+    /// swarm with an unheard UAV 1 decides and flies exactly as agent 0 of
+    /// the swarm without it, its peers renumbered (2, 3 → 1, 2). UAV 1 is
+    /// 55 m away, beyond r-beacon (50 m) but inside the field's spread
+    /// distance (60 m): heard, it would push agent 0 away (checked too).
+    #[test]
+    fn an_unheard_peer_is_left_out_of_planning_and_flight() {
+        let head = r#"
+            [uav]
+            r-comm = 50.0
+            r-beacon = R
+            [[targets]]
+            id = 0
+            position = [0.0, 0.0]
+            velocity = [10.0, 0.0]
+        "#;
+        let uav = |id: usize, p: Vec2| {
+            format!("[[uavs]]\nid = {id}\nposition = [{:?}, {:?}]\n", p.x, p.y)
+        };
+        let (p0, p1, p2, p3) = (
+            Vec2::new(-100.0, 0.0),
+            Vec2::new(-100.0, -55.0),
+            Vec2::new(-100.0, 40.0),
+            Vec2::new(-60.0, 0.0),
+        );
+        // Agent 0 with `peers` (id, position) beside it, both peers asking
+        // for a link with it and it with them, after one step.
+        let decide = |r_beacon: &str, peers: &[(usize, Vec2)]| {
+            let mut text = head.replace("R", r_beacon) + &uav(0, p0);
+            for &(j, p) in peers {
+                text += &uav(j, p);
+            }
+            let s = crate::config::parse("t.toml", &text, &[]).unwrap();
+            let n = s.n();
+            let sim = TargetSim::new(&s, 1);
+            let mut a = Agent::new(&s, 0, 1);
+            let mut positions = vec![p0; n];
+            let mut beacons = vec![None; n];
+            for &(j, p) in peers {
+                positions[j] = p;
+                beacons[j] = Some(beacon_of(j as u32, p, 1000.0, 0b1));
+            }
+            a.requests = crate::low_bits(n) & !1;
+            let links = a.links(0, sim.sense(0, &positions), &beacons);
+            a.fuse(&[]);
+            a.plan();
+            let (record, done) = a.conclude(0);
+            (links, record, done)
+        };
+        let (links4, rec4, done4) = decide("50.0", &[(1, p1), (2, p2), (3, p3)]);
+        let (links3, rec3, done3) = decide("50.0", &[(1, p2), (2, p3)]);
+        assert_eq!((links4.active, links4.unheard), (0b1100, 0b0010));
+        assert_eq!(links3.active, 0b110);
+        assert_eq!(done4.position, done3.position);
+        assert_eq!(rec4.planner.objective, rec3.planner.objective);
+        assert_eq!(rec4.planner.centroid, rec3.planner.centroid);
+        let renumbered: Vec<u32> = rec3.planner.next_links.iter().map(|j| j + 1).collect();
+        assert_eq!(rec4.planner.next_links, renumbered);
+        assert_eq!(rec4.links_active, vec![2, 3]);
+        // Heard (r-beacon 60 m, still no link: r-comm 50 m), UAV 1 pushes.
+        let (heard, _, done_heard) = decide("60.0", &[(1, p1), (2, p2), (3, p3)]);
+        assert_eq!(heard.unheard, 0);
+        assert_ne!(done_heard.position, done4.position);
     }
 
     #[test]
