@@ -17,7 +17,10 @@
 //! Those subscribers are open before its done(k+1), so before target-sim
 //! starts step k+2 and before any peer publishes its beacon of k+3; a peer
 //! heard at k+3 is within r-beacon of p(k+3), which is within 2·drift of
-//! p(k+1). The cells closed at the end of step k are beyond
+//! p(k+1). (The beacons of k+1 and k+2 are covered in the same way by the
+//! cells opened at the ends of steps k−2 and k−1; those of steps 0 to 2
+//! by the cells an agent opens around its start before its ready.) The
+//! cells closed at the end of step k are beyond
 //! `r-beacon + drift` of p(k+2), so none holds a beacon of k+2 it hears.
 //! The publisher closed at the end of step k is beyond `drift` of p(k+1),
 //! so it is not that of the beacon of k (p(k) is within `drift`), which a
