@@ -150,6 +150,37 @@ fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
     );
 }
 
+/// A beacon range over zenoh (docs/protocol.md, "Beacons: range and
+/// cells"): zenoh has no cells and delivers every beacon, and the agents
+/// ignore the unheard ones, so the traces are those of iceoryx2's cells.
+/// With r-beacon 100 m, UAVs 1 and 2 of single-3uav (172 m apart at the
+/// start) do not hear each other, UAV 0 (86 m from each) hears both.
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
+    let range = [
+        "--set",
+        "steps=40",
+        "--set",
+        "uav.r-comm=100",
+        "--set",
+        "uav.r-beacon=100",
+    ];
+    let ice = e2e::run_launch(LAUNCH, "zrange-ice", &range, false);
+    let sets = zenoh_sets("peer", 3);
+    let mut args = range.to_vec();
+    args.extend(set_args(&sets));
+    let z = e2e::run_launch(LAUNCH, "zrange-z", &args, false);
+    for name in traces() {
+        let a = fs::read(ice.join(&name)).unwrap();
+        assert!(a == fs::read(z.join(&name)).unwrap(), "{name} differs");
+    }
+    let first = |i: usize| e2e::jsonl(&z.join(format!("agent-{i}.jsonl")))[0].clone();
+    assert_eq!(first(1)["peers_unheard"], serde_json::json!([2]));
+    assert_eq!(first(2)["peers_unheard"], serde_json::json!([1]));
+    assert_eq!(first(0).get("peers_unheard"), None);
+}
+
 /// A peer lost mid-run (SIGKILL) over zenoh, as over iceoryx2
 /// (docs/reliability.md): the others time it out, finish every step, and
 /// the run reports it lost (exit 3).
