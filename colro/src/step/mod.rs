@@ -18,6 +18,7 @@
 pub(crate) mod agent;
 pub mod cells;
 mod sim;
+mod view;
 
 pub use agent::{Agent, LinkState, check_content};
 pub use sim::TargetSim;
