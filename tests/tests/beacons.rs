@@ -80,3 +80,81 @@ fn a_swarm_wider_than_its_radios_hears_its_group_only() {
         }
     }
 }
+
+/// A restarted agent with beacon cells (docs/protocol.md, "Beacons: range
+/// and cells"): it opens the cells around where it resumes, not its
+/// start, on its first measurement k. Its peers' beacons of k were sent
+/// before that, and those of k + 1 may be (a peer can finish step k
+/// first); from k + 2 on they are sent after its done(k), so after its
+/// cells were open (colro_core::step::cells): it loses no peer from then
+/// on, and its peers hear it from k + 1, whose beacon it sends through
+/// the publishers it opened at k. Agent 1 of single-3uav (r-beacon 300 m:
+/// cells 740 m wide, read within 370 m) is killed at step 60, over 1 km
+/// from its start, and restarted.
+#[test]
+fn a_restarted_agent_with_beacon_cells_hears_and_is_heard_again() {
+    let dir = e2e::fresh_dir("beacon-restart");
+    let out = dir.join("run");
+    let id = e2e::run_id("beacon-restart");
+    let ranged = [
+        "--restart",
+        "--set",
+        "uav.r-comm=300",
+        "--set",
+        "uav.r-beacon=300",
+    ];
+    let mut run = e2e::start_with(&out, &id, &ranged, &e2e::FAST);
+    e2e::wait_records(&out, 1, 60);
+    e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");
+    assert_eq!(run.wait().unwrap().code(), Some(3), "the loss is reported");
+    let recs = e2e::jsonl(&out.join("agent-1.jsonl"));
+    let ks = e2e::steps_of(&recs);
+    assert_eq!(
+        *ks.last().unwrap(),
+        149,
+        "the restarted agent ran to the end"
+    );
+    let gap = ks
+        .windows(2)
+        .position(|w| w[1] != w[0] + 1)
+        .expect("the trace shows the gap");
+    let back = ks[gap + 1];
+    // The cells it read at its start (those meeting the square of
+    // half-side 300 + 2·35·1 = 370 m around it, of 740 m) are none of those
+    // around where it resumed: they would not carry its peers' beacons.
+    let listen = |r: &serde_json::Value| {
+        let span =
+            |v: f64| ((v - 370.0) / 740.0).floor() as i64..=((v + 370.0) / 740.0).floor() as i64;
+        let p = &r["position"];
+        let (xs, ys) = (span(p[0].as_f64().unwrap()), span(p[1].as_f64().unwrap()));
+        let mut cells = Vec::new();
+        for y in ys {
+            for x in xs.clone() {
+                cells.push((x, y));
+            }
+        }
+        cells
+    };
+    let (at_start, resumed) = (listen(&recs[0]), listen(&recs[gap + 1]));
+    assert!(
+        at_start.iter().all(|c| !resumed.contains(c)),
+        "{at_start:?} {resumed:?}"
+    );
+    // Steps k and k + 1 may lose the peers; none is lost after them.
+    for r in &recs[gap + 3..] {
+        assert_eq!(r["peers_lost"], serde_json::json!([]), "k = {}", r["k"]);
+    }
+    // And its peers hear it again from the step after its return on.
+    for i in [0, 2] {
+        for r in e2e::jsonl(&out.join(format!("agent-{i}.jsonl"))) {
+            if r["k"].as_u64().unwrap() > back {
+                assert_eq!(
+                    r["peers_lost"],
+                    serde_json::json!([]),
+                    "agent {i}, k = {}",
+                    r["k"]
+                );
+            }
+        }
+    }
+}
