@@ -251,6 +251,23 @@ pub fn steps_of(recs: &[Value]) -> Vec<u64> {
     recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
 }
 
+/// A restarted agent's trace (`--restart`, agent 1 killed): it ran to the
+/// last of single-3uav's 150 steps, and has a gap; returns its steps and
+/// the index of the last record before the gap.
+pub fn restarted_steps(recs: &[Value]) -> (Vec<u64>, usize) {
+    let ks = steps_of(recs);
+    assert_eq!(
+        *ks.last().unwrap(),
+        149,
+        "the restarted agent ran to the end"
+    );
+    let gap = ks
+        .windows(2)
+        .position(|w| w[1] != w[0] + 1)
+        .expect("the trace shows the gap");
+    (ks, gap)
+}
+
 /// How many processes of run `id` are alive.
 pub fn processes_of(id: &str) -> usize {
     // `--` ends pgrep's options: the pattern itself starts with dashes.

@@ -108,16 +108,7 @@ fn a_restarted_agent_with_beacon_cells_hears_and_is_heard_again() {
     e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");
     assert_eq!(run.wait().unwrap().code(), Some(3), "the loss is reported");
     let recs = e2e::jsonl(&out.join("agent-1.jsonl"));
-    let ks = e2e::steps_of(&recs);
-    assert_eq!(
-        *ks.last().unwrap(),
-        149,
-        "the restarted agent ran to the end"
-    );
-    let gap = ks
-        .windows(2)
-        .position(|w| w[1] != w[0] + 1)
-        .expect("the trace shows the gap");
+    let (ks, gap) = e2e::restarted_steps(&recs);
     let back = ks[gap + 1];
     // The cells it read at its start (those meeting the square of
     // half-side 300 + 2·35·1 = 370 m around it, of 740 m) are none of those

@@ -160,16 +160,7 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     let status = run.wait().unwrap();
     assert_eq!(status.code(), Some(3), "the failure is still reported");
     let recs = jsonl(&out.join("agent-1.jsonl"));
-    let ks = steps_of(&recs);
-    assert_eq!(
-        *ks.last().unwrap(),
-        149,
-        "the restarted agent ran to the end"
-    );
-    let gap = ks
-        .windows(2)
-        .position(|w| w[1] != w[0] + 1)
-        .expect("the trace shows the gap");
+    let (ks, gap) = e2e::restarted_steps(&recs);
     assert!(ks[gap + 1] > ks[gap] + 1);
     let back = &recs[gap + 1];
     assert!(
