@@ -251,16 +251,12 @@ pub fn steps_of(recs: &[Value]) -> Vec<u64> {
     recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
 }
 
-/// A restarted agent's trace (`--restart`, agent 1 killed): it ran to the
-/// last of single-3uav's 150 steps, and has a gap; returns its steps and
-/// the index of the last record before the gap.
-pub fn restarted_steps(recs: &[Value]) -> (Vec<u64>, usize) {
+/// The trace of an agent that was killed and restarted, or frozen and
+/// resumed: it ran to step `last`, and its steps have a gap. Returns its
+/// steps and the index of the last record before the gap.
+pub fn steps_with_gap(recs: &[Value], last: u64) -> (Vec<u64>, usize) {
     let ks = steps_of(recs);
-    assert_eq!(
-        *ks.last().unwrap(),
-        149,
-        "the restarted agent ran to the end"
-    );
+    assert_eq!(*ks.last().unwrap(), last, "the agent ran to the end");
     let gap = ks
         .windows(2)
         .position(|w| w[1] != w[0] + 1)

@@ -108,7 +108,7 @@ fn a_restarted_agent_with_beacon_cells_hears_and_is_heard_again() {
     e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");
     assert_eq!(run.wait().unwrap().code(), Some(3), "the loss is reported");
     let recs = e2e::jsonl(&out.join("agent-1.jsonl"));
-    let (ks, gap) = e2e::restarted_steps(&recs);
+    let (ks, gap) = e2e::steps_with_gap(&recs, 149);
     let back = ks[gap + 1];
     // The cells it read at its start (those meeting the square of
     // half-side 300 + 2·35·1 = 370 m around it, of 740 m) are none of those

@@ -160,7 +160,7 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     let status = run.wait().unwrap();
     assert_eq!(status.code(), Some(3), "the failure is still reported");
     let recs = jsonl(&out.join("agent-1.jsonl"));
-    let (ks, gap) = e2e::restarted_steps(&recs);
+    let (ks, gap) = e2e::steps_with_gap(&recs, 149);
     assert!(ks[gap + 1] > ks[gap] + 1);
     let back = &recs[gap + 1];
     assert!(
@@ -215,16 +215,9 @@ fn a_frozen_agent_is_not_waited_for_and_catches_up_on_resume() {
     kill(pid, "-CONT");
     let status = run.wait().unwrap();
     assert_eq!(status.code(), Some(3), "the freeze is reported");
-    let ks = steps_of(&jsonl(&out.join("agent-1.jsonl")));
-    assert_eq!(
-        *ks.last().unwrap(),
-        1499,
-        "resumed and caught up to the end"
-    );
-    let gap = ks
-        .windows(2)
-        .position(|w| w[1] != w[0] + 1)
-        .expect("it skipped the steps it was frozen for");
+    // Resumed, caught up to the end, and skipped the steps it was frozen
+    // for.
+    let (ks, gap) = e2e::steps_with_gap(&jsonl(&out.join("agent-1.jsonl")), 1499);
     assert!(ks[gap + 1] - ks[gap] >= 50);
     for i in [0, 2] {
         assert_eq!(jsonl(&out.join(format!("agent-{i}.jsonl"))).len(), 1500);

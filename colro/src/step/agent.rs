@@ -51,7 +51,8 @@ pub struct LinkState {
 
 impl LinkState {
     /// The peers this UAV has no beacon of at k, lost or out of range:
-    /// dead-reckoned, unavailable for links, left out of the assignment.
+    /// unavailable for links and left out of the assignment (the lost
+    /// ones dead-reckoned in the view, the unheard ones not in it).
     fn absent(&self) -> u64 {
         self.lost | self.unheard
     }
@@ -813,7 +814,8 @@ impl Agent {
         let requested_now = self.beacon(k).requests;
         let swarm = self.view_swarm();
         let view = &self.view;
-        // Bit i: a member of the view.
+        // `next_links` in the view's numbering (the problem's) until it
+        // is mapped back to ids after the flight.
         let (centroid, cvel, next_links) = match &self.solution {
             Some((prob, sol)) => {
                 let r = prob.rollout(&sol.plan);

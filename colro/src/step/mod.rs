@@ -34,10 +34,15 @@ use crate::linalg::{Mat2, Vec2};
 /// The agent binary opens its inbox publishers for these a step ahead.
 pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> u64 {
     let l = &settings.launch;
-    let reach = l.uav.r_comm + 2.0 * l.uav.v_max * l.dt;
+    let reach = (l.mode != Mode::Centralized).then_some(l.uav.r_comm + 2.0 * l.uav.v_max * l.dt);
+    within(me, peers.iter().copied(), reach)
+}
+
+/// The set (bit j) of `peers` within `range` of `me` (all of them with no
+/// range).
+fn within(me: Vec2, peers: impl Iterator<Item = (usize, Vec2)>, range: Option<f64>) -> u64 {
     peers
-        .iter()
-        .filter(|(_, p)| l.mode == Mode::Centralized || (p - me).norm() <= reach)
+        .filter(|(_, p)| range.is_none_or(|r| (p - me).norm() <= r))
         .fold(0, |mask, (j, _)| mask | 1 << j)
 }
 
@@ -51,13 +56,13 @@ pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> u64
 /// other.
 pub fn heard(settings: &Settings, i: usize, positions: &[Vec2]) -> u64 {
     let l = &settings.launch;
-    let everyone = crate::low_bits(positions.len()) & !(1 << i);
-    match l.uav.r_beacon {
-        Some(r) if l.mode != Mode::Centralized => (0..positions.len())
-            .filter(|&j| j != i && (positions[j] - positions[i]).norm() <= r)
-            .fold(0, |mask, j| mask | 1 << j),
-        _ => everyone,
-    }
+    let range = l.uav.r_beacon.filter(|_| l.mode != Mode::Centralized);
+    let peers = positions
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|&(j, _)| j != i);
+    within(positions[i], peers, range)
 }
 
 /// One position fix of one target.

@@ -71,8 +71,9 @@ impl TargetSim {
     /// and whose beacons it hears ([`super::heard`]).
     pub fn sense(&self, i: usize, positions: &[Vec2]) -> Sense {
         Sense {
+            k: self.k,
+            fixes: self.fixes(i, positions[i]),
             heard: super::heard(&self.settings, i, positions),
-            ..self.fixes(i, positions[i])
         }
     }
 
@@ -81,8 +82,9 @@ impl TargetSim {
     #[cfg(test)]
     pub fn sense_at(&self, i: usize, position: Vec2) -> Sense {
         Sense {
+            k: self.k,
+            fixes: self.fixes(i, position),
             heard: crate::low_bits(self.settings.n()) & !(1 << i),
-            ..self.fixes(i, position)
         }
     }
 
@@ -90,10 +92,9 @@ impl TargetSim {
     /// noise comes from its own stream, drawn at step k afresh from
     /// (seed, "sensor", i·2^20 + k), so that a UAV missing a step (a fault)
     /// does not shift anybody's later draws.
-    fn fixes(&self, i: usize, position: Vec2) -> Sense {
+    fn fixes(&self, i: usize, position: Vec2) -> Vec<Fix> {
         let mut r = rng::stream(self.seed, "sensor", ((i as u64) << 20) + self.k);
-        let fixes = self
-            .truth
+        self.truth
             .iter()
             .enumerate()
             .filter_map(|(l, x)| {
@@ -103,12 +104,7 @@ impl TargetSim {
                     z: self.settings.sensor.sample(position, p, &mut r),
                 })
             })
-            .collect();
-        Sense {
-            k: self.k,
-            fixes,
-            heard: 0,
-        }
+            .collect()
     }
 
     /// Truth to the next step, through the motion model with process noise.
