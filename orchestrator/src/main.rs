@@ -63,7 +63,7 @@ struct Cli {
 
 // Each subcommand's examples (`--help`, after the options): real command
 // lines that work from the project root, in this order (later ones read
-// what earlier ones wrote); tests/tests/cli.rs runs their `colro` part.
+// what earlier ones wrote); tests/tests/e2e/cli.rs runs their `colro` part.
 const RUN_EXAMPLES: &str = "\
 Examples:
   $ colro run launch/single-3uav.toml --out runs/demo

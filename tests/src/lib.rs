@@ -156,7 +156,7 @@ pub fn assert_ok(out: &Output) {
     );
 }
 
-// The fault tests' helpers (tests/tests/faults.rs, and zenoh.rs over the
+// The fault tests' helpers (tests/tests/e2e/faults.rs, and zenoh.rs over the
 // other transport).
 
 /// Short timeouts: a lost peer costs 300 ms, a lost agent 1.5 s.

@@ -1,4 +1,4 @@
-//! A hostile zenoh peer for the TLS tests (tests/tests/zenoh_tls.rs): it
+//! A hostile zenoh peer for the TLS tests (tests/tests/e2e/zenoh_tls.rs): it
 //! connects to one endpoint of a run under way and publishes forged shares
 //! into a victim's inbox, valid in every byte, claiming to be agent
 //! `--claim` on the key `colro/<run>/share/<victim>/<claim>`.

@@ -2,7 +2,7 @@
 //! file and seed give byte-identical traces over zenoh on loopback and over
 //! iceoryx2, in both zenoh modes. Each test has its own run id, directory
 //! and free TCP ports on 127.0.0.1. The zenoh runs need the `zenoh` feature
-//! (`cargo test -p e2e --features zenoh --test zenoh`); without it, a launch
+//! (`cargo test -p e2e --features zenoh --test e2e zenoh::`); without it, a launch
 //! file asking for zenoh is refused with the rebuild command.
 
 #[cfg(feature = "zenoh")]
