@@ -231,12 +231,23 @@ fn run(args: Args) -> Result<ExitCode> {
             beacon_sent = Some(k);
         }
         let heard = sense_msg.0.heard;
-        let want = |m: &Mailbox| {
+        // The live peers we hear whose beacon of k is not here yet.
+        let owed = |m: &Mailbox| {
             (0..n)
                 .filter(|&j| j != id && heard >> j & 1 == 1 && lost >> j & 1 == 0)
-                .all(|j| m.has_beacon(k, j))
+                .filter(|&j| !m.has_beacon(k, j))
+                .fold(0u64, |bits, j| bits | 1 << j)
         };
-        ports.wait_for(peer_timeout, Beacons::Now, &want)?;
+        let want = |m: &Mailbox| owed(m) == 0;
+        // Those the push has not brought by now are asked for, once, where
+        // the transport may have dropped them (zenoh's cells:
+        // `AgentBus::fetch_beacons`); then we wait for all of them.
+        if !ports.wait_for(Duration::ZERO, Beacons::Now, &want)? {
+            ports
+                .bus
+                .fetch_beacons(k, owed(&ports.mail), peer_timeout)?;
+            ports.wait_for(peer_timeout, Beacons::Now, &want)?;
+        }
         let beacons = ports.mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
@@ -323,6 +334,14 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     // target-sim may wait a step timeout for another agent's last done.
     ports.bus.finish(step_timeout)?;
+    let (fetched, answered) = ports.bus.beacons_fetched();
+    if fetched > 0 {
+        tracing::info!(
+            fetched,
+            answered,
+            "beacons asked for, which the push had not brought in time"
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

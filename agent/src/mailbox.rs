@@ -144,7 +144,11 @@ impl Mailbox {
             // A peer's state feeds every UAV's safety layer and field: one
             // NaN would spread to all of them.
             self.rejected.push(Reason::NonFinite);
-        } else if self.in_window(beacon.k) {
+        } else if self.in_window(beacon.k) && !self.has_beacon(beacon.k, beacon.sender as usize) {
+            // The first of a step's beacons from a sender is the one used
+            // (a second is a copy asked for, `AgentBus::fetch_beacons`,
+            // after the push came late, or a peer's mistake): kept only
+            // once, copies cannot crowd other senders' beacons out.
             // Bounded: when full, the oldest step's beacon makes room
             // (after a freeze the buffers hold many stale steps).
             if self.beacons.len() >= 2 * self.n {
@@ -592,6 +596,20 @@ mod tests {
         assert!(m.rejected.is_empty());
     }
 
+    /// A beacon that came twice (pushed late and asked for) takes one
+    /// place: six copies of 2's beacon of step 0 in a buffer of 6 leave
+    /// 1's beacon of step 0, which a buffer of copies would evict.
+    #[test]
+    fn copies_of_a_beacon_crowd_no_other_out() {
+        let mut m = mailbox(); // n = 3: room for 6
+        m.admit_beacon(Some(1), beacon(1, 0));
+        for _ in 0..6 {
+            m.admit_beacon(Some(2), beacon(2, 0));
+        }
+        assert_eq!(steps_and_senders(&m), vec![(0, 1), (0, 2)]);
+        assert!(m.rejected.is_empty());
+    }
+
     #[test]
     fn advancing_drops_stale_beacons_silently() {
         let mut m = mailbox();
@@ -612,7 +630,8 @@ mod tests {
         m.admit_beacon(Some(1), first);
         m.admit_beacon(Some(1), second);
         m.admit_beacon(Some(2), beacon(2, 3));
-        assert_eq!(m.beacons.len(), 3);
+        // The second of step 2 from 1 is not even held.
+        assert_eq!(m.beacons.len(), 2);
         assert_eq!(m.take_beacons(2), vec![None, Some(first), None]);
         // The later step's beacon stays; step 2's are gone.
         assert_eq!(m.beacons, vec![beacon(2, 3)]);

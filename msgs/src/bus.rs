@@ -83,6 +83,23 @@ pub trait AgentBus {
     /// on their first send); zenoh drops a message published before the
     /// subscriber's declaration reached the publisher. False on timeout.
     fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
+    /// Ask each agent in `peers` (bit j) for its beacon of step k, which
+    /// the push has not brought by the time our measurements of k came; a
+    /// reply comes as a beacon within `timeout`. iceoryx2 needs nothing
+    /// (its cells' subscribers are open before any beacon they carry is
+    /// sent, `colro_core::step::cells`), nor zenoh without cells (every
+    /// agent's subscriber is known to every publisher from the connect
+    /// phase on); zenoh's cells do: a new cell subscriber's declaration
+    /// reaches the cell's publishers with no bound in time.
+    fn fetch_beacons(&mut self, _k: u64, _peers: u64, _timeout: Duration) -> Result<(), BusError> {
+        Ok(())
+    }
+    /// How many beacons [`Self::fetch_beacons`] asked for, and how many
+    /// replies came (logged at the end: the cost of the guarantee, and
+    /// whether the replies get through).
+    fn beacons_fetched(&self) -> (u64, u64) {
+        (0, 0)
+    }
     /// Hand every message waiting to `sink`, without blocking; the
     /// beacons only with `beacons` (iceoryx2 then leaves them queued, one
     /// per publisher and step, for the beacon wait: each subscriber read is

@@ -8,6 +8,8 @@
 //! |---------------------------------|---------------|-------------|------------|
 //! | `colro/R/sense/<i>/target-sim`  | [`SenseMsg`]  | target-sim  | agent i (`colro/R/sense/<i>/*`) |
 //! | `colro/R/beacon/<j>`            | [`BeaconMsg`] | agent j     | every agent (`colro/R/beacon/*`) |
+//! | `colro/R/beacon/<x>/<y>/<j>`    | [`BeaconMsg`] | agent j in cell (x, y) | the agents listening to it (`colro/R/beacon/<x>/<y>/*`) |
+//! | `colro/R/beacon-of/<j>` (queryable) | [`BeaconMsg`] | agent j | an agent that missed j's beacon |
 //! | `colro/R/share/<i>/<j>`         | [`ShareMsg`]  | agent j     | agent i (`colro/R/share/<i>/*`) |
 //! | `colro/R/done/<j>`              | [`DoneMsg`]   | agent j     | target-sim (`colro/R/done/*`) |
 //!
@@ -22,6 +24,17 @@
 //! segment is authenticated as the iceoryx2 node's name is. Payloads
 //! travel in the checked byte layout of [`crate::wire`].
 //!
+//! The first beacon key is a run without a beacon range; the next two are
+//! one with it (`uav.r-beacon`, beacon cells: `colro_core::step::cells`).
+//! A cell's subscriber is declared a step ahead, as over iceoryx2, but a
+//! declaration reaches the cell's publishers when zenoh gets it there, with
+//! no bound: a beacon published before that is dropped at its publisher.
+//! So every agent with cells also answers queries for its recent beacons
+//! (`beacon-of/<j>?k=<step>`), and an agent whose heard peer's beacon is
+//! not there when its step's measurements are asks for it
+//! ([`AgentBus::fetch_beacons`]): the push is the fast path, the query the
+//! guarantee, and the traces are iceoryx2's either way.
+//!
 //! Waiting: every subscriber's callback (on zenoh's threads) decodes the
 //! sample and sends it into one channel, which the process blocks on with
 //! `recv_timeout` — never a spin. A zenoh publisher drops what it publishes
@@ -30,15 +43,19 @@
 //! the same channel (matching listeners), until its publisher matches.
 
 use core::time::Duration;
-use std::collections::VecDeque;
+use std::collections::btree_map::Entry;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use colro_core::config::Settings;
-use colro_core::step::cells::Cell;
+use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
+use zenoh::query::Queryable;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
@@ -186,7 +203,7 @@ fn json_str(s: &str) -> String {
 fn router_acl(run: &str) -> String {
     format!(
         "{{enabled: true, default_permission: \"deny\", \
-         rules: [{{id: \"router\", messages: [\"put\", \"declare_subscriber\"], \
+         rules: [{{id: \"router\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \"declare_queryable\"], \
          flows: [\"ingress\", \"egress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}], \
          subjects: [{{id: \"{TARGET_SIM_NAME}\", cert_common_names: [\"{TARGET_SIM_NAME}\"]}}], \
          policies: [{{rules: [\"router\"], subjects: [\"{TARGET_SIM_NAME}\"]}}]}}"
@@ -198,14 +215,17 @@ fn router_acl(run: &str) -> String {
 /// Each process checks what its direct neighbours send it (ingress) and
 /// what it sends them (egress):
 ///
-/// * ingress put on `colro/<run>/beacon/<j>`, `share/*/<j>`, `done/<j>`
-///   only from `agent-<j>`; on `sense/*/target-sim` only from `target-sim`;
-/// * ingress subscriber declarations, and egress puts and subscriber
-///   declarations, on `colro/<run>/**` from and to the swarm's names only
-///   (without them nothing flows: a publisher sends only to neighbours
-///   whose subscriptions it accepted).
+/// * ingress put on `colro/<run>/beacon/<j>`, `beacon/*/*/<j>` (a cell),
+///   `share/*/<j>`, `done/<j>` only from `agent-<j>`; on
+///   `sense/*/target-sim` only from `target-sim`; ingress reply on
+///   `beacon-of/<j>` (a beacon asked for) only from `agent-<j>`;
+/// * ingress subscriber and queryable declarations, and egress puts,
+///   queries, replies and declarations, on `colro/<run>/**` from and to
+///   the swarm's names only (without them nothing flows: a publisher sends
+///   only to neighbours whose subscriptions it accepted); ingress queries
+///   on `colro/<run>/beacon-of/*` from the swarm's names.
 ///
-/// Anything else — another run's keys, deletes, queries, liveliness — is
+/// Anything else — another run's keys, deletes, other queries, liveliness — is
 /// denied, and a neighbour whose name is none of these (no certificate
 /// gets this far without one from the run's CA) matches no subject.
 fn acl(run: &str, n: usize) -> String {
@@ -215,12 +235,17 @@ fn acl(run: &str, n: usize) -> String {
     let q = |s: &str| format!("\"{s}\"");
     let mut rules = vec![
         format!(
-            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\"], flows: [\"egress\"], \
+            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \
+             \"declare_queryable\"], flows: [\"egress\"], \
              permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
         ),
         format!(
-            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\"], flows: [\"ingress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\", \"declare_queryable\"], \
+             flows: [\"ingress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        ),
+        format!(
+            "{{id: \"swarm_asks\", messages: [\"query\"], flows: [\"ingress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/beacon-of/*\"]}}"
         ),
         format!(
             "{{id: \"pub_target_sim\", messages: [\"put\"], flows: [\"ingress\"], \
@@ -229,7 +254,7 @@ fn acl(run: &str, n: usize) -> String {
     ];
     let mut policies = vec![
         format!(
-            "{{rules: [\"swarm_out\", \"swarm_subs\"], subjects: [{}]}}",
+            "{{rules: [\"swarm_out\", \"swarm_subs\", \"swarm_asks\"], subjects: [{}]}}",
             names.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ")
         ),
         format!("{{rules: [\"pub_target_sim\"], subjects: [\"{TARGET_SIM_NAME}\"]}}"),
@@ -237,10 +262,15 @@ fn acl(run: &str, n: usize) -> String {
     for j in 0..n {
         rules.push(format!(
             "{{id: \"pub_agent_{j}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", \
-             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
+             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/beacon/*/*/{j}\", \
+             \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
+        ));
+        rules.push(format!(
+            "{{id: \"reply_agent_{j}\", messages: [\"reply\"], flows: [\"ingress\"], permission: \"allow\", \
+             key_exprs: [\"colro/{run}/beacon-of/{j}\"]}}"
         ));
         policies.push(format!(
-            "{{rules: [\"pub_agent_{j}\"], subjects: [\"{}\"]}}",
+            "{{rules: [\"pub_agent_{j}\", \"reply_agent_{j}\"], subjects: [\"{}\"]}}",
             agent_name(j)
         ));
     }
@@ -406,7 +436,8 @@ pub struct ZenohAgent {
     id: usize,
     inbox: Inbox<Received>,
     _subscribers: Vec<Subscriber<()>>,
-    beacon_pub: Publisher<'static>,
+    /// The one beacon key's publisher, or the cells' ports.
+    beacons: BeaconPorts,
     done_pub: Publisher<'static>,
     /// Peer j's inbox publisher, declared ahead like iceoryx2's.
     shares: Vec<Option<Publisher<'static>>>,
@@ -419,6 +450,144 @@ fn zenoh_settings(settings: &Settings) -> &ZenohSettings {
         .zenoh
         .as_ref()
         .expect("validated: zenoh settings with transport = zenoh")
+}
+
+/// Where an agent's beacons go.
+enum BeaconPorts {
+    /// `colro/R/beacon/<id>`, to every agent.
+    Global(Publisher<'static>),
+    Cells(CellPorts),
+}
+
+/// With beacon cells: the cells' subscribers and publishers, held as
+/// [`AgentBus::beacon_cells`] says, and what answers a peer that missed a
+/// beacon of ours.
+struct CellPorts {
+    listen: BTreeMap<Cell, Subscriber<()>>,
+    speak: BTreeMap<Cell, Publisher<'static>>,
+    recent: Recent,
+    _queryable: Queryable<()>,
+    /// Beacons asked for, and the replies that came (logged at the end).
+    fetched: u64,
+    answered: Arc<AtomicU64>,
+}
+
+/// Our last few beacons, encoded, by step: those a peer may still ask for
+/// (the one of the step under way and the next, and a margin).
+#[derive(Clone, Default)]
+struct Recent(Arc<Mutex<VecDeque<Encoded>>>);
+
+/// A beacon's step and bytes.
+type Encoded = (u64, Vec<u8>);
+
+impl Recent {
+    const KEEP: usize = 4;
+
+    fn push(&self, k: u64, bytes: Vec<u8>) {
+        let mut q = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        q.retain(|(s, _)| *s != k);
+        q.push_back((k, bytes));
+        while q.len() > Self::KEEP {
+            q.pop_front();
+        }
+    }
+
+    fn get(&self, k: u64) -> Option<Vec<u8>> {
+        let q = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        q.iter().find(|(s, _)| *s == k).map(|(_, b)| b.clone())
+    }
+}
+
+impl CellPorts {
+    /// Our publisher in `cell`, declared now if it is not yet.
+    fn speaker(
+        &mut self,
+        session: &Session,
+        run: &str,
+        id: usize,
+        cell: Cell,
+    ) -> Result<&Publisher<'static>, BusError> {
+        Ok(match self.speak.entry(cell) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => e.insert(publisher(session, cell_key(run, cell, &id.to_string()))?),
+        })
+    }
+}
+
+/// A cell's key: `colro/R/beacon/<x>/<y>`, then the publisher or `*`.
+fn cell_key(run: &str, [x, y]: Cell, last: &str) -> String {
+    key(run, &format!("beacon/{x}/{y}/{last}"))
+}
+
+/// Answer `beacon-of/<id>?k=<step>` from `recent`: the beacon of that step
+/// if we still hold it, else no reply (the asker's peer timeout decides).
+fn declare_beacon_queryable(
+    session: &Session,
+    run: &str,
+    id: usize,
+    recent: Recent,
+) -> Result<Queryable<()>, BusError> {
+    let at = key(run, &format!("beacon-of/{id}"));
+    let reply_key = at.clone();
+    session
+        .declare_queryable(at)
+        .callback(move |q| {
+            let k = q.parameters().get("k").and_then(|v| v.parse::<u64>().ok());
+            if let Some(bytes) = k.and_then(|k| recent.get(k)) {
+                // A reply that cannot be sent (the asker gone) changes
+                // nothing here.
+                let _ = q.reply(reply_key.clone(), bytes).wait();
+            }
+        })
+        .wait()
+        .map_err(zerr("zenoh queryable"))
+}
+
+/// Ask agent j for its beacon of step k; the reply (if any) comes into
+/// `tx` as a beacon published by the reply key's last segment, counted in
+/// `answered`.
+fn ask_beacon(
+    session: &Session,
+    run: &str,
+    (j, k): (usize, u64),
+    timeout: Duration,
+    tx: Sender<Event<Received>>,
+    answered: Arc<AtomicU64>,
+) -> Result<(), BusError> {
+    session
+        .get(format!("{}?k={k}", key(run, &format!("beacon-of/{j}"))))
+        .callback(move |reply| {
+            if let Ok(s) = reply.result() {
+                answered.fetch_add(1, Ordering::Relaxed);
+                let _ = tx.send(Event::Got(beacon_of(s)));
+            }
+        })
+        .timeout(timeout)
+        .wait()
+        .map_err(zerr("zenoh query"))
+}
+
+/// A beacon sample (pushed or a reply), its publisher from its key.
+fn beacon_of(s: &Sample) -> Received {
+    Received::Beacon {
+        publisher: agent_id(sender(s)),
+        msg: BeaconMsg::decode(&s.payload().to_bytes()),
+    }
+}
+
+/// A beacon subscriber on `k` into `tx`.
+fn beacon_subscriber(
+    session: &Session,
+    k: String,
+    tx: Sender<Event<Received>>,
+) -> Result<Subscriber<()>, BusError> {
+    session
+        .declare_subscriber(k)
+        .callback(move |s| {
+            let _ = tx.send(Event::Got(beacon_of(&s)));
+        })
+        .wait()
+        .map_err(zerr("zenoh subscriber"))
 }
 
 impl ZenohAgent {
@@ -465,22 +634,37 @@ impl ZenohAgent {
             from_target_sim: sender(s) == TARGET_SIM,
             msg: SenseMsg::decode(&s.payload().to_bytes()),
         })?;
-        subscribe(key(run, "beacon/*"), |s| Received::Beacon {
-            publisher: agent_id(sender(s)),
-            msg: BeaconMsg::decode(&s.payload().to_bytes()),
-        })?;
+        // With cells, the cells' subscribers come from `beacon_cells`.
+        let cells = BeaconGrid::of(settings).is_some();
+        if !cells {
+            subscribe(key(run, "beacon/*"), beacon_of)?;
+        }
         subscribe(key(run, &format!("share/{id}/*")), |s| Received::Share {
             publisher: agent_id(sender(s)),
             msg: ShareMsg::decode(&s.payload().to_bytes()),
         })?;
-        let beacon_pub = publisher(&session, key(run, &format!("beacon/{id}")))?;
+        // Declared before our ready, as the subscribers: known to every
+        // peer once the connect phase has matched our inbox subscriber.
+        let beacons = if cells {
+            let recent = Recent::default();
+            BeaconPorts::Cells(CellPorts {
+                listen: BTreeMap::new(),
+                speak: BTreeMap::new(),
+                _queryable: declare_beacon_queryable(&session, run, id, recent.clone())?,
+                recent,
+                fetched: 0,
+                answered: Arc::default(),
+            })
+        } else {
+            BeaconPorts::Global(publisher(&session, key(run, &format!("beacon/{id}")))?)
+        };
         let done_pub = publisher(&session, key(run, &format!("done/{id}")))?;
         let mut bus = ZenohAgent {
             run: run.to_string(),
             id,
             inbox,
             _subscribers: subscribers,
-            beacon_pub,
+            beacons,
             done_pub,
             shares: (0..settings.n()).map(|_| None).collect(),
             session,
@@ -500,13 +684,61 @@ impl AgentBus for ZenohAgent {
         put(&self.done_pub, msg)
     }
 
-    /// One key per sender, whatever the cell: every agent subscribes to
-    /// all of them (docs/protocol.md, "Neighbourhoods").
-    fn send_beacon(&mut self, _cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError> {
-        put(&self.beacon_pub, msg)
+    /// On the one beacon key, or into `cell`, kept first for a peer
+    /// that may ask for it.
+    fn send_beacon(&mut self, cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError> {
+        match (&mut self.beacons, cell) {
+            (BeaconPorts::Global(p), _) => put(p, msg),
+            (BeaconPorts::Cells(c), Some(cell)) => {
+                let bytes = msg.encode();
+                c.recent.push(msg.k, bytes.clone());
+                // Declared a step ahead by `beacon_cells`; here only after
+                // a jump (a restart, a catch-up).
+                c.speaker(&self.session, &self.run, self.id, cell)?
+                    .put(bytes)
+                    .wait()
+                    .map_err(zerr("zenoh put"))
+            }
+            (BeaconPorts::Cells(_), None) => Err(BusError::Ipc {
+                what: "beacon".into(),
+                detail: "a run with beacon cells sent a beacon without a cell".into(),
+            }),
+        }
     }
 
-    fn beacon_cells(&mut self, _listen: &[Cell], _speak: &[Cell]) -> Result<(), BusError> {
+    /// Declare the subscribers of `listen` and the publishers of `speak`
+    /// not yet declared, and undeclare the others.
+    fn beacon_cells(&mut self, listen: &[Cell], speak: &[Cell]) -> Result<(), BusError> {
+        let BeaconPorts::Cells(c) = &mut self.beacons else {
+            return Ok(());
+        };
+        c.listen.retain(|cell, _| listen.contains(cell));
+        for &cell in listen {
+            if let Entry::Vacant(e) = c.listen.entry(cell) {
+                let k = cell_key(&self.run, cell, "*");
+                e.insert(beacon_subscriber(&self.session, k, self.inbox.tx.clone())?);
+            }
+        }
+        c.speak.retain(|cell, _| speak.contains(cell));
+        for &cell in speak {
+            c.speaker(&self.session, &self.run, self.id, cell)?;
+        }
+        Ok(())
+    }
+
+    /// With cells, ask each of `peers` for its beacon of step k: its cell's
+    /// subscriber may have been declared too late for its publisher (see
+    /// the module docs). A reply comes as a beacon, within the peer
+    /// timeout the agent waits anyway.
+    fn fetch_beacons(&mut self, k: u64, peers: u64, timeout: Duration) -> Result<(), BusError> {
+        let BeaconPorts::Cells(c) = &mut self.beacons else {
+            return Ok(());
+        };
+        for j in (0..64).filter(|&j| peers >> j & 1 == 1) {
+            let (tx, answered) = (self.inbox.tx.clone(), c.answered.clone());
+            ask_beacon(&self.session, &self.run, (j, k), timeout, tx, answered)?;
+            c.fetched += 1;
+        }
         Ok(())
     }
 
@@ -560,6 +792,13 @@ impl AgentBus for ZenohAgent {
     /// connection at once), so closing first could lose our last done.
     fn finish(&mut self, timeout: Duration) -> Result<(), BusError> {
         self.inbox.until_unmatched(&self.done_pub, timeout)
+    }
+
+    fn beacons_fetched(&self) -> (u64, u64) {
+        match &self.beacons {
+            BeaconPorts::Cells(c) => (c.fetched, c.answered.load(Ordering::Relaxed)),
+            BeaconPorts::Global(_) => (0, 0),
+        }
     }
 }
 
@@ -640,6 +879,123 @@ impl SimBus for ZenohSim {
 mod tests {
     use super::*;
 
+    /// A free loopback TCP endpoint (the kernel's pick, released).
+    fn loopback() -> String {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+    }
+
+    /// Two peer sessions, `b` listening and `a` connected to it, and an
+    /// inbox of `a`'s that has seen a subscriber `b` declared after
+    /// whatever `declare` declares there: declarations cross one link in
+    /// order, so `a` then knows `b`'s (as the connect phase orders them).
+    fn pair(declare: impl FnOnce(&Session)) -> (Session, Session, Inbox<Received>) {
+        let at = loopback();
+        let b =
+            open_session(config("peer", std::slice::from_ref(&at), &[], None).unwrap()).unwrap();
+        let a = open_session(config("peer", &[], &[at], None).unwrap()).unwrap();
+        declare(&b);
+        let mut inbox = Inbox::new();
+        let p = publisher(&a, key("r-1", "share/2/0")).unwrap();
+        std::mem::forget(
+            b.declare_subscriber(key("r-1", "share/2/*"))
+                .callback(|_| {})
+                .wait()
+                .unwrap(),
+        );
+        assert!(
+            inbox
+                .until_matched(std::iter::once(&p), Duration::from_secs(20))
+                .unwrap()
+        );
+        (a, b, inbox)
+    }
+
+    /// The beacons that come within `timeout` (at least one, unless none
+    /// does), with their publishers. Other events (a matching status
+    /// changed) do not end the wait.
+    fn beacons_in(inbox: &mut Inbox<Received>, timeout: Duration) -> Vec<(Option<u32>, BeaconMsg)> {
+        let deadline = Instant::now() + timeout;
+        let mut got = Vec::new();
+        loop {
+            inbox.drain(&mut |r| {
+                if let Received::Beacon { publisher, msg } = r {
+                    got.push((publisher, msg.unwrap()));
+                }
+            });
+            let now = Instant::now();
+            if !got.is_empty() || now >= deadline {
+                return got;
+            }
+            inbox.wait(deadline - now);
+        }
+    }
+
+    /// The guarantee behind zenoh's cells: agent 2 holds its recent
+    /// beacons and answers `beacon-of/2?k=…` with the one of that step, as
+    /// published by 2 (the reply key's last segment); a step it does not
+    /// hold gets no reply.
+    #[test]
+    fn a_beacon_the_push_did_not_bring_is_had_by_asking() {
+        let recent = Recent::default();
+        let beacon = |k| BeaconMsg {
+            sender: 2,
+            k,
+            position: [1.5, -2.0],
+            ..BeaconMsg::default()
+        };
+        for k in 3..=8 {
+            recent.push(k, beacon(k).encode());
+        }
+        let mut held = None;
+        let (a, _b, mut inbox) = pair(|b| {
+            held = Some(declare_beacon_queryable(b, "r-1", 2, recent.clone()).unwrap());
+        });
+        let long = Duration::from_secs(10);
+        let n = Arc::new(AtomicU64::new(0));
+        ask_beacon(&a, "r-1", (2, 7), long, inbox.tx.clone(), n.clone()).unwrap();
+        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(7))]);
+        // Only the last Recent::KEEP = 4 steps (5 … 8) are held.
+        for k in [4, 9] {
+            let short = Duration::from_secs(2);
+            ask_beacon(&a, "r-1", (2, k), short, inbox.tx.clone(), n.clone()).unwrap();
+        }
+        ask_beacon(&a, "r-1", (2, 5), long, inbox.tx.clone(), n.clone()).unwrap();
+        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(5))]);
+        // ... and nothing for 4 or 9, whose queries end at 2 s.
+        let after = Duration::from_millis(2500);
+        assert_eq!(beacons_in(&mut inbox, after), vec![]);
+        assert_eq!(n.load(Ordering::Relaxed), 2, "replies counted");
+    }
+
+    /// A cell's key: a beacon agent 2 puts into cell (−1, 3) reaches a
+    /// subscriber of that cell as 2's, and not one of cell (1, 3).
+    #[test]
+    fn a_cell_key_carries_the_cell_and_the_publisher() {
+        assert_eq!(cell_key("r-1", [-1, 3], "2"), "colro/r-1/beacon/-1/3/2");
+        let (a, b, mut inbox) = pair(|_| {});
+        let here = beacon_subscriber(&a, cell_key("r-1", [-1, 3], "*"), inbox.tx.clone()).unwrap();
+        let there = beacon_subscriber(&a, cell_key("r-1", [1, 3], "*"), inbox.tx.clone()).unwrap();
+        let p = publisher(&b, cell_key("r-1", [-1, 3], "2")).unwrap();
+        let mut b_inbox: Inbox<Received> = Inbox::new();
+        assert!(
+            b_inbox
+                .until_matched(std::iter::once(&p), Duration::from_secs(20))
+                .unwrap()
+        );
+        let msg = BeaconMsg {
+            sender: 2,
+            k: 1,
+            ..BeaconMsg::default()
+        };
+        put(&p, &msg).unwrap();
+        let long = Duration::from_secs(10);
+        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), msg)]);
+        // Once: the other cell's subscriber did not get it too.
+        assert_eq!(beacons_in(&mut inbox, Duration::from_millis(500)), vec![]);
+        drop((here, there));
+    }
+
     #[test]
     fn a_key_names_its_publisher_by_its_last_segment() {
         // `colro/R/share/0/<j>`: agent j; anything else is no agent's.
@@ -672,10 +1028,12 @@ mod tests {
         assert!(open_session(c).is_err());
         let text = acl("r-1", 3);
         for j in 0..3 {
-            assert!(
-                text.contains(&format!("\"colro/r-1/share/*/{j}\"")),
-                "{text}"
-            );
+            for k in ["share/*", "beacon/*/*", "beacon-of"] {
+                assert!(
+                    text.contains(&format!("\"colro/r-1/{k}/{j}\"")),
+                    "{k}/{j}: {text}"
+                );
+            }
         }
         assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
     }

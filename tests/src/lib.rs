@@ -373,3 +373,22 @@ pub fn zenoh_sets(mode: &str, agents: usize) -> Vec<String> {
     let (sim, list) = zenoh_endpoints(agents);
     zenoh_sets_at(mode, &sim, &list)
 }
+
+/// Agent i's beacons asked for by query over zenoh's cells, and the
+/// replies that came, for each of the `n` agents of run `out` (from the
+/// line its log ends with; none: 0 and 0).
+pub fn beacons_asked(out: &Path, n: usize) -> Vec<(u64, u64)> {
+    (0..n)
+        .map(|i| {
+            let log = std::fs::read_to_string(out.join(format!("agent-{i}.log"))).unwrap();
+            let field = |line: &str, name: &str| -> u64 {
+                line.split_whitespace()
+                    .find_map(|w| w.strip_prefix(name))
+                    .map_or(0, |v| v.parse().unwrap())
+            };
+            log.lines()
+                .find(|l| l.contains("beacons asked for"))
+                .map_or((0, 0), |l| (field(l, "fetched="), field(l, "answered=")))
+        })
+        .collect()
+}

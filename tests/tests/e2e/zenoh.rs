@@ -151,10 +151,14 @@ fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
 }
 
 /// A beacon range over zenoh (docs/protocol.md, "Beacons: range and
-/// cells"): zenoh has no cells and delivers every beacon, and the agents
-/// ignore the unheard ones, so the traces are those of iceoryx2's cells.
-/// With r-beacon 100 m, UAVs 1 and 2 of single-3uav (172 m apart at the
-/// start) do not hear each other, UAV 0 (86 m from each) hears both.
+/// cells"): beacons travel on zenoh's cell keys, and a beacon the push
+/// does not bring is asked for, so the traces are those of iceoryx2's
+/// cells, in both zenoh modes. With r-beacon 100 m, UAVs 1 and 2 of
+/// single-3uav (172 m apart at the start) do not hear each other, UAV 0
+/// (86 m from each) hears both. A cell is 2·(100 + 2·35) = 340 m wide
+/// (v-max 35 m/s, dt 1 s), and the swarm flies about 1.1 km east in 40
+/// steps: each UAV changes cells (checked from the trace), so the agents
+/// declare and undeclare cell subscribers as they fly.
 #[cfg(feature = "zenoh")]
 #[test]
 fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
@@ -167,18 +171,44 @@ fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
         "uav.r-beacon=100",
     ];
     let ice = e2e::run_launch(LAUNCH, "zrange-ice", &range, false);
-    let sets = zenoh_sets("peer", 3);
-    let mut args = range.to_vec();
-    args.extend(set_args(&sets));
-    let z = e2e::run_launch(LAUNCH, "zrange-z", &args, false);
-    for name in traces() {
-        let a = fs::read(ice.join(&name)).unwrap();
-        assert!(a == fs::read(z.join(&name)).unwrap(), "{name} differs");
+    for mode in ["peer", "client"] {
+        let sets = zenoh_sets(mode, 3);
+        let mut args = range.to_vec();
+        args.extend(set_args(&sets));
+        let z = e2e::run_launch(LAUNCH, &format!("zrange-{mode}"), &args, false);
+        for name in traces() {
+            let a = fs::read(ice.join(&name)).unwrap();
+            assert!(
+                a == fs::read(z.join(&name)).unwrap(),
+                "{mode}: {name} differs"
+            );
+        }
+        // A beacon asked for is always there to give (nobody is lost):
+        // every query is answered.
+        for (i, (asked, answered)) in e2e::beacons_asked(&z, 3).into_iter().enumerate() {
+            assert_eq!(asked, answered, "{mode}, agent {i}");
+        }
     }
-    let first = |i: usize| e2e::jsonl(&z.join(format!("agent-{i}.jsonl")))[0].clone();
-    assert_eq!(first(1)["peers_unheard"], serde_json::json!([2]));
-    assert_eq!(first(2)["peers_unheard"], serde_json::json!([1]));
-    assert_eq!(first(0).get("peers_unheard"), None);
+    let recs = |i: usize| e2e::jsonl(&ice.join(format!("agent-{i}.jsonl")));
+    assert_eq!(recs(1)[0]["peers_unheard"], serde_json::json!([2]));
+    assert_eq!(recs(2)[0]["peers_unheard"], serde_json::json!([1]));
+    assert_eq!(recs(0)[0].get("peers_unheard"), None);
+    for i in 0..3 {
+        let r = recs(i);
+        let cell = |r: &serde_json::Value| {
+            let p = &r["position"];
+            (
+                (p[0].as_f64().unwrap() / 340.0).floor(),
+                (p[1].as_f64().unwrap() / 340.0).floor(),
+            )
+        };
+        let changes = r.windows(2).filter(|w| cell(&w[0]) != cell(&w[1]));
+        assert!(changes.count() >= 2, "agent {i} stayed in its cells");
+        assert!(
+            r.iter().all(|x| x["peers_lost"] == serde_json::json!([])),
+            "agent {i}"
+        );
+    }
 }
 
 /// A peer lost mid-run (SIGKILL) over zenoh, as over iceoryx2

@@ -194,6 +194,39 @@ fn three_agents_over_tls_give_the_iceoryx2_traces_in_peer_and_client_mode() {
     }
 }
 
+/// Beacon cells over TLS (the access control's cell keys, and its
+/// queries and replies for a beacon asked for): the iceoryx2 cells'
+/// traces, in both modes. The run of zenoh.rs's beacon-range test: UAVs 1
+/// and 2 do not hear each other, and every UAV changes cells.
+#[test]
+fn beacon_cells_over_tls_give_the_iceoryx2_traces() {
+    let dir = fresh_dir("ztlscells");
+    let (_, tls) = pki(&dir);
+    let mut range: Vec<String> = ["steps=40", "uav.r-comm=100", "uav.r-beacon=100"]
+        .map(String::from)
+        .to_vec();
+    range.extend(patient());
+    let ice = e2e::run_launch(LAUNCH, "ztlscells-ice", &set_args(&range), false);
+    for mode in ["peer", "client"] {
+        let (sim, agents) = zenoh_endpoints(3);
+        let mut sets = zenoh_sets_at(mode, &sim, &agents);
+        sets.extend(tls.iter().cloned());
+        sets.extend(range.iter().cloned());
+        let z = e2e::run_launch(
+            LAUNCH,
+            &format!("ztlscells-{mode}"),
+            &set_args(&sets),
+            false,
+        );
+        assert_same_traces(&ice, &z, mode);
+        // Every beacon asked for is given: the access control lets the
+        // queries and agent j's replies on `beacon-of/j` through.
+        for (i, (asked, answered)) in e2e::beacons_asked(&z, 3).into_iter().enumerate() {
+            assert_eq!(asked, answered, "{mode}, agent {i}");
+        }
+    }
+}
+
 /// What a rogue printed.
 fn report(child: std::process::Child) -> Value {
     let o = child.wait_with_output().unwrap();
