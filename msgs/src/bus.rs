@@ -64,8 +64,8 @@ pub trait AgentBus {
     fn send_beacon(&mut self, cell: Option<Cell>, msg: &BeaconMsg) -> Result<(), BusError>;
     /// With beacon cells: hold subscribers on the cells `listen` and
     /// publishers on the cells `speak`, opening what is missing and
-    /// closing the others. A transport without cells does nothing: zenoh
-    /// delivers every beacon, and the agent ignores those it does not hear.
+    /// closing the others (iceoryx2's cell services, zenoh's cell keys);
+    /// without cells, nothing.
     fn beacon_cells(&mut self, listen: &[Cell], speak: &[Cell]) -> Result<(), BusError>;
     /// Open peer j's inbox ahead of the first share to it, if not open yet
     /// (docs/protocol.md, "Neighbourhoods"); a no-op where the transport
