@@ -93,16 +93,23 @@ fn a_swarm_wider_than_its_radios_hears_its_group_only() {
 /// from its start, and restarted.
 #[test]
 fn a_restarted_agent_with_beacon_cells_hears_and_is_heard_again() {
-    let dir = e2e::fresh_dir("beacon-restart");
+    restarted_with_cells("beacon-restart", &[]);
+}
+
+/// The restart of [`a_restarted_agent_with_beacon_cells_hears_and_is_heard_again`]
+/// as run `name`, with `extra` arguments (zenoh.rs: over zenoh).
+pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
+    let dir = e2e::fresh_dir(name);
     let out = dir.join("run");
-    let id = e2e::run_id("beacon-restart");
-    let ranged = [
+    let id = e2e::run_id(name);
+    let mut ranged = vec![
         "--restart",
         "--set",
         "uav.r-comm=300",
         "--set",
         "uav.r-beacon=300",
     ];
+    ranged.extend_from_slice(extra);
     let mut run = e2e::start_with(&out, &id, &ranged, &e2e::FAST);
     e2e::wait_records(&out, 1, 60);
     e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");

@@ -211,6 +211,17 @@ fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
     }
 }
 
+/// A restarted agent with beacon cells over zenoh (peer mode): as over
+/// iceoryx2 (beacons.rs), it hears and is heard again from its third step
+/// back on; its new session's cell subscribers and queryable are what its
+/// peers must learn, and a beacon the push misses meanwhile is asked for.
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_restarted_agent_with_beacon_cells_over_zenoh_hears_and_is_heard_again() {
+    let sets = zenoh_sets("peer", 3);
+    super::beacons::restarted_with_cells("zbeacon-restart", &set_args(&sets));
+}
+
 /// A peer lost mid-run (SIGKILL) over zenoh, as over iceoryx2
 /// (docs/reliability.md): the others time it out, finish every step, and
 /// the run reports it lost (exit 3).
