@@ -230,24 +230,8 @@ fn run(args: Args) -> Result<ExitCode> {
             ports.send_beacon(&agent, k)?;
             beacon_sent = Some(k);
         }
-        let heard = sense_msg.0.heard;
-        // The live peers we hear whose beacon of k is not here yet.
-        let owed = |m: &Mailbox| {
-            (0..n)
-                .filter(|&j| j != id && heard >> j & 1 == 1 && lost >> j & 1 == 0)
-                .filter(|&j| !m.has_beacon(k, j))
-                .fold(0u64, |bits, j| bits | 1 << j)
-        };
-        let want = |m: &Mailbox| owed(m) == 0;
-        // Those the push has not brought by now are asked for, once, where
-        // the transport may have dropped them (zenoh's cells:
-        // `AgentBus::fetch_beacons`); then we wait for all of them.
-        if !ports.wait_for(Duration::ZERO, Beacons::Now, &want)? {
-            ports
-                .bus
-                .fetch_beacons(k, owed(&ports.mail), peer_timeout)?;
-            ports.wait_for(peer_timeout, Beacons::Now, &want)?;
-        }
+        // Every live peer we hear.
+        ports.wait_beacons(k, sense_msg.0.heard & others & !lost, peer_timeout)?;
         let beacons = ports.mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
         if links.lost & !lost != 0 {
@@ -388,6 +372,25 @@ impl Ports {
         }
     }
 
+    /// Wait (up to `timeout`) for the beacon of step k of every peer in
+    /// `expect` (bit j). Those the push has not brought by the first look
+    /// are asked for, once, where the transport may have dropped them
+    /// (zenoh's cells: `AgentBus::fetch_beacons`); a peer whose beacon
+    /// still does not come is the step logic's to call lost.
+    fn wait_beacons(&mut self, k: u64, expect: u64, timeout: Duration) -> Result<()> {
+        let owed = |m: &Mailbox| {
+            (0..64)
+                .filter(|&j| expect >> j & 1 == 1 && !m.has_beacon(k, j))
+                .fold(0u64, |bits, j| bits | 1 << j)
+        };
+        let want = |m: &Mailbox| owed(m) == 0;
+        if !self.wait_for(Duration::ZERO, Beacons::Now, &want)? {
+            self.bus.fetch_beacons(k, owed(&self.mail), timeout)?;
+            self.wait_for(timeout, Beacons::Now, &want)?;
+        }
+        Ok(())
+    }
+
     /// Publish our beacon of step k. It wakes nobody: it is published
     /// before our done(k − 1), so it is in every peer's queue before
     /// target-sim's measurements of step k wake them.
@@ -426,4 +429,134 @@ fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
     let settings = colro_core::config::parse(&file, &text, &[])?;
     msgs::bus::check_built(&file, &settings)?;
     Ok(settings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use colro_core::step::cells::Cell;
+    use msgs::bus::Received;
+    use msgs::{BusError, ShareMsg};
+    use std::collections::VecDeque;
+    use std::sync::{Arc, Mutex};
+
+    /// A transport whose pushes are `queued` and which has the beacons of
+    /// `on_ask` to give when asked; it records what it was asked for.
+    #[derive(Default)]
+    struct Fake {
+        queued: VecDeque<Received>,
+        on_ask: Vec<BeaconMsg>,
+        /// (k, peers) of each `fetch_beacons`, kept by the test too.
+        asked: Arc<Mutex<Vec<(u64, u64)>>>,
+    }
+
+    fn beacon(sender: u32, k: u64) -> BeaconMsg {
+        BeaconMsg {
+            sender,
+            k,
+            ..BeaconMsg::default()
+        }
+    }
+
+    fn pushed(b: BeaconMsg) -> Received {
+        Received::Beacon {
+            publisher: Some(b.sender),
+            msg: Ok(b),
+        }
+    }
+
+    impl AgentBus for Fake {
+        fn send_done(&mut self, _: &DoneMsg) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn send_beacon(&mut self, _: Option<Cell>, _: &BeaconMsg) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn beacon_cells(&mut self, _: &[Cell], _: &[Cell]) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn open_inbox(&mut self, _: usize) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn open_wake(&mut self, _: usize) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn send_share(&mut self, _: usize, _: &ShareMsg) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn connect(&mut self, _: u64, _: Duration) -> Result<bool, BusError> {
+            Ok(true)
+        }
+        fn drain(&mut self, _: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
+            self.queued.drain(..).for_each(sink);
+            Ok(())
+        }
+        /// Nothing more comes by waiting: a short sleep, not a spin.
+        fn wait(&mut self, timeout: Duration) -> Result<bool, BusError> {
+            std::thread::sleep(timeout.min(Duration::from_millis(5)));
+            Ok(false)
+        }
+        fn fetch_beacons(&mut self, k: u64, peers: u64, _: Duration) -> Result<(), BusError> {
+            self.asked.lock().unwrap().push((k, peers));
+            for b in &self.on_ask {
+                if b.k == k && peers >> b.sender & 1 == 1 {
+                    self.queued.push_back(pushed(*b));
+                }
+            }
+            Ok(())
+        }
+    }
+
+    fn ports(fake: Fake) -> Ports {
+        let mut mail = Mailbox::new(0, 4, 1);
+        mail.advance_to(7);
+        Ports {
+            bus: Box::new(fake),
+            mail,
+            grid: None,
+        }
+    }
+
+    /// Agent 0 of 4 at step 7 hears 1, 2 and 3. 1's beacon was pushed;
+    /// 2's and 3's were not: it asks for exactly those two, once, and has
+    /// all three beacons after (3's from the asking, 2's from neither: 2
+    /// is left for the step logic to call lost).
+    #[test]
+    fn the_beacons_the_push_did_not_bring_are_asked_for_once() {
+        let fake = Fake {
+            queued: [pushed(beacon(1, 7))].into(),
+            on_ask: vec![beacon(3, 7), beacon(3, 8)],
+            ..Fake::default()
+        };
+        let asked = fake.asked.clone();
+        let mut p = ports(fake);
+        p.wait_beacons(7, 0b1110, Duration::from_millis(30))
+            .unwrap();
+        assert!(p.mail.has_beacon(7, 1) && p.mail.has_beacon(7, 3));
+        assert!(!p.mail.has_beacon(7, 2) && !p.mail.has_beacon(8, 3));
+        assert_eq!(*asked.lock().unwrap(), vec![(7, 0b1100)]);
+    }
+
+    /// Every beacon expected already pushed (the usual case), or none
+    /// expected: nothing is asked for. A peer not expected (lost, or
+    /// unheard) is not asked for even when its beacon is missing.
+    #[test]
+    fn nothing_is_asked_for_when_the_push_brought_every_beacon() {
+        for (queued, expect) in [
+            (vec![pushed(beacon(1, 7)), pushed(beacon(3, 7))], 0b1010),
+            (vec![], 0),
+        ] {
+            let fake = Fake {
+                queued: queued.into(),
+                on_ask: vec![beacon(2, 7)],
+                ..Fake::default()
+            };
+            let asked = fake.asked.clone();
+            let mut p = ports(fake);
+            p.wait_beacons(7, expect, Duration::from_millis(30))
+                .unwrap();
+            assert!(asked.lock().unwrap().is_empty(), "{expect:b}");
+            assert!(!p.mail.has_beacon(7, 2));
+        }
+    }
 }

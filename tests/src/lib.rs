@@ -392,3 +392,19 @@ pub fn beacons_asked(out: &Path, n: usize) -> Vec<(u64, u64)> {
         })
         .collect()
 }
+
+/// How often a trace's UAV changed beacon cells of side `side` (m) from
+/// one record to the next (`colro_core::step::cells`: `floor(x / side)`,
+/// `floor(y / side)`), from the positions it recorded.
+pub fn cell_changes(recs: &[Value], side: f64) -> usize {
+    let cell = |r: &Value| {
+        let p = &r["position"];
+        (
+            (p[0].as_f64().unwrap() / side).floor(),
+            (p[1].as_f64().unwrap() / side).floor(),
+        )
+    };
+    recs.windows(2)
+        .filter(|w| cell(&w[0]) != cell(&w[1]))
+        .count()
+}

@@ -41,15 +41,10 @@ fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
     for i in 0..3 {
         let recs = e2e::jsonl(&cells.join(format!("agent-{i}.jsonl")));
         assert_eq!(recs.len(), 60);
-        let cell = |r: &serde_json::Value| {
-            let p = &r["position"];
-            (
-                (p[0].as_f64().unwrap() / 740.0).floor(),
-                (p[1].as_f64().unwrap() / 740.0).floor(),
-            )
-        };
-        let changes = recs.windows(2).filter(|w| cell(&w[0]) != cell(&w[1]));
-        assert!(changes.count() >= 2, "agent {i} stayed in its cells");
+        assert!(
+            e2e::cell_changes(&recs, 740.0) >= 2,
+            "agent {i} stayed in its cells"
+        );
         assert!(
             recs.iter()
                 .all(|r| r["peers_lost"] == serde_json::json!([]))

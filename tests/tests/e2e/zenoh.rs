@@ -195,15 +195,10 @@ fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
     assert_eq!(recs(0)[0].get("peers_unheard"), None);
     for i in 0..3 {
         let r = recs(i);
-        let cell = |r: &serde_json::Value| {
-            let p = &r["position"];
-            (
-                (p[0].as_f64().unwrap() / 340.0).floor(),
-                (p[1].as_f64().unwrap() / 340.0).floor(),
-            )
-        };
-        let changes = r.windows(2).filter(|w| cell(&w[0]) != cell(&w[1]));
-        assert!(changes.count() >= 2, "agent {i} stayed in its cells");
+        assert!(
+            e2e::cell_changes(&r, 340.0) >= 2,
+            "agent {i} stayed in its cells"
+        );
         assert!(
             r.iter().all(|x| x["peers_lost"] == serde_json::json!([])),
             "agent {i}"
