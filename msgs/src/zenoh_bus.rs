@@ -18,7 +18,7 @@
 //! iceoryx2 node's name. Without `[zenoh.tls]` a host that reaches an
 //! endpoint can publish on any key. With it, every link is QUIC (TLS 1.3)
 //! with a certificate on both sides, chained to the run's CA, and every process
-//! runs zenoh's access control (`acl` below): a put is accepted only from the
+//! runs zenoh's access control (`access::acl`): a put is accepted only from the
 //! neighbour whose certificate's common name is the key's publisher
 //! (`agent-<j>` for `.../<j>`, `target-sim`), so that the key's last
 //! segment is authenticated as the iceoryx2 node's name is. Payloads
@@ -45,19 +45,27 @@
 use core::time::Duration;
 use std::collections::btree_map::Entry;
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
-use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use colro_core::config::Settings;
 use colro_core::step::cells::{BeaconGrid, Cell};
-use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, ZenohMode, ZenohSettings, agent_name};
+use colro_core::transport::{TARGET_SIM_NAME, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
-use zenoh::query::Queryable;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
+
+mod access;
+mod cells;
+
+use access::{Identity, config};
+use cells::{
+    BeaconPorts, CellPorts, Recent, ask_beacon, beacon_of, beacon_subscriber, cell_key,
+    declare_beacon_queryable,
+};
 
 use crate::bus::{AgentBus, DoneIn, Received, SimBus};
 use crate::wire::Wire;
@@ -79,211 +87,6 @@ enum Event<M> {
     Got(M),
     /// A publisher's matching status changed: re-check.
     Matching,
-}
-
-/// Who a session is, for TLS and access control: the process's name
-/// (its certificate's common name), the run and its swarm size.
-struct Identity<'a> {
-    tls: &'a TlsSettings,
-    name: String,
-    run: &'a str,
-    n: usize,
-    /// A client-mode agent: its one neighbour is target-sim, the router.
-    behind_router: bool,
-}
-
-/// The session configuration of one process: its mode, where it listens
-/// and what it connects to, all from the launch file; no multicast or
-/// gossip scouting, so a session meets only the endpoints named. With
-/// `id`, TLS links only and the run's access control.
-fn config(
-    mode: &str,
-    listen: &[String],
-    connect: &[String],
-    id: Option<&Identity>,
-) -> Result<zenoh::Config, BusError> {
-    let list = |v: &[String]| {
-        let quoted: Vec<String> = v.iter().map(|s| format!("\"{s}\"")).collect();
-        format!("[{}]", quoted.join(","))
-    };
-    let mut c = zenoh::Config::default();
-    let mut set = |key: &str, value: String| {
-        c.insert_json5(key, &value)
-            .map_err(zerr(format!("zenoh config {key}")))
-    };
-    set("mode", format!("\"{mode}\""))?;
-    set("listen/endpoints", list(listen))?;
-    set("connect/endpoints", list(connect))?;
-    set("scouting/multicast/enabled", "false".into())?;
-    set("scouting/gossip/enabled", "false".into())?;
-    // Agents start together, so a peer's listener may come up just after
-    // our first try: retry soon (the default waits 1 s, then longer).
-    set(
-        "connect/retry",
-        "{period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2}".into(),
-    )?;
-    if let Some(id) = id {
-        let (cert, key) = id.tls.identity(&id.name);
-        let ca = readable("CA certificate (ca)", &id.tls.ca)?;
-        let cert = readable("certificate", &cert)?;
-        let key = readable("private key (key)", &key)?;
-        // No tcp link at all: a session that cannot speak TLS speaks not.
-        // QUIC (TLS 1.3 in QUIC), not zenoh 1.10.2's tls/ link, which
-        // reads and writes one rustls connection from two threads at once
-        // and so drops links and their messages (docs/protocol.md).
-        set("transport/link/protocols", "[\"quic\"]".into())?;
-        // One identity for both directions, so that whichever side of a
-        // pair connected, each learns the other's common name. The name
-        // is not checked against the endpoint's address
-        // (verify_name_on_connect): the CA vouches for the certificate,
-        // and the access control for the name in it.
-        set(
-            "transport/link/tls",
-            format!(
-                "{{root_ca_certificate: {ca}, listen_certificate: {cert}, listen_private_key: {key}, \
-                 connect_certificate: {cert}, connect_private_key: {key}, \
-                 enable_mtls: true, verify_name_on_connect: false}}",
-                ca = json_str(&ca),
-                cert = json_str(&cert),
-                key = json_str(&key),
-            ),
-        )?;
-        let rules = if id.behind_router {
-            router_acl(id.run)
-        } else {
-            acl(id.run, id.n)
-        };
-        set("access_control", rules)?;
-    }
-    Ok(c)
-}
-
-/// `path` made absolute (zenoh reads it later, on its own threads) after
-/// checking that it can be read, so that a wrong path is named here.
-fn readable(what: &str, path: &str) -> Result<String, BusError> {
-    let fail = |e: std::io::Error| BusError::TlsFile {
-        what: what.into(),
-        path: path.into(),
-        detail: e.to_string(),
-    };
-    std::fs::File::open(path).map_err(fail)?;
-    let abs = std::path::absolute(path).map_err(fail)?;
-    abs.into_os_string()
-        .into_string()
-        .map_err(|_| BusError::TlsFile {
-            what: what.into(),
-            path: path.into(),
-            detail: "not UTF-8".into(),
-        })
-}
-
-/// A JSON5 string literal.
-fn json_str(s: &str) -> String {
-    let mut out = String::from("\"");
-    for ch in s.chars() {
-        match ch {
-            '"' | '\\' => {
-                out.push('\\');
-                out.push(ch);
-            }
-            c if c.is_control() => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    out.push('"');
-    out
-}
-
-/// The access control of a client-mode agent: everything reaches it
-/// through the router, so the router's name is all it can check (and the
-/// router checked each publisher's). It still refuses anything from a
-/// neighbour that is not target-sim — say, a host with a publicly
-/// certified key at the router's address, which zenoh's connecting side
-/// would trust (it adds the web's roots to the run's CA).
-fn router_acl(run: &str) -> String {
-    format!(
-        "{{enabled: true, default_permission: \"deny\", \
-         rules: [{{id: \"router\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \"declare_queryable\"], \
-         flows: [\"ingress\", \"egress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}], \
-         subjects: [{{id: \"{TARGET_SIM_NAME}\", cert_common_names: [\"{TARGET_SIM_NAME}\"]}}], \
-         policies: [{{rules: [\"router\"], subjects: [\"{TARGET_SIM_NAME}\"]}}]}}"
-    )
-}
-
-/// The access control of run `run` with agents 0..n, the same in every
-/// process: default deny, and subjects by certificate common name only.
-/// Each process checks what its direct neighbours send it (ingress) and
-/// what it sends them (egress):
-///
-/// * ingress put on `colro/<run>/beacon/<j>`, `beacon/*/*/<j>` (a cell),
-///   `share/*/<j>`, `done/<j>` only from `agent-<j>`; on
-///   `sense/*/target-sim` only from `target-sim`; ingress reply on
-///   `beacon-of/<j>` (a beacon asked for) only from `agent-<j>`;
-/// * ingress subscriber and queryable declarations, and egress puts,
-///   queries, replies and declarations, on `colro/<run>/**` from and to
-///   the swarm's names only (without them nothing flows: a publisher sends
-///   only to neighbours whose subscriptions it accepted); ingress queries
-///   on `colro/<run>/beacon-of/*` from the swarm's names.
-///
-/// Anything else — another run's keys, deletes, other queries, liveliness — is
-/// denied, and a neighbour whose name is none of these (no certificate
-/// gets this far without one from the run's CA) matches no subject.
-fn acl(run: &str, n: usize) -> String {
-    let names: Vec<String> = std::iter::once(TARGET_SIM_NAME.to_string())
-        .chain((0..n).map(agent_name))
-        .collect();
-    let q = |s: &str| format!("\"{s}\"");
-    let mut rules = vec![
-        format!(
-            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \
-             \"declare_queryable\"], flows: [\"egress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
-        ),
-        format!(
-            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\", \"declare_queryable\"], \
-             flows: [\"ingress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
-        ),
-        format!(
-            "{{id: \"swarm_asks\", messages: [\"query\"], flows: [\"ingress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/beacon-of/*\"]}}"
-        ),
-        format!(
-            "{{id: \"pub_target_sim\", messages: [\"put\"], flows: [\"ingress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/sense/*/{TARGET_SIM_NAME}\"]}}"
-        ),
-    ];
-    let mut policies = vec![
-        format!(
-            "{{rules: [\"swarm_out\", \"swarm_subs\", \"swarm_asks\"], subjects: [{}]}}",
-            names.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ")
-        ),
-        format!("{{rules: [\"pub_target_sim\"], subjects: [\"{TARGET_SIM_NAME}\"]}}"),
-    ];
-    for j in 0..n {
-        rules.push(format!(
-            "{{id: \"pub_agent_{j}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", \
-             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/beacon/*/*/{j}\", \
-             \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
-        ));
-        rules.push(format!(
-            "{{id: \"reply_agent_{j}\", messages: [\"reply\"], flows: [\"ingress\"], permission: \"allow\", \
-             key_exprs: [\"colro/{run}/beacon-of/{j}\"]}}"
-        ));
-        policies.push(format!(
-            "{{rules: [\"pub_agent_{j}\", \"reply_agent_{j}\"], subjects: [\"{}\"]}}",
-            agent_name(j)
-        ));
-    }
-    let subjects: Vec<String> = names
-        .iter()
-        .map(|s| format!("{{id: {}, cert_common_names: [{}]}}", q(s), q(s)))
-        .collect();
-    format!(
-        "{{enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}]}}",
-        rules.join(", "),
-        subjects.join(", "),
-        policies.join(", ")
-    )
 }
 
 fn open_session(c: zenoh::Config) -> Result<Session, BusError> {
@@ -450,144 +253,6 @@ fn zenoh_settings(settings: &Settings) -> &ZenohSettings {
         .zenoh
         .as_ref()
         .expect("validated: zenoh settings with transport = zenoh")
-}
-
-/// Where an agent's beacons go.
-enum BeaconPorts {
-    /// `colro/R/beacon/<id>`, to every agent.
-    Global(Publisher<'static>),
-    Cells(CellPorts),
-}
-
-/// With beacon cells: the cells' subscribers and publishers, held as
-/// [`AgentBus::beacon_cells`] says, and what answers a peer that missed a
-/// beacon of ours.
-struct CellPorts {
-    listen: BTreeMap<Cell, Subscriber<()>>,
-    speak: BTreeMap<Cell, Publisher<'static>>,
-    recent: Recent,
-    _queryable: Queryable<()>,
-    /// Beacons asked for, and the replies that came (logged at the end).
-    fetched: u64,
-    answered: Arc<AtomicU64>,
-}
-
-/// Our last few beacons, encoded, by step: those a peer may still ask for
-/// (the one of the step under way and the next, and a margin).
-#[derive(Clone, Default)]
-struct Recent(Arc<Mutex<VecDeque<Encoded>>>);
-
-/// A beacon's step and bytes.
-type Encoded = (u64, Vec<u8>);
-
-impl Recent {
-    const KEEP: usize = 4;
-
-    fn push(&self, k: u64, bytes: Vec<u8>) {
-        let mut q = self.0.lock().unwrap_or_else(|e| e.into_inner());
-        q.retain(|(s, _)| *s != k);
-        q.push_back((k, bytes));
-        while q.len() > Self::KEEP {
-            q.pop_front();
-        }
-    }
-
-    fn get(&self, k: u64) -> Option<Vec<u8>> {
-        let q = self.0.lock().unwrap_or_else(|e| e.into_inner());
-        q.iter().find(|(s, _)| *s == k).map(|(_, b)| b.clone())
-    }
-}
-
-impl CellPorts {
-    /// Our publisher in `cell`, declared now if it is not yet.
-    fn speaker(
-        &mut self,
-        session: &Session,
-        run: &str,
-        id: usize,
-        cell: Cell,
-    ) -> Result<&Publisher<'static>, BusError> {
-        Ok(match self.speak.entry(cell) {
-            Entry::Occupied(e) => e.into_mut(),
-            Entry::Vacant(e) => e.insert(publisher(session, cell_key(run, cell, &id.to_string()))?),
-        })
-    }
-}
-
-/// A cell's key: `colro/R/beacon/<x>/<y>`, then the publisher or `*`.
-fn cell_key(run: &str, [x, y]: Cell, last: &str) -> String {
-    key(run, &format!("beacon/{x}/{y}/{last}"))
-}
-
-/// Answer `beacon-of/<id>?k=<step>` from `recent`: the beacon of that step
-/// if we still hold it, else no reply (the asker's peer timeout decides).
-fn declare_beacon_queryable(
-    session: &Session,
-    run: &str,
-    id: usize,
-    recent: Recent,
-) -> Result<Queryable<()>, BusError> {
-    let at = key(run, &format!("beacon-of/{id}"));
-    let reply_key = at.clone();
-    session
-        .declare_queryable(at)
-        .callback(move |q| {
-            let k = q.parameters().get("k").and_then(|v| v.parse::<u64>().ok());
-            if let Some(bytes) = k.and_then(|k| recent.get(k)) {
-                // A reply that cannot be sent (the asker gone) changes
-                // nothing here.
-                let _ = q.reply(reply_key.clone(), bytes).wait();
-            }
-        })
-        .wait()
-        .map_err(zerr("zenoh queryable"))
-}
-
-/// Ask agent j for its beacon of step k; the reply (if any) comes into
-/// `tx` as a beacon published by the reply key's last segment, counted in
-/// `answered`.
-fn ask_beacon(
-    session: &Session,
-    run: &str,
-    (j, k): (usize, u64),
-    timeout: Duration,
-    tx: Sender<Event<Received>>,
-    answered: Arc<AtomicU64>,
-) -> Result<(), BusError> {
-    session
-        .get(format!("{}?k={k}", key(run, &format!("beacon-of/{j}"))))
-        .callback(move |reply| {
-            if let Ok(s) = reply.result() {
-                answered.fetch_add(1, Ordering::Relaxed);
-                let _ = tx.send(Event::Got(beacon_of(s)));
-            }
-        })
-        .timeout(timeout)
-        .wait()
-        .map_err(zerr("zenoh query"))
-}
-
-/// A beacon sample (pushed or a reply), its publisher from its key.
-fn beacon_of(s: &Sample) -> Received {
-    Received::Beacon {
-        publisher: agent_id(sender(s)),
-        msg: BeaconMsg::decode(&s.payload().to_bytes()),
-    }
-}
-
-/// A beacon subscriber on `k` into `tx`.
-fn beacon_subscriber(
-    session: &Session,
-    k: String,
-    tx: Sender<Event<Received>>,
-) -> Result<Subscriber<()>, BusError> {
-    session
-        .declare_subscriber(k)
-        .callback(move |s| {
-            let _ = tx.send(Event::Got(beacon_of(&s)));
-        })
-        .wait()
-        .map_err(zerr("zenoh subscriber"))
 }
 
 impl ZenohAgent {
@@ -879,123 +544,6 @@ impl SimBus for ZenohSim {
 mod tests {
     use super::*;
 
-    /// A free loopback TCP endpoint (the kernel's pick, released).
-    fn loopback() -> String {
-        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
-    }
-
-    /// Two peer sessions, `b` listening and `a` connected to it, and an
-    /// inbox of `a`'s that has seen a subscriber `b` declared after
-    /// whatever `declare` declares there: declarations cross one link in
-    /// order, so `a` then knows `b`'s (as the connect phase orders them).
-    fn pair(declare: impl FnOnce(&Session)) -> (Session, Session, Inbox<Received>) {
-        let at = loopback();
-        let b =
-            open_session(config("peer", std::slice::from_ref(&at), &[], None).unwrap()).unwrap();
-        let a = open_session(config("peer", &[], &[at], None).unwrap()).unwrap();
-        declare(&b);
-        let mut inbox = Inbox::new();
-        let p = publisher(&a, key("r-1", "share/2/0")).unwrap();
-        std::mem::forget(
-            b.declare_subscriber(key("r-1", "share/2/*"))
-                .callback(|_| {})
-                .wait()
-                .unwrap(),
-        );
-        assert!(
-            inbox
-                .until_matched(std::iter::once(&p), Duration::from_secs(20))
-                .unwrap()
-        );
-        (a, b, inbox)
-    }
-
-    /// The beacons that come within `timeout` (at least one, unless none
-    /// does), with their publishers. Other events (a matching status
-    /// changed) do not end the wait.
-    fn beacons_in(inbox: &mut Inbox<Received>, timeout: Duration) -> Vec<(Option<u32>, BeaconMsg)> {
-        let deadline = Instant::now() + timeout;
-        let mut got = Vec::new();
-        loop {
-            inbox.drain(&mut |r| {
-                if let Received::Beacon { publisher, msg } = r {
-                    got.push((publisher, msg.unwrap()));
-                }
-            });
-            let now = Instant::now();
-            if !got.is_empty() || now >= deadline {
-                return got;
-            }
-            inbox.wait(deadline - now);
-        }
-    }
-
-    /// The guarantee behind zenoh's cells: agent 2 holds its recent
-    /// beacons and answers `beacon-of/2?k=…` with the one of that step, as
-    /// published by 2 (the reply key's last segment); a step it does not
-    /// hold gets no reply.
-    #[test]
-    fn a_beacon_the_push_did_not_bring_is_had_by_asking() {
-        let recent = Recent::default();
-        let beacon = |k| BeaconMsg {
-            sender: 2,
-            k,
-            position: [1.5, -2.0],
-            ..BeaconMsg::default()
-        };
-        for k in 3..=8 {
-            recent.push(k, beacon(k).encode());
-        }
-        let mut held = None;
-        let (a, _b, mut inbox) = pair(|b| {
-            held = Some(declare_beacon_queryable(b, "r-1", 2, recent.clone()).unwrap());
-        });
-        let long = Duration::from_secs(10);
-        let n = Arc::new(AtomicU64::new(0));
-        ask_beacon(&a, "r-1", (2, 7), long, inbox.tx.clone(), n.clone()).unwrap();
-        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(7))]);
-        // Only the last Recent::KEEP = 4 steps (5 … 8) are held.
-        for k in [4, 9] {
-            let short = Duration::from_secs(2);
-            ask_beacon(&a, "r-1", (2, k), short, inbox.tx.clone(), n.clone()).unwrap();
-        }
-        ask_beacon(&a, "r-1", (2, 5), long, inbox.tx.clone(), n.clone()).unwrap();
-        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(5))]);
-        // ... and nothing for 4 or 9, whose queries end at 2 s.
-        let after = Duration::from_millis(2500);
-        assert_eq!(beacons_in(&mut inbox, after), vec![]);
-        assert_eq!(n.load(Ordering::Relaxed), 2, "replies counted");
-    }
-
-    /// A cell's key: a beacon agent 2 puts into cell (−1, 3) reaches a
-    /// subscriber of that cell as 2's, and not one of cell (1, 3).
-    #[test]
-    fn a_cell_key_carries_the_cell_and_the_publisher() {
-        assert_eq!(cell_key("r-1", [-1, 3], "2"), "colro/r-1/beacon/-1/3/2");
-        let (a, b, mut inbox) = pair(|_| {});
-        let here = beacon_subscriber(&a, cell_key("r-1", [-1, 3], "*"), inbox.tx.clone()).unwrap();
-        let there = beacon_subscriber(&a, cell_key("r-1", [1, 3], "*"), inbox.tx.clone()).unwrap();
-        let p = publisher(&b, cell_key("r-1", [-1, 3], "2")).unwrap();
-        let mut b_inbox: Inbox<Received> = Inbox::new();
-        assert!(
-            b_inbox
-                .until_matched(std::iter::once(&p), Duration::from_secs(20))
-                .unwrap()
-        );
-        let msg = BeaconMsg {
-            sender: 2,
-            k: 1,
-            ..BeaconMsg::default()
-        };
-        put(&p, &msg).unwrap();
-        let long = Duration::from_secs(10);
-        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), msg)]);
-        // Once: the other cell's subscriber did not get it too.
-        assert_eq!(beacons_in(&mut inbox, Duration::from_millis(500)), vec![]);
-        drop((here, there));
-    }
-
     #[test]
     fn a_key_names_its_publisher_by_its_last_segment() {
         // `colro/R/share/0/<j>`: agent j; anything else is no agent's.
@@ -1005,36 +553,5 @@ mod tests {
             assert_eq!(agent_id(no), None, "{no}");
         }
         assert_eq!(key("r1", "share/0/2"), "colro/r1/share/0/2");
-    }
-
-    /// zenoh itself accepts the access control we build: the config's
-    /// fields, and at open every list present, the ids unique, every
-    /// policy's rules and subjects defined. A path with a quote stays one
-    /// string.
-    #[test]
-    fn the_access_control_is_one_zenoh_accepts() {
-        for rules in [acl("r-1", 3), router_acl("r-1")] {
-            let mut c = config("peer", &[], &[], None).unwrap();
-            c.insert_json5("access_control", &rules).unwrap();
-            drop(open_session(c).unwrap());
-        }
-        // ... and checks it: a policy naming a subject that is not there
-        // makes the open fail.
-        let broken =
-            acl("r-1", 3).replacen("subjects: [\"agent-0\"]", "subjects: [\"agent-9\"]", 1);
-        assert_ne!(broken, acl("r-1", 3));
-        let mut c = config("peer", &[], &[], None).unwrap();
-        c.insert_json5("access_control", &broken).unwrap();
-        assert!(open_session(c).is_err());
-        let text = acl("r-1", 3);
-        for j in 0..3 {
-            for k in ["share/*", "beacon/*/*", "beacon-of"] {
-                assert!(
-                    text.contains(&format!("\"colro/r-1/{k}/{j}\"")),
-                    "{k}/{j}: {text}"
-                );
-            }
-        }
-        assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
     }
 }

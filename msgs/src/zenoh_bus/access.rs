@@ -1,0 +1,249 @@
+//! A zenoh session's configuration, and with `[zenoh.tls]` its access
+//! control (docs/protocol.md, "TLS and access control").
+
+use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, agent_name};
+
+use super::zerr;
+use crate::BusError;
+
+/// Who a session is, for TLS and access control: the process's name
+/// (its certificate's common name), the run and its swarm size.
+pub(super) struct Identity<'a> {
+    pub(super) tls: &'a TlsSettings,
+    pub(super) name: String,
+    pub(super) run: &'a str,
+    pub(super) n: usize,
+    /// A client-mode agent: its one neighbour is target-sim, the router.
+    pub(super) behind_router: bool,
+}
+
+/// The session configuration of one process: its mode, where it listens
+/// and what it connects to, all from the launch file; no multicast or
+/// gossip scouting, so a session meets only the endpoints named. With
+/// `id`, TLS links only and the run's access control.
+pub(super) fn config(
+    mode: &str,
+    listen: &[String],
+    connect: &[String],
+    id: Option<&Identity>,
+) -> Result<zenoh::Config, BusError> {
+    let list = |v: &[String]| {
+        let quoted: Vec<String> = v.iter().map(|s| format!("\"{s}\"")).collect();
+        format!("[{}]", quoted.join(","))
+    };
+    let mut c = zenoh::Config::default();
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(zerr(format!("zenoh config {key}")))
+    };
+    set("mode", format!("\"{mode}\""))?;
+    set("listen/endpoints", list(listen))?;
+    set("connect/endpoints", list(connect))?;
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/gossip/enabled", "false".into())?;
+    // Agents start together, so a peer's listener may come up just after
+    // our first try: retry soon (the default waits 1 s, then longer).
+    set(
+        "connect/retry",
+        "{period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2}".into(),
+    )?;
+    if let Some(id) = id {
+        let (cert, key) = id.tls.identity(&id.name);
+        let ca = readable("CA certificate (ca)", &id.tls.ca)?;
+        let cert = readable("certificate", &cert)?;
+        let key = readable("private key (key)", &key)?;
+        // No tcp link at all: a session that cannot speak TLS speaks not.
+        // QUIC (TLS 1.3 in QUIC), not zenoh 1.10.2's tls/ link, which
+        // reads and writes one rustls connection from two threads at once
+        // and so drops links and their messages (docs/protocol.md).
+        set("transport/link/protocols", "[\"quic\"]".into())?;
+        // One identity for both directions, so that whichever side of a
+        // pair connected, each learns the other's common name. The name
+        // is not checked against the endpoint's address
+        // (verify_name_on_connect): the CA vouches for the certificate,
+        // and the access control for the name in it.
+        set(
+            "transport/link/tls",
+            format!(
+                "{{root_ca_certificate: {ca}, listen_certificate: {cert}, listen_private_key: {key}, \
+                 connect_certificate: {cert}, connect_private_key: {key}, \
+                 enable_mtls: true, verify_name_on_connect: false}}",
+                ca = json_str(&ca),
+                cert = json_str(&cert),
+                key = json_str(&key),
+            ),
+        )?;
+        let rules = if id.behind_router {
+            router_acl(id.run)
+        } else {
+            acl(id.run, id.n)
+        };
+        set("access_control", rules)?;
+    }
+    Ok(c)
+}
+
+/// `path` made absolute (zenoh reads it later, on its own threads) after
+/// checking that it can be read, so that a wrong path is named here.
+fn readable(what: &str, path: &str) -> Result<String, BusError> {
+    let fail = |e: std::io::Error| BusError::TlsFile {
+        what: what.into(),
+        path: path.into(),
+        detail: e.to_string(),
+    };
+    std::fs::File::open(path).map_err(fail)?;
+    let abs = std::path::absolute(path).map_err(fail)?;
+    abs.into_os_string()
+        .into_string()
+        .map_err(|_| BusError::TlsFile {
+            what: what.into(),
+            path: path.into(),
+            detail: "not UTF-8".into(),
+        })
+}
+
+/// A JSON5 string literal.
+fn json_str(s: &str) -> String {
+    let mut out = String::from("\"");
+    for ch in s.chars() {
+        match ch {
+            '"' | '\\' => {
+                out.push('\\');
+                out.push(ch);
+            }
+            c if c.is_control() => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// The access control of a client-mode agent: everything reaches it
+/// through the router, so the router's name is all it can check (and the
+/// router checked each publisher's). It still refuses anything from a
+/// neighbour that is not target-sim — say, a host with a publicly
+/// certified key at the router's address, which zenoh's connecting side
+/// would trust (it adds the web's roots to the run's CA).
+fn router_acl(run: &str) -> String {
+    format!(
+        "{{enabled: true, default_permission: \"deny\", \
+         rules: [{{id: \"router\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \"declare_queryable\"], \
+         flows: [\"ingress\", \"egress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}], \
+         subjects: [{{id: \"{TARGET_SIM_NAME}\", cert_common_names: [\"{TARGET_SIM_NAME}\"]}}], \
+         policies: [{{rules: [\"router\"], subjects: [\"{TARGET_SIM_NAME}\"]}}]}}"
+    )
+}
+
+/// The access control of run `run` with agents 0..n, the same in every
+/// process: default deny, and subjects by certificate common name only.
+/// Each process checks what its direct neighbours send it (ingress) and
+/// what it sends them (egress):
+///
+/// * ingress put on `colro/<run>/beacon/<j>`, `beacon/*/*/<j>` (a cell),
+///   `share/*/<j>`, `done/<j>` only from `agent-<j>`; on
+///   `sense/*/target-sim` only from `target-sim`; ingress reply on
+///   `beacon-of/<j>` (a beacon asked for) only from `agent-<j>`;
+/// * ingress subscriber and queryable declarations, and egress puts,
+///   queries, replies and declarations, on `colro/<run>/**` from and to
+///   the swarm's names only (without them nothing flows: a publisher sends
+///   only to neighbours whose subscriptions it accepted); ingress queries
+///   on `colro/<run>/beacon-of/*` from the swarm's names.
+///
+/// Anything else — another run's keys, deletes, other queries, liveliness — is
+/// denied, and a neighbour whose name is none of these (no certificate
+/// gets this far without one from the run's CA) matches no subject.
+fn acl(run: &str, n: usize) -> String {
+    let names: Vec<String> = std::iter::once(TARGET_SIM_NAME.to_string())
+        .chain((0..n).map(agent_name))
+        .collect();
+    let q = |s: &str| format!("\"{s}\"");
+    let mut rules = vec![
+        format!(
+            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \
+             \"declare_queryable\"], flows: [\"egress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        ),
+        format!(
+            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\", \"declare_queryable\"], \
+             flows: [\"ingress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        ),
+        format!(
+            "{{id: \"swarm_asks\", messages: [\"query\"], flows: [\"ingress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/beacon-of/*\"]}}"
+        ),
+        format!(
+            "{{id: \"pub_target_sim\", messages: [\"put\"], flows: [\"ingress\"], \
+             permission: \"allow\", key_exprs: [\"colro/{run}/sense/*/{TARGET_SIM_NAME}\"]}}"
+        ),
+    ];
+    let mut policies = vec![
+        format!(
+            "{{rules: [\"swarm_out\", \"swarm_subs\", \"swarm_asks\"], subjects: [{}]}}",
+            names.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ")
+        ),
+        format!("{{rules: [\"pub_target_sim\"], subjects: [\"{TARGET_SIM_NAME}\"]}}"),
+    ];
+    for j in 0..n {
+        rules.push(format!(
+            "{{id: \"pub_agent_{j}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", \
+             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/beacon/*/*/{j}\", \
+             \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
+        ));
+        rules.push(format!(
+            "{{id: \"reply_agent_{j}\", messages: [\"reply\"], flows: [\"ingress\"], permission: \"allow\", \
+             key_exprs: [\"colro/{run}/beacon-of/{j}\"]}}"
+        ));
+        policies.push(format!(
+            "{{rules: [\"pub_agent_{j}\", \"reply_agent_{j}\"], subjects: [\"{}\"]}}",
+            agent_name(j)
+        ));
+    }
+    let subjects: Vec<String> = names
+        .iter()
+        .map(|s| format!("{{id: {}, cert_common_names: [{}]}}", q(s), q(s)))
+        .collect();
+    format!(
+        "{{enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}]}}",
+        rules.join(", "),
+        subjects.join(", "),
+        policies.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::open_session;
+    use super::*;
+
+    /// zenoh itself accepts the access control we build: the config's
+    /// fields, and at open every list present, the ids unique, every
+    /// policy's rules and subjects defined. A path with a quote stays one
+    /// string.
+    #[test]
+    fn the_access_control_is_one_zenoh_accepts() {
+        for rules in [acl("r-1", 3), router_acl("r-1")] {
+            let mut c = config("peer", &[], &[], None).unwrap();
+            c.insert_json5("access_control", &rules).unwrap();
+            drop(open_session(c).unwrap());
+        }
+        // ... and checks it: a policy naming a subject that is not there
+        // makes the open fail.
+        let broken =
+            acl("r-1", 3).replacen("subjects: [\"agent-0\"]", "subjects: [\"agent-9\"]", 1);
+        assert_ne!(broken, acl("r-1", 3));
+        let mut c = config("peer", &[], &[], None).unwrap();
+        c.insert_json5("access_control", &broken).unwrap();
+        assert!(open_session(c).is_err());
+        let text = acl("r-1", 3);
+        for j in 0..3 {
+            for k in ["share/*", "beacon/*/*", "beacon-of"] {
+                assert!(
+                    text.contains(&format!("\"colro/r-1/{k}/{j}\"")),
+                    "{k}/{j}: {text}"
+                );
+            }
+        }
+        assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
+    }
+}
