@@ -408,3 +408,15 @@ pub fn cell_changes(recs: &[Value], side: f64) -> usize {
         .filter(|w| cell(&w[0]) != cell(&w[1]))
         .count()
 }
+
+/// The step agent `i` of run `out` rejoined at after a restart, from its
+/// log's `rejoined the run k=…` line.
+pub fn rejoined_at(out: &Path, i: usize) -> u64 {
+    let log = std::fs::read_to_string(out.join(format!("agent-{i}.log"))).unwrap();
+    log.lines()
+        .find(|l| l.contains("rejoined the run"))
+        .and_then(|l| l.split_whitespace().find_map(|w| w.strip_prefix("k=")))
+        .unwrap_or_else(|| panic!("agent {i} did not rejoin: {log}"))
+        .parse()
+        .unwrap()
+}

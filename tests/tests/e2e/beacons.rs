@@ -110,8 +110,25 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
     e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");
     assert_eq!(run.wait().unwrap().code(), Some(3), "the loss is reported");
     let recs = e2e::jsonl(&out.join("agent-1.jsonl"));
-    let (ks, gap) = e2e::steps_with_gap(&recs, 149);
-    let back = ks[gap + 1];
+    // Its first step back, as the restarted agent logs it: usually after a
+    // gap (target-sim timed the dead agent out first), but a restart
+    // quicker than the step timeout (seen over zenoh, whose agents free no
+    // dead node first) resumes at the very step the dead one left.
+    let back = e2e::rejoined_at(&out, 1);
+    let at = recs
+        .iter()
+        .position(|r| r["k"] == back)
+        .expect("a record of its first step back");
+    let k = |r: &serde_json::Value| r["k"].as_u64().unwrap();
+    assert!(
+        recs.windows(2).all(|w| k(&w[1]) > k(&w[0])),
+        "steps increase"
+    );
+    assert_eq!(k(recs.last().unwrap()), 149, "it ran to the end");
+    assert!(
+        recs[at]["targets"][0]["prior_mean"].is_null(),
+        "a fresh filter"
+    );
     // The cells it read at its start (those meeting the square of
     // half-side 300 + 2·35·1 = 370 m around it, of 740 m) are none of those
     // around where it resumed: they would not carry its peers' beacons.
@@ -128,13 +145,13 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
         }
         cells
     };
-    let (at_start, resumed) = (listen(&recs[0]), listen(&recs[gap + 1]));
+    let (at_start, resumed) = (listen(&recs[0]), listen(&recs[at]));
     assert!(
         at_start.iter().all(|c| !resumed.contains(c)),
         "{at_start:?} {resumed:?}"
     );
     // Steps k and k + 1 may lose the peers; none is lost after them.
-    for r in &recs[gap + 3..] {
+    for r in &recs[at + 2..] {
         assert_eq!(r["peers_lost"], serde_json::json!([]), "k = {}", r["k"]);
     }
     // And its peers hear it again from the step after its return on.
