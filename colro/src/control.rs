@@ -172,7 +172,7 @@ const SIGN: u64 = 1 << 63;
 /// i's term of the pair is exactly the negation of j's: the offsets are
 /// negations (s_i − s_j = −(s_j − s_i) in floating point), their norms
 /// equal, the coincident direction flips with the id order; so one
-/// computation serves both ends ([`accelerations_near`]), seen from j with
+/// computation serves both ends ([`StepPairs`]), seen from j with
 /// the sign bits of the parts present flipped (`flip`: [`SIGN`] for a part
 /// the law adds, 0 for the −0 that stands for a missing one).
 #[derive(Clone, Copy, Debug)]

@@ -28,7 +28,7 @@ pub(super) enum BeaconPorts {
 }
 
 /// With beacon cells: the cells' subscribers and publishers, held as
-/// [`AgentBus::beacon_cells`] says, and what answers a peer that missed a
+/// `AgentBus::beacon_cells` says, and what answers a peer that missed a
 /// beacon of ours.
 pub(super) struct CellPorts {
     pub(super) listen: BTreeMap<Cell, Subscriber<()>>,
