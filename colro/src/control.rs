@@ -449,7 +449,7 @@ fn advance(s: UavState, velocity: Vec2, dt: f64) -> UavState {
 
 /// One step of UAV `i` alone (what the agent flies): the field's command,
 /// filtered by the safety layer, integrated. `silent`: peers whose beacon
-/// was missing (their states are dead-reckoned; they take no share).
+/// was missing (held at their last position, at rest; they take no share).
 #[allow(clippy::too_many_arguments)]
 pub fn fly(
     f: &Field,

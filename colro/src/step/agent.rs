@@ -52,7 +52,8 @@ pub struct LinkState {
 impl LinkState {
     /// The peers this UAV has no beacon of at k, lost or out of range:
     /// unavailable for links and left out of the assignment (the lost
-    /// ones dead-reckoned in the view, the unheard ones not in it).
+    /// ones held at their last position in the view, the unheard ones not
+    /// in it).
     fn absent(&self) -> u64 {
         self.lost | self.unheard
     }
@@ -345,7 +346,6 @@ impl Agent {
             });
         }
         let mine = self.beacon(k);
-        let dt = self.settings.launch.dt;
         let (mut active, mut lost, mut unheard) = (0u64, 0u64, 0u64);
         for j in 0..self.n {
             if j == self.id {
@@ -355,14 +355,20 @@ impl Agent {
             let Some(b) = beacons.get(j).copied().flatten().filter(|_| in_reach) else {
                 if in_reach {
                     lost |= 1 << j;
+                    // A lost peer holds where its last beacon put it, at
+                    // rest: target-sim holds a lost agent's UAV at its last
+                    // report, as an autopilot holds or lands when its
+                    // offboard controller falls silent (docs/model.md,
+                    // "Collision freedom"). Dead reckoning at its last
+                    // velocity flew the picture away from the UAV.
+                    self.peers[j].velocity = Vec2::zeros();
                 } else {
+                    // Out of beacon range: not in the view, so its picture
+                    // waits unchanged for its next beacon.
                     unheard |= 1 << j;
                 }
                 self.peer_following[j] = None;
                 self.peer_plans[j] = None;
-                // Dead reckoning keeps the planner's picture of a silent peer.
-                let v = self.peers[j].velocity;
-                self.peers[j].position += v * dt;
                 continue;
             };
             self.peers[j] = UavState {
@@ -1459,12 +1465,11 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_silent_peer_is_dead_reckoned_with_dt() {
-        // dt = 0.5 s. Peer 2's beacon at step 0: at (−100, −50) moving
-        // (4, −2) m/s. Silent at steps 1 and 2: v·dt = (2, −1) per step, so
-        // (−98, −51), then (−96, −52); its velocity kept.
-        let s = crate::config::parse("t.toml", LAUNCH, &["dt=0.5".into()]).unwrap();
-        assert_eq!(s.launch.dt, 0.5);
+    fn a_lost_peer_holds_its_last_position_at_rest() {
+        // Peer 2's beacon at step 0: at (−100, −50) moving (4, −2) m/s.
+        // Silent at steps 1 and 2 (heard, so lost): it stays at (−100, −50)
+        // with velocity 0, where target-sim holds a lost agent's UAV.
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
         let sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
         let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
@@ -1475,9 +1480,9 @@ pub(crate) mod tests {
             sim.sense_at(0, a.me.position),
             &[None, Some(b1), Some(b2)],
         );
-        assert_eq!(a.peers[2].position, Vec2::new(-100.0, -50.0));
+        assert_eq!(a.peers[2].velocity, Vec2::new(4.0, -2.0));
         let mut b1 = b1;
-        for (k, want) in [(1, Vec2::new(-98.0, -51.0)), (2, Vec2::new(-96.0, -52.0))] {
+        for k in [1, 2] {
             b1.k = k;
             let links = a.links(
                 k,
@@ -1489,9 +1494,58 @@ pub(crate) mod tests {
                 &[None, Some(b1), None],
             );
             assert_eq!(links.lost, 0b100);
-            assert_eq!(a.peers[2].position, want, "k = {k}");
-            assert_eq!(a.peers[2].velocity, Vec2::new(4.0, -2.0));
+            assert_eq!(a.peers[2].position, Vec2::new(-100.0, -50.0), "k = {k}");
+            assert_eq!(a.peers[2].velocity, Vec2::zeros(), "k = {k}");
         }
+    }
+
+    /// A whole flight past a lost peer: UAV 1 falls silent at (−60, 3)
+    /// after a beacon saying it flew on at 10 m/s (+x), and holds there, as
+    /// target-sim holds it. UAV 0 starts 40 m behind it and chases the
+    /// target (at the origin, +x at 10 m/s, v-max 35 m/s) along y ≈ 0,
+    /// straight through where UAV 1 holds. Its flown segments, by
+    /// `metrics::closest_approach`, must keep d-safe (20 m) from UAV 1: the
+    /// safety layer guards the held UAV, which it cannot do for a picture
+    /// dead-reckoned away from it (that came within 4 m here).
+    #[test]
+    fn a_flight_keeps_d_safe_from_a_lost_peer_where_it_holds() {
+        let launch = r#"
+            steps = 30
+            [[targets]]
+            id = 0
+            position = [0.0, 0.0]
+            velocity = [10.0, 0.0]
+            [[uavs]]
+            id = 0
+            position = [-100.0, 0.0]
+            [[uavs]]
+            id = 1
+            position = [-60.0, 3.0]
+        "#;
+        let s = crate::config::parse("t.toml", launch, &[]).unwrap();
+        let d_safe = s.launch.uav.d_safe;
+        assert_eq!(d_safe, 20.0);
+        let mut sim = TargetSim::new(&s, 1);
+        let mut a = Agent::new(&s, 0, 1);
+        let held = Vec2::new(-60.0, 3.0);
+        let mut b1 = beacon_of(1, held, 1000.0, 0);
+        b1.velocity = Vec2::new(10.0, 0.0);
+        let (mut least, mut passed) = (f64::INFINITY, false);
+        for k in 0..s.launch.steps {
+            let here = a.me.position;
+            let beacon = (k == 0).then_some(b1);
+            let links = a.links(k, sim.sense(0, &[here, held]), &[None, beacon]);
+            assert_eq!(links.lost, (k > 0) as u64 * 0b10, "k = {k}");
+            a.fuse(&[]);
+            a.plan();
+            let (_, done) = a.conclude(0);
+            let next = done.position;
+            least = least.min(crate::metrics::closest_approach(here, next, held, held));
+            passed |= next.x > held.x;
+            sim.advance();
+        }
+        assert!(passed, "UAV 0 went past the held UAV");
+        assert!(least >= d_safe - 1e-6, "least separation {least} m");
     }
 
     #[test]

@@ -5,10 +5,10 @@
 use crate::nbo::Plan;
 
 /// The UAVs an agent plans and flies among at a step: itself and every
-/// peer it hears (lost ones dead-reckoned), in increasing id order. The
+/// peer it hears (lost ones held where they last were), in increasing id order. The
 /// planner and the safety layer see this swarm, numbered 0..m, not the
 /// whole one: peers beyond beacon range cost nothing, and no stale
-/// dead-reckoned picture of them can stand in a roll-out. With every peer
+/// picture of them can stand in a roll-out. With every peer
 /// heard (the default) it is the whole swarm and the numbering is the
 /// identity.
 #[derive(Clone, Debug, PartialEq)]

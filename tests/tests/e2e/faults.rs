@@ -167,6 +167,32 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
         back["targets"][0]["prior_mean"].is_null(),
         "filter re-initialized from fresh measurements"
     );
+    // While it was down, target-sim held its UAV where it comes back (it
+    // resumes from the position target-sim kept), and its peers, which
+    // take a lost peer to hold (docs/model.md, "Collision freedom"), kept
+    // d-safe from it there. From two steps after its last record: it may
+    // have sent one more beacon and done than it recorded, and at the step
+    // after its last beacon its peers still count on its share.
+    let xy = |r: &Value| [r["position"][0].as_f64().unwrap(), r["position"][1].as_f64().unwrap()];
+    let held = xy(back);
+    let (down, up) = (ks[gap] + 3, ks[gap + 1]);
+    for i in [0, 2] {
+        let peer = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let k = |r: &Value| r["k"].as_u64().unwrap();
+        let segments: Vec<_> = peer
+            .windows(2)
+            .filter(|w| k(&w[0]) >= down && k(&w[1]) <= up)
+            .collect();
+        assert!(!segments.is_empty(), "agent {i} flew while 1 was down");
+        for w in segments {
+            let d = crate::safety::closest(xy(&w[0]), xy(&w[1]), held, held);
+            assert!(
+                d >= crate::safety::D_SAFE,
+                "agent {i} k {}: {d} m from the held UAV",
+                k(&w[0])
+            );
+        }
+    }
     assert!(!back["targets"][0]["mean"].is_null());
     assert!(
         ks.windows(2).all(|w| w[1] > w[0]),
