@@ -292,6 +292,18 @@ fn run(args: Args) -> Result<ExitCode> {
                 lost = alive & !got,
                 "agents silent past the step timeout: declared lost"
             );
+            for i in (0..n).filter(|i| (alive & !got) >> i & 1 == 1) {
+                // Where its peers, which take a lost peer to hold at its
+                // last beacon, keep d-safe from it (docs/model.md,
+                // "Collision freedom").
+                tracing::warn!(
+                    k,
+                    agent = i,
+                    x = positions[i].x,
+                    y = positions[i].y,
+                    "lost agent's UAV held at its last reported position"
+                );
+            }
             ever_lost |= alive & !got;
             alive = got;
         }

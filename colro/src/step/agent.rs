@@ -1506,7 +1506,8 @@ pub(crate) mod tests {
     /// straight through where UAV 1 holds. Its flown segments, by
     /// `metrics::closest_approach`, must keep d-safe (20 m) from UAV 1: the
     /// safety layer guards the held UAV, which it cannot do for a picture
-    /// dead-reckoned away from it (that came within 4 m here).
+    /// dead-reckoned away from it (the dead reckoning at its last velocity
+    /// that came before passed within 4.4 m of it here).
     #[test]
     fn a_flight_keeps_d_safe_from_a_lost_peer_where_it_holds() {
         let launch = r#"

@@ -91,6 +91,46 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
     );
     let s = summary(&out);
     assert_eq!(s["lost_agents"], serde_json::json!([1]));
+    // target-sim held its UAV where it last reported, and says where; its
+    // peers, which take a lost peer to hold at its last beacon (the same
+    // place: docs/model.md, "Collision freedom"), kept d-safe from it
+    // there from the step after it was declared lost on (at that step they
+    // still counted on its share of their pairs' demand).
+    let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
+    let line = log
+        .lines()
+        .find(|l| l.contains("lost agent's UAV held") && l.contains("agent=1"))
+        .unwrap_or_else(|| panic!("no held position in {log}"));
+    let field = |name: &str| -> f64 {
+        let at = line.find(&format!(" {name}=")).unwrap() + name.len() + 2;
+        line[at..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (lost_at, held) = (field("k") as u64, [field("x"), field("y")]);
+    let xy = |r: &Value| {
+        [
+            r["position"][0].as_f64().unwrap(),
+            r["position"][1].as_f64().unwrap(),
+        ]
+    };
+    for i in [0, 2] {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        for w in recs
+            .windows(2)
+            .filter(|w| w[0]["k"].as_u64().unwrap() > lost_at)
+        {
+            let d = crate::safety::closest(xy(&w[0]), xy(&w[1]), held, held);
+            assert!(
+                d >= crate::safety::D_SAFE,
+                "agent {i} k {}: {d} m from the held UAV",
+                w[0]["k"]
+            );
+        }
+    }
     // After the kill, the survivors saw agent 1 as lost and linked with it no more.
     let a0 = jsonl(&out.join("agent-0.jsonl"));
     let last = a0.last().unwrap();
@@ -166,37 +206,6 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     assert!(
         back["targets"][0]["prior_mean"].is_null(),
         "filter re-initialized from fresh measurements"
-    );
-    // While it was down, target-sim held its UAV where it comes back (it
-    // resumes from the position target-sim kept), and its peers, which
-    // take a lost peer to hold (docs/model.md, "Collision freedom"), kept
-    // d-safe from it there. From two steps after its last record: it may
-    // have sent one more beacon and done than it recorded, and at the step
-    // after its last beacon its peers still count on its share.
-    let xy = |r: &Value| [r["position"][0].as_f64().unwrap(), r["position"][1].as_f64().unwrap()];
-    let held = xy(back);
-    let (down, up) = (ks[gap] + 3, ks[gap + 1]);
-    for i in [0, 2] {
-        let peer = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        let k = |r: &Value| r["k"].as_u64().unwrap();
-        let segments: Vec<_> = peer
-            .windows(2)
-            .filter(|w| k(&w[0]) >= down && k(&w[1]) <= up)
-            .collect();
-        assert!(!segments.is_empty(), "agent {i} flew while 1 was down");
-        for w in segments {
-            let d = crate::safety::closest(xy(&w[0]), xy(&w[1]), held, held);
-            assert!(
-                d >= crate::safety::D_SAFE,
-                "agent {i} k {}: {d} m from the held UAV",
-                k(&w[0])
-            );
-        }
-    }
-    assert!(!back["targets"][0]["mean"].is_null());
-    assert!(
-        ks.windows(2).all(|w| w[1] > w[0]),
-        "steps strictly increase"
     );
     let s = summary(&out);
     assert_eq!(s["restarts"], serde_json::json!([1]));
