@@ -211,14 +211,20 @@ fn run(args: Args) -> Result<ExitCode> {
                 "catching up: skipping to target-sim's step"
             );
         }
-        if first && args.rejoin {
+        // Back after a gap, restarted or resumed: our UAV is where its
+        // failsafe flew it while we were silent (target-sim's state of it,
+        // in this message), not where we last put it.
+        if first && args.rejoin || k != next_k {
             agent.rejoin_at(UavState {
                 position: sense_msg.1,
                 velocity: sense_msg.2,
             });
-            // The cells around where we resume (not our start); this
-            // step's beacons were sent before they were open.
+            // The cells around where we resume (not our start, nor where
+            // we fell silent); this step's beacons were sent before they
+            // were open.
             ports.beacon_cells(sense_msg.1)?;
+        }
+        if first && args.rejoin {
             tracing::info!(k, "rejoined the run");
         }
         first = false;

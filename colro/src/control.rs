@@ -410,6 +410,20 @@ pub fn integrate(f: &Field, s: UavState, a: Vec2, dt: f64) -> UavState {
     }
 }
 
+/// One step of a UAV whose agent has fallen silent (docs/model.md,
+/// "Collision freedom"): its autopilot's failsafe holds it, braking along
+/// its velocity by `a_max` until it is at rest, integrated as [`integrate`]
+/// moves a flown UAV. target-sim flies a lost agent's UAV so, and its peers
+/// predict it so from its last beacon, which carries the same state: the
+/// two agree to the bit.
+pub fn halt(a_max: f64, s: UavState, dt: f64) -> UavState {
+    let velocity = safety::brake(s.velocity, a_max * dt);
+    UavState {
+        position: s.position + velocity * dt,
+        velocity,
+    }
+}
+
 thread_local! {
     /// The safety layer's per-step scratch (its pair lists), reused so that
     /// the planner's roll-outs do not allocate.
@@ -449,7 +463,7 @@ fn advance(s: UavState, velocity: Vec2, dt: f64) -> UavState {
 
 /// One step of UAV `i` alone (what the agent flies): the field's command,
 /// filtered by the safety layer, integrated. `silent`: peers whose beacon
-/// was missing (held at their last position, at rest; they take no share).
+/// was missing (predicted by [`halt`]; they take no share).
 #[allow(clippy::too_many_arguments)]
 pub fn fly(
     f: &Field,
@@ -530,6 +544,34 @@ thread_local! {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_silent_uav_halts_braking_by_a_max() {
+        // v = (24, −18): 30 m/s along (0.8, −0.6). a_max 6 m/s², dt 0.5 s:
+        // 3 m/s less each step, and the position moves by the new velocity
+        // · dt. Step 1: 27 m/s → v (21.6, −16.2), p (10.8, −8.1); step 2:
+        // 24 m/s → (19.2, −14.4), p (20.4, −15.3). From 2 m/s it stops
+        // dead (2 < 3) and stays.
+        let close = |a: Vec2, b: Vec2| (a - b).norm() < 1e-12;
+        let s0 = UavState {
+            position: Vec2::zeros(),
+            velocity: Vec2::new(24.0, -18.0),
+        };
+        let s1 = halt(6.0, s0, 0.5);
+        assert!(close(s1.velocity, Vec2::new(21.6, -16.2)), "{s1:?}");
+        assert!(close(s1.position, Vec2::new(10.8, -8.1)), "{s1:?}");
+        let s2 = halt(6.0, s1, 0.5);
+        assert!(close(s2.velocity, Vec2::new(19.2, -14.4)), "{s2:?}");
+        assert!(close(s2.position, Vec2::new(20.4, -15.3)), "{s2:?}");
+        let slow = UavState {
+            position: Vec2::new(1.0, 2.0),
+            velocity: Vec2::new(0.0, 2.0),
+        };
+        for s in [halt(6.0, slow, 0.5), halt(6.0, halt(6.0, slow, 0.5), 0.5)] {
+            assert_eq!(s.velocity, Vec2::zeros());
+            assert_eq!(s.position, Vec2::new(1.0, 2.0));
+        }
+    }
 
     fn field() -> Field {
         Field::new(&ControllerCfg::default(), &UavCfg::default())

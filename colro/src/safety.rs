@@ -489,7 +489,7 @@ fn relax(x: Vec2, disks: &[(Vec2, f64); 2], lines: &mut [Line]) -> Option<(Vec2,
 }
 
 /// The predictable fallback: lower the speed by A along the velocity.
-fn brake(v: Vec2, a_step: f64) -> Vec2 {
+pub(crate) fn brake(v: Vec2, a_step: f64) -> Vec2 {
     let s = v.norm();
     if s <= a_step {
         Vec2::zeros()

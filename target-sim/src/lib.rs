@@ -10,7 +10,9 @@
 //! then every live agent's done(k). An agent silent past the step timeout is
 //! declared lost and no longer waited for; one that speaks again (a frozen
 //! agent resumed, or a restarted one saying ready) is re-admitted from the
-//! next step, which it jumps to. A lost UAV holds its last reported position.
+//! next step, which it jumps to, from where target-sim has its UAV. A lost
+//! agent's UAV flies its autopilot's failsafe: it brakes to rest from its
+//! last reported state (`colro_core::control::halt`), as its peers predict.
 //! Math: `colro_core::step::TargetSim`.
 
 use std::fs::File;
@@ -22,6 +24,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use clap::Parser;
 use colro_core::config::Pacing;
+use colro_core::control::UavState;
 use colro_core::linalg::Vec2;
 use colro_core::step::TargetSim;
 use colro_core::trace::{TimingRecord, to_line};
@@ -120,6 +123,19 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut positions: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).0).collect();
     let mut velocities: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).1).collect();
     let mut alive: u64 = 0;
+    let (a_max, dt) = (settings.launch.uav.a_max, settings.launch.dt);
+    // One step of a UAV whose agent is silent.
+    let halt = |p: &mut Vec2, v: &mut Vec2| {
+        let s = colro_core::control::halt(
+            a_max,
+            UavState {
+                position: *p,
+                velocity: *v,
+            },
+            dt,
+        );
+        (*p, *v) = (s.position, s.velocity);
+    };
     // Agents that spoke while not alive: re-admitted at the next step.
     let mut rejoining: u64 = 0;
     // Wait (blocking) until every agent in `need` reported what `phase`
@@ -158,13 +174,14 @@ fn run(args: Args) -> Result<ExitCode> {
                     (Phase::Ready, done_kind::READY) => got |= bit,
                     (Phase::Connected, done_kind::CONNECTED) if need & bit != 0 => got |= bit,
                     (Phase::Connected | Phase::Step(_), done_kind::READY) => {
-                        // A restarted agent: it resumes from the position
-                        // we know, at rest. If it still counted as alive
+                        // A restarted agent: it resumes from the state we
+                        // have of its UAV. If it still counted as alive
                         // (its old process died during this step), it
                         // needs no more waiting for: it takes part again
-                        // from the next step.
-                        velocities[i] = Vec2::zeros();
+                        // from the next step, and this step its UAV flies
+                        // the failsafe, as a lost one's does.
                         if alive & bit != 0 {
+                            halt(&mut positions[i], &mut velocities[i]);
                             got |= bit;
                         } else {
                             *rejoining |= bit;
@@ -176,10 +193,10 @@ fn run(args: Args) -> Result<ExitCode> {
                         velocities[i] = Vec2::from(d.velocity);
                     }
                     (Phase::Step(_), done_kind::DONE) if alive & bit == 0 => {
-                        // A lost agent speaks again (a frozen one resumed):
-                        // it knows where it is.
-                        positions[i] = Vec2::from(d.position);
-                        velocities[i] = Vec2::from(d.velocity);
+                        // A lost agent speaks again (a frozen one resumed).
+                        // Its UAV is where its failsafe flew it, not where
+                        // it thinks: it takes that from its next
+                        // measurement message.
                         *rejoining |= bit;
                     }
                     _ => {}
@@ -293,19 +310,26 @@ fn run(args: Args) -> Result<ExitCode> {
                 "agents silent past the step timeout: declared lost"
             );
             for i in (0..n).filter(|i| (alive & !got) >> i & 1 == 1) {
-                // Where its peers, which take a lost peer to hold at its
-                // last beacon, keep d-safe from it (docs/model.md,
-                // "Collision freedom").
+                // The state its failsafe starts from, and its peers'
+                // picture of it starts from (docs/model.md, "Collision
+                // freedom").
                 tracing::warn!(
                     k,
                     agent = i,
                     x = positions[i].x,
                     y = positions[i].y,
-                    "lost agent's UAV held at its last reported position"
+                    vx = velocities[i].x,
+                    vy = velocities[i].y,
+                    "lost agent's UAV halts from its last reported state"
                 );
             }
             ever_lost |= alive & !got;
             alive = got;
+        }
+        // Every UAV whose agent did not report this step (lost now or
+        // before, never up, or restarting) flies its failsafe to k+1.
+        for i in (0..n).filter(|i| got >> i & 1 == 0) {
+            halt(&mut positions[i], &mut velocities[i]);
         }
         sim.advance();
     }

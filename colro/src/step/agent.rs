@@ -52,7 +52,7 @@ pub struct LinkState {
 impl LinkState {
     /// The peers this UAV has no beacon of at k, lost or out of range:
     /// unavailable for links and left out of the assignment (the lost
-    /// ones held at their last position in the view, the unheard ones not
+    /// ones in the view as their failsafe flies them, the unheard ones not
     /// in it).
     fn absent(&self) -> u64 {
         self.lost | self.unheard
@@ -238,9 +238,12 @@ impl Agent {
         self.me
     }
 
-    /// A restarted agent process: it resumes from the position the system
-    /// last knew (target-sim's, in its first measurement message), with an
-    /// empty filter that re-initializes from fresh measurements.
+    /// Back in the run after a gap (a restarted process, or a frozen one
+    /// resumed): it resumes from the state target-sim has of its UAV, which
+    /// flew its failsafe meanwhile (in its first measurement message after
+    /// the gap), and drops the plan and requests made for a step long
+    /// past. A restarted process's filter is empty and re-initializes from
+    /// fresh measurements; a resumed one's predicts across the gap.
     pub fn rejoin_at(&mut self, state: UavState) {
         self.me = state;
         self.requests = 0;
@@ -346,6 +349,7 @@ impl Agent {
             });
         }
         let mine = self.beacon(k);
+        let dt = self.settings.launch.dt;
         let (mut active, mut lost, mut unheard) = (0u64, 0u64, 0u64);
         for j in 0..self.n {
             if j == self.id {
@@ -355,13 +359,13 @@ impl Agent {
             let Some(b) = beacons.get(j).copied().flatten().filter(|_| in_reach) else {
                 if in_reach {
                     lost |= 1 << j;
-                    // A lost peer holds where its last beacon put it, at
-                    // rest: target-sim holds a lost agent's UAV at its last
-                    // report, as an autopilot holds or lands when its
-                    // offboard controller falls silent (docs/model.md,
+                    // A lost peer's autopilot holds it, braking to rest
+                    // from its last beacon's state, as target-sim flies a
+                    // lost agent's UAV (`control::halt`; docs/model.md,
                     // "Collision freedom"). Dead reckoning at its last
                     // velocity flew the picture away from the UAV.
-                    self.peers[j].velocity = Vec2::zeros();
+                    let a_max = self.settings.launch.uav.a_max;
+                    self.peers[j] = control::halt(a_max, self.peers[j], dt);
                 } else {
                     // Out of beacon range: not in the view, so its picture
                     // waits unchanged for its next beacon.
@@ -1465,24 +1469,30 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_lost_peer_holds_its_last_position_at_rest() {
-        // Peer 2's beacon at step 0: at (−100, −50) moving (4, −2) m/s.
-        // Silent at steps 1 and 2 (heard, so lost): it stays at (−100, −50)
-        // with velocity 0, where target-sim holds a lost agent's UAV.
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+    fn a_lost_peer_brakes_to_rest_from_its_last_beacon() {
+        // dt = 0.5 s, a-max 6 m/s² (the default): 3 m/s less per step.
+        // Peer 2's beacon at step 0: at (−100, −50) moving (24, −18), 30
+        // m/s along (0.8, −0.6). Silent at steps 1 and 2 (heard, so lost):
+        // 27 m/s → v (21.6, −16.2), p (−89.2, −58.1); 24 m/s → v (19.2,
+        // −14.4), p (−79.6, −65.3), as target-sim flies a lost UAV.
+        let s = crate::config::parse("t.toml", LAUNCH, &["dt=0.5".into()]).unwrap();
+        assert_eq!((s.launch.dt, s.launch.uav.a_max), (0.5, 6.0));
         let sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
         let mut b2 = beacon_of(2, Vec2::new(-100.0, -50.0), 1000.0, 0);
-        b2.velocity = Vec2::new(4.0, -2.0);
+        b2.velocity = Vec2::new(24.0, -18.0);
         let b1 = beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0);
         a.links(
             0,
             sim.sense_at(0, a.me.position),
             &[None, Some(b1), Some(b2)],
         );
-        assert_eq!(a.peers[2].velocity, Vec2::new(4.0, -2.0));
         let mut b1 = b1;
-        for k in [1, 2] {
+        let close = |a: Vec2, b: Vec2| (a - b).norm() < 1e-9;
+        for (k, p, v) in [
+            (1, Vec2::new(-89.2, -58.1), Vec2::new(21.6, -16.2)),
+            (2, Vec2::new(-79.6, -65.3), Vec2::new(19.2, -14.4)),
+        ] {
             b1.k = k;
             let links = a.links(
                 k,
@@ -1494,22 +1504,23 @@ pub(crate) mod tests {
                 &[None, Some(b1), None],
             );
             assert_eq!(links.lost, 0b100);
-            assert_eq!(a.peers[2].position, Vec2::new(-100.0, -50.0), "k = {k}");
-            assert_eq!(a.peers[2].velocity, Vec2::zeros(), "k = {k}");
+            assert!(close(a.peers[2].position, p), "k = {k}: {:?}", a.peers[2]);
+            assert!(close(a.peers[2].velocity, v), "k = {k}: {:?}", a.peers[2]);
         }
     }
 
     /// A whole flight past a lost peer: UAV 1 falls silent at (−60, 3)
-    /// after a beacon saying it flew on at 10 m/s (+x), and holds there, as
-    /// target-sim holds it. UAV 0 starts 40 m behind it and chases the
-    /// target (at the origin, +x at 10 m/s, v-max 35 m/s) along y ≈ 0,
-    /// straight through where UAV 1 holds. Its flown segments, by
-    /// `metrics::closest_approach`, must keep d-safe (20 m) from UAV 1: the
-    /// safety layer guards the held UAV, which it cannot do for a picture
+    /// after a beacon saying it flew on at 10 m/s (+x); its failsafe brakes
+    /// it by a-max (6 m/s²) to 4 m/s, to (−56, 3) at step 1, and to rest
+    /// there, as target-sim flies it. UAV 0 starts 40 m behind it and
+    /// chases the target (at the origin, +x at 10 m/s, v-max 35 m/s) along
+    /// y ≈ 0, straight through where UAV 1 stops. Its flown segments, by
+    /// `metrics::closest_approach`, keep d-safe (20 m) from UAV 1: the
+    /// safety layer guards the halted UAV, which it cannot do for a picture
     /// dead-reckoned away from it (the dead reckoning at its last velocity
     /// that came before passed within 4.4 m of it here).
     #[test]
-    fn a_flight_keeps_d_safe_from_a_lost_peer_where_it_holds() {
+    fn a_flight_keeps_d_safe_from_a_lost_peer_as_it_halts() {
         let launch = r#"
             steps = 30
             [[targets]]
@@ -1525,27 +1536,28 @@ pub(crate) mod tests {
         "#;
         let s = crate::config::parse("t.toml", launch, &[]).unwrap();
         let d_safe = s.launch.uav.d_safe;
-        assert_eq!(d_safe, 20.0);
+        assert_eq!((d_safe, s.launch.uav.a_max, s.launch.dt), (20.0, 6.0, 1.0));
         let mut sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
-        let held = Vec2::new(-60.0, 3.0);
-        let mut b1 = beacon_of(1, held, 1000.0, 0);
+        let mut b1 = beacon_of(1, Vec2::new(-60.0, 3.0), 1000.0, 0);
         b1.velocity = Vec2::new(10.0, 0.0);
+        let uav1 = |k: u64| Vec2::new(if k == 0 { -60.0 } else { -56.0 }, 3.0);
         let (mut least, mut passed) = (f64::INFINITY, false);
         for k in 0..s.launch.steps {
             let here = a.me.position;
             let beacon = (k == 0).then_some(b1);
-            let links = a.links(k, sim.sense(0, &[here, held]), &[None, beacon]);
+            let links = a.links(k, sim.sense(0, &[here, uav1(k)]), &[None, beacon]);
             assert_eq!(links.lost, (k > 0) as u64 * 0b10, "k = {k}");
             a.fuse(&[]);
             a.plan();
             let (_, done) = a.conclude(0);
             let next = done.position;
-            least = least.min(crate::metrics::closest_approach(here, next, held, held));
-            passed |= next.x > held.x;
+            let d = crate::metrics::closest_approach(here, next, uav1(k), uav1(k + 1));
+            least = least.min(d);
+            passed |= next.x > uav1(k + 1).x;
             sim.advance();
         }
-        assert!(passed, "UAV 0 went past the held UAV");
+        assert!(passed, "UAV 0 went past UAV 1");
         assert!(least >= d_safe - 1e-6, "least separation {least} m");
     }
 

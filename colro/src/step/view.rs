@@ -5,7 +5,7 @@
 use crate::nbo::Plan;
 
 /// The UAVs an agent plans and flies among at a step: itself and every
-/// peer it hears (lost ones held where they last were), in increasing id order. The
+/// peer it hears (lost ones as their failsafe flies them), in increasing id order. The
 /// planner and the safety layer see this swarm, numbered 0..m, not the
 /// whole one: peers beyond beacon range cost nothing, and no stale
 /// picture of them can stand in a roll-out. With every peer

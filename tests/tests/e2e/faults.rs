@@ -91,16 +91,20 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
     );
     let s = summary(&out);
     assert_eq!(s["lost_agents"], serde_json::json!([1]));
-    // target-sim held its UAV where it last reported, and says where; its
-    // peers, which take a lost peer to hold at its last beacon (the same
-    // place: docs/model.md, "Collision freedom"), kept d-safe from it
-    // there from the step after it was declared lost on (at that step they
-    // still counted on its share of their pairs' demand).
+    // target-sim flies its UAV by its failsafe from its last reported
+    // state, which it logs: braking by a-max (6 m/s², dt 1 s: 6 m/s less
+    // each step) to rest, moving by the new velocity each step. Its peers
+    // predict it so from its last beacon, the same state (docs/model.md,
+    // "Collision freedom"), so from the step after it was declared lost
+    // their safety layer's picture of it is the truth: it counts agent 1
+    // `inside` d-safe exactly when it is. (The distance is not asserted: a
+    // UAV can brake into a peer's d-safe faster than the peer can leave,
+    // and `inside` is how the trace says so.)
     let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
     let line = log
         .lines()
-        .find(|l| l.contains("lost agent's UAV held") && l.contains("agent=1"))
-        .unwrap_or_else(|| panic!("no held position in {log}"));
+        .find(|l| l.contains("lost agent's UAV halts") && l.contains("agent=1"))
+        .unwrap_or_else(|| panic!("no failsafe start in {log}"));
     let field = |name: &str| -> f64 {
         let at = line.find(&format!(" {name}=")).unwrap() + name.len() + 2;
         line[at..]
@@ -110,25 +114,36 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
             .parse()
             .unwrap()
     };
-    let (lost_at, held) = (field("k") as u64, [field("x"), field("y")]);
-    let xy = |r: &Value| {
-        [
-            r["position"][0].as_f64().unwrap(),
-            r["position"][1].as_f64().unwrap(),
-        ]
-    };
+    let lost_at = field("k") as u64;
+    let mut halted = vec![([field("x"), field("y")], [field("vx"), field("vy")])];
+    while halted.len() <= 150 {
+        let (p, v) = *halted.last().unwrap();
+        let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        let f = if speed <= 6.0 {
+            0.0
+        } else {
+            (speed - 6.0) / speed
+        };
+        let v = [v[0] * f, v[1] * f];
+        halted.push(([p[0] + v[0], p[1] + v[1]], v));
+    }
     for i in [0, 2] {
         let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        for w in recs
-            .windows(2)
-            .filter(|w| w[0]["k"].as_u64().unwrap() > lost_at)
-        {
-            let d = crate::safety::closest(xy(&w[0]), xy(&w[1]), held, held);
-            assert!(
-                d >= crate::safety::D_SAFE,
-                "agent {i} k {}: {d} m from the held UAV",
-                w[0]["k"]
-            );
+        for r in recs.iter().filter(|r| r["k"].as_u64().unwrap() > lost_at) {
+            let k = r["k"].as_u64().unwrap();
+            let (q, _) = halted[(k - lost_at) as usize];
+            let p = [
+                r["position"][0].as_f64().unwrap(),
+                r["position"][1].as_f64().unwrap(),
+            ];
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            let inside = r["safety"]["inside"]
+                .as_array()
+                .unwrap()
+                .contains(&1.into());
+            if (d - crate::safety::D_SAFE).abs() > 1e-6 {
+                assert_eq!(inside, d < crate::safety::D_SAFE, "agent {i} k {k}: {d} m");
+            }
         }
     }
     // After the kill, the survivors saw agent 1 as lost and linked with it no more.

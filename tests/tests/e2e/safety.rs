@@ -29,7 +29,7 @@ fn positions(dir: &Path, n: usize) -> Vec<Vec<[f64; 2]>> {
 /// constant speed over [0, 1] from `a0`/`b0` to `a1`/`b1`: the offset is
 /// e(τ) = e0 + τ·(e1 − e0); |e|² is a parabola in τ with its vertex at
 /// τ* = −e0·(e1 − e0)/|e1 − e0|², clamped to [0, 1].
-pub(crate) fn closest(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> f64 {
+fn closest(a0: [f64; 2], a1: [f64; 2], b0: [f64; 2], b1: [f64; 2]) -> f64 {
     let e0 = [a0[0] - b0[0], a0[1] - b0[1]];
     let e1 = [a1[0] - b1[0], a1[1] - b1[1]];
     let de = [e1[0] - e0[0], e1[1] - e0[1]];
