@@ -178,10 +178,13 @@ fn run(args: Args) -> Result<ExitCode> {
                         // have of its UAV. If it still counted as alive
                         // (its old process died during this step), it
                         // needs no more waiting for: it takes part again
-                        // from the next step, and this step its UAV flies
-                        // the failsafe, as a lost one's does.
+                        // from the next step, and this step (if it is one:
+                        // not the connect phase) its UAV flies the
+                        // failsafe, as a lost one's does.
                         if alive & bit != 0 {
-                            halt(&mut positions[i], &mut velocities[i]);
+                            if let Phase::Step(_) = phase {
+                                halt(&mut positions[i], &mut velocities[i]);
+                            }
                             got |= bit;
                         } else {
                             *rejoining |= bit;
