@@ -463,7 +463,8 @@ fn advance(s: UavState, velocity: Vec2, dt: f64) -> UavState {
 
 /// One step of UAV `i` alone (what the agent flies): the field's command,
 /// filtered by the safety layer, integrated. `silent`: peers whose beacon
-/// was missing (predicted by [`halt`]; they take no share).
+/// was missing, their states in `swarm` as [`halt`] predicts them; they take
+/// no share, and they move over the step as their failsafe flies them.
 #[allow(clippy::too_many_arguments)]
 pub fn fly(
     f: &Field,
@@ -475,11 +476,30 @@ pub fn fly(
     silent: u64,
     dt: f64,
 ) -> (UavState, safety::Report) {
+    // The field and the layer take a peer's velocity as its motion over
+    // the step: a silent one's is its failsafe's next, braked once more,
+    // not the one it reached k with (6 m a step off at the default a-max).
+    let silent = silent & !(1 << i);
+    let braked: Vec<UavState>;
+    let swarm = if silent == 0 {
+        swarm
+    } else {
+        braked = (0..swarm.len())
+            .map(|j| match silent >> j & 1 {
+                1 => UavState {
+                    velocity: halt(f.a_max, swarm[j], dt).velocity,
+                    ..swarm[j]
+                },
+                _ => swarm[j],
+            })
+            .collect();
+        &braked
+    };
     let want = desired(f, swarm, i, centroid, centroid_velocity, linked, dt);
     let (velocity, report) = match f.safety {
         Safety::Off => (want, safety::Report::default()),
         Safety::Barrier => SHARED.with_borrow_mut(|shared| {
-            prepare(f, shared, swarm, silent & !(1 << i), dt);
+            prepare(f, shared, swarm, silent, dt);
             shared.filter(&f.limits(dt), i, swarm[i].velocity, want)
         }),
     };

@@ -822,17 +822,8 @@ impl Agent {
         let k = self.k;
         let here = self.me;
         let requested_now = self.beacon(k).requests;
-        let mut swarm = self.view_swarm();
+        let swarm = self.view_swarm();
         let view = &self.view;
-        // The layer moves a silent peer at constant velocity over the step:
-        // a lost one's is its failsafe's next, braked once more, not the
-        // one it reached k with (6 m a step off at the default a-max).
-        let a_max = self.settings.launch.uav.a_max;
-        for (s, &j) in swarm.iter_mut().zip(&view.ids) {
-            if self.links.lost >> j & 1 == 1 {
-                s.velocity = control::halt(a_max, *s, dt).velocity;
-            }
-        }
         // `next_links` in the view's numbering (the problem's) until it
         // is mapped back to ids after the flight.
         let (centroid, cvel, next_links) = match &self.solution {

@@ -222,6 +222,11 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
         back["targets"][0]["prior_mean"].is_null(),
         "filter re-initialized from fresh measurements"
     );
+    assert!(!back["targets"][0]["mean"].is_null());
+    assert!(
+        ks.windows(2).all(|w| w[1] > w[0]),
+        "steps strictly increase"
+    );
     let s = summary(&out);
     assert_eq!(s["restarts"], serde_json::json!([1]));
     // Its estimate converges again: error at the end like its peers'.
