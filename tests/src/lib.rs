@@ -212,22 +212,99 @@ pub fn pid_of(id: &str, role: &str, extra: &str) -> u32 {
     }
 }
 
-/// Wait until agent `i`'s trace has at least `k` records (the run is under way).
-pub fn wait_records(out: &Path, i: usize, k: usize) {
+/// The whole records of a JSONL file a process may be writing now: the
+/// lines up to the last newline (a line being written is not yet one),
+/// parsed; none if the file is not there yet.
+pub fn whole_records(path: &Path) -> Vec<Value> {
+    let text = fs::read_to_string(path).unwrap_or_default();
+    let whole = text.rfind('\n').map_or("", |end| &text[..end]);
+    whole
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .collect()
+}
+
+/// Wait until `done` holds of agent `i`'s whole records so far, checking
+/// each time the trace may have grown; `what` names the wait in the
+/// failure. The bound is only a failure bound (far above any stall of a
+/// loaded machine): the verdict is what the trace shows.
+pub fn wait_trace(out: &Path, i: usize, what: &str, done: impl Fn(&[Value]) -> bool) -> Vec<Value> {
     let p = out.join(format!("agent-{i}.jsonl"));
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while fs::read_to_string(&p)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
-        < k
-    {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let recs = whole_records(&p);
+        if done(&recs) {
+            return recs;
+        }
         assert!(
             Instant::now() < deadline,
-            "{} never reached {k} records",
-            p.display()
+            "{}: {what} never came ({} records)",
+            p.display(),
+            recs.len()
         );
         sleep(Duration::from_millis(10));
     }
+}
+
+/// Wait until agent `i`'s trace has at least `k` whole records (the run is
+/// under way).
+pub fn wait_records(out: &Path, i: usize, k: usize) {
+    wait_trace(out, i, &format!("record {k}"), |r| r.len() >= k);
+}
+
+/// Steps for a run the test ends itself ([`interrupt`]) once what it
+/// waits for has been observed: more than any machine runs in a test's
+/// time, so the run is under way for as long as the test needs it.
+pub const HELD_STEPS: u64 = 1_000_000;
+
+/// End a held run as Ctrl-C ends one: it must still be under way (it did
+/// not end by itself), and it ends interrupted (exit 130), every process
+/// ended and every trace made of whole records.
+pub fn interrupt(mut run: Child) {
+    assert!(
+        run.try_wait().unwrap().is_none(),
+        "the held run ended before the test ended it"
+    );
+    kill(run.id(), "-INT");
+    let out = run.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "the held run did not end as interrupted: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Each of `files` in run `b` (ended early, e.g. by [`interrupt`]) is a
+/// non-empty prefix, by whole lines, of the same file of run `a`, which
+/// ran at least as long; `what` names the comparison.
+pub fn assert_prefix_of(a: &Path, b: &Path, files: &[String], what: &str) {
+    for name in files {
+        let full = fs::read(a.join(name)).unwrap_or_else(|e| panic!("{what}: {name}: {e}"));
+        let part = fs::read(b.join(name)).unwrap_or_else(|e| panic!("{what}: {name}: {e}"));
+        assert!(!part.is_empty(), "{what}: {name}: empty");
+        assert!(part.ends_with(b"\n"), "{what}: {name}: ends mid-record");
+        assert!(
+            full.len() >= part.len(),
+            "{what}: {name}: the reference is shorter ({} bytes against {})",
+            full.len(),
+            part.len()
+        );
+        assert!(full.starts_with(&part), "{what}: {name} differs");
+    }
+}
+
+/// The longest of `files` in run `dir`, in lines.
+pub fn most_lines(dir: &Path, files: &[String]) -> usize {
+    files
+        .iter()
+        .map(|f| {
+            fs::read(dir.join(f))
+                .map(|b| b.iter().filter(|&&c| c == b'\n').count())
+                .unwrap_or(0)
+        })
+        .max()
+        .unwrap_or(0)
 }
 
 /// Send `sig` (e.g. "-KILL") to `pid`.

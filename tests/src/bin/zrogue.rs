@@ -136,18 +136,29 @@ fn main() -> Result<()> {
         .declare_publisher(format!("colro/{run}/share/{victim}/{claim}"))
         .wait()
         .map_err(|e| anyhow::anyhow!("publisher: {e}"))?;
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let matched = loop {
-        let m = publisher
-            .matching_status()
-            .wait()
-            .map_err(|e| anyhow::anyhow!("matching: {e}"))?
-            .matching();
-        if m || Instant::now() >= deadline {
-            break m;
+    // Blocks until the victim's inbox subscription reaches us (a listener
+    // declared before the status is read misses no change), or gives up
+    // after a bound far above any declaration's way on a loaded machine.
+    let listener = publisher
+        .matching_listener()
+        .wait()
+        .map_err(|e| anyhow::anyhow!("matching listener: {e}"))?;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut matched = publisher
+        .matching_status()
+        .wait()
+        .map_err(|e| anyhow::anyhow!("matching: {e}"))?
+        .matching();
+    while !matched {
+        match listener
+            .recv_deadline(deadline)
+            .map_err(|e| anyhow::anyhow!("matching listener: {e}"))?
+        {
+            Some(status) => matched = status.matching(),
+            None => break,
         }
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    }
+    drop(listener);
     let period = Duration::from_secs_f64(1.0 / rate.max(1e-3));
     let mut sent = 0;
     while sent < count {

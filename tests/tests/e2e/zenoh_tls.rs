@@ -239,12 +239,6 @@ fn report(child: std::process::Child) -> Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-/// Long enough for the rogues to do their work while it is under way
-/// (the refused ones try for 3 s; about 30 steps a second here); the
-/// target drifts slowly, so it stays in the region for all the steps (as
-/// the freeze test's).
-const STEPS: usize = 600;
-
 /// Timeouts far above any stall of this shared machine (2 s stalls were
 /// seen while another build ran), so that no peer or agent is timed out
 /// and the traces depend on the rogue alone.
@@ -255,10 +249,28 @@ fn patient() -> Vec<String> {
     ]
 }
 
-fn long_run() -> Vec<String> {
-    let mut v = vec![format!("steps={STEPS}"), "target-model.q=1e-6".to_string()];
+/// A run held until the test ends it ([`e2e::interrupt`]), so that the
+/// rogues do their work while it is under way however long they take; the
+/// target drifts slowly, so it stays in the region for all the steps (as
+/// the freeze test's).
+fn held_run() -> Vec<String> {
+    let mut v = vec![
+        format!("steps={}", e2e::HELD_STEPS),
+        "target-model.q=1e-6".to_string(),
+    ];
     v.extend(patient());
     v
+}
+
+/// The clean run the held ones are compared with: in process (the same
+/// traces as over processes, docs/protocol.md), at least as long as the
+/// longest trace of `held`.
+fn clean_run(held: &Path, name: &str) -> PathBuf {
+    let steps = e2e::most_lines(held, &traces());
+    let sets = [format!("steps={steps}"), "target-model.q=1e-6".to_string()];
+    let mut args = set_args(&sets);
+    args.push("--in-process");
+    e2e::run_launch(LAUNCH, name, &args, false)
 }
 
 /// The rogue's forged share is for agent 0 on agent 1's key; its payload
@@ -278,11 +290,11 @@ fn rogue(id: &str, connect: &str, sender: &str, creds: &[&str]) -> std::process:
         .expect("zrogue")
 }
 
-/// Records in agent 0's trace now.
-fn records(out: &Path) -> usize {
-    fs::read_to_string(out.join("agent-0.jsonl"))
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
+/// How many messages these records of agent 0 rejected as `why`.
+fn rejected_in(recs: &[Value], why: &str) -> u64 {
+    recs.iter()
+        .map(|r| r["rejected"][why].as_u64().unwrap())
+        .sum()
 }
 
 #[test]
@@ -290,38 +302,47 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     let dir = fresh_dir("ztlsrogue");
     let (p, tls) = pki(&dir);
     let pem = |f: &str| p.join(f).display().to_string();
-    let ice = e2e::run_launch(LAUNCH, "ztlsrogue-ice", &set_args(&long_run()), false);
 
     // Without TLS the rogue is heard: agent 0 counts or fuses the forgery,
     // so its trace is not the clean run's. (The check below can fail.)
-    {
+    // The run is held until agent 0 has counted every marker put; how many
+    // steps that took after the rogues reported is the wait for the puts
+    // that must never arrive with TLS.
+    let lag = {
         let out = dir.join("plain");
         let id = run_id("ztrp");
         let (sim, agents) = zenoh_endpoints(3);
         let mut sets = zenoh_sets_at("peer", &sim, &agents);
-        sets.extend(long_run());
-        let mut run = start_with(&out, &id, &set_args(&sets), &[]);
+        sets.extend(held_run());
+        let run = start_with(&out, &id, &set_args(&sets), &[]);
         wait_records(&out, 0, 1);
         let perfect = rogue(&id, &agents[0], "1", &[]);
         let marker = rogue(&id, &agents[0], "2", &[]);
         let (perfect, marker) = (report(perfect), report(marker));
-        let during = records(&out);
-        assert!(run.wait().unwrap().success());
+        let reported = e2e::whole_records(&out.join("agent-0.jsonl")).len();
         for r in [&perfect, &marker] {
             assert_eq!(r["session"], "open", "{r}");
             assert_eq!(r["matched"], true, "{r}");
         }
-        assert!(during < STEPS, "the run was over before the rogues were");
-        let clean = fs::read(ice.join("agent-0.jsonl")).unwrap();
-        let got = fs::read(out.join("agent-0.jsonl")).unwrap();
-        assert!(clean != got, "the forgeries were not heard without TLS");
         // Each marker put that arrives is counted once.
+        let heard = e2e::wait_trace(&out, 0, "the marker's 100 puts counted", |r| {
+            rejected_in(r, "spoofed") >= 100
+        });
+        e2e::interrupt(run);
         assert_eq!(
-            rejected(&out, "spoofed"),
+            rejected_in(&e2e::jsonl(&out.join("agent-0.jsonl")), "spoofed"),
             100,
-            "the marker was not heard without TLS"
+            "the marker was not heard once a put without TLS"
         );
-    }
+        let clean = clean_run(&out, "ztlsrogue-clean-plain");
+        let clean = fs::read(clean.join("agent-0.jsonl")).unwrap();
+        let got = fs::read(out.join("agent-0.jsonl")).unwrap();
+        assert!(
+            !clean.starts_with(&got),
+            "the forgeries were not heard without TLS"
+        );
+        heard.len().saturating_sub(reported)
+    };
 
     // With TLS: no certificate, and one of a foreign CA, are refused at
     // the handshake; agent 2's genuine certificate opens a session, but
@@ -331,9 +352,9 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     let (sim, agents) = zenoh_endpoints(3);
     let tls_at = agents[0].replacen("tcp/", "quic/", 1);
     let mut sets = zenoh_sets_at("peer", &sim, &agents);
-    sets.extend(long_run());
+    sets.extend(held_run());
     sets.extend(tls);
-    let mut run = start_with(&out, &id, &set_args(&sets), &[]);
+    let run = start_with(&out, &id, &set_args(&sets), &[]);
     wait_records(&out, 0, 1);
     let ca = pem("ca.pem");
     let (a2, a2k) = (pem("agent-2.pem"), pem("agent-2.key"));
@@ -351,8 +372,12 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     let (none, foreign) = (report(none), report(foreign));
     let (stolen, marker) = (report(stolen), report(marker));
     eprintln!("rogues: {none}\n{foreign}\n{stolen}\n{marker}");
-    let during = records(&out);
-    assert!(run.wait().unwrap().success());
+    // Twice the steps the puts took to be counted without TLS, and at
+    // least ten: had the access control let them through, they would be
+    // counted by then.
+    let reported = e2e::whole_records(&out.join("agent-0.jsonl")).len();
+    wait_records(&out, 0, reported + (2 * lag).max(10));
+    e2e::interrupt(run);
     assert_eq!(none["session"], "refused", "no certificate: {none}");
     assert_eq!(foreign["session"], "refused", "foreign CA: {foreign}");
     // In the mesh, subscribed to agent 0's inbox, 100 puts sent: denied
@@ -362,25 +387,17 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         assert_eq!(r["matched"], true, "{r}");
         assert_eq!(r["sent"], 100, "{r}");
     }
-    assert!(during < STEPS, "the run was over before the rogues were");
     // The marker's 100 puts, each counted `spoofed` without TLS, never
     // arrived; the perfect forgery went on the same key from the same
     // certificate, and the access control never reads a payload: so
-    // every trace is byte for byte the clean run's.
+    // every trace is byte for byte the clean run's, as far as it went.
     assert_eq!(
-        rejected(&out, "spoofed"),
+        rejected_in(&e2e::jsonl(&out.join("agent-0.jsonl")), "spoofed"),
         0,
         "a forged share reached agent 0"
     );
-    assert_same_traces(&ice, &out, "tls with rogues");
-}
-
-/// How many messages agent 0 rejected as `why` over the whole run.
-fn rejected(out: &Path, why: &str) -> u64 {
-    e2e::jsonl(&out.join("agent-0.jsonl"))
-        .iter()
-        .map(|r| r["rejected"][why].as_u64().unwrap())
-        .sum()
+    let clean = clean_run(&out, "ztlsrogue-clean-tls");
+    e2e::assert_prefix_of(&clean, &out, &traces(), "tls with rogues");
 }
 
 /// A `[zenoh.tls]` value that cannot be right exits 2 naming its key
