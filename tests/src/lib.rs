@@ -227,12 +227,28 @@ pub fn whole_records(path: &Path) -> Vec<Value> {
 /// Wait until `done` holds of agent `i`'s whole records so far, checking
 /// each time the trace may have grown; `what` names the wait in the
 /// failure. The bound is only a failure bound (far above any stall of a
-/// loaded machine): the verdict is what the trace shows.
+/// loaded machine): the verdict is what the trace shows. Each look reads
+/// and parses only what was appended since the last.
 pub fn wait_trace(out: &Path, i: usize, what: &str, done: impl Fn(&[Value]) -> bool) -> Vec<Value> {
+    use std::io::{Read, Seek, SeekFrom};
     let p = out.join(format!("agent-{i}.jsonl"));
     let deadline = Instant::now() + Duration::from_secs(120);
+    let (mut recs, mut offset, mut buf) = (Vec::new(), 0u64, Vec::new());
     loop {
-        let recs = whole_records(&p);
+        if let Ok(mut f) = fs::File::open(&p) {
+            buf.clear();
+            f.seek(SeekFrom::Start(offset)).unwrap();
+            f.read_to_end(&mut buf).unwrap();
+            if let Some(end) = buf.iter().rposition(|&c| c == b'\n') {
+                for line in buf[..end].split(|&c| c == b'\n') {
+                    recs.push(
+                        serde_json::from_slice(line)
+                            .unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+                    );
+                }
+                offset += end as u64 + 1;
+            }
+        }
         if done(&recs) {
             return recs;
         }
@@ -259,8 +275,9 @@ pub const HELD_STEPS: u64 = 1_000_000;
 
 /// End a held run as Ctrl-C ends one: it must still be under way (it did
 /// not end by itself), and it ends interrupted (exit 130), every process
-/// ended and every trace made of whole records.
-pub fn interrupt(mut run: Child) {
+/// ended and every trace made of whole records. Returns what colro said
+/// (stdout, stderr if piped).
+pub fn interrupt(mut run: Child) -> Output {
     assert!(
         run.try_wait().unwrap().is_none(),
         "the held run ended before the test ended it"
@@ -273,7 +290,20 @@ pub fn interrupt(mut run: Child) {
         "the held run did not end as interrupted: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    out
 }
+
+/// Timeouts far above any stall of this shared machine (2 s stalls were
+/// seen while another build ran), as `--set` arguments: for a run over
+/// processes whose traces are compared byte for byte, so that no peer or
+/// agent is timed out and the traces depend on the test's own doing
+/// alone. A timeout never reached changes no trace.
+pub const PATIENT: [&str; 4] = [
+    "--set",
+    "protocol.peer-timeout-ms=15000",
+    "--set",
+    "protocol.step-timeout-ms=30000",
+];
 
 /// Each of `files` in run `b` (ended early, e.g. by [`interrupt`]) is a
 /// non-empty prefix, by whole lines, of the same file of run `a`, which
@@ -345,7 +375,7 @@ pub fn steps_with_gap(recs: &[Value], last: u64) -> (Vec<u64>, usize) {
 pub fn processes_of(id: &str) -> usize {
     // `--` ends pgrep's options: the pattern itself starts with dashes.
     let out = Command::new("pgrep")
-        .args(["-f", "--", &format!("--run-id {id}")])
+        .args(["-f", "--", &format!("--run-id {id}( |$)")])
         .output()
         .unwrap();
     // pgrep exits 1 when nothing matches, 2 or 3 on a usage error.
@@ -376,7 +406,9 @@ pub const IMPAIRED: [&str; 10] = [
 
 /// A directory for COLRO_BIN_DIR whose `agent` sleeps instead of starting
 /// when its id is `id` (an agent that never comes up) and is the real one
-/// otherwise; `target-sim` is the real one.
+/// otherwise; `target-sim` is the real one. The sleeper is the shell
+/// itself (no `exec`), so its command line keeps the run id and
+/// [`processes_of`] sees it.
 pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
     use std::os::unix::fs::{PermissionsExt, symlink};
     let bin = dir.join("bin");
@@ -386,7 +418,7 @@ pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
     fs::write(
         &agent,
         format!(
-            "#!/bin/sh\ncase \" $* \" in *\" --id {id} \"*) exec sleep 600;; esac\nexec {} \"$@\"\n",
+            "#!/bin/sh\ncase \" $* \" in *\" --id {id} \"*) while :; do sleep 1; done;; esac\nexec {} \"$@\"\n",
             bin_dir().join("agent").display()
         ),
     )
