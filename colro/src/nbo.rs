@@ -129,6 +129,28 @@ pub struct PeerPlan {
     pub requests: u64,
 }
 
+/// The graph the roll-out flies besides i's planned links: each peer that
+/// announced a plan is linked to the announced peers its requests make a
+/// link with under the run's link rule, the same all along the horizon;
+/// the other peers' links are unknown and taken as off.
+#[derive(Clone, Copy, Debug)]
+pub struct Motion {
+    peer_links: [u64; MAX_AGENTS],
+}
+
+impl Motion {
+    /// UAV a's links (bit b) at a step where i (`me`) has the effective
+    /// requests `links`.
+    pub fn row(&self, me: usize, links: u64, a: usize) -> u64 {
+        self.peer_links[a]
+            | if a == me {
+                links
+            } else {
+                (links >> a & 1) << me
+            }
+    }
+}
+
 /// Scratch of one nominal roll-out: predicted target means and centroids, and
 /// UAV positions after each step. Fixed size, on the stack.
 #[derive(Clone, Copy)]
@@ -215,69 +237,75 @@ impl Problem {
         let [a, b] = &mut r.swarm;
         let (mut cur, mut next) = (&mut a[..n], &mut b[..n]);
         cur.copy_from_slice(&self.swarm);
-        let me = self.me;
-        // A peer's announced centroid moves on with its velocity; two peers
-        // are linked as their announced requests say (the same all along
-        // the horizon: one row per peer, computed once).
-        let mut peer_links = [0u64; MAX_AGENTS];
-        if !self.peer_plans.is_empty() {
-            let plan_of = |u: usize| {
-                self.peer_plans
-                    .get(u)
-                    .copied()
-                    .flatten()
-                    .filter(|_| u != me)
-            };
-            let planned = (0..n)
-                .filter(|&u| plan_of(u).is_some())
-                .fold(0u64, |m, u| m | 1 << u);
-            // asked_by[a] bit b: peer b requested a.
-            let mut asked_by = [0u64; MAX_AGENTS];
-            for b in crate::near::bits(planned) {
-                let req = plan_of(b).map_or(0, |p| p.requests) & planned;
-                for a in crate::near::bits(req) {
-                    asked_by[a] |= 1 << b;
-                }
-            }
-            for a in crate::near::bits(planned) {
-                let req = plan_of(a).map_or(0, |p| p.requests) & planned;
-                peer_links[a] = if self.peer_link_either {
-                    req | asked_by[a]
-                } else {
-                    req & asked_by[a]
-                };
-            }
-        }
+        let motion = self.motion();
         for t in 0..self.horizon {
             r.centroid[t] += plan.offsets[t];
-            let links = plan.links[t] & self.available;
-            // Only i's links are planned; the peers' other links are unknown
-            // and taken as off (unless announced, above).
-            let row = |a: usize| {
-                peer_links[a]
-                    | if a == me {
-                        links
-                    } else {
-                        (links >> a & 1) << me
-                    }
-            };
+            let links = plan.links[t];
             let (c, v) = (r.centroid[t], r.centroid_velocity[t]);
-            if self.peer_plans.is_empty() {
-                control::step_swarm(&self.field, cur, c, v, row, self.dt, next);
-            } else {
-                let ahead = (t + 1) as f64 * self.dt;
-                let plans = &self.peer_plans;
-                let plan_of = |u: usize| plans.get(u).copied().flatten().filter(|_| u != me);
-                let centroid = |u: usize| match plan_of(u) {
-                    Some(p) => (p.centroid + p.velocity * ahead, p.velocity),
-                    None => (c, v),
-                };
-                control::step_swarm_each(&self.field, cur, centroid, row, self.dt, next);
-            }
+            control::step_swarm_each(
+                &self.field,
+                cur,
+                |u| self.centroid_of(u, t, c, v),
+                |a| motion.row(self.me, links & self.available, a),
+                self.dt,
+                next,
+            );
             std::mem::swap(&mut cur, &mut next);
             for (p, u) in r.positions[t].iter_mut().zip(cur.iter()) {
                 *p = u.position;
             }
+        }
+    }
+
+    /// The links between peers that the roll-out flies, from their
+    /// announced plans ([`Motion`]): the same for every plan of i's.
+    pub fn motion(&self) -> Motion {
+        let me = self.me;
+        let mut peer_links = [0u64; MAX_AGENTS];
+        let plan_of = |u: usize| self.plan_of(u);
+        let planned = (0..self.n())
+            .filter(|&u| plan_of(u).is_some())
+            .fold(0u64, |m, u| m | 1 << u);
+        // asked_by[a] bit b: peer b requested a.
+        let mut asked_by = [0u64; MAX_AGENTS];
+        for b in crate::near::bits(planned) {
+            let req = plan_of(b).map_or(0, |p| p.requests) & planned;
+            for a in crate::near::bits(req) {
+                asked_by[a] |= 1 << b;
+            }
+        }
+        for a in crate::near::bits(planned) {
+            let req = plan_of(a).map_or(0, |p| p.requests) & planned;
+            peer_links[a] = if self.peer_link_either {
+                req | asked_by[a]
+            } else {
+                req & asked_by[a]
+            };
+        }
+        debug_assert!(peer_links[me] == 0, "i's own links are its plan's");
+        Motion { peer_links }
+    }
+
+    /// The plan peer `u` announced, if the roll-out flies it by one (never
+    /// UAV i itself, whose plan is the one evaluated).
+    fn plan_of(&self, u: usize) -> Option<PeerPlan> {
+        self.peer_plans
+            .get(u)
+            .copied()
+            .flatten()
+            .filter(|_| u != self.me)
+    }
+
+    /// The centroid (and its velocity) UAV `u` flies toward at horizon step
+    /// t, when i's is `(c, v)`: a peer's announced centroid moved on with
+    /// its velocity, else i's own.
+    pub fn centroid_of(&self, u: usize, t: usize, c: Vec2, v: Vec2) -> (Vec2, Vec2) {
+        match self.plan_of(u) {
+            Some(p) => (
+                p.centroid + p.velocity * ((t + 1) as f64 * self.dt),
+                p.velocity,
+            ),
+            None => (c, v),
         }
     }
 

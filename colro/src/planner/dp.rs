@@ -20,7 +20,7 @@ use crate::config::{MAX_HORIZON, MAX_TARGETS};
 use crate::control::{self, UavState};
 use crate::filter;
 use crate::linalg::{Cov, Vec2};
-use crate::nbo::{Eval, Plan, Problem, Rollout, StagePrior};
+use crate::nbo::{Eval, Motion, Plan, Problem, Rollout, StagePrior};
 use crate::rng::Stream;
 
 use super::{LinkPolicy, Planner, Solution};
@@ -447,6 +447,7 @@ struct Suffix<'a> {
     next: Vec<UavState>,
     work: [Cov; MAX_TARGETS],
     cand: Trail,
+    motion: Motion,
 }
 
 thread_local! {
@@ -467,14 +468,17 @@ impl<'a> Suffix<'a> {
             next: prob.swarm.clone(),
             work: [Cov::zeros(); MAX_TARGETS],
             cand: Trail::new(prob),
+            motion: prob.motion(),
         }
     }
 
     /// Evaluate `plan`, whose steps before `t0` are those of `base`,
     /// writing its steps t0.. into `self.cand`. The motion is
-    /// `Problem::rollout_into`'s: the same law (`control::step_swarm`), the
-    /// same centroid (reference + offset) and the same planned graph (only
-    /// i's links, to available peers).
+    /// `Problem::rollout_into`'s: the same law (`control::StepPairs`), the
+    /// same centroids (i's: reference + offset; each peer with an announced
+    /// plan its own, [`Problem::centroid_of`]) and the same graph (i's
+    /// links to available peers, and the peers' announced links,
+    /// [`crate::nbo::Motion`]).
     fn eval_from(&mut self, prob: &Problem, plan: &Plan, t0: usize, base: &Trail) -> Eval {
         let (m, n, me) = (base.m, base.n, prob.me);
         for t in 0..t0 {
@@ -484,15 +488,10 @@ impl<'a> Suffix<'a> {
         self.work[..m].copy_from_slice(&base.covs[t0 * m..(t0 + 1) * m]);
         let (mut track, mut energy) = (base.track[t0], base.energy[t0]);
         self.cand.valid = 0;
+        let motion = &self.motion;
         for t in t0..prob.horizon {
             let links = plan.links[t] & prob.available;
-            let row = |a: usize| {
-                if a == me {
-                    links
-                } else {
-                    (links >> a & 1) << me
-                }
-            };
+            let row = |a: usize| motion.row(me, links, a);
             // Step t0's states are the base's: so are its pairs if the
             // links are too (a pattern-search move changes centroids only).
             let pairs = if t == t0 && base.valid >> t & 1 == 1 && base.pair_links[t] == links {
@@ -508,7 +507,13 @@ impl<'a> Suffix<'a> {
                 self.reference[t] + plan.offsets[t],
                 self.rollout.centroid_velocity[t],
             );
-            pairs.step(&prob.field, &self.cur, |_| (c, v), prob.dt, &mut self.next);
+            pairs.step(
+                &prob.field,
+                &self.cur,
+                |u| prob.centroid_of(u, t, c, v),
+                prob.dt,
+                &mut self.next,
+            );
             std::mem::swap(&mut self.cur, &mut self.next);
             for (j, u) in self.cur.iter().enumerate() {
                 self.rollout.positions[t][j] = u.position;
@@ -794,6 +799,7 @@ impl Planner for Dp {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nbo::PeerPlan;
     use crate::nbo::tests::three_uav_problem;
     use crate::rng::stream;
 
@@ -896,12 +902,18 @@ mod tests {
         // Variants 3.. squeeze the swarm to a tenth (10–50 m apart): the
         // field's spread and collision terms and the safety layer's pairs
         // then act, and a move that keeps step t0's links reuses them.
-        for variant in 0..6 {
+        // Variants 6.. are a multi-target problem whose peers announced
+        // plans (their own centroids and links, under either link rule):
+        // the roll-out flies them so, and so must the search.
+        for variant in 0..12 {
             let mut prob = crate::planner::exhaustive::instance(4, 6, variant % 3);
-            if variant >= 3 {
+            if variant % 6 >= 3 {
                 for u in &mut prob.swarm {
                     u.position *= 0.1;
                 }
+            }
+            if variant >= 6 {
+                with_peer_plans(&mut prob, variant % 2 == 1);
             }
             let mut base = Plan::empty().with_links(6, 0b0110);
             base.offsets[2] = Vec2::new(30.0, -20.0);
@@ -938,6 +950,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A second target 800 m off the first (equal weights) and announced
+    /// plans: 1 flies toward (600, 200) at 5 m/s along x and requests links
+    /// with 0, 2 and 3; 2 flies toward (−300, 400) and requests 1; 3 flies
+    /// toward (200, −500) and requests nothing. Under "both" 1–2 is a
+    /// link, under "either" 1–2 and 1–3 (0's announcement is i's own, not
+    /// flown).
+    fn with_peer_plans(prob: &mut Problem, either: bool) {
+        let mut far = prob.beliefs[0];
+        far.mean[0] += 800.0;
+        far.weight = 0.5;
+        prob.beliefs[0].weight = 0.5;
+        prob.beliefs.push(far);
+        let plan = |x: f64, y: f64, vx: f64, requests: u64| {
+            Some(PeerPlan {
+                centroid: Vec2::new(x, y),
+                velocity: Vec2::new(vx, 0.0),
+                requests,
+            })
+        };
+        prob.peer_plans = vec![
+            plan(0.0, 0.0, 0.0, 0b0110),
+            plan(600.0, 200.0, 5.0, 0b1101),
+            plan(-300.0, 400.0, 0.0, 0b0010),
+            plan(200.0, -500.0, 0.0, 0),
+        ];
+        prob.peer_link_either = either;
+        let m = prob.motion();
+        let (both, any) = (0b0100, 0b1100);
+        assert_eq!(m.row(0, 0, 1), if either { any } else { both });
     }
 
     /// A hand-made DP node: only cost and trace matter to `prune`.
