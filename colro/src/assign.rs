@@ -115,7 +115,7 @@ pub fn paper_choice(costs: &[f64]) -> usize {
 /// returns the column of each row. The O(rows²·cols) shortest augmenting
 /// path form with potentials. Deterministic: rows are inserted in order,
 /// and among columns of equal reduced cost the lowest index is taken.
-fn hungarian(a: &[f64], rows: usize, cols: usize) -> Vec<usize> {
+pub(crate) fn hungarian(a: &[f64], rows: usize, cols: usize) -> Vec<usize> {
     debug_assert!(rows <= cols && a.len() == rows * cols);
     // 1-based with a virtual column 0, as in the textbook formulation.
     let mut u = vec![0.0; rows + 1];

@@ -64,6 +64,11 @@ pub fn metres_cell(d: Option<f64>) -> String {
     d.map_or_else(|| "—".to_string(), |d| format!("{d:.2}"))
 }
 
+/// A GOSPA for a table, m: `—` without one.
+pub fn gospa_cell(g: Option<f64>) -> String {
+    g.map_or_else(|| "—".to_string(), |g| format!("{g:.3}"))
+}
+
 /// A separation in a sentence: `20.02 m`, or `—`.
 pub fn metres_text(d: Option<f64>) -> String {
     d.map_or_else(|| "—".to_string(), |d| format!("{d:.2} m"))
@@ -178,8 +183,10 @@ pub fn table(s: &Summary) -> String {
     );
     let _ = writeln!(
         o,
-        "{:>6} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9} {:>8}",
+        "{:>6} {:>8} {:>8} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9} {:>8}",
         "agent",
+        "gospa_m",
+        "gospa_c",
         "rmse_m",
         "trP_m2",
         "sent",
@@ -193,8 +200,10 @@ pub fn table(s: &Summary) -> String {
     for a in &s.agents {
         let _ = writeln!(
             o,
-            "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
+            "{:>6} {:>8} {:>8} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
             a.id,
+            gospa_cell(a.gospa.map(|g| g.mean_m)),
+            gospa_cell(a.gospa_connected.map(|g| g.mean_m)),
             a.rmse_position_m,
             a.mean_trace_position_m2,
             a.messages_sent,
@@ -209,8 +218,10 @@ pub fn table(s: &Summary) -> String {
     let t = &s.totals;
     let _ = writeln!(
         o,
-        "{:>6} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
+        "{:>6} {:>8} {:>8} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
         "all",
+        gospa_cell(t.gospa_m),
+        gospa_cell(t.gospa_connected_m),
         t.rmse_position_m,
         t.mean_trace_position_m2,
         t.messages_sent,
@@ -230,6 +241,15 @@ pub fn table(s: &Summary) -> String {
         t.safety_unmet,
         t.links_granted,
         t.link_requests
+    );
+    let _ = writeln!(
+        o,
+        "picture: swarm estimate GOSPA {}; position NEES {} (2 when consistent; from step {})",
+        t.swarm_gospa
+            .map_or_else(|| "—".to_string(), |g| format!("{:.3} m", g.mean_m)),
+        t.mean_nees_position
+            .map_or_else(|| "—".to_string(), |x| format!("{x:.2}")),
+        colro_core::metrics::picture::NEES_FROM
     );
     // Only impaired runs have the line, so unimpaired tables keep theirs.
     if t.shares_lost + t.shares_late > 0 {
@@ -318,6 +338,10 @@ mod tests {
             shares_lost: 0,
             shares_late: 0,
             planner: planner(),
+            gospa: None,
+            gospa_connected: None,
+            connected_steps: Vec::new(),
+            mean_nees_position: None,
         }
     }
 
@@ -351,6 +375,10 @@ mod tests {
                 separation_violations: 2,
                 safety_bound: 7,
                 safety_unmet: 1,
+                gospa_m: Some(3.25),
+                gospa_connected_m: None,
+                swarm_gospa: None,
+                mean_nees_position: Some(2.5),
             },
             targets: Vec::new(),
             communication_cost_by_step: Vec::new(),
@@ -371,10 +399,18 @@ mod tests {
             lines[4].starts_with("   all") && lines[4].ends_with("  75.0 %"),
             "{t}"
         );
+        // The picture's columns lead: the mean GOSPA, and `—` for what the
+        // summary lacks (no connected step).
+        assert!(lines[1].starts_with(" agent  gospa_m  gospa_c"), "{t}");
+        assert!(lines[4].starts_with("   all    3.250        —"), "{t}");
         assert_eq!(
             lines[5],
             "separation: min 19.88 m, 2 pair-step(s) under d-safe; safety layer: bound 7, \
              unmet 1 agent-step(s); links: 3 of 4 requests granted"
+        );
+        assert_eq!(
+            lines[6],
+            "picture: swarm estimate GOSPA —; position NEES 2.50 (2 when consistent; from step 30)"
         );
     }
 

@@ -21,7 +21,11 @@
 //!   timing files — the only nondeterministic numbers of a run);
 //!   `deadline_misses`: decisions cut short by `planner.deadline-ms`.
 
+pub mod picture;
+
 use serde::{Deserialize, Serialize};
+
+pub use picture::GospaStats;
 
 use crate::config::Settings;
 use crate::linalg::Vec2;
@@ -64,6 +68,19 @@ pub struct AgentStats {
     #[serde(default)]
     pub shares_late: u64,
     pub planner: PlannerStats,
+    /// This agent's picture of every target ([`picture`]): GOSPA over all
+    /// its steps, and over the steps and targets a radio path connected it
+    /// to a follower of; per target id, how many steps that was; its mean
+    /// position NEES from step [`picture::NEES_FROM`]. Absent from older
+    /// summaries.
+    #[serde(default)]
+    pub gospa: Option<GospaStats>,
+    #[serde(default)]
+    pub gospa_connected: Option<GospaStats>,
+    #[serde(default)]
+    pub connected_steps: Vec<u64>,
+    #[serde(default)]
+    pub mean_nees_position: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -101,6 +118,19 @@ pub struct Totals {
     pub safety_bound: u64,
     #[serde(default)]
     pub safety_unmet: u64,
+    /// The agents' mean GOSPA (each agent's mean over its steps, averaged
+    /// over the agents that have one), over all steps and over the
+    /// connected ones; GOSPA of the swarm estimate (the most-informed UAV's
+    /// estimate of each target, [`picture`]); the mean position NEES over
+    /// every agent's estimates from step [`picture::NEES_FROM`].
+    #[serde(default)]
+    pub gospa_m: Option<f64>,
+    #[serde(default)]
+    pub gospa_connected_m: Option<f64>,
+    #[serde(default)]
+    pub swarm_gospa: Option<GospaStats>,
+    #[serde(default)]
+    pub mean_nees_position: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -141,6 +171,11 @@ pub struct TargetStats {
     /// UAVs that had this target assigned, and for how many steps (with one
     /// target, every UAV at every step it planned).
     pub followed_by: Vec<Follower>,
+    /// RMSE of the swarm estimate: at each step the estimate of the UAV
+    /// with the least trace(P_pos) of it ([`picture`]). Absent from older
+    /// summaries.
+    #[serde(default)]
+    pub swarm_rmse_m: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -276,6 +311,7 @@ fn target_stats(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) ->
                 rmse_position_m: rmse(sq_all, c_all),
                 per_agent,
                 followed_by,
+                swarm_rmse_m: None,
             }
         })
         .collect()
@@ -433,6 +469,7 @@ pub fn summarize(
     let (mut requests_sum, mut granted_sum) = (0u64, 0u64);
     let (mut lost_sum, mut late_sum) = (0u64, 0u64);
     let mut lost: Vec<u32> = failed.to_vec();
+    let pictures = picture::pictures(settings.m(), l.uav.r_comm, truth, agents);
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
         sq += a.sq_err;
@@ -511,7 +548,31 @@ pub fn summarize(
                 timing_us.get(i).map(|v| v.as_slice()).unwrap_or(&[]),
                 &refs,
             ),
+            gospa: pictures[i].gospa,
+            gospa_connected: pictures[i].gospa_connected,
+            connected_steps: pictures[i].connected_steps.clone(),
+            mean_nees_position: pictures[i].mean_nees_position,
         });
+    }
+    let (swarm_rmse, swarm_gospa) = picture::swarm(settings.m(), truth, agents);
+    let mean_of = |xs: Vec<f64>| (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
+    let gospa_m = mean_of(pictures.iter().filter_map(|p| p.gospa.map(|g| g.mean_m)).collect());
+    let gospa_connected_m = mean_of(
+        pictures
+            .iter()
+            .filter_map(|p| p.gospa_connected.map(|g| g.mean_m))
+            .collect(),
+    );
+    // Pooled over every agent's estimates, not a mean of the agents' means.
+    let nees_sum: f64 = pictures
+        .iter()
+        .filter_map(|p| p.mean_nees_position.map(|m| (p, m)))
+        .map(|(p, m)| m * p.nees_count as f64)
+        .sum();
+    let nees_count: u64 = pictures.iter().map(|p| p.nees_count).sum();
+    let mut targets = target_stats(settings.m(), truth, agents);
+    for (t, r) in targets.iter_mut().zip(swarm_rmse) {
+        t.swarm_rmse_m = (!r.is_nan()).then_some(r);
     }
     lost.sort_unstable();
     let all_us: Vec<f64> = timing_us.iter().flatten().copied().collect();
@@ -560,8 +621,12 @@ pub fn summarize(
                 .filter(|r| !r.safety.bound.is_empty())
                 .count() as u64,
             safety_unmet: agents.iter().flatten().filter(|r| r.safety.unmet).count() as u64,
+            gospa_m,
+            gospa_connected_m,
+            swarm_gospa,
+            mean_nees_position: (nees_count > 0).then(|| nees_sum / nees_count as f64),
         },
-        targets: target_stats(settings.m(), truth, agents),
+        targets,
         communication_cost_by_step: {
             let mut by = vec![0.0; l.steps as usize];
             for recs in agents {
