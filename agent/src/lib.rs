@@ -22,7 +22,7 @@ use colro_core::step::{Agent, neighbours};
 use colro_core::trace::{TimingRecord, to_line};
 use mailbox::Mailbox;
 use msgs::bus::AgentBus;
-use msgs::{BeaconMsg, DoneMsg, SHARE_BYTES, ShareMsg, done_kind};
+use msgs::{BeaconMsg, DoneMsg, WIRE_SIZES, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent.
@@ -95,7 +95,7 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     let mut ports = Ports {
         bus: opened.bus,
-        mail: Mailbox::new(id, n, settings.m()),
+        mail: Mailbox::new(id, n, colro_core::step::ContentRules::of(&settings)),
         grid: BeaconGrid::of(&settings),
     };
 
@@ -250,11 +250,10 @@ fn run(args: Args) -> Result<ExitCode> {
         lost = links.lost;
 
         // 3. our measurement to every active peer's inbox.
-        let (share, to) = agent.outgoing();
-        let wire = ShareMsg::from_share(&share);
+        let shares = agent.outgoing();
         let shared = msgs::host_clock_us();
-        for j in to.into_iter().filter(|&j| j != id) {
-            ports.bus.send_share(j, &wire)?;
+        for (j, share) in shares.iter().filter(|(j, _)| *j != id) {
+            ports.bus.send_share(*j, share)?;
         }
 
         // 4. the measurements we are owed, then fuse.
@@ -278,7 +277,7 @@ fn run(args: Args) -> Result<ExitCode> {
             None => agent.plan(),
         }
         let planner_ns = t0.elapsed().as_nanos() as u64;
-        let (record, done) = agent.conclude(SHARE_BYTES);
+        let (record, done) = agent.conclude(WIRE_SIZES);
         next_k = k + 1;
         // 7. the beacon of k+1, before done(k): everything in it (state at
         //    k+1, requests and plan decided at k) is known, and published
@@ -440,9 +439,10 @@ fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use colro_core::step::Share;
     use colro_core::step::cells::Cell;
+    use msgs::BusError;
     use msgs::bus::Received;
-    use msgs::{BusError, ShareMsg};
     use std::collections::VecDeque;
     use std::sync::{Arc, Mutex};
 
@@ -487,7 +487,7 @@ mod tests {
         fn open_wake(&mut self, _: usize) -> Result<(), BusError> {
             Ok(())
         }
-        fn send_share(&mut self, _: usize, _: &ShareMsg) -> Result<(), BusError> {
+        fn send_share(&mut self, _: usize, _: &Share) -> Result<(), BusError> {
             Ok(())
         }
         fn connect(&mut self, _: u64, _: Duration) -> Result<bool, BusError> {
@@ -514,7 +514,15 @@ mod tests {
     }
 
     fn ports(fake: Fake) -> Ports {
-        let mut mail = Mailbox::new(0, 4, 1);
+        let mut mail = Mailbox::new(
+            0,
+            4,
+            colro_core::step::ContentRules {
+                targets: 1,
+                dims: 6,
+                floor: 0.0,
+            },
+        );
         mail.advance_to(7);
         Ports {
             bus: Box::new(fake),

@@ -18,7 +18,7 @@
 //! `colro_core::step::Agent::fuse`, which checks everything again.
 
 use colro_core::linalg::Vec2;
-use colro_core::step::{Beacon, Sense, Share, check_content};
+use colro_core::step::{Beacon, ContentRules, Sense, Share, check_content};
 use colro_core::trace::Reason;
 use msgs::WireError;
 use msgs::bus::Received;
@@ -37,7 +37,7 @@ pub type SenseMail = (Sense, Vec2, Vec2);
 pub struct Mailbox {
     id: u32,
     n: usize,
-    targets: usize,
+    rules: ContentRules,
     /// target-sim's messages: the fixes, and the position and velocity it
     /// knows for us.
     pub senses: Vec<SenseMail>,
@@ -53,12 +53,12 @@ pub struct Mailbox {
 }
 
 impl Mailbox {
-    /// Agent `id` of `n`, tracking `targets` targets.
-    pub fn new(id: usize, n: usize, targets: usize) -> Self {
+    /// Agent `id` of `n`, checking shares' content by `rules`.
+    pub fn new(id: usize, n: usize, rules: ContentRules) -> Self {
         Mailbox {
             id: id as u32,
             n,
-            targets,
+            rules,
             senses: Vec::new(),
             connect: None,
             beacons: Vec::new(),
@@ -101,9 +101,7 @@ impl Mailbox {
             // Bytes that are no beacon (zenoh: a bad layout): whoever sent
             // them, nothing of them can be used.
             Received::Beacon { msg: Err(_), .. } => self.rejected.push(Reason::Malformed),
-            Received::Share { publisher, msg } => {
-                self.admit_share(publisher, msg.and_then(|s| s.to_share()));
-            }
+            Received::Share { publisher, msg } => self.admit_share(publisher, msg),
         }
     }
 
@@ -179,7 +177,7 @@ impl Mailbox {
             Some(Reason::Spoofed)
         } else if share.k != self.window_lo {
             Some(Reason::WrongStep)
-        } else if let Some(r) = check_content(&share, self.targets) {
+        } else if let Some(r) = check_content(&share, &self.rules) {
             Some(r)
         } else if self.has_share(share.k, share.sender as usize) {
             Some(Reason::Duplicate)
@@ -263,9 +261,18 @@ mod tests {
     use colro_core::linalg::Mat2;
     use colro_core::step::{Fix, SharedFix};
 
-    /// Agent 0 of 3, tracking 2 targets.
+    /// Agent 0 of 3, tracking 2 targets (measurements only: no track
+    /// floor).
     fn mailbox() -> Mailbox {
-        Mailbox::new(0, 3, 2)
+        Mailbox::new(
+            0,
+            3,
+            ContentRules {
+                targets: 2,
+                dims: 6,
+                floor: 0.0,
+            },
+        )
     }
 
     fn fix(target: u32) -> SharedFix {
@@ -281,6 +288,7 @@ mod tests {
             sender,
             k,
             fixes: vec![fix(0), fix(1)],
+            tracks: Vec::new(),
         }
     }
 

@@ -190,6 +190,10 @@ pub struct Launch {
     pub planner: PlannerCfg,
     pub filter: FilterCfg,
     pub clustering: ClusteringCfg,
+    /// What travels over a link: the paper's fixes, or tracks too
+    /// (crate::fusion, docs/model.md "Track fusion").
+    #[serde(skip_serializing_if = "crate::fusion::FusionCfg::is_default")]
+    pub fusion: crate::fusion::FusionCfg,
     pub protocol: ProtocolCfg,
     pub network: crate::network::NetworkCfg,
     /// The wire between the processes, and zenoh's endpoints
@@ -217,6 +221,7 @@ impl Default for Launch {
             planner: PlannerCfg::default(),
             filter: FilterCfg::default(),
             clustering: ClusteringCfg::default(),
+            fusion: Default::default(),
             protocol: ProtocolCfg::default(),
             network: Default::default(),
             transport: Default::default(),
@@ -532,6 +537,7 @@ pub struct Settings {
     pub sensor: SensorModel,
     pub network: crate::network::Network,
     pub transport: crate::transport::TransportSettings,
+    pub fusion: crate::fusion::Fusion,
 }
 
 impl Settings {
@@ -973,12 +979,16 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     };
     let network = crate::network::Network::from_cfg(file, &l.network, n, l.dt)?;
     let transport = crate::transport::validate(file, l.transport, &l.zenoh, n)?;
+    let fusion = crate::fusion::Fusion::from_cfg(file, &l.fusion, || {
+        crate::fusion::track_floor(&motion, &sensor, &l.filter, n, l.steps, l.dt)
+    })?;
     Ok(Settings {
         launch,
         motion,
         sensor,
         network,
         transport,
+        fusion,
     })
 }
 

@@ -139,7 +139,10 @@ mod tests {
         // One truth, two estimates: (1, 0) is assigned (d = 1), (0, 60)
         // is false: 1 + 5000, d = √5001.
         let g = gospa(&[v(0.0, 0.0)], &[v(1.0, 0.0), v(0.0, 60.0)], C, P);
-        assert!(close(g.localisation, 1.0) && close(g.false_, 5000.0), "{g:?}");
+        assert!(
+            close(g.localisation, 1.0) && close(g.false_, 5000.0),
+            "{g:?}"
+        );
         assert!(close(g.distance, 5001f64.sqrt()), "{g:?}");
     }
 
@@ -149,13 +152,23 @@ mod tests {
         // in estimate order takes (4, 0)→(0, 0) (4 m), leaving (−10, 0)→
         // (10, 0) (20 m): 16 + 400 = 416. The optimum pairs (4, 0)→(10, 0)
         // (6 m) and (−10, 0)→(0, 0) (10 m): 36 + 100 = 136, d = √136.
-        let g = gospa(&[v(0.0, 0.0), v(10.0, 0.0)], &[v(4.0, 0.0), v(-10.0, 0.0)], C, P);
+        let g = gospa(
+            &[v(0.0, 0.0), v(10.0, 0.0)],
+            &[v(4.0, 0.0), v(-10.0, 0.0)],
+            C,
+            P,
+        );
         assert!(close(g.localisation, 136.0), "{g:?}");
         assert!(close(g.distance, 136f64.sqrt()), "{g:?}");
         // The same with the sets' roles swapped (more estimates than truth
         // and the other way round give one distance: the metric is
         // symmetric).
-        let h = gospa(&[v(4.0, 0.0), v(-10.0, 0.0)], &[v(0.0, 0.0), v(10.0, 0.0)], C, P);
+        let h = gospa(
+            &[v(4.0, 0.0), v(-10.0, 0.0)],
+            &[v(0.0, 0.0), v(10.0, 0.0)],
+            C,
+            P,
+        );
         assert!(close(h.distance, g.distance));
     }
 
@@ -166,7 +179,10 @@ mod tests {
         let truth = [v(0.0, 0.0), v(500.0, 0.0), v(0.0, 500.0)];
         let est = [v(0.0, 501.0), v(502.0, 0.0)];
         let g = gospa(&truth, &est, C, P);
-        assert!(close(g.localisation, 5.0) && close(g.missed, 5000.0), "{g:?}");
+        assert!(
+            close(g.localisation, 5.0) && close(g.missed, 5000.0),
+            "{g:?}"
+        );
         assert_eq!(g.false_, 0.0);
     }
 }

@@ -7,7 +7,7 @@
 //! runs are tested against.
 
 use crate::config::Settings;
-use crate::step::{Agent, Beacon, Share, TargetSim};
+use crate::step::{Agent, Beacon, Share, TargetSim, WireSizes};
 use crate::trace::{AgentRecord, TruthRecord};
 
 /// Where the records go (files, memory, a summary).
@@ -66,12 +66,12 @@ impl Sink for Collect {
     }
 }
 
-/// Run `settings` with `seed` to the end; `share_bytes` is the wire size of
-/// one measurement message (for the byte counters).
+/// Run `settings` with `seed` to the end; `wire` gives the wire sizes the
+/// byte counters count.
 pub fn run(
     settings: &Settings,
     seed: u64,
-    share_bytes: u64,
+    wire: WireSizes,
     sink: &mut dyn Sink,
     timer: &mut dyn Timer,
 ) {
@@ -89,15 +89,14 @@ pub fn run(
         }
         let mut inbox: Vec<Vec<Share>> = vec![Vec::new(); n];
         for a in agents.iter_mut() {
-            let (share, to) = a.outgoing();
-            for j in to {
-                inbox[j].push(share.clone());
+            for (j, share) in a.outgoing() {
+                inbox[j].push(share);
             }
         }
         for (i, a) in agents.iter_mut().enumerate() {
             a.fuse(&inbox[i]);
             let ns = timer.time(&mut |stop| a.plan_within(stop));
-            let (record, _done) = a.conclude(share_bytes);
+            let (record, _done) = a.conclude(wire);
             sink.agent(i, &record);
             sink.timing(i, k, ns);
         }

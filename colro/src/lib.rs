@@ -12,6 +12,7 @@ pub mod cluster;
 pub mod config;
 pub mod control;
 pub mod filter;
+pub mod fusion;
 pub mod gospa;
 pub mod inproc;
 pub mod linalg;

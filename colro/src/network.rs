@@ -402,7 +402,16 @@ mod tests {
         all.extend(sets.iter().map(|s| s.to_string()));
         let s = crate::config::parse("t.toml", LAUNCH, &all).expect("valid");
         let mut sink = Collect::default();
-        inproc::run(&s, s.launch.seed, 100, &mut sink, &mut NoTimer);
+        inproc::run(
+            &s,
+            s.launch.seed,
+            crate::step::WireSizes {
+                share: 100,
+                track: 0,
+            },
+            &mut sink,
+            &mut NoTimer,
+        );
         sink
     }
 

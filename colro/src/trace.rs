@@ -73,6 +73,20 @@ pub struct Rejected {
     /// The claimed sender is not the process that published it (its
     /// iceoryx2 node is not the agent of that id).
     pub spoofed: u64,
+    /// Track fusion: a track whose position covariance is smaller than any
+    /// fusion of real fixes could make it (`crate::fusion::track_floor`).
+    /// Absent when 0, as the next, so traces without tracks keep their
+    /// bytes.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub too_certain: u64,
+    /// Track fusion: a relay loop, a peer sending back the very track this
+    /// agent last sent it.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub echo: u64,
+}
+
+fn is_zero(x: &u64) -> bool {
+    *x == 0
 }
 
 impl Rejected {
@@ -87,6 +101,8 @@ impl Rejected {
             Reason::UnknownTarget => self.unknown_target += 1,
             Reason::Malformed => self.malformed += 1,
             Reason::Spoofed => self.spoofed += 1,
+            Reason::TooCertain => self.too_certain += 1,
+            Reason::Echo => self.echo += 1,
         }
     }
 }
@@ -102,6 +118,8 @@ pub enum Reason {
     UnknownTarget,
     Malformed,
     Spoofed,
+    TooCertain,
+    Echo,
 }
 
 /// One agent, one step.
@@ -139,6 +157,14 @@ pub struct AgentRecord {
     pub received: u64,
     pub bytes_sent: u64,
     pub bytes_received: u64,
+    /// Track fusion (`[fusion] mode = "tracks"`; absent otherwise, and when
+    /// 0 or empty): the tracks sent in this step's messages (each on the
+    /// message it rides, and in its energy and bytes), and the tracks
+    /// fused, before this step's fixes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub tracks_sent: u64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tracks_fused: Vec<TrackFusedRecord>,
     /// Battery after this step's messages.
     pub energy_left: f64,
     pub planner: PlannerRecord,
@@ -152,6 +178,19 @@ pub struct AgentRecord {
     /// traces keep their bytes): the clusters and the cluster assignment.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub assignment: Option<AssignmentRecord>,
+}
+
+/// A peer's track fused this step by covariance intersection
+/// (`crate::fusion::intersect`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackFusedRecord {
+    pub sender: u32,
+    pub target: u32,
+    /// The step the track is of (its age is this record's k minus it).
+    pub k: u64,
+    /// The weight of this agent's own estimate in the intersection (1: the
+    /// track added nothing; 0: it replaced the estimate, or was the first).
+    pub omega: f64,
 }
 
 /// The safety layer's step (`safety.rs`; docs/model.md, "Collision

@@ -19,13 +19,18 @@ use colro_core::config::{ConfigError, Settings};
 use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::Transport;
 
-use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg, WireError};
+use colro_core::step::Share;
+
+use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, WireError};
 
 /// One message an agent received, with who published it as the transport
 /// authenticated it — the iceoryx2 node's name, or the zenoh key
 /// expression's sender segment — not as the payload claims. Judging the
 /// claim against the publisher is the mailbox's job.
-#[derive(Debug, Clone, Copy)]
+// A sense sample is moved once per step, as it was when a share was as
+// large: boxing it would buy nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
 pub enum Received {
     /// On the agent's `sense` service: from the run's target-sim or not.
     Sense {
@@ -38,10 +43,12 @@ pub enum Received {
         publisher: Option<u32>,
         msg: Result<BeaconMsg, WireError>,
     },
-    /// On the agent's inbox; `publisher` as for a beacon.
+    /// On the agent's inbox, decoded from the run's share payload
+    /// ([`crate::ShareMsg`], or [`crate::TrackShareMsg`] with track
+    /// fusion); `publisher` as for a beacon.
     Share {
         publisher: Option<u32>,
-        msg: Result<ShareMsg, WireError>,
+        msg: Result<Share, WireError>,
     },
 }
 
@@ -74,9 +81,9 @@ pub trait AgentBus {
     /// Open the means to wake peer j, if its inbox is open and that is not
     /// open yet (iceoryx2's lazy notifiers); a no-op elsewhere.
     fn open_wake(&mut self, j: usize) -> Result<(), BusError>;
-    /// Publish a share on peer j's inbox and wake j (opening whatever is
-    /// not open yet).
-    fn send_share(&mut self, j: usize, msg: &ShareMsg) -> Result<(), BusError>;
+    /// Publish a share on peer j's inbox, as the run's share payload, and
+    /// wake j (opening whatever is not open yet).
+    fn send_share(&mut self, j: usize, share: &Share) -> Result<(), BusError>;
     /// The connect phase, before our beacon of step 0: wait (up to
     /// `timeout`) until a message to each agent in `up` will reach it.
     /// iceoryx2 needs nothing here (its publishers connect when opened or
@@ -161,6 +168,12 @@ fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), Con
     Ok(())
 }
 
+/// Whether the run's shares carry tracks (`[fusion] mode = "tracks"`): its
+/// inboxes then carry [`crate::TrackShareMsg`].
+pub fn tracks(settings: &Settings) -> bool {
+    settings.fusion.mode == colro_core::fusion::FusionMode::Tracks
+}
+
 /// Open agent `id`'s endpoints on the launch file's transport. `rejoin`:
 /// a restarted agent (on iceoryx2 it first frees what its dead node left).
 pub fn open_agent(
@@ -176,6 +189,7 @@ pub fn open_agent(
             id,
             rejoin,
             BeaconGrid::of(settings).is_some(),
+            tracks(settings),
         ),
         Transport::Zenoh => open_zenoh_agent(settings, run, id),
     }
@@ -189,6 +203,7 @@ pub fn open_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, BusEr
             settings.n(),
             run,
             BeaconGrid::of(settings).is_some(),
+            tracks(settings),
         )?)),
         Transport::Zenoh => open_zenoh_sim(settings, run),
     }

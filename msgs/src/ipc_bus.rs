@@ -15,18 +15,32 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
+use colro_core::step::Share;
+
 use crate::bus::{AgentBus, AgentOpened, DoneIn, Received, SimBus};
 use crate::{
-    BeaconMsg, BusError, DoneMsg, Identities, SenseMsg, ShareMsg, Wake, ipc_error as ipc,
-    publisher_node,
+    BeaconMsg, BusError, DoneMsg, Identities, SenseMsg, ShareMsg, TrackShareMsg, Wake,
+    ipc_error as ipc, publisher_node,
 };
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;
 type Sub<T> = Subscriber<ipc::Service, T, ()>;
 
+/// A publisher on a peer's inbox, of the run's share payload.
+enum SharePub {
+    Fixes(Pub<ShareMsg>),
+    Tracks(Pub<TrackShareMsg>),
+}
+
+/// An agent's own inbox.
+enum ShareSub {
+    Fixes(Sub<ShareMsg>),
+    Tracks(Sub<TrackShareMsg>),
+}
+
 /// What an agent holds to reach one peer's inbox.
 struct Link {
-    publisher: Pub<ShareMsg>,
+    publisher: SharePub,
     /// Opened at the first share or for a link we request (`open_wake`).
     wake: Option<Notifier<ipc::Service>>,
 }
@@ -57,7 +71,9 @@ pub struct IpcAgent {
     n: usize,
     sense: Sub<SenseMsg>,
     beacons: Beacons,
-    inbox: Sub<ShareMsg>,
+    inbox: ShareSub,
+    /// Whether the shares carry tracks (`tshare/i`, [`TrackShareMsg`]).
+    tracks: bool,
     ids: Identities,
     done_pub: Pub<DoneMsg>,
     wake_sim: Notifier<ipc::Service>,
@@ -75,6 +91,7 @@ impl IpcAgent {
         id: usize,
         rejoin: bool,
         cells: bool,
+        tracks: bool,
     ) -> Result<AgentOpened, BusError> {
         let node = crate::node(run, &crate::agent_node_name(id))?;
         // Our old node died with its ports still registered: free them
@@ -103,10 +120,21 @@ impl IpcAgent {
                     .map_err(ipc("beacon publisher"))?,
             }
         };
-        let inbox = crate::share_service(&node, run, n, id)?
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("inbox"))?;
+        let inbox = if tracks {
+            ShareSub::Tracks(
+                crate::track_share_service(&node, run, n, id)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(ipc("inbox"))?,
+            )
+        } else {
+            ShareSub::Fixes(
+                crate::share_service(&node, run, n, id)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(ipc("inbox"))?,
+            )
+        };
         let ids = Identities::new(&node);
         let done_pub = crate::done_service(&node, run, n)?
             .publisher_builder()
@@ -126,6 +154,7 @@ impl IpcAgent {
             sense,
             beacons,
             inbox,
+            tracks,
             ids,
             done_pub,
             wake_sim,
@@ -142,13 +171,23 @@ impl IpcAgent {
     /// A publisher on peer j's inbox, connected to its subscriber now, not
     /// on the first send.
     fn open_link(&self, j: usize) -> Result<Link, BusError> {
-        let publisher = crate::share_service(&self.node, &self.run, self.n, j)?
-            .publisher_builder()
-            .create()
-            .map_err(ipc("share publisher"))?;
-        publisher
-            .update_connections()
-            .map_err(ipc("share publisher connections"))?;
+        let publisher = if self.tracks {
+            let p = crate::track_share_service(&self.node, &self.run, self.n, j)?
+                .publisher_builder()
+                .create()
+                .map_err(ipc("share publisher"))?;
+            p.update_connections()
+                .map_err(ipc("share publisher connections"))?;
+            SharePub::Tracks(p)
+        } else {
+            let p = crate::share_service(&self.node, &self.run, self.n, j)?
+                .publisher_builder()
+                .create()
+                .map_err(ipc("share publisher"))?;
+            p.update_connections()
+                .map_err(ipc("share publisher connections"))?;
+            SharePub::Fixes(p)
+        };
         Ok(Link {
             publisher,
             wake: None,
@@ -273,10 +312,14 @@ impl AgentBus for IpcAgent {
         Ok(())
     }
 
-    fn send_share(&mut self, j: usize, msg: &ShareMsg) -> Result<(), BusError> {
+    fn send_share(&mut self, j: usize, share: &Share) -> Result<(), BusError> {
         self.open_inbox(j)?;
         let link = self.links[j].as_mut().expect("opened");
-        link.publisher.send_copy(*msg).map_err(ipc("share"))?;
+        match &link.publisher {
+            SharePub::Fixes(p) => p.send_copy(ShareMsg::from_share(share)),
+            SharePub::Tracks(p) => p.send_copy(TrackShareMsg::from_share(share)),
+        }
+        .map_err(ipc("share"))?;
         self.open_wake(j)?;
         let link = self.links[j].as_ref().expect("opened");
         link.wake
@@ -315,12 +358,25 @@ impl AgentBus for IpcAgent {
                 });
             }
         }
-        while let Some(s) = self.inbox.receive().map_err(ipc("inbox"))? {
-            let publisher = self.ids.agent_of(publisher_node(&s));
-            sink(Received::Share {
-                publisher,
-                msg: Ok(*s),
-            });
+        match &self.inbox {
+            ShareSub::Fixes(sub) => {
+                while let Some(s) = sub.receive().map_err(ipc("inbox"))? {
+                    let publisher = self.ids.agent_of(publisher_node(&s));
+                    sink(Received::Share {
+                        publisher,
+                        msg: s.to_share(),
+                    });
+                }
+            }
+            ShareSub::Tracks(sub) => {
+                while let Some(s) = sub.receive().map_err(ipc("inbox"))? {
+                    let publisher = self.ids.agent_of(publisher_node(&s));
+                    sink(Received::Share {
+                        publisher,
+                        msg: s.to_share(),
+                    });
+                }
+            }
         }
         Ok(())
     }
@@ -328,6 +384,15 @@ impl AgentBus for IpcAgent {
     fn wait(&mut self, timeout: Duration) -> Result<bool, BusError> {
         crate::wait(&self.listener, timeout)
     }
+}
+
+/// The services target-sim holds so that they live as long as the run:
+/// the beacon service, the inboxes (of the run's share payload), its node.
+struct Held {
+    _beacon: Option<crate::Pubsub<BeaconMsg>>,
+    _inboxes: Vec<crate::Pubsub<ShareMsg>>,
+    _track_inboxes: Vec<crate::Pubsub<TrackShareMsg>>,
+    _node: Node<ipc::Service>,
 }
 
 /// target-sim's ports. Creating them creates every service of the run, with
@@ -339,18 +404,14 @@ pub struct IpcSim {
     done_sub: Sub<DoneMsg>,
     listener: Listener<ipc::Service>,
     ids: Identities,
-    _services: (
-        Option<crate::Pubsub<BeaconMsg>>,
-        Vec<crate::Pubsub<ShareMsg>>,
-        Node<ipc::Service>,
-    ),
+    _services: Held,
 }
 
 impl IpcSim {
     /// With beacon `cells` the agents create the cells' services as they
     /// reach them (with the same limits), and there is no one beacon
     /// service.
-    pub fn open(n: usize, run: &str, cells: bool) -> Result<Self, BusError> {
+    pub fn open(n: usize, run: &str, cells: bool, tracks: bool) -> Result<Self, BusError> {
         let node = crate::node(run, crate::TARGET_SIM_NODE)?;
         let beacon = if cells {
             None
@@ -359,7 +420,7 @@ impl IpcSim {
         };
         let mut sense_pubs = Vec::with_capacity(n);
         let mut wakes = Vec::with_capacity(n);
-        let mut inboxes = Vec::with_capacity(n);
+        let (mut inboxes, mut track_inboxes) = (Vec::new(), Vec::new());
         for i in 0..n {
             sense_pubs.push(
                 crate::sense_service(&node, run, n, i)?
@@ -373,7 +434,11 @@ impl IpcSim {
                     .create()
                     .map_err(ipc("notifier"))?,
             );
-            inboxes.push(crate::share_service(&node, run, n, i)?);
+            if tracks {
+                track_inboxes.push(crate::track_share_service(&node, run, n, i)?);
+            } else {
+                inboxes.push(crate::share_service(&node, run, n, i)?);
+            }
         }
         let done_sub = crate::done_service(&node, run, n)?
             .subscriber_builder()
@@ -390,7 +455,12 @@ impl IpcSim {
             done_sub,
             listener,
             ids,
-            _services: (beacon, inboxes, node),
+            _services: Held {
+                _beacon: beacon,
+                _inboxes: inboxes,
+                _track_inboxes: track_inboxes,
+                _node: node,
+            },
         })
     }
 }

@@ -30,8 +30,8 @@ use core::time::Duration;
 use iceoryx2::prelude::Path;
 
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS};
-use colro_core::linalg::{Mat2, Vec2};
-use colro_core::step::{Beacon, Done, Fix, Sense, Share, SharedFix};
+use colro_core::linalg::{Cov, Mat2, State, Vec2};
+use colro_core::step::{Beacon, Done, Fix, Sense, Share, SharedFix, SharedTrack};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -144,8 +144,46 @@ pub struct DoneMsg {
     pub velocity: [f64; 2],
 }
 
+/// One track in a [`TrackShareMsg`]: the sender's posterior of a target
+/// after step `k`, its covariance's upper triangle row by row.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro_core::WireTrack")]
+pub struct WireTrack {
+    pub target: u32,
+    pub _pad: u32,
+    pub k: u64,
+    pub mean: [f64; 6],
+    pub cov: [f64; 21],
+}
+
+/// Agent → a linked peer's inbox with track fusion (`[fusion] mode =
+/// "tracks"`): the measurement message and the sender's tracks the peer
+/// lacks. Its own service (`tshare/i`) and payload tag: a run with tracks
+/// never mixes it with [`ShareMsg`].
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("colro_core::TrackShareMsg")]
+pub struct TrackShareMsg {
+    pub share: ShareMsg,
+    pub track_count: u32,
+    pub _pad: u32,
+    pub tracks: [WireTrack; MAX_TARGETS],
+}
+
 /// Wire size of one measurement message, for the byte counters.
 pub const SHARE_BYTES: u64 = core::mem::size_of::<ShareMsg>() as u64;
+
+/// Wire size of one track a share carries, for the byte counters (a
+/// [`TrackShareMsg`]'s slots: what is counted is the measurement message
+/// and the tracks it holds, as a radio would send them).
+pub const TRACK_BYTES: u64 = core::mem::size_of::<WireTrack>() as u64;
+
+/// The sizes the step's byte counters count.
+pub const WIRE_SIZES: colro_core::step::WireSizes = colro_core::step::WireSizes {
+    share: SHARE_BYTES,
+    track: TRACK_BYTES,
+};
 
 // ---- conversions between the wire and colro's step types -------------------
 
@@ -296,7 +334,73 @@ impl ShareMsg {
                     r: mat_from(&w.r),
                 })
                 .collect(),
+            tracks: Vec::new(),
         })
+    }
+}
+
+impl WireTrack {
+    fn from_track(t: &SharedTrack) -> Self {
+        let mut cov = [0.0; 21];
+        let mut n = 0;
+        for r in 0..6 {
+            for c in r..6 {
+                cov[n] = t.cov[(r, c)];
+                n += 1;
+            }
+        }
+        WireTrack {
+            target: t.target,
+            _pad: 0,
+            k: t.k,
+            mean: t.mean.into(),
+            cov,
+        }
+    }
+
+    /// The track, its covariance symmetric by construction.
+    fn to_track(self) -> SharedTrack {
+        let mut cov = Cov::zeros();
+        let mut n = 0;
+        for r in 0..6 {
+            for c in r..6 {
+                cov[(r, c)] = self.cov[n];
+                cov[(c, r)] = self.cov[n];
+                n += 1;
+            }
+        }
+        SharedTrack {
+            target: self.target,
+            k: self.k,
+            mean: State::from(self.mean),
+            cov,
+        }
+    }
+}
+
+impl TrackShareMsg {
+    /// The share's fixes and tracks (at most [`MAX_TARGETS`] of each: a
+    /// share holds one track per target).
+    pub fn from_share(s: &Share) -> Self {
+        let mut tracks = [WireTrack::default(); MAX_TARGETS];
+        for (w, t) in tracks.iter_mut().zip(&s.tracks) {
+            *w = WireTrack::from_track(t);
+        }
+        TrackShareMsg {
+            share: ShareMsg::from_share(s),
+            track_count: s.tracks.len().min(MAX_TARGETS) as u32,
+            _pad: 0,
+            tracks,
+        }
+    }
+    pub fn to_share(&self) -> Result<Share, WireError> {
+        let n = self.track_count as usize;
+        if n > MAX_TARGETS {
+            return Err(WireError::Count(self.track_count));
+        }
+        let mut s = self.share.to_share()?;
+        s.tracks = self.tracks[..n].iter().map(|t| t.to_track()).collect();
+        Ok(s)
     }
 }
 
@@ -628,6 +732,16 @@ pub fn share_service(
     pubsub(node, run, &format!("share/{i}"), n, n, 1)
 }
 
+/// `tshare/i`: agent i's inbox with track fusion ([`TrackShareMsg`]).
+pub fn track_share_service(
+    node: &Node<ipc::Service>,
+    run: &str,
+    n: usize,
+    i: usize,
+) -> Result<Pubsub<TrackShareMsg>, BusError> {
+    pubsub(node, run, &format!("tshare/{i}"), n, n, 1)
+}
+
 /// `done`: agents → target-sim.
 pub fn done_service(
     node: &Node<ipc::Service>,
@@ -697,19 +811,66 @@ mod tests {
                 z: Vec2::new(1.5, -2.25),
                 r: Mat2::new(4.0, 0.5, 0.5, 1.0),
             }],
+            tracks: Vec::new(),
         };
         assert_eq!(ShareMsg::from_share(&s).to_share().unwrap(), s);
     }
 
+    /// A track whose covariance has every upper-triangle entry different
+    /// (row r, column c ≥ r: 10r + c + 1), so that a slot read from the
+    /// wrong place shows.
+    fn track(target: u32) -> SharedTrack {
+        let mut cov = Cov::zeros();
+        for r in 0..6 {
+            for c in r..6 {
+                let v = (10 * r + c + 1) as f64;
+                cov[(r, c)] = v;
+                cov[(c, r)] = v;
+            }
+        }
+        SharedTrack {
+            target,
+            k: 16,
+            mean: State::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+            cov,
+        }
+    }
+
+    #[test]
+    fn a_share_with_tracks_round_trips_through_its_wire_type() {
+        let s = Share {
+            sender: 1,
+            k: 17,
+            fixes: vec![SharedFix {
+                target: 2,
+                z: Vec2::new(3.0, 4.0),
+                r: Mat2::new(2.0, 0.25, 0.25, 1.0),
+            }],
+            tracks: vec![track(0), track(2)],
+        };
+        let m = TrackShareMsg::from_share(&s);
+        assert_eq!(m.track_count, 2);
+        // Row 0 of the upper triangle, then row 1 from the diagonal on.
+        assert_eq!(m.tracks[1].cov[..7], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 12.0]);
+        assert_eq!(m.to_share().unwrap(), s);
+        // The measurement part is the plain share's.
+        assert_eq!(m.share.to_share().unwrap().fixes, s.fixes);
+    }
+
     #[test]
     fn a_count_beyond_the_slots_is_rejected() {
-        let mut m = ShareMsg::from_share(&Share {
+        let empty = Share {
             sender: 0,
             k: 0,
             fixes: vec![],
-        });
+            tracks: vec![],
+        };
+        let mut m = ShareMsg::from_share(&empty);
         m.count = MAX_TARGETS as u32 + 1;
         assert_eq!(m.to_share(), Err(WireError::Count(m.count)));
+        let mut t = TrackShareMsg::from_share(&empty);
+        t.track_count = MAX_TARGETS as u32 + 1;
+        assert_eq!(t.to_share(), Err(WireError::Count(t.track_count)));
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! payload that does not decode); the content (counts, kinds, finite
 //! numbers) is checked afterwards exactly as for a shared-memory sample.
 
-use crate::{BeaconMsg, DoneMsg, SenseMsg, ShareMsg, WireError, WireFix};
+use crate::{BeaconMsg, DoneMsg, SenseMsg, ShareMsg, TrackShareMsg, WireError, WireFix, WireTrack};
 use colro_core::config::MAX_TARGETS;
 
 /// The first four bytes of every message.
@@ -200,6 +200,36 @@ impl Wire for ShareMsg {
     }
 }
 
+impl Wire for TrackShareMsg {
+    const TAG: u16 = 5;
+    fn put(&self, w: &mut Writer) {
+        self.share.put(w);
+        w.u32(self.track_count);
+        w.u32(self._pad);
+        for t in &self.tracks {
+            w.u32(t.target);
+            w.u32(t._pad);
+            w.u64(t.k);
+            w.f64s(&t.mean);
+            w.f64s(&t.cov);
+        }
+    }
+    fn get(r: &mut Reader<'_>) -> Self {
+        TrackShareMsg {
+            share: ShareMsg::get(r),
+            track_count: r.u32(),
+            _pad: r.u32(),
+            tracks: core::array::from_fn(|_| WireTrack {
+                target: r.u32(),
+                _pad: r.u32(),
+                k: r.u64(),
+                mean: r.f64s(),
+                cov: r.f64s(),
+            }),
+        }
+    }
+}
+
 impl Wire for DoneMsg {
     const TAG: u16 = 4;
     fn put(&self, w: &mut Writer) {
@@ -235,6 +265,7 @@ mod tests {
                 z: Vec2::new(1.5, -2.25),
                 r: Mat2::new(4.0, 0.5, 0.5, 1.0),
             }],
+            tracks: Vec::new(),
         })
     }
 
@@ -292,6 +323,19 @@ mod tests {
         check(&beacon, |a, b| a == b);
         check(&share(), |a, b| memory(a) == memory(b));
         check(&done, |a, b| a == b);
+        let mut cov = colro_core::linalg::Cov::identity();
+        cov[(0, 1)] = 0.5;
+        cov[(1, 0)] = 0.5;
+        let tracks = TrackShareMsg::from_share(&Share {
+            tracks: vec![colro_core::step::SharedTrack {
+                target: 1,
+                k: 7,
+                mean: colro_core::linalg::State::from([1.0, -2.0, 0.5, 0.0, 0.0, 0.25]),
+                cov,
+            }],
+            ..share().to_share().unwrap()
+        });
+        check(&tracks, |a, b| memory(a) == memory(b));
     }
 
     #[test]

@@ -69,7 +69,9 @@ use cells::{
 
 use crate::bus::{AgentBus, DoneIn, Received, SimBus};
 use crate::wire::Wire;
-use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg};
+use colro_core::step::Share;
+
+use crate::{BeaconMsg, BusError, DoneMsg, SenseMsg, ShareMsg, TrackShareMsg};
 
 /// The last key segment of target-sim's messages (its certificate's name).
 const TARGET_SIM: &str = TARGET_SIM_NAME;
@@ -244,6 +246,8 @@ pub struct ZenohAgent {
     done_pub: Publisher<'static>,
     /// Peer j's inbox publisher, declared ahead like iceoryx2's.
     shares: Vec<Option<Publisher<'static>>>,
+    /// Whether the shares carry tracks ([`TrackShareMsg`], `[fusion]`).
+    tracks: bool,
     session: Session,
 }
 
@@ -304,10 +308,18 @@ impl ZenohAgent {
         if !cells {
             subscribe(key(run, "beacon/*"), beacon_of)?;
         }
-        subscribe(key(run, &format!("share/{id}/*")), |s| Received::Share {
-            publisher: agent_id(sender(s)),
-            msg: ShareMsg::decode(&s.payload().to_bytes()),
-        })?;
+        let share_of: fn(&Sample) -> Received = if crate::bus::tracks(settings) {
+            |s| Received::Share {
+                publisher: agent_id(sender(s)),
+                msg: TrackShareMsg::decode(&s.payload().to_bytes()).and_then(|m| m.to_share()),
+            }
+        } else {
+            |s| Received::Share {
+                publisher: agent_id(sender(s)),
+                msg: ShareMsg::decode(&s.payload().to_bytes()).and_then(|m| m.to_share()),
+            }
+        };
+        subscribe(key(run, &format!("share/{id}/*")), share_of)?;
         // Declared before our ready, as the subscribers: known to every
         // peer once the connect phase has matched our inbox subscriber.
         let beacons = if cells {
@@ -332,6 +344,7 @@ impl ZenohAgent {
             beacons,
             done_pub,
             shares: (0..settings.n()).map(|_| None).collect(),
+            tracks: crate::bus::tracks(settings),
             session,
         };
         let startup = Duration::from_millis(settings.launch.protocol.startup_timeout_ms);
@@ -420,9 +433,14 @@ impl AgentBus for ZenohAgent {
         Ok(())
     }
 
-    fn send_share(&mut self, j: usize, msg: &ShareMsg) -> Result<(), BusError> {
+    fn send_share(&mut self, j: usize, share: &Share) -> Result<(), BusError> {
         self.open_inbox(j)?;
-        put(self.shares[j].as_ref().expect("opened"), msg)
+        let p = self.shares[j].as_ref().expect("opened");
+        if self.tracks {
+            put(p, &TrackShareMsg::from_share(share))
+        } else {
+            put(p, &ShareMsg::from_share(share))
+        }
     }
 
     /// Every peer up gets an inbox publisher now (a beacon needs the mesh

@@ -67,7 +67,7 @@ pub fn run_one(settings: &Settings) -> Outcome {
     colro_core::inproc::run(
         settings,
         settings.launch.seed,
-        msgs::SHARE_BYTES,
+        msgs::WIRE_SIZES,
         &mut sink,
         &mut WallTimer,
     );

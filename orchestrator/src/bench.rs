@@ -133,7 +133,7 @@ fn multi_row(name: &str, text: &str, m: usize, steps: u64) -> Result<MultiRow> {
     colro_core::inproc::run(
         &settings,
         settings.launch.seed,
-        msgs::SHARE_BYTES,
+        msgs::WIRE_SIZES,
         &mut sink,
         &mut crate::batch::WallTimer,
     );

@@ -779,7 +779,7 @@ fn in_process(settings: &Settings) -> InProcess {
     colro_core::inproc::run(
         settings,
         settings.launch.seed,
-        msgs::SHARE_BYTES,
+        msgs::WIRE_SIZES,
         &mut sink,
         &mut clock,
     );

@@ -350,7 +350,7 @@ fn in_process(settings: &Settings, out: &Path) -> Result<()> {
     colro_core::inproc::run(
         settings,
         settings.launch.seed,
-        msgs::SHARE_BYTES,
+        msgs::WIRE_SIZES,
         &mut sink,
         &mut crate::batch::PacedTimer::new(settings),
     );

@@ -556,7 +556,12 @@ pub fn summarize(
     }
     let (swarm_rmse, swarm_gospa) = picture::swarm(settings.m(), truth, agents);
     let mean_of = |xs: Vec<f64>| (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
-    let gospa_m = mean_of(pictures.iter().filter_map(|p| p.gospa.map(|g| g.mean_m)).collect());
+    let gospa_m = mean_of(
+        pictures
+            .iter()
+            .filter_map(|p| p.gospa.map(|g| g.mean_m))
+            .collect(),
+    );
     let gospa_connected_m = mean_of(
         pictures
             .iter()
@@ -668,7 +673,16 @@ mod tests {
         let settings =
             crate::config::parse("by-step.toml", crate::step::agent::tests::LAUNCH, &sets).unwrap();
         let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(&settings, 3, 64, &mut sink, &mut crate::inproc::NoTimer);
+        crate::inproc::run(
+            &settings,
+            3,
+            crate::step::WireSizes {
+                share: 64,
+                track: 0,
+            },
+            &mut sink,
+            &mut crate::inproc::NoTimer,
+        );
         (settings, sink)
     }
 

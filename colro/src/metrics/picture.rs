@@ -215,7 +215,11 @@ pub fn pictures(
 /// per target id the RMSE of the most-informed UAV's estimates (NaN if no
 /// agent ever had one), and GOSPA of those estimates against truth over
 /// the steps.
-pub fn swarm(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> (Vec<f64>, Option<GospaStats>) {
+pub fn swarm(
+    m: usize,
+    truth: &[TruthRecord],
+    agents: &[Vec<AgentRecord>],
+) -> (Vec<f64>, Option<GospaStats>) {
     let mut by_k: BTreeMap<u64, Vec<&AgentRecord>> = BTreeMap::new();
     for recs in agents {
         for r in recs {
@@ -233,16 +237,16 @@ pub fn swarm(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> (V
             let p = Vec2::new(x.state[0], x.state[1]);
             xs.push(p);
             // Records are in agent order: the strict `<` keeps the lower id.
-            let best = recs
-                .iter()
-                .filter_map(|r| estimate(r, x.id))
-                .fold(None, |b: Option<(Vec2, f64)>, (e, c)| {
+            let best = recs.iter().filter_map(|r| estimate(r, x.id)).fold(
+                None,
+                |b: Option<(Vec2, f64)>, (e, c)| {
                     let tr = c.trace();
                     match b {
                         Some((_, btr)) if btr <= tr => b,
                         _ => Some((e, tr)),
                     }
-                });
+                },
+            );
             if let Some((e, _)) = best {
                 ys.push(e);
                 if let Some(s) = sq.get_mut(x.id as usize) {
@@ -255,7 +259,13 @@ pub fn swarm(m: usize, truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> (V
     }
     let rmse = sq
         .iter()
-        .map(|&(s, c)| if c > 0 { (s / c as f64).sqrt() } else { f64::NAN })
+        .map(|&(s, c)| {
+            if c > 0 {
+                (s / c as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        })
         .collect();
     (rmse, acc.stats())
 }
@@ -269,11 +279,23 @@ mod tests {
     /// `at`, following `follows`, with estimates (id, mean, isotropic
     /// variance) of the targets it knows.
     fn record(k: u64, at: [f64; 2], follows: &[u32], est: &[(u32, [f64; 2], f64)]) -> AgentRecord {
-        let settings =
-            crate::config::parse("p.toml", crate::step::agent::tests::LAUNCH, &["steps=1".into()])
-                .unwrap();
+        let settings = crate::config::parse(
+            "p.toml",
+            crate::step::agent::tests::LAUNCH,
+            &["steps=1".into()],
+        )
+        .unwrap();
         let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(&settings, 1, 64, &mut sink, &mut crate::inproc::NoTimer);
+        crate::inproc::run(
+            &settings,
+            1,
+            crate::step::WireSizes {
+                share: 64,
+                track: 0,
+            },
+            &mut sink,
+            &mut crate::inproc::NoTimer,
+        );
         let mut r = sink.agents[0][0].clone();
         r.k = k;
         r.position = at;
@@ -333,7 +355,12 @@ mod tests {
         // at (9000, 0), 7500 m from 1, follows 1 alone.
         let k = NEES_FROM;
         let agents = vec![
-            vec![record(k, [0.0, 100.0], &[0], &[(0, [3.0, 4.0], 4.0), (1, [5000.0, 30.0], 4.0)])],
+            vec![record(
+                k,
+                [0.0, 100.0],
+                &[0],
+                &[(0, [3.0, 4.0], 4.0), (1, [5000.0, 30.0], 4.0)],
+            )],
             vec![record(k, [1500.0, 0.0], &[], &[])],
             vec![record(k, [9000.0, 0.0], &[1], &[(1, [5006.0, 8.0], 1.0)])],
         ];
@@ -357,7 +384,10 @@ mod tests {
         assert_eq!(p[2].connected_steps, vec![0, 1]);
         // NEES at k = 30, P_pos = 4 I: agent 0's errors² 25 and 900 over
         // 4, averaged: (6.25 + 225) / 2; agent 2: 100 / 1.
-        assert!(close(p[0].mean_nees_position.unwrap(), (6.25 + 225.0) / 2.0));
+        assert!(close(
+            p[0].mean_nees_position.unwrap(),
+            (6.25 + 225.0) / 2.0
+        ));
         assert!(close(p[2].mean_nees_position.unwrap(), 100.0));
         assert_eq!(p[1].mean_nees_position, None);
         // The swarm estimate: target 0 only agent 0 knows (5 m); target 1

@@ -2,12 +2,13 @@
 //! motion, and its trace record.
 
 use super::view::View;
-use super::{Beacon, Done, Sense, Share, SharedFix};
+use super::{Beacon, Done, Sense, Share, SharedFix, SharedTrack, WireSizes};
 use crate::assign;
 use crate::cluster;
 use crate::config::{LinkRule, MAX_TARGETS, Mode, RolloutSafety, Safety, Settings};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
+use crate::fusion::{self, FusionMode};
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::TransitionModel;
 use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
@@ -17,21 +18,67 @@ use crate::rng::{self, Stream};
 use crate::safety;
 use crate::trace::{
     AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
-    TargetRecord,
+    TargetRecord, TrackFusedRecord,
 };
 
+/// What a share's content is checked against: the run's targets, and with
+/// track fusion the states a track uses and the least position covariance
+/// it can have ([`fusion::track_floor`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContentRules {
+    pub targets: usize,
+    pub dims: usize,
+    pub floor: f64,
+}
+
+impl ContentRules {
+    pub fn of(settings: &Settings) -> Self {
+        ContentRules {
+            targets: settings.m(),
+            dims: settings.motion.state_dim_used(),
+            floor: settings.fusion.floor,
+        }
+    }
+}
+
 /// Whether a share's content can be fused: known target ids, finite z and
-/// R, R symmetric positive definite. The transport checks this on arrival
-/// (so a flood of garbage never takes room) and the step logic again.
-pub fn check_content(s: &Share, targets: usize) -> Option<Reason> {
+/// R, R symmetric positive definite; each track of a known target, at most
+/// one per target, finite, with a covariance a track may carry
+/// ([`fusion::valid_covariance`]) no smaller than any fusion of real fixes
+/// gives, and of an earlier step no older than [`fusion::MAX_TRACK_AGE`].
+/// The transport checks this on arrival (so a flood of garbage never takes
+/// room) and the step logic again.
+pub fn check_content(s: &Share, rules: &ContentRules) -> Option<Reason> {
     for f in &s.fixes {
-        if f.target as usize >= targets {
+        if f.target as usize >= rules.targets {
             return Some(Reason::UnknownTarget);
         }
         match filter::validate_measurement(&f.z, &f.r) {
             Ok(()) => {}
             Err(filter::FilterError::NonFinite) => return Some(Reason::NonFinite),
             Err(_) => return Some(Reason::BadCovariance),
+        }
+    }
+    let mut seen = 0u64;
+    for t in &s.tracks {
+        if t.target as usize >= rules.targets {
+            return Some(Reason::UnknownTarget);
+        }
+        if seen >> t.target & 1 == 1 {
+            return Some(Reason::Duplicate);
+        }
+        seen |= 1 << t.target;
+        if !t.mean.iter().chain(t.cov.iter()).all(|v| v.is_finite()) {
+            return Some(Reason::NonFinite);
+        }
+        if !fusion::valid_covariance(&t.cov, rules.dims) {
+            return Some(Reason::BadCovariance);
+        }
+        if fusion::least_eigenvalue(&filter::position_cov(&t.cov)) < rules.floor {
+            return Some(Reason::TooCertain);
+        }
+        if t.k >= s.k || s.k - t.k > fusion::MAX_TRACK_AGE {
+            return Some(Reason::WrongStep);
         }
     }
     None
@@ -107,8 +154,17 @@ pub struct Agent {
     planner_rng: Stream,
     /// The run's seed: the link model's draws are keyed by it.
     seed: u64,
-    /// The last step this agent processed (None before its first).
+    /// The last step this agent processed (None before its first): the
+    /// step of `beliefs` once it has fused.
     last_k: Option<u64>,
+    /// Track fusion only (empty otherwise): per peer and target, the last
+    /// track sent to it (with the step it was sent at) and the last heard
+    /// from it — what the peer's picture is predicted from.
+    track_sent: Vec<Vec<Option<(u64, SharedTrack)>>>,
+    track_heard: Vec<Vec<Option<SharedTrack>>>,
+    /// The step `beliefs` are of during a step (the last one processed
+    /// before it), which the tracks sent carry.
+    belief_k: Option<u64>,
     // Per-step scratch, reset by `links`.
     k: u64,
     links: LinkState,
@@ -116,6 +172,9 @@ pub struct Agent {
     own: Sense,
     priors: Vec<Option<Gaussian>>,
     fused: Vec<FusedRecord>,
+    tracks_fused: Vec<TrackFusedRecord>,
+    tracks_out: u64,
+    tracks_in: u64,
     rejected: Rejected,
     received: u64,
     missed: u64,
@@ -206,6 +265,15 @@ impl Agent {
             planner_rng: rng::stream(seed, "planner", id as u64),
             seed,
             last_k: None,
+            track_sent: match settings.fusion.mode {
+                FusionMode::Measurements => Vec::new(),
+                FusionMode::Tracks => vec![vec![None; settings.m()]; n],
+            },
+            track_heard: match settings.fusion.mode {
+                FusionMode::Measurements => Vec::new(),
+                FusionMode::Tracks => vec![vec![None; settings.m()]; n],
+            },
+            belief_k: None,
             k: 0,
             links: LinkState {
                 active: 0,
@@ -220,6 +288,9 @@ impl Agent {
             },
             priors: vec![None; settings.m()],
             fused: Vec::new(),
+            tracks_fused: Vec::new(),
+            tracks_out: 0,
+            tracks_in: 0,
             rejected: Rejected::default(),
             received: 0,
             missed: 0,
@@ -327,6 +398,9 @@ impl Agent {
         self.k = k;
         self.own = own;
         self.fused.clear();
+        self.tracks_fused.clear();
+        self.tracks_out = 0;
+        self.tracks_in = 0;
         self.rejected = Rejected::default();
         self.received = 0;
         self.missed = 0;
@@ -339,6 +413,7 @@ impl Agent {
             Some(last) if k > last => k - last,
             _ => 1,
         };
+        self.belief_k = self.last_k;
         self.last_k = Some(k);
         for l in 0..self.beliefs.len() {
             self.priors[l] = self.beliefs[l].map(|mut g| {
@@ -475,16 +550,14 @@ impl Agent {
             .collect()
     }
 
-    /// Step 3: the share to send to each active peer (the same share to
-    /// each); pays for each message. The peers returned are those the link
+    /// Step 3: the share to send to each active peer, with the peer it
+    /// goes to; pays for each message. The fixes are the same in each;
+    /// with track fusion each also carries the tracks that peer's picture
+    /// lacks ([`Agent::tracks_for`]). The peers returned are those the link
     /// model lets it reach in time; a lost or late message is paid for all
     /// the same (it was transmitted) but not handed to the transport.
-    pub fn outgoing(&mut self) -> (Share, Vec<usize>) {
-        let share = Share {
-            sender: self.id as u32,
-            k: self.k,
-            fixes: self.own_fixes(),
-        };
+    pub fn outgoing(&mut self) -> Vec<(usize, Share)> {
+        let fixes = self.own_fixes();
         let to: Vec<usize> = (0..self.n)
             .filter(|j| self.links.active >> j & 1 == 1)
             .collect();
@@ -496,16 +569,89 @@ impl Agent {
                 .map(|&j| self.link_cost(self.peers[j].position))
                 .sum(),
         };
-        self.energy -= spent;
+        let tracks: Vec<Vec<SharedTrack>> = to.iter().map(|&j| self.tracks_for(j)).collect();
+        // Each track adds `track-cost` of its message's price.
+        let per_track: f64 = to
+            .iter()
+            .zip(&tracks)
+            .map(|(&j, t)| self.link_cost(self.peers[j].position) * t.len() as f64)
+            .sum();
+        self.energy -= spent + self.settings.fusion.track_cost * per_track;
         if self.mode() != Mode::Centralized {
             self.energy = self.energy.max(0.0);
         }
+        self.tracks_out = tracks.iter().map(|t| t.len() as u64).sum();
         let undelivered = self.impaired.undelivered_out;
-        let to = to
-            .into_iter()
-            .filter(|j| undelivered >> j & 1 == 0)
-            .collect();
-        (share, to)
+        let mut out = Vec::with_capacity(to.len());
+        for (j, tracks) in to.into_iter().zip(tracks) {
+            if undelivered >> j & 1 == 1 {
+                continue;
+            }
+            for t in &tracks {
+                self.track_sent[j][t.target as usize] = Some((self.k, *t));
+            }
+            out.push((
+                j,
+                Share {
+                    sender: self.id as u32,
+                    k: self.k,
+                    fixes: fixes.clone(),
+                    tracks,
+                },
+            ));
+        }
+        out
+    }
+
+    /// Track fusion: the tracks peer j gets at this step — ours of each
+    /// target whose position trace is at most (1 − `send-threshold`) times
+    /// what we predict j's to be: the least of the last track we sent it
+    /// and the last it sent us, each predicted to our track's step (an
+    /// upper bound: j fused its own fixes too), or none known; and not
+    /// sent to j within the last `track-period` steps. A peer that gave us
+    /// a track as good as ours gets nothing back: no echo.
+    fn tracks_for(&self, j: usize) -> Vec<SharedTrack> {
+        let fz = &self.settings.fusion;
+        if fz.mode != FusionMode::Tracks {
+            return Vec::new();
+        }
+        let Some(bk) = self.belief_k else {
+            return Vec::new();
+        };
+        let predicted_trace = |t: &SharedTrack| {
+            let age = bk.saturating_sub(t.k);
+            if age > fusion::MAX_TRACK_AGE {
+                return f64::INFINITY;
+            }
+            let mut p = t.cov;
+            for _ in 0..age {
+                p = filter::predict_cov(&p, &self.f, &self.q);
+            }
+            filter::position_trace(&p)
+        };
+        let mut out = Vec::new();
+        for (l, b) in self.beliefs.iter().enumerate() {
+            let Some(b) = b else { continue };
+            let sent = self.track_sent[j][l];
+            if sent.is_some_and(|(at, _)| at + fz.track_period > self.k) {
+                continue;
+            }
+            let theirs = sent
+                .map(|(_, t)| t)
+                .iter()
+                .chain(self.track_heard[j][l].iter())
+                .map(predicted_trace)
+                .fold(f64::INFINITY, f64::min);
+            if filter::position_trace(&b.cov) <= (1.0 - fz.send_threshold) * theirs {
+                out.push(SharedTrack {
+                    target: l as u32,
+                    k: bk,
+                    mean: b.mean,
+                    cov: b.cov,
+                });
+            }
+        }
+        out
     }
 
     /// Peers that owe us a measurement at this step: the active links whose
@@ -526,7 +672,20 @@ impl Agent {
         if seen >> j & 1 == 1 {
             return Some(Reason::Duplicate);
         }
-        check_content(s, self.settings.m())
+        if let Some(r) = check_content(s, &ContentRules::of(&self.settings)) {
+            return Some(r);
+        }
+        // A relay loop: the very track we last sent j, back from it.
+        let echo = |t: &SharedTrack| {
+            self.track_sent
+                .get(j)
+                .and_then(|row| row.get(t.target as usize).copied().flatten())
+                .is_some_and(|(_, sent)| sent == *t)
+        };
+        if s.tracks.iter().any(echo) {
+            return Some(Reason::Echo);
+        }
+        None
     }
 
     /// Count a message that the transport itself rejected (e.g. malformed).
@@ -555,10 +714,39 @@ impl Agent {
             sender: self.id as u32,
             k: self.k,
             fixes: self.own_fixes(),
+            tracks: Vec::new(),
         };
         let fcfg = self.settings.launch.filter.clone();
+        let dims = self.settings.motion.state_dim_used();
+        self.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
         for l in 0..self.beliefs.len() {
             let mut g = self.priors[l];
+            // Peers' tracks first, in sender order, each predicted to k:
+            // they are of earlier steps, and this step's fixes are
+            // independent of both them and the prior.
+            for s in &accepted {
+                for t in s.tracks.iter().filter(|t| t.target as usize == l) {
+                    let mut tr = Gaussian {
+                        mean: t.mean,
+                        cov: t.cov,
+                    };
+                    for _ in t.k..self.k {
+                        tr = filter::predict(&tr, &self.f, &self.q);
+                    }
+                    let (fused, omega) = match g {
+                        None => (tr, 0.0),
+                        Some(prev) => fusion::intersect(&prev, &tr, dims).unwrap_or((prev, 1.0)),
+                    };
+                    g = Some(fused);
+                    self.track_heard[s.sender as usize][l] = Some(*t);
+                    self.tracks_fused.push(TrackFusedRecord {
+                        sender: s.sender,
+                        target: t.target,
+                        k: t.k,
+                        omega,
+                    });
+                }
+            }
             for s in std::iter::once(&own).chain(accepted.iter().copied()) {
                 for fx in s.fixes.iter().filter(|f| f.target as usize == l) {
                     g = Some(match g {
@@ -816,8 +1004,8 @@ impl Agent {
 
     /// Step 6: fly toward C*_{k+1}, keep the links requested for k+1, and
     /// return the step's record and the done message (position at k+1).
-    /// `share_bytes` is the wire size of one measurement message.
-    pub fn conclude(&mut self, share_bytes: u64) -> (AgentRecord, Done) {
+    /// `wire` gives the wire sizes the byte counters count.
+    pub fn conclude(&mut self, wire: WireSizes) -> (AgentRecord, Done) {
         let dt = self.settings.launch.dt;
         let k = self.k;
         let here = self.me;
@@ -903,8 +1091,10 @@ impl Agent {
             shares_late: bits(self.impaired.late_in),
             sent: self.sent,
             received: self.received,
-            bytes_sent: self.sent * share_bytes,
-            bytes_received: self.received * share_bytes,
+            bytes_sent: self.sent * wire.share + self.tracks_out * wire.track,
+            bytes_received: self.received * wire.share + self.tracks_in * wire.track,
+            tracks_sent: self.tracks_out,
+            tracks_fused: std::mem::take(&mut self.tracks_fused),
             energy_left: self.energy,
             planner,
             rejected: self.rejected.clone(),
@@ -995,6 +1185,7 @@ pub(crate) mod tests {
             sender,
             k,
             fixes: vec![SharedFix { target: 0, z, r }],
+            tracks: Vec::new(),
         }
     }
 
@@ -1013,7 +1204,7 @@ pub(crate) mod tests {
             share(2, 0, z, Mat2::new(1.0, 3.0, 3.0, 1.0)),  // not PD
             share(2, 0, z, Mat2::new(4.0, 1.0, -1.0, 2.0)), // not symmetric
         ]);
-        let (rec, _) = a.conclude(0);
+        let (rec, _) = a.conclude(WireSizes::default());
         let r = &rec.rejected;
         assert_eq!(
             (
@@ -1176,7 +1367,7 @@ pub(crate) mod tests {
         );
         let (z, r) = (Vec2::new(1.0, 2.0), Mat2::new(4.0, 0.5, 0.5, 2.0));
         a.fuse(&[share(2, 0, z, r), share(1, 0, z, r)]);
-        let (rec, _) = a.conclude(0);
+        let (rec, _) = a.conclude(WireSizes::default());
         assert_eq!(rec.rejected.unexpected_sender, 1);
         assert_eq!(rec.rejected.total, 1);
         assert_eq!(rec.received, 1);
@@ -1210,7 +1401,7 @@ pub(crate) mod tests {
                 .active,
             0b110
         );
-        let (_, to) = a.outgoing();
+        let to: Vec<usize> = a.outgoing().into_iter().map(|(j, _)| j).collect();
         assert_eq!(to, vec![1, 2]);
         assert!(
             (a.energy - (1000.0 - 0.5 - 1.5)).abs() < 1e-12,
@@ -1356,7 +1547,7 @@ pub(crate) mod tests {
         );
         c.fuse(&[]);
         c.plan();
-        let (record, _) = c.conclude(0);
+        let (record, _) = c.conclude(WireSizes::default());
         assert_eq!(
             (record.peers_lost, record.peers_unheard),
             (vec![], vec![1, 2])
@@ -1409,7 +1600,7 @@ pub(crate) mod tests {
             let links = a.links(0, sim.sense(0, &positions), &beacons);
             a.fuse(&[]);
             a.plan();
-            let (record, done) = a.conclude(0);
+            let (record, done) = a.conclude(WireSizes::default());
             (links, record, done)
         };
         let (links4, rec4, done4) = decide("50.0", &[(1, p1), (2, p2), (3, p3)]);
@@ -1550,7 +1741,7 @@ pub(crate) mod tests {
             assert_eq!(links.lost, (k > 0) as u64 * 0b10, "k = {k}");
             a.fuse(&[]);
             a.plan();
-            let (_, done) = a.conclude(0);
+            let (_, done) = a.conclude(WireSizes::default());
             let next = done.position;
             let d = crate::metrics::closest_approach(here, next, uav1(k), uav1(k + 1));
             least = least.min(d);
@@ -1652,7 +1843,7 @@ pub(crate) mod tests {
         let (_, mut a) = linked_agent();
         let (z, r) = (Vec2::new(1.0, 2.0), Mat2::new(4.0, 0.5, 0.5, 2.0));
         a.fuse(&[share(3, 0, z, r), share(64, 0, z, r), share(65, 0, z, r)]);
-        let (rec, _) = a.conclude(0);
+        let (rec, _) = a.conclude(WireSizes::default());
         assert_eq!(rec.rejected.unexpected_sender, 3);
         assert_eq!(rec.rejected.total, 3);
         assert_eq!(rec.received, 0);

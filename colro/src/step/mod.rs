@@ -20,11 +20,11 @@ pub mod cells;
 mod sim;
 mod view;
 
-pub use agent::{Agent, LinkState, check_content};
+pub use agent::{Agent, ContentRules, LinkState, check_content};
 pub use sim::TargetSim;
 
 use crate::config::{Mode, Settings};
-use crate::linalg::{Mat2, Vec2};
+use crate::linalg::{Cov, Mat2, State, Vec2};
 
 /// The peers an agent may link with at the next step, from where it and
 /// they are now (docs/protocol.md, "Neighbourhoods"): every peer in
@@ -113,12 +113,33 @@ pub struct SharedFix {
     pub r: Mat2,
 }
 
-/// A measurement message over one active link.
+/// One target's track inside a share (`[fusion] mode = "tracks"`): the
+/// sender's posterior of it after step `k` (the track's age at the
+/// receiver is the share's step minus `k`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SharedTrack {
+    pub target: u32,
+    pub k: u64,
+    pub mean: State,
+    pub cov: Cov,
+}
+
+/// A measurement message over one active link: the sender's fixes of its
+/// step, and with track fusion its tracks the receiver's picture lacks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Share {
     pub sender: u32,
     pub k: u64,
     pub fixes: Vec<SharedFix>,
+    pub tracks: Vec<SharedTrack>,
+}
+
+/// The wire sizes the byte counters count: a measurement message, and
+/// each track one carries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WireSizes {
+    pub share: u64,
+    pub track: u64,
 }
 
 /// What an agent reports when step k is over: where it will be at k+1.

@@ -108,6 +108,7 @@ fn main() {
         let share = Share {
             sender,
             k: step,
+            tracks: Vec::new(),
             fixes: vec![SharedFix { target, z, r }],
         };
         if inbox.send_copy(ShareMsg::from_share(&share)).is_ok() {

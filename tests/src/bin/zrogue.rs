@@ -165,6 +165,7 @@ fn main() -> Result<()> {
         let share = Share {
             sender,
             k: *k.lock().unwrap(),
+            tracks: Vec::new(),
             fixes: vec![SharedFix {
                 target: 0,
                 z: Vec2::new(1.0, 2.0),
