@@ -249,10 +249,13 @@ impl Mailbox {
     }
 }
 
-/// Whether every number of a beacon that a peer computes with is finite.
+/// Whether every number of a beacon that a peer computes with is finite
+/// (and its picture's traces not negative).
 fn beacon_is_finite(b: &Beacon) -> bool {
     let v = [b.position, b.velocity, b.centroid, b.centroid_velocity];
-    b.energy_left.is_finite() && v.iter().all(|x| x.iter().all(|c| c.is_finite()))
+    b.energy_left.is_finite()
+        && v.iter().all(|x| x.iter().all(|c| c.is_finite()))
+        && b.picture.iter().all(|t| t.is_finite() && *t >= 0.0)
 }
 
 #[cfg(test)]
@@ -304,6 +307,7 @@ mod tests {
             held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
+            picture: [0.0; 16],
         }
     }
 

@@ -9,7 +9,8 @@
 //! P⁻¹ = ω P_a⁻¹ + (1 − ω) P_b⁻¹,   x = P (ω P_a⁻¹ a + (1 − ω) P_b⁻¹ b),
 //! ```
 //!
-//! with ω ∈ [0, 1] minimising det P. Whatever the correlation between the
+//! with ω ∈ [0, 1] minimising the position trace of P ([`intersect`]).
+//! Whatever the correlation between the
 //! two estimates, the result is consistent (its P is no smaller than the
 //! true error covariance when each input's is not): a track that went
 //! round a loop of UAVs and came back, or two UAVs' tracks built from the
@@ -64,6 +65,10 @@ pub struct FusionCfg {
     pub send_threshold: f64,
     /// At most one track of a target to a peer per this many steps.
     pub track_period: u64,
+    /// With several targets, the weight in the planner's f̃track of each
+    /// target outside the chosen clusters (theirs is eq. 13's 1/s_c): what
+    /// a link that brings a better track of it is worth.
+    pub picture_weight: f64,
 }
 
 impl Default for FusionCfg {
@@ -73,6 +78,7 @@ impl Default for FusionCfg {
             track_cost: TRACK_COST,
             send_threshold: 0.2,
             track_period: 1,
+            picture_weight: 0.3,
         }
     }
 }
@@ -99,6 +105,7 @@ pub struct Fusion {
     pub track_cost: f64,
     pub send_threshold: f64,
     pub track_period: u64,
+    pub picture_weight: f64,
     /// The least eigenvalue of a track's position covariance that any
     /// fusion of real fixes can reach ([`track_floor`]), m²; 0 in
     /// measurements mode.
@@ -129,6 +136,12 @@ impl Fusion {
                 format!("must be in [0, 1), got {}", c.send_threshold),
             ));
         }
+        if !(c.picture_weight.is_finite() && c.picture_weight >= 0.0) {
+            return Err(bad(
+                "picture-weight",
+                format!("must be a finite number >= 0, got {}", c.picture_weight),
+            ));
+        }
         if c.track_period == 0 || c.track_period > MAX_TRACK_AGE {
             return Err(bad(
                 "track-period",
@@ -140,6 +153,7 @@ impl Fusion {
             track_cost: c.track_cost,
             send_threshold: c.send_threshold,
             track_period: c.track_period,
+            picture_weight: c.picture_weight,
             floor: match c.mode {
                 FusionMode::Measurements => 0.0,
                 FusionMode::Tracks => floor(),
@@ -258,31 +272,37 @@ const BISECTIONS: usize = 60;
 
 /// The covariance intersection of `a` and `b` over the used states
 /// `0..dims` (6 for ca, 4 for cv): the fused estimate and ω, the weight of
-/// `a`. ω minimises det P, i.e. maximises ln det Y(ω) of the fused
-/// information Y(ω) = ω Y_a + (1 − ω) Y_b, a concave function of ω whose
-/// derivative tr(Y(ω)⁻¹ (Y_a − Y_b)) falls with ω: ω = 0 or 1 when the
+/// `a`. Any ω ∈ [0, 1] is consistent; ω minimises the position trace of P
+/// (what the planner's f̃track and the scores weigh): P(ω) = Y(ω)⁻¹ with
+/// Y(ω) = ω Y_a + (1 − ω) Y_b, tr(P_pos) convex in ω, its derivative
+/// −tr(H P D P Hᵀ), D = Y_a − Y_b, rising with ω. ω = 0 or 1 when the
 /// derivative has one sign over [0, 1] (then one estimate adds nothing and
-/// is left out exactly), else its root, by bisection. None if either
-/// covariance is not positive definite.
+/// is left out exactly), else its root, by bisection. The determinant, the
+/// textbook criterion, would trade position for velocity: a peer's track
+/// with a better velocity and a worse position could make a follower's
+/// position worse (measured: docs/model.md, "Track fusion"). None if
+/// either covariance is not positive definite.
 pub fn intersect(a: &Gaussian, b: &Gaussian, dims: usize) -> Option<(Gaussian, f64)> {
     let (ya, yb) = (information(&a.cov, dims)?, information(&b.cov, dims)?);
     let info = |w: f64| ya * w + yb * (1.0 - w);
     let diff = ya - yb;
-    // d/dω ln det Y(ω); Y(ω) is positive definite on [0, 1].
-    let slope = |w: f64| {
-        info(w)
-            .cholesky()
-            .map_or(0.0, |c| (c.inverse() * diff).trace())
+    // −d/dω tr(P_pos): positive while more of a still helps.
+    let gain = |w: f64| {
+        info(w).cholesky().map_or(0.0, |c| {
+            let p = c.inverse();
+            let pdp = p * diff * p;
+            pdp[(0, 0)] + pdp[(1, 1)]
+        })
     };
-    let w = if slope(0.0) <= 0.0 {
+    let w = if gain(0.0) <= 0.0 {
         0.0
-    } else if slope(1.0) >= 0.0 {
+    } else if gain(1.0) >= 0.0 {
         1.0
     } else {
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
         for _ in 0..BISECTIONS {
             let mid = 0.5 * (lo + hi);
-            if slope(mid) > 0.0 {
+            if gain(mid) > 0.0 {
                 lo = mid;
             } else {
                 hi = mid;
@@ -366,6 +386,21 @@ mod tests {
         assert!(close(g.cov[(2, 2)], 1.0, 1e-9));
         assert!(close(g.mean[0], 0.05 / 0.505, 1e-9), "{}", g.mean);
         assert!(close(g.mean[1], 5.0 / 0.505, 1e-9));
+    }
+
+    #[test]
+    fn the_sharper_position_is_kept_whatever_the_velocity() {
+        // a: position variance 1, velocity 100; b: position 2, velocity 1;
+        // accelerations 1 in both. tr P_pos(ω) = 2/(ω + (1−ω)/2) is least
+        // at ω = 1: a's position (1 each) is kept. (ln det would be
+        // largest at ω = 0.005/0.99 ≈ 0.00505: 2 ln(0.5 + 0.5ω) +
+        // 2 ln(1 − 0.99ω), its derivative 0 there — position variance
+        // 1/(0.5 + 0.5ω) ≈ 1.99, nearly b's.)
+        let a = gauss([0.0; 6], diag([1.0, 1.0, 100.0, 100.0, 1.0, 1.0]));
+        let b = gauss([1.0; 6], diag([2.0, 2.0, 1.0, 1.0, 1.0, 1.0]));
+        let (g, w) = intersect(&a, &b, 6).unwrap();
+        assert_eq!(w, 1.0);
+        assert_eq!((g.cov[(0, 0)], g.cov[(1, 1)]), (1.0, 1.0));
     }
 
     #[test]

@@ -36,13 +36,21 @@ pub struct StagePrior {
     pub spread: Spread,
 }
 
-/// One target's belief at the decision time and its weight in f̃track
-/// (1 for a single target; eq. 13's 1/s_c for clusters).
+/// One target's belief at the decision time, its weight in f̃track (1 for
+/// a single target; eq. 13's 1/s_c for clusters; with track fusion the
+/// picture's weight for a target outside them), and its weight in the
+/// reference centroid (eq. 13's: 0 outside the chosen clusters).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TargetBelief {
     pub mean: State,
     pub cov: Cov,
     pub weight: f64,
+    pub steer: f64,
+    /// Whether the plan counts fixes of this target (those it follows);
+    /// with track fusion a target outside the chosen clusters counts only
+    /// by the tracks links bring ([`Problem::track_rule`]): its own and its
+    /// peers' fixes of it from afar are not worth flying for.
+    pub fixes: bool,
 }
 
 /// What a planner decides: for each horizon step the set of peers UAV i
@@ -117,6 +125,16 @@ pub struct Problem {
     /// With peer plans: whether a link between two peers needs the request
     /// of either (`link-rule = "either"`) or of both.
     pub peer_link_either: bool,
+    /// Track fusion: per UAV, the picture its beacon announced (position
+    /// trace of each belief's target, 0: none), with which a link brings
+    /// the peer's track ([`Problem::track_rule`]). Empty without track
+    /// fusion: a link brings the peer's fix alone.
+    pub peer_pictures: Vec<[f64; MAX_TARGETS]>,
+    /// The peers (bit j) a link of i's with pulls i toward in the field
+    /// (the link term of `control.rs`): every peer, but with track fusion
+    /// only those that follow a cluster of i's — a link to another
+    /// cluster's UAV carries tracks, not a formation.
+    pub pull: u64,
 }
 
 /// What a peer announced in its beacon: the centroid it flies toward after
@@ -136,12 +154,16 @@ pub struct PeerPlan {
 #[derive(Clone, Copy, Debug)]
 pub struct Motion {
     peer_links: [u64; MAX_AGENTS],
+    /// [`Problem::pull`].
+    pull: u64,
 }
 
 impl Motion {
-    /// UAV a's links (bit b) at a step where i (`me`) has the effective
-    /// requests `links`.
+    /// UAV a's links (bit b) that the field flies by, at a step where i
+    /// (`me`) has the effective requests `links`: of i's, those that pull
+    /// ([`Problem::pull`]).
     pub fn row(&self, me: usize, links: u64, a: usize) -> u64 {
+        let links = links & self.pull;
         self.peer_links[a]
             | if a == me {
                 links
@@ -202,19 +224,14 @@ impl Problem {
         for (l, b) in self.beliefs.iter().enumerate() {
             means[l] = b.mean;
         }
-        let wsum: f64 = self
-            .beliefs
-            .iter()
-            .map(|b| b.weight)
-            .sum::<f64>()
-            .max(1e-12);
+        let wsum: f64 = self.beliefs.iter().map(|b| b.steer).sum::<f64>().max(1e-12);
         for t in 0..self.horizon {
             let mut c = Vec2::zeros();
             let mut v = Vec2::zeros();
             for (l, b) in self.beliefs.iter().enumerate() {
                 means[l] = self.f * means[l];
-                c += b.weight * Vec2::new(means[l][0], means[l][1]);
-                v += b.weight * Vec2::new(means[l][2], means[l][3]);
+                c += b.steer * Vec2::new(means[l][0], means[l][1]);
+                v += b.steer * Vec2::new(means[l][2], means[l][3]);
             }
             out.means[t] = means;
             out.centroid[t] = c / wsum;
@@ -283,7 +300,10 @@ impl Problem {
             };
         }
         debug_assert!(peer_links[me] == 0, "i's own links are its plan's");
-        Motion { peer_links }
+        Motion {
+            peer_links,
+            pull: self.pull,
+        }
     }
 
     /// The plan peer `u` announced, if the roll-out flies it by one (never
@@ -403,15 +423,42 @@ impl Problem {
         prior: &StagePrior,
         p: &Cov,
     ) -> Cov {
-        match self.fix_r(r, t, j, l, prior) {
+        let p = match self.fix_r(r, t, j, l, prior) {
             Some(rj) => filter::update_cov(p, &rj),
             None => *p,
+        };
+        if j == self.me {
+            p
+        } else {
+            self.track_rule(j, l, &p)
+        }
+    }
+
+    /// What a link with peer j brings of target l besides its fix, with
+    /// track fusion: its track, which the receiver's covariance
+    /// intersection takes when it is the better one. Nominally, `p` scaled
+    /// down so that its position trace is the peer's announced one, when
+    /// that is smaller (CI's ends, ω ∈ {0, 1}: the optimum between them is
+    /// no worse, so the plan never counts on more than fusion gives).
+    /// Without track fusion, or a peer that announced nothing better, `p`.
+    pub fn track_rule(&self, j: usize, l: usize, p: &Cov) -> Cov {
+        let Some(peer) = self.peer_pictures.get(j) else {
+            return *p;
+        };
+        let (theirs, mine) = (peer[l], filter::position_trace(p));
+        if theirs > 0.0 && theirs < mine {
+            p * (theirs / mine)
+        } else {
+            *p
         }
     }
 
     /// The R of UAV j's fix of target l at step t (evaluated with the
     /// stage's `prior`), or `None` if the target is outside j's range.
     fn fix_r(&self, r: &Rollout, t: usize, j: usize, l: usize, prior: &StagePrior) -> Option<Mat2> {
+        if !self.beliefs[l].fixes {
+            return None;
+        }
         let m = &r.means[t][l];
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
@@ -530,6 +577,8 @@ pub(crate) mod tests {
                 mean,
                 cov,
                 weight: 1.0,
+                steer: 1.0,
+                fixes: true,
             }],
             f: model.transition(1.0),
             q: model.process_noise(1.0),
@@ -544,6 +593,8 @@ pub(crate) mod tests {
             available: 0b110,
             peer_plans: Vec::new(),
             peer_link_either: false,
+            peer_pictures: Vec::new(),
+            pull: u64::MAX,
         }
     }
 
@@ -715,11 +766,15 @@ pub(crate) mod tests {
                     mean: a,
                     cov,
                     weight: w,
+                    steer: w,
+                    fixes: true,
                 },
                 TargetBelief {
                     mean: b,
                     cov,
                     weight: w,
+                    steer: w,
+                    fixes: true,
                 },
             ];
             let r = prob.rollout(&Plan::empty());
@@ -770,6 +825,8 @@ pub(crate) mod tests {
             mean: State::zeros(),
             cov,
             weight: 0.5,
+            steer: 0.5,
+            fixes: true,
         }];
         let mut r = Rollout::zeroed();
         r.positions[0][0] = Vec2::new(1000.0, 0.0);
@@ -791,6 +848,8 @@ pub(crate) mod tests {
             mean: State::zeros(),
             cov: small,
             weight: 0.25,
+            steer: 0.25,
+            fixes: true,
         });
         assert_eq!(prob.stage_track(&[cov, small]), 7.5);
         let mut covs = prob.initial_covs();

@@ -108,6 +108,8 @@ pub struct BeaconMsg {
     /// Its announced plan: the centroid it flies toward, and its velocity.
     pub centroid: [f64; 2],
     pub centroid_velocity: [f64; 2],
+    /// Per target id, the position trace of its estimate (0: none).
+    pub picture: [f64; MAX_TARGETS],
 }
 
 /// Agent → a linked peer's inbox: the sender's measurements at step k.
@@ -282,6 +284,7 @@ impl BeaconMsg {
             held: b.held,
             centroid: b.centroid.into(),
             centroid_velocity: b.centroid_velocity.into(),
+            picture: b.picture,
         }
     }
     pub fn to_beacon(&self) -> Beacon {
@@ -296,6 +299,7 @@ impl BeaconMsg {
             held: self.held,
             centroid: Vec2::from(self.centroid),
             centroid_velocity: Vec2::from(self.centroid_velocity),
+            picture: self.picture,
         }
     }
 }

@@ -17,8 +17,9 @@ use colro_core::config::MAX_TARGETS;
 
 /// The first four bytes of every message.
 pub const MAGIC: [u8; 4] = *b"CLRO";
-/// The layout's version: bumped by any change to a payload's fields.
-pub const VERSION: u16 = 1;
+/// The layout's version: bumped by any change to a payload's fields
+/// (2: the beacon's picture).
+pub const VERSION: u16 = 2;
 /// Bytes before the payload.
 pub const HEADER: usize = 8;
 
@@ -164,6 +165,7 @@ impl Wire for BeaconMsg {
         w.u64(self.held);
         w.f64s(&self.centroid);
         w.f64s(&self.centroid_velocity);
+        w.f64s(&self.picture);
     }
     fn get(r: &mut Reader<'_>) -> Self {
         BeaconMsg {
@@ -178,6 +180,7 @@ impl Wire for BeaconMsg {
             held: r.u64(),
             centroid: r.f64s(),
             centroid_velocity: r.f64s(),
+            picture: r.f64s(),
         }
     }
 }
@@ -304,6 +307,7 @@ mod tests {
             held: 0,
             centroid: Vec2::new(-3.0, 4.0),
             centroid_velocity: Vec2::new(0.25, 0.0),
+            picture: core::array::from_fn(|l| l as f64 * 1.5),
         });
         let done = DoneMsg::from_done(&Done {
             sender: 2,
@@ -341,7 +345,7 @@ mod tests {
     #[test]
     fn the_header_is_magic_version_tag_little_endian() {
         let b = share().encode();
-        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 1, 0, 3, 0]);
+        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 2, 0, 3, 0]);
         // sender 2 as a little-endian u32, then count 1, then k's low byte.
         assert_eq!(&b[8..13], &[2, 0, 0, 0, 1]);
         assert_eq!(b[16], 0x08);
@@ -368,8 +372,8 @@ mod tests {
         b[0] = b'X';
         assert_eq!(ShareMsg::decode(&b).unwrap_err(), WireError::Magic);
         let mut b = good.clone();
-        b[4] = 2;
-        assert_eq!(ShareMsg::decode(&b).unwrap_err(), WireError::Version(2));
+        b[4] = 1;
+        assert_eq!(ShareMsg::decode(&b).unwrap_err(), WireError::Version(1));
         // A beacon's bytes are no share, even at a share's length: the tag.
         let mut b = good.clone();
         b[6] = BeaconMsg::TAG as u8;

@@ -216,6 +216,8 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
             mean,
             cov,
             weight: 1.0,
+            steer: 1.0,
+            fixes: true,
         }],
         f,
         q,
@@ -230,6 +232,8 @@ pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
         available: all & !1,
         peer_plans: Vec::new(),
         peer_link_either: false,
+        peer_pictures: Vec::new(),
+        pull: u64::MAX,
     }
 }
 

@@ -132,6 +132,8 @@ pub struct Agent {
     peers: Vec<UavState>,
     /// Peer's energy at its last beacon.
     peer_energy: Vec<f64>,
+    /// Each peer's picture at its last beacon ([`Beacon::picture`]).
+    peer_picture: Vec<[f64; MAX_TARGETS]>,
     /// Links requested for the current step.
     requests: u64,
     /// Several targets: the target ids this UAV follows (announced in its
@@ -251,6 +253,7 @@ impl Agent {
             energy: l.uav.battery,
             peers: starts,
             peer_energy: vec![l.uav.battery; n],
+            peer_picture: vec![[0.0; MAX_TARGETS]; n],
             requests: 0,
             following: 0,
             held: 0,
@@ -385,7 +388,20 @@ impl Agent {
             held: self.held,
             centroid: self.flying.0,
             centroid_velocity: self.flying.1,
+            picture: self.picture(),
         }
+    }
+
+    /// Our picture as a beacon announces it: per target, the position
+    /// trace of our estimate (0: none).
+    fn picture(&self) -> [f64; MAX_TARGETS] {
+        let mut out = [0.0; MAX_TARGETS];
+        for (o, b) in out.iter_mut().zip(&self.beliefs) {
+            if let Some(g) = b {
+                *o = filter::position_trace(&g.cov);
+            }
+        }
+        out
     }
 
     /// Step 2: the active links at k from the beacons received for k
@@ -455,6 +471,7 @@ impl Agent {
                 velocity: b.velocity,
             };
             self.peer_energy[j] = b.energy_left;
+            self.peer_picture[j] = b.picture;
             // 0: nothing chosen yet, which covers nothing.
             self.peer_following[j] = (b.targets != 0).then_some(assign::Announced {
                 targets: b.targets,
@@ -605,9 +622,9 @@ impl Agent {
 
     /// Track fusion: the tracks peer j gets at this step — ours of each
     /// target whose position trace is at most (1 − `send-threshold`) times
-    /// what we predict j's to be: the least of the last track we sent it
-    /// and the last it sent us, each predicted to our track's step (an
-    /// upper bound: j fused its own fixes too), or none known; and not
+    /// what we predict j's to be: the least of the picture its beacon
+    /// announced, the last track we sent it and the last it sent us, each
+    /// predicted to our track's step, or none known; and not
     /// sent to j within the last `track-period` steps. A peer that gave us
     /// a track as good as ours gets nothing back: no echo.
     fn tracks_for(&self, j: usize) -> Vec<SharedTrack> {
@@ -636,11 +653,15 @@ impl Agent {
             if sent.is_some_and(|(at, _)| at + fz.track_period > self.k) {
                 continue;
             }
+            // Its beacon of this step announced its picture after the
+            // last one (0: none), as fresh as our track.
+            let announced = Some(self.peer_picture[j][l]).filter(|&t| t > 0.0);
             let theirs = sent
                 .map(|(_, t)| t)
                 .iter()
                 .chain(self.track_heard[j][l].iter())
                 .map(predicted_trace)
+                .chain(announced)
                 .fold(f64::INFINITY, f64::min);
             if filter::position_trace(&b.cov) <= (1.0 - fz.send_threshold) * theirs {
                 out.push(SharedTrack {
@@ -806,19 +827,29 @@ impl Agent {
     /// view (its ids are the view's indices).
     pub fn problem(&self) -> Option<Problem> {
         let l = &self.settings.launch;
-        let beliefs: Vec<TargetBelief> = self
-            .beliefs
-            .iter()
-            .zip(&self.weights)
-            .filter(|(_, w)| **w > 0.0)
-            .filter_map(|(g, &weight)| {
-                g.map(|g| TargetBelief {
+        let tracks = self.settings.fusion.mode == FusionMode::Tracks;
+        // With track fusion every target known counts in f̃track, those
+        // outside the chosen clusters with the picture's weight; only the
+        // chosen ones steer the centroid (eq. 13).
+        let picture = if tracks && self.settings.m() > 1 {
+            self.settings.fusion.picture_weight
+        } else {
+            0.0
+        };
+        let (mut ids, mut beliefs) = (Vec::new(), Vec::new());
+        for (id, (g, &steer)) in self.beliefs.iter().zip(&self.weights).enumerate() {
+            let weight = if steer > 0.0 { steer } else { picture };
+            if let (Some(g), true) = (g, weight > 0.0) {
+                ids.push(id);
+                beliefs.push(TargetBelief {
                     mean: g.mean,
                     cov: g.cov,
                     weight,
-                })
-            })
-            .collect();
+                    steer,
+                    fixes: steer > 0.0,
+                });
+            }
+        }
         if beliefs.is_empty() {
             return None;
         }
@@ -872,7 +903,42 @@ impl Agent {
                 Vec::new()
             },
             peer_link_either: l.planner.link_rule == LinkRule::Either,
+            pull: view.local(self.pull()),
+            peer_pictures: if tracks {
+                view.ids
+                    .iter()
+                    .map(|&j| {
+                        let mut out = [0.0; MAX_TARGETS];
+                        if j != self.id {
+                            for (b, &id) in ids.iter().enumerate() {
+                                out[b] = self.peer_picture[j][id];
+                            }
+                        }
+                        out
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
         })
+    }
+
+    /// The peers (bit j) a link with pulls this UAV toward (the field's
+    /// link term): every peer, but with track fusion and several targets
+    /// only those whose announced targets share one with ours (or that
+    /// announced none, as before any assignment) — a link to a UAV of
+    /// another cluster carries tracks, not a formation (docs/model.md,
+    /// "Track fusion").
+    fn pull(&self) -> u64 {
+        if self.settings.fusion.mode != FusionMode::Tracks || self.settings.m() == 1 {
+            return u64::MAX;
+        }
+        (0..self.n)
+            .filter(|&j| {
+                self.peer_following[j]
+                    .is_none_or(|a| self.following == 0 || a.targets & self.following != 0)
+            })
+            .fold(0u64, |m, j| m | 1 << j)
     }
 
     /// Paper II-B before eq. 15, with several targets: cluster the own
@@ -1027,13 +1093,14 @@ impl Agent {
             _ => (self.me.position, Vec2::zeros(), 0),
         };
         self.flying = (centroid, cvel);
+        let pull = view.local(self.pull());
         let (next, safety) = control::fly(
             &self.field,
             &swarm,
             view.index(self.id),
             centroid,
             cvel,
-            |i| next_links >> i & 1 == 1,
+            |i| (next_links & pull) >> i & 1 == 1,
             view.local(self.links.lost),
             dt,
         );
@@ -1262,6 +1329,7 @@ pub(crate) mod tests {
             held: 0,
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
+            picture: [0.0; MAX_TARGETS],
         }
     }
 

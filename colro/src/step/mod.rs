@@ -103,6 +103,10 @@ pub struct Beacon {
     /// with which peers predict it (zero with one target).
     pub centroid: Vec2,
     pub centroid_velocity: Vec2,
+    /// The sender's picture: per target id, the position trace of its
+    /// estimate after its last step (m²; 0: none). With track fusion its
+    /// peers plan and send tracks by it (docs/model.md, "Track fusion").
+    pub picture: [f64; crate::config::MAX_TARGETS],
 }
 
 /// One measurement inside a share: the sender's fix and the R it computed.
