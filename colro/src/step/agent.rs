@@ -1,6 +1,7 @@
 //! One UAV's step logic: links from beacons, shares, fusion, planning,
 //! motion, and its trace record.
 
+use super::tracks::{TrackBook, fuse_track};
 use super::view::View;
 use super::{Beacon, Done, Sense, Share, SharedFix, SharedTrack, WireSizes};
 use crate::assign;
@@ -159,11 +160,9 @@ pub struct Agent {
     /// The last step this agent processed (None before its first): the
     /// step of `beliefs` once it has fused.
     last_k: Option<u64>,
-    /// Track fusion only (empty otherwise): per peer and target, the last
-    /// track sent to it (with the step it was sent at) and the last heard
-    /// from it — what the peer's picture is predicted from.
-    track_sent: Vec<Vec<Option<(u64, SharedTrack)>>>,
-    track_heard: Vec<Vec<Option<SharedTrack>>>,
+    /// Track fusion only (empty otherwise): the tracks sent to and heard
+    /// from each peer.
+    tracks: TrackBook,
     /// The step `beliefs` are of during a step (the last one processed
     /// before it), which the tracks sent carry.
     belief_k: Option<u64>,
@@ -268,14 +267,7 @@ impl Agent {
             planner_rng: rng::stream(seed, "planner", id as u64),
             seed,
             last_k: None,
-            track_sent: match settings.fusion.mode {
-                FusionMode::Measurements => Vec::new(),
-                FusionMode::Tracks => vec![vec![None; settings.m()]; n],
-            },
-            track_heard: match settings.fusion.mode {
-                FusionMode::Measurements => Vec::new(),
-                FusionMode::Tracks => vec![vec![None; settings.m()]; n],
-            },
+            tracks: TrackBook::new(settings.fusion.mode, n, settings.m()),
             belief_k: None,
             k: 0,
             links: LinkState {
@@ -604,9 +596,7 @@ impl Agent {
             if undelivered >> j & 1 == 1 {
                 continue;
             }
-            for t in &tracks {
-                self.track_sent[j][t.target as usize] = Some((self.k, *t));
-            }
+            self.tracks.sent(j, self.k, &tracks);
             out.push((
                 j,
                 Share {
@@ -620,59 +610,22 @@ impl Agent {
         out
     }
 
-    /// Track fusion: the tracks peer j gets at this step — ours of each
-    /// target whose position trace is at most (1 − `send-threshold`) times
-    /// what we predict j's to be: the least of the picture its beacon
-    /// announced, the last track we sent it and the last it sent us, each
-    /// predicted to our track's step, or none known; and not
-    /// sent to j within the last `track-period` steps. A peer that gave us
-    /// a track as good as ours gets nothing back: no echo.
+    /// Track fusion: the tracks peer j gets at this step
+    /// ([`TrackBook::for_peer`]).
     fn tracks_for(&self, j: usize) -> Vec<SharedTrack> {
-        let fz = &self.settings.fusion;
-        if fz.mode != FusionMode::Tracks {
-            return Vec::new();
-        }
         let Some(bk) = self.belief_k else {
             return Vec::new();
         };
-        let predicted_trace = |t: &SharedTrack| {
-            let age = bk.saturating_sub(t.k);
-            if age > fusion::MAX_TRACK_AGE {
-                return f64::INFINITY;
-            }
-            let mut p = t.cov;
-            for _ in 0..age {
-                p = filter::predict_cov(&p, &self.f, &self.q);
-            }
-            filter::position_trace(&p)
-        };
-        let mut out = Vec::new();
-        for (l, b) in self.beliefs.iter().enumerate() {
-            let Some(b) = b else { continue };
-            let sent = self.track_sent[j][l];
-            if sent.is_some_and(|(at, _)| at + fz.track_period > self.k) {
-                continue;
-            }
-            // Its beacon of this step announced its picture after the
-            // last one (0: none), as fresh as our track.
-            let announced = Some(self.peer_picture[j][l]).filter(|&t| t > 0.0);
-            let theirs = sent
-                .map(|(_, t)| t)
-                .iter()
-                .chain(self.track_heard[j][l].iter())
-                .map(predicted_trace)
-                .chain(announced)
-                .fold(f64::INFINITY, f64::min);
-            if filter::position_trace(&b.cov) <= (1.0 - fz.send_threshold) * theirs {
-                out.push(SharedTrack {
-                    target: l as u32,
-                    k: bk,
-                    mean: b.mean,
-                    cov: b.cov,
-                });
-            }
-        }
-        out
+        self.tracks.for_peer(
+            j,
+            self.k,
+            bk,
+            &self.beliefs,
+            &self.peer_picture[j],
+            &self.settings.fusion,
+            &self.f,
+            &self.q,
+        )
     }
 
     /// Peers that owe us a measurement at this step: the active links whose
@@ -697,13 +650,7 @@ impl Agent {
             return Some(r);
         }
         // A relay loop: the very track we last sent j, back from it.
-        let echo = |t: &SharedTrack| {
-            self.track_sent
-                .get(j)
-                .and_then(|row| row.get(t.target as usize).copied().flatten())
-                .is_some_and(|(_, sent)| sent == *t)
-        };
-        if s.tracks.iter().any(echo) {
+        if s.tracks.iter().any(|t| self.tracks.is_echo(j, t)) {
             return Some(Reason::Echo);
         }
         None
@@ -747,19 +694,9 @@ impl Agent {
             // independent of both them and the prior.
             for s in &accepted {
                 for t in s.tracks.iter().filter(|t| t.target as usize == l) {
-                    let mut tr = Gaussian {
-                        mean: t.mean,
-                        cov: t.cov,
-                    };
-                    for _ in t.k..self.k {
-                        tr = filter::predict(&tr, &self.f, &self.q);
-                    }
-                    let (fused, omega) = match g {
-                        None => (tr, 0.0),
-                        Some(prev) => fusion::intersect(&prev, &tr, dims).unwrap_or((prev, 1.0)),
-                    };
+                    let (fused, omega) = fuse_track(g, t, self.k, &self.f, &self.q, dims);
                     g = Some(fused);
-                    self.track_heard[s.sender as usize][l] = Some(*t);
+                    self.tracks.heard(s.sender as usize, t);
                     self.tracks_fused.push(TrackFusedRecord {
                         sender: s.sender,
                         target: t.target,

@@ -18,6 +18,7 @@
 pub(crate) mod agent;
 pub mod cells;
 mod sim;
+mod tracks;
 mod view;
 
 pub use agent::{Agent, ContentRules, LinkState, check_content};
