@@ -159,18 +159,85 @@ pub fn assert_ok(out: &Output) {
 // The fault tests' helpers (tests/tests/e2e/faults.rs, and zenoh.rs over the
 // other transport).
 
-/// Short timeouts: a lost peer costs 300 ms, a lost agent 1.5 s.
-pub const FAST: [&str; 4] = [
+/// Timeouts for a run in which an agent is killed or frozen and must be
+/// timed out, as `--set` arguments: the launch defaults, spelled out.
+/// target-sim's step timeout, which each such loss costs once, is five
+/// times the longest stall seen on this shared machine (2 s), so no
+/// survivor is declared lost for a stall; the peer timeout is well under
+/// it, so none is for the time it waited for the lost one either.
+pub const LOSS: [&str; 4] = [
     "--set",
-    "protocol.peer-timeout-ms=300",
+    "protocol.peer-timeout-ms=2000",
     "--set",
-    "protocol.step-timeout-ms=1500",
+    "protocol.step-timeout-ms=10000",
 ];
+
+/// A `colro run` in the background that does not outlive its test:
+/// dropped while still under way (an assertion failed before the test
+/// ended it), it is interrupted as [`interrupt`] ends it, and killed if
+/// that does not end it; a held run never goes on after its test. Derefs
+/// to the [`Child`]; [`interrupt`] takes it.
+pub struct Held(Option<Child>);
+
+impl Held {
+    pub fn new(child: Child) -> Held {
+        Held(Some(child))
+    }
+
+    /// Wait for the run to end by itself, with what it said.
+    pub fn wait_with_output(self) -> Output {
+        Child::from(self).wait_with_output().unwrap()
+    }
+}
+
+impl From<Held> for Child {
+    fn from(mut held: Held) -> Child {
+        held.0.take().expect("a run")
+    }
+}
+
+impl std::ops::Deref for Held {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        self.0.as_ref().expect("a run")
+    }
+}
+
+impl std::ops::DerefMut for Held {
+    fn deref_mut(&mut self) -> &mut Child {
+        self.0.as_mut().expect("a run")
+    }
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        let Some(mut run) = self.0.take() else {
+            return;
+        };
+        if !matches!(run.try_wait(), Ok(None)) {
+            return;
+        }
+        let _ = Command::new("kill")
+            .args(["-INT", &run.id().to_string()])
+            .status();
+        // colro ends its children within a few seconds (2 s of grace,
+        // then SIGKILL); its children die with it anyway.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while matches!(run.try_wait(), Ok(None)) {
+            if Instant::now() > deadline {
+                let _ = run.kill();
+                break;
+            }
+            sleep(Duration::from_millis(20));
+        }
+        let _ = run.wait();
+    }
+}
 
 /// `colro run LAUNCH` (single-3uav) in the background into `out` with run
 /// id `id`, quiet, with `timeouts` and then `extra` as arguments; stderr
 /// piped.
-pub fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Child {
+pub fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Held {
     let mut args = vec![
         "run",
         FAULT_LAUNCH,
@@ -182,14 +249,16 @@ pub fn start_with(out: &Path, id: &str, extra: &[&str], timeouts: &[&str]) -> Ch
     ];
     args.extend_from_slice(timeouts);
     args.extend_from_slice(extra);
-    Command::new(bin_dir().join("colro"))
-        .args(&args)
-        .current_dir(workspace())
-        .env_remove("COLRO_BIN_DIR")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starting colro")
+    Held::new(
+        Command::new(bin_dir().join("colro"))
+            .args(&args)
+            .current_dir(workspace())
+            .env_remove("COLRO_BIN_DIR")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("starting colro"),
+    )
 }
 
 /// The pid of the process of this run whose command line matches `role`
@@ -273,11 +342,16 @@ pub fn wait_records(out: &Path, i: usize, k: usize) {
 /// time, so the run is under way for as long as the test needs it.
 pub const HELD_STEPS: u64 = 1_000_000;
 
+/// [`HELD_STEPS`] as `--set` arguments.
+pub const HELD: [&str; 2] = ["--set", "steps=1000000"];
+
 /// End a held run as Ctrl-C ends one: it must still be under way (it did
 /// not end by itself), and it ends interrupted (exit 130), every process
-/// ended and every trace made of whole records. Returns what colro said
+/// ended. Its traces are whole records but, rarely, for a last line cut
+/// short ([`interrupted_jsonl`] reads them). Returns what colro said
 /// (stdout, stderr if piped).
-pub fn interrupt(mut run: Child) -> Output {
+pub fn interrupt(run: impl Into<Child>) -> Output {
+    let mut run: Child = run.into();
     assert!(
         run.try_wait().unwrap().is_none(),
         "the held run ended before the test ended it"
@@ -297,7 +371,10 @@ pub fn interrupt(mut run: Child) -> Output {
 /// seen while another build ran), as `--set` arguments: for a run over
 /// processes whose traces are compared byte for byte, so that no peer or
 /// agent is timed out and the traces depend on the test's own doing
-/// alone. A timeout never reached changes no trace.
+/// alone. A timeout never reached changes no trace. Not for a run in
+/// which a peer is timed out: an agent can wait a peer timeout for a
+/// beacon and another for a share in one step, and target-sim would time
+/// it out too (beacons.rs's restart has its own).
 pub const PATIENT: [&str; 4] = [
     "--set",
     "protocol.peer-timeout-ms=15000",
@@ -305,22 +382,43 @@ pub const PATIENT: [&str; 4] = [
     "protocol.step-timeout-ms=30000",
 ];
 
+/// The records of a trace of a run ended by [`interrupt`]: its whole lines,
+/// each of which must be a record. colro ends its children by SIGTERM,
+/// whose default action kills a process at once, and Linux cuts a write
+/// to a file short at a page boundary when a fatal signal is pending: a
+/// record longer than what is left of its page (most are: 3 to 4 KB),
+/// being written just then, is left cut short, as the last line (seen
+/// once, an agent's trace cut at 68 pages, in some 250 interrupts). The
+/// processes' "one whole line per write: a process killed at any moment
+/// leaves complete JSON lines" does not hold; until it does, that last
+/// line is not read here. (The tests of what a kill or a signal leaves
+/// read their traces whole: [`jsonl`].)
+pub fn interrupted_jsonl(path: &Path) -> Vec<Value> {
+    assert!(path.exists(), "{}: not there", path.display());
+    whole_records(path)
+}
+
 /// Each of `files` in run `b` (ended early, e.g. by [`interrupt`]) is a
 /// non-empty prefix, by whole lines, of the same file of run `a`, which
-/// ran at least as long; `what` names the comparison.
+/// ran at least as long; `what` names the comparison. A last line cut
+/// short is not compared ([`interrupted_jsonl`]).
 pub fn assert_prefix_of(a: &Path, b: &Path, files: &[String], what: &str) {
     for name in files {
         let full = fs::read(a.join(name)).unwrap_or_else(|e| panic!("{what}: {name}: {e}"));
         let part = fs::read(b.join(name)).unwrap_or_else(|e| panic!("{what}: {name}: {e}"));
-        assert!(!part.is_empty(), "{what}: {name}: empty");
-        assert!(part.ends_with(b"\n"), "{what}: {name}: ends mid-record");
+        let whole = part
+            .iter()
+            .rposition(|&c| c == b'\n')
+            .map_or(0, |end| end + 1);
+        let part = &part[..whole];
+        assert!(!part.is_empty(), "{what}: {name}: no whole record");
         assert!(
             full.len() >= part.len(),
             "{what}: {name}: the reference is shorter ({} bytes against {})",
             full.len(),
             part.len()
         );
-        assert!(full.starts_with(&part), "{what}: {name} differs");
+        assert!(full.starts_with(part), "{what}: {name} differs");
     }
 }
 
@@ -359,16 +457,73 @@ pub fn steps_of(recs: &[Value]) -> Vec<u64> {
 }
 
 /// The trace of an agent that was killed and restarted, or frozen and
-/// resumed: it ran to step `last`, and its steps have a gap. Returns its
-/// steps and the index of the last record before the gap.
-pub fn steps_with_gap(recs: &[Value], last: u64) -> (Vec<u64>, usize) {
+/// resumed: its steps have a gap. Returns its steps and the index of the
+/// last record before the gap.
+pub fn steps_with_gap(recs: &[Value]) -> (Vec<u64>, usize) {
     let ks = steps_of(recs);
-    assert_eq!(*ks.last().unwrap(), last, "the agent ran to the end");
     let gap = ks
         .windows(2)
         .position(|w| w[1] != w[0] + 1)
         .expect("the trace shows the gap");
     (ks, gap)
+}
+
+/// The step of a trace's last record (none: no record).
+pub fn last_k(recs: &[Value]) -> Option<u64> {
+    recs.last().map(|r| r["k"].as_u64().unwrap())
+}
+
+/// Wait until a whole line of the log `path` (a process may be writing it
+/// now) satisfies `hit`, and return that line; `what` names the wait in
+/// the failure. The bound is only a failure bound, as [`wait_trace`]'s.
+pub fn wait_log(path: &Path, what: &str, hit: impl Fn(&str) -> bool) -> String {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let text = fs::read_to_string(path).unwrap_or_default();
+        let whole = text.rfind('\n').map_or("", |end| &text[..end]);
+        if let Some(line) = whole.lines().find(|l| hit(l)) {
+            return line.to_string();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{}: {what} never came:\n{text}",
+            path.display()
+        );
+        sleep(Duration::from_millis(10));
+    }
+}
+
+/// The value of field `key` in a log line's `key=value` fields (the
+/// processes' tracing format), e.g. `k` of target-sim's "declared lost".
+pub fn log_field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
+}
+
+/// Wait until process `pid` is stopped (state `T` in /proc/PID/stat): a
+/// SIGSTOP sent to it has landed, and it runs no more until SIGCONT.
+pub fn wait_stopped(pid: u32) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let stat = fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        // "PID (COMM) STATE …": COMM may hold spaces and parentheses.
+        let state = stat
+            .rfind(')')
+            .and_then(|at| stat[at + 1..].split_whitespace().next());
+        if state == Some("T") {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "process {pid} never stopped: {stat}"
+        );
+        sleep(Duration::from_millis(5));
+    }
+}
+
+/// What a process wrote on stderr (piped), as text.
+pub fn stderr_of(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// How many processes of run `id` are alive.
@@ -427,21 +582,40 @@ pub fn sleeper_bin_dir(dir: &Path, id: usize) -> PathBuf {
     bin
 }
 
-/// What a 3-UAV run of `steps` steps whose agent 1 never came up
-/// ([`sleeper_bin_dir`]) left: agent 1 lost in summary.json, agents 0 and
-/// 2 ran every step with 1 among their lost peers throughout, target-sim
-/// every step, and no process of run `id` is left.
-pub fn assert_never_up_left_out(out: &Path, id: &str, steps: u64) {
-    assert_eq!(summary(out)["lost_agents"], serde_json::json!([1]));
+/// End held run `run` (3 UAVs, run id `id`, into `out`) whose agent 1
+/// never came up ([`sleeper_bin_dir`]) once agents 0 and 2 have each
+/// recorded `steps` steps, and check what it left: target-sim left agent 1
+/// out (its log), agents 0 and 2 ran every step from 0 with 1 among their
+/// lost peers throughout, target-sim every step they ran, and no process
+/// of run `id` is left (the sleeper ended with the run). Returns what
+/// colro said.
+pub fn assert_never_up_left_out(run: Held, out: &Path, id: &str, steps: usize) -> Output {
     for i in [0, 2] {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        assert_eq!(steps_of(&recs), (0..steps).collect::<Vec<_>>(), "agent {i}");
+        wait_records(out, i, steps);
+    }
+    let said = interrupt(run);
+    let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
+    // Agent 1 is bit 1 of the missing set.
+    assert!(
+        log.lines()
+            .any(|l| l.contains("agents did not come up") && log_field(l, "missing") == Some("2")),
+        "agent 1 was not left out: {log}"
+    );
+    let mut longest = 0;
+    for i in [0, 2] {
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert!(recs.len() >= steps, "agent {i}: {} records", recs.len());
+        let want: Vec<u64> = (0..recs.len() as u64).collect();
+        assert_eq!(steps_of(&recs), want, "agent {i}");
         for r in &recs {
             assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
         }
+        longest = longest.max(recs.len());
     }
-    assert_eq!(jsonl(&out.join("truth.jsonl")).len() as u64, steps);
+    let truth = interrupted_jsonl(&out.join("truth.jsonl"));
+    assert!(truth.len() >= longest, "target-sim: {} steps", truth.len());
     assert_eq!(processes_of(id), 0, "the sleeper was ended with the run");
+    said
 }
 
 /// Free loopback endpoints for a zenoh run: target-sim's and `agents`
@@ -528,4 +702,12 @@ pub fn rejoined_at(out: &Path, i: usize) -> u64 {
         .unwrap_or_else(|| panic!("agent {i} did not rejoin: {log}"))
         .parse()
         .unwrap()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn held_sets_the_held_steps() {
+        assert_eq!(super::HELD[1], format!("steps={}", super::HELD_STEPS));
+    }
 }

@@ -27,11 +27,14 @@ fn same_traces(a: &std::path::Path, b: &std::path::Path, n: usize) {
 /// close cells as they fly. The UAVs stay within 172 m of each other.
 #[test]
 fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
+    // Over processes, under timeouts no stall reaches: no peer is lost
+    // but by the beacon range.
     let sets = |extra: &[&'static str]| {
         let mut v = vec!["--set", "steps=60", "--set", "uav.r-comm=300"];
         for e in extra {
             v.extend(["--set", e]);
         }
+        v.extend(e2e::PATIENT);
         v
     };
     let launch = "launch/single-3uav.toml";
@@ -58,7 +61,7 @@ fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
 /// the in-process ones.
 #[test]
 fn a_swarm_wider_than_its_radios_hears_its_group_only() {
-    let sets = ["--set", "steps=5"];
+    let sets = [&["--set", "steps=5"][..], &e2e::PATIENT].concat();
     let multi = e2e::run_launch("launch/swarm-wide.toml", "beacon-wide", &sets, false);
     let inproc = e2e::run_launch(
         "launch/swarm-wide.toml",
@@ -91,8 +94,26 @@ fn a_restarted_agent_with_beacon_cells_hears_and_is_heard_again() {
     restarted_with_cells("beacon-restart", &[]);
 }
 
+/// The timeouts of [`restarted_with_cells`]: a peer timeout of 10 s, five
+/// times the longest stall seen on this machine, so that a peer lost after
+/// the return is the protocol's doing, not the machine's. The return
+/// costs one or two (over iceoryx2, the restarted agent waits one for its
+/// peers' beacons of its first step, sent before its cells were open,
+/// while a peer waits one for its first beacon and another for the share
+/// it was owed, which the restarted agent, having lost them, does not
+/// send). So a step timeout far above twice the peer timeout, or
+/// target-sim would time that peer out.
+const RESTART_TIMEOUTS: [&str; 4] = [
+    "--set",
+    "protocol.peer-timeout-ms=10000",
+    "--set",
+    "protocol.step-timeout-ms=60000",
+];
+
 /// The restart of [`a_restarted_agent_with_beacon_cells_hears_and_is_heard_again`]
-/// as run `name`, with `extra` arguments (zenoh.rs: over zenoh).
+/// as run `name`, with `extra` arguments (zenoh.rs: over zenoh), under
+/// [`RESTART_TIMEOUTS`]. The run is held until the restarted agent and its
+/// peers are 30 steps past its return, then interrupted.
 pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
     let dir = e2e::fresh_dir(name);
     let out = dir.join("run");
@@ -104,17 +125,30 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
         "--set",
         "uav.r-beacon=300",
     ];
+    ranged.extend_from_slice(&e2e::HELD);
     ranged.extend_from_slice(extra);
-    let mut run = e2e::start_with(&out, &id, &ranged, &e2e::FAST);
+    let run = e2e::start_with(&out, &id, &ranged, &RESTART_TIMEOUTS);
     e2e::wait_records(&out, 1, 60);
     e2e::kill(e2e::pid_of(&id, "agent", "--id 1"), "-KILL");
-    assert_eq!(run.wait().unwrap().code(), Some(3), "the loss is reported");
-    let recs = e2e::jsonl(&out.join("agent-1.jsonl"));
-    // Its first step back, as the restarted agent logs it: usually after a
-    // gap (target-sim timed the dead agent out first), but a restart
-    // quicker than the step timeout (seen over zenoh, whose agents free no
-    // dead node first) resumes at the very step the dead one left.
-    let back = e2e::rejoined_at(&out, 1);
+    // Its first step back, as the restarted agent logs it: after a gap if
+    // target-sim had moved on without it, or the very step the dead one
+    // left (a restart within the step timeout, which counts as the dead
+    // one's report of the step it died in).
+    let line = e2e::wait_log(&out.join("agent-1.log"), "its return", |l| {
+        l.contains("rejoined the run")
+    });
+    let back: u64 = e2e::log_field(&line, "k").unwrap().parse().unwrap();
+    for i in 0..3 {
+        e2e::wait_trace(&out, i, "30 steps past the return", |r| {
+            e2e::last_k(r).is_some_and(|k| k >= back + 30)
+        });
+    }
+    let said = e2e::stderr_of(&e2e::interrupt(run));
+    assert!(
+        said.contains("agent-1 ended with") && said.contains("restarted agent-1 (restart 1 of"),
+        "the loss and the restart are reported: {said}"
+    );
+    let recs = e2e::interrupted_jsonl(&out.join("agent-1.jsonl"));
     let at = recs
         .iter()
         .position(|r| r["k"] == back)
@@ -124,7 +158,14 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
         recs.windows(2).all(|w| k(&w[1]) > k(&w[0])),
         "steps increase"
     );
-    assert_eq!(k(recs.last().unwrap()), 149, "it ran to the end");
+    // Every step before its death and after its return.
+    let every = |recs: &[serde_json::Value], from: u64| {
+        recs.iter()
+            .enumerate()
+            .all(|(j, r)| k(r) == from + j as u64)
+    };
+    assert!(every(&recs[..at], 0), "before its death");
+    assert!(every(&recs[at..], back), "after its return");
     assert!(
         recs[at]["targets"][0]["prior_mean"].is_null(),
         "a fresh filter"
@@ -154,17 +195,18 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
     for r in &recs[at + 2..] {
         assert_eq!(r["peers_lost"], serde_json::json!([]), "k = {}", r["k"]);
     }
-    // And its peers hear it again from the step after its return on.
+    // And its peers, which ran every step, hear it again from the step
+    // after its return on.
     for i in [0, 2] {
-        for r in e2e::jsonl(&out.join(format!("agent-{i}.jsonl"))) {
-            if r["k"].as_u64().unwrap() > back {
-                assert_eq!(
-                    r["peers_lost"],
-                    serde_json::json!([]),
-                    "agent {i}, k = {}",
-                    r["k"]
-                );
-            }
+        let peer = e2e::interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert!(every(&peer, 0), "agent {i}: every step");
+        for r in peer.iter().filter(|r| k(r) > back) {
+            assert_eq!(
+                r["peers_lost"],
+                serde_json::json!([]),
+                "agent {i}, k = {}",
+                r["k"]
+            );
         }
     }
 }

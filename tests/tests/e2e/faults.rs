@@ -1,32 +1,56 @@
 //! Faults injected into real processes over real iceoryx2: crashes, stalls,
 //! interrupts, hostile messages, an empty battery and bad launch files.
-//! Timeouts are shortened with --set so that each fault costs a second or
-//! two; every test has its own run id and directory.
+//! Every test has its own run id and directory. A test that injects a
+//! fault into a run holds the run ([`e2e::HELD`]: more steps than it
+//! needs), waits for what it must see (a record, a log line), then ends
+//! the run itself ([`e2e::interrupt`]): no run has to be long enough for
+//! the fault to land.
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
 use e2e::{
-    FAST, assert_ok, bin_dir, colro, fresh_dir, jsonl, kill, pid_of, processes_of, run_id,
-    start_with, steps_of, summary, wait_records, workspace,
+    HELD, Held, LOSS, PATIENT, assert_ok, bin_dir, colro, fresh_dir, interrupt, interrupted_jsonl,
+    jsonl, kill, last_k, log_field, pid_of, processes_of, run_id, start_with, stderr_of, steps_of,
+    wait_log, wait_records, wait_trace, whole_records, workspace,
 };
 use serde_json::Value;
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
-/// `colro run` in the background, with the short timeouts of a fault test.
-fn start(out: &Path, id: &str, extra: &[&str]) -> Child {
-    start_with(out, id, extra, &FAST)
+/// `colro run` held in the background ([`HELD`]) with `extra`, under the
+/// timeouts of a run that loses an agent ([`LOSS`]).
+fn start_held(out: &Path, id: &str, extra: &[&str]) -> Held {
+    start_with(out, id, &[&HELD[..], extra].concat(), &LOSS)
 }
 
-/// `colro run` in the background with the launch file's own timeouts: for
-/// the tests that inject no loss and compare traces byte for byte, so that a
-/// loaded CI machine cannot turn a slow peer into a lost one.
-fn start_patient(out: &Path, id: &str, extra: &[&str]) -> Child {
-    start_with(out, id, extra, &[])
+/// `colro run` in the background with timeouts no stall reaches
+/// ([`PATIENT`]): for the tests that inject no loss and compare traces, so
+/// that a loaded machine cannot turn a slow peer into a lost one.
+fn start_patient(out: &Path, id: &str, extra: &[&str]) -> Held {
+    start_with(out, id, extra, &PATIENT)
+}
+
+/// The steps of every record, 0 on: none missing.
+fn every_step(recs: &[Value]) -> Vec<u64> {
+    (0..recs.len() as u64).collect()
+}
+
+/// The "declared lost" lines of run `out`'s target-sim log, each as (k,
+/// the set lost as a bit mask).
+fn declared_lost(out: &Path) -> Vec<(u64, u64)> {
+    fs::read_to_string(out.join("target-sim.log"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("declared lost"))
+        .map(|l| {
+            let f = |key: &str| log_field(l, key).unwrap().parse().unwrap();
+            (f("k"), f("lost"))
+        })
+        .collect()
 }
 
 fn shm_files_of(id: &str) -> Vec<PathBuf> {
@@ -67,56 +91,71 @@ fn node_dirs_of(id: &str) -> Vec<PathBuf> {
 
 #[test]
 fn a_killed_agent_is_lost_and_the_others_finish() {
-    let dir = fresh_dir("kill");
+    killed_agent_lost("kill", &[]);
+}
+
+/// Agent 1 of a held run `name` (with `extra` arguments; zenoh.rs: over
+/// zenoh) killed at its 20th record: target-sim times it out and flies its
+/// UAV by its failsafe, the others run on without it — 30 steps past the
+/// loss are waited for — and the run says it lost it.
+pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
+    let dir = fresh_dir(name);
     let out = dir.join("run");
-    let id = run_id("kill");
-    let mut run = start(&out, &id, &[]);
+    let id = run_id(name);
+    let run = start_held(&out, &id, extra);
     wait_records(&out, 1, 20);
     kill(pid_of(&id, "agent", "--id 1"), "-KILL");
-    let status = run.wait().unwrap();
-    assert_eq!(status.code(), Some(3), "exit status reports the lost agent");
+    // target-sim flies its UAV by its failsafe from its last reported
+    // state, which it logs once it has timed the agent out.
+    let line = wait_log(&out.join("target-sim.log"), "agent 1's failsafe", |l| {
+        l.contains("lost agent's UAV halts") && log_field(l, "agent") == Some("1")
+    });
+    let field = |name: &str| -> f64 { log_field(&line, name).unwrap().parse().unwrap() };
+    let lost_at = field("k") as u64;
     for i in [0, 2] {
-        assert_eq!(
-            steps_of(&jsonl(&out.join(format!("agent-{i}.jsonl")))),
-            (0..150).collect::<Vec<_>>(),
-            "survivor {i}"
-        );
+        wait_trace(&out, i, "30 steps past the loss", |r| {
+            last_k(r).is_some_and(|k| k >= lost_at + 30)
+        });
+    }
+    let said = stderr_of(&interrupt(run));
+    assert!(
+        said.contains("agent-1 ended with"),
+        "the loss is reported: {said}"
+    );
+    assert_eq!(declared_lost(&out), [(lost_at, 0b10)], "agent 1 alone lost");
+    let mut longest = 0;
+    for i in [0, 2] {
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), every_step(&recs), "survivor {i}");
+        longest = longest.max(recs.len());
     }
     let dead = jsonl(&out.join("agent-1.jsonl")); // valid JSON lines, every one
-    assert!(dead.len() >= 20 && dead.len() < 150);
-    assert_eq!(
-        jsonl(&out.join("truth.jsonl")).len(),
-        150,
+    assert!(dead.len() >= 20, "{} records", dead.len());
+    assert_eq!(steps_of(&dead), every_step(&dead));
+    // Its last record is of a step before the one it was lost at, or of
+    // that step if the done it sent just before the kill died with it
+    // (zenoh's, still queued).
+    assert!(
+        (dead.len() as u64) <= lost_at + 1,
+        "agent 1 recorded step {} but was lost at {lost_at}",
+        dead.len() - 1
+    );
+    assert!(
+        interrupted_jsonl(&out.join("truth.jsonl")).len() >= longest,
         "target-sim did not stall"
     );
-    let s = summary(&out);
-    assert_eq!(s["lost_agents"], serde_json::json!([1]));
     // target-sim flies its UAV by its failsafe from its last reported
-    // state, which it logs: braking by a-max (6 m/s², dt 1 s: 6 m/s less
-    // each step) to rest, moving by the new velocity each step. Its peers
-    // predict it so from its last beacon, the same state (docs/model.md,
-    // "Collision freedom"), so from the step after it was declared lost
-    // their safety layer's picture of it is the truth: it counts agent 1
-    // `inside` d-safe exactly when it is. (The distance is not asserted: a
-    // UAV can brake into a peer's d-safe faster than the peer can leave,
-    // and `inside` is how the trace says so.)
-    let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
-    let line = log
-        .lines()
-        .find(|l| l.contains("lost agent's UAV halts") && l.contains("agent=1"))
-        .unwrap_or_else(|| panic!("no failsafe start in {log}"));
-    let field = |name: &str| -> f64 {
-        let at = line.find(&format!(" {name}=")).unwrap() + name.len() + 2;
-        line[at..]
-            .split_whitespace()
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
-    let lost_at = field("k") as u64;
+    // state: braking by a-max (6 m/s², dt 1 s: 6 m/s less each step) to
+    // rest, moving by the new velocity each step. Its peers predict it so
+    // from its last beacon, the same state (docs/model.md, "Collision
+    // freedom"), so from the step after it was declared lost their safety
+    // layer's picture of it is the truth: it counts agent 1 `inside`
+    // d-safe exactly when it is. (The distance is not asserted: a UAV can
+    // brake into a peer's d-safe faster than the peer can leave, and
+    // `inside` is how the trace says so.) Over every step the survivors
+    // recorded.
     let mut halted = vec![([field("x"), field("y")], [field("vx"), field("vy")])];
-    while halted.len() <= 150 {
+    while halted.len() < longest {
         let (p, v) = *halted.last().unwrap();
         let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
         let f = if speed <= 6.0 {
@@ -128,7 +167,7 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
         halted.push(([p[0] + v[0], p[1] + v[1]], v));
     }
     for i in [0, 2] {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
         for r in recs.iter().filter(|r| r["k"].as_u64().unwrap() > lost_at) {
             let k = r["k"].as_u64().unwrap();
             let (q, _) = halted[(k - lost_at) as usize];
@@ -145,29 +184,33 @@ fn a_killed_agent_is_lost_and_the_others_finish() {
                 assert_eq!(inside, d < crate::safety::D_SAFE, "agent {i} k {k}: {d} m");
             }
         }
+        // After the kill, the survivors saw agent 1 as lost and linked
+        // with it no more.
+        let last = recs.last().unwrap();
+        assert!(
+            last["links_active"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|v| v != 1),
+            "agent {i}: {last}"
+        );
     }
-    // After the kill, the survivors saw agent 1 as lost and linked with it no more.
-    let a0 = jsonl(&out.join("agent-0.jsonl"));
-    let last = a0.last().unwrap();
-    assert!(
-        last["links_active"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|v| v != 1)
-    );
 }
 
 /// The connect phase with an agent that never comes up (its process sleeps
 /// instead of starting): target-sim waits the start-up timeout for its
-/// ready, then the other two connect and run every step without it.
+/// ready, then the other two connect and run without it. Nobody waits for
+/// it after the connect phase, so no timeout but the start-up one is
+/// reached: the others' verdict (agent 1 lost, and no one else, at every
+/// step) depends on no stall.
 #[test]
 fn an_agent_that_never_comes_up_is_left_out_and_the_others_run() {
     let dir = fresh_dir("never-up");
     let bin = e2e::sleeper_bin_dir(&dir, 1);
     let out = dir.join("run");
     let id = run_id("never-up");
-    let status = Command::new(bin_dir().join("colro"))
+    let run = Command::new(bin_dir().join("colro"))
         .args([
             "run",
             LAUNCH,
@@ -175,18 +218,19 @@ fn an_agent_that_never_comes_up_is_left_out_and_the_others_run() {
             out.to_str().unwrap(),
             "--run-id",
             &id,
+            "--quiet",
         ])
-        .args(["--quiet", "--set", "steps=20"])
+        .args(HELD)
         .args(["--set", "protocol.startup-timeout-ms=1500"])
-        .args(FAST)
+        .args(PATIENT)
         .current_dir(workspace())
         .env("COLRO_BIN_DIR", &bin)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
+        .stderr(Stdio::piped())
+        .spawn()
+        .map(Held::new)
         .unwrap();
-    assert_eq!(status.code(), Some(3), "exit status reports the lost agent");
-    e2e::assert_never_up_left_out(&out, &id, 20);
+    e2e::assert_never_up_left_out(run, &out, &id, 20);
     let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
     assert!(log.contains("agents connected agents=2"), "{log}");
 }
@@ -196,27 +240,42 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     let dir = fresh_dir("restart");
     let out = dir.join("run");
     let id = run_id("restart");
-    let mut run = start(&out, &id, &["--restart"]);
+    let run = start_held(&out, &id, &["--restart"]);
     wait_records(&out, 1, 20);
     kill(pid_of(&id, "agent", "--id 1"), "-KILL");
     // The killed agent's node is dead until the restarted one, which
     // comes up with its replacement, removes it (the run's processes do
     // not scan for dead nodes on every open: docs/protocol.md).
-    let t0 = Instant::now();
-    loop {
-        let log = fs::read_to_string(out.join("agent-1.log")).unwrap_or_default();
-        if log.contains("dead nodes of the run cleaned up cleaned=1") {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(30), "no cleanup: {log}");
-        sleep(Duration::from_millis(20));
-    }
+    let log = out.join("agent-1.log");
+    wait_log(&log, "the dead node's cleanup", |l| {
+        l.contains("dead nodes of the run cleaned up cleaned=1")
+    });
     assert_eq!(msgs::nodes_of(&id).unwrap().1, 0, "a dead node is left");
-    let status = run.wait().unwrap();
-    assert_eq!(status.code(), Some(3), "the failure is still reported");
-    let recs = jsonl(&out.join("agent-1.jsonl"));
-    let (ks, gap) = e2e::steps_with_gap(&recs, 149);
+    let back: u64 = log_field(
+        &wait_log(&log, "its return", |l| l.contains("rejoined the run")),
+        "k",
+    )
+    .unwrap()
+    .parse()
+    .unwrap();
+    // 100 steps back: its estimate has converged again by then.
+    let settled = back + 100;
+    wait_trace(&out, 1, "100 steps after its return", |r| {
+        last_k(r).is_some_and(|k| k >= settled)
+    });
+    let said = stderr_of(&interrupt(run));
+    assert!(
+        said.contains("agent-1 ended with"),
+        "the failure is reported: {said}"
+    );
+    // Restarted once.
+    assert!(said.contains("restarted agent-1 (restart 1 of"), "{said}");
+    assert!(!said.contains("(restart 2 of"), "{said}");
+    // Every whole line a record, the killed agent's last one too.
+    let recs = interrupted_jsonl(&out.join("agent-1.jsonl"));
+    let (ks, gap) = e2e::steps_with_gap(&recs);
     assert!(ks[gap + 1] > ks[gap] + 1);
+    assert_eq!(ks[gap + 1], back, "its log and its trace agree");
     let back = &recs[gap + 1];
     assert!(
         back["targets"][0]["prior_mean"].is_null(),
@@ -227,10 +286,9 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
         ks.windows(2).all(|w| w[1] > w[0]),
         "steps strictly increase"
     );
-    let s = summary(&out);
-    assert_eq!(s["restarts"], serde_json::json!([1]));
-    // Its estimate converges again: error at the end like its peers'.
-    let truth = jsonl(&out.join("truth.jsonl"));
+    // Its estimate converges again: error 100 steps after its return like
+    // its peers'.
+    let truth = interrupted_jsonl(&out.join("truth.jsonl"));
     let err = |r: &Value| {
         let m = &r["targets"][0]["mean"];
         let t = &truth[r["k"].as_u64().unwrap() as usize]["targets"][0]["state"];
@@ -238,45 +296,76 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
             + (m[1].as_f64().unwrap() - t[1].as_f64().unwrap()).powi(2))
         .sqrt()
     };
+    let then = recs.iter().find(|r| r["k"] == settled).unwrap();
     // 60 m: several times the steady-state error (~5 m), far below the
     // ~200 m of a first fix at range.
+    assert!(err(then) < 60.0, "{}", err(then));
+}
+
+/// Agent 1 of a held run `name` (with `extra` arguments and `timeouts`;
+/// zenoh.rs: over zenoh) frozen by SIGSTOP at its 20th record: the others
+/// wait one step timeout, go on without it for 50 steps, and it catches
+/// up when resumed, skipping the steps it was frozen for; target-sim logs
+/// both.
+pub(crate) fn frozen_agent_not_waited_for(name: &str, extra: &[&str], timeouts: &[&str]) {
+    let dir = fresh_dir(name);
+    let out = dir.join("run");
+    let id = run_id(name);
+    // The target drifts slowly, so it stays in the region for all the
+    // steps.
+    let extra = [&HELD[..], &["--set", "target-model.q=1e-6"], extra].concat();
+    let run = start_with(&out, &id, &extra, timeouts);
+    wait_records(&out, 1, 20);
+    let pid = pid_of(&id, "agent", "--id 1");
+    kill(pid, "-STOP");
+    e2e::wait_stopped(pid);
+    let a0 = out.join("agent-0.jsonl");
+    let frozen_at = whole_records(&a0).len() as u64;
+    // The others stall one step timeout, then go on.
+    wait_records(&out, 0, frozen_at as usize + 50);
+    let resumed_at = whole_records(&a0).len() as u64;
+    kill(pid, "-CONT");
+    wait_trace(&out, 1, "20 steps after its resume", |r| {
+        last_k(r).is_some_and(|k| k >= resumed_at + 20)
+    });
+    interrupt(run);
+    // One gap: from about where agent 0 was when it froze (agent 1 may
+    // have been a step ahead, and may finish a step it was sent before
+    // it was timed out) to no earlier than where agent 0 was when it
+    // resumed.
+    let (ks, gap) = e2e::steps_with_gap(&interrupted_jsonl(&out.join("agent-1.jsonl")));
+    assert!(ks[gap] <= frozen_at + 2, "{} then {frozen_at}", ks[gap]);
     assert!(
-        err(recs.last().unwrap()) < 60.0,
-        "{}",
-        err(recs.last().unwrap())
+        ks[gap + 1] >= resumed_at,
+        "{} then {resumed_at}",
+        ks[gap + 1]
     );
+    assert_eq!(
+        ks[..=gap],
+        (0..=ks[gap]).collect::<Vec<_>>(),
+        "before the gap"
+    );
+    assert!(
+        ks[gap + 1..].windows(2).all(|w| w[1] == w[0] + 1),
+        "after the gap: {:?}",
+        &ks[gap + 1..]
+    );
+    for i in [0, 2] {
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
+    }
+    // The freeze is reported: lost, then re-admitted.
+    let lost = declared_lost(&out);
+    assert_eq!(lost.len(), 1, "{lost:?}");
+    assert_eq!(lost[0].1, 0b10, "{lost:?}");
+    wait_log(&out.join("target-sim.log"), "agent 1 re-admitted", |l| {
+        l.contains("re-admitting agents") && log_field(l, "agents") == Some("2")
+    });
 }
 
 #[test]
 fn a_frozen_agent_is_not_waited_for_and_catches_up_on_resume() {
-    let dir = fresh_dir("freeze");
-    let out = dir.join("run");
-    let id = run_id("freeze");
-    // 1500 steps keep the run going well past the freeze.
-    let mut run = start(
-        &out,
-        &id,
-        &["--set", "steps=1500", "--set", "target-model.q=1e-6"],
-    );
-    wait_records(&out, 1, 20);
-    let pid = pid_of(&id, "agent", "--id 1");
-    kill(pid, "-STOP");
-    let frozen_at = fs::read_to_string(out.join("agent-0.jsonl"))
-        .unwrap()
-        .lines()
-        .count();
-    // The others stall at most one step timeout (1.5 s), then go on.
-    wait_records(&out, 0, frozen_at + 50);
-    kill(pid, "-CONT");
-    let status = run.wait().unwrap();
-    assert_eq!(status.code(), Some(3), "the freeze is reported");
-    // Resumed, caught up to the end, and skipped the steps it was frozen
-    // for.
-    let (ks, gap) = e2e::steps_with_gap(&jsonl(&out.join("agent-1.jsonl")), 1499);
-    assert!(ks[gap + 1] - ks[gap] >= 50);
-    for i in [0, 2] {
-        assert_eq!(jsonl(&out.join(format!("agent-{i}.jsonl"))).len(), 1500);
-    }
+    frozen_agent_not_waited_for("freeze", &[], &LOSS);
 }
 
 #[test]
@@ -284,24 +373,23 @@ fn killing_target_sim_ends_the_run_with_a_clear_error() {
     let dir = fresh_dir("simkill");
     let out = dir.join("run");
     let id = run_id("simkill");
-    let run = start(&out, &id, &[]);
+    // Held: the run ends by the kill, not by its steps.
+    let run = start_held(&out, &id, &[]);
     wait_records(&out, 0, 20);
     kill(pid_of(&id, "target-sim", ""), "-KILL");
-    let o = run.wait_with_output().unwrap();
+    let o = run.wait_with_output();
     assert_eq!(o.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = stderr_of(&o);
     assert!(err.contains("target-sim"), "{err}");
-    for name in [
-        "agent-0.jsonl",
-        "agent-1.jsonl",
-        "agent-2.jsonl",
-        "truth.jsonl",
-    ] {
-        let recs = jsonl(&out.join(name)); // panics on an invalid line
+    let truth = jsonl(&out.join("truth.jsonl")); // panics on an invalid line
+    for i in 0..3 {
+        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        // Each agent stopped where target-sim did: no step of its own.
         assert!(
-            !recs.is_empty() && recs.len() < 150,
-            "{name}: {}",
-            recs.len()
+            !recs.is_empty() && recs.len() <= truth.len(),
+            "agent {i}: {} records, truth {}",
+            recs.len(),
+            truth.len()
         );
     }
     assert_eq!(processes_of(&id), 0, "no process of the run is left");
@@ -330,15 +418,15 @@ fn a_signal_to_the_whole_process_group_is_an_interrupt() {
                     "--run-id",
                     &id,
                     "--quiet",
-                    "--set",
-                    "steps=100000",
                 ])
+                .args(HELD)
                 .current_dir(workspace())
                 .env_remove("COLRO_BIN_DIR")
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped())
                 .process_group(0)
                 .spawn()
+                .map(Held::new)
                 .expect("starting colro");
             wait_records(&out, 2, 3);
             // The negative pid: the whole group, colro and its children.
@@ -365,7 +453,7 @@ fn sigint_and_sigterm_end_every_child_and_remove_shared_memory() {
         let dir = fresh_dir(&format!("sig{sig}"));
         let out = dir.join("run");
         let id = run_id(&format!("sig{}", &sig[1..].to_lowercase()));
-        let mut run = start(&out, &id, &["--set", "steps=100000"]);
+        let mut run = start_held(&out, &id, &[]);
         wait_records(&out, 2, 10);
         // colro, target-sim and three agents carry the run id: the probe sees them.
         assert_eq!(processes_of(&id), 5, "{sig}: the run is up");
@@ -389,7 +477,7 @@ fn clean_removes_what_a_sigkilled_run_left() {
     let dir = fresh_dir("sigkill");
     let out = dir.join("run");
     let id = run_id("sigkill");
-    let mut run = start(&out, &id, &["--set", "steps=100000"]);
+    let mut run = start_held(&out, &id, &[]);
     wait_records(&out, 2, 10);
     assert_eq!(processes_of(&id), 5, "the run is up");
     // target-sim's node and the agents' (the orchestrator has none).
@@ -398,7 +486,7 @@ fn clean_removes_what_a_sigkilled_run_left() {
     kill(run.id(), "-KILL");
     run.wait().unwrap();
     // The children die with their parent (PR_SET_PDEATHSIG)…
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(30);
     while processes_of(&id) > 0 {
         assert!(
             Instant::now() < deadline,
@@ -422,13 +510,13 @@ fn a_stopped_agent_does_not_outlive_a_sigkilled_orchestrator() {
     let dir = fresh_dir("sigkill-stopped");
     let out = dir.join("run");
     let id = run_id("sigkill-stop");
-    let mut run = start(&out, &id, &["--set", "steps=100000"]);
+    let mut run = start_held(&out, &id, &[]);
     wait_records(&out, 2, 5);
     let agent = pid_of(&id, "agent", "--id 1");
     kill(agent, "-STOP");
     kill(run.id(), "-KILL");
     run.wait().unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(30);
     while processes_of(&id) > 0 {
         assert!(
             Instant::now() < deadline,
@@ -476,18 +564,22 @@ fn two_runs_at_once_never_see_each_others_messages() {
 fn an_empty_battery_stops_sending_and_keeps_tracking() {
     let dir = fresh_dir("battery");
     let out = dir.join("run");
-    // 3 units at 0.25 a message: 12 messages, then nothing.
-    assert_ok(&colro(&[
+    // 3 units at 0.25 a message: 12 messages, then nothing. Every step
+    // of every agent is recorded, and its fusion checked: no peer or agent
+    // may be timed out (PATIENT).
+    let id = run_id("battery");
+    let args = [
         "run",
         LAUNCH,
         "--out",
         out.to_str().unwrap(),
         "--run-id",
-        &run_id("battery"),
+        &id,
         "--quiet",
         "--set",
         "uav.battery=3",
-    ]));
+    ];
+    assert_ok(&colro(&[&args[..], &PATIENT].concat()));
     for i in 0..3 {
         let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
         assert_eq!(recs.len(), 150);
@@ -526,7 +618,12 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
     let dir = fresh_dir("rogue");
     let out = dir.join("run");
     let id = run_id("rogue");
-    let mut run = start_patient(&out, &id, &[]);
+    // Held until every rogue has sent all it has and the victims have
+    // counted what they rejected, however long that takes; no timeout
+    // reached, so the traces depend on the rogues alone. The target
+    // drifts slowly, so it stays in the region for all the steps.
+    let q = ["--set", "target-model.q=1e-6"];
+    let run = start_patient(&out, &id, &[&HELD[..], &q].concat());
     // The rogues join a run under way: started with it, one could create
     // the run's node before `colro run` checks that the run id is free
     // (exit 2), or a service before target-sim fixes its limits.
@@ -561,7 +658,7 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
     );
     let r1 = rogue("1", "agent-40", "40", "unknown-sender", "300", "300");
     let r2 = rogue("2", "rogue", "0", "spoof,flood", "20000", "40000");
-    assert!(run.wait().unwrap().success());
+    // Each ends once it has sent its count.
     for r in [r0, r1, r2] {
         let o = r.wait_with_output().unwrap();
         assert!(
@@ -570,6 +667,35 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
             String::from_utf8_lossy(&o.stderr)
         );
     }
+    // What each victim must have counted rejected, in its trace.
+    let wanted: [(usize, &[&str]); 3] = [
+        (
+            0,
+            &[
+                "non_finite",
+                "bad_covariance",
+                "unknown_target",
+                "wrong_step",
+            ],
+        ),
+        (1, &["unexpected_sender"]),
+        (2, &["spoofed"]),
+    ];
+    let rejected = |recs: &[Value], key: &str| -> u64 {
+        recs.iter()
+            .map(|r| r["rejected"][key].as_u64().unwrap())
+            .sum()
+    };
+    for (i, keys) in wanted {
+        wait_trace(&out, i, &format!("{keys:?} rejected"), |r| {
+            keys.iter().all(|key| rejected(r, key) > 0)
+        });
+    }
+    interrupt(run);
+    // The clean run, in process (the same traces as over processes), as
+    // long as the longest trace.
+    let names: Vec<String> = (0..3).map(|i| format!("agent-{i}.jsonl")).collect();
+    let steps = format!("steps={}", e2e::most_lines(&out, &names));
     let refdir = dir.join("ref");
     assert_ok(&colro(&[
         "run",
@@ -578,12 +704,21 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
         "--out",
         refdir.to_str().unwrap(),
         "--quiet",
+        "--set",
+        &steps,
+        q[0],
+        q[1],
     ]));
     let mut totals = serde_json::Map::new();
-    for i in 0..3 {
-        let got = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        let want = jsonl(&refdir.join(format!("agent-{i}.jsonl")));
-        assert_eq!(got.len(), want.len());
+    for (i, name) in names.iter().enumerate() {
+        let got = interrupted_jsonl(&out.join(name));
+        let want = jsonl(&refdir.join(name));
+        assert!(
+            got.len() <= want.len(),
+            "agent {i}: {} against {}",
+            got.len(),
+            want.len()
+        );
         for (g, w) in got.iter().zip(&want) {
             assert_eq!(
                 g["missed"],
@@ -607,16 +742,12 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
         totals.insert(i.to_string(), serde_json::to_value(&sum).unwrap());
     }
     let t = |i: &str, key: &str| totals[i][key].as_u64().unwrap();
-    for key in [
-        "non_finite",
-        "bad_covariance",
-        "unknown_target",
-        "wrong_step",
-    ] {
-        assert!(t("0", key) > 0, "agent 0 {key}: {:?}", totals["0"]);
+    for (i, keys) in wanted {
+        for key in keys {
+            let i = i.to_string();
+            assert!(t(&i, key) > 0, "agent {i} {key}: {:?}", totals[&i]);
+        }
     }
-    assert!(t("1", "unexpected_sender") > 0, "{:?}", totals["1"]);
-    assert!(t("2", "spoofed") > 0, "{:?}", totals["2"]);
 }
 
 #[test]

@@ -2,17 +2,23 @@
 //! files (issue #15, items 3 and 4; docs/traces.md, "The run directory").
 
 use std::fs;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::{Command, Stdio};
 
-use e2e::{bin_dir, colro, fresh_dir, run_id, workspace};
+use e2e::{Held, bin_dir, colro, fresh_dir, run_id, workspace};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
-/// A paced run over real processes (`steps` steps of 50 ms) into `out`,
-/// returned once it has written its first truth record.
-fn start_paced(out: &str, id: &str, steps: u32) -> Child {
-    let steps = format!("steps={steps}");
+/// The settings of the paced runs: steps of 50 ms, paced (pacing changes
+/// no trace), under timeouts no stall reaches (their traces are compared).
+fn paced_sets() -> Vec<&'static str> {
+    [&["--set", "dt=0.05"][..], &e2e::PATIENT].concat()
+}
+
+/// A paced run over real processes into `out`, held until the test ends
+/// it ([`e2e::interrupt`]): live for as long as the test needs it, however
+/// slow the machine. Returned once it has written its first truth record.
+fn start_paced(out: &str, id: &str) -> Held {
     let child = Command::new(bin_dir().join("colro"))
         .current_dir(workspace())
         .args([
@@ -24,24 +30,48 @@ fn start_paced(out: &str, id: &str, steps: u32) -> Child {
             id,
             "--quiet",
             "--realtime",
-            "--set",
-            "dt=0.05",
-            "--set",
-            &steps,
         ])
+        .args(paced_sets())
+        .args(e2e::HELD)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
+        .map(Held::new)
         .unwrap();
-    let t0 = Instant::now();
-    while !std::path::Path::new(out).join("truth.jsonl").exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    e2e::wait_log(
+        &Path::new(out).join("truth.jsonl"),
+        "the first step",
+        |_| true,
+    );
     child
+}
+
+/// The traces of `held` (interrupted) are the first records of an
+/// in-process run of the same settings (the same traces as over processes,
+/// paced or not) and seed `seed`, as long as the longest of them: the run
+/// was whole and its own.
+fn assert_whole_and_its_own(held: &Path, seed: &str) {
+    let traces: Vec<String> = (0..3)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+        .collect();
+    let steps = format!("steps={}", e2e::most_lines(held, &traces));
+    let reference = held.with_file_name("reference");
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--in-process",
+        "--out",
+        reference.to_str().unwrap(),
+        "--seed",
+        seed,
+        "--quiet",
+        "--set",
+        &steps,
+    ];
+    args.extend(paced_sets());
+    e2e::assert_ok(&colro(&args));
+    e2e::assert_prefix_of(&reference, held, &traces, "the live run");
 }
 
 #[test]
@@ -49,8 +79,8 @@ fn a_second_run_into_a_live_run_directory_refuses() {
     let dir = fresh_dir("rundir-live").join("run");
     let out = dir.to_str().unwrap().to_string();
     let id = run_id("rundir-live");
-    // A paced run of ~2 s (40 steps of 50 ms), real processes.
-    let mut first = start_paced(&out, &id, 40);
+    // A paced run over real processes, held while the others try.
+    let first = start_paced(&out, &id);
     let lock = dir.join(".colro.lock");
     assert_eq!(
         fs::read_to_string(&lock).unwrap().trim(),
@@ -66,13 +96,10 @@ fn a_second_run_into_a_live_run_directory_refuses() {
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
         assert!(err.contains("in use by another colro run"), "{err}");
     }
-    let status = first.wait().unwrap();
-    assert!(status.success(), "the first run was disturbed: {status:?}");
+    // Still under way (the interrupt says so), so undisturbed so far.
+    e2e::interrupt(first);
     // Its traces are whole and its own (seed 1 as launched).
-    for i in 0..3 {
-        let lines = fs::read_to_string(dir.join(format!("agent-{i}.jsonl"))).unwrap();
-        assert_eq!(lines.lines().count(), 40, "agent {i}");
-    }
+    assert_whole_and_its_own(&dir, "1");
     let launch = fs::read_to_string(dir.join("launch.toml")).unwrap();
     assert!(launch.contains("seed = 1"), "{launch}");
     assert!(!lock.exists(), "the lock is released at the end");
@@ -157,7 +184,7 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
     let dir = fresh_dir("runid-live").join("run");
     let out = dir.to_str().unwrap().to_string();
     let id = run_id("live");
-    let mut first = start_paced(&out, &id, 60);
+    let first = start_paced(&out, &id);
     // The same run id into another directory: refused, nothing created.
     let other = fresh_dir("runid-live-2").join("run");
     let o = colro(&[
@@ -183,13 +210,23 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
     assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("kept run {id}")));
     let o = colro(&["clean", "--run-id", &id]);
     assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("kept run {id}")));
-    let status = first.wait().unwrap();
-    assert!(status.success(), "the live run was disturbed: {status:?}");
-    let s: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    let t = &s["totals"];
-    assert_eq!(t["missed"].as_u64(), Some(0), "{t}");
-    assert_eq!(t["link_requests"], t["links_granted"], "{t}");
+    // Still under way (the interrupt says so), and undisturbed: every
+    // measurement owed came and every link asked for was granted, and its
+    // traces are those of the same run in process, as far as it went.
+    e2e::interrupt(first);
+    let (mut requests, mut granted) = (0, 0);
+    for i in 0..3 {
+        for r in e2e::interrupted_jsonl(&dir.join(format!("agent-{i}.jsonl"))) {
+            assert_eq!(r["missed"], serde_json::json!([]), "agent {i}: {r}");
+            let active = r["links_active"].as_array().unwrap();
+            for j in r["links_requested"].as_array().unwrap() {
+                requests += 1;
+                granted += usize::from(active.contains(j));
+            }
+        }
+    }
+    assert_eq!(granted, requests, "links granted of those requested");
+    assert_whole_and_its_own(&dir, "1");
     // After the run its files are gone, and a bad run id is bad input.
     let o = colro(&["clean", "--run-id", "../etc"]);
     assert_eq!(o.status.code(), Some(2));

@@ -33,12 +33,26 @@ fn traces() -> Vec<String> {
         .collect()
 }
 
+/// Timeouts no stall reaches ([`e2e::PATIENT`]), as `--set` values: for
+/// the runs whose traces are compared, so that no peer or agent is timed
+/// out.
+#[cfg(feature = "zenoh")]
+fn patient() -> Vec<String> {
+    e2e::PATIENT
+        .iter()
+        .filter(|a| **a != "--set")
+        .map(|a| a.to_string())
+        .collect()
+}
+
 #[cfg(feature = "zenoh")]
 #[test]
 fn three_agents_over_zenoh_give_the_iceoryx2_traces_in_peer_and_client_mode() {
-    let ice = run_with("zref-ice", &[]);
+    let ice = run_with("zref-ice", &patient());
     for mode in ["peer", "client"] {
-        let z = run_with(&format!("z-{mode}"), &zenoh_sets(mode, 3));
+        let mut sets = zenoh_sets(mode, 3);
+        sets.extend(patient());
+        let z = run_with(&format!("z-{mode}"), &sets);
         // The run really went over zenoh: the resolved launch file says so.
         let launch = fs::read_to_string(z.join("launch.toml")).unwrap();
         assert!(launch.contains("transport = \"zenoh\""), "{launch}");
@@ -131,9 +145,10 @@ fn set_args(sets: &[String]) -> Vec<&str> {
 #[cfg(feature = "zenoh")]
 #[test]
 fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
-    let ice = e2e::run_launch(LAUNCH, "zimp-ice", &e2e::IMPAIRED, false);
+    let impaired = [&e2e::IMPAIRED[..], &e2e::PATIENT].concat();
+    let ice = e2e::run_launch(LAUNCH, "zimp-ice", &impaired, false);
     let sets = zenoh_sets("peer", 3);
-    let mut args = e2e::IMPAIRED.to_vec();
+    let mut args = impaired.clone();
     args.extend(set_args(&sets));
     let z = e2e::run_launch(LAUNCH, "zimp-z", &args, false);
     for name in traces() {
@@ -163,13 +178,17 @@ fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
 #[test]
 fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
     let range = [
-        "--set",
-        "steps=40",
-        "--set",
-        "uav.r-comm=100",
-        "--set",
-        "uav.r-beacon=100",
-    ];
+        &[
+            "--set",
+            "steps=40",
+            "--set",
+            "uav.r-comm=100",
+            "--set",
+            "uav.r-beacon=100",
+        ][..],
+        &e2e::PATIENT,
+    ]
+    .concat();
     let ice = e2e::run_launch(LAUNCH, "zrange-ice", &range, false);
     for mode in ["peer", "client"] {
         let sets = zenoh_sets(mode, 3);
@@ -218,97 +237,66 @@ fn a_restarted_agent_with_beacon_cells_over_zenoh_hears_and_is_heard_again() {
 }
 
 /// A peer lost mid-run (SIGKILL) over zenoh, as over iceoryx2
-/// (docs/reliability.md): the others time it out, finish every step, and
-/// the run reports it lost (exit 3).
+/// (docs/reliability.md; faults.rs): the others time it out and run on
+/// without it, and the run reports it lost.
 #[cfg(feature = "zenoh")]
 #[test]
 fn a_killed_agent_over_zenoh_is_lost_and_the_others_finish() {
-    use e2e::{FAST, jsonl, kill, pid_of, start_with, steps_of, summary, wait_records};
-    let dir = fresh_dir("zkill");
-    let out = dir.join("run");
-    let id = e2e::run_id("zkill");
     let sets = zenoh_sets("peer", 3);
-    let mut run = start_with(&out, &id, &set_args(&sets), &FAST);
-    wait_records(&out, 1, 20);
-    kill(pid_of(&id, "agent", "--id 1"), "-KILL");
-    assert_eq!(run.wait().unwrap().code(), Some(3), "the lost agent");
-    for i in [0, 2] {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
-        assert_eq!(steps_of(&recs), (0..150).collect::<Vec<_>>(), "agent {i}");
-        // At the end it linked with agent 1 no more.
-        let last = recs.last().unwrap();
-        assert!(
-            last["links_active"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .all(|v| v != 1),
-            "{last}"
-        );
-    }
-    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), 150);
-    assert_eq!(summary(&out)["lost_agents"], serde_json::json!([1]));
+    super::faults::killed_agent_lost("zkill", &set_args(&sets));
 }
 
 /// A peer unreachable at start over zenoh: agent 1's process sleeps, so
 /// nothing listens at its endpoint and the agent above it connects to
 /// nobody there. target-sim waits the start-up timeout for its ready; the
-/// other two run every step without it.
+/// other two run without it (held, then interrupted: faults.rs's
+/// never-up test).
 #[cfg(feature = "zenoh")]
 #[test]
 fn an_agent_unreachable_at_start_over_zenoh_is_left_out() {
-    use e2e::{FAST, bin_dir, workspace};
+    use e2e::{HELD, PATIENT, bin_dir, workspace};
     let dir = fresh_dir("znever");
     let bin = e2e::sleeper_bin_dir(&dir, 1);
     let out = dir.join("run");
     let id = e2e::run_id("znever");
     let sets = zenoh_sets("peer", 3);
-    let status = std::process::Command::new(bin_dir().join("colro"))
+    let run = std::process::Command::new(bin_dir().join("colro"))
         .args(["run", LAUNCH, "--out", out.to_str().unwrap()])
-        .args(["--run-id", &id, "--quiet", "--set", "steps=20"])
+        .args(["--run-id", &id, "--quiet"])
+        .args(HELD)
         .args(["--set", "protocol.startup-timeout-ms=3000"])
-        .args(FAST)
+        .args(PATIENT)
         .args(set_args(&sets))
         .current_dir(workspace())
         .env("COLRO_BIN_DIR", &bin)
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .map(e2e::Held::new)
         .unwrap();
-    assert_eq!(status.code(), Some(3), "the lost agent");
-    e2e::assert_never_up_left_out(&out, &id, 20);
+    e2e::assert_never_up_left_out(run, &out, &id, 20);
 }
 
 /// A frozen peer (SIGSTOP) over zenoh: its TCP connections stay open but
 /// nothing is read. The others wait one step timeout, go on without it,
-/// and it catches up when resumed (as over iceoryx2).
+/// and it catches up when resumed (as over iceoryx2: faults.rs).
+///
+/// The freeze must end within zenoh's session lease (10 s): a longer one
+/// closes the frozen agent's sessions, the done it sends on resume is
+/// dropped before they are back, and target-sim, which re-admits a lost
+/// agent on its next done, never hears it again (it ends, having waited
+/// twice the step timeout for a measurement). So a step timeout of 5 s,
+/// not the 10 s of faults.rs: the freeze lasts about that long, and a
+/// survivor is still not timed out for a stall under 4 s.
 #[cfg(feature = "zenoh")]
 #[test]
 fn a_frozen_agent_over_zenoh_is_not_waited_for() {
-    use e2e::{FAST, jsonl, kill, pid_of, start_with, steps_of, wait_records};
-    let dir = fresh_dir("zfreeze");
-    let out = dir.join("run");
-    let id = e2e::run_id("zfreeze");
-    let mut sets = zenoh_sets("peer", 3);
-    sets.extend(["steps=1500".to_string(), "target-model.q=1e-6".to_string()]);
-    let mut run = start_with(&out, &id, &set_args(&sets), &FAST);
-    wait_records(&out, 1, 20);
-    let pid = pid_of(&id, "agent", "--id 1");
-    kill(pid, "-STOP");
-    let frozen_at = fs::read_to_string(out.join("agent-0.jsonl"))
-        .unwrap()
-        .lines()
-        .count();
-    wait_records(&out, 0, frozen_at + 50);
-    kill(pid, "-CONT");
-    assert_eq!(
-        run.wait().unwrap().code(),
-        Some(3),
-        "the freeze is reported"
-    );
-    let ks = steps_of(&jsonl(&out.join("agent-1.jsonl")));
-    assert_eq!(*ks.last().unwrap(), 1499, "resumed and caught up");
-    for i in [0, 2] {
-        assert_eq!(jsonl(&out.join(format!("agent-{i}.jsonl"))).len(), 1500);
-    }
+    let sets = zenoh_sets("peer", 3);
+    let timeouts = [
+        "--set",
+        "protocol.peer-timeout-ms=1000",
+        "--set",
+        "protocol.step-timeout-ms=5000",
+    ];
+    super::faults::frozen_agent_not_waited_for("zfreeze", &set_args(&sets), &timeouts);
 }
