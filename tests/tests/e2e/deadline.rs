@@ -39,6 +39,9 @@ fn an_absurdly_short_deadline_cuts_every_decision_and_is_counted() {
         let mut extra = paced(&steps, "planner.deadline-ms=0.001");
         if in_process {
             extra.push("--in-process");
+        } else {
+            // Every step of every agent recorded: none may be timed out.
+            extra.extend(e2e::PATIENT);
         }
         let dir = run_launch(LAUNCH, name, &extra, false);
         let s = summary(&dir);
@@ -106,10 +109,12 @@ fn without_a_deadline_the_trace_has_no_deadline_field() {
 #[test]
 fn a_deadline_that_cuts_nothing_keeps_the_lockstep_traces() {
     let steps = format!("steps={STEPS}");
+    // Over processes, under timeouts no stall reaches: a timed-out peer
+    // would change the traces.
     let loose = run_launch(
         LAUNCH,
         "deadline-loose",
-        &paced(&steps, "planner.deadline-ms=40"),
+        &[&paced(&steps, "planner.deadline-ms=40")[..], &e2e::PATIENT].concat(),
         false,
     );
     let lockstep = run_launch(

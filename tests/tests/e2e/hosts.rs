@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use e2e::{assert_ok, bin_dir, colro, fresh_dir, run_id, workspace};
+use e2e::{PATIENT, assert_ok, bin_dir, colro, fresh_dir, run_id, workspace};
 use serde_json::Value;
 
 const LAUNCH: &str = "launch/single-3uav.toml";
@@ -146,24 +146,35 @@ fn parts() -> &'static Parts {
         let dir = fresh_dir("hosts-parts");
         let plain = dir.join("plain");
         let id = run_id("plain");
-        assert_ok(&colro(&[
-            "run",
-            LAUNCH,
-            "--out",
-            plain.to_str().unwrap(),
-            "--run-id",
-            &id,
-            "-q",
-        ]));
+        assert_ok(&colro(
+            &[
+                &[
+                    "run",
+                    LAUNCH,
+                    "--out",
+                    plain.to_str().unwrap(),
+                    "--run-id",
+                    &id,
+                    "-q",
+                ][..],
+                &PATIENT,
+            ]
+            .concat(),
+        ));
         let (a, b) = (dir.join("host-a"), dir.join("host-b"));
         let id = run_id("two-parts");
         // The part with target-sim first; the other once it says so.
         let (part_a, _) = start_until(
-            &part_args("target-sim,agents=0-1", &id, &a, &[]),
+            &part_args("target-sim,agents=0-1", &id, &a, &PATIENT),
             "target-sim is up",
             false,
         );
-        let o = colro(&part_args("agents=2", &id, &b, &["--json"]));
+        let o = colro(&part_args(
+            "agents=2",
+            &id,
+            &b,
+            &[&["--json"][..], &PATIENT].concat(),
+        ));
         assert_ok(&o);
         // --json: part.json alone on stdout.
         let said: Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -375,8 +386,12 @@ fn the_part_with_target_sim_refuses_to_start_after_another_parts_agents() {
     let dir = fresh_dir("hosts-order");
     let (a, b) = (dir.join("host-a"), dir.join("host-b"));
     let id = run_id("order");
-    // Short start-up: agent 2, which no target-sim hears, gives up soon.
-    let fast = "protocol.startup-timeout-ms=1500";
+    // Agent 2, which no target-sim hears, gives up after twice the
+    // start-up timeout: 10 s, within which part A must have seen its node
+    // (a failure bound on part A's start, five times the longest stall
+    // seen here, not a race with it), and the wait for the early part's
+    // own end.
+    let fast = "protocol.startup-timeout-ms=5000";
     let early = colro_cmd(&part_args("agents=2", &id, &b, &["--set", fast]))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -409,6 +424,11 @@ fn the_part_with_target_sim_refuses_to_start_after_another_parts_agents() {
     assert_eq!(status.code(), Some(3));
     let part = json_file(&b.join("part.json"));
     assert_eq!(part["failed"], serde_json::json!([2]));
+    let log = std::fs::read_to_string(b.join("agent-2.log")).unwrap();
+    assert!(
+        log.contains("target-sim started neither the connect phase nor a step"),
+        "{log}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -467,9 +487,11 @@ fn processes_started_by_hand_complete_a_run_with_each_other() {
     let out = dir.join("run");
     let out_s = out.to_str().unwrap();
     let id = run_id("by-hand");
+    // The plain run's timeouts, so that its launch.toml is this run's.
     let role = |extra: &[&str]| -> Vec<String> {
         let mut v: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
         v.extend(["--launch", LAUNCH, "--run-id", &id, "--out", out_s].map(String::from));
+        v.extend(PATIENT.map(String::from));
         v
     };
     let sim_args = role(&["target-sim"]);
@@ -480,6 +502,7 @@ fn processes_started_by_hand_complete_a_run_with_each_other() {
             let mut cmd = if i == "0" {
                 // Agent 0 has its run id from its shell, as a host may.
                 let mut c = colro_cmd(&["agent", "--launch", LAUNCH, "--id", "0", "--out", out_s]);
+                c.args(PATIENT);
                 c.env("COLRO_RUN_ID", &id);
                 c
             } else {
@@ -679,7 +702,7 @@ fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
     let dir = fresh_dir("hosts-netns");
     let id = run_id("netns");
     let port = 7447;
-    let sets = [
+    let mut sets = vec![
         "transport=\"zenoh\"".to_string(),
         "zenoh.mode=\"peer\"".to_string(),
         format!("zenoh.target-sim=\"tcp/10.77.0.1:{port}\""),
@@ -691,6 +714,12 @@ fn a_run_across_network_namespaces_gives_the_plain_runs_traces() {
                 .join(",")
         ),
     ];
+    sets.extend(
+        PATIENT
+            .iter()
+            .filter(|a| **a != "--set")
+            .map(|a| a.to_string()),
+    );
     // `colro run --only SPEC` inside host h's namespace.
     let part = |h: usize, spec: &str| -> Command {
         let out = dir.join(names[h]);

@@ -11,8 +11,10 @@ use e2e::{IMPAIRED, colro, fresh_dir, jsonl};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
+/// A run on the impaired network, under timeouts no stall reaches
+/// ([`e2e::PATIENT`]): its traces are compared.
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
-    let mut args: Vec<&str> = IMPAIRED.to_vec();
+    let mut args: Vec<&str> = [&IMPAIRED[..], &e2e::PATIENT].concat();
     args.extend_from_slice(extra);
     e2e::run_launch(LAUNCH, name, &args, false)
 }

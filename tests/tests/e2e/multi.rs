@@ -20,7 +20,8 @@ fn summary(dir: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn five_uavs_three_targets_over_processes() {
-    let mp = run("multi-mp", &[]);
+    // Compared with in process: under timeouts no stall reaches.
+    let mp = run("multi-mp", &e2e::PATIENT);
     let ip = run("multi-ip", &["--in-process"]);
     // The same bytes in both modes.
     for name in (0..N)

@@ -84,12 +84,14 @@ fn closest_approach_by_hand() {
 fn no_pair_under_d_safe_over_processes() {
     // Seed 7 of the paper's scenario squeezes one UAV between the two others
     // at step 32 (docs/model.md, "Several pairs"); seed 2 is another
-    // closing run. Without the layer both come within d_safe.
+    // closing run. Without the layer both come within d_safe. Over
+    // processes under timeouts no stall reaches: a peer timed out would
+    // fly another run than the one these numbers are of.
     for seed in ["7", "2"] {
         let dir = e2e::run_launch(
             "launch/single-3uav.toml",
             &format!("safety-{seed}"),
-            &["--seed", seed],
+            &[&["--seed", seed][..], &e2e::PATIENT].concat(),
             false,
         );
         let (least, under) = separation(&positions(&dir, 3));
@@ -144,7 +146,9 @@ fn requested_links_are_granted_over_processes() {
     // Under the default rule ("either") the grant rate is read from the
     // traces: a request of i for j at step k
     // (`links_requested`) is granted when (i, j) is in `links_active` at k.
-    let dir = e2e::run_launch("launch/single-3uav.toml", "grant", &[], false);
+    // Over processes under timeouts no stall reaches: a peer timed out
+    // is a link not granted.
+    let dir = e2e::run_launch("launch/single-3uav.toml", "grant", &e2e::PATIENT, false);
     let (mut asked, mut granted) = (0u64, 0u64);
     for i in 0..3 {
         for r in jsonl(&dir.join(format!("agent-{i}.jsonl"))) {

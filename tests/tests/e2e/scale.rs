@@ -9,11 +9,13 @@ const LAUNCH: &str = "launch/swarm-16.toml";
 /// opened in it (step 0), and two ordinary steps.
 const STEPS: &str = "steps=3";
 
+/// Under timeouts no stall reaches ([`e2e::PATIENT`]): no agent may be
+/// lost, and the traces are compared.
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
     e2e::run_launch(
         LAUNCH,
         name,
-        &[&["--set", STEPS][..], extra].concat(),
+        &[&["--set", STEPS][..], &e2e::PATIENT, extra].concat(),
         false,
     )
 }

@@ -13,8 +13,11 @@ fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
     run_with(name, extra, false)
 }
 
+/// Over processes under timeouts no stall reaches ([`e2e::PATIENT`]): the
+/// traces are compared, and every message checked, so no peer or agent
+/// may be timed out (in process they change nothing).
 fn run_with(name: &str, extra: &[&str], standalone: bool) -> std::path::PathBuf {
-    e2e::run_launch(LAUNCH, name, extra, standalone)
+    e2e::run_launch(LAUNCH, name, &[extra, &e2e::PATIENT].concat(), standalone)
 }
 
 #[test]
