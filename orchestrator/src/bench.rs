@@ -104,6 +104,9 @@ struct Report {
 #[derive(Clone, Debug, Serialize)]
 pub struct MultiRow {
     pub scenario: String,
+    /// `[fusion] mode`: the fused decision (tracks in the picture) or the
+    /// paper's.
+    pub fusion: &'static str,
     pub n: usize,
     pub m: usize,
     pub steps: u64,
@@ -122,12 +125,16 @@ const MULTI_9_5: &str = include_str!("../../launch/multi-9uav-5tgt.toml");
 
 /// `text` with only its first `m` targets, run for `steps` steps: the
 /// decision time against m at a fixed swarm.
-fn multi_row(name: &str, text: &str, m: usize, steps: u64) -> Result<MultiRow> {
+fn multi_row(name: &str, text: &str, m: usize, steps: u64, tracks: bool) -> Result<MultiRow> {
     let mut table: toml::Table = toml::from_str(text)?;
     if let Some(toml::Value::Array(t)) = table.get_mut("targets") {
         t.truncate(m);
     }
-    let sets = [format!("steps={steps}")];
+    let fusion = if tracks { "tracks" } else { "measurements" };
+    let sets = [
+        format!("steps={steps}"),
+        format!("fusion.mode=\"{fusion}\""),
+    ];
     let settings = colro_core::config::parse(name, &toml::to_string(&table)?, &sets)?;
     let mut sink = colro_core::inproc::Collect::default();
     colro_core::inproc::run(
@@ -144,6 +151,7 @@ fn multi_row(name: &str, text: &str, m: usize, steps: u64) -> Result<MultiRow> {
     };
     Ok(MultiRow {
         scenario: settings.launch.scenario.clone(),
+        fusion,
         n: settings.n(),
         m: settings.m(),
         steps,
@@ -333,11 +341,14 @@ fn planner(args: PlannerBenchArgs) -> Result<()> {
     if !args.json {
         eprintln!("bench planner: several targets …");
     }
-    // The two scenarios, then the nine-UAV one with 1 … 5 of its targets.
-    let mut multi = vec![multi_row("multi-5uav-3tgt.toml", MULTI_5_3, 3, 150)?];
+    // The two scenarios, then the nine-UAV one with 1 … 5 of its targets;
+    // then both scenarios' fused decisions (track fusion).
+    let mut multi = vec![multi_row("multi-5uav-3tgt.toml", MULTI_5_3, 3, 150, false)?];
     for m in 1..=5 {
-        multi.push(multi_row("multi-9uav-5tgt.toml", MULTI_9_5, m, 150)?);
+        multi.push(multi_row("multi-9uav-5tgt.toml", MULTI_9_5, m, 150, false)?);
     }
+    multi.push(multi_row("multi-5uav-3tgt.toml", MULTI_5_3, 3, 150, true)?);
+    multi.push(multi_row("multi-9uav-5tgt.toml", MULTI_9_5, 5, 150, true)?);
     let report = Report {
         variants: args.variants,
         beam_rule: cfg.beam_rule,
@@ -405,14 +416,15 @@ fn table(r: &Report) -> String {
     );
     let _ = writeln!(
         o,
-        "{:>16} {:>3} {:>3} {:>9} {:>11} {:>11} {:>9} {:>9}",
-        "scenario", "n", "m", "decisions", "median_us", "p99_us", "clusters", "followed"
+        "{:>16} {:>12} {:>3} {:>3} {:>9} {:>11} {:>11} {:>9} {:>9}",
+        "scenario", "fusion", "n", "m", "decisions", "median_us", "p99_us", "clusters", "followed"
     );
     for row in &r.multi {
         let _ = writeln!(
             o,
-            "{:>16} {:>3} {:>3} {:>9} {:>11.0} {:>11.0} {:>9.2} {:>9.2}",
+            "{:>16} {:>12} {:>3} {:>3} {:>9} {:>11.0} {:>11.0} {:>9.2} {:>9.2}",
             row.scenario,
+            row.fusion,
             row.n,
             row.m,
             row.decisions,

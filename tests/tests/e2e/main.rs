@@ -19,6 +19,7 @@ mod safety;
 mod scale;
 mod shard;
 mod tracker;
+mod tracks;
 mod views;
 mod zenoh;
 mod zenoh_tls;
