@@ -331,6 +331,7 @@ impl ZenohAgent {
                 recent,
                 fetched: 0,
                 answered: Arc::default(),
+                pending: Default::default(),
             })
         } else {
             BeaconPorts::Global(publisher(&session, key(run, &format!("beacon/{id}")))?)
@@ -414,7 +415,14 @@ impl AgentBus for ZenohAgent {
         };
         for j in (0..64).filter(|&j| peers >> j & 1 == 1) {
             let (tx, answered) = (self.inbox.tx.clone(), c.answered.clone());
-            ask_beacon(&self.session, &self.run, (j, k), timeout, tx, answered)?;
+            ask_beacon(
+                &self.session,
+                &self.run,
+                (j, k),
+                timeout,
+                tx,
+                (answered, &c.pending),
+            )?;
             c.fetched += 1;
         }
         Ok(())
@@ -473,8 +481,15 @@ impl AgentBus for ZenohAgent {
     /// closes its session) only once it has every agent's last done. A
     /// QUIC link's close discards unsent data (zenoh-link-quic closes the
     /// connection at once), so closing first could lose our last done.
+    /// Also until every beacon query is over, so that the count of their
+    /// replies ([`AgentBus::beacons_fetched`]) is the final one (a query
+    /// ends by its own timeout at the latest).
     fn finish(&mut self, timeout: Duration) -> Result<(), BusError> {
-        self.inbox.until_unmatched(&self.done_pub, timeout)
+        self.inbox.until_unmatched(&self.done_pub, timeout)?;
+        if let BeaconPorts::Cells(c) = &self.beacons {
+            c.pending.wait_over(timeout);
+        }
+        Ok(())
     }
 
     fn beacons_fetched(&self) -> (u64, u64) {

@@ -6,12 +6,12 @@ use std::collections::btree_map::Entry;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Sender;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 use colro_core::step::cells::Cell;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::query::Queryable;
+use zenoh::query::{ConsolidationMode, Queryable};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
@@ -38,6 +38,44 @@ pub(super) struct CellPorts {
     /// Beacons asked for, and the replies that came (logged at the end).
     pub(super) fetched: u64,
     pub(super) answered: Arc<AtomicU64>,
+    /// The queries not yet over (their replies may still come).
+    pub(super) pending: Pending,
+}
+
+/// The queries under way: each holds a [`PendingQuery`] in its callback,
+/// which zenoh drops when the query is over (its final reply, or its
+/// timeout), so the count falls to 0 once every reply has been handed on.
+#[derive(Clone, Default)]
+pub(super) struct Pending(Arc<(Mutex<u64>, Condvar)>);
+
+/// One query under way, for as long as its callback lives.
+struct PendingQuery(Pending);
+
+impl Drop for PendingQuery {
+    fn drop(&mut self) {
+        let (n, done) = &*(self.0).0;
+        let mut n = n.lock().unwrap_or_else(|e| e.into_inner());
+        *n = n.saturating_sub(1);
+        done.notify_all();
+    }
+}
+
+impl Pending {
+    fn start(&self) -> PendingQuery {
+        *self.0.0.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+        PendingQuery(self.clone())
+    }
+
+    /// Block until no query is under way, or `timeout` passes; whether none
+    /// is.
+    pub(super) fn wait_over(&self, timeout: Duration) -> bool {
+        let (n, done) = &*self.0;
+        let n = n.lock().unwrap_or_else(|e| e.into_inner());
+        let (n, _) = done
+            .wait_timeout_while(n, timeout, |n| *n > 0)
+            .unwrap_or_else(|e| e.into_inner());
+        *n == 0
+    }
 }
 
 /// Our last few beacons, encoded, by step: those a peer may still ask for
@@ -120,11 +158,16 @@ pub(super) fn ask_beacon(
     (j, k): (usize, u64),
     timeout: Duration,
     tx: Sender<Event<Received>>,
-    answered: Arc<AtomicU64>,
+    (answered, pending): (Arc<AtomicU64>, &Pending),
 ) -> Result<(), BusError> {
+    let under_way = pending.start();
     session
         .get(format!("{}?k={k}", key(run, &format!("beacon-of/{j}"))))
+        // Each reply as it comes, not held back to the query's end (the
+        // default for a key without a time range): the asker waits for it.
+        .consolidation(ConsolidationMode::None)
         .callback(move |reply| {
+            let _held = &under_way;
             if let Ok(s) = reply.result() {
                 answered.fetch_add(1, Ordering::Relaxed);
                 let _ = tx.send(Event::Got(beacon_of(s)));
@@ -238,18 +281,26 @@ mod tests {
         });
         let long = Duration::from_secs(10);
         let n = Arc::new(AtomicU64::new(0));
-        ask_beacon(&a, "r-1", (2, 7), long, inbox.tx.clone(), n.clone()).unwrap();
+        let pending = Pending::default();
+        let tx = inbox.tx.clone();
+        let ask = |k, t| ask_beacon(&a, "r-1", (2, k), t, tx.clone(), (n.clone(), &pending));
+        ask(7, long).unwrap();
         assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(7))]);
         // Only the last Recent::KEEP = 4 steps (5 … 8) are held.
         for k in [4, 9] {
-            let short = Duration::from_secs(2);
-            ask_beacon(&a, "r-1", (2, k), short, inbox.tx.clone(), n.clone()).unwrap();
+            ask(k, Duration::from_secs(2)).unwrap();
         }
-        ask_beacon(&a, "r-1", (2, 5), long, inbox.tx.clone(), n.clone()).unwrap();
-        assert_eq!(beacons_in(&mut inbox, long), vec![(Some(2), beacon(5))]);
-        // ... and nothing for 4 or 9, whose queries end at 2 s.
-        let after = Duration::from_millis(2500);
-        assert_eq!(beacons_in(&mut inbox, after), vec![]);
+        ask(5, long).unwrap();
+        // Every query over (4's and 9's by their 2 s timeout): the one
+        // reply they brought is 5's, and two replies came in all.
+        assert!(
+            pending.wait_over(Duration::from_secs(30)),
+            "queries never ended"
+        );
+        assert_eq!(
+            beacons_in(&mut inbox, Duration::ZERO),
+            vec![(Some(2), beacon(5))]
+        );
         assert_eq!(n.load(Ordering::Relaxed), 2, "replies counted");
     }
 
