@@ -80,6 +80,33 @@ pub fn bhattacharyya(a_mean: Vec2, a_cov: &Mat2, b_mean: Vec2, b_cov: &Mat2) -> 
     b.max(0.0)
 }
 
+/// Eq. (9) as if both estimates were as sharp as the sharper one (the
+/// smaller position trace): `1/8 dᵀ P_s⁻¹ d`, the log term then 0
+/// (`clustering.distance = "sharper"`). A target known only loosely is
+/// then as far from a well-known one as its mean says, seen with the
+/// well-known one's precision: it cannot join a cluster across kilometres
+/// because its own covariance is kilometre-wide. `f64::INFINITY` as
+/// [`bhattacharyya`] for invalid input.
+pub fn sharper(a_mean: Vec2, a_cov: &Mat2, b_mean: Vec2, b_cov: &Mat2) -> f64 {
+    let p = if a_cov.trace() <= b_cov.trace() {
+        a_cov
+    } else {
+        b_cov
+    };
+    bhattacharyya(a_mean, p, b_mean, p)
+}
+
+/// The distance the clusters link targets by (`clustering.distance`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Distance {
+    /// Eq. (9) as the paper writes it.
+    #[default]
+    Bhattacharyya,
+    /// [`sharper`].
+    Sharper,
+}
+
 /// The position marginal `(p̂, P_pos)` of a target estimate: what eq. (9)
 /// is evaluated on here.
 pub fn position_marginal(g: &Gaussian) -> (Vec2, Mat2) {
@@ -94,7 +121,11 @@ pub fn position_marginal(g: &Gaussian) -> (Vec2, Mat2) {
 /// an estimate belongs to no cluster; every target with one belongs to
 /// exactly one. Deterministic. Panics with more than 64 targets (the width
 /// of the mask; `config::MAX_TARGETS` is 16).
-pub fn clusters(estimates: &[Option<Gaussian>], threshold: f64) -> Vec<u64> {
+pub fn clusters(estimates: &[Option<Gaussian>], threshold: f64, distance: Distance) -> Vec<u64> {
+    let dist = match distance {
+        Distance::Bhattacharyya => bhattacharyya,
+        Distance::Sharper => sharper,
+    };
     let m = estimates.len();
     assert!(m <= 64, "clusters: {m} targets, a u64 mask holds 64");
     let marginals: Vec<Option<(Vec2, Mat2)>> = estimates
@@ -112,7 +143,7 @@ pub fn clusters(estimates: &[Option<Gaussian>], threshold: f64) -> Vec<u64> {
             let Some((mh, ph)) = marginals[h] else {
                 continue;
             };
-            if bhattacharyya(ml, &pl, mh, &ph) <= threshold {
+            if dist(ml, &pl, mh, &ph) <= threshold {
                 adj[l] |= 1 << h;
                 adj[h] |= 1 << l;
             }
@@ -164,6 +195,27 @@ mod tests {
             mean: State::new(x, y, 3.0, -1.0, 0.0, 0.0),
             cov,
         })
+    }
+
+    #[test]
+    fn sharper_sees_both_with_the_better_covariance() {
+        // a known to 1 m² per axis, b to 6400 m² (σ = 80 m), 2 km apart on
+        // x. Eq. 9: P̄ = diag(3200.5, 3200.5), term1 = 2000²/(8·3200.5) ≈
+        // 156.2, term2 = ½ ln(3200.5² / √(1·6400²)) = ½ ln(1600.5) ≈ 3.69:
+        // b ≈ 159.9 — under R = 500, so the two cluster though 2 km apart.
+        // Sharper: 2000²/(8·1) = 500 000, far beyond it.
+        let (pa, pb) = (diag(1.0, 1.0), diag(6400.0, 6400.0));
+        let (a, b) = (Vec2::new(0.0, 0.0), Vec2::new(2000.0, 0.0));
+        let eq9 = 2000f64.powi(2) / (8.0 * 3200.5) + 0.5 * (3200.5f64.powi(2) / 6400.0).ln();
+        assert!((bhattacharyya(a, &pa, b, &pb) - eq9).abs() < 1e-9 * eq9);
+        assert!(eq9 < 500.0);
+        assert_eq!(sharper(a, &pa, b, &pb), 500_000.0);
+        assert_eq!(sharper(b, &pb, a, &pa), 500_000.0, "symmetric");
+        // Equal covariances: the same as eq. 9.
+        assert_eq!(sharper(a, &pa, b, &pa), bhattacharyya(a, &pa, b, &pa));
+        let e = [est(0.0, 0.0, pa), est(2000.0, 0.0, pb)];
+        assert_eq!(clusters(&e, 500.0, Distance::Bhattacharyya), vec![0b11]);
+        assert_eq!(clusters(&e, 500.0, Distance::Sharper), vec![0b01, 0b10]);
     }
 
     #[test]
@@ -259,10 +311,13 @@ mod tests {
         // b(A,C) = 64/8 = 8 > R = 2. A and C are one cluster through B.
         let p = diag(1.0, 1.0);
         let e = [est(0.0, 0.0, p), est(4.0, 0.0, p), est(8.0, 0.0, p)];
-        assert_eq!(clusters(&e, 2.0), vec![0b111]);
+        assert_eq!(clusters(&e, 2.0, Distance::Bhattacharyya), vec![0b111]);
         // Without B, A and C are apart.
         let e2 = [e[0], None, e[2]];
-        assert_eq!(clusters(&e2, 2.0), vec![0b001, 0b100]);
+        assert_eq!(
+            clusters(&e2, 2.0, Distance::Bhattacharyya),
+            vec![0b001, 0b100]
+        );
     }
 
     #[test]
@@ -275,13 +330,20 @@ mod tests {
             position_marginal(&e[1].unwrap()),
         );
         assert_eq!(bhattacharyya(a.0, &a.1, b.0, &b.1), 2.0);
-        assert_eq!(clusters(&e, 2.0), vec![0b11], "b = R joins");
         assert_eq!(
-            clusters(&e, 2.0f64.next_down()),
+            clusters(&e, 2.0, Distance::Bhattacharyya),
+            vec![0b11],
+            "b = R joins"
+        );
+        assert_eq!(
+            clusters(&e, 2.0f64.next_down(), Distance::Bhattacharyya),
             vec![0b01, 0b10],
             "b > R does not"
         );
-        assert_eq!(clusters(&e, f64::NAN), vec![0b01, 0b10]);
+        assert_eq!(
+            clusters(&e, f64::NAN, Distance::Bhattacharyya),
+            vec![0b01, 0b10]
+        );
     }
 
     #[test]
@@ -289,10 +351,13 @@ mod tests {
         let p = diag(1.0, 1.0);
         // Target 1 has no estimate; 0 and 2 are close (b = 0.5).
         let e = [est(0.0, 0.0, p), None, est(2.0, 0.0, p)];
-        assert_eq!(clusters(&e, 1.0), vec![0b101]);
+        assert_eq!(clusters(&e, 1.0, Distance::Bhattacharyya), vec![0b101]);
         // All far apart (b ≥ 100²/8 = 1250): singletons in id order.
         let e = [est(0.0, 0.0, p), est(100.0, 0.0, p), est(0.0, 100.0, p)];
-        assert_eq!(clusters(&e, 10.0), vec![0b001, 0b010, 0b100]);
+        assert_eq!(
+            clusters(&e, 10.0, Distance::Bhattacharyya),
+            vec![0b001, 0b010, 0b100]
+        );
         // {0,3}, {1}, {2,4}: ordered by lowest id.
         let e = [
             est(0.0, 0.0, p),
@@ -301,9 +366,18 @@ mod tests {
             est(1.0, 0.0, p),
             est(0.0, 501.0, p),
         ];
-        assert_eq!(clusters(&e, 1.0), vec![0b01001, 0b00010, 0b10100]);
-        assert_eq!(clusters(&[None, None], 1.0), Vec::<u64>::new());
-        assert_eq!(clusters(&[], 1.0), Vec::<u64>::new());
+        assert_eq!(
+            clusters(&e, 1.0, Distance::Bhattacharyya),
+            vec![0b01001, 0b00010, 0b10100]
+        );
+        assert_eq!(
+            clusters(&[None, None], 1.0, Distance::Bhattacharyya),
+            Vec::<u64>::new()
+        );
+        assert_eq!(
+            clusters(&[], 1.0, Distance::Bhattacharyya),
+            Vec::<u64>::new()
+        );
     }
 
     #[test]
@@ -314,6 +388,9 @@ mod tests {
             est(0.0, 0.0, Mat2::zeros()),
             est(1.0, 0.0, p),
         ];
-        assert_eq!(clusters(&e, 1.0), vec![0b101, 0b010]);
+        assert_eq!(
+            clusters(&e, 1.0, Distance::Bhattacharyya),
+            vec![0b101, 0b010]
+        );
     }
 }

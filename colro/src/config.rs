@@ -475,12 +475,23 @@ pub struct ClusteringCfg {
     /// between their position estimates is at most R. With equal isotropic
     /// covariances σ²I it is d²/(8σ²) (docs/model.md, "Several targets").
     pub threshold: f64,
+    /// `"bhattacharyya"` (eq. 9, default) or `"sharper"`: eq. 9 with both
+    /// estimates as sharp as the sharper (`crate::cluster::sharper`).
+    #[serde(skip_serializing_if = "is_default_distance")]
+    pub distance: crate::cluster::Distance,
+}
+
+fn is_default_distance(d: &crate::cluster::Distance) -> bool {
+    *d == crate::cluster::Distance::default()
 }
 
 impl Default for ClusteringCfg {
     fn default() -> Self {
         // Joins estimates up to ~130 m apart at σ = 2 m, ~320 m at σ = 5 m.
-        ClusteringCfg { threshold: 500.0 }
+        ClusteringCfg {
+            threshold: 500.0,
+            distance: Default::default(),
+        }
     }
 }
 

@@ -887,7 +887,8 @@ impl Agent {
     fn assign(&mut self) {
         let l = &self.settings.launch;
         let (m, h, n) = (self.settings.m(), l.planner.horizon, self.n);
-        let clusters = cluster::clusters(&self.beliefs, l.clustering.threshold);
+        let clusters =
+            cluster::clusters(&self.beliefs, l.clustering.threshold, l.clustering.distance);
         // Nominal target tracks (F alone, as NBO), at k+1..k+H.
         let mut tracks = vec![[Vec2::zeros(); MAX_TARGETS]; h];
         let mut means: Vec<Option<State>> =

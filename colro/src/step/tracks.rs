@@ -485,4 +485,70 @@ mod tests {
         let rec = a.conclude(crate::step::WireSizes::default()).0;
         assert_eq!(rec.rejected.echo, 1, "{:?}", rec.rejected);
     }
+
+    /// `multi-5uav-3tgt` seed 6 in process under `sets`: per step k of
+    /// 100..150, agent 0's target-0 error, its distance to target 0, the
+    /// distance of the centroid it flies toward from target 0, and whether
+    /// it follows target 0 alone.
+    fn seed_6(sets: &[&str]) -> Vec<(f64, f64, f64, bool)> {
+        let text = include_str!("../../../launch/multi-5uav-3tgt.toml");
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = crate::config::parse("multi-5uav-3tgt.toml", text, &sets).unwrap();
+        let mut sink = crate::inproc::Collect::default();
+        crate::inproc::run(
+            &s,
+            6,
+            crate::step::WireSizes::default(),
+            &mut sink,
+            &mut crate::inproc::NoTimer,
+        );
+        (100..150)
+            .map(|k| {
+                let r = &sink.agents[0][k];
+                let x = sink.truth[k].targets[0].state;
+                let m = r.targets[0].mean.as_ref().unwrap();
+                let e = (m[0] - x[0]).hypot(m[1] - x[1]);
+                let d = (r.position[0] - x[0]).hypot(r.position[1] - x[1]);
+                let c = r.planner.centroid;
+                let dc = (c[0] - x[0]).hypot(c[1] - x[1]);
+                let alone = r.assignment.as_ref().unwrap().targets == [0];
+                (e, d, dc, alone)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_loosely_known_pair_does_not_pull_a_lone_follower_off_its_target() {
+        // Seed 6, steps 100–149: UAV 0 follows target 0 alone, 2–3 km from
+        // the pair 1, 2. With the paper's exchange and eq. 9 it knows the
+        // pair only from its own sensor (σr = 0.1 · range: 200–300 m), its
+        // clusters now and then merge the pair with target 0, and its
+        // centroid jumps over 1 km off target 0 (it drifts up to 200 m off,
+        // its error up to 13 m). With tracks, and clusters seen with the
+        // sharper estimate's covariance (`clustering.distance =
+        // "sharper"`), a loosely known pair cannot join target 0: UAV 0
+        // follows it alone at every step, its centroid never 1 km off, and
+        // its error is under half the sensor's range noise at its range on
+        // average (σr = 0.1 · max(r0, d), r0 = 50 m: the bar of the
+        // multi-target e2e test).
+        let paper = seed_6(&[]);
+        assert!(
+            paper.iter().any(|&(_, _, dc, alone)| !alone && dc > 1000.0),
+            "the drift this test is about is not there"
+        );
+        let fused = seed_6(&["fusion.mode=\"tracks\"", "clustering.distance=\"sharper\""]);
+        for (i, &(_, _, dc, alone)) in fused.iter().enumerate() {
+            assert!(
+                alone && dc < 1000.0,
+                "k {}: UAV 0 pulled off target 0",
+                100 + i
+            );
+        }
+        let ratio = fused
+            .iter()
+            .map(|&(e, d, _, _)| e / (0.1 * d.max(50.0)))
+            .sum::<f64>()
+            / fused.len() as f64;
+        assert!(ratio < 0.5, "error / σr = {ratio:.3}");
+    }
 }
