@@ -171,7 +171,7 @@ pub fn least_eigenvalue(m: &Mat2) -> f64 {
 /// The iterations [`track_floor`] runs at most: beyond them (a run longer,
 /// with a process noise so small that the bound still falls) no floor is
 /// checked.
-const FLOOR_ITERATIONS: u64 = 200_000;
+pub const FLOOR_ITERATIONS: u64 = 200_000;
 
 /// A lower bound on the position covariance any UAV's track can have in a
 /// run of `steps` steps of `n` UAVs: every UAV's fix at every step, each at

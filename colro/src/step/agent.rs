@@ -562,7 +562,7 @@ impl Agent {
     /// Step 3: the share to send to each active peer, with the peer it
     /// goes to; pays for each message. The fixes are the same in each;
     /// with track fusion each also carries the tracks that peer's picture
-    /// lacks ([`Agent::tracks_for`]). The peers returned are those the link
+    /// lacks (`Agent::tracks_for`). The peers returned are those the link
     /// model lets it reach in time; a lost or late message is paid for all
     /// the same (it was transmitted) but not handed to the transport.
     pub fn outgoing(&mut self) -> Vec<(usize, Share)> {
