@@ -253,7 +253,13 @@ impl Agent {
             peers: starts,
             peer_energy: vec![l.uav.battery; n],
             peer_picture: vec![[0.0; MAX_TARGETS]; n],
-            requests: 0,
+            // With track fusion a UAV knows nothing at its start and asks
+            // every peer for what it has: its first step's requests are all
+            // of them (the paper's exchange starts with none).
+            requests: match settings.fusion.mode {
+                FusionMode::Tracks => crate::low_bits(n) & !(1 << id),
+                FusionMode::Measurements => 0,
+            },
             following: 0,
             held: 0,
             peer_following: vec![None; n],

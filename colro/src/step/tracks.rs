@@ -302,6 +302,19 @@ mod tests {
     }
 
     #[test]
+    fn with_tracks_the_first_step_asks_every_peer() {
+        // Three UAVs: agent 1's beacon of step 0 requests 0 and 2 with
+        // tracks, nobody with the paper's exchange.
+        let tracks = tracks_settings(&[]);
+        assert_eq!(
+            crate::step::Agent::new(&tracks, 1, 1).beacon(0).requests,
+            0b101
+        );
+        let paper = crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
+        assert_eq!(crate::step::Agent::new(&paper, 1, 1).beacon(0).requests, 0);
+    }
+
+    #[test]
     fn three_uavs_exchanging_tracks_in_a_loop_count_no_fix_twice() {
         // Every link on every step (centralized), tracks sent whenever ours
         // is no worse than the peer's (threshold 0): each UAV gets every
