@@ -34,9 +34,11 @@ use colro_core::config::Mode;
 
 #[derive(Args, Debug)]
 pub struct CompareArgs {
-    /// First sweep directory (holds sweep.csv).
+    /// First sweep directory (holds sweep.csv), or a run directory.
     pub a: PathBuf,
-    /// Second sweep directory, run on the same seeds and p values.
+    /// Second sweep directory, run on the same seeds and p values; or, with
+    /// a run as A, the baseline run of the same launch file and seed (its
+    /// followers scored at A's follower slots).
     pub b: PathBuf,
     /// Print JSON instead of the table.
     #[arg(long)]
@@ -274,6 +276,16 @@ pub fn compare(
 }
 
 pub fn run(args: CompareArgs) -> Result<()> {
+    // Two run directories: side by side (`crate::compare_runs`).
+    if crate::compare_runs::is_run(&args.a) && crate::compare_runs::is_run(&args.b) {
+        let c = crate::compare_runs::compare(&args.a, &args.b)?;
+        if args.json {
+            println!("{}", crate::json::to_string_pretty(&c)?);
+        } else {
+            print!("{}", crate::compare_runs::table(&c));
+        }
+        return Ok(());
+    }
     let ((la, a), (lb, b)) = (runs(&args.a)?, runs(&args.b)?);
     let c = compare(&la, &a, &lb, &b)?;
     if args.json {

@@ -15,6 +15,7 @@ mod batch;
 mod bench;
 mod bench_step;
 mod compare;
+mod compare_runs;
 mod files;
 mod gather;
 mod hosts;
@@ -177,7 +178,7 @@ enum Command {
     /// Runs over p and seeds, in process: sweep.csv, the Pareto front and its check.
     #[command(after_help = SWEEP_EXAMPLES)]
     Sweep(sweep::SweepArgs),
-    /// Two sweeps (e.g. one per solver) on the same seeds, compared run by run per p.
+    /// Two sweeps (e.g. one per solver) on the same seeds, compared run by run per p; or a run against a baseline run of the same truth.
     Compare(compare::CompareArgs),
     /// N seeded runs per solver, in process: runs.csv, summary.json with the
     /// paired Wilcoxon test (paper III-C, Fig. 13).

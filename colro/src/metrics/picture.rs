@@ -211,6 +211,55 @@ pub fn pictures(
         .collect()
 }
 
+/// A run's followers against a baseline run of the same truth (e.g. the
+/// centralized benchmark of the same launch file and seed), at the run's
+/// follower slots: the agent-step-target triples at which the run's agent
+/// followed the target ([`pictures`]' doc) and both runs' agent had an
+/// estimate of it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Followers {
+    pub slots: u64,
+    /// sqrt(mean |p̂ − p|²) over the slots, the run's and the baseline's.
+    pub rmse_m: f64,
+    pub baseline_rmse_m: f64,
+}
+
+/// [`Followers`] of `run` against `baseline` over `truth` (`m` targets),
+/// or None without a slot.
+pub fn followers_against(
+    m: usize,
+    truth: &[TruthRecord],
+    run: &[Vec<AgentRecord>],
+    baseline: &[Vec<AgentRecord>],
+) -> Option<Followers> {
+    let (mut sq, mut sq_b, mut slots) = (0.0, 0.0, 0u64);
+    for (recs, base) in run.iter().zip(baseline) {
+        let base: BTreeMap<u64, &AgentRecord> = base.iter().map(|r| (r.k, r)).collect();
+        for r in recs {
+            let (Some(t), Some(b)) = (
+                truth.get(r.k as usize).filter(|t| t.k == r.k),
+                base.get(&r.k),
+            ) else {
+                continue;
+            };
+            let follows = follows(r, m);
+            for x in t.targets.iter().filter(|x| follows >> x.id & 1 == 1) {
+                let p = Vec2::new(x.state[0], x.state[1]);
+                if let (Some((e, _)), Some((eb, _))) = (estimate(r, x.id), estimate(b, x.id)) {
+                    sq += (e - p).norm_squared();
+                    sq_b += (eb - p).norm_squared();
+                    slots += 1;
+                }
+            }
+        }
+    }
+    (slots > 0).then(|| Followers {
+        slots,
+        rmse_m: (sq / slots as f64).sqrt(),
+        baseline_rmse_m: (sq_b / slots as f64).sqrt(),
+    })
+}
+
 /// The swarm's estimate of each target at each step ([`pictures`]' doc):
 /// per target id the RMSE of the most-informed UAV's estimates (NaN if no
 /// agent ever had one), and GOSPA of those estimates against truth over
@@ -395,6 +444,49 @@ mod tests {
         let (rmse, sg) = swarm(2, &truth, &agents);
         assert!(close(rmse[0], 5.0) && close(rmse[1], 10.0), "{rmse:?}");
         assert!(close(sg.unwrap().mean_m, 125f64.sqrt()));
+    }
+
+    #[test]
+    fn followers_are_scored_at_the_runs_slots_in_both_runs() {
+        // The run: agent 0 follows target 0 (error 5), agent 2 target 1
+        // (error 10); agent 1 follows nothing. The baseline's agents have
+        // errors 1 (agent 0, target 0) and 2 (agent 2, target 1) there —
+        // and an estimate of everything else, which does not count. Slots
+        // 2: RMSE √((25 + 100)/2), baseline √((1 + 4)/2).
+        let k = 0;
+        let run = vec![
+            vec![record(
+                k,
+                [0.0, 0.0],
+                &[0],
+                &[(0, [3.0, 4.0], 1.0), (1, [5000.0, 50.0], 1.0)],
+            )],
+            vec![record(k, [0.0, 0.0], &[], &[(0, [0.0, 90.0], 1.0)])],
+            vec![record(k, [0.0, 0.0], &[1], &[(1, [5006.0, 8.0], 1.0)])],
+        ];
+        let all = |e0: [f64; 2], e1: [f64; 2]| {
+            vec![record(
+                k,
+                [0.0, 0.0],
+                &[0, 1],
+                &[(0, e0, 1.0), (1, e1, 1.0)],
+            )]
+        };
+        let baseline = vec![
+            all([1.0, 0.0], [5000.0, 40.0]),
+            all([0.0, 7.0], [5000.0, 7.0]),
+            all([0.0, 30.0], [5000.0, 2.0]),
+        ];
+        let f = followers_against(2, &truth_at(k), &run, &baseline).unwrap();
+        assert_eq!(f.slots, 2);
+        assert!(close(f.rmse_m, (125.0f64 / 2.0).sqrt()), "{f:?}");
+        assert!(close(f.baseline_rmse_m, (5.0f64 / 2.0).sqrt()), "{f:?}");
+        // No follower, no slot.
+        let idle = vec![vec![record(k, [0.0, 0.0], &[], &[(0, [0.0, 0.0], 1.0)])]];
+        assert_eq!(
+            followers_against(2, &truth_at(k), &idle, &baseline[..1]),
+            None
+        );
     }
 
     #[test]

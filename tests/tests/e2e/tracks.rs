@@ -78,3 +78,56 @@ fn track_fusion_over_zenoh_gives_the_in_process_traces() {
     assert_tracks_flowed(&z);
     assert_same(&ip, &z, "zenoh");
 }
+
+/// `colro compare RUN BASELINE`: a tracks run against the centralized
+/// benchmark of the same launch file and seed. Each side's picture is its
+/// own summary.json's; the followers are scored at the run's slots in
+/// both; runs of another seed are refused (exit 2) naming both.
+#[test]
+fn a_run_compares_with_its_centralized_baseline() {
+    let mut args = TRACKS.to_vec();
+    args.push("--in-process");
+    let run = e2e::run_launch(LAUNCH, "cmp-run", &args, false);
+    args.extend(["--mode", "centralized"]);
+    let base = e2e::run_launch(LAUNCH, "cmp-base", &args, false);
+    let (r, b) = (run.to_str().unwrap(), base.to_str().unwrap());
+    let o = e2e::colro(&["compare", r, b, "--json"]);
+    e2e::assert_ok(&o);
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let line = |name: &str| {
+        c["lines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["name"] == name)
+            .unwrap_or_else(|| panic!("{name}: {c}"))
+            .clone()
+    };
+    for (side, dir) in [("run", &run), ("baseline", &base)] {
+        let s = e2e::summary(dir);
+        assert_eq!(
+            line("gospa_connected")[side],
+            s["totals"]["gospa_connected_m"]
+        );
+        assert_eq!(
+            line("messages")[side].as_f64(),
+            s["totals"]["messages_sent"].as_f64()
+        );
+    }
+    // Centralized: every UAV gets every message, n(n−1) a step.
+    assert_eq!(line("messages")["baseline"], (N * (N - 1) * 60) as f64);
+    let f = &c["followers"];
+    assert!(f["slots"].as_u64().unwrap() > 0, "{c}");
+    assert_eq!(line("followers_rmse")["run"], f["rmse_m"]);
+    // Another seed: another truth.
+    let mut other = TRACKS.to_vec();
+    other.extend(["--in-process", "--seed", "2"]);
+    let seed2 = e2e::run_launch(LAUNCH, "cmp-seed2", &other, false);
+    let o = e2e::colro(&["compare", r, seed2.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("do not share their truth") && err.contains(r),
+        "{err}"
+    );
+}
