@@ -211,6 +211,32 @@ pub fn pictures(
         .collect()
 }
 
+/// Each agent's GOSPA over every target at each step it has a record (the
+/// per-step values [`pictures`]' `gospa` averages): `(k, distance)`.
+pub fn gospa_by_step(truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<Vec<(u64, f64)>> {
+    agents
+        .iter()
+        .map(|recs| {
+            recs.iter()
+                .filter_map(|r| {
+                    let t = truth.get(r.k as usize).filter(|t| t.k == r.k)?;
+                    let xs: Vec<Vec2> = t
+                        .targets
+                        .iter()
+                        .map(|x| Vec2::new(x.state[0], x.state[1]))
+                        .collect();
+                    let ys: Vec<Vec2> = t
+                        .targets
+                        .iter()
+                        .filter_map(|x| estimate(r, x.id).map(|(e, _)| e))
+                        .collect();
+                    Some((r.k, gospa::gospa(&xs, &ys, gospa::C, gospa::P).distance))
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// A run's followers against a baseline run of the same truth (e.g. the
 /// centralized benchmark of the same launch file and seed), at the run's
 /// follower slots: the agent-step-target triples at which the run's agent
@@ -444,6 +470,27 @@ mod tests {
         let (rmse, sg) = swarm(2, &truth, &agents);
         assert!(close(rmse[0], 5.0) && close(rmse[1], 10.0), "{rmse:?}");
         assert!(close(sg.unwrap().mean_m, 125f64.sqrt()));
+    }
+
+    #[test]
+    fn the_step_series_is_what_the_mean_averages() {
+        // The by-hand pictures' run: one step each, so each agent's series
+        // is its one value, the mean of `pictures`.
+        let k = 3;
+        let agents = vec![
+            vec![record(k, [0.0, 100.0], &[0], &[(0, [3.0, 4.0], 4.0)])],
+            vec![record(k, [1500.0, 0.0], &[], &[])],
+        ];
+        let truth = truth_at(k);
+        let series = gospa_by_step(&truth, &agents);
+        let p = pictures(2, 2000.0, &truth, &agents);
+        for (s, pic) in series.iter().zip(&p) {
+            assert_eq!(s.len(), 1);
+            assert_eq!(s[0].0, k);
+            assert!(close(s[0].1, pic.gospa.unwrap().mean_m));
+        }
+        // Agent 0: 5 m and target 1 missed: √(25 + 5000).
+        assert!(close(series[0][0].1, 5025f64.sqrt()));
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! crate writes the file. No external tools, no system fonts.
 
 mod canvas;
+mod gospa_fig;
 mod loss_fig;
 mod multi_figs;
 mod run_figs;

@@ -48,6 +48,9 @@ pub fn all(d: &RunData, base: Option<&RunData>, out: &Path) -> Result<Vec<PathBu
     let p = out.join("multi-communication.png");
     render(&p, |root| communication(root, d, base))?;
     written.push(p);
+    let p = out.join("gospa.png");
+    super::gospa_fig::draw(&p, d, base)?;
+    written.push(p);
     Ok(written)
 }
 

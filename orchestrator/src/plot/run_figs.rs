@@ -21,7 +21,7 @@ use crate::inspect::{RunData, estimate_error};
 pub(super) const MARGIN: u32 = 20;
 
 /// (time or x, value) points of one line.
-type Series = Vec<(f64, f64)>;
+pub(super) type Series = Vec<(f64, f64)>;
 pub(super) const X_LABELS: u32 = 60;
 pub(super) const Y_LABELS: u32 = 90;
 
@@ -393,7 +393,7 @@ fn error_series(d: &RunData, a: usize, id: u32) -> Vec<(f64, f64)> {
 
 /// Series with identical values (every centralized UAV holds the same
 /// estimate) are drawn once, labelled with all their agents.
-fn dedup(series: Vec<(usize, Series)>) -> Vec<(Vec<usize>, Series)> {
+pub(super) fn dedup(series: Vec<(usize, Series)>) -> Vec<(Vec<usize>, Series)> {
     let mut out: Vec<(Vec<usize>, Series)> = Vec::new();
     for (i, s) in series {
         let same = out.iter_mut().find(|(_, o)| {
@@ -410,7 +410,7 @@ fn dedup(series: Vec<(usize, Series)>) -> Vec<(Vec<usize>, Series)> {
     out
 }
 
-fn uav_names(ids: &[usize]) -> String {
+pub(super) fn uav_names(ids: &[usize]) -> String {
     if ids.len() == 1 {
         format!("UAV {}", ids[0])
     } else {

@@ -248,6 +248,7 @@ fn plot_of_a_multi_target_run_draws_the_assignment_figures() {
         "multi-error-target-1.png",
         "multi-error-target-2.png",
         "multi-communication.png",
+        "gospa.png",
     ];
     for name in multi
         .iter()
