@@ -252,6 +252,10 @@ struct AgentTotals {
     steps: u64,
     first_k: Option<u64>,
     last_k: Option<u64>,
+    /// Its picture over the selected steps: mean GOSPA over every target,
+    /// and over the connected ones (docs/traces.md, "Summary").
+    gospa_m: Option<f64>,
+    gospa_connected_m: Option<f64>,
     /// Over the steps with an estimate, every target pooled.
     mean_error_m: Option<f64>,
     rmse_position_m: Option<f64>,
@@ -493,6 +497,20 @@ fn run_totals(data: &RunData, agents: &[AgentTotals], sep: &Separation) -> RunTo
     }
 }
 
+/// Agent i's picture over the steps of `r`, from the records in range of
+/// every agent loaded (the radio paths need the others': with `--agent`,
+/// only the agents named make them).
+fn picture_in(data: &RunData, i: usize, r: StepRange) -> colro_core::metrics::picture::Picture {
+    let agents: Vec<Vec<AgentRecord>> = data
+        .agents
+        .iter()
+        .map(|recs| recs.iter().filter(|x| r.contains(x.k)).cloned().collect())
+        .collect();
+    let s = &data.settings;
+    colro_core::metrics::picture::pictures(s.m(), s.launch.uav.r_comm, &data.truth, &agents)
+        .swap_remove(i)
+}
+
 fn agent_totals(
     data: &RunData,
     i: usize,
@@ -534,11 +552,14 @@ fn agent_totals(
                 .count() as u64
         })
         .sum();
+    let picture = picture_in(data, i, r);
     AgentTotals {
         id: i as u32,
         steps: recs.len() as u64,
         first_k: recs.first().map(|x| x.k),
         last_k: recs.last().map(|x| x.k),
+        gospa_m: picture.gospa.map(|g| g.mean_m),
+        gospa_connected_m: picture.gospa_connected.map(|g| g.mean_m),
         mean_error_m: mean(&errs),
         rmse_position_m: mean(&errs.iter().map(|e| e * e).collect::<Vec<_>>()).map(f64::sqrt),
         max_error_m: errs.iter().copied().reduce(f64::max),
@@ -688,14 +709,18 @@ fn totals_table(data: &RunData, t: &[AgentTotals], run: &RunTotals) -> String {
     );
     let _ = writeln!(
         s,
-        "grant: requests active at their step; min_sep: closest approach to any peer, m; \
-         bound, unmet: steps the safety layer changed the command, could not meet a demand"
+        "gospa, gospa_c: mean GOSPA over every target and over those a radio path connected \
+         to a follower, m; grant: requests active at their step; min_sep: closest approach to \
+         any peer, m; bound, unmet: steps the safety layer changed the command, could not meet \
+         a demand"
     );
     let _ = writeln!(
         s,
-        "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4} {:>7} {:>8} {:>5} {:>5}",
+        "{:>5} {:>5} {:>8} {:>8} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4} {:>7} {:>8} {:>5} {:>5}",
         "agent",
         "steps",
+        "gospa",
+        "gospa_c",
         "mean_err",
         "rmse_m",
         "max_err",
@@ -718,9 +743,11 @@ fn totals_table(data: &RunData, t: &[AgentTotals], run: &RunTotals) -> String {
     for a in t {
         let _ = writeln!(
             s,
-            "{:>5} {:>5} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4} {:>7} {:>8} {:>5} {:>5}",
+            "{:>5} {:>5} {:>8} {:>8} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4} {:>7} {:>8} {:>5} {:>5}",
             a.id,
             a.steps,
+            opt(a.gospa_m, 3),
+            opt(a.gospa_connected_m, 3),
             opt(a.mean_error_m, 3),
             opt(a.rmse_position_m, 3),
             opt(a.max_error_m, 2),

@@ -119,6 +119,19 @@ fn a_run_compares_with_its_centralized_baseline() {
     let f = &c["followers"];
     assert!(f["slots"].as_u64().unwrap() > 0, "{c}");
     assert_eq!(line("followers_rmse")["run"], f["rmse_m"]);
+    // `colro inspect` over the whole run gives each agent's summary GOSPA.
+    let o = e2e::colro(&["inspect", r, "--json"]);
+    e2e::assert_ok(&o);
+    let ins: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = e2e::summary(&run);
+    for i in 0..N {
+        assert_eq!(
+            ins["agents"][i]["gospa_connected_m"],
+            s["agents"][i]["gospa_connected"]["mean_m"],
+            "agent {i}"
+        );
+        assert_eq!(ins["agents"][i]["gospa_m"], s["agents"][i]["gospa"]["mean_m"]);
+    }
     // Another seed: another truth.
     let mut other = TRACKS.to_vec();
     other.extend(["--in-process", "--seed", "2"]);
