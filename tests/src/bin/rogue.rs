@@ -3,16 +3,48 @@
 //! It learns the run's current step from the beacons it overhears.
 //!
 //! rogue --run-id R --n N --victim I --attack KIND [--name NODE] [--claim J]
-//!       [--count C] [--rate HZ]
+//!       [--count C] [--rate HZ] [--tracks]
 //! KIND: nan | inf | asym | nonpd | unknown-target | stale | future |
 //!       unknown-sender | spoof | flood, or several separated by commas
-//!       (cycled through, one message each)
+//!       (cycled through, one message each); with `--tracks` (a run with
+//!       track fusion: the `tshare` inbox) also track-nan | track-nonpd |
+//!       track-tiny | track-target, a share whose one track is bad.
 
 use std::time::{Duration, Instant};
 
-use colro_core::linalg::{Mat2, Vec2};
-use colro_core::step::{Share, SharedFix};
-use msgs::{ShareMsg, Wake};
+use colro_core::linalg::{Cov, Mat2, State, Vec2};
+use colro_core::step::{Share, SharedFix, SharedTrack};
+use msgs::{ShareMsg, TrackShareMsg, Wake};
+
+/// A share of step k whose one track is `kind`'s: a NaN mean, a covariance
+/// that is not positive definite, one far smaller than any real fusion
+/// gives, a target the run does not have.
+fn bad_track(kind: &str, sender: u32, k: u64) -> Share {
+    let mut t = SharedTrack {
+        target: 0,
+        k: k.saturating_sub(1),
+        mean: State::from([1.0, 2.0, 0.0, 0.0, 0.0, 0.0]),
+        cov: Cov::identity() * 25.0,
+    };
+    match kind {
+        "track-nan" => t.mean[0] = f64::NAN,
+        // The wire carries the upper triangle, so no asymmetry arrives;
+        // an indefinite one does.
+        "track-nonpd" => {
+            t.cov[(0, 1)] = 100.0;
+            t.cov[(1, 0)] = 100.0;
+        }
+        "track-tiny" => t.cov = Cov::identity() * 1e-12,
+        "track-target" => t.target = 9,
+        other => panic!("rogue: unknown attack {other}"),
+    }
+    Share {
+        sender,
+        k,
+        fixes: Vec::new(),
+        tracks: vec![t],
+    }
+}
 
 fn arg(args: &[String], key: &str) -> Option<String> {
     args.iter()
@@ -44,11 +76,21 @@ fn main() {
         .subscriber_builder()
         .create()
         .expect("sub");
-    let inbox = msgs::share_service(&node, &run, n, victim)
-        .expect("share service")
-        .publisher_builder()
-        .create()
-        .expect("pub");
+    let tracks = args.iter().any(|a| a == "--tracks");
+    let inbox = (!tracks).then(|| {
+        msgs::share_service(&node, &run, n, victim)
+            .expect("share service")
+            .publisher_builder()
+            .create()
+            .expect("pub")
+    });
+    let track_inbox = tracks.then(|| {
+        msgs::track_share_service(&node, &run, n, victim)
+            .expect("track share service")
+            .publisher_builder()
+            .create()
+            .expect("pub")
+    });
     let wake = msgs::wake_service(&node, &run, n, Wake::Agent(victim))
         .expect("wake")
         .notifier_builder()
@@ -71,6 +113,7 @@ fn main() {
         let good_r = Mat2::new(4.0, 0.5, 0.5, 2.0);
         let attack = &attacks[(sent % attacks.len() as u64) as usize];
         let (z, r, step, target, sender) = match attack.as_str() {
+            a if a.starts_with("track-") => (Vec2::zeros(), good_r, k, 0, claim),
             "nan" => (Vec2::new(f64::NAN, 0.0), good_r, k, 0, claim),
             "inf" => (
                 Vec2::new(1.0, 2.0),
@@ -105,13 +148,22 @@ fn main() {
             "spoof" | "flood" => (Vec2::new(1.0, 2.0), good_r, k, 0, claim),
             other => panic!("rogue: unknown attack {other}"),
         };
-        let share = Share {
-            sender,
-            k: step,
-            tracks: Vec::new(),
-            fixes: vec![SharedFix { target, z, r }],
+        let share = if attack.starts_with("track-") {
+            bad_track(attack, sender, step)
+        } else {
+            Share {
+                sender,
+                k: step,
+                tracks: Vec::new(),
+                fixes: vec![SharedFix { target, z, r }],
+            }
         };
-        if inbox.send_copy(ShareMsg::from_share(&share)).is_ok() {
+        let ok = match (&inbox, &track_inbox) {
+            (Some(p), _) => p.send_copy(ShareMsg::from_share(&share)).is_ok(),
+            (_, Some(p)) => p.send_copy(TrackShareMsg::from_share(&share)).is_ok(),
+            _ => unreachable!("one inbox"),
+        };
+        if ok {
             sent += 1;
         }
         let _ = wake.notify();

@@ -126,11 +126,13 @@ fn a_run_compares_with_its_centralized_baseline() {
     let s = e2e::summary(&run);
     for i in 0..N {
         assert_eq!(
-            ins["agents"][i]["gospa_connected_m"],
-            s["agents"][i]["gospa_connected"]["mean_m"],
+            ins["agents"][i]["gospa_connected_m"], s["agents"][i]["gospa_connected"]["mean_m"],
             "agent {i}"
         );
-        assert_eq!(ins["agents"][i]["gospa_m"], s["agents"][i]["gospa"]["mean_m"]);
+        assert_eq!(
+            ins["agents"][i]["gospa_m"],
+            s["agents"][i]["gospa"]["mean_m"]
+        );
     }
     // Another seed: another truth.
     let mut other = TRACKS.to_vec();
@@ -143,4 +145,81 @@ fn a_run_compares_with_its_centralized_baseline() {
         err.contains("do not share their truth") && err.contains(r),
         "{err}"
     );
+}
+
+/// Hostile tracks over processes (docs/model.md, "Track fusion"): a node
+/// named like agent 1 sends agent 0 shares whose one track is bad — a NaN
+/// mean, a covariance not positive definite, one far below any real
+/// fusion, a target
+/// the run does not have. Each is rejected with its reason, and every
+/// field of every record but `rejected` is the clean in-process run's.
+#[test]
+fn hostile_tracks_are_rejected_by_reason_and_change_nothing() {
+    use std::process::{Command, Stdio};
+    let dir = e2e::fresh_dir("trogue");
+    let out = dir.join("run");
+    let id = e2e::run_id("trogue");
+    let sets = [
+        "--set",
+        "fusion.mode=\"tracks\"",
+        "--set",
+        "target-model.q=1e-6",
+    ];
+    let extra = [&e2e::HELD[..], &sets[..]].concat();
+    let run = e2e::start_with(&out, &id, &extra, &e2e::PATIENT);
+    e2e::wait_records(&out, 0, 1);
+    let rogue = Command::new(e2e::bin_dir().join("rogue"))
+        .args([
+            "--run-id", &id, "--n", "3", "--victim", "0", "--name", "agent-1",
+        ])
+        .args([
+            "--claim", "1", "--tracks", "--rate", "400", "--count", "400",
+        ])
+        .args(["--attack", "track-nan,track-nonpd,track-tiny,track-target"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("rogue");
+    assert!(
+        rogue.status.success(),
+        "rogue: {}",
+        String::from_utf8_lossy(&rogue.stderr)
+    );
+    let reasons = [
+        "non_finite",
+        "bad_covariance",
+        "too_certain",
+        "unknown_target",
+    ];
+    let count = |recs: &[serde_json::Value], key: &str| -> u64 {
+        recs.iter()
+            .map(|r| r["rejected"][key].as_u64().unwrap_or(0))
+            .sum()
+    };
+    e2e::wait_trace(&out, 0, "every bad track rejected", |r| {
+        reasons.iter().all(|key| count(r, key) > 0)
+    });
+    e2e::interrupt(run);
+    let names: Vec<String> = (0..3).map(|i| format!("agent-{i}.jsonl")).collect();
+    let steps = format!("steps={}", e2e::most_lines(&out, &names));
+    let mut args = sets.to_vec();
+    args.extend(["--set", &steps, "--in-process"]);
+    let clean = e2e::run_launch("launch/single-3uav.toml", "trogue-clean", &args, false);
+    let strip = |mut v: serde_json::Value| {
+        v.as_object_mut().unwrap().remove("rejected");
+        v
+    };
+    for (i, name) in names.iter().enumerate() {
+        let got = e2e::interrupted_jsonl(&out.join(name));
+        let want = e2e::jsonl(&clean.join(name));
+        assert!(got.len() <= want.len(), "agent {i}");
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(strip(g.clone()), strip(w.clone()), "agent {i} k {}", g["k"]);
+        }
+        if i == 0 {
+            for key in reasons {
+                assert!(count(&got, key) > 0, "{key}");
+            }
+        }
+    }
 }
