@@ -428,80 +428,94 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
         ),
         None => format!("Normed location error of target {id} at each UAV"),
     };
-    let area = titled(root, &title, &subtitle_with(d, base))?;
-    let ours = dedup(
-        (0..d.settings.n())
-            .map(|a| (a, error_series(d, a, id)))
-            .collect(),
-    );
-    let theirs = base
-        .map(|b| {
-            dedup(
-                (0..b.settings.n())
-                    .map(|a| (a, error_series(b, a, id)))
-                    .collect(),
-            )
-        })
-        .unwrap_or_default();
-    let pts = || {
-        ours.iter()
-            .chain(&theirs)
-            .flat_map(|(_, s)| s.iter().copied())
+    let per_uav = |r: &RunData| {
+        dedup(
+            (0..r.settings.n())
+                .map(|a| (a, error_series(r, a, id)))
+                .collect(),
+        )
     };
     let t_end = time(d, d.settings.launch.steps)
         .max(base.map_or(0.0, |b| time(b, b.settings.launch.steps)));
-    let y_max = extent(pts().map(|p| p.1))
-        .map_or(1.0, |(_, hi)| hi * 1.08)
-        .max(1e-3);
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .x_label_area_size(X_LABELS)
-        .y_label_area_size(Y_LABELS)
-        .build_cartesian_2d(0.0..t_end, 0.0..y_max)
-        .map_err(draw_err)?;
-    let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
-    draw_mesh(
-        &mut chart,
-        &fx,
-        &fy,
-        Some("time (s)"),
-        "normed position error |p̂ − p| (m)",
-    )?;
-    let with = if base.is_some() {
-        format!(" — {}", d.label())
-    } else {
-        String::new()
+    let lines = UavLines {
+        title: &title,
+        y_label: "normed position error |p̂ − p| (m)",
+        ours: per_uav(d),
+        theirs: base.map(per_uav).unwrap_or_default(),
+        t_end,
     };
-    for (ids, s) in &ours {
-        let st = agent_color(ids[0]).stroke_width(2);
-        chart
-            .draw_series(LineSeries::new(s.iter().copied(), st))
-            .map_err(draw_err)?
-            .label(format!("{}{with}", uav_names(ids)))
-            .legend(swatch(st));
-    }
-    if let Some(b) = base {
-        for (ids, s) in &theirs {
-            // One baseline line for all UAVs (centralized) is drawn in black.
-            let c = if ids.len() > 1 {
-                BLACK
-            } else {
-                agent_color(ids[0])
-            };
-            let st = c.stroke_width(2);
+    lines.draw(root, d, base)
+}
+
+/// One value per UAV over time, the run's solid and a baseline's dashed:
+/// the per-target error figures and the picture's GOSPA figure
+/// (`gospa_fig`) draw the same way. Equal series come [`dedup`]ed.
+pub(super) struct UavLines<'a> {
+    pub title: &'a str,
+    pub y_label: &'a str,
+    pub ours: Vec<(Vec<usize>, Series)>,
+    pub theirs: Vec<(Vec<usize>, Series)>,
+    /// The time axis' end, s.
+    pub t_end: f64,
+}
+
+impl UavLines<'_> {
+    pub fn draw(&self, root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()> {
+        let area = titled(root, self.title, &subtitle_with(d, base))?;
+        let pts = || {
+            self.ours
+                .iter()
+                .chain(&self.theirs)
+                .flat_map(|(_, s)| s.iter().copied())
+        };
+        let t_end = self.t_end;
+        let y_max = extent(pts().map(|p| p.1))
+            .map_or(1.0, |(_, hi)| hi * 1.08)
+            .max(1e-3);
+        let mut chart = ChartBuilder::on(&area)
+            .margin(MARGIN)
+            .x_label_area_size(X_LABELS)
+            .y_label_area_size(Y_LABELS)
+            .build_cartesian_2d(0.0..t_end, 0.0..y_max)
+            .map_err(draw_err)?;
+        let (fx, fy) = (tick_fmt(t_end), tick_fmt(y_max));
+        draw_mesh(&mut chart, &fx, &fy, Some("time (s)"), self.y_label)?;
+        let with = if base.is_some() {
+            format!(" — {}", d.label())
+        } else {
+            String::new()
+        };
+        for (ids, s) in &self.ours {
+            let st = agent_color(ids[0]).stroke_width(2);
             chart
-                .draw_series(DashedLineSeries::new(s.iter().copied(), 8, 5, st))
+                .draw_series(LineSeries::new(s.iter().copied(), st))
                 .map_err(draw_err)?
-                .label(format!("{} — {} (dashed)", uav_names(ids), b.label()))
-                .legend(dashed_swatch!(st));
+                .label(format!("{}{with}", uav_names(ids)))
+                .legend(swatch(st));
         }
+        if let Some(b) = base {
+            for (ids, s) in &self.theirs {
+                // One baseline line for all UAVs (centralized) is drawn in black.
+                let c = if ids.len() > 1 {
+                    BLACK
+                } else {
+                    agent_color(ids[0])
+                };
+                let st = c.stroke_width(2);
+                chart
+                    .draw_series(DashedLineSeries::new(s.iter().copied(), 8, 5, st))
+                    .map_err(draw_err)?
+                    .label(format!("{} — {} (dashed)", uav_names(ids), b.label()))
+                    .legend(dashed_swatch!(st));
+            }
+        }
+        draw_legend(
+            &mut chart,
+            free_corner(pts(), (0.0, t_end), (0.0, y_max)),
+            15,
+        )?;
+        Ok(())
     }
-    draw_legend(
-        &mut chart,
-        free_corner(pts(), (0.0, t_end), (0.0, y_max)),
-        15,
-    )?;
-    Ok(())
 }
 
 /// Swarm totals over time: cumulative measurement messages sent and battery
