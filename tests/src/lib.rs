@@ -422,6 +422,27 @@ pub fn assert_prefix_of(a: &Path, b: &Path, files: &[String], what: &str) {
     }
 }
 
+/// The trace files of a run of `n` agents: each agent's and truth's.
+pub fn trace_names(n: usize) -> Vec<String> {
+    (0..n)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+        .collect()
+}
+
+/// Runs `a` and `b` of `n` agents have the same traces byte for byte, none
+/// empty; `what` names the comparison.
+pub fn assert_same_traces(a: &Path, b: &Path, n: usize, what: &str) {
+    for name in trace_names(n) {
+        let x = fs::read(a.join(&name)).unwrap_or_else(|e| panic!("{what}: {name}: {e}"));
+        assert!(!x.is_empty(), "{what}: {name}: empty");
+        assert!(
+            x == fs::read(b.join(&name)).unwrap_or_default(),
+            "{what}: {name} differs"
+        );
+    }
+}
+
 /// The longest of `files` in run `dir`, in lines.
 pub fn most_lines(dir: &Path, files: &[String]) -> usize {
     files

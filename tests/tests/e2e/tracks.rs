@@ -13,22 +13,8 @@ const N: usize = 5;
 /// Tracks mode, 60 steps: the swarm is still inside r-comm, so tracks flow.
 const TRACKS: [&str; 4] = ["--set", "fusion.mode=\"tracks\"", "--set", "steps=60"];
 
-fn traces() -> Vec<String> {
-    (0..N)
-        .map(|i| format!("agent-{i}.jsonl"))
-        .chain(["truth.jsonl".to_string()])
-        .collect()
-}
-
 fn assert_same(a: &Path, b: &Path, what: &str) {
-    for name in traces() {
-        let x = fs::read(a.join(&name)).unwrap();
-        assert!(!x.is_empty(), "{name}: empty");
-        assert!(
-            x == fs::read(b.join(&name)).unwrap(),
-            "{what}: {name} differs"
-        );
-    }
+    e2e::assert_same_traces(a, b, N, what)
 }
 
 /// Tracks went out and were fused, and the resolved launch file says the

@@ -155,23 +155,13 @@ fn set_args(sets: &[String]) -> Vec<&str> {
     sets.iter().flat_map(|s| ["--set", s.as_str()]).collect()
 }
 
-/// The trace files of a 3-UAV run, which must match byte for byte.
+/// The trace files of a 3-UAV run.
 fn traces() -> Vec<String> {
-    (0..3)
-        .map(|i| format!("agent-{i}.jsonl"))
-        .chain(["truth.jsonl".to_string()])
-        .collect()
+    e2e::trace_names(3)
 }
 
 fn assert_same_traces(a: &Path, b: &Path, what: &str) {
-    for name in traces() {
-        let x = fs::read(a.join(&name)).unwrap();
-        assert!(!x.is_empty(), "{name}: empty");
-        assert!(
-            x == fs::read(b.join(&name)).unwrap(),
-            "{what}: {name} differs"
-        );
-    }
+    e2e::assert_same_traces(a, b, 3, what)
 }
 
 // Over zenoh's tls/ link this failed in most runs (a link dropped, its
