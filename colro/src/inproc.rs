@@ -103,3 +103,11 @@ pub fn run(
         sim.advance();
     }
 }
+
+/// A run to the end, untimed, its records collected: what a test or a
+/// study that reads the records back wants of [`run`].
+pub fn collect(settings: &Settings, seed: u64, wire: WireSizes) -> Collect {
+    let mut sink = Collect::default();
+    run(settings, seed, wire, &mut sink, &mut NoTimer);
+    sink
+}

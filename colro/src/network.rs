@@ -223,7 +223,7 @@ fn delay_ms(m: &LinkModel, u: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::inproc::{self, Collect, NoTimer};
+    use crate::inproc::Collect;
 
     fn net(cfg: &NetworkCfg, n: usize) -> Network {
         Network::from_cfg("t.toml", cfg, n, 1.0).expect("valid")
@@ -401,18 +401,14 @@ mod tests {
         let mut all = vec!["steps=25".to_string()];
         all.extend(sets.iter().map(|s| s.to_string()));
         let s = crate::config::parse("t.toml", LAUNCH, &all).expect("valid");
-        let mut sink = Collect::default();
-        inproc::run(
+        crate::inproc::collect(
             &s,
             s.launch.seed,
             crate::step::WireSizes {
                 share: 100,
                 track: 0,
             },
-            &mut sink,
-            &mut NoTimer,
-        );
-        sink
+        )
     }
 
     fn lines(c: &Collect) -> Vec<String> {

@@ -672,16 +672,13 @@ mod tests {
         let sets = ["steps=25", "planner.p=0.5", "planner.link-cost=0.25"].map(String::from);
         let settings =
             crate::config::parse("by-step.toml", crate::step::agent::tests::LAUNCH, &sets).unwrap();
-        let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(
+        let sink = crate::inproc::collect(
             &settings,
             3,
             crate::step::WireSizes {
                 share: 64,
                 track: 0,
             },
-            &mut sink,
-            &mut crate::inproc::NoTimer,
         );
         (settings, sink)
     }

@@ -360,16 +360,13 @@ mod tests {
             &["steps=1".into()],
         )
         .unwrap();
-        let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(
+        let sink = crate::inproc::collect(
             &settings,
             1,
             crate::step::WireSizes {
                 share: 64,
                 track: 0,
             },
-            &mut sink,
-            &mut crate::inproc::NoTimer,
         );
         let mut r = sink.agents[0][0].clone();
         r.k = k;

@@ -328,14 +328,7 @@ mod tests {
             "fusion.send-threshold=0",
             "steps=40",
         ]);
-        let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(
-            &s,
-            1,
-            crate::step::WireSizes::default(),
-            &mut sink,
-            &mut crate::inproc::NoTimer,
-        );
+        let sink = crate::inproc::collect(&s, 1, crate::step::WireSizes::default());
         let (f, q) = (
             s.motion.transition(s.launch.dt),
             s.motion.process_noise(s.launch.dt),
@@ -507,14 +500,7 @@ mod tests {
         let text = include_str!("../../../launch/multi-5uav-3tgt.toml");
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         let s = crate::config::parse("multi-5uav-3tgt.toml", text, &sets).unwrap();
-        let mut sink = crate::inproc::Collect::default();
-        crate::inproc::run(
-            &s,
-            6,
-            crate::step::WireSizes::default(),
-            &mut sink,
-            &mut crate::inproc::NoTimer,
-        );
+        let sink = crate::inproc::collect(&s, 6, crate::step::WireSizes::default());
         (100..150)
             .map(|k| {
                 let r = &sink.agents[0][k];
