@@ -114,6 +114,9 @@ impl Mailbox {
             return;
         }
         match sense {
+            // A fix or a state that is not finite would reach the filter
+            // or the field: nothing of the message is used.
+            Ok(x) if !sense_is_finite(&x) => self.rejected.push(Reason::NonFinite),
             Ok(x) if x.0.k >= self.window_lo => self.senses.push(x),
             Ok(_) => {}
             Err(_) => self.rejected.push(Reason::Malformed),
@@ -249,6 +252,19 @@ impl Mailbox {
     }
 }
 
+/// Whether every number of a measurement message is finite: its fixes,
+/// and the position and velocity it gives for this UAV.
+fn sense_is_finite((sense, position, velocity): &SenseMail) -> bool {
+    position
+        .iter()
+        .chain(velocity.iter())
+        .all(|v| v.is_finite())
+        && sense
+            .fixes
+            .iter()
+            .all(|f| f.z.iter().all(|v| v.is_finite()))
+}
+
 /// Whether every number of a beacon that a peer computes with is finite
 /// (and its picture's traces not negative).
 fn beacon_is_finite(b: &Beacon) -> bool {
@@ -321,6 +337,26 @@ mod tests {
             heard: 0b110,
         };
         (s, Vec2::new(7.0, 8.0), Vec2::new(-1.0, 0.0))
+    }
+
+    #[test]
+    fn a_measurement_message_with_a_number_that_is_not_finite_is_rejected() {
+        // From target-sim's key, well formed, but a NaN fix, an infinite
+        // position, a NaN velocity: none is kept, each counted.
+        let mut m = mailbox();
+        let mut fix = sense(0);
+        fix.0.fixes[0].z[1] = f64::NAN;
+        let mut pos = sense(0);
+        pos.1[0] = f64::INFINITY;
+        let mut vel = sense(0);
+        vel.2[1] = f64::NAN;
+        for x in [fix, pos, vel] {
+            m.admit_sense(true, Ok(x));
+        }
+        assert!(m.senses.is_empty());
+        assert_eq!(m.rejected, vec![Reason::NonFinite; 3]);
+        m.admit_sense(true, Ok(sense(0)));
+        assert_eq!(m.senses.len(), 1, "a good one is kept");
     }
 
     /// A wire share whose count exceeds the slots, decoded as the agent

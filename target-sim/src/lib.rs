@@ -140,6 +140,8 @@ fn run(args: Args) -> Result<ExitCode> {
     let mut rejoining: u64 = 0;
     // Wait (blocking) until every agent in `need` reported what `phase`
     // asks for.
+    // Dones ignored for a state no UAV can reach (logged at the end).
+    let implausible = std::cell::Cell::new(0u64);
     let collect = |bus: &mut dyn SimBus,
                    need: u64,
                    phase: Phase,
@@ -191,9 +193,29 @@ fn run(args: Args) -> Result<ExitCode> {
                         }
                     }
                     (Phase::Step(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
+                        let (p, v) = (Vec2::from(d.position), Vec2::from(d.velocity));
+                        // A state no UAV can reach (a NaN, a jump): a forged
+                        // done, never flown or sensed from; the agent's own
+                        // comes all the same.
+                        if !colro_core::step::plausible_done(
+                            &settings,
+                            (positions[i], velocities[i]),
+                            p,
+                            v,
+                        ) {
+                            if implausible.get() == 0 {
+                                tracing::warn!(
+                                    agent = i,
+                                    k,
+                                    "done with a state no UAV can reach: ignored (counted at the end)"
+                                );
+                            }
+                            implausible.set(implausible.get() + 1);
+                            continue;
+                        }
                         got |= bit;
-                        positions[i] = Vec2::from(d.position);
-                        velocities[i] = Vec2::from(d.velocity);
+                        positions[i] = p;
+                        velocities[i] = v;
                     }
                     (Phase::Step(_), done_kind::DONE) if alive & bit == 0 => {
                         // A lost agent speaks again (a frozen one resumed).
@@ -337,6 +359,12 @@ fn run(args: Args) -> Result<ExitCode> {
         sim.advance();
     }
     drop(bus);
+    if implausible.get() > 0 {
+        tracing::warn!(
+            ignored = implausible.get(),
+            "dones with a state no UAV can reach, ignored over the run"
+        );
+    }
     Ok(if ever_lost == 0 {
         ExitCode::SUCCESS
     } else {

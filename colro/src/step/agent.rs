@@ -684,10 +684,30 @@ impl Agent {
         accepted.sort_by_key(|s| s.sender);
         self.received = accepted.len() as u64;
         self.missed = self.expected() & !seen;
+        // Our own fixes come from target-sim, checked on arrival; a fix
+        // that still cannot be fused (not finite, an unknown target) is
+        // counted and left out, never fused.
+        let mut fixes = self.own_fixes();
+        let m = self.settings.m();
+        fixes.retain(|f| {
+            let reason = if f.target as usize >= m {
+                Some(Reason::UnknownTarget)
+            } else {
+                match filter::validate_measurement(&f.z, &f.r) {
+                    Ok(()) => None,
+                    Err(filter::FilterError::NonFinite) => Some(Reason::NonFinite),
+                    Err(_) => Some(Reason::BadCovariance),
+                }
+            };
+            if let Some(r) = reason {
+                self.rejected.add(r);
+            }
+            reason.is_none()
+        });
         let own = Share {
             sender: self.id as u32,
             k: self.k,
-            fixes: self.own_fixes(),
+            fixes,
             tracks: Vec::new(),
         };
         let fcfg = self.settings.launch.filter.clone();
@@ -1258,6 +1278,38 @@ pub(crate) mod tests {
             g = filter::predict(&g, &a.f, &a.q);
         }
         assert_eq!(a.priors[0].unwrap(), g);
+    }
+
+    #[test]
+    fn an_own_fix_that_is_not_finite_is_counted_and_never_fused() {
+        // A forged measurement message with a NaN fix (#30 F9: it made the
+        // agent panic): at the first step there is then no estimate at all;
+        // at a later one the prior stands.
+        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let none: Vec<Option<Beacon>> = vec![None; 3];
+        let nan = |k| Sense {
+            k,
+            fixes: vec![super::super::Fix {
+                target: 0,
+                z: Vec2::new(f64::NAN, 1.0),
+            }],
+            heard: EVERY_PEER,
+        };
+        let mut a = Agent::new(&s, 0, 1);
+        a.links(0, nan(0), &none);
+        a.fuse(&[]);
+        assert_eq!(a.beliefs[0], None);
+        let rec = a.conclude(WireSizes::default()).0;
+        assert_eq!((rec.rejected.total, rec.rejected.non_finite), (1, 1));
+        assert!(rec.fused.is_empty());
+        // A valid step, then a forged one: the estimate is the prior.
+        let sim = TargetSim::new(&s, 1);
+        a.links(1, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &none);
+        a.fuse(&[]);
+        a.links(2, nan(2), &none);
+        a.fuse(&[]);
+        assert_eq!(a.beliefs[0], a.priors[0]);
+        assert!(a.beliefs[0].is_some());
     }
 
     /// A peer's beacon for step 0, written by hand.

@@ -22,7 +22,7 @@ mod tracks;
 mod view;
 
 pub use agent::{Agent, ContentRules, LinkState, check_content};
-pub use sim::TargetSim;
+pub use sim::{TargetSim, plausible_done};
 
 use crate::config::{Mode, Settings};
 use crate::linalg::{Cov, Mat2, State, Vec2};

@@ -116,3 +116,78 @@ impl TargetSim {
         self.k += 1;
     }
 }
+
+/// Whether a done's state at k+1 is one a UAV can reach from its state at
+/// k, `from` (position, velocity): finite, its speed at most the larger of
+/// `uav.v-max` and its speed at k (a UAV started faster brakes down to
+/// v-max: docs/model.md, "Collision freedom"), and its position at most that
+/// speed times dt away (each with a relative margin of 1e-9 for round-off).
+/// target-sim checks every done by it on arrival: a forged one (a NaN, a
+/// jump) never moves a UAV or its sensing.
+pub fn plausible_done(
+    settings: &Settings,
+    from: (Vec2, Vec2),
+    position: Vec2,
+    velocity: Vec2,
+) -> bool {
+    let l = &settings.launch;
+    let top = l.uav.v_max.max(from.1.norm()) * (1.0 + 1e-9);
+    let finite = position
+        .iter()
+        .chain(velocity.iter())
+        .all(|v| v.is_finite());
+    finite && velocity.norm() <= top && (position - from.0).norm() <= top * l.dt + 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_done_is_plausible_within_one_step_of_top_speed() {
+        // v-max 35 m/s, dt 1 s (the defaults): from the origin, a UAV can
+        // be 35 m away at 35 m/s; not 35.001 m, not at 36 m/s, not NaN.
+        let s = crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
+        let o = (Vec2::zeros(), Vec2::zeros());
+        let ok = |p: Vec2, v: Vec2| plausible_done(&s, o, p, v);
+        assert!(ok(Vec2::new(21.0, 28.0), Vec2::new(21.0, 28.0)));
+        assert!(!ok(Vec2::new(35.001, 0.0), Vec2::new(35.0, 0.0)));
+        assert!(!ok(Vec2::new(1.0, 0.0), Vec2::new(36.0, 0.0)));
+        assert!(!ok(Vec2::new(f64::NAN, 0.0), Vec2::zeros()));
+        assert!(!ok(Vec2::zeros(), Vec2::new(0.0, f64::INFINITY)));
+        // Started at 50 m/s, over v-max: it may still be at 44 m/s (a_max
+        // 6 m/s² took 6 off) and 44 m on; not faster than it was.
+        let fast = (Vec2::zeros(), Vec2::new(50.0, 0.0));
+        assert!(plausible_done(
+            &s,
+            fast,
+            Vec2::new(44.0, 0.0),
+            Vec2::new(44.0, 0.0)
+        ));
+        assert!(!plausible_done(
+            &s,
+            fast,
+            Vec2::new(44.0, 0.0),
+            Vec2::new(51.0, 0.0)
+        ));
+        // dt 0.5 s: 17.5 m.
+        let half = crate::config::parse(
+            "t.toml",
+            crate::step::agent::tests::LAUNCH,
+            &["dt=0.5".into()],
+        )
+        .unwrap();
+        assert!(plausible_done(
+            &half,
+            o,
+            Vec2::new(17.5, 0.0),
+            Vec2::new(35.0, 0.0)
+        ));
+        assert!(!plausible_done(
+            &half,
+            o,
+            Vec2::new(17.6, 0.0),
+            Vec2::new(35.0, 0.0)
+        ));
+    }
+}
