@@ -102,7 +102,7 @@ impl RunData {
     pub fn load(dir: &Path, which: Option<&[usize]>) -> Result<RunData> {
         let launch = dir.join("launch.toml");
         if !dir.is_dir() {
-            bail!("{}: no such run directory", dir.display());
+            return Err(crate::Usage(format!("{}: no such run directory", dir.display())).into());
         }
         let text = std::fs::read_to_string(&launch).with_context(|| {
             format!(

@@ -45,6 +45,11 @@ pub const EXIT_BAD_INPUT: u8 = 2;
 pub const EXIT_DEGRADED: u8 = 3;
 pub const EXIT_INTERRUPTED: u8 = 130;
 
+/// The most runs a study's `--runs` or `--seeds` asks for: a million, far
+/// beyond a study's days of CPU, and the job lists stay allocatable (#30
+/// F14: 2⁶⁴ − 1 runs panicked on the allocation; now exit 2).
+pub const MAX_STUDY_RUNS: u64 = 1_000_000;
+
 /// A bad argument found after parsing (a directory of the wrong kind, an
 /// agent the run does not have): exit 2, like clap's own usage errors.
 #[derive(Debug, thiserror::Error)]

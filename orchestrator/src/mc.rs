@@ -40,8 +40,8 @@ pub const STUDY: &str = "monte-carlo";
 pub struct McArgs {
     /// Launch file (TOML).
     pub launch: PathBuf,
-    /// Runs per solver: seeds launch seed + 0, …, + N−1.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Runs per solver: seeds launch seed + 0, …, + N−1 (1 … 1,000,000).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::MAX_STUDY_RUNS))]
     pub runs: u64,
     /// Output directory (default: runs/SCENARIO-mc).
     #[arg(long)]

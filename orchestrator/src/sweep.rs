@@ -45,8 +45,8 @@ pub struct SweepArgs {
     /// loss.png (docs/views.md, "Loss sweep").
     #[arg(long, value_delimiter = ',', value_parser = loss::parse_loss, conflicts_with = "p")]
     pub loss: Vec<f64>,
-    /// Seeds per p: launch seed + 0, …, + N−1.
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Seeds per p: launch seed + 0, …, + N−1 (1 … 1,000,000).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=crate::MAX_STUDY_RUNS))]
     pub seeds: u64,
     /// Output directory (default: runs/SCENARIO-sweep).
     #[arg(long)]

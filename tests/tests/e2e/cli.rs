@@ -415,3 +415,46 @@ fn has_negative_zero(v: &Value) -> bool {
         _ => false,
     }
 }
+
+/// Counts a study could never run, and a run directory that is not there,
+/// are bad arguments (exit 2) that write nothing (#30 F14: 2⁶⁴ − 1 runs
+/// panicked on the allocation, exit 101; a missing run directory exited 1).
+#[test]
+fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
+    let dir = fresh_dir("badcounts");
+    let out = dir.join("study");
+    let o = out.to_str().unwrap();
+    let cases: [(Vec<&str>, &str); 3] = [
+        (
+            vec![
+                "monte-carlo",
+                "launch/single-3uav.toml",
+                "--runs",
+                "18446744073709551615",
+                "--out",
+                o,
+            ],
+            "--runs",
+        ),
+        (
+            vec![
+                "sweep",
+                "launch/single-3uav.toml",
+                "--p",
+                "0.2",
+                "--seeds",
+                "1000001",
+                "--out",
+                o,
+            ],
+            "--seeds",
+        ),
+        (vec!["inspect", o], "no such run directory"),
+    ];
+    for (args, says) in cases {
+        let r = colro(&args);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
+        assert!(stderr(&r).contains(says), "{args:?}: {}", stderr(&r));
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+}
