@@ -12,8 +12,21 @@ use serde::de::DeserializeOwned;
 use serde::{Serialize, Serializer};
 
 /// Read a JSON Lines file; an unparsable or truncated line is an error that
-/// names the file and the line.
+/// names the file and the line. Only a regular file is read (a FIFO or a
+/// device in its place would block or never end: #30 F11).
 pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    Ok(read_jsonl_lines(path)?
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect())
+}
+
+/// [`read_jsonl`], each record with its line number (from 1).
+pub fn read_jsonl_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<(usize, T)>> {
+    let meta = fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    if !meta.is_file() {
+        bail!("{}: not a regular file", path.display());
+    }
     let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -22,7 +35,7 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         }
         let rec = serde_json::from_str(line)
             .with_context(|| format!("{}:{}: not a valid trace record", path.display(), i + 1))?;
-        out.push(rec);
+        out.push((i + 1, rec));
     }
     if !text.is_empty() && !text.ends_with('\n') {
         bail!(
@@ -32,6 +45,50 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         );
     }
     Ok(out)
+}
+
+/// An agent's trace, `agent-<i>.jsonl`, read back ([`read_jsonl`]): its
+/// steps must rise strictly (a restarted agent's may skip) and stay below
+/// the run's `steps`; a duplicated, out-of-order or out-of-range step is an
+/// error naming the file and the line (#30 F12: such a trace changed the
+/// numbers without a word).
+pub fn read_trace(path: &Path, steps: u64) -> Result<Vec<colro_core::trace::AgentRecord>> {
+    let recs: Vec<(usize, colro_core::trace::AgentRecord)> = read_jsonl_lines(path)?;
+    check_steps(path, recs.iter().map(|(l, r)| (*l, r.k)), steps, false)?;
+    Ok(recs.into_iter().map(|(_, r)| r).collect())
+}
+
+/// `truth.jsonl` read back: one record per step from 0, in order, below
+/// the run's `steps` ([`read_trace`]'s errors).
+pub fn read_truth(path: &Path, steps: u64) -> Result<Vec<colro_core::trace::TruthRecord>> {
+    let recs: Vec<(usize, colro_core::trace::TruthRecord)> = read_jsonl_lines(path)?;
+    check_steps(path, recs.iter().map(|(l, r)| (*l, r.k)), steps, true)?;
+    Ok(recs.into_iter().map(|(_, r)| r).collect())
+}
+
+/// Steps (with their lines) rising strictly, each below `steps`; with
+/// `every`, each the one after the last, from 0.
+fn check_steps(
+    path: &Path,
+    ks: impl Iterator<Item = (usize, u64)>,
+    steps: u64,
+    every: bool,
+) -> Result<()> {
+    let mut last: Option<u64> = None;
+    for (line, k) in ks {
+        let at = format!("{}:{line}", path.display());
+        if k >= steps {
+            bail!("{at}: step {k} is beyond the run's {steps} steps (0..{steps})");
+        }
+        let want = last.map_or(0, |l| l + 1);
+        match last {
+            Some(l) if k <= l => bail!("{at}: step {k} after step {l}: duplicated or out of order"),
+            _ if every && k != want => bail!("{at}: step {k} where step {want} belongs"),
+            _ => {}
+        }
+        last = Some(k);
+    }
+    Ok(())
 }
 
 /// An agent's timing file, `agent-<i>.timing.jsonl`, read back; a line
@@ -328,6 +385,57 @@ fn remove_empty(d: &Path, dry: bool) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A truth record of step k, as target-sim writes it (one target).
+    fn truth_line(k: u64) -> String {
+        format!("{{\"k\":{k},\"targets\":[{{\"id\":0,\"state\":[0,0,0,0,0,0]}}]}}\n")
+    }
+
+    #[test]
+    fn steps_duplicated_out_of_order_or_beyond_the_run_are_refused_by_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("truth.jsonl");
+        let write = |ks: &[u64]| {
+            fs::write(&p, ks.iter().map(|&k| truth_line(k)).collect::<String>()).unwrap()
+        };
+        write(&[0, 1, 2]);
+        assert_eq!(read_truth(&p, 3).unwrap().len(), 3);
+        // (steps, the run's steps, what the error says)
+        let cases: [(&[u64], u64, &str); 4] = [
+            (
+                &[0, 1, 1, 2],
+                150,
+                ":3: step 1 after step 1: duplicated or out of order",
+            ),
+            (&[0, 2], 150, ":2: step 2 where step 1 belongs"),
+            (
+                &[0, 1, 18446744073709551615],
+                150,
+                ":3: step 18446744073709551615 is beyond",
+            ),
+            (&[0, 1, 2], 2, ":3: step 2 is beyond the run's 2 steps"),
+        ];
+        for (ks, steps, says) in cases {
+            write(ks);
+            let e = format!("{:#}", read_truth(&p, steps).unwrap_err());
+            assert!(e.contains(says) && e.contains("truth.jsonl"), "{ks:?}: {e}");
+        }
+        // An agent's trace may skip steps (a restart), never repeat one.
+        assert!(check_steps(&p, [(1, 0), (2, 5)].into_iter(), 10, false).is_ok());
+        assert!(check_steps(&p, [(1, 5), (2, 5)].into_iter(), 10, false).is_err());
+    }
+
+    #[test]
+    fn a_fifo_in_place_of_a_trace_is_refused_not_read() {
+        // Reading a FIFO would block for ever (#30 F11).
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("agent-0.jsonl");
+        let c = std::ffi::CString::new(p.to_str().unwrap()).unwrap();
+        // SAFETY: a valid NUL-terminated path; mkfifo only creates the node.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let e = format!("{:#}", read_jsonl::<serde_json::Value>(&p).unwrap_err());
+        assert!(e.contains("not a regular file"), "{e}");
+    }
 
     /// Only node directories (numeric names below `nodes/`) that are empty
     /// and unchanged for the given age are swept: not a fresh one (a node

@@ -17,7 +17,7 @@ use colro_core::trace::{
 };
 use serde::Serialize;
 
-use crate::files::{self, read_jsonl};
+use crate::files;
 use crate::report::{grant_pct, metres_cell, metres_text, pct_cell};
 use crate::stats;
 
@@ -112,7 +112,9 @@ impl RunData {
             )
         })?;
         let settings = colro_core::config::parse(&launch.display().to_string(), &text, &[])?;
-        let truth: Vec<TruthRecord> = read_jsonl(&existing(&dir.join("truth.jsonl"))?)?;
+        let steps = settings.launch.steps;
+        let truth: Vec<TruthRecord> =
+            files::read_truth(&existing(&dir.join("truth.jsonl"))?, steps)?;
         let n = settings.n();
         let mut agents = vec![Vec::new(); n];
         let all: Vec<usize> = (0..n).collect();
@@ -124,7 +126,8 @@ impl RunData {
                 ))
                 .into());
             }
-            agents[i] = read_jsonl(&existing(&dir.join(format!("agent-{i}.jsonl")))?)?;
+            agents[i] =
+                files::read_trace(&existing(&dir.join(format!("agent-{i}.jsonl")))?, steps)?;
         }
         Ok(RunData {
             dir: dir.to_path_buf(),

@@ -9,7 +9,7 @@ use colro_core::metrics::{AgentStats, Summary, Totals, summarize};
 use colro_core::trace::{AgentRecord, TruthRecord};
 use serde::Serialize;
 
-use crate::files::{read_jsonl, read_timing_us};
+use crate::files::{read_timing_us, read_trace, read_truth};
 
 /// Read a run directory's traces and summarize them.
 pub fn summarize_dir(
@@ -19,14 +19,15 @@ pub fn summarize_dir(
     wall_s: f64,
     failed: &[u32],
 ) -> Result<Summary> {
-    let truth: Vec<TruthRecord> = read_jsonl(&dir.join("truth.jsonl"))?;
+    let steps = settings.launch.steps;
+    let truth: Vec<TruthRecord> = read_truth(&dir.join("truth.jsonl"), steps)?;
     let mut agents: Vec<Vec<AgentRecord>> = Vec::new();
     let mut timing = Vec::new();
     for i in 0..settings.n() {
         let p = dir.join(format!("agent-{i}.jsonl"));
         // A lost agent may have left no trace at all: count it, don't fail.
         agents.push(if p.exists() {
-            read_jsonl(&p)?
+            read_trace(&p, steps)?
         } else {
             Vec::new()
         });
