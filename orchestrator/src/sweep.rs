@@ -61,6 +61,9 @@ pub struct SweepArgs {
     /// stdout and nothing else; the table and notes go to stderr.
     #[arg(long)]
     pub json: bool,
+    /// Don't print the table.
+    #[arg(long, short)]
+    pub quiet: bool,
     /// Run only the K-th of N shares (K in 1..=N): job i (0-based, in
     /// sweep.csv's row order: each p's seeds in ascending p, then
     /// centralized's and no-comm's; with --loss, each rate's seeds in
@@ -508,7 +511,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         p: ps,
     };
     let Some(sh) = args.shard else {
-        return write_study(&out, &study, &rows, args.json);
+        return write_study(&out, &study, &rows, args.json, args.quiet);
     };
     let csv_path = out.join("sweep.csv");
     write_csv(&csv_path, &rows)?;
@@ -553,7 +556,7 @@ pub struct SweepStudy {
 /// The sweep's files from its rows (in the sweep's job order): sweep.csv,
 /// sweep.json and pareto.png; then the report. Both a whole sweep and
 /// `colro merge` write through here.
-fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool) -> Result<()> {
+fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: bool) -> Result<()> {
     let csv_path = out.join("sweep.csv");
     write_csv(&csv_path, rows)?;
 
@@ -595,7 +598,7 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool) -> Result<
         json_path.display(),
         png.display()
     );
-    crate::json::report_study(json, false, &report(&verdict), &wrote, &verdict, out)?;
+    crate::json::report_study(json, quiet, &report(&verdict), &wrote, &verdict, out)?;
     let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
     if lost > 0 {
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see sweep.csv)");
@@ -628,7 +631,7 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     )?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    write_study(&args.out, st, &rows, args.json)
+    write_study(&args.out, st, &rows, args.json, args.quiet)
 }
 
 fn fmt_p(p: &Point) -> String {

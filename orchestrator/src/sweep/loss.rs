@@ -241,7 +241,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         loss: rates,
     };
     let Some(sh) = args.shard else {
-        return write_study(&out, &st, &rows, args.json);
+        return write_study(&out, &st, &rows, args.json, args.quiet);
     };
     let csv_path = out.join("loss.csv");
     write_csv(&csv_path, &rows)?;
@@ -268,7 +268,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
 
 /// The whole study's files from all its rows, in job order: loss.csv,
 /// loss.json, loss.png, the report (or `--json`'s object).
-fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool) -> Result<()> {
+fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool, quiet: bool) -> Result<()> {
     let csv_path = out.join("loss.csv");
     write_csv(&csv_path, rows)?;
     let (points, reference) = aggregate(rows);
@@ -294,7 +294,7 @@ fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool) -> Resul
         json_path.display(),
         png.display()
     );
-    crate::json::report_study(json, false, &report(&study), &wrote, &study, out)?;
+    crate::json::report_study(json, quiet, &report(&study), &wrote, &study, out)?;
     let lost: usize = rows.iter().map(|r| r.lost_agents).sum();
     if lost > 0 {
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see loss.csv)");
@@ -324,7 +324,7 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     )?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    write_study(&args.out, st, &rows, args.json)
+    write_study(&args.out, st, &rows, args.json, args.quiet)
 }
 
 fn report(v: &LossStudy) -> String {

@@ -177,7 +177,14 @@ fn sweep_shards_merge_to_whole(
     assert_eq!(got, rows);
     let merged = dir.join("merged");
     let refs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
-    assert_ok(&merge(&refs, &merged));
+    let o = merge(&refs, &merged);
+    assert_ok(&o);
+    // `-q`: no table (#30 F6: sweep merges printed it all the same).
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert_eq!(names(&merged), names(&whole));
     for f in names(&whole) {
         let (a, b) = (
