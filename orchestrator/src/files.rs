@@ -136,10 +136,23 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
 /// file lacks takes the field's `#[serde(default)]`, one it has extra is
 /// ignored). An error names the file, the line, the column and the cell.
 pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let meta = fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    if !meta.is_file() {
+        bail!("{}: not a regular file", path.display());
+    }
+    let bytes = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    // Every row is written whole with its newline: a file that ends inside
+    // a row was cut (#30 F3: a row whose last number lost a digit parsed).
+    if !bytes.is_empty() && !bytes.ends_with(b"\n") {
+        let line = bytes.iter().filter(|&&c| c == b'\n').count() + 1;
+        bail!(
+            "{}:{line}: the last row is cut short (no newline after it)",
+            path.display()
+        );
+    }
     let mut r = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("reading {}", path.display()))?;
+        .from_reader(bytes.as_slice());
     let header = r
         .headers()
         .with_context(|| format!("reading {}", path.display()))?
@@ -423,6 +436,24 @@ mod tests {
         // An agent's trace may skip steps (a restart), never repeat one.
         assert!(check_steps(&p, [(1, 0), (2, 5)].into_iter(), 10, false).is_ok());
         assert!(check_steps(&p, [(1, 5), (2, 5)].into_iter(), 10, false).is_err());
+    }
+
+    #[test]
+    fn a_study_table_cut_inside_a_row_is_refused_naming_the_line() {
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Row {
+            seed: u64,
+            sent: u64,
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("runs.csv");
+        fs::write(&p, "seed,sent\n1,144\n2,144\n").unwrap();
+        assert_eq!(read_csv::<Row>(&p).unwrap().len(), 2);
+        // `truncate -s -2`: the last row's 144 became 14, its newline gone.
+        fs::write(&p, "seed,sent\n1,144\n2,14").unwrap();
+        let e = format!("{:#}", read_csv::<Row>(&p).unwrap_err());
+        assert!(e.contains("runs.csv:3: the last row is cut short"), "{e}");
     }
 
     #[test]
