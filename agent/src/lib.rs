@@ -57,8 +57,34 @@ pub fn main_with(args: Args) -> ExitCode {
     }
 }
 
+/// Cut a file back to its last newline: the record a killed process was
+/// writing when it died (a write of a few KB can be cut at a page) is not
+/// a record, and a restarted agent appends after whole ones only.
+fn cut_partial_tail(f: &File) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let len = f.metadata()?.len();
+    // Records are a few KB: the last newline is in the last 1 MiB unless
+    // the tail is not a trace at all, which is then cut whole.
+    let from = len.saturating_sub(1 << 20);
+    let mut tail = Vec::new();
+    let mut r = f;
+    r.seek(SeekFrom::Start(from))?;
+    r.read_to_end(&mut tail)?;
+    let keep = match tail.iter().rposition(|&c| c == b'\n') {
+        Some(i) => from + i as u64 + 1,
+        None => from,
+    };
+    if keep < len {
+        f.set_len(keep)?;
+        tracing::warn!(cut = len - keep, "a partial last record cut from the trace");
+    }
+    Ok(())
+}
+
 /// One whole line per write: a process killed at any moment leaves a trace
-/// of complete JSON lines.
+/// of complete JSON lines, but for the one being written when it died (a
+/// write can be cut at a page boundary; a restarted agent cuts it off,
+/// [`cut_partial_tail`]).
 fn write_line(f: &mut File, line: &str) -> Result<()> {
     let mut buf = String::with_capacity(line.len() + 1);
     buf.push_str(line);
@@ -103,12 +129,18 @@ fn run(args: Args) -> Result<ExitCode> {
         let p = args.out.join(name);
         let mut o = OpenOptions::new();
         if args.rejoin {
-            o.append(true).create(true)
+            // Read too: its tail is checked for a cut record.
+            o.read(true).append(true).create(true)
         } else {
             o.write(true).create(true).truncate(true)
         };
-        o.open(&p)
-            .with_context(|| format!("opening {}", p.display()))
+        let f = o
+            .open(&p)
+            .with_context(|| format!("opening {}", p.display()))?;
+        if args.rejoin {
+            cut_partial_tail(&f).with_context(|| format!("mending {}", p.display()))?;
+        }
+        Ok(f)
     };
     let mut trace = open(format!("agent-{id}.jsonl"))?;
     let mut timing = open(format!("agent-{id}.timing.jsonl"))?;
@@ -439,6 +471,34 @@ fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restart_cuts_the_record_its_killed_process_left_half_written() {
+        let dir = std::env::temp_dir().join(format!("colro-agent-cut-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("agent-0.jsonl");
+        for (before, after) in [
+            (
+                "{\"k\":0}\n{\"k\":1}\n{\"k\":2,\"pos",
+                "{\"k\":0}\n{\"k\":1}\n",
+            ),
+            ("{\"k\":0}\n", "{\"k\":0}\n"),
+            ("", ""),
+            ("{\"k\":0,\"cut", ""),
+        ] {
+            std::fs::write(&p, before).unwrap();
+            let mut f = OpenOptions::new().read(true).append(true).open(&p).unwrap();
+            cut_partial_tail(&f).unwrap();
+            assert_eq!(std::fs::read_to_string(&p).unwrap(), after, "{before:?}");
+            // What is appended next follows the whole records.
+            write_line(&mut f, "{\"k\":9}").unwrap();
+            assert_eq!(
+                std::fs::read_to_string(&p).unwrap(),
+                format!("{after}{{\"k\":9}}\n")
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
     use colro_core::step::Share;
     use colro_core::step::cells::Cell;
     use msgs::BusError;
