@@ -26,6 +26,10 @@ pub enum RunDirError {
     )]
     Earlier { dir: String, names: String },
     #[error(
+        "{dir}: holds a study ({names}), not a run: a run never replaces a study's files, even with --force; choose another --out"
+    )]
+    Study { dir: String, names: String },
+    #[error(
         "--run-id {run_id}: a live run uses it ({alive} process(es)); choose another, or none for a fresh one"
     )]
     RunIdInUse { run_id: String, alive: usize },
@@ -116,11 +120,28 @@ pub fn check_not_held(out: &Path, allowed: u32) -> Result<(), RunDirError> {
     }
 }
 
+/// The tables a study directory holds (a Monte Carlo study's, a sweep's,
+/// a loss sweep's, a shard's manifest): a directory with one is a study's.
+pub const STUDY_FILES: [&str; 4] = ["runs.csv", "sweep.csv", "loss.csv", "shard.json"];
+
 /// Claim `out` for a run: create it, take its lock, and clear an earlier
-/// run's files if `force` (else refuse while there are any).
+/// run's files if `force` (else refuse while there are any). A study's
+/// directory is refused whatever `force` says: its tables are not a run's
+/// to remove.
 pub fn claim(out: &Path, force: bool) -> anyhow::Result<Claim> {
     use anyhow::Context;
     let dir = out.display().to_string();
+    let study: Vec<&str> = STUDY_FILES
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if !study.is_empty() {
+        return Err(RunDirError::Study {
+            dir,
+            names: study.join(", "),
+        }
+        .into());
+    }
     fs::create_dir_all(out).with_context(|| format!("creating {dir}"))?;
     let lock = out.join(LOCK);
     let mine = std::process::id();

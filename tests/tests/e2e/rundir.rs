@@ -278,3 +278,48 @@ fn a_run_directory_whose_name_is_not_utf8_reaches_the_processes_unchanged() {
         );
     }
 }
+
+/// A study's directory is never a run's: `colro run --out STUDY --force`
+/// refuses (exit 2) naming the study's table, and the study's files stay
+/// byte for byte.
+#[test]
+fn a_run_never_replaces_a_study_even_with_force() {
+    let dir = fresh_dir("notastudy");
+    let study = dir.join("mc");
+    let s = study.to_str().unwrap();
+    let o = colro(&[
+        "monte-carlo",
+        LAUNCH,
+        "--runs",
+        "1",
+        "--solvers",
+        "dp",
+        "--set",
+        "steps=5",
+        "--out",
+        s,
+        "--quiet",
+    ]);
+    e2e::assert_ok(&o);
+    let before: Vec<(String, Vec<u8>)> = ["runs.csv", "summary.json", "launch.toml"]
+        .iter()
+        .map(|f| (f.to_string(), fs::read(study.join(f)).unwrap()))
+        .collect();
+    for force in [false, true] {
+        let mut args = vec!["run", LAUNCH, "--in-process", "--out", s, "--quiet"];
+        if force {
+            args.push("--force");
+        }
+        let o = colro(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "force {force}: {err}");
+        assert!(err.contains("holds a study (runs.csv"), "{err}");
+        for (f, bytes) in &before {
+            assert!(fs::read(study.join(f)).unwrap() == *bytes, "{f} changed");
+        }
+        assert!(
+            !study.join("truth.jsonl").exists(),
+            "a run wrote into the study"
+        );
+    }
+}
