@@ -410,6 +410,7 @@ mod tests {
                 separation_violations: 0,
                 link_requests: 0,
                 links_granted: 0,
+                gospa_connected_m: None,
             },
         )
     }

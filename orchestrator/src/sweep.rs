@@ -125,9 +125,58 @@ pub struct Row {
     pub link_requests: u64,
     #[serde(default)]
     pub links_granted: u64,
+    /// Mean per-agent GOSPA over the radio-connected agent-target steps, m
+    /// (`Totals::gospa_connected_m`; empty in sweeps from before it).
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_connected_m: Option<f64>,
+}
+
+/// The error a sweep's front is drawn and judged by: the paper's mean
+/// normed position error with one target (Fig. 13); with several, the
+/// agents' connected GOSPA, which scores each UAV's picture of every target
+/// it can reach (docs/model.md, "The picture").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorAxis {
+    #[default]
+    MeanErrorM,
+    GospaConnectedM,
+}
+
+impl ErrorAxis {
+    pub fn for_targets(m: usize) -> ErrorAxis {
+        if m > 1 {
+            ErrorAxis::GospaConnectedM
+        } else {
+            ErrorAxis::MeanErrorM
+        }
+    }
+
+    pub fn column(self) -> &'static str {
+        match self {
+            ErrorAxis::MeanErrorM => "mean_error_m",
+            ErrorAxis::GospaConnectedM => "gospa_connected_m",
+        }
+    }
+
+    /// The figure's axis title.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ErrorAxis::MeanErrorM => "mean normed position error (m)",
+            ErrorAxis::GospaConnectedM => "mean per-agent GOSPA, connected steps (m)",
+        }
+    }
 }
 
 impl Row {
+    /// This run's error on `axis` (NaN where the row has none).
+    pub fn error(&self, axis: ErrorAxis) -> f64 {
+        match axis {
+            ErrorAxis::MeanErrorM => self.mean_error_m,
+            ErrorAxis::GospaConnectedM => self.gospa_connected_m.unwrap_or(f64::NAN),
+        }
+    }
+
     /// A metric of this run; NaN for the eq. 4 cost, which needs the run's
     /// size (n, steps) that sweep.csv does not hold.
     pub fn metric(&self, m: Metric) -> f64 {
@@ -157,6 +206,7 @@ impl Row {
             separation_violations: t.separation_violations,
             link_requests: t.link_requests,
             links_granted: t.links_granted,
+            gospa_connected_m: t.gospa_connected_m,
         }
     }
 }
@@ -206,6 +256,12 @@ pub struct Point {
     pub links_granted: u64,
     #[serde(default)]
     pub link_grant_pct: Option<f64>,
+    /// Mean and standard error of the runs' connected GOSPA (null where no
+    /// run has one).
+    #[serde(default = "nan", deserialize_with = "null_is_nan")]
+    pub gospa_connected_m: f64,
+    #[serde(default = "nan", deserialize_with = "null_is_nan")]
+    pub se_gospa_connected_m: f64,
     /// For a p point: the other p values that dominate it. For a reference:
     /// the p values it dominates (for information; the verdict is over the
     /// p points alone).
@@ -214,8 +270,22 @@ pub struct Point {
     pub dominates: Vec<f64>,
 }
 
-/// Group the rows: the p points in ascending p, then the references.
-pub fn aggregate(rows: &[Row]) -> Vec<Point> {
+fn nan() -> f64 {
+    f64::NAN
+}
+
+impl Point {
+    pub fn error(&self, axis: ErrorAxis) -> (f64, f64) {
+        match axis {
+            ErrorAxis::MeanErrorM => (self.mean_error_m, self.se_error_m),
+            ErrorAxis::GospaConnectedM => (self.gospa_connected_m, self.se_gospa_connected_m),
+        }
+    }
+}
+
+/// Group the rows: the p points in ascending p, then the references; the
+/// dominance marks are by `axis` and energy.
+pub fn aggregate(rows: &[Row], axis: ErrorAxis) -> Vec<Point> {
     let mut keys: Vec<(Option<f64>, Mode)> = Vec::new();
     for r in rows {
         let key = (r.p, r.mode);
@@ -235,6 +305,7 @@ pub fn aggregate(rows: &[Row]) -> Vec<Point> {
             let g: Vec<&Row> = rows.iter().filter(|r| r.p == p && r.mode == mode).collect();
             let (e, se) = mean_se(g.iter().map(|r| r.mean_error_m));
             let (en, sen) = mean_se(g.iter().map(|r| r.energy_used));
+            let (gc, sgc) = mean_se(g.iter().map(|r| r.error(ErrorAxis::GospaConnectedM)));
             let requests = g.iter().map(|r| r.link_requests).sum();
             let granted = g.iter().map(|r| r.links_granted).sum();
             Point {
@@ -254,37 +325,38 @@ pub fn aggregate(rows: &[Row]) -> Vec<Point> {
                 link_requests: requests,
                 links_granted: granted,
                 link_grant_pct: grant_pct(requests, granted),
+                gospa_connected_m: gc,
+                se_gospa_connected_m: sgc,
                 dominated_by: Vec::new(),
                 dominates: Vec::new(),
             }
         })
         .collect();
-    mark_dominance(&mut points);
+    mark_dominance(&mut points, axis);
     points
 }
 
 /// a dominates b: no worse in both error and energy, strictly better in one.
-fn dominates(a: &Point, b: &Point) -> bool {
-    a.mean_error_m <= b.mean_error_m
-        && a.energy_used <= b.energy_used
-        && (a.mean_error_m < b.mean_error_m || a.energy_used < b.energy_used)
+fn dominates(a: &Point, b: &Point, axis: ErrorAxis) -> bool {
+    let (ea, eb) = (a.error(axis).0, b.error(axis).0);
+    ea <= eb && a.energy_used <= b.energy_used && (ea < eb || a.energy_used < b.energy_used)
 }
 
-fn mark_dominance(points: &mut [Point]) {
+fn mark_dominance(points: &mut [Point], axis: ErrorAxis) {
     let snapshot = points.to_vec();
     for pt in points.iter_mut() {
         match pt.p {
             Some(_) => {
                 pt.dominated_by = snapshot
                     .iter()
-                    .filter(|o| o.p.is_some() && dominates(o, pt))
+                    .filter(|o| o.p.is_some() && dominates(o, pt, axis))
                     .filter_map(|o| o.p)
                     .collect();
             }
             None => {
                 pt.dominates = snapshot
                     .iter()
-                    .filter(|o| o.p.is_some() && dominates(pt, o))
+                    .filter(|o| o.p.is_some() && dominates(pt, o, axis))
                     .filter_map(|o| o.p)
                     .collect();
             }
@@ -310,6 +382,10 @@ pub struct SweepSummary {
     pub base_seed: u64,
     pub seeds: u64,
     pub p: Vec<f64>,
+    /// The error the front is judged by (`mean_error_m` in sweeps from
+    /// before it was recorded).
+    #[serde(default)]
+    pub error: ErrorAxis,
     pub criterion: String,
     /// Whether no p point is dominated by another p point.
     pub non_dominated: bool,
@@ -348,8 +424,9 @@ fn null_is_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
-/// Seed-by-seed differences between neighbouring p values (ascending).
-pub fn paired(rows: &[Row], ps: &[f64]) -> Vec<Step> {
+/// Seed-by-seed differences between neighbouring p values (ascending), in
+/// `axis` and energy.
+pub fn paired(rows: &[Row], ps: &[f64], axis: ErrorAxis) -> Vec<Step> {
     ps.windows(2)
         .map(|w| {
             let of = |p: f64| -> Vec<&Row> {
@@ -362,7 +439,7 @@ pub fn paired(rows: &[Row], ps: &[f64]) -> Vec<Step> {
                 .iter()
                 .filter_map(|x| b.iter().find(|y| y.seed == x.seed).map(|y| (*x, *y)))
                 .collect();
-            let (de, dse) = mean_se(pairs.iter().map(|(x, y)| y.mean_error_m - x.mean_error_m));
+            let (de, dse) = mean_se(pairs.iter().map(|(x, y)| y.error(axis) - x.error(axis)));
             let (dn, dnse) = mean_se(pairs.iter().map(|(x, y)| y.energy_used - x.energy_used));
             Step {
                 from_p: w[0],
@@ -372,7 +449,7 @@ pub fn paired(rows: &[Row], ps: &[f64]) -> Vec<Step> {
                 error_change_se: dse,
                 seeds_with_lower_error: pairs
                     .iter()
-                    .filter(|(x, y)| y.mean_error_m < x.mean_error_m)
+                    .filter(|(x, y)| y.error(axis) < x.error(axis))
                     .count(),
                 energy_change: dn,
                 energy_change_se: dnse,
@@ -381,10 +458,14 @@ pub fn paired(rows: &[Row], ps: &[f64]) -> Vec<Step> {
         .collect()
 }
 
-const CRITERION: &str = "over the per-p means across seeds: point a dominates b when \
-                         mean_error_m(a) <= mean_error_m(b) and energy_used(a) <= energy_used(b) \
-                         with one strictly lower; the front is non-dominated when no p point is \
-                         dominated by another p point";
+fn criterion(axis: ErrorAxis) -> String {
+    let e = axis.column();
+    format!(
+        "over the per-p means across seeds: point a dominates b when {e}(a) <= {e}(b) and \
+         energy_used(a) <= energy_used(b) with one strictly lower; the front is non-dominated \
+         when no p point is dominated by another p point"
+    )
+}
 
 /// Parse the launch file with `sets` plus this job's own overrides.
 fn load(
@@ -509,6 +590,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         base_seed,
         seeds: args.seeds,
         p: ps,
+        targets: base.m(),
     };
     let Some(sh) = args.shard else {
         return write_study(&out, &study, &rows, args.json, args.quiet);
@@ -551,6 +633,14 @@ pub struct SweepStudy {
     pub seeds: u64,
     /// The p values, ascending, each once.
     pub p: Vec<f64>,
+    /// How many targets the launch file has (decides the front's
+    /// [`ErrorAxis`]; 1 in shards from before it was recorded).
+    #[serde(default = "one")]
+    pub targets: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// The sweep's files from its rows (in the sweep's job order): sweep.csv,
@@ -560,7 +650,8 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: boo
     let csv_path = out.join("sweep.csv");
     write_csv(&csv_path, rows)?;
 
-    let points = aggregate(rows);
+    let axis = ErrorAxis::for_targets(st.targets);
+    let points = aggregate(rows, axis);
     let verdict = SweepSummary {
         launch: st.launch.clone(),
         scenario: st.scenario.clone(),
@@ -569,7 +660,8 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: boo
         base_seed: st.base_seed,
         seeds: st.seeds,
         p: st.p.clone(),
-        criterion: CRITERION.into(),
+        error: axis,
+        criterion: criterion(axis),
         non_dominated: points.iter().all(|p| p.dominated_by.is_empty()),
         dominated: points
             .iter()
@@ -578,7 +670,7 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: boo
             .collect(),
         points: points.iter().filter(|p| p.p.is_some()).cloned().collect(),
         references: points.iter().filter(|p| p.p.is_none()).cloned().collect(),
-        paired: paired(rows, &st.p),
+        paired: paired(rows, &st.p, axis),
     };
     let json_path = out.join("sweep.json");
     std::fs::write(&json_path, crate::json::to_string_pretty(&verdict)? + "\n")
@@ -591,6 +683,7 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: boo
         &front_label(Some(&verdict), out),
         &points,
         &[],
+        axis,
     )?;
     let wrote = format!(
         "wrote {}, {}, {}",
@@ -657,8 +750,16 @@ fn report(v: &SweepSummary) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>12} {:>14} {:>16} {:>10} {:>6} {:>9} {:>5} {:>7}  dominated by",
-        "point", "mean_err_m", "energy_used", "messages", "duty", "min_sep_m", "viol", "grant"
+        "{:>12} {:>14} {:>14} {:>16} {:>10} {:>6} {:>9} {:>5} {:>7}  dominated by",
+        "point",
+        "mean_err_m",
+        "gospa_c_m",
+        "energy_used",
+        "messages",
+        "duty",
+        "min_sep_m",
+        "viol",
+        "grant"
     );
     for p in v.points.iter().chain(&v.references) {
         let by = if p.p.is_none() {
@@ -674,10 +775,12 @@ fn report(v: &SweepSummary) -> String {
         };
         let _ = writeln!(
             s,
-            "{:>12} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3} {:>9} {:>5} {:>7}  {by}",
+            "{:>12} {:>7.3} ± {:<5.3} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3} {:>9} {:>5} {:>7}  {by}",
             fmt_p(p),
             p.mean_error_m,
             p.se_error_m,
+            p.gospa_connected_m,
+            p.se_gospa_connected_m,
             p.energy_used,
             p.se_energy_used,
             p.messages_sent,
@@ -692,9 +795,10 @@ fn report(v: &SweepSummary) -> String {
         for st in &v.paired {
             let _ = writeln!(
                 s,
-                "  p {} -> {}: error {:+.3} ± {:.3} m (lower on {} of {} seeds), energy {:+.2} ± {:.2}",
+                "  p {} -> {}: {} {:+.3} ± {:.3} m (lower on {} of {} seeds), energy {:+.2} ± {:.2}",
                 st.from_p,
                 st.to_p,
+                v.error.column(),
                 st.error_change_m,
                 st.error_change_se,
                 st.seeds_with_lower_error,
@@ -704,6 +808,7 @@ fn report(v: &SweepSummary) -> String {
             );
         }
     }
+    let _ = writeln!(s, "front judged by {} and energy_used", v.error.column());
     if v.non_dominated {
         let _ = writeln!(
             s,
@@ -729,6 +834,7 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
         .map(|r| r.seed)
         .collect::<std::collections::BTreeSet<_>>()
         .len();
+    let axis = json.as_ref().map_or(ErrorAxis::MeanErrorM, |j| j.error);
     let mut label = front_label(json.as_ref(), dir);
     let mut others = Vec::new();
     if let Some(b) = baseline {
@@ -739,7 +845,7 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
             label = format!("{label} ({})", dir.display());
             other = format!("{other} ({})", b.display());
         }
-        others.push((other, aggregate(&brows)));
+        others.push((other, aggregate(&brows, axis)));
     }
     let png = out.join("pareto.png");
     write_pareto(
@@ -747,8 +853,9 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
         &scenario,
         seeds as u64,
         &label,
-        &aggregate(&rows),
+        &aggregate(&rows, axis),
         &others,
+        axis,
     )?;
     Ok(png)
 }
@@ -779,14 +886,14 @@ fn front_label(json: Option<&SweepSummary>, dir: &Path) -> String {
 }
 
 /// Turn the aggregated points into the figure's.
-pub fn pareto_points(points: &[Point]) -> Vec<ParetoPoint> {
+pub fn pareto_points(points: &[Point], axis: ErrorAxis) -> Vec<ParetoPoint> {
     points
         .iter()
         .map(|p| ParetoPoint {
             label: fmt_p(p),
             p: p.p,
-            error_m: p.mean_error_m,
-            error_se: p.se_error_m,
+            error_m: p.error(axis).0,
+            error_se: p.error(axis).1,
             energy: p.energy_used,
             energy_se: p.se_energy_used,
             dominated: !p.dominated_by.is_empty(),
@@ -814,6 +921,7 @@ mod tests {
             separation_violations: 0,
             link_requests: 0,
             links_granted: 0,
+            gospa_connected_m: None,
         }
     }
 
@@ -836,6 +944,7 @@ mod tests {
         a.separation_violations = 4;
         a.link_requests = 139;
         a.links_granted = 120;
+        a.gospa_connected_m = Some(4.375);
         // A reference run with one UAV: no separation (an empty cell).
         let mut b = row(None, Mode::NoComm, 4, 7.0, 0.0);
         b.min_separation_m = None;
@@ -844,16 +953,18 @@ mod tests {
         write_csv(&path, &[a.clone(), b.clone()]).unwrap();
         assert_eq!(read_csv::<Row>(&path).unwrap(), vec![a, b]);
         // The bytes sweep.csv had when it was written with format!: the
-        // columns in their order (the last four added later), floats as
-        // Display writes them, no p and no separation as empty cells.
+        // columns in their order (the last five added later), floats as
+        // Display writes them, no p, no separation and no GOSPA as empty
+        // cells.
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
             "p,seed,mode,mean_error_m,rmse_position_m,mean_trace_position_m2,\
              energy_used,messages_sent,link_duty,lost_agents,\
-             min_separation_m,separation_violations,link_requests,links_granted\n\
+             min_separation_m,separation_violations,link_requests,links_granted,\
+             gospa_connected_m\n\
              0.2,3,colro,2.5,3.125,17.0625,41.25,208,0.2311111111111111,1,\
-             20.01995014965757,4,139,120\n\
-             ,4,no-comm,7,7,1,0,0,0,0,,0,0,0\n"
+             20.01995014965757,4,139,120,4.375\n\
+             ,4,no-comm,7,7,1,0,0,0,0,,0,0,0,\n"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -882,7 +993,7 @@ mod tests {
             // No finite error: the point's mean is NaN, null in the file.
             row(None, Mode::NoComm, 1, f64::NAN, 0.0),
         ];
-        let points = aggregate(&rows);
+        let points = aggregate(&rows, ErrorAxis::MeanErrorM);
         let v = SweepSummary {
             launch: "l.toml".into(),
             scenario: "s".into(),
@@ -891,12 +1002,13 @@ mod tests {
             base_seed: 1,
             seeds: 1,
             p: vec![0.1, 0.5],
-            criterion: CRITERION.into(),
+            error: ErrorAxis::MeanErrorM,
+            criterion: criterion(ErrorAxis::MeanErrorM),
             non_dominated: true,
             dominated: Vec::new(),
             points: points[..2].to_vec(),
             references: points[2..].to_vec(),
-            paired: paired(&rows, &[0.1, 0.5]),
+            paired: paired(&rows, &[0.1, 0.5], ErrorAxis::MeanErrorM),
         };
         let text = serde_json::to_string_pretty(&v).unwrap();
         assert!(text.contains("\"mean_error_m\": null"), "{text}");
@@ -954,10 +1066,38 @@ mod tests {
             (0, 0, 0)
         );
         // No requests recorded: no grant rate, shown as a dash.
-        let pts = aggregate(&rows);
+        let pts = aggregate(&rows, ErrorAxis::MeanErrorM);
         assert_eq!(pts[0].link_grant_pct, None);
         assert_eq!(pct_cell(pts[0].link_grant_pct), "—");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_several_target_front_is_judged_by_connected_gospa() {
+        // p = 0.1: mean error 2 m, GOSPA 10 m, energy 5; p = 0.5: 3 m, 8 m,
+        // energy 4. By mean error neither dominates (0.1 tracks better, 0.5
+        // spends less); by GOSPA 0.5 is better in both, so 0.1 is
+        // dominated. Two seeds at p = 0.5 (GOSPA 7 and 9: mean 8, standard
+        // error sd/√2 = √2/√2 = 1); a run without GOSPA counts in neither.
+        let mut a = row(Some(0.1), Mode::Colro, 1, 2.0, 5.0);
+        a.gospa_connected_m = Some(10.0);
+        let mut b = row(Some(0.5), Mode::Colro, 1, 3.0, 4.0);
+        b.gospa_connected_m = Some(7.0);
+        let mut c = row(Some(0.5), Mode::Colro, 2, 3.0, 4.0);
+        c.gospa_connected_m = Some(9.0);
+        let d = row(None, Mode::NoComm, 1, 9.0, 0.0);
+        let rows = [a, b, c, d];
+        let by_error = aggregate(&rows, ErrorAxis::MeanErrorM);
+        assert!(by_error.iter().all(|p| p.dominated_by.is_empty()));
+        let by_gospa = aggregate(&rows, ErrorAxis::GospaConnectedM);
+        assert_eq!(by_gospa[0].dominated_by, vec![0.5]);
+        assert!(by_gospa[1].dominated_by.is_empty());
+        assert_eq!(by_gospa[1].error(ErrorAxis::GospaConnectedM), (8.0, 1.0));
+        assert!(by_gospa[2].gospa_connected_m.is_nan());
+        let st = paired(&rows, &[0.1, 0.5], ErrorAxis::GospaConnectedM);
+        assert_eq!((st[0].seeds, st[0].error_change_m), (1, -3.0));
+        assert_eq!(ErrorAxis::for_targets(1), ErrorAxis::MeanErrorM);
+        assert_eq!(ErrorAxis::for_targets(3), ErrorAxis::GospaConnectedM);
     }
 
     #[test]
@@ -976,7 +1116,7 @@ mod tests {
         (b.link_requests, b.links_granted) = (10, 10);
         let mut c = row(Some(0.5), Mode::Colro, 1, 3.0, 30.0);
         c.min_separation_m = None;
-        let pts = aggregate(&[a, b, c]);
+        let pts = aggregate(&[a, b, c], ErrorAxis::MeanErrorM);
         let p = &pts[0];
         assert_eq!((p.p, p.runs), (Some(0.2), 2));
         assert_eq!(p.min_separation_m, Some(18.25));
@@ -995,7 +1135,7 @@ mod tests {
             row(Some(1.0), Mode::Colro, 1, 3.0, 200.0),
             row(None, Mode::Centralized, 1, 2.9, 225.0),
         ];
-        let pts = aggregate(&rows);
+        let pts = aggregate(&rows, ErrorAxis::MeanErrorM);
         assert!(pts.iter().all(|p| p.dominated_by.is_empty()));
         assert_eq!(pts.last().unwrap().mode, Mode::Centralized);
     }
@@ -1008,7 +1148,7 @@ mod tests {
             row(Some(0.2), Mode::Colro, 1, 5.0, 10.0),
             row(None, Mode::NoComm, 1, 7.0, 0.0),
         ];
-        let pts = aggregate(&rows);
+        let pts = aggregate(&rows, ErrorAxis::MeanErrorM);
         let by = |p: f64| &pts.iter().find(|x| x.p == Some(p)).unwrap().dominated_by;
         assert_eq!(by(0.05), &vec![0.01, 0.2]);
         // Equal in both: neither dominates the other.
@@ -1026,7 +1166,7 @@ mod tests {
             row(Some(0.5), Mode::Colro, 2, 8.5, 30.0),
             row(None, Mode::Centralized, 1, 1.0, 99.0),
         ];
-        let st = paired(&rows, &[0.1, 0.5]);
+        let st = paired(&rows, &[0.1, 0.5], ErrorAxis::MeanErrorM);
         assert_eq!(st.len(), 1);
         assert_eq!(st[0].seeds, 2);
         assert_eq!(st[0].seeds_with_lower_error, 2);

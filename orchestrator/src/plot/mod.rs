@@ -136,11 +136,12 @@ pub fn write_pareto(
     label: &str,
     points: &[crate::sweep::Point],
     others: &[(String, Vec<crate::sweep::Point>)],
+    axis: crate::sweep::ErrorAxis,
 ) -> Result<()> {
-    let pts = crate::sweep::pareto_points(points);
+    let pts = crate::sweep::pareto_points(points, axis);
     let others: Vec<(String, Vec<study::ParetoPoint>)> = others
         .iter()
-        .map(|(l, p)| (l.clone(), crate::sweep::pareto_points(p)))
+        .map(|(l, p)| (l.clone(), crate::sweep::pareto_points(p, axis)))
         .collect();
     let dominated = pts.iter().filter(|p| p.dominated).count();
     let sub = format!(
@@ -156,6 +157,7 @@ pub fn write_pareto(
         "Tracking error against energy over p (Pareto front)",
         &sub,
         label,
+        axis.describe(),
         &pts,
         &others,
     )

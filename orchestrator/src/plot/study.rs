@@ -276,6 +276,7 @@ pub fn pareto(
     title: &str,
     sub: &str,
     label: &str,
+    y_desc: &str,
     points: &[ParetoPoint],
     others: &[(String, Vec<ParetoPoint>)],
 ) -> Result<()> {
@@ -303,7 +304,7 @@ pub fn pareto(
             .x_label_formatter(&fx)
             .y_label_formatter(&fy)
             .x_desc("mean energy used per run, swarm total (link-cost units)")
-            .y_desc("mean normed position error (m)")
+            .y_desc(y_desc)
             .axis_desc_style(axis_font())
             .label_style(tick_font())
             .light_line_style(RGBColor(235, 235, 235))
