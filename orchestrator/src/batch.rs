@@ -88,15 +88,14 @@ pub fn run_one(settings: &Settings) -> Outcome {
 
 /// Run every job on `threads` worker threads; outcomes come back in job
 /// order whatever the scheduling, so a study's output is deterministic
-/// (apart from its wall-clock fields). `progress(done, total)` is called
-/// after each run.
+/// (apart from its wall-clock fields). `ended(i, outcome)` is called as
+/// job i ends, on its worker thread.
 pub fn run_all(
     jobs: &[Settings],
     threads: usize,
-    progress: &(dyn Fn(usize, usize) + Sync),
+    ended: &(dyn Fn(usize, &Outcome) + Sync),
 ) -> Vec<Outcome> {
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Outcome>>> = Mutex::new(vec![None; jobs.len()]);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1).min(jobs.len().max(1)) {
@@ -105,8 +104,8 @@ pub fn run_all(
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(job) = jobs.get(i) else { break };
                     let outcome = run_one(job);
+                    ended(i, &outcome);
                     results.lock().expect("no panics while holding")[i] = Some(outcome);
-                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
                 }
             });
         }

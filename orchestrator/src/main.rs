@@ -30,6 +30,7 @@ mod run;
 mod rundir;
 mod shard;
 mod stats;
+mod studydir;
 mod supervise;
 mod sweep;
 
@@ -266,6 +267,7 @@ fn main() -> ExitCode {
             if e.downcast_ref::<colro_core::config::ConfigError>()
                 .is_some()
                 || e.downcast_ref::<rundir::RunDirError>().is_some()
+                || e.downcast_ref::<studydir::StudyDirError>().is_some()
                 || matches!(
                     e.downcast_ref::<msgs::BusError>(),
                     Some(msgs::BusError::RunId(_))

@@ -31,7 +31,7 @@ use crate::files::read_csv;
 use crate::files::{float, opt_float, write_csv};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::shard::{self, Manifest, Shard};
-use crate::{batch, progress};
+use crate::{batch, studydir};
 
 /// The command, as shard.json names the study.
 pub const STUDY: &str = "monte-carlo";
@@ -68,6 +68,8 @@ pub struct McArgs {
     /// of the study's files; `colro merge` joins the N directories into them.
     #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
     pub shard: Option<Shard>,
+    #[command(flatten)]
+    pub start: studydir::StartArgs,
 }
 
 /// One line of runs.csv: one run of one solver (its summary's totals). The
@@ -127,6 +129,53 @@ impl McRun {
     }
 }
 
+/// In the journal: the runs.csv row and the steps as shard-steps.csv
+/// lines, floats as those tables write them.
+impl studydir::Journaled for McRun {
+    fn to_journal(&self) -> Result<serde_json::Value> {
+        let steps = self
+            .by_step
+            .iter()
+            .map(|p| studydir::csv_line(&ShardStep::of(&self.row, p)))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(serde_json::json!({
+            "row": studydir::csv_line(&self.row)?,
+            "lost_agents": self.lost_agents,
+            "steps": steps,
+        }))
+    }
+
+    fn from_journal(v: &serde_json::Value) -> Result<McRun> {
+        let text = |key: &str| {
+            v.get(key)
+                .and_then(|x| x.as_str())
+                .ok_or_else(|| anyhow::anyhow!("no {key}"))
+        };
+        let row: RunRow = studydir::from_csv_line(text("row")?)?;
+        let lost_agents = v
+            .get("lost_agents")
+            .and_then(|x| x.as_u64())
+            .ok_or_else(|| anyhow::anyhow!("no lost_agents"))? as usize;
+        let by_step = v
+            .get("steps")
+            .and_then(|x| x.as_array())
+            .ok_or_else(|| anyhow::anyhow!("no steps"))?
+            .iter()
+            .map(|l| {
+                let l = l
+                    .as_str()
+                    .ok_or_else(|| anyhow::anyhow!("a step not a line"))?;
+                Ok(studydir::from_csv_line::<ShardStep>(l)?.point())
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(McRun {
+            row,
+            lost_agents,
+            by_step,
+        })
+    }
+}
+
 /// A shard's shard-runs.csv line: a run's [`McRun::lost_agents`].
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct ShardRun {
@@ -151,6 +200,32 @@ struct ShardStep {
     mean_trace_position_m2: f64,
     #[serde(serialize_with = "float")]
     active_links: f64,
+}
+
+impl ShardStep {
+    fn of(row: &RunRow, p: &StepPoint) -> ShardStep {
+        ShardStep {
+            solver: row.solver,
+            run: row.run,
+            k: p.k,
+            estimates: p.estimates,
+            mean_error_m: p.mean_error_m,
+            mean_sq_error_m2: p.mean_sq_error_m2,
+            mean_trace_position_m2: p.mean_trace_position_m2,
+            active_links: p.active_links,
+        }
+    }
+
+    fn point(&self) -> StepPoint {
+        StepPoint {
+            k: self.k,
+            estimates: self.estimates,
+            mean_error_m: self.mean_error_m,
+            mean_sq_error_m2: self.mean_sq_error_m2,
+            mean_trace_position_m2: self.mean_trace_position_m2,
+            active_links: self.active_links,
+        }
+    }
 }
 
 impl RunRow {
@@ -439,7 +514,6 @@ pub fn run(args: McArgs) -> Result<()> {
         Some(sh) => sh.select(args.runs)?,
         None => (0..args.runs).collect(),
     };
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let study = McStudy {
         launch: args.launch.display().to_string(),
         scenario,
@@ -452,7 +526,6 @@ pub fn run(args: McArgs) -> Result<()> {
         sets: args.set.clone(),
         settings: base.to_toml(),
     };
-    std::fs::write(out.join("launch.toml"), &study.settings).context("writing launch.toml")?;
 
     // Run r of every solver side by side, so that a study cut short still
     // has pairs, and the bar moves evenly.
@@ -468,19 +541,21 @@ pub fn run(args: McArgs) -> Result<()> {
         .threads
         .map(|t| t as usize)
         .unwrap_or_else(batch::default_threads);
-    let bar = progress::bar(jobs.len() as u64, "monte-carlo");
+    let dir = studydir::open(
+        &out,
+        STUDY,
+        &studydir::identity(&study, args.shard)?,
+        jobs.len() as u64,
+        args.start.start(),
+    )?;
+    std::fs::write(out.join("launch.toml"), &study.settings).context("writing launch.toml")?;
     let t0 = Instant::now();
-    let outcomes = batch::run_all(&jobs, threads, &|done, _| bar.set_position(done as u64));
-    bar.finish_and_clear();
-    let wall_s = t0.elapsed().as_secs_f64();
-
     let k = solvers.len();
-    let runs: Vec<McRun> = outcomes
-        .iter()
-        .enumerate()
-        .map(|(idx, o)| McRun::of(study.solvers[idx % k], picked[idx / k], o))
-        .collect();
-    match args.shard {
+    let runs = studydir::run_jobs(&dir, STUDY, &jobs, threads, args.quiet, &|idx, o| {
+        McRun::of(study.solvers[idx % k], picked[idx / k], o)
+    })?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let written = match args.shard {
         Some(sh) => write_shard(&out, study, sh, threads, wall_s, &runs, args.quiet),
         None => {
             let summary = write_study(&out, &study, threads, wall_s, &runs, args.json, args.quiet)?;
@@ -494,7 +569,9 @@ pub fn run(args: McArgs) -> Result<()> {
             }
             Ok(())
         }
-    }
+    };
+    written?;
+    dir.finish()
 }
 
 /// What decides a study's runs and files: equal in every shard of one
@@ -614,24 +691,14 @@ fn write_shard(
     write_csv(&out.join("shard-runs.csv"), &lost)?;
     let steps: Vec<ShardStep> = runs
         .iter()
-        .flat_map(|r| {
-            r.by_step.iter().map(|p| ShardStep {
-                solver: r.row.solver,
-                run: r.row.run,
-                k: p.k,
-                estimates: p.estimates,
-                mean_error_m: p.mean_error_m,
-                mean_sq_error_m2: p.mean_sq_error_m2,
-                mean_trace_position_m2: p.mean_trace_position_m2,
-                active_links: p.active_links,
-            })
-        })
+        .flat_map(|r| r.by_step.iter().map(|p| ShardStep::of(&r.row, p)))
         .collect();
     write_csv(&out.join("shard-steps.csv"), &steps)?;
     let path = shard::write_manifest(
         out,
         &Manifest {
             study: STUDY.into(),
+            colro: env!("CARGO_PKG_VERSION").into(),
             shard,
             args: study,
             threads,
@@ -694,17 +761,7 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
         .map(|((row, l), pts)| McRun {
             row,
             lost_agents: l.lost_agents,
-            by_step: pts
-                .iter()
-                .map(|p| StepPoint {
-                    k: p.k,
-                    estimates: p.estimates,
-                    mean_error_m: p.mean_error_m,
-                    mean_sq_error_m2: p.mean_sq_error_m2,
-                    mean_trace_position_m2: p.mean_trace_position_m2,
-                    active_links: p.active_links,
-                })
-                .collect(),
+            by_step: pts.iter().map(ShardStep::point).collect(),
         })
         .collect();
     std::fs::create_dir_all(&args.out)

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum RunDirError {
     #[error(
-        "{dir}: in use by another colro run (pid {pid}, its lock {dir}/{LOCK}); choose another --out"
+        "{dir}: in use by another colro run or study (pid {pid}, its lock {dir}/{LOCK}); choose another --out"
     )]
     InUse { dir: String, pid: u32 },
     #[error(
@@ -86,6 +86,7 @@ pub fn is_figure_file(name: &str) -> bool {
             | "communication.png"
             | "multi-trajectories.png"
             | "multi-communication.png"
+            | "gospa.png"
     ) {
         return true;
     }
@@ -124,24 +125,11 @@ pub fn check_not_held(out: &Path, allowed: u32) -> Result<(), RunDirError> {
 /// a loss sweep's, a shard's manifest): a directory with one is a study's.
 pub const STUDY_FILES: [&str; 4] = ["runs.csv", "sweep.csv", "loss.csv", "shard.json"];
 
-/// Claim `out` for a run: create it, take its lock, and clear an earlier
-/// run's files if `force` (else refuse while there are any). A study's
-/// directory is refused whatever `force` says: its tables are not a run's
-/// to remove.
-pub fn claim(out: &Path, force: bool) -> anyhow::Result<Claim> {
+/// Create `out` and take its lock (a run's or a study's): refused while a
+/// live process holds it, taken over from a dead one.
+pub fn lock(out: &Path) -> anyhow::Result<Claim> {
     use anyhow::Context;
     let dir = out.display().to_string();
-    let study: Vec<&str> = STUDY_FILES
-        .into_iter()
-        .filter(|f| out.join(f).exists())
-        .collect();
-    if !study.is_empty() {
-        return Err(RunDirError::Study {
-            dir,
-            names: study.join(", "),
-        }
-        .into());
-    }
     fs::create_dir_all(out).with_context(|| format!("creating {dir}"))?;
     let lock = out.join(LOCK);
     let mine = std::process::id();
@@ -170,7 +158,28 @@ pub fn claim(out: &Path, force: bool) -> anyhow::Result<Claim> {
             Err(e) => return Err(e).with_context(|| format!("creating {}", lock.display())),
         }
     }
-    let claim = Claim { lock };
+    Ok(Claim { lock })
+}
+
+/// Claim `out` for a run: create it, take its lock, and clear an earlier
+/// run's files if `force` (else refuse while there are any). A study's
+/// directory is refused whatever `force` says: its tables are not a run's
+/// to remove.
+pub fn claim(out: &Path, force: bool) -> anyhow::Result<Claim> {
+    use anyhow::Context;
+    let dir = out.display().to_string();
+    let study: Vec<&str> = STUDY_FILES
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if !study.is_empty() {
+        return Err(RunDirError::Study {
+            dir,
+            names: study.join(", "),
+        }
+        .into());
+    }
+    let claim = lock(out)?;
     let mut earlier: Vec<String> = Vec::new();
     for e in fs::read_dir(out)?.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();

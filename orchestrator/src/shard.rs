@@ -73,6 +73,10 @@ pub fn parse_shard(s: &str) -> Result<Shard, String> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Manifest<A> {
     pub study: String,
+    /// The version of colro that wrote the shard (empty in shards from
+    /// before it was recorded).
+    #[serde(default)]
+    pub colro: String,
     pub shard: Shard,
     pub args: A,
     pub threads: usize,
@@ -108,7 +112,7 @@ fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
 /// study: the same study and arguments, each K of 1..=N once.
 pub fn read_all<A>(study: &str, dirs: &[PathBuf]) -> Result<Vec<Manifest<A>>>
 where
-    A: for<'de> Deserialize<'de> + PartialEq,
+    A: for<'de> Deserialize<'de> + Serialize,
 {
     let mut out: Vec<Manifest<A>> = Vec::new();
     for dir in dirs {
@@ -126,17 +130,40 @@ where
         }
         let m: Manifest<A> = serde_json::from_str(&text)
             .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
-        if let Some(first) = out.first()
-            && (m.study != first.study || m.args != first.args || m.shard.n != first.shard.n)
-        {
-            return Err(Usage(format!(
-                "{}: shard {}/{} of a different study than {} (study, arguments or N differ)",
-                path.display(),
-                m.shard.k,
-                m.shard.n,
-                dirs[0].join(MANIFEST).display()
-            ))
-            .into());
+        if let Some(first) = out.first() {
+            // The launch file's path is not the study's: its resolved
+            // content (`settings`) is.
+            let what = if m.colro != first.colro {
+                Some(format!(
+                    "written by colro {}, the first by colro {}",
+                    or_unknown(&m.colro),
+                    or_unknown(&first.colro)
+                ))
+            } else if m.shard.n != first.shard.n {
+                Some(format!("N is {}, the first's {}", m.shard.n, first.shard.n))
+            } else {
+                crate::studydir::differs(
+                    &crate::studydir::identity(&first.args, None)?,
+                    &crate::studydir::identity(&m.args, None)?,
+                )
+                .map(|d| {
+                    d.replacen(" was ", " is, in the first, ", 1).replacen(
+                        " and is now ",
+                        ", here ",
+                        1,
+                    )
+                })
+            };
+            if let Some(what) = what {
+                return Err(Usage(format!(
+                    "{}: shard {}/{} of a different study than {}: {what}",
+                    path.display(),
+                    m.shard.k,
+                    m.shard.n,
+                    dirs[0].join(MANIFEST).display()
+                ))
+                .into());
+            }
         }
         if let Some(i) = out.iter().position(|o| o.shard.k == m.shard.k) {
             return Err(Usage(format!(
@@ -234,11 +261,58 @@ pub fn in_order<R>(
         .collect()
 }
 
-/// Read `file` from every shard directory, rows in shard order.
-pub fn read_rows<R: serde::de::DeserializeOwned>(dirs: &[PathBuf], file: &str) -> Result<Vec<R>> {
+fn or_unknown(v: &str) -> &str {
+    if v.is_empty() {
+        "(unrecorded: an older build)"
+    } else {
+        v
+    }
+}
+
+/// Read `file` from every shard directory, rows in shard order. Each file
+/// must have the columns this colro writes, in its order: a shard from a
+/// build with other columns would read with defaults in the missing cells.
+pub fn read_rows<R>(dirs: &[PathBuf], file: &str) -> Result<Vec<R>>
+where
+    R: serde::de::DeserializeOwned + Serialize,
+{
     let mut out = Vec::new();
+    let mut heads = Vec::new();
     for d in dirs {
-        out.extend(crate::files::read_csv::<R>(&d.join(file))?);
+        let path = d.join(file);
+        out.extend(crate::files::read_csv::<R>(&path)?);
+        let mut first = String::new();
+        use std::io::BufRead as _;
+        std::io::BufReader::new(
+            std::fs::File::open(&path).with_context(|| format!("reading {}", path.display()))?,
+        )
+        .read_line(&mut first)
+        .with_context(|| format!("reading {}", path.display()))?;
+        heads.push((path, first.trim_end().to_string()));
+    }
+    let Some(row) = out.first() else {
+        return Ok(out);
+    };
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(row)?;
+    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let text = String::from_utf8(bytes)?;
+    let want = text.lines().next().unwrap_or_default();
+    for (path, have) in heads {
+        if have != want {
+            let (h, w): (Vec<&str>, Vec<&str>) =
+                (have.split(',').collect(), want.split(',').collect());
+            let missing: Vec<&str> = w.iter().filter(|c| !h.contains(c)).copied().collect();
+            let unknown: Vec<&str> = h.iter().filter(|c| !w.contains(c)).copied().collect();
+            return Err(Usage(format!(
+                "{}: not the columns this colro writes (missing: {}; unknown: {}{}); a shard of another build?",
+                path.display(),
+                if missing.is_empty() { "none".into() } else { missing.join(", ") },
+                if unknown.is_empty() { "none".into() } else { unknown.join(", ") },
+                if missing.is_empty() && unknown.is_empty() { "; in another order" } else { "" },
+            ))
+            .into());
+        }
     }
     Ok(out)
 }

@@ -21,7 +21,7 @@ use crate::mc::Metric;
 use crate::plot::{ParetoPoint, write_pareto};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::shard::{self, Manifest, Shard};
-use crate::{batch, progress, stats};
+use crate::{batch, stats, studydir};
 
 pub mod loss;
 
@@ -73,6 +73,8 @@ pub struct SweepArgs {
     /// `colro merge` joins them.
     #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
     pub shard: Option<Shard>,
+    #[command(flatten)]
+    pub start: studydir::StartArgs,
 }
 
 fn parse_p(s: &str) -> Result<f64, String> {
@@ -562,25 +564,6 @@ pub fn run(args: SweepArgs) -> Result<()> {
     };
     let jobs: Vec<(Option<f64>, Settings)> =
         picked.iter().map(|&i| jobs[i as usize].clone()).collect();
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-
-    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
-    let bar = progress::bar(settings.len() as u64, "sweep");
-    let threads = args.threads.unwrap_or_else(batch::default_threads);
-    let t0 = std::time::Instant::now();
-    let summaries: Vec<_> =
-        batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64))
-            .into_iter()
-            .map(|o| o.summary)
-            .collect();
-    bar.finish_and_clear();
-    let wall_s = t0.elapsed().as_secs_f64();
-
-    let rows: Vec<Row> = jobs
-        .iter()
-        .zip(&summaries)
-        .map(|((p, job), s)| Row::from_summary(*p, job.launch.mode, s))
-        .collect();
     let study = SweepStudy {
         launch: args.launch.display().to_string(),
         settings: base.to_toml(),
@@ -592,8 +575,23 @@ pub fn run(args: SweepArgs) -> Result<()> {
         p: ps,
         targets: base.m(),
     };
+    let dir = studydir::open(
+        &out,
+        STUDY,
+        &studydir::identity(&study, args.shard)?,
+        jobs.len() as u64,
+        args.start.start(),
+    )?;
+    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
+    let threads = args.threads.unwrap_or_else(batch::default_threads);
+    let t0 = std::time::Instant::now();
+    let rows = studydir::run_jobs(&dir, STUDY, &settings, threads, args.quiet, &|i, o| {
+        Row::from_summary(jobs[i].0, jobs[i].1.launch.mode, &o.summary)
+    })?;
+    let wall_s = t0.elapsed().as_secs_f64();
     let Some(sh) = args.shard else {
-        return write_study(&out, &study, &rows, args.json, args.quiet);
+        write_study(&out, &study, &rows, args.json, args.quiet)?;
+        return dir.finish();
     };
     let csv_path = out.join("sweep.csv");
     write_csv(&csv_path, &rows)?;
@@ -601,6 +599,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         &out,
         &Manifest {
             study: STUDY.into(),
+            colro: env!("CARGO_PKG_VERSION").into(),
             shard: sh,
             args: study,
             threads,
@@ -615,7 +614,17 @@ pub fn run(args: SweepArgs) -> Result<()> {
         csv_path.display(),
         path.display()
     );
-    Ok(())
+    dir.finish()
+}
+
+/// A row in the journal: its sweep.csv line.
+impl studydir::Journaled for Row {
+    fn to_journal(&self) -> Result<serde_json::Value> {
+        Ok(serde_json::Value::String(studydir::csv_line(self)?))
+    }
+    fn from_journal(v: &serde_json::Value) -> Result<Row> {
+        studydir::from_csv_line(v.as_str().ok_or_else(|| anyhow::anyhow!("not a line"))?)
+    }
 }
 
 /// What decides a sweep's runs and files: equal in every shard of one
@@ -841,9 +850,31 @@ pub fn replot(dir: &Path, baseline: Option<&Path>, out: &Path) -> Result<PathBuf
         let (brows, bjson) = read_sweep(b).with_context(|| format!("baseline {}", b.display()))?;
         let mut other = front_label(bjson.as_ref(), b);
         if other == label {
-            // Same solver (another setting): tell the fronts apart by path.
-            label = format!("{label} ({})", dir.display());
-            other = format!("{other} ({})", b.display());
+            // Same solver: tell the fronts apart by their --set overrides
+            // where those differ, else by path.
+            let sets = |j: Option<&SweepSummary>| j.map(|j| j.sets.join(" ")).unwrap_or_default();
+            let (mine, theirs) = (sets(json.as_ref()), sets(bjson.as_ref()));
+            if mine != theirs {
+                label = format!(
+                    "{label} ({})",
+                    if mine.is_empty() {
+                        "launch file"
+                    } else {
+                        &mine
+                    }
+                );
+                other = format!(
+                    "{other} ({})",
+                    if theirs.is_empty() {
+                        "launch file"
+                    } else {
+                        &theirs
+                    }
+                );
+            } else {
+                label = format!("{label} ({})", dir.display());
+                other = format!("{other} ({})", b.display());
+            }
         }
         others.push((other, aggregate(&brows, axis)));
     }

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::{SweepArgs, job_index, jobs_over, read_launch};
 use crate::files::{self, float, opt_float, write_csv};
 use crate::shard::{self, Manifest};
-use crate::{batch, progress, stats};
+use crate::{batch, stats, studydir};
 
 /// `--loss`'s values: probabilities.
 pub fn parse_loss(s: &str) -> Result<f64, String> {
@@ -217,19 +217,6 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         None => (0..jobs.len() as u64).collect(),
     };
     let jobs: Vec<&(Option<f64>, Settings)> = picked.iter().map(|&i| &jobs[i as usize]).collect();
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
-    let bar = progress::bar(settings.len() as u64, "loss sweep");
-    let threads = args.threads.unwrap_or_else(batch::default_threads);
-    let t0 = std::time::Instant::now();
-    let outcomes = batch::run_all(&settings, threads, &|done, _| bar.set_position(done as u64));
-    bar.finish_and_clear();
-    let wall_s = t0.elapsed().as_secs_f64();
-    let rows: Vec<LossRow> = jobs
-        .iter()
-        .zip(&outcomes)
-        .map(|((l, job), o)| LossRow::from_summary(*l, job.launch.mode, &o.summary))
-        .collect();
     let st = LossArgs {
         launch: args.launch.display().to_string(),
         settings: base.to_toml(),
@@ -240,8 +227,23 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         p: base.launch.planner.p,
         loss: rates,
     };
+    let dir = studydir::open(
+        &out,
+        STUDY,
+        &studydir::identity(&st, args.shard)?,
+        jobs.len() as u64,
+        args.start.start(),
+    )?;
+    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
+    let threads = args.threads.unwrap_or_else(batch::default_threads);
+    let t0 = std::time::Instant::now();
+    let rows = studydir::run_jobs(&dir, STUDY, &settings, threads, args.quiet, &|i, o| {
+        LossRow::from_summary(jobs[i].0, jobs[i].1.launch.mode, &o.summary)
+    })?;
+    let wall_s = t0.elapsed().as_secs_f64();
     let Some(sh) = args.shard else {
-        return write_study(&out, &st, &rows, args.json, args.quiet);
+        write_study(&out, &st, &rows, args.json, args.quiet)?;
+        return dir.finish();
     };
     let csv_path = out.join("loss.csv");
     write_csv(&csv_path, &rows)?;
@@ -249,6 +251,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         &out,
         &Manifest {
             study: STUDY.into(),
+            colro: env!("CARGO_PKG_VERSION").into(),
             shard: sh,
             args: st,
             threads,
@@ -263,7 +266,17 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         csv_path.display(),
         path.display()
     );
-    Ok(())
+    dir.finish()
+}
+
+/// A row in the journal: its loss.csv line.
+impl studydir::Journaled for LossRow {
+    fn to_journal(&self) -> Result<serde_json::Value> {
+        Ok(serde_json::Value::String(studydir::csv_line(self)?))
+    }
+    fn from_journal(v: &serde_json::Value) -> Result<LossRow> {
+        studydir::from_csv_line(v.as_str().ok_or_else(|| anyhow::anyhow!("not a line"))?)
+    }
 }
 
 /// The whole study's files from all its rows, in job order: loss.csv,

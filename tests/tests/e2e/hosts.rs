@@ -568,7 +568,7 @@ fn processes_started_by_hand_complete_a_run_with_each_other() {
     .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("in use by another colro run (pid 1"),
+        stderr(&o).contains("in use by another colro run or study (pid 1"),
         "{}",
         stderr(&o)
     );

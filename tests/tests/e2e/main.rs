@@ -18,6 +18,7 @@ mod rundir;
 mod safety;
 mod scale;
 mod shard;
+mod study;
 mod tracker;
 mod tracks;
 mod views;

@@ -94,7 +94,10 @@ fn a_second_run_into_a_live_run_directory_refuses() {
         let o = colro(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
-        assert!(err.contains("in use by another colro run"), "{err}");
+        assert!(
+            err.contains("in use by another colro run or study"),
+            "{err}"
+        );
     }
     // Still under way (the interrupt says so), so undisturbed so far.
     e2e::interrupt(first);

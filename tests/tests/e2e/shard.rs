@@ -86,6 +86,56 @@ fn without_clock(file: &str, body: &str) -> String {
         .collect()
 }
 
+/// The launch file's content is the study's, not its path: shards started
+/// from a byte-identical copy elsewhere merge. A shard whose table lacks a
+/// column this colro writes (an older build's) is refused naming the file
+/// and the column, and nothing is written.
+#[test]
+fn a_merge_takes_the_launch_file_by_content_and_refuses_other_columns() {
+    let dir = fresh_dir("shard-content");
+    let copy = dir.join("copy.toml");
+    std::fs::copy(e2e::workspace().join(LAUNCH), &copy).unwrap();
+    let shard = |launch: &str, k: &str, out: &Path| {
+        let mut args = vec![
+            "monte-carlo",
+            launch,
+            "--runs",
+            "2",
+            "--solvers",
+            "dp",
+            "-q",
+        ];
+        args.extend_from_slice(&FAST);
+        args.extend_from_slice(&["--shard", k, "--out", out.to_str().unwrap()]);
+        colro(&args)
+    };
+    let (s1, s2) = (dir.join("s1"), dir.join("s2"));
+    assert_ok(&shard(LAUNCH, "1/2", &s1));
+    assert_ok(&shard(copy.to_str().unwrap(), "2/2", &s2));
+    assert_ok(&merge(&[&s1, &s2], &dir.join("merged")));
+
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    for f in names(&s2) {
+        std::fs::copy(s2.join(&f), cut.join(&f)).unwrap();
+    }
+    let older: String = text(&s2, "runs.csv")
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n")
+        .collect();
+    std::fs::write(cut.join("runs.csv"), older).unwrap();
+    let out = dir.join("refused");
+    let o = merge(&[&s1, &cut], &out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("cut/runs.csv: not the columns this colro writes (missing: links_granted; unknown: none)"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_monte_carlo_study_in_two_shards_merges_into_the_whole_studys_files() {
     let dir = fresh_dir("shard-mc");
@@ -140,7 +190,11 @@ fn a_monte_carlo_study_in_two_shards_merges_into_the_whole_studys_files() {
         &["--shard", "2/2"],
         &other,
     ));
-    refused(&merge(&[&s1, &other], &fresh), "of a different study");
+    refused(&merge(&[&s1, &other], &fresh), "of a different study than");
+    refused(
+        &merge(&[&s1, &other], &fresh),
+        "runs is, in the first, 3, here 4",
+    );
     assert!(!fresh.exists(), "nothing written");
     for bad in ["0/3", "4/3", "x", "1/0"] {
         let o = run("monte-carlo", &study, &["--shard", bad], &fresh);
@@ -179,7 +233,7 @@ fn sweep_shards_merge_to_whole(
     let refs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
     let o = merge(&refs, &merged);
     assert_ok(&o);
-    // `-q`: no table (#30 F6: sweep merges printed it all the same).
+    // `-q`: no table.
     assert!(
         o.stdout.is_empty(),
         "{}",

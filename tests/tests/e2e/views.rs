@@ -603,12 +603,13 @@ fn sweep_writes_one_row_per_p_and_seed() {
         "separation_violations",
         "link_requests",
         "links_granted",
+        "gospa_connected_m",
     ] {
         assert!(header.iter().any(|h| h == col), "sweep.csv lacks {col}");
     }
     // The columns added later come last, the older ones keep their places.
     assert_eq!(header[..3], ["p", "seed", "mode"]);
-    assert_eq!(header[header.len() - 1], "links_granted");
+    assert_eq!(header[header.len() - 1], "gospa_connected_m");
     let at = |name: &str| header.iter().position(|h| h == name).unwrap();
     let mut keys: Vec<(String, String, String)> = rows
         .iter()
