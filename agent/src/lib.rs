@@ -8,7 +8,6 @@
 mod mailbox;
 
 use std::fs::{File, OpenOptions};
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -22,10 +21,12 @@ use colro_core::step::{Agent, neighbours};
 use colro_core::trace::{TimingRecord, to_line};
 use mailbox::Mailbox;
 use msgs::bus::AgentBus;
+use msgs::records::RecordFile;
 use msgs::{BeaconMsg, DoneMsg, WIRE_SIZES, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
-/// file, 3 target-sim went silent.
+/// file, 3 target-sim went silent, 5 its files could not be written
+/// ([`msgs::records::EXIT_CANNOT_WRITE`]).
 pub const EXIT_TARGET_SIM_SILENT: u8 = 3;
 
 #[derive(Parser, Debug)]
@@ -48,11 +49,16 @@ pub struct Args {
 }
 
 pub fn main_with(args: Args) -> ExitCode {
+    msgs::records::file_size_limit_is_an_error();
     match run(args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("agent: error: {e:#}");
-            ExitCode::FAILURE
+            if msgs::records::is_write_error(&e) {
+                ExitCode::from(msgs::records::EXIT_CANNOT_WRITE)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }
@@ -78,18 +84,6 @@ fn cut_partial_tail(f: &File) -> Result<()> {
         f.set_len(keep)?;
         tracing::warn!(cut = len - keep, "a partial last record cut from the trace");
     }
-    Ok(())
-}
-
-/// One whole line per write: a process killed at any moment leaves a trace
-/// of complete JSON lines, but for the one being written when it died (a
-/// write can be cut at a page boundary; a restarted agent cuts it off,
-/// [`cut_partial_tail`]).
-fn write_line(f: &mut File, line: &str) -> Result<()> {
-    let mut buf = String::with_capacity(line.len() + 1);
-    buf.push_str(line);
-    buf.push('\n');
-    f.write_all(buf.as_bytes())?;
     Ok(())
 }
 
@@ -125,7 +119,11 @@ fn run(args: Args) -> Result<ExitCode> {
         grid: BeaconGrid::of(&settings),
     };
 
-    let open = |name: String| -> Result<File> {
+    // One whole line per write: a process killed at any moment leaves a
+    // trace of complete JSON lines, but for the one being written when it
+    // died (a write can be cut at a page boundary; a restarted agent cuts
+    // it off, [`cut_partial_tail`]). A write that fails cuts its own.
+    let open = |name: String| -> Result<RecordFile> {
         let p = args.out.join(name);
         let mut o = OpenOptions::new();
         if args.rejoin {
@@ -140,7 +138,7 @@ fn run(args: Args) -> Result<ExitCode> {
         if args.rejoin {
             cut_partial_tail(&f).with_context(|| format!("mending {}", p.display()))?;
         }
-        Ok(f)
+        RecordFile::new(f, &p).with_context(|| format!("opening {}", p.display()))
     };
     let mut trace = open(format!("agent-{id}.jsonl"))?;
     let mut timing = open(format!("agent-{id}.timing.jsonl"))?;
@@ -342,7 +340,7 @@ fn run(args: Args) -> Result<ExitCode> {
         for j in (0..n).filter(|&j| asked >> j & 1 == 1) {
             ports.bus.open_wake(j)?;
         }
-        write_line(&mut trace, &to_line(&record))?;
+        trace.append(&to_line(&record))?;
         let marks = TimingRecord {
             sensed_clock_us: Some(sensed),
             shared_clock_us: Some(shared),
@@ -351,7 +349,7 @@ fn run(args: Args) -> Result<ExitCode> {
             cpu_us: Some(msgs::process_cpu_us()),
             ..TimingRecord::planner(k, planner_ns)
         };
-        write_line(&mut timing, &to_line(&marks))?;
+        timing.append(&to_line(&marks))?;
     }
     // target-sim may wait a step timeout for another agent's last done.
     ports.bus.finish(step_timeout)?;
@@ -487,11 +485,12 @@ mod tests {
             ("{\"k\":0,\"cut", ""),
         ] {
             std::fs::write(&p, before).unwrap();
-            let mut f = OpenOptions::new().read(true).append(true).open(&p).unwrap();
+            let f = OpenOptions::new().read(true).append(true).open(&p).unwrap();
             cut_partial_tail(&f).unwrap();
             assert_eq!(std::fs::read_to_string(&p).unwrap(), after, "{before:?}");
             // What is appended next follows the whole records.
-            write_line(&mut f, "{\"k\":9}").unwrap();
+            let mut f = RecordFile::new(f, &p).unwrap();
+            f.append("{\"k\":9}").unwrap();
             assert_eq!(
                 std::fs::read_to_string(&p).unwrap(),
                 format!("{after}{{\"k\":9}}\n")

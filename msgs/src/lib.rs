@@ -22,6 +22,7 @@
 
 pub mod bus;
 pub mod ipc_bus;
+pub mod records;
 pub mod wire;
 #[cfg(feature = "zenoh")]
 pub mod zenoh_bus;

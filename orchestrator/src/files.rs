@@ -50,7 +50,7 @@ pub fn read_jsonl_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<(usize, 
 /// An agent's trace, `agent-<i>.jsonl`, read back ([`read_jsonl`]): its
 /// steps must rise strictly (a restarted agent's may skip) and stay below
 /// the run's `steps`; a duplicated, out-of-order or out-of-range step is an
-/// error naming the file and the line (#30 F12: such a trace changed the
+/// error naming the file and the line (read on, it would change the
 /// numbers without a word).
 pub fn read_trace(path: &Path, steps: u64) -> Result<Vec<colro_core::trace::AgentRecord>> {
     let recs: Vec<(usize, colro_core::trace::AgentRecord)> = read_jsonl_lines(path)?;
@@ -142,7 +142,7 @@ pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
     }
     let bytes = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     // Every row is written whole with its newline: a file that ends inside
-    // a row was cut (#30 F3: a row whose last number lost a digit parsed).
+    // a row was cut, and its last number may have lost digits.
     if !bytes.is_empty() && !bytes.ends_with(b"\n") {
         let line = bytes.iter().filter(|&&c| c == b'\n').count() + 1;
         bail!(
@@ -458,7 +458,7 @@ mod tests {
 
     #[test]
     fn a_fifo_in_place_of_a_trace_is_refused_not_read() {
-        // Reading a FIFO would block for ever (#30 F11).
+        // Reading a FIFO would block for ever.
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("agent-0.jsonl");
         let c = std::ffi::CString::new(p.to_str().unwrap()).unwrap();

@@ -212,15 +212,6 @@ pub fn gather(args: GatherArgs) -> Result<ExitCode> {
             }
         }
     }
-
-    // Held while writing, as a run holds its directory.
-    let _claim = crate::rundir::claim(&args.out, false)?;
-    fs::write(args.out.join("launch.toml"), &first_text).context("writing launch.toml")?;
-    for (from, name) in &copies {
-        let to = args.out.join(name);
-        fs::copy(from, &to)
-            .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
-    }
     let mut failed: Vec<u32> = inputs
         .iter()
         .flat_map(|i| i.part.failed.iter().copied())
@@ -233,8 +224,34 @@ pub fn gather(args: GatherArgs) -> Result<ExitCode> {
     restarts.sort_unstable();
     // The parts ran side by side: the run took as long as the longest.
     let wall = inputs.iter().map(|i| i.part.wall_s).fold(0.0, f64::max);
-    let mut summary = report::summarize_dir(&args.out, &settings, false, wall, &failed)?;
+    // Every trace is read whole where it is before anything is written: a
+    // part's trace that does not read (cut mid-record, a step twice) is
+    // refused naming its file and line, and --out stays as it was.
+    let at = |k: usize, name: String| inputs[k].dir.join(name);
+    let mut summary = report::summarize_files(
+        &at(sim, "truth.jsonl".into()),
+        |i| {
+            (
+                at(agents[i], format!("agent-{i}.jsonl")),
+                at(agents[i], format!("agent-{i}.timing.jsonl")),
+            )
+        },
+        &settings,
+        false,
+        wall,
+        &failed,
+    )
+    .map_err(|e| Usage(format!("{e:#}; nothing gathered")))?;
     summary.restarts = restarts;
+
+    // Held while writing, as a run holds its directory.
+    let _claim = crate::rundir::claim(&args.out, false)?;
+    fs::write(args.out.join("launch.toml"), &first_text).context("writing launch.toml")?;
+    for (from, name) in &copies {
+        let to = args.out.join(name);
+        fs::copy(from, &to)
+            .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+    }
     report::write(&args.out, &summary)?;
     if args.json {
         report::print_json(&summary, &args.out)?;

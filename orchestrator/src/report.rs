@@ -19,19 +19,44 @@ pub fn summarize_dir(
     wall_s: f64,
     failed: &[u32],
 ) -> Result<Summary> {
+    let of = |name: String| dir.join(name);
+    summarize_files(
+        &of("truth.jsonl".into()),
+        |i| {
+            (
+                of(format!("agent-{i}.jsonl")),
+                of(format!("agent-{i}.timing.jsonl")),
+            )
+        },
+        settings,
+        in_process,
+        wall_s,
+        failed,
+    )
+}
+
+/// [`summarize_dir`] of traces wherever they are: `truth`, and agent i's
+/// trace and timing at `agent(i)`. A lost agent may have left no trace
+/// at all: counted, not an error.
+pub fn summarize_files(
+    truth: &Path,
+    agent: impl Fn(usize) -> (std::path::PathBuf, std::path::PathBuf),
+    settings: &Settings,
+    in_process: bool,
+    wall_s: f64,
+    failed: &[u32],
+) -> Result<Summary> {
     let steps = settings.launch.steps;
-    let truth: Vec<TruthRecord> = read_truth(&dir.join("truth.jsonl"), steps)?;
+    let truth: Vec<TruthRecord> = read_truth(truth, steps)?;
     let mut agents: Vec<Vec<AgentRecord>> = Vec::new();
     let mut timing = Vec::new();
     for i in 0..settings.n() {
-        let p = dir.join(format!("agent-{i}.jsonl"));
-        // A lost agent may have left no trace at all: count it, don't fail.
+        let (p, t) = agent(i);
         agents.push(if p.exists() {
             read_trace(&p, steps)?
         } else {
             Vec::new()
         });
-        let t = dir.join(format!("agent-{i}.timing.jsonl"));
         timing.push(if t.exists() {
             read_timing_us(&t)?
         } else {

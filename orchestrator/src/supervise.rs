@@ -117,6 +117,55 @@ fn spawn(role: &str, args: &[OsString], log: &Path, append: bool, stdout: Stdio)
 
 /// Whether a child ended as an interrupt ends it: killed by SIGINT or
 /// SIGTERM, or exiting with the interrupted code.
+/// How a process ended, in words: its exit code or signal, and the last
+/// error its log holds (or that the log holds none), naming the log.
+pub fn ended(status: &std::io::Result<ExitStatus>, log: &Path) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    let how = match status {
+        Ok(s) => match (s.code(), s.signal()) {
+            (Some(c), _) if c == i32::from(msgs::records::EXIT_CANNOT_WRITE) => format!(
+                "ended with exit code {c}: it could not write its files in the run directory (a full disk?)"
+            ),
+            (Some(c), _) => format!("ended with exit code {c}"),
+            (None, Some(sig)) => {
+                let name = match sig {
+                    libc::SIGKILL => " (SIGKILL)",
+                    libc::SIGTERM => " (SIGTERM)",
+                    libc::SIGINT => " (SIGINT)",
+                    libc::SIGSEGV => " (SIGSEGV)",
+                    libc::SIGABRT => " (SIGABRT)",
+                    _ => "",
+                };
+                format!("ended with signal {sig}{name}")
+            }
+            _ => format!("ended ({s})"),
+        },
+        Err(e) => format!("could not be waited for ({e})"),
+    };
+    match last_error(log) {
+        Some(line) => format!("{how}; its log's last error: {line} ({})", log.display()),
+        None => format!("{how}; no error in its log {}", log.display()),
+    }
+}
+
+/// The last line of the log `path` that reports an error (a tracing
+/// `ERROR` line, or `error:` as a process's failure prints it), from its
+/// last 64 KiB.
+fn last_error(path: &Path) -> Option<String> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(64 * 1024)))
+        .ok()?;
+    let mut buf = Vec::new();
+    f.read_to_end(&mut buf).ok()?;
+    let text = String::from_utf8_lossy(&buf);
+    text.lines()
+        .rev()
+        .find(|l| l.contains(" ERROR ") || l.contains("error:"))
+        .map(|l| l.trim().to_string())
+}
+
 fn by_interrupt(status: &std::io::Result<std::process::ExitStatus>) -> bool {
     use std::os::unix::process::ExitStatusExt;
     match status {
@@ -339,8 +388,8 @@ pub fn supervise_part(
                             || matches!(&status, Ok(s) if s.code() == Some(i32::from(target_sim::EXIT_AGENT_LOST)));
                         if !finished {
                             let why = format!(
-                                "target-sim ended with {status:?} (see {})",
-                                out.join("target-sim.log").display()
+                                "target-sim {}",
+                                ended(&status, &out.join("target-sim.log"))
                             );
                             eprintln!("colro: {why}; ending the agents");
                             outcome.sim_failure = Some(why);
@@ -350,8 +399,8 @@ pub fn supervise_part(
                     }
                     Some(i) if !ok => {
                         eprintln!(
-                            "colro: {name} ended with {status:?} (see {}.log)",
-                            out.join(&name).display()
+                            "colro: {name} {}",
+                            ended(&status, &out.join(format!("{name}.log")))
                         );
                         if !outcome.failed.contains(&(i as u32)) {
                             outcome.failed.push(i as u32);

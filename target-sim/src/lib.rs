@@ -16,7 +16,6 @@
 //! Math: `colro_core::step::TargetSim`.
 
 use std::fs::File;
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -29,6 +28,7 @@ use colro_core::linalg::Vec2;
 use colro_core::step::TargetSim;
 use colro_core::trace::{TimingRecord, to_line};
 use msgs::bus::{DoneIn, SimBus};
+use msgs::records::RecordFile;
 use msgs::{SenseMsg, done_kind};
 
 /// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
@@ -87,11 +87,16 @@ enum Phase {
 }
 
 pub fn main_with(args: Args) -> ExitCode {
+    msgs::records::file_size_limit_is_an_error();
     match run(args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("target-sim: error: {e:#}");
-            ExitCode::FAILURE
+            if msgs::records::is_write_error(&e) {
+                ExitCode::from(msgs::records::EXIT_CANNOT_WRITE)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }
@@ -282,13 +287,15 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     let mut ever_lost = everyone & !alive;
     let truth_path = args.out.join("truth.jsonl");
-    let mut truth =
-        File::create(&truth_path).with_context(|| format!("creating {}", truth_path.display()))?;
+    let mut truth = File::create(&truth_path)
+        .and_then(|f| RecordFile::new(f, &truth_path))
+        .with_context(|| format!("creating {}", truth_path.display()))?;
     let mut sim = TargetSim::new(&settings, settings.launch.seed);
     // When each step started, relative to step 0 (wall clock, apart from
     // the deterministic traces like the agents' timing files).
     let timing_path = args.out.join("target-sim.timing.jsonl");
     let mut timing = File::create(&timing_path)
+        .and_then(|f| RecordFile::new(f, &timing_path))
         .with_context(|| format!("creating {}", timing_path.display()))?;
     let mut pacer = Pacer::new(&settings);
     let t0 = Instant::now();
@@ -300,8 +307,9 @@ fn run(args: Args) -> Result<ExitCode> {
             alive |= rejoining;
             rejoining = 0;
         }
-        // One whole line per write: a kill leaves only complete records.
-        truth.write_all(format!("{}\n", to_line(&sim.truth_record())).as_bytes())?;
+        // One whole line per write: a kill leaves only complete records, a
+        // failed write cuts its own part off.
+        truth.append(&to_line(&sim.truth_record()))?;
         let sending = msgs::host_clock_us();
         for i in (0..n).filter(|i| alive >> i & 1 == 1) {
             bus.send_sense(
@@ -327,7 +335,7 @@ fn run(args: Args) -> Result<ExitCode> {
             cpu_us: Some(msgs::process_cpu_us()),
             ..TimingRecord::start(k, start_us)
         };
-        timing.write_all(format!("{}\n", to_line(&line)).as_bytes())?;
+        timing.append(&to_line(&line))?;
         if got != alive {
             tracing::warn!(
                 k,

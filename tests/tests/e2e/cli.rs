@@ -417,8 +417,8 @@ fn has_negative_zero(v: &Value) -> bool {
 }
 
 /// Counts a study could never run, and a run directory that is not there,
-/// are bad arguments (exit 2) that write nothing (#30 F14: 2⁶⁴ − 1 runs
-/// panicked on the allocation, exit 101; a missing run directory exited 1).
+/// are bad arguments (exit 2) that write nothing: 2⁶⁴ − 1 runs is never
+/// allocated, a missing run directory is not an error of the run.
 #[test]
 fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
     let dir = fresh_dir("badcounts");

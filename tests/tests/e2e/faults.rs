@@ -899,3 +899,71 @@ step-timeout-ms = 9223372036854775807
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
 }
+
+/// A write that fails (as on a full disk; here agent 1's file-size limit,
+/// lowered by prlimit to a few KB past its trace, makes the next writes
+/// fail with EFBIG): agent 1 cuts the part of the record that got out,
+/// says so in its log naming the file, and ends with exit code 5; colro
+/// reports that code, what it means and the log's error; the others run
+/// on without it; every trace is whole records.
+#[test]
+fn an_agent_that_cannot_write_its_trace_says_so_and_the_run_goes_on() {
+    let dir = fresh_dir("fulldisk");
+    let out = dir.join("run");
+    let id = run_id("fulldisk");
+    let run = start_held(&out, &id, &[]);
+    wait_records(&out, 1, 10);
+    let pid = pid_of(&id, "agent", "--id 1");
+    let size = fs::metadata(out.join("agent-1.jsonl")).unwrap().len();
+    // Room for part of one more record (each is several KB).
+    let limit = libc::rlimit {
+        rlim_cur: size + 1000,
+        rlim_max: libc::RLIM_INFINITY,
+    };
+    // SAFETY: prlimit on a child of ours with a valid rlimit, no old value.
+    let r = unsafe {
+        libc::prlimit(
+            pid as libc::pid_t,
+            libc::RLIMIT_FSIZE,
+            &limit,
+            std::ptr::null_mut(),
+        )
+    };
+    assert_eq!(r, 0, "prlimit: {}", std::io::Error::last_os_error());
+    let line = wait_log(&out.join("agent-1.log"), "the write error", |l| {
+        l.contains("agent: error: writing")
+    });
+    assert!(
+        line.contains("agent-1.jsonl: File too large")
+            || line.contains("agent-1.timing.jsonl: File too large"),
+        "{line}"
+    );
+    let lost_at = wait_log(&out.join("target-sim.log"), "agent 1 declared lost", |l| {
+        l.contains("declared lost")
+    });
+    let k: u64 = log_field(&lost_at, "k").unwrap().parse().unwrap();
+    for i in [0, 2] {
+        wait_trace(&out, i, "20 steps past the loss", |r| {
+            last_k(r).is_some_and(|l| l >= k + 20)
+        });
+    }
+    let said = stderr_of(&interrupt(run));
+    assert!(
+        said.contains(
+            "agent-1 ended with exit code 5: it could not write its files in the run directory"
+        ) && said.contains("its log's last error: agent: error: writing")
+            && said.contains("File too large"),
+        "{said}"
+    );
+    // Agent 1's trace ends with its last whole record; the others' are
+    // whole and every step.
+    let text = fs::read_to_string(out.join("agent-1.jsonl")).unwrap();
+    assert!(text.ends_with('\n'), "a partial record left");
+    let recs = jsonl(&out.join("agent-1.jsonl"));
+    assert_eq!(steps_of(&recs), every_step(&recs));
+    for i in [0, 2] {
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
+    }
+    let _ = fs::remove_dir_all(&dir);
+}

@@ -360,6 +360,26 @@ fn gather_refuses_parts_that_are_not_one_whole_run() {
     edited_copy(&p.b, &no_trace, "part.json", |t| t);
     std::fs::remove_file(no_trace.join("agent-2.jsonl")).unwrap();
     refused(&[&p.a, &no_trace], &["agent-2.jsonl is not there"]);
+    // A part whose trace was cut inside a record, or holds a step twice:
+    // refused naming the file and the line, before anything is written.
+    let cut = dir.join("cut-trace");
+    edited_copy(&p.b, &cut, "agent-2.jsonl", |t| {
+        t[..t.len() - 7].to_string()
+    });
+    refused(
+        &[&p.a, &cut],
+        &[
+            "agent-2.jsonl:",
+            "not a valid trace record",
+            "nothing gathered",
+        ],
+    );
+    let twice = dir.join("step-twice");
+    edited_copy(&p.b, &twice, "agent-2.jsonl", |t| {
+        let first = t.lines().next().unwrap();
+        format!("{first}\n{t}")
+    });
+    refused(&[&p.a, &twice], &["agent-2.jsonl:2: step 0 after step 0"]);
     // --out with something in it: refused and left as it was.
     let full = dir.join("full");
     std::fs::create_dir_all(&full).unwrap();
