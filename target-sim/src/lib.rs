@@ -86,6 +86,12 @@ enum Phase {
     Step(u64),
 }
 
+/// Whether the `count`-th of a repeated warning is logged: the 1st, 10th,
+/// 100th, … (a power of ten).
+fn log_at(count: u64) -> bool {
+    count > 0 && count == 10u64.pow(count.ilog10())
+}
+
 pub fn main_with(args: Args) -> ExitCode {
     msgs::records::file_size_limit_is_an_error();
     match run(args) {
@@ -147,6 +153,16 @@ fn run(args: Args) -> Result<ExitCode> {
     // asks for.
     // Dones ignored for a state no UAV can reach (logged at the end).
     let implausible = std::cell::Cell::new(0u64);
+    // Dones that do not decode, and dones from a node that is not the
+    // agent they name: a flood of either logs at its 1st, 10th, 100th, …
+    // (a log line per message grew a log by 1.2 MB in 6 s), counted at the
+    // end.
+    let undecodable = std::cell::Cell::new(0u64);
+    let impostors = std::cell::Cell::new(0u64);
+    let tally = |c: &std::cell::Cell<u64>| {
+        c.set(c.get() + 1);
+        log_at(c.get())
+    };
     let collect = |bus: &mut dyn SimBus,
                    need: u64,
                    phase: Phase,
@@ -163,17 +179,26 @@ fn run(args: Args) -> Result<ExitCode> {
             bus.drain(&mut |d| arrived.push(d))?;
             for DoneIn { publisher, msg } in arrived {
                 let Ok(d) = msg else {
-                    tracing::warn!(?publisher, "done message that does not decode: ignored");
+                    if tally(&undecodable) {
+                        tracing::warn!(
+                            ?publisher,
+                            count = undecodable.get(),
+                            "done message that does not decode: ignored"
+                        );
+                    }
                     continue;
                 };
                 let i = d.sender as usize;
                 // Only agent i may speak for agent i (its iceoryx2 node or
                 // its zenoh key: the bus authenticates the publisher).
                 if i >= n || publisher != Some(d.sender) {
-                    tracing::warn!(
-                        claimed = d.sender,
-                        "done message from a node that is not that agent: ignored"
-                    );
+                    if tally(&impostors) {
+                        tracing::warn!(
+                            claimed = d.sender,
+                            count = impostors.get(),
+                            "done message from a node that is not that agent: ignored"
+                        );
+                    }
                     continue;
                 }
                 let bit = 1u64 << i;
@@ -373,9 +398,28 @@ fn run(args: Args) -> Result<ExitCode> {
             "dones with a state no UAV can reach, ignored over the run"
         );
     }
+    if undecodable.get() + impostors.get() > 0 {
+        tracing::warn!(
+            undecodable = undecodable.get(),
+            impostors = impostors.get(),
+            "done messages ignored over the run"
+        );
+    }
     Ok(if ever_lost == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_AGENT_LOST)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_at;
+
+    #[test]
+    fn a_repeated_warning_is_logged_at_each_power_of_ten() {
+        let at: Vec<u64> = (0..=12_000).filter(|&c| log_at(c)).collect();
+        assert_eq!(at, [1, 10, 100, 1000, 10_000]);
+        assert!(log_at(10u64.pow(19)) && !log_at(u64::MAX));
+    }
 }

@@ -1282,9 +1282,8 @@ pub(crate) mod tests {
 
     #[test]
     fn an_own_fix_that_is_not_finite_is_counted_and_never_fused() {
-        // A forged measurement message with a NaN fix (#30 F9: it made the
-        // agent panic): at the first step there is then no estimate at all;
-        // at a later one the prior stands.
+        // A forged measurement message with a NaN fix: at the first step
+        // there is then no estimate at all; at a later one the prior stands.
         let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let nan = |k| Sense {
