@@ -24,6 +24,15 @@ use msgs::bus::AgentBus;
 use msgs::records::RecordFile;
 use msgs::{BeaconMsg, DoneMsg, WIRE_SIZES, done_kind};
 
+/// How [`Ports::wait_sense`] asks a target-sim that went on without us
+/// to re-admit us.
+struct Resend {
+    done: Option<DoneMsg>,
+    every: Duration,
+    stalled: bool,
+    fresh: Duration,
+}
+
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent, 5 its files could not be written
 /// ([`msgs::records::EXIT_CANNOT_WRITE`]).
@@ -216,15 +225,26 @@ fn run(args: Args) -> Result<ExitCode> {
 
     let steps = settings.launch.steps;
     let mut next_k = 0u64;
+    // Our last done, and when we took our last measurement: a step that
+    // outlasts target-sim's step timeout means we were stopped or stalled
+    // and target-sim went on without us (`Ports::wait_sense`).
+    let mut last_done: Option<DoneMsg> = None;
+    let mut step_began = Instant::now();
+    let sim_step_timeout = Duration::from_millis(proto.step_timeout_ms);
     while next_k < steps {
         // 1. our measurement from target-sim: step next_k, or later if we
         //    were frozen and target-sim moved on (we jump to its step).
         //    A restarted agent's first one may take as long as start-up:
         //    target-sim ends the step it is in before re-admitting it.
         let timeout = if first { startup } else { step_timeout };
-        if !ports.wait_for(timeout, Beacons::Later, &|m| {
-            m.senses.iter().any(|s| s.0.k >= next_k)
-        })? {
+        let stalled = last_done.is_some() && step_began.elapsed() > sim_step_timeout;
+        let again = Resend {
+            done: last_done,
+            every: peer_timeout,
+            stalled,
+            fresh: startup.max(step_timeout),
+        };
+        if !ports.wait_sense(timeout, next_k, again)? {
             tracing::error!(
                 k = next_k,
                 "target-sim sent no measurement within {timeout:?}; ending"
@@ -233,6 +253,7 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         let sense_msg = ports.mail.take_sense(next_k).expect("present");
         let sensed = msgs::host_clock_us();
+        step_began = Instant::now();
         let k = sense_msg.0.k;
         if k != next_k {
             tracing::warn!(
@@ -322,7 +343,9 @@ fn run(args: Args) -> Result<ExitCode> {
             beacon_sent = Some(next_k);
         }
         let done_at = msgs::host_clock_us();
-        ports.bus.send_done(&DoneMsg::from_done(&done))?;
+        let done_msg = DoneMsg::from_done(&done);
+        ports.bus.send_done(&done_msg)?;
+        last_done = Some(done_msg);
         // Off the critical path: the inboxes of the next step's possible
         // links, then the trace.
         let peers: Vec<_> = beacons
@@ -404,6 +427,52 @@ impl Ports {
                 return Ok(false);
             }
             self.bus.wait(deadline - now)?;
+        }
+    }
+
+    /// Wait up to `timeout` for target-sim's measurement of step `k` or
+    /// later. If we were stopped or stalled past target-sim's step timeout
+    /// (`again.stalled`, or a wait here that overslept by a second), it
+    /// has declared us lost and re-admits us when it hears a done of ours;
+    /// the one we sent may have been dropped while the transport's
+    /// sessions were down (zenoh closes them past its lease), so our last
+    /// done goes again every `again.every`, and the wait starts afresh
+    /// (`again.fresh`) from when we noticed.
+    fn wait_sense(&mut self, timeout: Duration, k: u64, again: Resend) -> Result<bool> {
+        let ready = |m: &Mailbox| m.senses.iter().any(|s| s.0.k >= k);
+        let slack = Duration::from_secs(1);
+        let mut stalled = again.stalled;
+        let mut deadline = Instant::now() + if stalled { again.fresh } else { timeout };
+        if stalled {
+            tracing::warn!(
+                k,
+                "stalled past the step timeout; asking target-sim to re-admit us"
+            );
+        }
+        loop {
+            if stalled && let Some(d) = &again.done {
+                self.bus.send_done(d)?;
+            }
+            let slice = again
+                .every
+                .min(deadline.saturating_duration_since(Instant::now()));
+            let t = Instant::now();
+            if self.wait_for(slice, Beacons::Later, &ready)? {
+                return Ok(true);
+            }
+            let now = Instant::now();
+            if !stalled && now - t > slice + slack {
+                tracing::warn!(
+                    k,
+                    stopped_ms = (now - t).as_millis() as u64,
+                    "resumed after a stop; asking target-sim to re-admit us"
+                );
+                stalled = true;
+                deadline = now + again.fresh;
+            }
+            if now >= deadline {
+                return Ok(false);
+            }
         }
     }
 

@@ -277,26 +277,15 @@ fn an_agent_unreachable_at_start_over_zenoh_is_left_out() {
     e2e::assert_never_up_left_out(run, &out, &id, 20);
 }
 
-/// A frozen peer (SIGSTOP) over zenoh: its TCP connections stay open but
-/// nothing is read. The others wait one step timeout, go on without it,
-/// and it catches up when resumed (as over iceoryx2: faults.rs).
-///
-/// The freeze must end within zenoh's session lease (10 s): a longer one
-/// closes the frozen agent's sessions, the done it sends on resume is
-/// dropped before they are back, and target-sim, which re-admits a lost
-/// agent on its next done, never hears it again (it ends, having waited
-/// twice the step timeout for a measurement). So a step timeout of 5 s,
-/// not the 10 s of faults.rs: the freeze lasts about that long, and a
-/// survivor is still not timed out for a stall under 4 s.
+/// A frozen peer (SIGSTOP) over zenoh, under the timeouts of faults.rs's
+/// iceoryx2 test: the freeze (one step timeout of 10 s, then 50 steps)
+/// outlasts zenoh's session lease (10 s), so the frozen agent's sessions
+/// are closed and the done it sends on resume may be dropped before they
+/// are back; it notices it was stopped and sends its done again until
+/// target-sim re-admits it, and catches up as over iceoryx2.
 #[cfg(feature = "zenoh")]
 #[test]
 fn a_frozen_agent_over_zenoh_is_not_waited_for() {
     let sets = zenoh_sets("peer", 3);
-    let timeouts = [
-        "--set",
-        "protocol.peer-timeout-ms=1000",
-        "--set",
-        "protocol.step-timeout-ms=5000",
-    ];
-    super::faults::frozen_agent_not_waited_for("zfreeze", &set_args(&sets), &timeouts);
+    super::faults::frozen_agent_not_waited_for("zfreeze", &set_args(&sets), &e2e::LOSS);
 }
