@@ -481,12 +481,31 @@ fn start_target_sim(
         }
     });
     sup.watch("target-sim".into(), sim);
-    if ready_rx.recv_timeout(startup).is_err() {
-        sup.end_all(Duration::from_secs(1));
-        bail!(
-            "target-sim did not become ready within {startup:?} (see {})",
-            out.join("target-sim.log").display()
-        );
+    let log = out.join("target-sim.log");
+    match ready_rx.recv_timeout(startup) {
+        Ok(()) => Ok(()),
+        Err(mpsc::RecvTimeoutError::Timeout) => {
+            sup.end_all(Duration::from_secs(1));
+            bail!(
+                "target-sim did not become ready within {startup:?} (see {})",
+                log.display()
+            );
+        }
+        Err(mpsc::RecvTimeoutError::Disconnected) => {
+            // Its stdout closed without READY: it ended, or is ending. How
+            // it ended is the error (a busy port, a bad certificate).
+            let how = loop {
+                match sup.rx.recv_timeout(Duration::from_secs(5)) {
+                    Ok(Event::Exited { name, status }) if name == "target-sim" => {
+                        sup.forget(&name);
+                        break ended(&status, &log);
+                    }
+                    Ok(_) => continue,
+                    Err(_) => break format!("closed its output (see {})", log.display()),
+                }
+            };
+            sup.end_all(Duration::from_secs(1));
+            bail!("target-sim {how}, before it was ready");
+        }
     }
-    Ok(())
 }

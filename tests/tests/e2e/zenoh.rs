@@ -289,3 +289,36 @@ fn a_frozen_agent_over_zenoh_is_not_waited_for() {
     let sets = zenoh_sets("peer", 3);
     super::faults::frozen_agent_not_waited_for("zfreeze", &set_args(&sets), &e2e::LOSS);
 }
+
+/// target-sim that cannot listen (its port taken) ends before it is
+/// ready: colro says so at once, with its exit code and its log's error,
+/// not that it "did not become ready" within a start-up timeout.
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_target_sim_on_a_busy_port_is_reported_with_its_error() {
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let sim = format!("tcp/127.0.0.1:{}", busy.local_addr().unwrap().port());
+    let (_, agents) = e2e::zenoh_endpoints(3);
+    let sets = e2e::zenoh_sets_at("peer", &sim, &agents);
+    let out = fresh_dir("zbusy").join("run");
+    let id = e2e::run_id("zbusy");
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &id,
+    ];
+    args.extend(set_args(&sets));
+    let o = colro(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("target-sim ended with exit code") && err.contains("before it was ready"),
+        "{err}"
+    );
+    assert!(err.contains("its log's last error"), "{err}");
+    assert!(!err.contains("did not become ready"), "{err}");
+    drop(busy);
+}
