@@ -77,9 +77,10 @@ pub fn file_size_limit_is_an_error() {
     }
 }
 
-/// Whether `e` is, or was caused by, a failed record write.
-pub fn is_write_error(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| c.downcast_ref::<WriteError>().is_some())
+/// Whether `e` is, or was caused by, a failed record write (an
+/// `anyhow::Error` passes as `e.as_ref()`).
+pub fn is_write_error(e: &(dyn std::error::Error + 'static)) -> bool {
+    std::iter::successors(Some(e), |e| e.source()).any(|c| c.is::<WriteError>())
 }
 
 #[cfg(test)]
@@ -102,7 +103,12 @@ mod tests {
         // ENOSPC is 28 (Linux, asm-generic/errno-base.h).
         assert_eq!(e.source.raw_os_error(), Some(28));
         assert!(e.to_string().starts_with("writing /dev/full: "), "{e}");
-        assert!(is_write_error(&anyhow::Error::new(e).context("step 3")));
+        // Wrapped in a context, as the processes' errors are.
+        #[derive(Debug, thiserror::Error)]
+        #[error("step 3")]
+        struct Step(#[source] WriteError);
+        assert!(is_write_error(&Step(e)));
+        assert!(!is_write_error(&std::io::Error::other("x")));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

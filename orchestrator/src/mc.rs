@@ -544,7 +544,8 @@ pub fn run(args: McArgs) -> Result<()> {
     let dir = studydir::open(
         &out,
         STUDY,
-        &studydir::identity(&study, args.shard)?,
+        &study,
+        args.shard,
         jobs.len() as u64,
         args.start.start(),
     )?;

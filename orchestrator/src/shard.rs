@@ -146,13 +146,7 @@ where
                     &crate::studydir::identity(&first.args, None)?,
                     &crate::studydir::identity(&m.args, None)?,
                 )
-                .map(|d| {
-                    d.replacen(" was ", " is, in the first, ", 1).replacen(
-                        " and is now ",
-                        ", here ",
-                        1,
-                    )
-                })
+                .map(|d| format!("{} is, in the first, {}, here {}", d.field, d.was, d.now))
             };
             if let Some(what) = what {
                 return Err(Usage(format!(

@@ -174,10 +174,18 @@ pub struct Study {
     error: Mutex<Option<anyhow::Error>>,
 }
 
-/// Claim `out` for a study of `kind` with `jobs` jobs, decided by
-/// `identity` (every field that changes a job's result; not the launch
-/// file's path). See the module's doc for what each [`Start`] does.
-pub fn open(out: &Path, kind: &str, identity: &Value, jobs: u64, start: Start) -> Result<Study> {
+/// Claim `out` for a study of `kind` with `jobs` jobs, decided by its
+/// arguments `args` (shard.json's) and `shard` ([`identity`]). See the
+/// module's doc for what each [`Start`] does.
+pub fn open<A: Serialize>(
+    out: &Path,
+    kind: &str,
+    args: &A,
+    shard: Option<crate::shard::Shard>,
+    jobs: u64,
+    start: Start,
+) -> Result<Study> {
+    let identity = identity(args, shard)?;
     let dir = out.display().to_string();
     let claim = rundir::lock(out)?;
     let path = out.join(JOURNAL);
@@ -270,10 +278,13 @@ pub fn open(out: &Path, kind: &str, identity: &Value, jobs: u64, start: Start) -
                     }
                     .into());
                 }
-                if let Some(what) = differs(&h.identity, identity) {
+                if let Some(d) = differs(&h.identity, &identity) {
                     return Err(StudyDirError::NotResumable {
                         dir,
-                        what: format!("another study was interrupted here: {what}"),
+                        what: format!(
+                            "another study was interrupted here: {} was {} and is now {}",
+                            d.field, d.was, d.now
+                        ),
                     }
                     .into());
                 }
@@ -318,7 +329,7 @@ pub fn open(out: &Path, kind: &str, identity: &Value, jobs: u64, start: Start) -
             colro_study: kind.into(),
             version: VERSION,
             jobs,
-            identity: identity.clone(),
+            identity,
         };
         writeln!(f, "{}", serde_json::to_string(&header)?)
             .and_then(|()| f.sync_data())
@@ -342,10 +353,18 @@ fn names(v: &[String]) -> String {
     s
 }
 
-/// The first field (a dotted path) where `was` and `now` differ, with both
-/// values.
-pub fn differs(was: &Value, now: &Value) -> Option<String> {
-    fn walk(at: &str, a: &Value, b: &Value) -> Option<String> {
+/// The first field (a dotted path) where two studies' identities differ,
+/// with its two values (shortened to 80 characters).
+#[derive(Debug, PartialEq, Eq)]
+pub struct Difference {
+    pub field: String,
+    pub was: String,
+    pub now: String,
+}
+
+/// The first field where `was` and `now` differ, in key order.
+pub fn differs(was: &Value, now: &Value) -> Option<Difference> {
+    fn walk(at: &str, a: &Value, b: &Value) -> Option<Difference> {
         match (a, b) {
             (Value::Object(x), Value::Object(y)) => {
                 let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
@@ -365,7 +384,11 @@ pub fn differs(was: &Value, now: &Value) -> Option<String> {
                 })
             }
             _ if a == b => None,
-            _ => Some(format!("{at} was {} and is now {}", short(a), short(b))),
+            _ => Some(Difference {
+                field: at.to_string(),
+                was: short(a),
+                now: short(b),
+            }),
         }
     }
     fn short(v: &Value) -> String {
@@ -528,6 +551,19 @@ pub trait Journaled: Sized {
     fn from_journal(v: &Value) -> Result<Self>;
 }
 
+/// A result that is one row of its study's table: journaled as that row's
+/// CSV line ([`csv_line`]).
+pub trait TableRow: Serialize + DeserializeOwned {}
+
+impl<T: TableRow> Journaled for T {
+    fn to_journal(&self) -> Result<Value> {
+        Ok(Value::String(csv_line(self)?))
+    }
+    fn from_journal(v: &Value) -> Result<T> {
+        from_csv_line(v.as_str().ok_or_else(|| anyhow::anyhow!("not a line"))?)
+    }
+}
+
 /// Run the jobs `study` lacks on `threads` workers, each reduced by
 /// `reduce(job index, outcome)` and recorded as it ends; the results of
 /// every job in job order, the journal's and the new ones alike. Progress:
@@ -634,7 +670,7 @@ mod tests {
     fn a_cut_study_resumes_with_its_whole_jobs_and_refuses_another() {
         let d = tmp("resume");
         let id = serde_json::json!({"runs": 3, "settings": "steps = 5"});
-        let s = open(&d, "monte-carlo", &id, 3, Start::Fresh).unwrap();
+        let s = open(&d, "monte-carlo", &id, None, 3, Start::Fresh).unwrap();
         s.record(2, Ok(serde_json::json!("c")));
         s.record(0, Ok(serde_json::json!("a")));
         drop(s);
@@ -645,22 +681,22 @@ mod tests {
             .unwrap();
         f.write_all(b"{\"job\":1,\"res").unwrap();
         drop(f);
-        let e = open(&d, "monte-carlo", &id, 3, Start::Fresh).unwrap_err();
+        let e = open(&d, "monte-carlo", &id, None, 3, Start::Fresh).unwrap_err();
         assert!(e.to_string().contains("2 of 3 jobs done"), "{e}");
         let other = serde_json::json!({"runs": 3, "settings": "steps = 6"});
-        let e = open(&d, "monte-carlo", &other, 3, Start::Resume).unwrap_err();
+        let e = open(&d, "monte-carlo", &other, None, 3, Start::Resume).unwrap_err();
         assert!(
             e.to_string()
                 .contains("settings was \"steps = 5\" and is now \"steps = 6\""),
             "{e}"
         );
-        let e = open(&d, "sweep", &id, 3, Start::Resume).unwrap_err();
+        let e = open(&d, "sweep", &id, None, 3, Start::Resume).unwrap_err();
         assert!(
             e.to_string()
                 .contains("line 1: a monte-carlo study's journal"),
             "{e}"
         );
-        let s = open(&d, "monte-carlo", &id, 3, Start::Resume).unwrap();
+        let s = open(&d, "monte-carlo", &id, None, 3, Start::Resume).unwrap();
         let done: Vec<Option<&str>> = s
             .done()
             .iter()
@@ -688,12 +724,12 @@ mod tests {
             fs::write(d.join(n), "x").unwrap();
         }
         let id = serde_json::json!({});
-        let e = open(&d, "sweep", &id, 1, Start::Fresh).unwrap_err();
+        let e = open(&d, "sweep", &id, None, 1, Start::Fresh).unwrap_err();
         assert!(e.to_string().contains("holds a run (agent-0.jsonl)"), "{e}");
-        let e = open(&d, "sweep", &id, 1, Start::Resume).unwrap_err();
+        let e = open(&d, "sweep", &id, None, 1, Start::Resume).unwrap_err();
         assert!(e.to_string().contains("no interrupted study here"), "{e}");
         assert!(d.join("runs.csv").exists() && d.join("agent-0.jsonl").exists());
-        let s = open(&d, "sweep", &id, 1, Start::Force).unwrap();
+        let s = open(&d, "sweep", &id, None, 1, Start::Force).unwrap();
         for n in [
             "runs.csv",
             "summary.json",

@@ -578,7 +578,8 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let dir = studydir::open(
         &out,
         STUDY,
-        &studydir::identity(&study, args.shard)?,
+        &study,
+        args.shard,
         jobs.len() as u64,
         args.start.start(),
     )?;
@@ -617,15 +618,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     dir.finish()
 }
 
-/// A row in the journal: its sweep.csv line.
-impl studydir::Journaled for Row {
-    fn to_journal(&self) -> Result<serde_json::Value> {
-        Ok(serde_json::Value::String(studydir::csv_line(self)?))
-    }
-    fn from_journal(v: &serde_json::Value) -> Result<Row> {
-        studydir::from_csv_line(v.as_str().ok_or_else(|| anyhow::anyhow!("not a line"))?)
-    }
-}
+impl studydir::TableRow for Row {}
 
 /// What decides a sweep's runs and files: equal in every shard of one
 /// sweep (shard.json's `args`), and all that merge needs besides the rows.

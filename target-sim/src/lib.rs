@@ -98,7 +98,7 @@ pub fn main_with(args: Args) -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("target-sim: error: {e:#}");
-            if msgs::records::is_write_error(&e) {
+            if msgs::records::is_write_error(e.as_ref()) {
                 ExitCode::from(msgs::records::EXIT_CANNOT_WRITE)
             } else {
                 ExitCode::FAILURE

@@ -230,7 +230,8 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     let dir = studydir::open(
         &out,
         STUDY,
-        &studydir::identity(&st, args.shard)?,
+        &st,
+        args.shard,
         jobs.len() as u64,
         args.start.start(),
     )?;
@@ -269,15 +270,7 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     dir.finish()
 }
 
-/// A row in the journal: its loss.csv line.
-impl studydir::Journaled for LossRow {
-    fn to_journal(&self) -> Result<serde_json::Value> {
-        Ok(serde_json::Value::String(studydir::csv_line(self)?))
-    }
-    fn from_journal(v: &serde_json::Value) -> Result<LossRow> {
-        studydir::from_csv_line(v.as_str().ok_or_else(|| anyhow::anyhow!("not a line"))?)
-    }
-}
+impl studydir::TableRow for LossRow {}
 
 /// The whole study's files from all its rows, in job order: loss.csv,
 /// loss.json, loss.png, the report (or `--json`'s object).
