@@ -76,7 +76,7 @@ pub fn run_one(settings: &Settings) -> Outcome {
         summary: summarize(
             settings,
             true,
-            wall,
+            Some(wall),
             &sink.truth,
             &sink.agents,
             &sink.timing_us,

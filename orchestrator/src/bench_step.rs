@@ -435,8 +435,13 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         .duration_since(inproc.starts[1])
         .as_secs_f64();
 
-    let summary =
-        crate::report::summarize_dir(&multi.dir, &settings, false, multi.wall_s, &multi.failed)?;
+    let summary = crate::report::summarize_dir(
+        &multi.dir,
+        &settings,
+        false,
+        Some(multi.wall_s),
+        &multi.failed,
+    )?;
     let traces_match = (0..n).all(|i| {
         let file =
             fs::read_to_string(multi.dir.join(format!("agent-{i}.jsonl"))).unwrap_or_default();

@@ -69,7 +69,7 @@ pub fn compare(a: &Path, b: &Path) -> Result<RunComparison> {
         .into());
     }
     let summary = |r: &RunData| -> Result<Summary> {
-        crate::report::summarize_dir(&r.dir, &r.settings, false, 0.0, &[])
+        crate::report::summarize_dir(&r.dir, &r.settings, false, None, &[])
     };
     let (sa, sb) = (summary(&ra)?, summary(&rb)?);
     let followers = followers_against(ra.settings.m(), &ra.truth, &ra.agents, &rb.agents);

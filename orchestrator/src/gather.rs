@@ -238,7 +238,7 @@ pub fn gather(args: GatherArgs) -> Result<ExitCode> {
         },
         &settings,
         false,
-        wall,
+        Some(wall),
         &failed,
     )
     .map_err(|e| Usage(format!("{e:#}; nothing gathered")))?;

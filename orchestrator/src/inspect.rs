@@ -610,13 +610,25 @@ fn ids(v: &[u32]) -> String {
 
 fn header(data: &RunData) -> String {
     let l = &data.settings.launch;
+    // The loaded traces' longest: short of the launch file's when the run
+    // ended early (interrupted, killed), which the header says.
+    let went = data
+        .agents
+        .iter()
+        .map(|r| r.len() as u64)
+        .max()
+        .unwrap_or(0);
+    let steps = if went > 0 && went < l.steps {
+        format!("{went} of {} steps (the run ended early)", l.steps)
+    } else {
+        format!("{} steps", l.steps)
+    };
     format!(
-        "run {}: {}  seed {}  {}  {} steps  {} UAVs\n",
+        "run {}: {}  seed {}  {}  {steps}  {} UAVs\n",
         data.dir.display(),
         l.scenario,
         l.seed,
         data.label(),
-        l.steps,
         data.settings.n()
     )
 }

@@ -16,7 +16,7 @@ pub fn summarize_dir(
     dir: &Path,
     settings: &Settings,
     in_process: bool,
-    wall_s: f64,
+    wall_s: Option<f64>,
     failed: &[u32],
 ) -> Result<Summary> {
     let of = |name: String| dir.join(name);
@@ -43,7 +43,7 @@ pub fn summarize_files(
     agent: impl Fn(usize) -> (std::path::PathBuf, std::path::PathBuf),
     settings: &Settings,
     in_process: bool,
-    wall_s: f64,
+    wall_s: Option<f64>,
     failed: &[u32],
 ) -> Result<Summary> {
     let steps = settings.launch.steps;
@@ -123,9 +123,10 @@ pub struct TableJson<'a> {
     pub seed: u64,
     pub mode: &'a str,
     pub steps: u64,
+    pub steps_run: u64,
     pub n: usize,
     pub in_process: bool,
-    pub wall_s: f64,
+    pub wall_s: Option<f64>,
     pub lost_agents: &'a [u32],
     pub restarts: &'a [u32],
     pub agents: Vec<AgentJson<'a>>,
@@ -159,6 +160,7 @@ impl<'a> TableJson<'a> {
             seed: s.seed,
             mode: &s.mode,
             steps: s.steps,
+            steps_run: s.steps_run,
             n: s.n,
             in_process: s.in_process,
             wall_s: s.wall_s,
@@ -194,19 +196,33 @@ pub fn table(s: &Summary) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "colro run: {}  seed {}  mode {}  {} steps  {} UAVs  {}  wall {:.2} s",
+        "colro run: {}  seed {}  mode {}  {}  {} UAVs  {}  {}",
         s.scenario,
         s.seed,
         s.mode,
-        s.steps,
+        if s.steps_run < s.steps {
+            format!("{} of {} steps", s.steps_run, s.steps)
+        } else {
+            format!("{} steps", s.steps)
+        },
         s.n,
         if s.in_process {
             "in-process"
         } else {
             "multi-process"
         },
-        s.wall_s
+        match s.wall_s {
+            Some(w) => format!("wall {w:.2} s"),
+            None => "wall unknown".into(),
+        }
     );
+    if s.steps_run < s.steps {
+        let _ = writeln!(
+            o,
+            "the run ended early, after {} of its {} steps: the figures are of those",
+            s.steps_run, s.steps
+        );
+    }
     let _ = writeln!(
         o,
         "{:>6} {:>8} {:>8} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9} {:>8}",
@@ -314,12 +330,39 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;
     let settings = colro_core::config::parse(&launch.display().to_string(), &text, &[])?;
-    let old: Option<Summary> = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
+    // What only the run itself knew (its clock, its failed processes) is in
+    // the summary.json it wrote as it ended; a run that did not end wrote none.
+    let written = dir.join("summary.json");
+    let old: Option<Summary> = match std::fs::read_to_string(&written) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!(
+                "colro: {} has no summary.json: the run did not end (interrupted, or colro was \
+                 killed); its wall time and any failed process are not known",
+                dir.display()
+            );
+            None
+        }
+        Err(e) => {
+            eprintln!(
+                "colro: {}: {e}; summarizing the traces alone",
+                written.display()
+            );
+            None
+        }
+        Ok(t) => match serde_json::from_str(&t) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                eprintln!(
+                    "colro: {}: {e}; summarizing the traces alone",
+                    written.display()
+                );
+                None
+            }
+        },
+    };
     let (in_process, wall, failed, restarts) = old
         .map(|o| (o.in_process, o.wall_s, o.lost_agents, o.restarts))
-        .unwrap_or((false, 0.0, Vec::new(), Vec::new()));
+        .unwrap_or((false, None, Vec::new(), Vec::new()));
     let mut s = summarize_dir(dir, &settings, in_process, wall, &failed)?;
     // Not in the traces: only the run that restarted its agents knew.
     s.restarts = restarts;
@@ -377,9 +420,10 @@ mod tests {
             seed: 1,
             mode: "colro".into(),
             steps: 10,
+            steps_run: 10,
             n: 2,
             in_process: true,
-            wall_s: 0.1,
+            wall_s: Some(0.1),
             lost_agents: Vec::new(),
             restarts: Vec::new(),
             agents: vec![agent(0, 4, 3), agent(1, 0, 0)],
@@ -438,6 +482,33 @@ mod tests {
             lines[6],
             "picture: swarm estimate GOSPA —; position NEES 2.50 (2 when consistent; from step 30)"
         );
+    }
+
+    #[test]
+    fn a_run_that_ended_early_says_so_and_its_clock_is_unknown() {
+        let mut s = hand_made();
+        s.steps_run = 4;
+        s.wall_s = None;
+        let t = table(&s);
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(
+            lines[0].ends_with("  4 of 10 steps  2 UAVs  in-process  wall unknown"),
+            "{t}"
+        );
+        assert_eq!(
+            lines[1],
+            "the run ended early, after 4 of its 10 steps: the figures are of those"
+        );
+        // A whole run: neither.
+        let t = table(&hand_made());
+        assert!(
+            t.lines()
+                .next()
+                .unwrap()
+                .ends_with("  10 steps  2 UAVs  in-process  wall 0.10 s"),
+            "{t}"
+        );
+        assert!(!t.contains("ended early"), "{t}");
     }
 
     #[test]

@@ -200,7 +200,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         };
         return report_part(&part, &out, args.json, args.quiet);
     }
-    let mut summary = report::summarize_dir(&out, &settings, args.in_process, wall, &failed)?;
+    let mut summary = report::summarize_dir(&out, &settings, args.in_process, Some(wall), &failed)?;
     summary.restarts = outcome
         .as_ref()
         .map(|o| o.restarts.clone())

@@ -138,11 +138,21 @@ pub struct Summary {
     pub scenario: String,
     pub seed: u64,
     pub mode: String,
+    /// The launch file's steps: the run's length as planned.
     pub steps: u64,
+    /// The steps the run went: the most any agent's trace holds. Short of
+    /// `steps` when the run ended early (interrupted, killed, target-sim
+    /// lost); the figures are of these steps. Absent from older summaries.
+    #[serde(default)]
+    pub steps_run: u64,
     pub n: usize,
     pub in_process: bool,
-    pub wall_s: f64,
-    /// Agents whose trace is short of `steps` records or whose process failed.
+    /// Wall time of the run, s; null when not known (the traces of a run
+    /// that did not end: nothing wrote it).
+    pub wall_s: Option<f64>,
+    /// Agents whose process failed, or whose trace ends before the run's
+    /// last step (before `steps`; when the run ended early, before the
+    /// step it was cut inside, which not every agent may have recorded).
     pub lost_agents: Vec<u32>,
     /// Agents the orchestrator restarted, once per restart.
     #[serde(default)]
@@ -454,7 +464,7 @@ fn planner_stats(name: &str, us: &[f64], records: &[&AgentRecord]) -> PlannerSta
 pub fn summarize(
     settings: &Settings,
     in_process: bool,
-    wall_s: f64,
+    wall_s: Option<f64>,
     truth: &[TruthRecord],
     agents: &[Vec<AgentRecord>],
     timing_us: &[Vec<f64>],
@@ -469,6 +479,19 @@ pub fn summarize(
     let (mut requests_sum, mut granted_sum) = (0u64, 0u64);
     let (mut lost_sum, mut late_sum) = (0u64, 0u64);
     let mut lost: Vec<u32> = failed.to_vec();
+    let steps_run = agents
+        .iter()
+        .map(|r| r.len() as u64)
+        .max()
+        .unwrap_or(0)
+        .min(l.steps);
+    // A run that ended early was cut inside its last step, which only some
+    // agents may have recorded: only a trace that ends before it is lost.
+    let whole = if steps_run < l.steps {
+        steps_run.saturating_sub(1)
+    } else {
+        steps_run
+    };
     let pictures = picture::pictures(settings.m(), l.uav.r_comm, truth, agents);
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
@@ -510,10 +533,10 @@ pub fn summarize(
         energy += used;
         rej += r_total;
         missed += m_total;
-        if (recs.len() as u64) < l.steps && !lost.contains(&(i as u32)) {
+        if (recs.len() as u64) < whole && !lost.contains(&(i as u32)) {
             lost.push(i as u32);
         }
-        let possible = ((n.max(2) - 1) as u64 * l.steps) as f64;
+        let possible = ((n.max(2) - 1) as u64 * steps_run) as f64;
         let refs: Vec<&AgentRecord> = recs.iter().collect();
         stats.push(AgentStats {
             id: i as u32,
@@ -536,7 +559,11 @@ pub fn summarize(
             messages_sent: sent,
             messages_received: received,
             energy_used: used,
-            link_duty: if n > 1 { active as f64 / possible } else { 0.0 },
+            link_duty: if n > 1 && steps_run > 0 {
+                active as f64 / possible
+            } else {
+                0.0
+            },
             link_requests: requests,
             links_granted: granted,
             rejected: r_total,
@@ -589,6 +616,7 @@ pub fn summarize(
         seed: l.seed,
         mode: l.mode.as_str().into(),
         steps: l.steps,
+        steps_run,
         n,
         in_process,
         wall_s,
@@ -606,8 +634,8 @@ pub fn summarize(
             messages_sent: msgs,
             energy_used: energy,
             // Each active undirected link appears in both ends' records.
-            link_duty: if pairs > 0.0 {
-                active_sum as f64 / 2.0 / (pairs * l.steps as f64)
+            link_duty: if pairs > 0.0 && steps_run > 0 {
+                active_sum as f64 / 2.0 / (pairs * steps_run as f64)
             } else {
                 0.0
             },
@@ -691,7 +719,7 @@ mod tests {
         // RMSE = √(mean over k of the step mean squares); link duty = Σ_k
         // (active links per agent · n / 2) / (n(n−1)/2 · steps).
         let (settings, sink) = short_run();
-        let s = summarize(&settings, true, 0.0, &sink.truth, &sink.agents, &[], &[]);
+        let s = summarize(&settings, true, None, &sink.truth, &sink.agents, &[], &[]);
         let pts = by_step(settings.launch.steps, &sink.truth, &sink.agents);
         let (n, steps) = (settings.n() as f64, settings.launch.steps as f64);
         assert_eq!(pts.len(), 25);
@@ -731,6 +759,43 @@ mod tests {
             .sum::<f64>()
             / 3.0;
         assert!((pts[0].mean_error_m - e0).abs() < 1e-12 * e0);
+    }
+
+    #[test]
+    fn a_run_that_ended_early_is_summarized_over_the_steps_it_went() {
+        // Every trace cut after 10 of the 25 steps, as an interrupted run's:
+        // 10 steps run, nobody lost, the link duty over those 10 steps:
+        // Σ active links / 2 / (n(n−1)/2 · 10), the pairs' count by hand.
+        let (settings, mut sink) = short_run();
+        for recs in &mut sink.agents {
+            recs.truncate(10);
+        }
+        sink.truth.truncate(11);
+        let s = summarize(&settings, false, None, &sink.truth, &sink.agents, &[], &[]);
+        assert_eq!((s.steps, s.steps_run), (25, 10));
+        assert!(s.lost_agents.is_empty(), "{:?}", s.lost_agents);
+        let active: usize = sink
+            .agents
+            .iter()
+            .flatten()
+            .map(|r| r.links_active.len())
+            .sum();
+        assert!(
+            active > 0,
+            "the run should use links, or the check is empty"
+        );
+        let duty = active as f64 / 2.0 / (3.0 * 10.0);
+        assert!(
+            (s.totals.link_duty - duty).abs() < 1e-12,
+            "{}",
+            s.totals.link_duty
+        );
+        // The run was cut inside its last step: an agent that had not yet
+        // recorded it is not lost; one whose trace ends before it is.
+        sink.agents[0].truncate(9);
+        sink.agents[1].truncate(8);
+        let s = summarize(&settings, false, None, &sink.truth, &sink.agents, &[], &[]);
+        assert_eq!((s.steps_run, s.lost_agents.clone()), (10, vec![1]));
     }
 
     #[test]
@@ -782,7 +847,7 @@ mod tests {
         // the step instants, and every pair-instant under d_safe is a
         // violating pair-step.
         let (settings, sink) = short_run();
-        let s = summarize(&settings, true, 0.0, &sink.truth, &sink.agents, &[], &[]);
+        let s = summarize(&settings, true, None, &sink.truth, &sink.agents, &[], &[]);
         let d_safe = settings.launch.uav.d_safe;
         let (mut at_instants, mut under) = (f64::INFINITY, 0u64);
         let a = &sink.agents;

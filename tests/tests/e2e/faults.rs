@@ -129,6 +129,14 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
         assert_eq!(steps_of(&recs), every_step(&recs), "survivor {i}");
         longest = longest.max(recs.len());
     }
+    // The run was interrupted: its summary is of the steps it went, with
+    // agent 1 alone lost, and no clock (nothing wrote summary.json).
+    let summary = colro(&["summary", out.to_str().unwrap(), "--json"]);
+    assert_ok(&summary);
+    let s: Value = serde_json::from_slice(&summary.stdout).unwrap();
+    assert_eq!(s["steps_run"], longest as u64, "{s}");
+    assert_eq!(s["lost_agents"], serde_json::json!([1]), "{s}");
+    assert!(s["wall_s"].is_null(), "{s}");
     let dead = jsonl(&out.join("agent-1.jsonl")); // valid JSON lines, every one
     assert!(dead.len() >= 20, "{} records", dead.len());
     assert_eq!(steps_of(&dead), every_step(&dead));
