@@ -92,6 +92,20 @@ fn log_at(count: u64) -> bool {
     count > 0 && count == 10u64.pow(count.ilog10())
 }
 
+/// A set of agents as a log reads it: their ids, comma-separated, lowest
+/// first (`lost=0,2`), `-` when empty; not the bitmask it is kept in.
+fn ids(set: u64) -> String {
+    let ids: Vec<String> = (0..64)
+        .filter(|i| set >> i & 1 == 1)
+        .map(|i| i.to_string())
+        .collect();
+    if ids.is_empty() {
+        "-".into()
+    } else {
+        ids.join(",")
+    }
+}
+
 pub fn main_with(args: Args) -> ExitCode {
     msgs::records::file_size_limit_is_an_error();
     match run(args) {
@@ -306,7 +320,7 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     if alive != everyone {
         tracing::error!(
-            missing = everyone & !alive,
+            missing = %ids(everyone & !alive),
             "agents did not come up and connect in {startup_timeout:?} each"
         );
     }
@@ -328,7 +342,7 @@ fn run(args: Args) -> Result<ExitCode> {
         pacer.wait(k);
         let start_us = t0.elapsed().as_micros() as u64;
         if rejoining != 0 {
-            tracing::info!(k, agents = rejoining, "re-admitting agents");
+            tracing::info!(k, ids = %ids(rejoining), "re-admitting agents");
             alive |= rejoining;
             rejoining = 0;
         }
@@ -364,7 +378,7 @@ fn run(args: Args) -> Result<ExitCode> {
         if got != alive {
             tracing::warn!(
                 k,
-                lost = alive & !got,
+                lost = %ids(alive & !got),
                 "agents silent past the step timeout: declared lost"
             );
             for i in (0..n).filter(|i| (alive & !got) >> i & 1 == 1) {
@@ -414,7 +428,15 @@ fn run(args: Args) -> Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
-    use super::log_at;
+    use super::{ids, log_at};
+
+    #[test]
+    fn a_set_of_agents_is_logged_by_their_ids() {
+        assert_eq!(ids(0b101), "0,2");
+        assert_eq!(ids(0b10), "1");
+        assert_eq!(ids(1 << 63), "63");
+        assert_eq!(ids(0), "-");
+    }
 
     #[test]
     fn a_repeated_warning_is_logged_at_each_power_of_ten() {

@@ -616,10 +616,9 @@ pub fn assert_never_up_left_out(run: Held, out: &Path, id: &str, steps: usize) -
     }
     let said = interrupt(run);
     let log = fs::read_to_string(out.join("target-sim.log")).unwrap();
-    // Agent 1 is bit 1 of the missing set.
     assert!(
         log.lines()
-            .any(|l| l.contains("agents did not come up") && log_field(l, "missing") == Some("2")),
+            .any(|l| l.contains("agents did not come up") && log_field(l, "missing") == Some("1")),
         "agent 1 was not left out: {log}"
     );
     let mut longest = 0;

@@ -41,14 +41,14 @@ fn every_step(recs: &[Value]) -> Vec<u64> {
 
 /// The "declared lost" lines of run `out`'s target-sim log, each as (k,
 /// the set lost as a bit mask).
-fn declared_lost(out: &Path) -> Vec<(u64, u64)> {
+fn declared_lost(out: &Path) -> Vec<(u64, String)> {
     fs::read_to_string(out.join("target-sim.log"))
         .unwrap()
         .lines()
         .filter(|l| l.contains("declared lost"))
         .map(|l| {
-            let f = |key: &str| log_field(l, key).unwrap().parse().unwrap();
-            (f("k"), f("lost"))
+            let f = |key: &str| log_field(l, key).unwrap();
+            (f("k").parse().unwrap(), f("lost").to_string())
         })
         .collect()
 }
@@ -122,7 +122,11 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
         said.contains("agent-1 ended with"),
         "the loss is reported: {said}"
     );
-    assert_eq!(declared_lost(&out), [(lost_at, 0b10)], "agent 1 alone lost");
+    assert_eq!(
+        declared_lost(&out),
+        [(lost_at, "1".to_string())],
+        "agent 1 alone lost"
+    );
     let mut longest = 0;
     for i in [0, 2] {
         let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
@@ -365,9 +369,9 @@ pub(crate) fn frozen_agent_not_waited_for(name: &str, extra: &[&str], timeouts: 
     // The freeze is reported: lost, then re-admitted.
     let lost = declared_lost(&out);
     assert_eq!(lost.len(), 1, "{lost:?}");
-    assert_eq!(lost[0].1, 0b10, "{lost:?}");
+    assert_eq!(lost[0].1, "1", "{lost:?}");
     wait_log(&out.join("target-sim.log"), "agent 1 re-admitted", |l| {
-        l.contains("re-admitting agents") && log_field(l, "agents") == Some("2")
+        l.contains("re-admitting agents") && log_field(l, "ids") == Some("1")
     });
 }
 
