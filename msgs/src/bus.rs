@@ -168,6 +168,52 @@ fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), Con
     Ok(())
 }
 
+/// Refuse, before anything starts, a `[zenoh.tls]` that the processes
+/// `names` (`target-sim`, `agent-<i>`) could not use: a file that cannot be
+/// read, a certificate made for another process. `file` names the launch
+/// file in the error (exit 2).
+pub fn check_identities(
+    file: &str,
+    settings: &Settings,
+    names: impl IntoIterator<Item = String>,
+) -> Result<(), ConfigError> {
+    #[cfg(feature = "zenoh")]
+    if let Some(tls) = settings
+        .transport
+        .zenoh
+        .as_ref()
+        .and_then(|z| z.tls.as_ref())
+    {
+        for name in names {
+            match crate::zenoh_bus::identity_files(tls, &name) {
+                Ok(_) => {}
+                Err(BusError::TlsFile {
+                    key,
+                    what,
+                    path,
+                    detail,
+                }) => {
+                    return Err(ConfigError::Invalid {
+                        file: file.into(),
+                        key: format!("zenoh.tls.{key}"),
+                        reason: format!("{name}'s {what} `{path}`: {detail}"),
+                    });
+                }
+                Err(e) => {
+                    return Err(ConfigError::Invalid {
+                        file: file.into(),
+                        key: "zenoh.tls".into(),
+                        reason: format!("{name}: {e}"),
+                    });
+                }
+            }
+        }
+    }
+    #[cfg(not(feature = "zenoh"))]
+    let _ = (file, settings, names.into_iter());
+    Ok(())
+}
+
 /// Whether the run's shares carry tracks (`[fusion] mode = "tracks"`): its
 /// inboxes then carry [`crate::TrackShareMsg`].
 pub fn tracks(settings: &Settings) -> bool {

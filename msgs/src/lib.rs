@@ -533,9 +533,12 @@ pub enum BusError {
     Ipc { what: String, detail: String },
     #[error("this build has no zenoh transport: rebuild with `--features zenoh`")]
     NoZenoh,
-    /// A `[zenoh.tls]` file that cannot be read.
+    /// A `[zenoh.tls]` file that cannot be read, or a certificate that is
+    /// not the process's.
     #[error("[zenoh.tls] {what} `{path}`: {detail}")]
     TlsFile {
+        /// The key under `[zenoh.tls]` that names the file.
+        key: &'static str,
         what: String,
         path: String,
         detail: String,

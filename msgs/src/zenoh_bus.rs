@@ -61,6 +61,7 @@ use zenoh::{Session, Wait};
 mod access;
 mod cells;
 
+pub use access::identity_files;
 use access::{Identity, config};
 use cells::{
     BeaconPorts, CellPorts, Recent, ask_beacon, beacon_of, beacon_subscriber, cell_key,

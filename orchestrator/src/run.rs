@@ -2,6 +2,7 @@
 //! one agent process per UAV (the default), or run the same step code in
 //! this process (`--in-process`); then summarize the traces.
 
+use colro_core::transport::TARGET_SIM_NAME;
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -104,6 +105,14 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         Some(spec) => parse_only(spec, settings.n())?,
         None => Roles::all(settings.n()),
     };
+    if !args.in_process {
+        let names = roles
+            .agents
+            .iter()
+            .map(|&i| colro_core::transport::agent_name(i))
+            .chain(roles.target_sim.then(|| TARGET_SIM_NAME.to_string()));
+        msgs::bus::check_identities(&args.launch.display().to_string(), &settings, names)?;
+    }
     // A run id is one run's: a live run under it (its iceoryx2 nodes) and
     // the two would talk to each other.
     let run_id = match &args.run_id {

@@ -48,10 +48,7 @@ pub(super) fn config(
         "{period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2}".into(),
     )?;
     if let Some(id) = id {
-        let (cert, key) = id.tls.identity(&id.name);
-        let ca = readable("CA certificate (ca)", &id.tls.ca)?;
-        let cert = readable("certificate", &cert)?;
-        let key = readable("private key (key)", &key)?;
+        let (ca, cert, key) = identity_files(id.tls, &id.name)?;
         // No tcp link at all: a session that cannot speak TLS speaks not.
         // QUIC (TLS 1.3 in QUIC), not zenoh 1.10.2's tls/ link, which
         // reads and writes one rustls connection from two threads at once
@@ -83,10 +80,65 @@ pub(super) fn config(
     Ok(c)
 }
 
+/// The CA, certificate and key of the process `name`, absolute, after
+/// checking that each can be read and that the certificate is `name`'s:
+/// its common name is what every peer's access control knows the process
+/// by, so a certificate made for another process (agent-2's given to
+/// agent-1) would have every put it makes refused, silently, by the
+/// others. `colro run` checks each process of its part so before it starts
+/// any; each process checks itself as it opens its session.
+pub fn identity_files(tls: &TlsSettings, name: &str) -> Result<(String, String, String), BusError> {
+    let (cert, key) = tls.identity(name);
+    let ca = readable("ca", "CA certificate", &tls.ca)?;
+    let abs_cert = readable("certificate", "certificate", &cert)?;
+    let key = readable("key", "private key", &key)?;
+    let bad = |detail: String| BusError::TlsFile {
+        key: "certificate",
+        what: "certificate".into(),
+        path: cert.clone(),
+        detail,
+    };
+    let pem = std::fs::read(&cert).map_err(|e| bad(e.to_string()))?;
+    let cn = common_name(&pem).map_err(bad)?;
+    if cn != name {
+        return Err(bad(format!(
+            "made for `{cn}` (its common name), not for `{name}`, the process that would use it: \
+             the others' access control would refuse what it sends (each process needs the \
+             certificate of its own name, docs/protocol.md \"TLS and access control\")"
+        )));
+    }
+    Ok((ca, abs_cert, key))
+}
+
+/// The common name of the first certificate in a PEM file.
+fn common_name(pem: &[u8]) -> Result<String, String> {
+    use x509_parser::pem::parse_x509_pem;
+    let (_, block) = parse_x509_pem(pem).map_err(|e| format!("not a PEM certificate ({e})"))?;
+    if block.label != "CERTIFICATE" {
+        return Err(format!(
+            "its first PEM block is a `{}`, not a CERTIFICATE",
+            block.label
+        ));
+    }
+    let x509 = block
+        .parse_x509()
+        .map_err(|e| format!("not an X.509 certificate ({e})"))?;
+    let mut names = x509.subject().iter_common_name();
+    match (names.next(), names.next()) {
+        (Some(cn), None) => cn
+            .as_str()
+            .map(str::to_string)
+            .map_err(|e| format!("its common name is not a string ({e})")),
+        (None, _) => Err("it has no common name (CN): no process's name".into()),
+        (Some(_), Some(_)) => Err("it has more than one common name (CN)".into()),
+    }
+}
+
 /// `path` made absolute (zenoh reads it later, on its own threads) after
 /// checking that it can be read, so that a wrong path is named here.
-fn readable(what: &str, path: &str) -> Result<String, BusError> {
+fn readable(key: &'static str, what: &str, path: &str) -> Result<String, BusError> {
     let fail = |e: std::io::Error| BusError::TlsFile {
+        key,
         what: what.into(),
         path: path.into(),
         detail: e.to_string(),
@@ -96,6 +148,7 @@ fn readable(what: &str, path: &str) -> Result<String, BusError> {
     abs.into_os_string()
         .into_string()
         .map_err(|_| BusError::TlsFile {
+            key,
             what: what.into(),
             path: path.into(),
             detail: "not UTF-8".into(),

@@ -422,16 +422,21 @@ fn bad_tls_settings_fail_naming_the_key_or_the_file() {
         ),
     ];
     let out = dir.join("run");
+    // A run with `sets` refused before anything started: what it said.
+    let refused = |sets: &[String]| -> String {
+        let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
+        args.extend(set_args(sets));
+        let o = e2e::colro(&args);
+        let said = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(2), "{sets:?}: {said}");
+        assert!(!out.exists(), "{sets:?}: a run directory was made");
+        said
+    };
     for (tls, key) in cases {
         let mut sets = base.clone();
         sets.extend(tls.iter().map(|s| s.to_string()));
-        let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
-        args.extend(set_args(&sets));
-        let o = e2e::colro(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{tls:?}: {err}");
+        let err = refused(&sets);
         assert!(err.contains(key), "{tls:?}: {err}");
-        assert!(!out.exists(), "{tls:?}: a run directory was made");
     }
     // Valid strings, but no such files.
     let missing = dir.join("nowhere");
@@ -443,16 +448,28 @@ fn bad_tls_settings_fail_naming_the_key_or_the_file() {
     ] {
         sets.push(format!("zenoh.tls.{k}=\"{}\"", missing.join(f).display()));
     }
-    let mut args = vec!["run", LAUNCH, "--out", out.to_str().unwrap(), "--quiet"];
-    args.extend(set_args(&sets));
-    let o = e2e::colro(&args);
-    assert!(!o.status.success());
-    let mut said = String::from_utf8_lossy(&o.stderr).to_string();
-    for e in fs::read_dir(&out).into_iter().flatten().flatten() {
-        if e.path().extension().is_some_and(|x| x == "log") {
-            said.push_str(&fs::read_to_string(e.path()).unwrap_or_default());
-        }
-    }
+    let said = refused(&sets);
     let ca = missing.join("ca.pem").display().to_string();
-    assert!(said.contains(&ca), "the missing CA is not named: {said}");
+    assert!(
+        said.contains("zenoh.tls.ca") && said.contains(&ca),
+        "the missing CA is not named: {said}"
+    );
+    // Agent 1's file holds a certificate of the run's CA made for agent 2:
+    // the others would refuse all it sends. Refused before anything starts,
+    // naming the file, the process and the name the certificate has.
+    let (p, tls) = pki(&dir);
+    fs::copy(p.join("agent-2.pem"), p.join("agent-1.pem")).unwrap();
+    fs::copy(p.join("agent-2.key"), p.join("agent-1.key")).unwrap();
+    let mut sets = zenoh_sets_at("peer", &sim, &agents);
+    sets.extend(tls);
+    let said = refused(&sets);
+    let cert = p.join("agent-1.pem").display().to_string();
+    for part in [
+        "zenoh.tls.certificate",
+        "agent-1's certificate",
+        cert.as_str(),
+        "made for `agent-2`",
+    ] {
+        assert!(said.contains(part), "{part:?} is not said: {said}");
+    }
 }
