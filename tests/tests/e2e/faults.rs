@@ -928,20 +928,7 @@ fn an_agent_that_cannot_write_its_trace_says_so_and_the_run_goes_on() {
     let pid = pid_of(&id, "agent", "--id 1");
     let size = fs::metadata(out.join("agent-1.jsonl")).unwrap().len();
     // Room for part of one more record (each is several KB).
-    let limit = libc::rlimit {
-        rlim_cur: size + 1000,
-        rlim_max: libc::RLIM_INFINITY,
-    };
-    // SAFETY: prlimit on a child of ours with a valid rlimit, no old value.
-    let r = unsafe {
-        libc::prlimit(
-            pid as libc::pid_t,
-            libc::RLIMIT_FSIZE,
-            &limit,
-            std::ptr::null_mut(),
-        )
-    };
-    assert_eq!(r, 0, "prlimit: {}", std::io::Error::last_os_error());
+    limit_file_size(pid, size + 1000);
     let line = wait_log(&out.join("agent-1.log"), "the write error", |l| {
         l.contains("agent: error: writing")
     });
@@ -974,6 +961,71 @@ fn an_agent_that_cannot_write_its_trace_says_so_and_the_run_goes_on() {
     let recs = jsonl(&out.join("agent-1.jsonl"));
     assert_eq!(steps_of(&recs), every_step(&recs));
     for i in [0, 2] {
+        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
+    }
+    let _ = fs::remove_dir_all(&dir);
+}
+
+/// Lower process `pid`'s RLIMIT_FSIZE to `bytes`: from then on a write
+/// past that offset of any file fails with EFBIG, as on a full disk.
+fn limit_file_size(pid: u32, bytes: u64) {
+    let limit = libc::rlimit {
+        rlim_cur: bytes,
+        rlim_max: libc::RLIM_INFINITY,
+    };
+    // SAFETY: prlimit on a child of ours with a valid rlimit, no old value.
+    let r = unsafe {
+        libc::prlimit(
+            pid as libc::pid_t,
+            libc::RLIMIT_FSIZE,
+            &limit,
+            std::ptr::null_mut(),
+        )
+    };
+    assert_eq!(r, 0, "prlimit: {}", std::io::Error::last_os_error());
+}
+
+/// The same for target-sim: its truth or timing file can take part of one
+/// more record, then every write fails. target-sim cuts what got out, says
+/// so naming the file and ends with exit code 5; without it no step can
+/// come, so colro ends the agents and the run (exit 1) with that code and
+/// that error, and every file of the run is whole records.
+#[test]
+fn a_target_sim_that_cannot_write_ends_the_run_saying_why() {
+    let dir = fresh_dir("simfull");
+    let out = dir.join("run");
+    let id = run_id("simfull");
+    let run = start_held(&out, &id, &[]);
+    wait_records(&out, 0, 10);
+    let pid = pid_of(&id, "target-sim", "");
+    let size = fs::metadata(out.join("truth.jsonl")).unwrap().len().max(
+        fs::metadata(out.join("target-sim.timing.jsonl"))
+            .unwrap()
+            .len(),
+    );
+    // A truth record is ~150 bytes: room for part of one more.
+    limit_file_size(pid, size + 100);
+    // colro ends by itself: target-sim's end ends the run.
+    let o = run.wait_with_output();
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains("target-sim ended with exit code 5: it could not write its files")
+            && said.contains("its log's last error: target-sim: error: writing")
+            && said.contains("File too large"),
+        "{said}"
+    );
+    for name in ["truth.jsonl", "target-sim.timing.jsonl"] {
+        let text = fs::read_to_string(out.join(name)).unwrap();
+        assert!(
+            text.is_empty() || text.ends_with('\n'),
+            "{name}: a partial record left"
+        );
+    }
+    let truth = jsonl(&out.join("truth.jsonl"));
+    assert_eq!(steps_of(&truth), every_step(&truth));
+    for i in 0..3 {
         let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
         assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
     }
