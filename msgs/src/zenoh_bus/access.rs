@@ -197,11 +197,20 @@ fn router_acl(run: &str) -> String {
 ///   `share/*/<j>`, `done/<j>` only from `agent-<j>`; on
 ///   `sense/*/target-sim` only from `target-sim`; ingress reply on
 ///   `beacon-of/<j>` (a beacon asked for) only from `agent-<j>`;
-/// * ingress subscriber and queryable declarations, and egress puts,
-///   queries, replies and declarations, on `colro/<run>/**` from and to
-///   the swarm's names only (without them nothing flows: a publisher sends
-///   only to neighbours whose subscriptions it accepted); ingress queries
-///   on `colro/<run>/beacon-of/*` from the swarm's names.
+/// * ingress subscriber declarations only on what each process reads: from
+///   `agent-<j>` on its own inboxes `sense/<j>/*` and `share/<j>/*` and the
+///   beacons (`beacon/*`, `beacon/*/*/*`), from `target-sim` on `done/*`;
+///   a queryable only on `beacon-of/<j>` from `agent-<j>` (a publisher
+///   sends only to neighbours whose subscriptions it accepted: so a holder
+///   of agent 2's certificate cannot read agent 1's inbox or the dones);
+/// * egress puts only of what the neighbour reads, the same keys: to
+///   `agent-<j>` its inboxes and the beacons, to `target-sim` the dones
+///   (the ingress rule on declarations alone let one done of a run reach
+///   a holder of agent 2's certificate whose subscription it denied: the
+///   egress rule stops what zenoh sends before it has judged one);
+/// * egress queries, replies and declarations on `colro/<run>/**` to the
+///   swarm's names only; ingress queries on `colro/<run>/beacon-of/*` from
+///   the swarm's names.
 ///
 /// Anything else — another run's keys, deletes, other queries, liveliness — is
 /// denied, and a neighbour whose name is none of these (no certificate
@@ -211,45 +220,93 @@ fn acl(run: &str, n: usize) -> String {
         .chain((0..n).map(agent_name))
         .collect();
     let q = |s: &str| format!("\"{s}\"");
+    let list = |v: &[String]| v.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ");
+    // One allowing rule: its id, messages, flow and keys under colro/<run>/.
+    let rule = |id: &str, messages: &[&str], flow: &str, keys: &[String]| {
+        let messages: Vec<String> = messages.iter().map(|m| m.to_string()).collect();
+        let keys: Vec<String> = keys.iter().map(|k| format!("colro/{run}/{k}")).collect();
+        format!(
+            "{{id: {}, messages: [{}], flows: [{}], permission: \"allow\", key_exprs: [{}]}}",
+            q(id),
+            list(&messages),
+            q(flow),
+            list(&keys)
+        )
+    };
+    let keys = |v: &[&str]| v.iter().map(|k| k.to_string()).collect::<Vec<_>>();
     let mut rules = vec![
-        format!(
-            "{{id: \"swarm_out\", messages: [\"put\", \"declare_subscriber\", \"query\", \"reply\", \
-             \"declare_queryable\"], flows: [\"egress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        rule(
+            "swarm_out",
+            &["declare_subscriber", "query", "reply", "declare_queryable"],
+            "egress",
+            &keys(&["**"]),
         ),
-        format!(
-            "{{id: \"swarm_subs\", messages: [\"declare_subscriber\", \"declare_queryable\"], \
-             flows: [\"ingress\"], permission: \"allow\", key_exprs: [\"colro/{run}/**\"]}}"
+        rule("swarm_asks", &["query"], "ingress", &keys(&["beacon-of/*"])),
+        rule(
+            "pub_target_sim",
+            &["put"],
+            "ingress",
+            &[format!("sense/*/{TARGET_SIM_NAME}")],
         ),
-        format!(
-            "{{id: \"swarm_asks\", messages: [\"query\"], flows: [\"ingress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/beacon-of/*\"]}}"
+        rule(
+            "sub_target_sim",
+            &["declare_subscriber"],
+            "ingress",
+            &keys(&["done/*"]),
         ),
-        format!(
-            "{{id: \"pub_target_sim\", messages: [\"put\"], flows: [\"ingress\"], \
-             permission: \"allow\", key_exprs: [\"colro/{run}/sense/*/{TARGET_SIM_NAME}\"]}}"
-        ),
+        rule("to_target_sim", &["put"], "egress", &keys(&["done/*"])),
     ];
     let mut policies = vec![
         format!(
-            "{{rules: [\"swarm_out\", \"swarm_subs\", \"swarm_asks\"], subjects: [{}]}}",
-            names.iter().map(|s| q(s)).collect::<Vec<_>>().join(", ")
+            "{{rules: [\"swarm_out\", \"swarm_asks\"], subjects: [{}]}}",
+            list(&names)
         ),
-        format!("{{rules: [\"pub_target_sim\"], subjects: [\"{TARGET_SIM_NAME}\"]}}"),
+        format!(
+            "{{rules: [\"pub_target_sim\", \"sub_target_sim\", \"to_target_sim\"], \
+             subjects: [\"{TARGET_SIM_NAME}\"]}}"
+        ),
     ];
     for j in 0..n {
-        rules.push(format!(
-            "{{id: \"pub_agent_{j}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", \
-             key_exprs: [\"colro/{run}/beacon/{j}\", \"colro/{run}/beacon/*/*/{j}\", \
-             \"colro/{run}/share/*/{j}\", \"colro/{run}/done/{j}\"]}}"
-        ));
-        rules.push(format!(
-            "{{id: \"reply_agent_{j}\", messages: [\"reply\"], flows: [\"ingress\"], permission: \"allow\", \
-             key_exprs: [\"colro/{run}/beacon-of/{j}\"]}}"
-        ));
+        // What agent j reads: its inboxes and every beacon.
+        let reads = [
+            format!("sense/{j}/*"),
+            "beacon/*".to_string(),
+            "beacon/*/*/*".to_string(),
+            format!("share/{j}/*"),
+        ];
+        let own = |what: &str| format!("{what}_agent_{j}");
+        rules.extend([
+            rule(
+                &own("pub"),
+                &["put"],
+                "ingress",
+                &[
+                    format!("beacon/{j}"),
+                    format!("beacon/*/*/{j}"),
+                    format!("share/*/{j}"),
+                    format!("done/{j}"),
+                ],
+            ),
+            rule(
+                &own("reply"),
+                &["reply"],
+                "ingress",
+                &[format!("beacon-of/{j}")],
+            ),
+            rule(&own("sub"), &["declare_subscriber"], "ingress", &reads),
+            rule(
+                &own("answer"),
+                &["declare_queryable"],
+                "ingress",
+                &[format!("beacon-of/{j}")],
+            ),
+            rule(&own("to"), &["put"], "egress", &reads),
+        ]);
+        let ids: Vec<String> = ["pub", "reply", "sub", "answer", "to"].map(own).to_vec();
         policies.push(format!(
-            "{{rules: [\"pub_agent_{j}\", \"reply_agent_{j}\"], subjects: [\"{}\"]}}",
-            agent_name(j)
+            "{{rules: [{}], subjects: [{}]}}",
+            list(&ids),
+            q(&agent_name(j))
         ));
     }
     let subjects: Vec<String> = names

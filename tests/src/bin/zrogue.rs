@@ -10,9 +10,10 @@
 //! trust `--ca` for the server and present `--cert` (none without it). It prints one JSON line:
 //! `{"session":"refused","error":…}` when no link to the victim opened
 //! (its handshake failed), else `{"session":"open","matched":M,"sent":S,
-//! "beacons":B}` — M: the victim's inbox subscription reached us, so the
+//! "beacons":B,"dones":D}` — M: the victim's inbox subscription reached us, so the
 //! puts were sent to it (whether it accepts them is its own business); B:
-//! the run's beacons we overheard.
+//! the run's beacons we overheard; D: the agents' dones we overheard
+//! (`colro/<run>/done/*`, which only target-sim may read).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -119,6 +120,18 @@ fn main() -> Result<()> {
     // The newest step overheard, so that the forgery is for the step the
     // victim is at (the most harmful one) when the beacons reach us.
     let k = Arc::new(Mutex::new(0u64));
+    // Also listening where only target-sim may: every agent's done. The
+    // subscription is declared before the beacons' on the same link, so a
+    // beacon heard means it was judged by then.
+    let dones = Arc::new(AtomicU64::new(0));
+    let d2 = dones.clone();
+    let _dones = session
+        .declare_subscriber(format!("colro/{run}/done/*"))
+        .callback(move |_| {
+            d2.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
     let beacons = Arc::new(AtomicU64::new(0));
     let (k2, b2) = (k.clone(), beacons.clone());
     let _sub = session
@@ -185,8 +198,9 @@ fn main() -> Result<()> {
         .wait()
         .map_err(|e| anyhow::anyhow!("close: {e}"))?;
     println!(
-        "{{\"session\":\"open\",\"matched\":{matched},\"sent\":{sent},\"beacons\":{}}}",
-        beacons.load(Ordering::Relaxed)
+        "{{\"session\":\"open\",\"matched\":{matched},\"sent\":{sent},\"beacons\":{},\"dones\":{}}}",
+        beacons.load(Ordering::Relaxed),
+        dones.load(Ordering::Relaxed)
     );
     Ok(())
 }

@@ -313,6 +313,8 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         for r in [&perfect, &marker] {
             assert_eq!(r["session"], "open", "{r}");
             assert_eq!(r["matched"], true, "{r}");
+            // Agent 0's dones are heard by anyone without TLS.
+            assert!(r["dones"].as_u64().unwrap() > 0, "{r}");
         }
         // Each marker put that arrives is counted once.
         let heard = e2e::wait_trace(&out, 0, "the marker's 100 puts counted", |r| {
@@ -376,6 +378,10 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         assert_eq!(r["session"], "open", "agent 2's certificate: {r}");
         assert_eq!(r["matched"], true, "{r}");
         assert_eq!(r["sent"], 100, "{r}");
+        // It hears the beacons, as agent 2 may, but not agent 0's dones:
+        // only target-sim may subscribe to them.
+        assert!(r["beacons"].as_u64().unwrap() > 0, "{r}");
+        assert_eq!(r["dones"], 0, "{r}");
     }
     // The marker's 100 puts, each counted `spoofed` without TLS, never
     // arrived; the perfect forgery went on the same key from the same
