@@ -297,6 +297,11 @@ pub struct UavCfg {
     pub r_beacon: Option<f64>,
     /// Battery E0 in link-cost units.
     pub battery: f64,
+    /// Battery pacing ρ ∈ [0, 1]: at step k a UAV takes part in a link only
+    /// if its battery after the message stays at or above ρ·E0·(K − k)/K
+    /// (K = `steps`), so that no UAV spends its battery before the mission
+    /// ends faster than ρ allows; 0 (default): off, the paper's battery.
+    pub pacing: f64,
 }
 
 impl Default for UavCfg {
@@ -308,6 +313,7 @@ impl Default for UavCfg {
             r_comm: 2000.0,
             r_beacon: None,
             battery: 1000.0,
+            pacing: 0.0,
         }
     }
 }
@@ -764,6 +770,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         }
     }
     finite_nonneg("uav.battery", l.uav.battery)?;
+    finite_nonneg("uav.pacing", l.uav.pacing)?;
+    if l.uav.pacing > 1.0 {
+        return Err(bad("uav.pacing", format!("must be in [0, 1], got {}", l.uav.pacing)));
+    }
     let c = &l.controller;
     for (k, v) in [
         ("controller.k-centroid", c.k_centroid),

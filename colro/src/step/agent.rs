@@ -346,16 +346,29 @@ impl Agent {
         }
     }
 
-    /// Whether a battery holding `energy` can pay a message costing `cost`;
-    /// the centralized benchmark ignores energy.
-    fn affords(&self, energy: f64, cost: f64) -> bool {
-        self.mode() == Mode::Centralized || energy >= cost
+    /// Whether a battery holding `energy` can pay a message costing `cost`
+    /// at step k, keeping the pacing reserve ([`Agent::reserve`]); the
+    /// centralized benchmark ignores energy.
+    fn affords(&self, k: u64, energy: f64, cost: f64) -> bool {
+        self.mode() == Mode::Centralized || energy - self.reserve(k) >= cost
+    }
+
+    /// `uav.pacing` = ρ: the battery a UAV keeps at step k, ρ·E0·(K − k)/K;
+    /// 0 without pacing. Every UAV computes the same reserve for every
+    /// peer (from its beacon's battery), so both ends of a link agree.
+    fn reserve(&self, k: u64) -> f64 {
+        let l = &self.settings.launch;
+        if l.uav.pacing == 0.0 {
+            return 0.0;
+        }
+        let left = l.steps.saturating_sub(k) as f64 / l.steps as f64;
+        l.uav.pacing * l.uav.battery * left
     }
 
     /// A UAV can take part in a link only if it can pay for its message;
     /// the centralized benchmark ignores energy.
-    fn can_pay(&self, energy: f64) -> bool {
-        self.affords(energy, self.least_cost())
+    fn can_pay(&self, k: u64, energy: f64) -> bool {
+        self.affords(k, energy, self.least_cost())
     }
 
     fn all_peers(&self) -> u64 {
@@ -372,7 +385,7 @@ impl Agent {
         let requests = match self.mode() {
             Mode::Centralized => self.all_peers(),
             Mode::NoComm => 0,
-            Mode::Colro if !self.can_pay(self.energy) => 0,
+            Mode::Colro if !self.can_pay(k, self.energy) => 0,
             Mode::Colro => self.requests,
         };
         Beacon {
@@ -495,8 +508,8 @@ impl Agent {
             let cost = self.link_cost(b.position);
             if requested
                 && in_range
-                && self.affords(self.energy, cost)
-                && self.affords(b.energy_left, cost)
+                && self.affords(k, self.energy, cost)
+                && self.affords(k, b.energy_left, cost)
             {
                 active |= 1 << j;
             }
@@ -818,11 +831,11 @@ impl Agent {
         }
         let swarm = self.view_swarm();
         let mut available = 0u64;
-        if self.can_pay(self.energy) {
+        if self.can_pay(self.k, self.energy) {
             for j in 0..self.n {
                 if j != self.id
                     && self.links.absent() >> j & 1 == 0
-                    && self.can_pay(self.peer_energy[j])
+                    && self.can_pay(self.k, self.peer_energy[j])
                 {
                     available |= 1 << j;
                 }
