@@ -772,7 +772,10 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     finite_nonneg("uav.battery", l.uav.battery)?;
     finite_nonneg("uav.pacing", l.uav.pacing)?;
     if l.uav.pacing > 1.0 {
-        return Err(bad("uav.pacing", format!("must be in [0, 1], got {}", l.uav.pacing)));
+        return Err(bad(
+            "uav.pacing",
+            format!("must be in [0, 1], got {}", l.uav.pacing),
+        ));
     }
     let c = &l.controller;
     for (k, v) in [

@@ -1203,6 +1203,42 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn battery_pacing_keeps_a_reserve_falling_to_zero_at_the_mission_end() {
+        // ρ = 0.5, E0 = 1000, K = 100 steps: the reserve ρ·E0·(K − k)/K is
+        // 500 at k = 0, 250 at k = 50, 0 at k = 100. At k = 50 a battery of
+        // 300 can pay a message of 50 (300 − 250 = 50), one of 299 cannot.
+        let sets = |extra: &[&str]| -> Vec<String> {
+            ["steps=100", "uav.battery=1000.0"]
+                .iter()
+                .chain(extra)
+                .map(|s| s.to_string())
+                .collect()
+        };
+        let s = crate::config::parse("t.toml", LAUNCH, &sets(&["uav.pacing=0.5"])).unwrap();
+        let a = Agent::new(&s, 0, 1);
+        assert_eq!(
+            [a.reserve(0), a.reserve(50), a.reserve(100)],
+            [500.0, 250.0, 0.0]
+        );
+        assert!(a.affords(50, 300.0, 50.0) && !a.affords(50, 299.0, 50.0));
+        // Off by default: the paper's battery, any charge that covers the cost.
+        let s = crate::config::parse("t.toml", LAUNCH, &sets(&[])).unwrap();
+        let a = Agent::new(&s, 0, 1);
+        assert_eq!(a.reserve(0), 0.0);
+        assert!(a.affords(50, 50.0, 50.0) && !a.affords(50, 49.0, 50.0));
+        // The centralized benchmark ignores energy, pacing too.
+        let s = crate::config::parse(
+            "t.toml",
+            LAUNCH,
+            &sets(&["uav.pacing=0.5", "mode=\"centralized\""]),
+        )
+        .unwrap();
+        assert!(Agent::new(&s, 0, 1).affords(50, 0.0, 50.0));
+        let e = crate::config::parse("t.toml", LAUNCH, &sets(&["uav.pacing=1.5"])).unwrap_err();
+        assert!(e.to_string().contains("uav.pacing"), "{e}");
+    }
+
+    #[test]
     fn the_centralized_benchmark_flies_without_the_link_pull() {
         // UAV 0 at (-100, 0) at rest with its centroid on itself; both peers
         // at rest 200 m east. With every link on, the colro field pulls it
