@@ -98,6 +98,17 @@ fn open_session(c: zenoh::Config) -> Result<Session, BusError> {
         .map_err(zerr("opening the zenoh session"))
 }
 
+/// How long a put may wait for room in a neighbour's full queue before
+/// zenoh closes that neighbour's link (its `wait_before_close`, 5 s by
+/// default): a quarter of the peer timeout. A neighbour that takes nothing
+/// for that long — a subscriber that never returns, a host gone — is cut
+/// off instead of holding the publisher so long that the swarm times the
+/// publisher out; a genuine peer reconnects when it reads again, as after
+/// a freeze.
+fn put_bound(settings: &Settings) -> Duration {
+    Duration::from_millis((settings.launch.protocol.peer_timeout_ms / 4).max(1))
+}
+
 fn key(run: &str, rest: &str) -> String {
     format!("colro/{run}/{rest}")
 }
@@ -281,9 +292,15 @@ impl ZenohAgent {
                 let connect: Vec<String> = std::iter::once(sim)
                     .chain(z.agents[..id].iter().map(|e| z.locator(e)))
                     .collect();
-                config("peer", &[z.locator(&z.agents[id])], &connect, who.as_ref())?
+                config(
+                    "peer",
+                    &[z.locator(&z.agents[id])],
+                    &connect,
+                    who.as_ref(),
+                    put_bound(settings),
+                )?
             }
-            ZenohMode::Client => config("client", &[], &[sim], who.as_ref())?,
+            ZenohMode::Client => config("client", &[], &[sim], who.as_ref(), put_bound(settings))?,
         };
         let session = open_session(c)?;
         let inbox = Inbox::new();
@@ -526,7 +543,13 @@ impl ZenohSim {
             behind_router: false,
         });
         let listen = [z.locator(&z.target_sim)];
-        let session = open_session(config(mode, &listen, &[], who.as_ref())?)?;
+        let session = open_session(config(
+            mode,
+            &listen,
+            &[],
+            who.as_ref(),
+            put_bound(settings),
+        )?)?;
         let inbox = Inbox::new();
         let tx = inbox.tx.clone();
         let done_sub = session

@@ -19,13 +19,16 @@ pub(super) struct Identity<'a> {
 
 /// The session configuration of one process: its mode, where it listens
 /// and what it connects to, all from the launch file; no multicast or
-/// gossip scouting, so a session meets only the endpoints named. With
-/// `id`, TLS links only and the run's access control.
+/// gossip scouting, so a session meets only the endpoints named; a put
+/// waits at most `put_bound` for a neighbour's full queue, then that
+/// neighbour's link is closed. With `id`, TLS links only and the run's
+/// access control.
 pub(super) fn config(
     mode: &str,
     listen: &[String],
     connect: &[String],
     id: Option<&Identity>,
+    put_bound: std::time::Duration,
 ) -> Result<zenoh::Config, BusError> {
     let list = |v: &[String]| {
         let quoted: Vec<String> = v.iter().map(|s| format!("\"{s}\"")).collect();
@@ -41,6 +44,15 @@ pub(super) fn config(
     set("connect/endpoints", list(connect))?;
     set("scouting/multicast/enabled", "false".into())?;
     set("scouting/gossip/enabled", "false".into())?;
+    set(
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        put_bound.as_micros().to_string(),
+    )?;
+    // What a TCP link may hold unsent for a neighbour that reads nothing:
+    // 32 KiB (the kernel doubles it), a few hundred steps of a UAV's
+    // messages to it, so that such a neighbour fills it, and is cut off
+    // (above), within those steps rather than after the kernel's 4 MiB.
+    set("transport/link/tcp/so_sndbuf", (32 * 1024).to_string())?;
     // Agents start together, so a peer's listener may come up just after
     // our first try: retry soon (the default waits 1 s, then longer).
     set(
@@ -326,6 +338,18 @@ mod tests {
     use super::super::open_session;
     use super::*;
 
+    /// A peer's configuration without TLS, a put waiting at most 500 ms.
+    fn plain() -> zenoh::Config {
+        config(
+            "peer",
+            &[],
+            &[],
+            None,
+            std::time::Duration::from_millis(500),
+        )
+        .unwrap()
+    }
+
     /// zenoh itself accepts the access control we build: the config's
     /// fields, and at open every list present, the ids unique, every
     /// policy's rules and subjects defined. A path with a quote stays one
@@ -333,7 +357,7 @@ mod tests {
     #[test]
     fn the_access_control_is_one_zenoh_accepts() {
         for rules in [acl("r-1", 3), router_acl("r-1")] {
-            let mut c = config("peer", &[], &[], None).unwrap();
+            let mut c = plain();
             c.insert_json5("access_control", &rules).unwrap();
             drop(open_session(c).unwrap());
         }
@@ -342,7 +366,7 @@ mod tests {
         let broken =
             acl("r-1", 3).replacen("subjects: [\"agent-0\"]", "subjects: [\"agent-9\"]", 1);
         assert_ne!(broken, acl("r-1", 3));
-        let mut c = config("peer", &[], &[], None).unwrap();
+        let mut c = plain();
         c.insert_json5("access_control", &broken).unwrap();
         assert!(open_session(c).is_err());
         let text = acl("r-1", 3);
@@ -355,5 +379,14 @@ mod tests {
             }
         }
         assert_eq!(json_str("a\"b\\c"), r#""a\"b\\c""#);
+        // A put waits for a full queue as long as it is told, in µs, and a
+        // TCP link buffers 32 KiB for a neighbour.
+        let c = plain();
+        let get = |k: &str| c.get_json(k).unwrap();
+        assert_eq!(
+            get("transport/link/tx/queue/congestion_control/block/wait_before_close"),
+            "500000"
+        );
+        assert_eq!(get("transport/link/tcp/so_sndbuf"), "32768");
     }
 }

@@ -207,6 +207,9 @@ mod tests {
     use super::*;
     use std::time::Instant;
 
+    /// The put bound of a run at the default peer timeout (2 s / 4).
+    const BOUND: Duration = Duration::from_millis(500);
+
     /// A free loopback TCP endpoint (the kernel's pick, released).
     fn loopback() -> String {
         let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
@@ -219,9 +222,9 @@ mod tests {
     /// order, so `a` then knows `b`'s (as the connect phase orders them).
     fn pair(declare: impl FnOnce(&Session)) -> (Session, Session, Inbox<Received>) {
         let at = loopback();
-        let b =
-            open_session(config("peer", std::slice::from_ref(&at), &[], None).unwrap()).unwrap();
-        let a = open_session(config("peer", &[], &[at], None).unwrap()).unwrap();
+        let b = open_session(config("peer", std::slice::from_ref(&at), &[], None, BOUND).unwrap())
+            .unwrap();
+        let a = open_session(config("peer", &[], &[at], None, BOUND).unwrap()).unwrap();
         declare(&b);
         let mut inbox = Inbox::new();
         let p = publisher(&a, key("r-1", "share/2/0")).unwrap();

@@ -5,6 +5,7 @@
 //!
 //! zrogue --run-id R --connect LOCATOR --victim I --claim J [--sender S]
 //!        [--ca PEM] [--cert PEM --key PEM] [--count C] [--rate HZ]
+//! zrogue --run-id R --connect LOCATOR --stall
 //!
 //! `tcp/` locators connect in the clear; `quic/` ones (the runs' TLS)
 //! trust `--ca` for the server and present `--cert` (none without it). It prints one JSON line:
@@ -90,16 +91,6 @@ fn main() -> Result<()> {
     let need = |k: &str| arg(&args, k).with_context(|| format!("{k} is required"));
     let run = need("--run-id")?;
     let connect = need("--connect")?;
-    let victim: usize = need("--victim")?.parse().context("--victim")?;
-    let claim: u32 = need("--claim")?.parse().context("--claim")?;
-    // The payload's sender: the key's claim unless told otherwise (a
-    // payload that disagrees with its key is `spoofed` on arrival, which
-    // no genuine message ever is: a marker that one got through).
-    let sender: u32 =
-        arg(&args, "--sender").map_or(Ok(claim), |s| s.parse().context("--sender"))?;
-    let count: u64 = arg(&args, "--count").map_or(Ok(100), |s| s.parse().context("--count"))?;
-    let rate: f64 = arg(&args, "--rate").map_or(Ok(100.0), |s| s.parse().context("--rate"))?;
-
     let refused = |why: &str| {
         println!("{{\"session\":\"refused\",\"error\":{}}}", json(why));
     };
@@ -117,6 +108,18 @@ fn main() -> Result<()> {
         refused("no link to the victim was opened");
         return Ok(());
     }
+    if args.iter().any(|a| a == "--stall") {
+        return stall(&session, &run);
+    }
+    let victim: usize = need("--victim")?.parse().context("--victim")?;
+    let claim: u32 = need("--claim")?.parse().context("--claim")?;
+    // The payload's sender: the key's claim unless told otherwise (a
+    // payload that disagrees with its key is `spoofed` on arrival, which
+    // no genuine message ever is: a marker that one got through).
+    let sender: u32 =
+        arg(&args, "--sender").map_or(Ok(claim), |s| s.parse().context("--sender"))?;
+    let count: u64 = arg(&args, "--count").map_or(Ok(100), |s| s.parse().context("--count"))?;
+    let rate: f64 = arg(&args, "--rate").map_or(Ok(100.0), |s| s.parse().context("--rate"))?;
     // The newest step overheard, so that the forgery is for the step the
     // victim is at (the most harmful one) when the beacons reach us.
     let k = Arc::new(Mutex::new(0u64));
@@ -203,4 +206,29 @@ fn main() -> Result<()> {
         dones.load(Ordering::Relaxed)
     );
     Ok(())
+}
+
+/// `--stall`: a subscriber to everything of the run whose callback never
+/// returns once it has had a sample, so that this session stops reading
+/// its links and the victim's queue towards it fills. Says
+/// `{"session":"open","stalled":true}` when the first sample is held, then
+/// stays until killed.
+fn stall(session: &zenoh::Session, run: &str) -> Result<()> {
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let tx = Mutex::new(tx);
+    let _sub = session
+        .declare_subscriber(format!("colro/{run}/**"))
+        .callback(move |_| {
+            let _ = tx.lock().unwrap().send(());
+            loop {
+                std::thread::park();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscriber: {e}"))?;
+    rx.recv().context("the subscriber ended")?;
+    println!("{{\"session\":\"open\",\"stalled\":true}}");
+    loop {
+        std::thread::park();
+    }
 }

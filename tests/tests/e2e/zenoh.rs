@@ -322,3 +322,69 @@ fn a_target_sim_on_a_busy_port_is_reported_with_its_error() {
     assert!(!err.contains("did not become ready"), "{err}");
     drop(busy);
 }
+
+/// A subscriber that never reads is cut off: a rogue peer
+/// (src/bin/zrogue.rs `--stall`) connects to agent 0 with a 4 KB receive
+/// buffer, subscribes to everything of the run and never returns from its
+/// callback. Agent 0's 32 KiB send buffer towards it fills within some
+/// tens of steps; a put then waits at most a quarter of the peer timeout
+/// for room, and zenoh closes the rogue's link (logged in agent 0's log).
+/// The run goes on, at the launch file's own timeouts, with the traces of
+/// the clean run. (How long that put held agent 0 is a clock's matter,
+/// measured, not asserted: docs/protocol.md, "A neighbour that reads
+/// nothing".)
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_subscriber_that_never_reads_does_not_stall_the_swarm() {
+    use std::io::BufRead;
+    let dir = fresh_dir("zslow");
+    let out = dir.join("run");
+    let id = e2e::run_id("zslow");
+    let (sim, agents) = e2e::zenoh_endpoints(3);
+    let mut sets = e2e::zenoh_sets_at("peer", &sim, &agents);
+    sets.push(format!("steps={}", e2e::HELD_STEPS));
+    sets.push("target-model.q=1e-6".into());
+    let run = e2e::start_with(&out, &id, &set_args(&sets), &[]);
+    e2e::wait_records(&out, 0, 1);
+    let mut rogue = std::process::Command::new(e2e::bin_dir().join("zrogue"))
+        .args(["--run-id", &id, "--connect"])
+        .arg(format!("{}#so_rcvbuf=4096", agents[0]))
+        .arg("--stall")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("zrogue");
+    let mut said = String::new();
+    std::io::BufReader::new(rogue.stdout.take().unwrap())
+        .read_line(&mut said)
+        .unwrap();
+    assert!(said.contains("\"stalled\":true"), "zrogue: {said}");
+    let closed = e2e::wait_log(&out.join("agent-0.log"), "the rogue's link closed", |l| {
+        l.contains("Unable to push non droppable network message")
+    });
+    eprintln!("{closed}");
+    let at = e2e::whole_records(&out.join("agent-0.jsonl")).len();
+    e2e::wait_records(&out, 0, at + 20);
+    let _ = rogue.kill();
+    let _ = rogue.wait();
+    e2e::interrupt(run);
+    let steps = e2e::most_lines(&out, &traces());
+    let clean = e2e::run_launch(
+        LAUNCH,
+        "zslow-clean",
+        &[
+            "--set",
+            &format!("steps={steps}"),
+            "--set",
+            "target-model.q=1e-6",
+            "--in-process",
+        ],
+        false,
+    );
+    e2e::assert_prefix_of(
+        &clean,
+        &out,
+        &traces(),
+        "with a subscriber that never reads",
+    );
+    let _ = fs::remove_dir_all(&dir);
+}
