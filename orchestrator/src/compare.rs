@@ -29,7 +29,7 @@ use clap::Args;
 use serde::Serialize;
 
 use crate::mc::Metric;
-use crate::sweep::{Row, read_sweep};
+use crate::sweep::{ErrorAxis, Row, read_sweep};
 use colro_core::config::Mode;
 
 #[derive(Args, Debug)]
@@ -56,6 +56,18 @@ pub const METRICS: [Metric; 4] = [
 
 /// The error metrics compared at equal energy.
 pub const AT_EQUAL_ENERGY: [Metric; 2] = [Metric::MeanErrorM, Metric::RmsePositionM];
+
+/// `list`, led by the front's own error when it is not the paper's mean
+/// error: sweeps of several targets are judged by the connected GOSPA
+/// (`sweep.json`'s `error`), so that is compared first.
+fn led_by(axis: ErrorAxis, list: &[Metric]) -> Vec<Metric> {
+    match axis {
+        ErrorAxis::MeanErrorM => list.to_vec(),
+        ErrorAxis::GospaConnectedM => std::iter::once(Metric::GospaConnectedM)
+            .chain(list.iter().copied())
+            .collect(),
+    }
+}
 
 /// One metric at one p (or pooled: `p` is `None`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -148,7 +160,7 @@ fn cell(p: Option<f64>, metric: Metric, va: Vec<f64>, vb: Vec<f64>) -> Cell {
 }
 
 /// Every run of `runs` against the other side's curve for its seed: per p
-/// and pooled, for each of [`AT_EQUAL_ENERGY`]. A run whose seed the other
+/// and pooled, for each of `metrics`. A run whose seed the other
 /// side did not run, or whose energy is outside that seed's curve, is left
 /// out (counted). `runs_are_b`: whether
 /// `runs` is B (then the curve is A's and the pair is (curve, run)).
@@ -156,6 +168,7 @@ fn matched(
     runs: &[((u64, u64), Row)],
     other: &[((u64, u64), Row)],
     runs_are_b: bool,
+    metrics: &[Metric],
 ) -> Vec<MatchedCell> {
     // Grouped by the p values of `runs`: the other side need not have run them.
     let mut ps: Vec<f64> = runs.iter().filter_map(|(_, r)| r.p).collect();
@@ -166,7 +179,7 @@ fn matched(
         by_seed.entry(r.seed).or_default().push(r);
     }
     let mut out = Vec::new();
-    for m in AT_EQUAL_ENERGY {
+    for &m in metrics {
         let curves: std::collections::HashMap<u64, Vec<(f64, f64)>> =
             by_seed.iter().map(|(s, rs)| (*s, curve(rs, m))).collect();
         // (p, curve value, run value) for every run with a partner.
@@ -203,9 +216,9 @@ fn matched(
 /// Runs keyed by (p's bits, seed).
 type Keyed = Vec<((u64, u64), Row)>;
 
-/// The colro-mode runs of one sweep, keyed by (p bits, seed), and its
-/// label: the solver sweep.json records, and the path.
-fn runs(dir: &Path) -> Result<(String, Keyed)> {
+/// The colro-mode runs of one sweep, keyed by (p bits, seed), its label
+/// (the solver sweep.json records, and the path) and its front's error.
+fn runs(dir: &Path) -> Result<(String, ErrorAxis, Keyed)> {
     let path = dir.join("sweep.csv");
     if !path.exists() {
         bail!(
@@ -215,6 +228,7 @@ fn runs(dir: &Path) -> Result<(String, Keyed)> {
         );
     }
     let (rows, json) = read_sweep(dir).with_context(|| format!("reading {}", path.display()))?;
+    let axis = json.as_ref().map(|j| j.error).unwrap_or_default();
     let label = match json.and_then(|j| j.solver) {
         Some(s) => format!("{} ({})", s.as_str(), dir.display()),
         None => dir.display().to_string(),
@@ -226,7 +240,7 @@ fn runs(dir: &Path) -> Result<(String, Keyed)> {
             _ => None,
         })
         .collect();
-    Ok((label, runs))
+    Ok((label, axis, runs))
 }
 
 /// Pair the runs and test every metric per p and pooled.
@@ -235,6 +249,7 @@ pub fn compare(
     a: &[((u64, u64), Row)],
     b_name: &str,
     b: &[((u64, u64), Row)],
+    axis: ErrorAxis,
 ) -> Result<Comparison> {
     let by_key: std::collections::HashMap<(u64, u64), &Row> =
         b.iter().map(|(k, r)| (*k, r)).collect();
@@ -251,7 +266,7 @@ pub fn compare(
     ps.sort_by(f64::total_cmp);
     ps.dedup();
     let mut cells = Vec::new();
-    for m in METRICS {
+    for m in led_by(axis, &METRICS) {
         let groups = ps.iter().map(|&p| Some(p)).chain(std::iter::once(None));
         for p in groups {
             let sel: Vec<&(&Row, &Row)> = pairs
@@ -263,8 +278,9 @@ pub fn compare(
             cells.push(cell(p, m, va, vb));
         }
     }
-    let mut equal_energy = matched(b, a, true);
-    equal_energy.extend(matched(a, b, false));
+    let at_equal = led_by(axis, &AT_EQUAL_ENERGY);
+    let mut equal_energy = matched(b, a, true, &at_equal);
+    equal_energy.extend(matched(a, b, false, &at_equal));
     Ok(Comparison {
         a: a_name.into(),
         b: b_name.into(),
@@ -286,8 +302,17 @@ pub fn run(args: CompareArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let ((la, a), (lb, b)) = (runs(&args.a)?, runs(&args.b)?);
-    let c = compare(&la, &a, &lb, &b)?;
+    let ((la, xa, a), (lb, xb, b)) = (runs(&args.a)?, runs(&args.b)?);
+    if xa != xb {
+        return Err(crate::Usage(format!(
+            "{la} is judged by {} and {lb} by {}: sweeps of different scenarios (one target \
+             against several)",
+            xa.column(),
+            xb.column()
+        ))
+        .into());
+    }
+    let c = compare(&la, &a, &lb, &b, xa)?;
     if args.json {
         println!("{}", crate::json::to_string_pretty(&c)?);
     } else {
@@ -429,7 +454,7 @@ mod tests {
             }
         }
         b.push(row(0.5, 7, 1.0, 1.0));
-        let c = compare("a", &a, "b", &b).unwrap();
+        let c = compare("a", &a, "b", &b, ErrorAxis::MeanErrorM).unwrap();
         assert_eq!((c.unpaired_a, c.unpaired_b), (0, 1));
         // 4 metrics × (2 p values + pooled).
         assert_eq!(c.cells.len(), 12);
@@ -478,7 +503,7 @@ mod tests {
                 b.push(row(p, s, c - 0.01 * eb + 0.05, eb));
             }
         }
-        let c = compare("a", &a, "b", &b).unwrap();
+        let c = compare("a", &a, "b", &b, ErrorAxis::MeanErrorM).unwrap();
         let find = |at: &str, p: Option<f64>| {
             c.equal_energy
                 .iter()
@@ -515,6 +540,49 @@ mod tests {
     }
 
     #[test]
+    fn sweeps_of_several_targets_are_compared_first_by_their_fronts_gospa() {
+        // On 6 seeds at p = 0.2, a's connected GOSPA is 0.3 m below b's and
+        // their mean errors are equal, at equal energy: judged by the
+        // front's error, a is lower on every seed (exact two-sided p of 6
+        // pairs all one way: 2/2⁶), which the mean error alone cannot show.
+        let with_gospa = |p: f64, s: u64, g: f64| {
+            let (k, mut r) = row(p, s, 2.0, 10.0);
+            r.gospa_connected_m = Some(g);
+            (k, r)
+        };
+        let a: Vec<_> = (1..=6)
+            .map(|s| with_gospa(0.2, s, 4.0 + 0.01 * s as f64))
+            .collect();
+        let b: Vec<_> = (1..=6)
+            .map(|s| with_gospa(0.2, s, 4.3 + 0.01 * s as f64))
+            .collect();
+        let c = compare("a", &a, "b", &b, ErrorAxis::GospaConnectedM).unwrap();
+        let first = &c.cells[0];
+        assert_eq!(first.metric, Metric::GospaConnectedM);
+        assert_eq!((first.p, first.pairs, first.a_lower), (Some(0.2), 6, 6));
+        assert!(
+            (first.mean_difference + 0.3).abs() < 1e-12,
+            "{}",
+            first.mean_difference
+        );
+        assert!(first.test.exact && (first.test.p_value - 2.0 / 64.0).abs() < 1e-15);
+        // 5 metrics × (1 p + pooled); the mean error shows no difference.
+        assert_eq!(c.cells.len(), 10);
+        let err = c
+            .cells
+            .iter()
+            .find(|x| x.metric == Metric::MeanErrorM)
+            .unwrap();
+        assert_eq!((err.a_lower, err.b_lower), (0, 0));
+        // At equal energy too, the front's error leads.
+        assert_eq!(c.equal_energy[0].cell.metric, Metric::GospaConnectedM);
+        assert!((c.equal_energy[0].cell.mean_difference + 0.3).abs() < 1e-12);
+        // A single-target comparison keeps the paper's metrics alone.
+        let c = compare("a", &a, "b", &b, ErrorAxis::MeanErrorM).unwrap();
+        assert!(c.cells.iter().all(|x| x.metric != Metric::GospaConnectedM));
+    }
+
+    #[test]
     fn curve_merges_equal_energies_and_interpolates_inside_its_range() {
         let rows: Vec<((u64, u64), Row)> = vec![
             row(0.1, 1, 3.0, 10.0),
@@ -536,7 +604,7 @@ mod tests {
     fn sweeps_without_common_runs_or_files_are_errors() {
         let a = vec![row(0.1, 1, 2.0, 1.0)];
         let b = vec![row(0.2, 1, 2.0, 1.0)];
-        let e = compare("a", &a, "b", &b).unwrap_err();
+        let e = compare("a", &a, "b", &b, ErrorAxis::MeanErrorM).unwrap_err();
         assert!(
             format!("{e}").contains("no (p, seed) runs in common"),
             "{e}"

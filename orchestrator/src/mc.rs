@@ -334,6 +334,9 @@ pub enum Metric {
     MeanTracePositionM2,
     EnergyUsed,
     CostEq4,
+    /// The mean per-agent GOSPA over the connected steps: the error axis of
+    /// a front of several targets (a sweep.csv column, not one of runs.csv).
+    GospaConnectedM,
 }
 
 impl Metric {
@@ -358,6 +361,8 @@ impl Metric {
             Metric::MeanTracePositionM2 => r.mean_trace_position_m2,
             Metric::EnergyUsed => r.energy_used,
             Metric::CostEq4 => cost_eq4(r, n, steps, p),
+            // Not in [`Metric::ALL`]: runs.csv has no GOSPA.
+            Metric::GospaConnectedM => f64::NAN,
         }
     }
 }
@@ -371,6 +376,7 @@ impl Metric {
             Metric::MeanTracePositionM2 => "mean_trace_position_m2",
             Metric::EnergyUsed => "energy_used",
             Metric::CostEq4 => "cost_eq4",
+            Metric::GospaConnectedM => "gospa_connected_m",
         }
     }
 }
@@ -1123,7 +1129,9 @@ mod tests {
                 Metric::RmsePositionM => r.rmse_position_m,
                 Metric::MeanTracePositionM2 => r.mean_trace_position_m2,
                 Metric::EnergyUsed => r.energy_used,
-                Metric::CostEq4 => panic!("cost_eq4 is not a column of runs.csv"),
+                Metric::CostEq4 | Metric::GospaConnectedM => {
+                    panic!("{m} is not a column of runs.csv")
+                }
             };
             match out.iter_mut().find(|(s, _)| *s == r.solver) {
                 Some((_, col)) => col.push(v),

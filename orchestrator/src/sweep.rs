@@ -188,6 +188,7 @@ impl Row {
             Metric::MeanTracePositionM2 => self.mean_trace_position_m2,
             Metric::EnergyUsed => self.energy_used,
             Metric::CostEq4 => f64::NAN,
+            Metric::GospaConnectedM => self.gospa_connected_m.unwrap_or(f64::NAN),
         }
     }
 
