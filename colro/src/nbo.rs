@@ -28,12 +28,14 @@ use crate::linalg::{Cov, Mat2, State, Vec2};
 use crate::sensor::{SensorModel, Spread};
 
 /// The covariance before a stage, predicted to it ([`Problem::stage_prior`]),
-/// and its position spread prepared once for the fused R of every fix of
-/// the stage.
+/// its position spread prepared once for the fused R of every fix of the
+/// stage, and how much the prediction grew the position trace (what a
+/// peer's track ages by in the step it travels: [`Problem::peer_track`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StagePrior {
     pub cov: Cov,
     pub spread: Spread,
+    pub growth: f64,
 }
 
 /// One target's belief at the decision time, its weight in f̃track (1 for
@@ -393,10 +395,18 @@ impl Problem {
     /// plans its peers' fixes with its own prior; each peer will evaluate
     /// its R with its own.
     pub fn stage_prior(&self, cov: &Cov) -> StagePrior {
+        let before = filter::position_trace(cov);
         let cov = filter::predict_cov(cov, &self.f, &self.q);
         StagePrior {
             cov,
             spread: self.sensor.spread(&filter::position_cov(&cov)),
+            // A covariance with no position uncertainty (none in practice)
+            // ages a track by nothing.
+            growth: if before > 0.0 {
+                filter::position_trace(&cov) / before
+            } else {
+                1.0
+            },
         }
     }
 
@@ -430,22 +440,35 @@ impl Problem {
         if j == self.me {
             p
         } else {
-            self.track_rule(j, l, &p)
+            self.track_rule(j, l, prior, &p)
         }
     }
 
+    /// The position trace of the track a link with peer j brings of target
+    /// l at a stage, nominally, with track fusion (0: none): the trace j
+    /// announced, aged by the step it travels. A share carries its sender's
+    /// estimate of the step before, predicted by the receiver to now: none
+    /// of the fixes of the stage are in it, so it is the announced trace
+    /// grown as this stage's prediction grows ours (`prior.growth`). Early
+    /// in a run, when the prediction doubles a trace, a peer's track brings
+    /// little a fix of the stage would not, and a plan that counted it at
+    /// its announced trace gave up the links whose fixes the picture needed.
+    pub fn peer_track(&self, j: usize, l: usize, prior: &StagePrior) -> f64 {
+        self.peer_pictures
+            .get(j)
+            .map_or(0.0, |p| p[l] * prior.growth)
+    }
+
     /// What a link with peer j brings of target l besides its fix, with
-    /// track fusion: its track, which the receiver's covariance
-    /// intersection takes when it is the better one. Nominally, `p` scaled
-    /// down so that its position trace is the peer's announced one, when
-    /// that is smaller (CI's ends, ω ∈ {0, 1}: the optimum between them is
-    /// no worse, so the plan never counts on more than fusion gives).
-    /// Without track fusion, or a peer that announced nothing better, `p`.
-    pub fn track_rule(&self, j: usize, l: usize, p: &Cov) -> Cov {
-        let Some(peer) = self.peer_pictures.get(j) else {
-            return *p;
-        };
-        let (theirs, mine) = (peer[l], filter::position_trace(p));
+    /// track fusion: its track ([`Problem::peer_track`]), which the
+    /// receiver's covariance intersection takes when it is the better one.
+    /// Nominally, `p` scaled down so that its position trace is the track's,
+    /// when that is smaller (CI's ends, ω ∈ {0, 1}: the optimum between
+    /// them is no worse, so the plan never counts on more than fusion
+    /// gives). Without track fusion, or a peer that announced nothing
+    /// better, `p`.
+    pub fn track_rule(&self, j: usize, l: usize, prior: &StagePrior, p: &Cov) -> Cov {
+        let (theirs, mine) = (self.peer_track(j, l, prior), filter::position_trace(p));
         if theirs > 0.0 && theirs < mine {
             p * (theirs / mine)
         } else {
@@ -596,6 +619,35 @@ pub(crate) mod tests {
             peer_pictures: Vec::new(),
             pull: u64::MAX,
         }
+    }
+
+    #[test]
+    fn a_peers_track_is_its_announced_trace_aged_by_the_stage_s_prediction() {
+        // Constant acceleration, dt = 1, q = 1e-3, P = diag(25, 25, 4, 4,
+        // 0.1, 0.1): per axis the predicted position variance is
+        // 25 + 4·T² + 0.1·T⁴/4 + q·T⁵/20 = 29.02505, so the stage's
+        // prediction grows the position trace from 50 to 58.0501, by
+        // 1.161002; peer 1 announced 40 m² of the target, peer 2 nothing.
+        let mut prob = three_uav_problem(0.2);
+        let mut announced = [0.0; MAX_TARGETS];
+        announced[0] = 40.0;
+        prob.peer_pictures = vec![[0.0; MAX_TARGETS], announced, [0.0; MAX_TARGETS]];
+        let prior = prob.stage_prior(&prob.beliefs[0].cov);
+        assert!((prior.growth - 1.161002).abs() < 1e-9, "{}", prior.growth);
+        let aged = 40.0 * 1.161002;
+        assert!((prob.peer_track(1, 0, &prior) - aged).abs() < 1e-6);
+        assert_eq!(prob.peer_track(2, 0, &prior), 0.0);
+        let diag = |v: f64| Cov::from_diagonal(&State::from([v, v, 1.0, 1.0, 0.1, 0.1]));
+        // Trace 45: below the aged track (46.44), above the announced 40:
+        // the track brings nothing (counted at its announced trace, it
+        // would have scaled p down to 40).
+        assert_eq!(prob.track_rule(1, 0, &prior, &diag(22.5)), diag(22.5));
+        // Trace 60: scaled down to the aged track's trace, 46.44.
+        let p = prob.track_rule(1, 0, &prior, &diag(30.0));
+        assert!((p - diag(30.0) * (aged / 60.0)).abs().max() < 1e-6, "{p}");
+        assert!((filter::position_trace(&p) - aged).abs() < 1e-6);
+        // A peer that announced nothing brings no track.
+        assert_eq!(prob.track_rule(2, 0, &prior, &diag(30.0)), diag(30.0));
     }
 
     #[test]

@@ -113,7 +113,7 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
                         None => filter::position_trace(&cur[l]),
                     };
                     // With track fusion the peer's track may be better.
-                    let theirs = prob.peer_pictures.get(j).map_or(0.0, |p| p[l]);
+                    let theirs = prob.peer_track(j, l, &prior[l]);
                     let trace = if theirs > 0.0 {
                         trace.min(theirs)
                     } else {
@@ -130,7 +130,7 @@ fn candidate_sets(prob: &Problem, r: &Rollout, t: usize, covs: &[Cov], out: &mut
             if let Some(r) = &fixes[l][best_j] {
                 cur[l] = filter::update_cov(&cur[l], r);
             }
-            cur[l] = prob.track_rule(best_j, l, &cur[l]);
+            cur[l] = prob.track_rule(best_j, l, &prior[l], &cur[l]);
         }
         left &= !(1 << best_j);
         s |= 1 << best_j;

@@ -209,10 +209,15 @@ fn mat_vec(m: &Cov) -> Vec<f64> {
 /// (`k_link` = 0). With the pull, every UAV was drawn toward all the others,
 /// and a swarm that splits over several targets was held together: in
 /// `multi-5uav-3tgt` seed 1 the one UAV assigned to target 0 ended 2.0 km
-/// from it (docs/model.md, "Baselines").
+/// from it (docs/model.md, "Baselines"). With track fusion and several
+/// targets no link pulls either: a link is worth the fixes and tracks it
+/// carries, within `uav.r-comm` wherever the pair is, and a follower flies
+/// to its cluster, not toward the peers it shares with (docs/model.md,
+/// "Track fusion").
 fn motion_field(l: &crate::config::Launch) -> Field {
     let mut f = Field::new(&l.controller, &l.uav);
-    if l.mode == Mode::Centralized {
+    let tracks = l.fusion.mode == FusionMode::Tracks && l.targets.len() > 1;
+    if l.mode == Mode::Centralized || tracks {
         f.k_link = 0.0;
     }
     f
@@ -1239,14 +1244,15 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_centralized_benchmark_flies_without_the_link_pull() {
+    fn the_centralized_benchmark_and_track_fusion_of_several_targets_fly_without_the_link_pull() {
         // UAV 0 at (-100, 0) at rest with its centroid on itself; both peers
         // at rest 200 m east. With every link on, the colro field pulls it
         // k_l (|d| - d_l) = 0.02 (200 - 100) = 2 m/s² toward each peer, 4 in
         // all along +x, inside a_max = 6 (no collision term beyond 2 d_safe
-        // = 40 m); the centralized benchmark's links pull nothing.
-        let accel = |mode: &str| {
-            let s = crate::config::parse("t.toml", LAUNCH, &[format!("mode=\"{mode}\"")]).unwrap();
+        // = 40 m); the centralized benchmark's links pull nothing, nor,
+        // with several targets, do those of track fusion.
+        let accel_in = |text: &str, set: &str| {
+            let s = crate::config::parse("t.toml", text, &[set.to_string()]).unwrap();
             let a = Agent::new(&s, 0, 1);
             let mut swarm = a.peers.clone();
             for peer in &mut swarm[1..] {
@@ -1255,9 +1261,22 @@ pub(crate) mod tests {
             let me = swarm[0].position;
             control::acceleration(&a.field, &swarm, 0, me, Vec2::zeros(), |_| true)
         };
-        let colro = accel("colro");
+        let accel = |set: &str| accel_in(LAUNCH, set);
+        // A second target, far north, as a [[targets]] entry of its own.
+        let two = LAUNCH.replacen(
+            "[[uavs]]",
+            "[[targets]]\n id = 1\n position = [0.0, 500.0]\n velocity = [10.0, 0.0]\n [[uavs]]",
+            1,
+        );
+        let colro = accel("mode=\"colro\"");
         assert!((colro - Vec2::new(4.0, 0.0)).norm() < 1e-12, "{colro}");
-        assert_eq!(accel("centralized"), Vec2::zeros());
+        assert_eq!(accel("mode=\"centralized\""), Vec2::zeros());
+        // Track fusion pulls the same with one target; with two, nothing.
+        let one = accel("fusion.mode=\"tracks\"");
+        assert!((one - Vec2::new(4.0, 0.0)).norm() < 1e-12, "{one}");
+        assert_eq!(accel_in(&two, "fusion.mode=\"tracks\""), Vec2::zeros());
+        let paper = accel_in(&two, "fusion.mode=\"measurements\"");
+        assert!((paper - Vec2::new(4.0, 0.0)).norm() < 1e-12, "{paper}");
     }
 
     fn share(sender: u32, k: u64, z: Vec2, r: Mat2) -> Share {
