@@ -42,14 +42,54 @@ pub const MAX_CENTROID_ROUNDS: usize = 1_000;
 pub enum ConfigError {
     #[error("{file}: {message}")]
     Parse { file: String, message: String },
-    #[error("{file}: key `{key}`: {reason}")]
+    /// A launch file that is not TOML, or not the launch file's schema: at
+    /// its line and column (1-based, in characters).
+    #[error("{file}:{line}:{column}: {message}")]
+    Syntax {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    /// A value out of its range; `at` is where the file sets it (none when
+    /// it is a default or a `--set`'s).
+    #[error("{file}{}: key `{key}`: {reason}", Place::show(at))]
     Invalid {
         file: String,
         key: String,
         reason: String,
+        at: Option<Place>,
     },
     #[error("--set {arg}: {reason}")]
     Override { arg: String, reason: String },
+}
+
+/// A line and column of a launch file (1-based; the column in characters).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Place {
+    pub line: usize,
+    pub column: usize,
+}
+
+impl Place {
+    /// The place of byte `offset` of `text`.
+    pub fn of(text: &str, offset: usize) -> Place {
+        let mut offset = offset.min(text.len());
+        while !text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let before = &text[..offset];
+        let start = before.rfind('\n').map_or(0, |i| i + 1);
+        Place {
+            line: before.matches('\n').count() + 1,
+            column: before[start..].chars().count() + 1,
+        }
+    }
+
+    /// `:line:column`, or nothing.
+    fn show(at: &Option<Place>) -> String {
+        at.map_or_else(String::new, |p| format!(":{}:{}", p.line, p.column))
+    }
 }
 
 /// Run mode (paper III-A): COLRO, or the two baselines.
@@ -574,27 +614,208 @@ impl Settings {
     }
 }
 
+/// How a `--set` is written, for one of `key` that is not.
+pub fn set_form(key: &str) -> String {
+    format!("a --set takes KEY=VALUE as one argument: `--set {key}=VALUE`")
+}
+
 /// Parse and validate a launch file's text; `file` names it in errors.
 pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, ConfigError> {
-    let base: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
-        file: file.into(),
-        message: cut(&e.to_string()),
-    })?;
+    let base: toml::Table = toml::from_str(text).map_err(|e| syntax(file, text, &e))?;
     let mut value = base.clone();
     for arg in overrides {
         apply_override(&mut value, arg)?;
     }
     let launch: Launch = match value.try_into() {
         Ok(l) => l,
-        Err(e) => return Err(blame(file, &base, overrides, &e)),
+        Err(e) => return Err(blame(file, text, &base, overrides, &e)),
     };
-    validate(file, launch)
+    validate(file, launch).map_err(|e| placed(e, text, overrides))
+}
+
+/// The text's own error as the parser gives it, at its place (or, without
+/// a span, as a message alone).
+fn syntax(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
+    match e.span() {
+        Some(span) => {
+            let Place { line, column } = Place::of(text, span.start);
+            // serde names an unknown key but not its table, and a value of
+            // the wrong type not at all: the key whose text holds the place
+            // says both.
+            let message = match key_at(text, span.start) {
+                Some(key) if e.message().starts_with("unknown field") => {
+                    one_line(&format!("{}\nin `{}`", e.message(), parent(&key)))
+                }
+                Some(key) => format!("key `{key}`: {}", one_line(e.message())),
+                None => one_line(e.message()),
+            };
+            ConfigError::Syntax {
+                file: file.into(),
+                line,
+                column,
+                message,
+            }
+        }
+        None => ConfigError::Parse {
+            file: file.into(),
+            message: one_line(e.message()),
+        },
+    }
+}
+
+/// The dotted path of the innermost key whose key or value text holds
+/// byte `offset` of the launch file (`uavs[1].position`).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    use toml::de::{DeTable, DeValue};
+    fn walk(table: &DeTable, offset: usize, path: String) -> Option<String> {
+        for (k, v) in table.iter() {
+            let name = if path.is_empty() {
+                k.get_ref().to_string()
+            } else {
+                format!("{path}.{}", k.get_ref())
+            };
+            if k.span().contains(&offset) {
+                return Some(name);
+            }
+            match v.get_ref() {
+                DeValue::Table(t) => {
+                    if let Some(found) = walk(t, offset, name.clone()) {
+                        return Some(found);
+                    }
+                }
+                DeValue::Array(a) => {
+                    for (i, x) in a.iter().enumerate() {
+                        let item = format!("{name}[{i}]");
+                        if let DeValue::Table(t) = x.get_ref()
+                            && let Some(found) = walk(t, offset, item.clone())
+                        {
+                            return Some(found);
+                        }
+                        if x.span().contains(&offset) {
+                            return Some(item);
+                        }
+                    }
+                }
+                _ => {}
+            }
+            if v.span().contains(&offset) {
+                return Some(name);
+            }
+        }
+        None
+    }
+    walk(DeTable::parse(text).ok()?.get_ref(), offset, String::new())
+}
+
+/// `a.b` of `a.b.c`; "" of a top-level key.
+fn parent(key: &str) -> &str {
+    key.rsplit_once('.').map_or("", |(head, _)| head)
+}
+
+/// serde's message on one line, with a "did you mean" for a mistyped key:
+/// "unknown field `horizn`, expected one of `solver`, …" (and the table
+/// it is in, when the message says) becomes "unknown key `horizn`; did
+/// you mean `horizon`? (the keys here: `solver`, …)".
+fn one_line(message: &str) -> String {
+    let message = message.trim();
+    let (head, table) = match message.rsplit_once("\nin `") {
+        Some((head, rest)) => (head.trim(), rest.strip_suffix('`')),
+        None => (message, None),
+    };
+    let head = head.split_whitespace().collect::<Vec<_>>().join(" ");
+    let Some(rest) = head.strip_prefix("unknown field `") else {
+        return cut(&match table {
+            Some(t) if !t.is_empty() => format!("{head} (in `{t}`)"),
+            _ => head,
+        });
+    };
+    let Some((name, expected)) = rest.split_once('`') else {
+        return cut(&head);
+    };
+    let keys = expected
+        .trim_start_matches(", expected one of ")
+        .trim_start_matches(", expected ");
+    let full = match table {
+        Some(t) if !t.is_empty() => format!("{t}.{name}"),
+        _ => name.to_string(),
+    };
+    let mut out = format!("unknown key `{full}`");
+    if let Some(near) = did_you_mean(&full, &head) {
+        out.push_str(&format!("; did you mean `{near}`?"));
+    }
+    if keys.contains('`') {
+        out.push_str(&format!(" (the keys here: {keys})"));
+    }
+    cut(&out)
+}
+
+/// A range error of a key the file sets, with the place of its value
+/// there; one of a default or a `--set` stays as it is.
+fn placed(e: ConfigError, text: &str, overrides: &[String]) -> ConfigError {
+    match e {
+        ConfigError::Invalid {
+            file,
+            key,
+            reason,
+            at: None,
+        } => {
+            let overridden = overrides.iter().any(|arg| {
+                let set = arg.split_once('=').map_or(arg.as_str(), |(k, _)| k).trim();
+                key == set
+                    || key.starts_with(&format!("{set}."))
+                    || set.starts_with(&format!("{key}."))
+            });
+            let at = if overridden { None } else { locate(text, &key) };
+            ConfigError::Invalid {
+                file,
+                key,
+                reason,
+                at,
+            }
+        }
+        e => e,
+    }
+}
+
+/// Where the file sets `key`, a dotted path whose parts may carry an index
+/// (`uavs[2].position`): the start of its value.
+fn locate(text: &str, key: &str) -> Option<Place> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table: &DeTable = root.get_ref();
+    let mut span: Option<(usize, &DeValue)> = None;
+    for (i, part) in key.split('.').enumerate() {
+        if i > 0 {
+            match span {
+                Some((_, DeValue::Table(t))) => table = t,
+                _ => return None,
+            }
+        }
+        let (name, index) = match part.split_once('[') {
+            Some((name, rest)) => (name, Some(rest.strip_suffix(']')?.parse::<usize>().ok()?)),
+            None => (part, None),
+        };
+        let value = table.get(name)?;
+        let value = match (index, value.get_ref()) {
+            (None, _) => value,
+            (Some(k), DeValue::Array(a)) => a.get(k)?,
+            _ => return None,
+        };
+        span = Some((value.span().start, value.get_ref()));
+    }
+    span.map(|(start, _)| Place::of(text, start))
 }
 
 /// A parse error is the file's unless the file alone parses: then it is
 /// the first `--set` that breaks it, with a "did you mean" for a mistyped
 /// key.
-fn blame(file: &str, base: &toml::Table, overrides: &[String], e: &toml::de::Error) -> ConfigError {
+fn blame(
+    file: &str,
+    text: &str,
+    base: &toml::Table,
+    overrides: &[String],
+    e: &toml::de::Error,
+) -> ConfigError {
     let fits = |t: toml::Table| t.try_into::<Launch>().map_err(|e| e.to_string());
     if !overrides.is_empty() && fits(base.clone()).is_ok() {
         for arg in overrides {
@@ -603,21 +824,20 @@ fn blame(file: &str, base: &toml::Table, overrides: &[String], e: &toml::de::Err
                 continue;
             }
             if let Err(message) = fits(one) {
-                let key = arg.split_once('=').map_or(arg.as_str(), |(k, _)| k.trim());
-                let mut reason = cut(&message);
-                if let Some(near) = did_you_mean(key, &message) {
-                    reason.push_str(&format!("; did you mean `{near}`?"));
-                }
                 return ConfigError::Override {
                     arg: arg.clone(),
-                    reason,
+                    reason: one_line(&message),
                 };
             }
         }
     }
-    ConfigError::Parse {
-        file: file.into(),
-        message: cut(&e.to_string()),
+    // The file's own error: read from its text, the parser knows where.
+    match toml::from_str::<Launch>(text) {
+        Err(spanned) => syntax(file, text, &spanned),
+        Ok(_) => ConfigError::Parse {
+            file: file.into(),
+            message: one_line(&e.to_string()),
+        },
     }
 }
 
@@ -628,7 +848,7 @@ fn did_you_mean(key: &str, message: &str) -> Option<String> {
     let expected = message.split("expected").nth(1)?;
     let names = expected.split('`').skip(1).step_by(2);
     let (best, d) = names
-        .map(|n| (n, edit_distance(last, n)))
+        .map(|n| (n, strsim::levenshtein(last, n)))
         .min_by_key(|&(_, d)| d)?;
     (d <= 2 && d > 0).then(|| {
         if head.is_empty() {
@@ -637,21 +857,6 @@ fn did_you_mean(key: &str, message: &str) -> Option<String> {
             format!("{head}.{best}")
         }
     })
-}
-
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
-            prev = cur;
-        }
-    }
-    row[b.len()]
 }
 
 /// A parser's message cut to a screenful: a deeply nested file makes the
@@ -675,9 +880,10 @@ pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigEr
         arg: arg.into(),
         reason: reason.into(),
     };
-    let (key, raw) = arg
-        .split_once('=')
-        .ok_or_else(|| err("expected key=value"))?;
+    let (key, raw) = arg.split_once('=').ok_or_else(|| {
+        let key = arg.trim();
+        err(&set_form(if key.is_empty() { "KEY" } else { key }))
+    })?;
     let key = key.trim();
     if key.is_empty() {
         return Err(err("empty key"));
@@ -705,6 +911,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         file: file.into(),
         key: key.into(),
         reason,
+        at: None,
     };
     let check_start = |key: &str, pos: &[f64; 2], rates: &[&[f64; 2]]| {
         if pos.iter().any(|x| x.abs() > MAX_COORDINATE) {
@@ -1188,6 +1395,87 @@ mod tests {
     }
 
     #[test]
+    fn a_launch_file_s_errors_point_at_their_line_and_column() {
+        // Counted by hand: line 2 of "a = 1\nbé = [2\n" is `bé = [2`, and
+        // its `[`, byte 12, is the sixth character (é is two bytes, one
+        // character).
+        assert_eq!(
+            Place::of("a = 1\nbé = [2\n", 12),
+            Place { line: 2, column: 6 }
+        );
+        assert_eq!(Place::of("a = 1\n", 0), Place { line: 1, column: 1 });
+        // MINIMAL's lines: 1 is empty, 2–5 the target, 6–8 the UAV; the
+        // planner table follows at 9 and its key at 10, indented 8 spaces.
+        let with = |line: &str| format!("{MINIMAL}        [planner]\n        {line}\n");
+        // A mistyped key in the file: its line, column 9, and the guess.
+        let e = parse("t.toml", &with("horizn = 6"), &[]).unwrap_err();
+        match &e {
+            ConfigError::Syntax {
+                file,
+                line,
+                column,
+                message,
+            } => {
+                assert_eq!((file.as_str(), *line, *column), ("t.toml", 10, 9));
+                assert!(
+                    message.starts_with(
+                        "unknown key `planner.horizn`; did you mean `planner.horizon`?"
+                    ),
+                    "{message}"
+                );
+                assert!(!message.contains('\n'), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:10:9: unknown key `planner.horizn`"),
+            "{e}"
+        );
+        // A value of the wrong type: its key, at the value.
+        let e = parse("t.toml", &with("horizon = \"six\""), &[]).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:10:19: key `planner.horizon`: invalid type"),
+            "{e}"
+        );
+        // A value out of range in the file: at the value, column 13.
+        let e = parse("t.toml", &with("p = 1.5"), &[]).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("t.toml:10:13: key `planner.p`: must lie in [0, 1]"),
+            "{e}"
+        );
+        // The same value from --set is the --set's: no place in the file.
+        let e = parse("t.toml", &with("horizon = 6"), &["planner.p=1.5".into()]).unwrap_err();
+        assert!(e.to_string().starts_with("t.toml: key `planner.p`:"), "{e}");
+        // An entry of an array of tables: its header, `[[uavs]]` at line 6.
+        let far = MINIMAL.replace("[-100.0, 0.0]", "[1e9, 0.0]");
+        let e = parse("t.toml", &far, &[]).unwrap_err();
+        assert!(
+            e.to_string().starts_with("t.toml:6:9: key `uavs[0]`:"),
+            "{e}"
+        );
+        // Not TOML: where the parser stopped, the message on one line.
+        let e = parse("t.toml", "steps = 10\nseed = [1\n", &[]).unwrap_err();
+        assert!(
+            e.to_string().starts_with("t.toml:2:10: unclosed array"),
+            "{e}"
+        );
+        // A --set written as two arguments names the form it takes.
+        let e = parse("t.toml", MINIMAL, &["steps".into()]).unwrap_err();
+        assert!(e.to_string().contains("`--set steps=VALUE`"), "{e}");
+        // A mistyped --set: one line, with the guess.
+        let e = parse("t.toml", MINIMAL, &["planner.pp=0.1".into()]).unwrap_err();
+        assert!(!e.to_string().contains('\n'), "{e}");
+        assert!(
+            e.to_string()
+                .contains("unknown key `planner.pp`; did you mean `planner.p`?"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn a_mistyped_set_is_blamed_with_a_suggestion() {
         // The file is fine; the --set is not (issue #15, item 11).
         let e = parse("t.toml", MINIMAL, &["planner.pp=0.1".into()]).unwrap_err();
@@ -1206,8 +1494,6 @@ mod tests {
             e.to_string().contains("t.toml") && e.to_string().contains("bogus"),
             "{e}"
         );
-        assert_eq!(edit_distance("kitten", "sitting"), 3);
-        assert_eq!(edit_distance("pp", "p"), 1);
     }
 
     #[test]

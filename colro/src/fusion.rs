@@ -123,6 +123,7 @@ impl Fusion {
             file: file.into(),
             key: format!("fusion.{key}"),
             reason,
+            at: None,
         };
         if !(c.track_cost.is_finite() && c.track_cost >= 0.0) {
             return Err(bad(

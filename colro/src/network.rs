@@ -89,6 +89,7 @@ impl Network {
             file: file.into(),
             key,
             reason,
+            at: None,
         };
         let prob = |key: String, v: f64| {
             if (0.0..=1.0).contains(&v) {

@@ -200,6 +200,7 @@ pub fn validate(
         file: file.into(),
         key: key.into(),
         reason,
+        at: None,
     };
     if kind == Transport::Iceoryx2 {
         // A `[zenoh]` table beside iceoryx2 is kept but unused, so that

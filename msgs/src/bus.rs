@@ -163,6 +163,7 @@ fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), Con
             reason: "this build has no zenoh transport: rebuild with `--features zenoh` \
                      (e.g. `cargo build --release -p orchestrator --features zenoh`)"
                 .into(),
+            at: None,
         });
     }
     Ok(())
@@ -197,6 +198,7 @@ pub fn check_identities(
                         file: file.into(),
                         key: format!("zenoh.tls.{key}"),
                         reason: format!("{name}'s {what} `{path}`: {detail}"),
+                        at: None,
                     });
                 }
                 Err(e) => {
@@ -204,6 +206,7 @@ pub fn check_identities(
                         file: file.into(),
                         key: "zenoh.tls".into(),
                         reason: format!("{name}: {e}"),
+                        at: None,
                     });
                 }
             }
@@ -310,7 +313,9 @@ mod tests {
         ]);
         assert!(check_carried("single-3uav.toml", &s, true).is_ok());
         match check_carried("single-3uav.toml", &s, false) {
-            Err(ConfigError::Invalid { file, key, reason }) => {
+            Err(ConfigError::Invalid {
+                file, key, reason, ..
+            }) => {
                 assert_eq!(
                     (file.as_str(), key.as_str()),
                     ("single-3uav.toml", "transport")

@@ -221,8 +221,29 @@ fn completion_command() -> clap::Command {
         .subcommands(full.get_subcommands().filter(|c| !c.is_hide_set()).cloned())
 }
 
+/// A `--set` whose value has no `=` (`--set steps 50`): clap would name
+/// only the stray `50`.
+fn set_without_value() -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.windows(2)
+        .find(|w| w[0] == "--set" && !w[1].contains('='))
+        .map(|w| w[1].clone())
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            let usage = !matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion);
+            if let (true, Some(key)) = (usage, set_without_value()) {
+                let form = colro_core::config::set_form(&key);
+                eprintln!("colro: error: --set {key}: {form}");
+                return ExitCode::from(2);
+            }
+            e.exit()
+        }
+    };
     let result: Result<ExitCode> = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Clean { run_id, dry_run } => {

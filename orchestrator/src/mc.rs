@@ -470,6 +470,7 @@ fn bad_arg(key: &str, reason: String) -> ConfigError {
         file: "command line".into(),
         key: key.into(),
         reason,
+        at: None,
     }
 }
 

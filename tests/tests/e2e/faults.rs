@@ -910,6 +910,49 @@ step-timeout-ms = 9223372036854775807
     let o = colro(&["run", dir.join("missing.toml").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
+    // The file's errors at their line and column (counted in the text
+    // written), the mistyped key with its guess; a --set in two arguments
+    // named with the form it takes.
+    let file = dir.join("bad.toml");
+    let line_of = |text: &str, line: &str| text.lines().position(|l| l == line).unwrap() + 1;
+    let typo = base.replace("steps = 150", "steps = 150\nstepz = 3");
+    let range = base.replace("p = 0.2", "p = 1.5");
+    for (text, want) in [
+        (
+            &typo,
+            format!(
+                "bad.toml:{}:1: unknown key `stepz`; did you mean `steps`?",
+                line_of(&typo, "stepz = 3")
+            ),
+        ),
+        (
+            &range,
+            format!(
+                "bad.toml:{}:5: key `planner.p`: must lie in [0, 1]",
+                line_of(&range, "p = 1.5")
+            ),
+        ),
+    ] {
+        fs::write(&file, text).unwrap();
+        let o = colro(&[
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.join("run").to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(&want), "want `{want}`: {err}");
+    }
+    let launch = workspace().join(LAUNCH);
+    let o = colro(&["run", launch.to_str().unwrap(), "--set", "steps", "50"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--set steps: a --set takes KEY=VALUE as one argument: `--set steps=VALUE`"),
+        "{err}"
+    );
+    assert!(!dir.join("run").exists(), "nothing was started");
 }
 
 /// A write that fails (as on a full disk; here agent 1's file-size limit,
