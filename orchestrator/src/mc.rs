@@ -791,7 +791,7 @@ pub fn table(s: &McSummary) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "colro monte-carlo: {}  {} runs (seeds {}..={})  {} steps  {} UAVs  wall {:.1} s on {} threads",
+        "colro monte-carlo: {}  {} runs (seeds {}–{})  {} steps  {} UAVs  wall {:.1} s on {} threads",
         s.scenario,
         s.runs,
         s.base_seed,

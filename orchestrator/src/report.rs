@@ -326,6 +326,9 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
         ))
         .into());
     }
+    if !dir.is_dir() {
+        return Err(crate::Usage(format!("{}: no such run directory", dir.display())).into());
+    }
     let launch = dir.join("launch.toml");
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;

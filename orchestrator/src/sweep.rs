@@ -741,7 +741,7 @@ fn report(v: &SweepSummary) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "colro sweep: {}  seeds {}..{}  ({} per point)",
+        "colro sweep: {}  seeds {}–{}  ({} per point)",
         v.scenario,
         v.base_seed,
         v.base_seed + v.seeds - 1,

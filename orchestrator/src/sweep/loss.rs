@@ -337,7 +337,7 @@ fn report(v: &LossStudy) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "colro sweep --loss: {}  p = {}  seeds {}..{}  ({} per point)",
+        "colro sweep --loss: {}  p = {}  seeds {}–{}  ({} per point)",
         v.scenario,
         v.p,
         v.base_seed,

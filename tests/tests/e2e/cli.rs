@@ -424,7 +424,7 @@ fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
     let dir = fresh_dir("badcounts");
     let out = dir.join("study");
     let o = out.to_str().unwrap();
-    let cases: [(Vec<&str>, &str); 3] = [
+    let cases: [(Vec<&str>, &str); 5] = [
         (
             vec![
                 "monte-carlo",
@@ -450,6 +450,8 @@ fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
             "--seeds",
         ),
         (vec!["inspect", o], "no such run directory"),
+        (vec!["summary", o], "no such run directory"),
+        (vec!["plot", o], "no such run directory"),
     ];
     for (args, says) in cases {
         let r = colro(&args);
