@@ -110,15 +110,25 @@ pub fn agent_color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
-/// Targets are drawn dark, so they never read as one of the UAVs.
+/// Target j (by position among the run's target ids): its colour in every
+/// figure, the ten-colour cycle, so that targets are told apart at a
+/// glance. A target is drawn as a pale band of it with a dark centre line
+/// ([`tint`], [`shade`]), so it never reads as a UAV's thin line.
 pub fn target_color(j: usize) -> RGBColor {
-    const DARK: [RGBColor; 4] = [
-        RGBColor(0, 0, 0),
-        RGBColor(90, 40, 0),
-        RGBColor(0, 60, 90),
-        RGBColor(80, 0, 80),
-    ];
-    DARK[j % DARK.len()]
+    PALETTE[j % PALETTE.len()]
+}
+
+/// `c` moved a fraction `f` of the way to white: an opaque tint (no alpha,
+/// so a thick path does not darken where its segments overlap).
+pub fn tint(c: RGBColor, f: f64) -> RGBColor {
+    let m = |v: u8| (f64::from(v) + (255.0 - f64::from(v)) * f).round() as u8;
+    RGBColor(m(c.0), m(c.1), m(c.2))
+}
+
+/// `c` darkened to a fraction `f` of its brightness.
+pub fn shade(c: RGBColor, f: f64) -> RGBColor {
+    let m = |v: u8| (f64::from(v) * f).round() as u8;
+    RGBColor(m(c.0), m(c.1), m(c.2))
 }
 
 /// `[lo, hi]` of the finite values, or `None`.

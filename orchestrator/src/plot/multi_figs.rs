@@ -18,7 +18,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
     Area, FAMILY, agent_color, dashed_swatch, draw_err, draw_legend, draw_mesh, extent, render,
-    swatch, tick_fmt,
+    shade, swatch, target_color, tick_fmt, tint,
 };
 use super::run_figs::{
     MARGIN, X_LABELS, Y_LABELS, map_chart, subtitle, subtitle_with, target_paths, titled,
@@ -56,25 +56,6 @@ pub fn all(d: &RunData, base: Option<&RunData>, out: &Path) -> Result<Vec<PathBu
 
 fn time(d: &RunData, k: u64) -> f64 {
     k as f64 * d.settings.launch.dt
-}
-
-/// Target j (by position among the run's target ids): its colour. The
-/// ten-colour cycle, so that targets are told apart at a glance.
-fn target_color(j: usize) -> RGBColor {
-    agent_color(j)
-}
-
-/// `c` moved a fraction `f` of the way to white: an opaque tint (no alpha,
-/// so a thick path does not darken where its segments overlap).
-fn tint(c: RGBColor, f: f64) -> RGBColor {
-    let m = |v: u8| (f64::from(v) + (255.0 - f64::from(v)) * f).round() as u8;
-    RGBColor(m(c.0), m(c.1), m(c.2))
-}
-
-/// `c` darkened to a fraction `f` of its brightness.
-fn shade(c: RGBColor, f: f64) -> RGBColor {
-    let m = |v: u8| (f64::from(v) * f).round() as u8;
-    RGBColor(m(c.0), m(c.1), m(c.2))
 }
 
 /// Split a sequence of `(point, key)` — the key of the stretch from that

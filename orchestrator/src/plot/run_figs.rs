@@ -11,7 +11,8 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::canvas::{
     Area, agent_color, axis_font, dashed_swatch, draw_err, draw_legend, draw_mesh, equal_aspect,
-    extent, note_font, padded, render, swatch, target_color, tick_fmt, tick_font, title_font,
+    extent, note_font, padded, render, shade, swatch, target_color, tick_fmt, tick_font, tint,
+    title_font,
 };
 use super::text::Canvas;
 use crate::inspect::{RunData, estimate_error};
@@ -197,13 +198,22 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
             .copied()
     };
     let (mut chart, (xr, yr)) = map_chart(&area, all)?;
+    // Targets as in multi-trajectories.png: a pale band of the target's
+    // colour underneath, and its dark centre line over the UAVs, which
+    // fly on top of it.
+    let centre = |j: usize| shade(target_color(j), 0.6).stroke_width(2);
     for (j, (id, path)) in targets.iter().enumerate() {
-        let st = target_color(j).stroke_width(4);
+        let band = tint(target_color(j), 0.6).stroke_width(12);
+        let line = centre(j);
         chart
-            .draw_series(LineSeries::new(path.iter().copied(), st))
+            .draw_series(LineSeries::new(path.iter().copied(), band))
             .map_err(draw_err)?
             .label(format!("target {id} (truth)"))
-            .legend(swatch(st));
+            .legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(0, 0), (24, 0)], band)
+                    + PathElement::new(vec![(0, 0), (24, 0)], line)
+            });
     }
     for (i, path) in uavs.iter().enumerate() {
         let st = agent_color(i).stroke_width(2);
@@ -213,11 +223,16 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
             .label(format!("UAV {i}"))
             .legend(swatch(st));
     }
+    for (j, (_, path)) in targets.iter().enumerate() {
+        chart
+            .draw_series(LineSeries::new(path.iter().copied(), centre(j)))
+            .map_err(draw_err)?;
+    }
     // Starts hollow, ends filled, in each track's own colour.
     let ends = targets
         .iter()
         .enumerate()
-        .map(|(j, (_, p))| (target_color(j), p))
+        .map(|(j, (_, p))| (shade(target_color(j), 0.6), p))
         .chain(uavs.iter().enumerate().map(|(i, p)| (agent_color(i), p)));
     for (c, p) in ends {
         if let (Some(&a), Some(&b)) = (p.first(), p.last()) {
@@ -245,6 +260,14 @@ fn trajectories(root: &Area, d: &RunData) -> Result<()> {
         .legend(|c| Circle::new((c.0 + 12, c.1), 6, BLACK.filled()));
     draw_legend(&mut chart, free_corner(all(), xr, yr), 15)?;
     Ok(())
+}
+
+/// The width an active step is drawn with on a time axis of `t_end`
+/// seconds over `px` pixels: its own, or 2 pixels where a step is less (in
+/// a long run a step is a fraction of a pixel, and a link on for one step
+/// would not show).
+fn shown_width(dt: f64, t_end: f64, px: u32) -> f64 {
+    dt.max(2.0 * t_end / f64::from(px.max(1)))
 }
 
 /// Whether undirected link (i, j) was active at each step, by step index.
@@ -333,10 +356,11 @@ fn links(root: &Area, d: &RunData) -> Result<()> {
         // Shade the active stretches, then draw the 0/1 step line over them.
         let c = agent_color(0);
         let dt = p.dt;
+        let wide = shown_width(dt, t_end, chart.plotting_area().dim_in_pixel().0);
         chart
             .draw_series(status.iter().filter(|(_, a)| *a).map(|&(k, _)| {
                 let t = time(d, k);
-                Rectangle::new([(t, 0.0), (t + dt, 1.0)], c.mix(0.25).filled())
+                Rectangle::new([(t, 0.0), (t + wide, 1.0)], c.mix(0.25).filled())
             }))
             .map_err(draw_err)?;
         let mut line = Vec::with_capacity(status.len() * 2);
@@ -630,6 +654,14 @@ fn communication(root: &Area, d: &RunData, base: Option<&RunData>) -> Result<()>
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_link_on_for_one_step_is_drawn_at_least_two_pixels_wide() {
+        // 150 steps of 1 s over 890 px: a step is 5.9 px, drawn as it is.
+        assert_eq!(shown_width(1.0, 150.0, 890), 1.0);
+        // 3000 steps over 890 px: a step is 0.34 px; drawn 2 px = 6000/890 s.
+        assert!((shown_width(1.0, 3000.0, 890) - 6000.0 / 890.0).abs() < 1e-12);
+    }
+
     use super::*;
 
     #[test]

@@ -208,7 +208,7 @@ fn histogram(area: &Area, groups: &[(Solver, Vec<f64>)], range: (f64, f64)) -> R
         .x_label_formatter(&fx)
         .x_desc("mean normed error per run (m)")
         .y_desc("runs")
-        .y_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| count_label(*v))
         .axis_desc_style(axis_font())
         .label_style(tick_font())
         .light_line_style(RGBColor(235, 235, 235))
@@ -437,8 +437,26 @@ pub fn pareto(
     })
 }
 
+/// A count axis's tick label: counts are whole, so a tick between two
+/// (plotters' 0.5 for a few runs) is left unlabelled, not rounded onto its
+/// neighbour.
+fn count_label(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_count_axis_labels_whole_counts_only() {
+        // Plotters' ticks for 0..2.3 runs: 0, 0.5, 1, 1.5, 2.
+        let labels: Vec<String> = [0.0, 0.5, 1.0, 1.5, 2.0].map(count_label).to_vec();
+        assert_eq!(labels, ["0", "", "1", "", "2"]);
+    }
+
     use super::*;
 
     #[test]
