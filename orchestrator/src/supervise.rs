@@ -291,7 +291,8 @@ pub fn supervise_part(
     let startup = Duration::from_millis(proto.startup_timeout_ms);
 
     if roles.target_sim {
-        start_target_sim(&mut sup, &common(&[]), out, startup)?;
+        start_target_sim(&mut sup, &common(&[]), out, startup)
+            .map_err(|e| busy_port(e, settings))?;
         if !roles.is_all(settings.n()) {
             // The other hosts' agents may start now (not before: an agent
             // says ready once, and target-sim must be there to hear it).
@@ -455,6 +456,22 @@ pub fn supervise_part(
     }
     outcome.failed.sort_unstable();
     Ok(outcome)
+}
+
+/// A target-sim that could not listen: which key holds the port, and how
+/// to choose another (two runs on the launch file's endpoints collide).
+fn busy_port(e: anyhow::Error, settings: &Settings) -> anyhow::Error {
+    let endpoint = settings.launch.zenoh.target_sim.as_deref();
+    match endpoint {
+        Some(at) if format!("{e:#}").contains("Address already in use") => {
+            let (head, _) = at.rsplit_once(':').unwrap_or((at, ""));
+            e.context(format!(
+                "target-sim's endpoint {at} (`zenoh.target-sim`) is taken by another run or \
+                 program: choose a free port with --set 'zenoh.target-sim=\"{head}:PORT\"'"
+            ))
+        }
+        _ => e,
+    }
 }
 
 /// Start target-sim and wait for its `READY` (it has made every service).

@@ -320,6 +320,12 @@ fn a_target_sim_on_a_busy_port_is_reported_with_its_error() {
     );
     assert!(err.contains("its log's last error"), "{err}");
     assert!(!err.contains("did not become ready"), "{err}");
+    // The key that holds the port, and how to choose another.
+    let want = format!(
+        "target-sim's endpoint {sim} (`zenoh.target-sim`) is taken by another run or program: \
+         choose a free port with --set 'zenoh.target-sim=\"tcp/127.0.0.1:PORT\"'"
+    );
+    assert!(err.contains(&want), "want `{want}`: {err}");
     drop(busy);
 }
 
