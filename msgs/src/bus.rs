@@ -160,8 +160,9 @@ fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), Con
         return Err(ConfigError::Invalid {
             file: file.into(),
             key: "transport".into(),
-            reason: "this build has no zenoh transport: rebuild with `--features zenoh` \
-                     (e.g. `cargo build --release -p orchestrator --features zenoh`)"
+            reason: "this build has no zenoh transport: install one with it, `cargo install \
+                     --path orchestrator --locked --features zenoh` (or build with `--features \
+                     zenoh`)"
                 .into(),
             at: None,
         });

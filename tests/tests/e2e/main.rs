@@ -14,6 +14,7 @@ mod faults;
 mod hosts;
 mod impair;
 mod multi;
+mod readme;
 mod rundir;
 mod safety;
 mod scale;
