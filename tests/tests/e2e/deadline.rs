@@ -31,7 +31,7 @@ fn summary(dir: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn an_absurdly_short_deadline_cuts_every_decision_and_is_counted() {
-    // 1 µs: less than one objective evaluation (about 4 µs, README
+    // 1 µs: less than one objective evaluation (about 4 µs, docs/results.md
     // "Performance"), so every decision with a problem to solve is cut.
     // 20 paced steps of 50 ms.
     let steps = format!("steps={STEPS}");
@@ -102,7 +102,7 @@ fn without_a_deadline_the_trace_has_no_deadline_field() {
 /// traces of the lockstep run byte for byte (the 64-UAV run there was
 /// compared by hand). Here over real processes: 3 UAVs, 20 paced steps of
 /// 50 ms under a 40 ms deadline, against the lockstep in-process run
-/// without one. A decision takes about 0.3 ms (README, "Performance"), so
+/// without one. A decision takes about 0.3 ms (docs/results.md, "Performance"), so
 /// nothing should be cut; should a stall of the machine cut one anyway,
 /// the records before the first cut are compared (a cut changes its plan
 /// and everything after it, never what came before).
