@@ -209,7 +209,7 @@ fn mat_vec(m: &Cov) -> Vec<f64> {
 /// (`k_link` = 0). With the pull, every UAV was drawn toward all the others,
 /// and a swarm that splits over several targets was held together: in
 /// `multi-5uav-3tgt` seed 1 the one UAV assigned to target 0 ended 2.0 km
-/// from it (docs/model.md, "Baselines"). With track fusion and several
+/// from it (docs/model.md, "Modes"). With track fusion and several
 /// targets no link pulls either: a link is worth the fixes and tracks it
 /// carries, within `uav.r-comm` wherever the pair is, and a follower flies
 /// to its cluster, not toward the peers it shares with (docs/model.md,
