@@ -57,11 +57,18 @@ pub const MAX_STUDY_RUNS: u64 = 1_000_000;
 #[error("{0}")]
 pub struct Usage(pub String);
 
+/// What `colro --help` ends with: the exit codes, as the README gives them.
+const EXIT_CODES: &str = "Exit codes: 0 success; 1 error; 2 bad arguments or launch file \
+(nothing started); 3 the run finished but an agent was lost or a process failed (gather: the \
+gathered run lost an agent; a --only part: one of its processes failed or its target-sim lost \
+an agent). The agents' and target-sim's own codes: docs/protocol.md.";
+
 #[derive(Parser)]
 #[command(
     name = "colro",
     version,
-    about = "Decentralized UAV-swarm target tracking (COLRO / NBO)"
+    about = "Decentralized UAV-swarm target tracking (COLRO / NBO)",
+    after_help = EXIT_CODES
 )]
 struct Cli {
     #[command(subcommand)]

@@ -34,6 +34,34 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `colro --help` ends with the exit codes, word for word the README's.
+#[test]
+fn help_and_readme_give_the_same_exit_codes() {
+    let words = |s: &str| {
+        s.split_whitespace()
+            .map(|w| w.replace('`', ""))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let help = stdout(&colro(&["--help"]));
+    let readme = std::fs::read_to_string(workspace().join("README.md")).unwrap();
+    let (help, readme) = (words(&help), words(&readme));
+    let from = |text: &str, start: &str, end: &str| -> String {
+        let i = text
+            .find(start)
+            .unwrap_or_else(|| panic!("no `{start}` in {text}"));
+        let j = text[i..]
+            .find(end)
+            .unwrap_or_else(|| panic!("no `{end}` after `{start}`"));
+        text[i + start.len()..i + j].to_string()
+    };
+    let codes = |text: &str, start: &str| from(text, start, " The agents' and target-sim's");
+    assert_eq!(
+        codes(&help, "Exit codes:"),
+        codes(&readme, "Exit codes of colro:")
+    );
+}
+
 #[test]
 fn completion_scripts_know_the_subcommands_and_a_bad_shell_exits_2() {
     for shell in ["bash", "zsh", "fish"] {
