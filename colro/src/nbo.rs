@@ -132,10 +132,11 @@ pub struct Problem {
     /// the peer's track ([`Problem::track_rule`]). Empty without track
     /// fusion: a link brings the peer's fix alone.
     pub peer_pictures: Vec<[f64; MAX_TARGETS]>,
-    /// The peers (bit j) a link of i's with pulls i toward in the field
-    /// (the link term of `control.rs`): every peer, but with track fusion
-    /// only those that follow a cluster of i's — a link to another
-    /// cluster's UAV carries tracks, not a formation.
+    /// The peers (bit j) whose link with i counts as one in the field (the
+    /// link and spreading terms of `control.rs`): every peer, but with track
+    /// fusion only those that follow a cluster of i's — a link to another
+    /// cluster's UAV carries tracks, not a formation, and such a UAV is
+    /// spread from as if unlinked (`step::agent`'s `pull`).
     pub pull: u64,
 }
 

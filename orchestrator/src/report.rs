@@ -345,14 +345,10 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
             );
             None
         }
-        Err(e) => {
-            eprintln!(
-                "colro: {}: {e}; summarizing the traces alone",
-                written.display()
-            );
-            None
-        }
-        Ok(t) => match serde_json::from_str(&t) {
+        read => match read
+            .map_err(|e| e.to_string())
+            .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+        {
             Ok(s) => Some(s),
             Err(e) => {
                 eprintln!(

@@ -95,10 +95,7 @@ fn log_at(count: u64) -> bool {
 /// A set of agents as a log reads it: their ids, comma-separated, lowest
 /// first (`lost=0,2`), `-` when empty; not the bitmask it is kept in.
 fn ids(set: u64) -> String {
-    let ids: Vec<String> = (0..64)
-        .filter(|i| set >> i & 1 == 1)
-        .map(|i| i.to_string())
-        .collect();
+    let ids: Vec<String> = colro_core::near::bits(set).map(|i| i.to_string()).collect();
     if ids.is_empty() {
         "-".into()
     } else {

@@ -904,11 +904,13 @@ impl Agent {
         })
     }
 
-    /// The peers (bit j) a link with pulls this UAV toward (the field's
-    /// link term): every peer, but with track fusion and several targets
-    /// only those whose announced targets share one with ours (or that
-    /// announced none, as before any assignment) — a link to a UAV of
-    /// another cluster carries tracks, not a formation (docs/model.md,
+    /// The peers (bit j) whose link counts as one in the field: every peer,
+    /// but with track fusion and several targets only those whose announced
+    /// targets share one with ours (or that announced none, as before any
+    /// assignment). Track fusion of several targets flies without the link
+    /// pull ([`motion_field`]), so there the mask decides the field's
+    /// spreading term alone: a UAV of another cluster is pushed apart as if
+    /// unlinked — its link carries tracks, not a formation (docs/model.md,
     /// "Track fusion").
     fn pull(&self) -> u64 {
         if self.settings.fusion.mode != FusionMode::Tracks || self.settings.m() == 1 {
