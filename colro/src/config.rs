@@ -685,7 +685,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     if l.steps == 0 || l.steps > MAX_STEPS {
         return Err(bad(
             "steps",
-            format!("must be 1..={MAX_STEPS}, got {}", l.steps),
+            format!("must be from 1 to {MAX_STEPS}, got {}", l.steps),
         ));
     }
     finite_pos("dt", l.dt)?;
@@ -739,7 +739,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
     if p.horizon == 0 || p.horizon > MAX_HORIZON {
         return Err(bad(
             "planner.horizon",
-            format!("must be 1..={MAX_HORIZON}, got {}", p.horizon),
+            format!("must be from 1 to {MAX_HORIZON}, got {}", p.horizon),
         ));
     }
     finite_nonneg("planner.link-cost", p.link_cost)?;
@@ -761,7 +761,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         ),
     ] {
         if v == 0 || v > max {
-            return Err(bad(k, format!("must be 1..={max}, got {v}")));
+            return Err(bad(k, format!("must be from 1 to {max}, got {v}")));
         }
     }
     // planner.beam-rule: a name other than "spread" or "cheapest" fails the
@@ -800,7 +800,7 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         if v == 0 || v > MAX_TIMEOUT_MS {
             return Err(bad(
                 k,
-                format!("must be 1..={MAX_TIMEOUT_MS} (one hour), got {v}"),
+                format!("must be from 1 to {MAX_TIMEOUT_MS} (one hour), got {v}"),
             ));
         }
     }
@@ -855,7 +855,11 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         if u.id as usize != i {
             return Err(bad(
                 &format!("uavs[{i}].id"),
-                format!("ids must be 0..{n} in order (unique), got {}", u.id),
+                format!(
+                    "ids must be 0, 1, …, {} in order, got {}",
+                    n.saturating_sub(1),
+                    u.id
+                ),
             ));
         }
         for (j, v) in u.position.iter().chain(u.velocity.iter()).enumerate() {
@@ -913,7 +917,11 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         if t.id as usize != i {
             return Err(bad(
                 &format!("targets[{i}].id"),
-                format!("ids must be 0..{m} in order (unique), got {}", t.id),
+                format!(
+                    "ids must be 0, 1, …, {} in order, got {}",
+                    m.saturating_sub(1),
+                    t.id
+                ),
             ));
         }
         let all = t.position.iter().chain(&t.velocity).chain(&t.acceleration);

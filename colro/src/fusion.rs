@@ -146,7 +146,10 @@ impl Fusion {
         if c.track_period == 0 || c.track_period > MAX_TRACK_AGE {
             return Err(bad(
                 "track-period",
-                format!("must be 1..={MAX_TRACK_AGE} steps, got {}", c.track_period),
+                format!(
+                    "must be from 1 to {MAX_TRACK_AGE} steps, got {}",
+                    c.track_period
+                ),
             ));
         }
         Ok(Fusion {

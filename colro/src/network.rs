@@ -136,7 +136,10 @@ impl Network {
             if a == b || a as usize >= n || b as usize >= n {
                 return Err(bad(
                     key("pair"),
-                    format!("must name two different UAVs of 0..{n}, got [{a}, {b}]"),
+                    format!(
+                        "must name two different UAVs, ids from 0 to {}, got [{a}, {b}]",
+                        n.saturating_sub(1)
+                    ),
                 ));
             }
             let pair = (a.min(b), a.max(b));

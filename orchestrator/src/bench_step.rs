@@ -51,11 +51,11 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Args, Debug)]
 pub struct StepBenchArgs {
-    /// Swarm sizes, one row each.
+    /// Swarm sizes, comma-separated, each from 1 to 64: one row each.
     #[arg(long, value_delimiter = ',', default_value = "3,9,16,32,64",
           value_parser = clap::value_parser!(u64).range(1..=MAX_AGENTS as u64))]
     pub agents: Vec<u64>,
-    /// Steps per run: step 0 (the connect) and the last (whose end is not
+    /// Steps per run, at least 3: step 0 (the connect) and the last (whose end is not
     /// recorded) leave N − 2 ordinary step periods.
     #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(3..))]
     pub steps: u64,

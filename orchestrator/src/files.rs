@@ -78,7 +78,10 @@ fn check_steps(
     for (line, k) in ks {
         let at = format!("{}:{line}", path.display());
         if k >= steps {
-            bail!("{at}: step {k} is beyond the run's {steps} steps (0..{steps})");
+            bail!(
+                "{at}: step {k} is beyond the run's {steps} steps (0 to {})",
+                steps.saturating_sub(1)
+            );
         }
         let want = last.map_or(0, |l| l + 1);
         match last {

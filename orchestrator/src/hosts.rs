@@ -229,7 +229,7 @@ pub struct AgentCmd {
     /// Launch file (the same on every host).
     #[arg(long)]
     pub launch: PathBuf,
-    /// Which UAV, 0 … n−1.
+    /// Which UAV: its id, from 0 to n − 1.
     #[arg(long)]
     pub id: usize,
     #[command(flatten)]

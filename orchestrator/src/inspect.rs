@@ -121,7 +121,7 @@ impl RunData {
         for &i in which.unwrap_or(&all) {
             if i >= n {
                 return Err(crate::Usage(format!(
-                    "--agent {i}: the run has {n} agent(s) (0..={})",
+                    "--agent {i}: the run has {n} agent(s) (ids 0 to {})",
                     n.saturating_sub(1)
                 ))
                 .into());

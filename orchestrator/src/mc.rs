@@ -40,7 +40,7 @@ pub const STUDY: &str = "monte-carlo";
 pub struct McArgs {
     /// Launch file (TOML).
     pub launch: PathBuf,
-    /// Runs per solver: seeds launch seed + 0, …, + N−1 (1 … 1,000,000).
+    /// Runs per solver: seeds launch seed + 0, …, + N−1 (N from 1 to 1,000,000).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::MAX_STUDY_RUNS))]
     pub runs: u64,
     /// Output directory (default: runs/SCENARIO-mc).
@@ -62,7 +62,7 @@ pub struct McArgs {
     /// stdout and nothing else; the table and notes go to stderr.
     #[arg(long)]
     pub json: bool,
-    /// Run only the K-th of N shares (K in 1..=N): run r (0-based, every
+    /// Run only the K-th of N shares (K from 1 to N): run r (0-based, every
     /// solver's) is share (r mod N) + 1's, with the seed and settings the
     /// whole study gives it. Writes the runs' rows and shard.json instead
     /// of the study's files; `colro merge` joins the N directories into them.

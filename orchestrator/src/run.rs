@@ -38,12 +38,12 @@ pub struct RunArgs {
     /// Override any launch-file key, e.g. `--set planner.p=0.01`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// iceoryx2 run id (default: unique per invocation; with --only, the
-    /// one every host's part shares).
+    /// Run id ([a-z0-9-], at most 24; default: unique per invocation; with
+    /// --only, the one every host's part shares).
     #[arg(long)]
     pub run_id: Option<String>,
     /// Start only these processes of the run, on this host: `target-sim`,
-    /// `agents=I`, `agents=A-B`, comma-separated (e.g.
+    /// `agents=I`, `agents=A-B` (A to B, both included), comma-separated (e.g.
     /// `target-sim,agents=0-4`); the other hosts start the rest under the
     /// same --run-id, and `colro gather` joins the parts (docs/hosts.md).
     #[arg(long, value_name = "SPEC", requires = "run_id", conflicts_with_all = ["in_process", "plot"])]

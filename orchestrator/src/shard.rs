@@ -20,7 +20,7 @@ use crate::Usage;
 /// The file a shard directory is recognized by.
 pub const MANIFEST: &str = "shard.json";
 
-/// `--shard K/N`: the K-th of N shares, K in 1..=N.
+/// `--shard K/N`: the K-th of N shares, K from 1 to N.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Shard {
     pub k: u64,
@@ -60,7 +60,7 @@ pub fn parse_shard(s: &str) -> Result<Shard, String> {
     let (k, n) = (num(k)?, num(n)?);
     if n == 0 || k == 0 || k > n {
         return Err(format!(
-            "share {k} of {n}: K must be in 1..=N and N at least 1"
+            "share {k} of {n}: K must be from 1 to N and N at least 1"
         ));
     }
     Ok(Shard { k, n })
@@ -109,7 +109,7 @@ fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
 }
 
 /// Read every shard's manifest and check they are the N shares of one
-/// study: the same study and arguments, each K of 1..=N once.
+/// study: the same study and arguments, each K from 1 to N once.
 pub fn read_all<A>(study: &str, dirs: &[PathBuf]) -> Result<Vec<Manifest<A>>>
 where
     A: for<'de> Deserialize<'de> + Serialize,

@@ -45,7 +45,7 @@ pub struct SweepArgs {
     /// loss.png (docs/views.md, "Loss sweep").
     #[arg(long, value_delimiter = ',', value_parser = loss::parse_loss, conflicts_with = "p")]
     pub loss: Vec<f64>,
-    /// Seeds per p: launch seed + 0, …, + N−1 (1 … 1,000,000).
+    /// Seeds per p: launch seed + 0, …, + N−1 (N from 1 to 1,000,000).
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=crate::MAX_STUDY_RUNS))]
     pub seeds: u64,
     /// Output directory (default: runs/SCENARIO-sweep).
@@ -64,7 +64,7 @@ pub struct SweepArgs {
     /// Don't print the table.
     #[arg(long, short)]
     pub quiet: bool,
-    /// Run only the K-th of N shares (K in 1..=N): job i (0-based, in
+    /// Run only the K-th of N shares (K from 1 to N): job i (0-based, in
     /// sweep.csv's row order: each p's seeds in ascending p, then
     /// centralized's and no-comm's; with --loss, each rate's seeds in
     /// ascending rate, then no-comm's) is share (i mod N) + 1's, with the
