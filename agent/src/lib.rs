@@ -22,7 +22,7 @@ use colro_core::trace::{TimingRecord, to_line};
 use mailbox::Mailbox;
 use msgs::bus::AgentBus;
 use msgs::records::RecordFile;
-use msgs::{BeaconMsg, DoneMsg, WIRE_SIZES, done_kind};
+use msgs::{BeaconMsg, DoneKind, DoneMsg, WIRE_SIZES};
 
 /// How [`Ports::wait_sense`] asks a target-sim that went on without us
 /// to re-admit us.
@@ -160,14 +160,14 @@ fn run(args: Args) -> Result<ExitCode> {
     // With beacon cells, those around the start before our ready: they
     // then exist before any beacon of step 0, 1 or 2 is sent.
     ports.beacon_cells(start.position)?;
-    let done_msg = |kind: u32| DoneMsg {
+    let done_msg = |kind: DoneKind| DoneMsg {
         sender: id as u32,
-        kind,
+        kind: kind as u32,
         k: 0,
         position: start.position.into(),
         velocity: start.velocity.into(),
     };
-    ports.bus.send_done(&done_msg(done_kind::READY))?;
+    ports.bus.send_done(&done_msg(DoneKind::Ready))?;
 
     let others = colro_core::low_bits(n) & !(1u64 << id);
     // The step whose beacon we last published.
@@ -211,7 +211,7 @@ fn run(args: Args) -> Result<ExitCode> {
         }
         ports.send_beacon(&agent, 0)?;
         beacon_sent = Some(0);
-        ports.bus.send_done(&done_msg(done_kind::CONNECTED))?;
+        ports.bus.send_done(&done_msg(DoneKind::Connected))?;
         // target-sim starts step 0 once the slowest agent is connected.
         if !ports.wait_for(2 * startup, Beacons::Later, &|m| !m.senses.is_empty())? {
             tracing::error!(

@@ -81,7 +81,7 @@ impl Mailbox {
             Received::Sense {
                 from_target_sim,
                 msg: Ok(s),
-            } if s.kind == msgs::sense_kind::CONNECT => {
+            } if s.kind() == Ok(msgs::SenseKind::Connect) => {
                 self.admit_connect(from_target_sim, s.peers);
             }
             Received::Sense {
@@ -742,7 +742,7 @@ mod tests {
         let w = SenseMsg::connect(0b11);
         assert_eq!(
             w.to_sense(),
-            Err(WireError::Kind(msgs::sense_kind::CONNECT))
+            Err(WireError::Kind(msgs::SenseKind::Connect as u32))
         );
         let (s, p, v) = sense(0);
         let mut w = SenseMsg::from_sense(&s, p, v);

@@ -59,13 +59,27 @@ pub struct WireFix {
     pub r: [f64; 4],
 }
 
-/// What a [`SenseMsg`] carries.
-pub mod sense_kind {
+/// What a [`SenseMsg`] carries: on the wire its `kind` as a `u32`,
+/// decoded with [`TryFrom`] where it arrives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum SenseKind {
     /// The measurements of step `k`.
-    pub const FIXES: u32 = 1;
+    Fixes = 1,
     /// The connect phase's start (docs/protocol.md, "Start-up"): every
     /// agent in `peers` is up, so every subscriber of the run exists.
-    pub const CONNECT: u32 = 2;
+    Connect = 2,
+}
+
+impl TryFrom<u32> for SenseKind {
+    type Error = WireError;
+    fn try_from(v: u32) -> Result<Self, WireError> {
+        match v {
+            1 => Ok(SenseKind::Fixes),
+            2 => Ok(SenseKind::Connect),
+            _ => Err(WireError::Kind(v)),
+        }
+    }
 }
 
 /// target-sim → agent i: its measurements at step k, or (once, before step
@@ -76,10 +90,10 @@ pub mod sense_kind {
 pub struct SenseMsg {
     pub k: u64,
     pub count: u32,
-    /// A [`sense_kind`].
+    /// A [`SenseKind`].
     pub kind: u32,
-    /// With [`sense_kind::CONNECT`]: bit j, agent j is up; with
-    /// [`sense_kind::FIXES`]: bit j, the agent hears agent j's beacon at
+    /// With [`SenseKind::Connect`]: bit j, agent j is up; with
+    /// [`SenseKind::Fixes`]: bit j, the agent hears agent j's beacon at
     /// step k (`colro_core::step::heard`).
     pub peers: u64,
     pub fixes: [WireFix; MAX_TARGETS],
@@ -124,15 +138,30 @@ pub struct ShareMsg {
     pub fixes: [WireFix; MAX_TARGETS],
 }
 
-/// What a [`DoneMsg`] reports.
-pub mod done_kind {
+/// What a [`DoneMsg`] reports: on the wire its `kind` as a `u32`, decoded
+/// with [`TryFrom`] where it arrives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DoneKind {
     /// Ports are up; `position` is the start position.
-    pub const READY: u32 = 1;
+    Ready = 1,
     /// Step `k` is over; `position` is where the UAV is at k+1.
-    pub const DONE: u32 = 2;
+    Done = 2,
     /// The connect phase is over for this agent: its beacon of step 0 went
     /// to every peer that is up, and it has theirs (or waited them out).
-    pub const CONNECTED: u32 = 3;
+    Connected = 3,
+}
+
+impl TryFrom<u32> for DoneKind {
+    type Error = WireError;
+    fn try_from(v: u32) -> Result<Self, WireError> {
+        match v {
+            1 => Ok(DoneKind::Ready),
+            2 => Ok(DoneKind::Done),
+            3 => Ok(DoneKind::Connected),
+            _ => Err(WireError::Kind(v)),
+        }
+    }
 }
 
 /// Agent → target-sim.
@@ -141,10 +170,18 @@ pub mod done_kind {
 #[type_name("colro_core::DoneMsg")]
 pub struct DoneMsg {
     pub sender: u32,
+    /// A [`DoneKind`].
     pub kind: u32,
     pub k: u64,
     pub position: [f64; 2],
     pub velocity: [f64; 2],
+}
+
+impl DoneMsg {
+    /// What it reports, if its kind is one of [`DoneKind`]'s.
+    pub fn kind(&self) -> Result<DoneKind, WireError> {
+        DoneKind::try_from(self.kind)
+    }
 }
 
 /// One track in a [`TrackShareMsg`]: the sender's posterior of a target
@@ -229,7 +266,7 @@ impl SenseMsg {
         SenseMsg {
             k: s.k,
             count: s.fixes.len().min(MAX_TARGETS) as u32,
-            kind: sense_kind::FIXES,
+            kind: SenseKind::Fixes as u32,
             peers: s.heard,
             fixes,
             position: position.into(),
@@ -241,16 +278,20 @@ impl SenseMsg {
         SenseMsg {
             k: 0,
             count: 0,
-            kind: sense_kind::CONNECT,
+            kind: SenseKind::Connect as u32,
             peers,
             fixes: [WireFix::default(); MAX_TARGETS],
             position: [0.0; 2],
             velocity: [0.0; 2],
         }
     }
-    /// The measurements, if this is a [`sense_kind::FIXES`] message.
+    /// What it carries, if its kind is one of [`SenseKind`]'s.
+    pub fn kind(&self) -> Result<SenseKind, WireError> {
+        SenseKind::try_from(self.kind)
+    }
+    /// The measurements, if this is a [`SenseKind::Fixes`] message.
     pub fn to_sense(&self) -> Result<Sense, WireError> {
-        if self.kind != sense_kind::FIXES {
+        if self.kind()? != SenseKind::Fixes {
             return Err(WireError::Kind(self.kind));
         }
         let n = self.count as usize;
@@ -413,7 +454,7 @@ impl DoneMsg {
     pub fn from_done(d: &Done) -> Self {
         DoneMsg {
             sender: d.sender,
-            kind: done_kind::DONE,
+            kind: DoneKind::Done as u32,
             k: d.k,
             position: d.position.into(),
             velocity: d.velocity.into(),
@@ -808,6 +849,30 @@ const _: () = assert!(MAX_AGENTS <= 64, "link requests travel as a u64 bitmask")
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kinds_decode_as_the_protocol_numbers_them() {
+        // docs/protocol.md, "Services": sense 1 fixes, 2 connect; done 1
+        // ready, 2 done, 3 connected; any other number is no kind.
+        for (v, k) in [(1, SenseKind::Fixes), (2, SenseKind::Connect)] {
+            assert_eq!(SenseKind::try_from(v), Ok(k));
+            assert_eq!(k as u32, v);
+        }
+        let done = [
+            (1, DoneKind::Ready),
+            (2, DoneKind::Done),
+            (3, DoneKind::Connected),
+        ];
+        for (v, k) in done {
+            assert_eq!(DoneKind::try_from(v), Ok(k));
+            assert_eq!(k as u32, v);
+        }
+        for v in [0, 3, 4, u32::MAX] {
+            let done = DoneKind::try_from(v);
+            assert_eq!(SenseKind::try_from(v), Err(WireError::Kind(v)));
+            assert!(v == 3 || done == Err(WireError::Kind(v)));
+        }
+    }
 
     #[test]
     fn share_round_trips_through_the_wire_type() {

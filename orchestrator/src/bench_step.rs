@@ -926,7 +926,7 @@ fn ping(pings: u64) -> Result<(f64, f64)> {
             let msg = SenseMsg {
                 k,
                 count: 0,
-                kind: msgs::sense_kind::FIXES,
+                kind: msgs::SenseKind::Fixes as u32,
                 peers: 0,
                 fixes: [WireFix::default(); MAX_TARGETS],
                 position: [0.0; 2],

@@ -29,7 +29,7 @@ use colro_core::step::TargetSim;
 use colro_core::trace::{TimingRecord, to_line};
 use msgs::bus::{DoneIn, SimBus};
 use msgs::records::RecordFile;
-use msgs::{SenseMsg, done_kind};
+use msgs::{DoneKind, SenseMsg};
 
 /// Exit codes (docs/protocol.md): 0 every agent finished, 1 error, 4 an
 /// agent was lost or never came up.
@@ -212,11 +212,22 @@ fn run(args: Args) -> Result<ExitCode> {
                     }
                     continue;
                 }
+                let Ok(kind) = d.kind() else {
+                    if tally(&undecodable) {
+                        tracing::warn!(
+                            agent = i,
+                            kind = d.kind,
+                            count = undecodable.get(),
+                            "done message of no known kind: ignored"
+                        );
+                    }
+                    continue;
+                };
                 let bit = 1u64 << i;
-                match (phase, d.kind) {
-                    (Phase::Ready, done_kind::READY) => got |= bit,
-                    (Phase::Connected, done_kind::CONNECTED) if need & bit != 0 => got |= bit,
-                    (Phase::Connected | Phase::Step(_), done_kind::READY) => {
+                match (phase, kind) {
+                    (Phase::Ready, DoneKind::Ready) => got |= bit,
+                    (Phase::Connected, DoneKind::Connected) if need & bit != 0 => got |= bit,
+                    (Phase::Connected | Phase::Step(_), DoneKind::Ready) => {
                         // A restarted agent: it resumes from the state we
                         // have of its UAV. If it still counted as alive
                         // (its old process died during this step), it
@@ -233,7 +244,7 @@ fn run(args: Args) -> Result<ExitCode> {
                             *rejoining |= bit;
                         }
                     }
-                    (Phase::Step(k), done_kind::DONE) if d.k == k && alive & bit != 0 => {
+                    (Phase::Step(k), DoneKind::Done) if d.k == k && alive & bit != 0 => {
                         let (p, v) = (Vec2::from(d.position), Vec2::from(d.velocity));
                         // A state no UAV can reach (a NaN, a jump): a forged
                         // done, never flown or sensed from; the agent's own
@@ -258,7 +269,7 @@ fn run(args: Args) -> Result<ExitCode> {
                         positions[i] = p;
                         velocities[i] = v;
                     }
-                    (Phase::Step(_), done_kind::DONE) if alive & bit == 0 => {
+                    (Phase::Step(_), DoneKind::Done) if alive & bit == 0 => {
                         // A lost agent speaks again (a frozen one resumed).
                         // Its UAV is where its failsafe flew it, not where
                         // it thinks: it takes that from its next
