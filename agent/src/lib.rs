@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use colro_core::AgentSet;
 use colro_core::control::UavState;
 use colro_core::linalg::Vec2;
 use colro_core::step::cells::BeaconGrid;
@@ -169,7 +170,7 @@ fn run(args: Args) -> Result<ExitCode> {
     };
     ports.bus.send_done(&done_msg(DoneKind::Ready))?;
 
-    let others = colro_core::low_bits(n) & !(1u64 << id);
+    let others = AgentSet::first(n).without(id);
     // The step whose beacon we last published.
     let mut beacon_sent: Option<u64> = None;
 
@@ -192,12 +193,12 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     // Peers not up at the connect phase are not waited for at step 0; one
     // that comes up later is re-admitted when its beacon arrives.
-    let mut lost: u64 = others & !ports.mail.connect.unwrap_or(others);
+    let mut lost: AgentSet = others - ports.mail.connect.unwrap_or(others);
     let mut first = true;
     if let Some(up) = ports.mail.connect.filter(|_| ports.mail.senses.is_empty()) {
         // The inboxes of the peers we may link with at step 0 (or 1).
         let peers: Vec<_> = (0..n)
-            .filter(|&j| j != id && up >> j & 1 == 1)
+            .filter(|&j| j != id && up.contains(j))
             .map(|j| (j, settings.uav_start(j).0))
             .collect();
         ports.open_inboxes(neighbours(&settings, start.position, &peers))?;
@@ -288,13 +289,13 @@ fn run(args: Args) -> Result<ExitCode> {
             beacon_sent = Some(k);
         }
         // Every live peer we hear.
-        ports.wait_beacons(k, sense_msg.0.heard & others & !lost, peer_timeout)?;
+        ports.wait_beacons(k, (sense_msg.0.heard & others) - lost, peer_timeout)?;
         let beacons = ports.mail.take_beacons(k);
         let links = agent.links(k, sense_msg.0, &beacons);
-        if links.lost & !lost != 0 {
+        if !links.lost.is_subset(lost) {
             tracing::warn!(
                 k,
-                lost = links.lost,
+                lost = %links.lost,
                 "peers silent; not waiting for them until they return"
             );
         }
@@ -309,11 +310,7 @@ fn run(args: Args) -> Result<ExitCode> {
 
         // 4. the measurements we are owed, then fuse.
         let expected = agent.expected();
-        let got = |m: &Mailbox| {
-            (0..n)
-                .filter(|j| expected >> j & 1 == 1)
-                .all(|j| m.has_share(k, j))
-        };
+        let got = |m: &Mailbox| expected.iter().all(|j| m.has_share(k, j));
         ports.wait_for(peer_timeout, Beacons::Later, &got)?;
         let shares_in = msgs::host_clock_us();
         for r in ports.mail.rejected.drain(..) {
@@ -360,7 +357,7 @@ fn run(args: Args) -> Result<ExitCode> {
         // k+1 (iceoryx2's notifiers); those a peer asks for are opened at
         // their first share.
         let asked = agent.beacon(next_k).requests;
-        for j in (0..n).filter(|&j| asked >> j & 1 == 1) {
+        for j in asked {
             ports.bus.open_wake(j)?;
         }
         trace.append(&to_line(&record))?;
@@ -477,17 +474,14 @@ impl Ports {
     }
 
     /// Wait (up to `timeout`) for the beacon of step k of every peer in
-    /// `expect` (bit j). Those the push has not brought by the first look
+    /// `expect`. Those the push has not brought by the first look
     /// are asked for, once, where the transport may have dropped them
     /// (zenoh's cells: `AgentBus::fetch_beacons`); a peer whose beacon
     /// still does not come is the step logic's to call lost.
-    fn wait_beacons(&mut self, k: u64, expect: u64, timeout: Duration) -> Result<()> {
-        let owed = |m: &Mailbox| {
-            (0..64)
-                .filter(|&j| expect >> j & 1 == 1 && !m.has_beacon(k, j))
-                .fold(0u64, |bits, j| bits | 1 << j)
-        };
-        let want = |m: &Mailbox| owed(m) == 0;
+    fn wait_beacons(&mut self, k: u64, expect: AgentSet, timeout: Duration) -> Result<()> {
+        let owed =
+            |m: &Mailbox| -> AgentSet { expect.iter().filter(|&j| !m.has_beacon(k, j)).collect() };
+        let want = |m: &Mailbox| owed(m).is_empty();
         if !self.wait_for(Duration::ZERO, Beacons::Now, &want)? {
             self.bus.fetch_beacons(k, owed(&self.mail), timeout)?;
             self.wait_for(timeout, Beacons::Now, &want)?;
@@ -516,10 +510,10 @@ impl Ports {
         Ok(())
     }
 
-    /// Open the inboxes of `peers` (bit j) not yet open, a step before
-    /// their first share (docs/protocol.md, "Neighbourhoods").
-    fn open_inboxes(&mut self, peers: u64) -> Result<()> {
-        for j in (0..64).filter(|&j| peers >> j & 1 == 1) {
+    /// Open the inboxes of `peers` not yet open, a step before their
+    /// first share (docs/protocol.md, "Neighbourhoods").
+    fn open_inboxes(&mut self, peers: AgentSet) -> Result<()> {
+        for j in peers {
             self.bus.open_inbox(j)?;
         }
         Ok(())
@@ -581,7 +575,7 @@ mod tests {
         queued: VecDeque<Received>,
         on_ask: Vec<BeaconMsg>,
         /// (k, peers) of each `fetch_beacons`, kept by the test too.
-        asked: Arc<Mutex<Vec<(u64, u64)>>>,
+        asked: Arc<Mutex<Vec<(u64, AgentSet)>>>,
     }
 
     fn beacon(sender: u32, k: u64) -> BeaconMsg {
@@ -618,7 +612,7 @@ mod tests {
         fn send_share(&mut self, _: usize, _: &Share) -> Result<(), BusError> {
             Ok(())
         }
-        fn connect(&mut self, _: u64, _: Duration) -> Result<bool, BusError> {
+        fn connect(&mut self, _: AgentSet, _: Duration) -> Result<bool, BusError> {
             Ok(true)
         }
         fn drain(&mut self, _: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
@@ -630,10 +624,10 @@ mod tests {
             std::thread::sleep(timeout.min(Duration::from_millis(5)));
             Ok(false)
         }
-        fn fetch_beacons(&mut self, k: u64, peers: u64, _: Duration) -> Result<(), BusError> {
+        fn fetch_beacons(&mut self, k: u64, peers: AgentSet, _: Duration) -> Result<(), BusError> {
             self.asked.lock().unwrap().push((k, peers));
             for b in &self.on_ask {
-                if b.k == k && peers >> b.sender & 1 == 1 {
+                if b.k == k && peers.contains(b.sender as usize) {
                     self.queued.push_back(pushed(*b));
                 }
             }
@@ -672,11 +666,14 @@ mod tests {
         };
         let asked = fake.asked.clone();
         let mut p = ports(fake);
-        p.wait_beacons(7, 0b1110, Duration::from_millis(30))
+        p.wait_beacons(7, AgentSet::from_bits(0b1110), Duration::from_millis(30))
             .unwrap();
         assert!(p.mail.has_beacon(7, 1) && p.mail.has_beacon(7, 3));
         assert!(!p.mail.has_beacon(7, 2) && !p.mail.has_beacon(8, 3));
-        assert_eq!(*asked.lock().unwrap(), vec![(7, 0b1100)]);
+        assert_eq!(
+            *asked.lock().unwrap(),
+            vec![(7, AgentSet::from_bits(0b1100))]
+        );
     }
 
     /// Every beacon expected already pushed (the usual case), or none
@@ -695,7 +692,7 @@ mod tests {
             };
             let asked = fake.asked.clone();
             let mut p = ports(fake);
-            p.wait_beacons(7, expect, Duration::from_millis(30))
+            p.wait_beacons(7, AgentSet::from_bits(expect), Duration::from_millis(30))
                 .unwrap();
             assert!(asked.lock().unwrap().is_empty(), "{expect:b}");
             assert!(!p.mail.has_beacon(7, 2));

@@ -17,6 +17,7 @@
 //! Whether the sender has an active link is judged by
 //! `colro_core::step::Agent::fuse`, which checks everything again.
 
+use colro_core::AgentSet;
 use colro_core::linalg::Vec2;
 use colro_core::step::{Beacon, ContentRules, Sense, Share, check_content};
 use colro_core::trace::Reason;
@@ -43,7 +44,7 @@ pub struct Mailbox {
     pub senses: Vec<SenseMail>,
     /// The connect phase's start, once target-sim sent it: the agents up
     /// (bit j).
-    pub connect: Option<u64>,
+    pub connect: Option<AgentSet>,
     pub beacons: Vec<Beacon>,
     pub shares: Vec<Share>,
     /// Rejections not yet written to a step's record.
@@ -82,7 +83,7 @@ impl Mailbox {
                 from_target_sim,
                 msg: Ok(s),
             } if s.kind() == Ok(msgs::SenseKind::Connect) => {
-                self.admit_connect(from_target_sim, s.peers);
+                self.admit_connect(from_target_sim, AgentSet::from_bits(s.peers));
             }
             Received::Sense {
                 from_target_sim,
@@ -124,7 +125,7 @@ impl Mailbox {
     }
 
     /// The connect phase's start; `from_target_sim` as for a sense.
-    pub fn admit_connect(&mut self, from_target_sim: bool, peers: u64) {
+    pub fn admit_connect(&mut self, from_target_sim: bool, peers: AgentSet) {
         if from_target_sim {
             self.connect = Some(peers);
         } else {
@@ -318,7 +319,7 @@ mod tests {
             position: Vec2::new(1.0, 2.0),
             velocity: Vec2::new(0.5, 0.0),
             energy_left: 100.0,
-            requests: 0b110,
+            requests: AgentSet::from_bits(0b110),
             targets: 0,
             held: 0,
             centroid: Vec2::zeros(),
@@ -334,7 +335,7 @@ mod tests {
                 target: 1,
                 z: Vec2::new(3.0, 4.0),
             }],
-            heard: 0b110,
+            heard: AgentSet::from_bits(0b110),
         };
         (s, Vec2::new(7.0, 8.0), Vec2::new(-1.0, 0.0))
     }
@@ -722,15 +723,15 @@ mod tests {
     #[test]
     fn a_connect_from_target_sim_is_kept_with_its_peers() {
         let mut m = mailbox();
-        m.admit_connect(true, 0b101);
-        assert_eq!(m.connect, Some(0b101));
+        m.admit_connect(true, AgentSet::from_bits(0b101));
+        assert_eq!(m.connect, Some(AgentSet::from_bits(0b101)));
         assert!(m.rejected.is_empty() && m.senses.is_empty());
     }
 
     #[test]
     fn a_connect_not_from_target_sim_is_spoofed_and_ignored() {
         let mut m = mailbox();
-        m.admit_connect(false, 0b111);
+        m.admit_connect(false, AgentSet::from_bits(0b111));
         assert_eq!(m.connect, None);
         assert_eq!(m.rejected, vec![Reason::Spoofed]);
     }
@@ -739,7 +740,7 @@ mod tests {
     fn a_connect_message_is_not_a_sense() {
         // A hostile or confused sender that marks a message CONNECT cannot
         // have its fixes fused as a step's measurements.
-        let w = SenseMsg::connect(0b11);
+        let w = SenseMsg::connect(AgentSet::from_bits(0b11));
         assert_eq!(
             w.to_sense(),
             Err(WireError::Kind(msgs::SenseKind::Connect as u32))

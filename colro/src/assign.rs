@@ -57,6 +57,7 @@
 
 use crate::config::MAX_TARGETS;
 use crate::linalg::Vec2;
+use crate::set::AgentSet;
 
 /// Eq. (10) summed over the horizon (eq. 12) for one cluster (bitmask of
 /// target ids, bit `l` < `MAX_TARGETS`):
@@ -188,11 +189,11 @@ pub(crate) fn hungarian(a: &[f64], rows: usize, cols: usize) -> Vec<usize> {
 /// than any assignment that avoids it: its regret becomes
 /// `1 + k · (largest finite regret)`, `k` the number of clusters.
 /// Panics if the alive rows differ in length.
-pub fn coverage_anchors(costs: &[Vec<f64>], alive: u64) -> Vec<Option<usize>> {
+pub fn coverage_anchors(costs: &[Vec<f64>], alive: AgentSet) -> Vec<Option<usize>> {
     let n = costs.len();
     assert!(n <= 64, "coverage_anchors: {n} UAVs, a u64 mask holds 64");
     let mut out = vec![None; n];
-    let live: Vec<usize> = (0..n).filter(|&j| alive & (1 << j) != 0).collect();
+    let live: Vec<usize> = (0..n).filter(|&j| alive.contains(j)).collect();
     let Some(&first) = live.first() else {
         return out;
     };
@@ -307,7 +308,7 @@ pub fn decide(
     m: usize,
     clusters: &[u64],
     costs: &[Vec<f64>],
-    alive: u64,
+    alive: AgentSet,
     announced: &[Option<Announced>],
 ) -> Decision {
     let n = costs.len();
@@ -320,7 +321,7 @@ pub fn decide(
     );
     assert!(m <= 64, "decide: {m} targets, a u64 mask holds 64");
     assert!(clusters.len() <= 64, "decide: more than 64 clusters");
-    let alive = alive & crate::low_bits(n);
+    let alive = alive & AgentSet::first(n);
 
     // 1. Base.
     let mut anchor = false;
@@ -335,7 +336,7 @@ pub fn decide(
 
     // 2. Repair. Heard alive announcements only; `None` covers nothing.
     let heard = |j: usize| -> Option<Announced> {
-        if alive & (1 << j) != 0 {
+        if alive.contains(j) {
             announced[j]
         } else {
             None
@@ -479,7 +480,7 @@ mod tests {
         for instance in 0..200 {
             let n = 1 + draw(6); // 1..=6 UAVs
             let k = 1 + draw(4); // 1..=4 clusters
-            let alive = (draw(1 << n) as u64) | (1 << draw(n)); // ≥ 1 alive
+            let alive = AgentSet::from_bits((draw(1 << n) as u64) | (1 << draw(n))); // ≥ 1 alive
             // Half the instances on small integers, which makes ties.
             let integer = instance % 2 == 0;
             let costs: Vec<Vec<f64>> = (0..n)
@@ -495,7 +496,7 @@ mod tests {
                         .collect()
                 })
                 .collect();
-            let live: Vec<usize> = (0..n).filter(|&j| alive & (1 << j) != 0).collect();
+            let live: Vec<usize> = (0..n).filter(|&j| alive.contains(j)).collect();
             let got = coverage_anchors(&costs, alive);
             assert_eq!(got.len(), n);
             if live.len() < k {
@@ -506,7 +507,7 @@ mod tests {
             let mut per_cluster = vec![0; k];
             for (j, a) in got.iter().enumerate() {
                 if let Some(c) = *a {
-                    assert!(alive & (1 << j) != 0, "dead anchor, instance {instance}");
+                    assert!(alive.contains(j), "dead anchor, instance {instance}");
                     per_cluster[c] += 1;
                 }
             }
@@ -534,9 +535,12 @@ mod tests {
         // UAV 0 can only serve cluster 0 (cluster 1 is ∞ for it); UAV 1 would
         // rather have cluster 0 but must take 1.
         let costs = vec![vec![5.0, f64::INFINITY], vec![1.0, 2.0]];
-        assert_eq!(coverage_anchors(&costs, 0b11), vec![Some(0), Some(1)]);
+        assert_eq!(
+            coverage_anchors(&costs, AgentSet::from_bits(0b11)),
+            vec![Some(0), Some(1)]
+        );
         let costs = vec![vec![f64::NAN, f64::NAN], vec![1.0, 2.0]];
-        let got = coverage_anchors(&costs, 0b11);
+        let got = coverage_anchors(&costs, AgentSet::from_bits(0b11));
         assert!(got.iter().all(Option::is_some));
     }
 
@@ -577,13 +581,20 @@ mod tests {
         assert_eq!(paper, 0b011);
         // Anchors: the small cluster's is UAV 2 (least regret, 124.5); the
         // big cluster's is UAV 0 or 1 (regret 0 each).
-        let anchors = coverage_anchors(&costs, 0b111);
+        let anchors = coverage_anchors(&costs, AgentSet::from_bits(0b111));
         assert_eq!(anchors[2], Some(1));
         assert_eq!(anchors.iter().filter(|a| **a == Some(0)).count(), 1);
         assert!(anchors[0] == Some(0) || anchors[1] == Some(0));
         let mut followed = 0;
         for me in 0..3 {
-            let d = decide(me, 3, &clusters, &costs, 0b111, &[None; 3]);
+            let d = decide(
+                me,
+                3,
+                &clusters,
+                &costs,
+                AgentSet::from_bits(0b111),
+                &[None; 3],
+            );
             assert_eq!(d.anchor, anchors[me].is_some());
             assert_eq!(d.repaired, 0, "no beacon heard, nobody volunteers");
             followed |= d.targets;
@@ -615,7 +626,7 @@ mod tests {
         // against 4 + 4 for the other way round).
         let views = [vec![0b011, 0b100], vec![0b001, 0b110]];
         let costs = vec![vec![5.0, 1.0], vec![1.0, 5.0]];
-        let alive = 0b11;
+        let alive = AgentSet::from_bits(0b11);
         let step = |announced: &[Option<Announced>; 2]| -> [Decision; 2] {
             [0, 1].map(|me| decide(me, 3, &views[me], &costs, alive, announced))
         };
@@ -669,8 +680,22 @@ mod tests {
         let view0 = vec![vec![4.0, 1.0], vec![2.0, 1.0], vec![9.0, 1.0]];
         let view1 = vec![vec![2.0, 1.0], vec![4.0, 1.0], vec![9.0, 1.0]];
         let announced = base(&[Some(0b01), Some(0b01), Some(0b10)]);
-        let d0 = decide(0, 2, &clusters, &view0, 0b111, &announced);
-        let d1 = decide(1, 2, &clusters, &view1, 0b111, &announced);
+        let d0 = decide(
+            0,
+            2,
+            &clusters,
+            &view0,
+            AgentSet::from_bits(0b111),
+            &announced,
+        );
+        let d1 = decide(
+            1,
+            2,
+            &clusters,
+            &view1,
+            AgentSet::from_bits(0b111),
+            &announced,
+        );
         // Bases: both {1} (neither is the anchor of {0} in its own view).
         assert_eq!((d0.targets & !d0.held, d1.targets & !d1.held), (0b10, 0b10));
         assert_eq!((d0.kept, d0.held, d0.targets), (0b01, 0b01, 0b11));
@@ -686,7 +711,16 @@ mod tests {
         let costs = vec![vec![1.0, 2.0, 3.0]; 3];
         let announced = [Some(0b001), Some(0b001), Some(0b010)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
+            .map(|me| {
+                decide(
+                    me,
+                    3,
+                    &clusters,
+                    &costs,
+                    AgentSet::from_bits(0b111),
+                    &base(&announced),
+                )
+            })
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -696,7 +730,16 @@ mod tests {
         // covered by UAV 2: the lowest redundant UAV is 1, and it volunteers.
         let announced = [Some(0b001), Some(0b010), Some(0b010)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
+            .map(|me| {
+                decide(
+                    me,
+                    3,
+                    &clusters,
+                    &costs,
+                    AgentSet::from_bits(0b111),
+                    &base(&announced),
+                )
+            })
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -707,7 +750,16 @@ mod tests {
         // volunteers for target 2.
         let announced = [Some(0b001), Some(0b010), Some(0)];
         let ds: Vec<Decision> = (0..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)))
+            .map(|me| {
+                decide(
+                    me,
+                    3,
+                    &clusters,
+                    &costs,
+                    AgentSet::from_bits(0b111),
+                    &base(&announced),
+                )
+            })
             .collect();
         assert_eq!(
             ds.iter().map(|d| d.repaired).collect::<Vec<_>>(),
@@ -721,11 +773,11 @@ mod tests {
         // (regrets: UAV 0 [0, 8], UAV 1 [0, 0.5], UAV 2 [0, 6]).
         let costs = vec![vec![1.0, 9.0], vec![1.0, 1.5], vec![1.0, 7.0]];
         assert_eq!(
-            coverage_anchors(&costs, 0b111)[1],
+            coverage_anchors(&costs, AgentSet::from_bits(0b111))[1],
             Some(1),
             "alive, it would be"
         );
-        let anchors = coverage_anchors(&costs, 0b101);
+        let anchors = coverage_anchors(&costs, AgentSet::from_bits(0b101));
         // UAV 2 → 1, UAV 0 → 0: total 6, against 8 the other way round.
         assert_eq!(anchors, vec![Some(0), None, Some(1)]);
         // Repair with UAV 0 dead. Alive, its empty announcement would make it
@@ -735,12 +787,20 @@ mod tests {
         let clusters = vec![0b001, 0b010, 0b100];
         let costs = vec![vec![1.0, 2.0, 3.0]; 3];
         let announced = [Some(0), Some(0b001), Some(0b010)];
-        let alive = 0b110;
+        let alive = AgentSet::from_bits(0b110);
         let d1 = decide(1, 3, &clusters, &costs, alive, &base(&announced));
         let d2 = decide(2, 3, &clusters, &costs, alive, &base(&announced));
         assert_eq!((d1.repaired, d2.repaired), (0b100, 0));
         assert_eq!(
-            decide(1, 3, &clusters, &costs, 0b111, &base(&announced)).repaired,
+            decide(
+                1,
+                3,
+                &clusters,
+                &costs,
+                AgentSet::from_bits(0b111),
+                &base(&announced)
+            )
+            .repaired,
             0
         );
         // A dead UAV's announcement covers nothing: UAV 0 (dead) announcing
@@ -754,7 +814,17 @@ mod tests {
         // U = {1, 2}, and UAV 1 (heard, empty set, redundant) takes them.
         let announced = [None, Some(0), Some(0b001)];
         let ds: Vec<u64> = (1..3)
-            .map(|me| decide(me, 3, &clusters, &costs, 0b111, &base(&announced)).repaired)
+            .map(|me| {
+                decide(
+                    me,
+                    3,
+                    &clusters,
+                    &costs,
+                    AgentSet::from_bits(0b111),
+                    &base(&announced),
+                )
+                .repaired
+            })
             .collect();
         assert_eq!(ds, vec![0b110, 0]);
     }
@@ -765,14 +835,35 @@ mod tests {
         // cluster 0: no anchors, both follow {0}.
         let clusters = vec![0b001, 0b010, 0b100];
         let costs = vec![vec![1.0, 5.0, 6.0], vec![2.0, 4.0, 3.0]];
-        assert_eq!(coverage_anchors(&costs, 0b11), vec![None, None]);
-        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &[None, None]));
+        assert_eq!(
+            coverage_anchors(&costs, AgentSet::from_bits(0b11)),
+            vec![None, None]
+        );
+        let d = [0, 1].map(|me| {
+            decide(
+                me,
+                3,
+                &clusters,
+                &costs,
+                AgentSet::from_bits(0b11),
+                &[None, None],
+            )
+        });
         assert_eq!((d[0].targets, d[1].targets), (0b001, 0b001));
         assert!(!d[0].anchor && !d[1].anchor);
         // Next step: U = {1, 2}; both are redundant, UAV 0 volunteers and
         // follows all three clusters.
         let a = [Some(0b001), Some(0b001)];
-        let d = [0, 1].map(|me| decide(me, 3, &clusters, &costs, 0b11, &base(&a)));
+        let d = [0, 1].map(|me| {
+            decide(
+                me,
+                3,
+                &clusters,
+                &costs,
+                AgentSet::from_bits(0b11),
+                &base(&a),
+            )
+        });
         assert_eq!(d[0].repaired, 0b110);
         assert_eq!(d[0].targets, 0b111);
         assert_eq!(d[0].clusters, 0b111);
@@ -783,7 +874,14 @@ mod tests {
 
     #[test]
     fn no_clusters_no_base() {
-        let d = decide(0, 2, &[], &[vec![], vec![]], 0b11, &[None, None]);
+        let d = decide(
+            0,
+            2,
+            &[],
+            &[vec![], vec![]],
+            AgentSet::from_bits(0b11),
+            &[None, None],
+        );
         assert_eq!(
             d,
             Decision {

@@ -25,12 +25,15 @@ pub mod planner;
 pub mod rng;
 pub mod safety;
 pub mod sensor;
+pub mod set;
 pub mod step;
 pub mod trace;
 pub mod transport;
 
-/// Bits `0..n` of a u64: the swarm as a set of agents (every bitmask over
-/// agents in colro has bit j for agent j; n ≤ 64).
+pub use set::AgentSet;
+
+/// Bits `0..n` of a u64: the first n members of a view's mask (or
+/// targets, clusters); sets of UAV ids are [`AgentSet`]s.
 pub fn low_bits(n: usize) -> u64 {
     if n >= 64 { u64::MAX } else { (1u64 << n) - 1 }
 }

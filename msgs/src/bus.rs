@@ -15,6 +15,7 @@
 
 use core::time::Duration;
 
+use colro_core::AgentSet;
 use colro_core::config::{ConfigError, Settings};
 use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::Transport;
@@ -89,8 +90,8 @@ pub trait AgentBus {
     /// iceoryx2 needs nothing here (its publishers connect when opened or
     /// on their first send); zenoh drops a message published before the
     /// subscriber's declaration reached the publisher. False on timeout.
-    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
-    /// Ask each agent in `peers` (bit j) for its beacon of step k, which
+    fn connect(&mut self, up: AgentSet, timeout: Duration) -> Result<bool, BusError>;
+    /// Ask each agent in `peers` for its beacon of step k, which
     /// the push has not brought by the time our measurements of k came; a
     /// reply comes as a beacon within `timeout`. iceoryx2 needs nothing
     /// (its cells' subscribers are open before any beacon they carry is
@@ -98,7 +99,12 @@ pub trait AgentBus {
     /// agent's subscriber is known to every publisher from the connect
     /// phase on); zenoh's cells do: a new cell subscriber's declaration
     /// reaches the cell's publishers with no bound in time.
-    fn fetch_beacons(&mut self, _k: u64, _peers: u64, _timeout: Duration) -> Result<(), BusError> {
+    fn fetch_beacons(
+        &mut self,
+        _k: u64,
+        _peers: AgentSet,
+        _timeout: Duration,
+    ) -> Result<(), BusError> {
         Ok(())
     }
     /// How many beacons [`Self::fetch_beacons`] asked for, and how many
@@ -129,7 +135,7 @@ pub trait SimBus {
     fn send_sense(&mut self, i: usize, msg: &SenseMsg) -> Result<(), BusError>;
     /// Before the connect phase: wait (up to `timeout`) until a message to
     /// each agent in `up` will reach it (as [`AgentBus::connect`]).
-    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError>;
+    fn connect(&mut self, up: AgentSet, timeout: Duration) -> Result<bool, BusError>;
     /// Hand every done message waiting to `sink`, without blocking.
     fn drain(&mut self, sink: &mut dyn FnMut(DoneIn)) -> Result<(), BusError>;
     /// As [`AgentBus::wait`].

@@ -6,6 +6,7 @@
 use core::time::Duration;
 use std::collections::BTreeMap;
 
+use colro_core::AgentSet;
 use colro_core::step::cells::Cell;
 
 use iceoryx2::port::listener::Listener;
@@ -332,7 +333,7 @@ impl AgentBus for IpcAgent {
 
     /// Nothing to wait for: inbox publishers connect when opened, the
     /// beacon publisher on its first send.
-    fn connect(&mut self, _up: u64, _timeout: Duration) -> Result<bool, BusError> {
+    fn connect(&mut self, _up: AgentSet, _timeout: Duration) -> Result<bool, BusError> {
         Ok(true)
     }
 
@@ -472,7 +473,7 @@ impl SimBus for IpcSim {
         Ok(())
     }
 
-    fn connect(&mut self, _up: u64, _timeout: Duration) -> Result<bool, BusError> {
+    fn connect(&mut self, _up: AgentSet, _timeout: Duration) -> Result<bool, BusError> {
         Ok(true)
     }
 

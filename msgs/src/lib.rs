@@ -30,6 +30,7 @@ pub mod zenoh_bus;
 use core::time::Duration;
 use iceoryx2::prelude::Path;
 
+use colro_core::AgentSet;
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS};
 use colro_core::linalg::{Cov, Mat2, State, Vec2};
 use colro_core::step::{Beacon, Done, Fix, Sense, Share, SharedFix, SharedTrack};
@@ -267,19 +268,19 @@ impl SenseMsg {
             k: s.k,
             count: s.fixes.len().min(MAX_TARGETS) as u32,
             kind: SenseKind::Fixes as u32,
-            peers: s.heard,
+            peers: s.heard.bits(),
             fixes,
             position: position.into(),
             velocity: velocity.into(),
         }
     }
-    /// The connect phase's start: `peers` (bit j) are the agents up.
-    pub fn connect(peers: u64) -> Self {
+    /// The connect phase's start: `peers` are the agents up.
+    pub fn connect(peers: AgentSet) -> Self {
         SenseMsg {
             k: 0,
             count: 0,
             kind: SenseKind::Connect as u32,
-            peers,
+            peers: peers.bits(),
             fixes: [WireFix::default(); MAX_TARGETS],
             position: [0.0; 2],
             velocity: [0.0; 2],
@@ -307,7 +308,7 @@ impl SenseMsg {
                     z: Vec2::from(w.z),
                 })
                 .collect(),
-            heard: self.peers,
+            heard: AgentSet::from_bits(self.peers),
         })
     }
 }
@@ -321,7 +322,7 @@ impl BeaconMsg {
             position: b.position.into(),
             velocity: b.velocity.into(),
             energy_left: b.energy_left,
-            requests: b.requests,
+            requests: b.requests.bits(),
             targets: b.targets,
             held: b.held,
             centroid: b.centroid.into(),
@@ -336,7 +337,7 @@ impl BeaconMsg {
             position: Vec2::from(self.position),
             velocity: Vec2::from(self.velocity),
             energy_left: self.energy_left,
-            requests: self.requests,
+            requests: AgentSet::from_bits(self.requests),
             targets: self.targets,
             held: self.held,
             centroid: Vec2::from(self.centroid),

@@ -50,6 +50,7 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Instant;
 
+use colro_core::AgentSet;
 use colro_core::config::Settings;
 use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::{TARGET_SIM_NAME, ZenohMode, ZenohSettings, agent_name};
@@ -427,11 +428,16 @@ impl AgentBus for ZenohAgent {
     /// subscriber may have been declared too late for its publisher (see
     /// the module docs). A reply comes as a beacon, within the peer
     /// timeout the agent waits anyway.
-    fn fetch_beacons(&mut self, k: u64, peers: u64, timeout: Duration) -> Result<(), BusError> {
+    fn fetch_beacons(
+        &mut self,
+        k: u64,
+        peers: AgentSet,
+        timeout: Duration,
+    ) -> Result<(), BusError> {
         let BeaconPorts::Cells(c) = &mut self.beacons else {
             return Ok(());
         };
-        for j in (0..64).filter(|&j| peers >> j & 1 == 1) {
+        for j in peers {
             let (tx, answered) = (self.inbox.tx.clone(), c.answered.clone());
             ask_beacon(
                 &self.session,
@@ -473,9 +479,9 @@ impl AgentBus for ZenohAgent {
     /// link to each of them too), and we wait until each matches the
     /// peer's inbox subscriber: then the link to the peer is up and its
     /// subscribers, declared before its ready, are known here.
-    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError> {
+    fn connect(&mut self, up: AgentSet, timeout: Duration) -> Result<bool, BusError> {
         let peers: Vec<usize> = (0..self.shares.len())
-            .filter(|&j| j != self.id && up >> j & 1 == 1)
+            .filter(|&j| j != self.id && up.contains(j))
             .collect();
         for &j in &peers {
             self.open_inbox(j)?;
@@ -579,10 +585,10 @@ impl SimBus for ZenohSim {
         put(&self.senses[i], msg)
     }
 
-    fn connect(&mut self, up: u64, timeout: Duration) -> Result<bool, BusError> {
+    fn connect(&mut self, up: AgentSet, timeout: Duration) -> Result<bool, BusError> {
         let senses = &self.senses;
         let pubs = (0..senses.len())
-            .filter(|&i| up >> i & 1 == 1)
+            .filter(|&i| up.contains(i))
             .map(|i| &senses[i]);
         self.inbox.until_matched(pubs, timeout)
     }

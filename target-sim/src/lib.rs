@@ -22,6 +22,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use colro_core::AgentSet;
 use colro_core::config::Pacing;
 use colro_core::control::UavState;
 use colro_core::linalg::Vec2;
@@ -92,17 +93,6 @@ fn log_at(count: u64) -> bool {
     count > 0 && count == 10u64.pow(count.ilog10())
 }
 
-/// A set of agents as a log reads it: their ids, comma-separated, lowest
-/// first (`lost=0,2`), `-` when empty; not the bitmask it is kept in.
-fn ids(set: u64) -> String {
-    let ids: Vec<String> = colro_core::near::bits(set).map(|i| i.to_string()).collect();
-    if ids.is_empty() {
-        "-".into()
-    } else {
-        ids.join(",")
-    }
-}
-
 pub fn main_with(args: Args) -> ExitCode {
     msgs::records::file_size_limit_is_an_error();
     match run(args) {
@@ -144,7 +134,7 @@ fn run(args: Args) -> Result<ExitCode> {
 
     let mut positions: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).0).collect();
     let mut velocities: Vec<Vec2> = (0..n).map(|i| settings.uav_start(i).1).collect();
-    let mut alive: u64 = 0;
+    let mut alive = AgentSet::EMPTY;
     let (a_max, dt) = (settings.launch.uav.a_max, settings.launch.dt);
     // One step of a UAV whose agent is silent.
     let halt = |p: &mut Vec2, v: &mut Vec2| {
@@ -159,7 +149,7 @@ fn run(args: Args) -> Result<ExitCode> {
         (*p, *v) = (s.position, s.velocity);
     };
     // Agents that spoke while not alive: re-admitted at the next step.
-    let mut rejoining: u64 = 0;
+    let mut rejoining = AgentSet::EMPTY;
     // Wait (blocking) until every agent in `need` reported what `phase`
     // asks for.
     // Dones ignored for a state no UAV can reach (logged at the end).
@@ -175,16 +165,16 @@ fn run(args: Args) -> Result<ExitCode> {
         log_at(c.get())
     };
     let collect = |bus: &mut dyn SimBus,
-                   need: u64,
+                   need: AgentSet,
                    phase: Phase,
                    timeout: Duration,
-                   alive: u64,
-                   rejoining: &mut u64,
+                   alive: AgentSet,
+                   rejoining: &mut AgentSet,
                    positions: &mut [Vec2],
                    velocities: &mut [Vec2]|
-     -> Result<u64> {
+     -> Result<AgentSet> {
         let deadline = Instant::now() + timeout;
-        let mut got = 0u64;
+        let mut got = AgentSet::EMPTY;
         loop {
             let mut arrived = Vec::new();
             bus.drain(&mut |d| arrived.push(d))?;
@@ -223,10 +213,9 @@ fn run(args: Args) -> Result<ExitCode> {
                     }
                     continue;
                 };
-                let bit = 1u64 << i;
                 match (phase, kind) {
-                    (Phase::Ready, DoneKind::Ready) => got |= bit,
-                    (Phase::Connected, DoneKind::Connected) if need & bit != 0 => got |= bit,
+                    (Phase::Ready, DoneKind::Ready) => got.insert(i),
+                    (Phase::Connected, DoneKind::Connected) if need.contains(i) => got.insert(i),
                     (Phase::Connected | Phase::Step(_), DoneKind::Ready) => {
                         // A restarted agent: it resumes from the state we
                         // have of its UAV. If it still counted as alive
@@ -235,16 +224,16 @@ fn run(args: Args) -> Result<ExitCode> {
                         // from the next step, and this step (if it is one:
                         // not the connect phase) its UAV flies the
                         // failsafe, as a lost one's does.
-                        if alive & bit != 0 {
+                        if alive.contains(i) {
                             if let Phase::Step(_) = phase {
                                 halt(&mut positions[i], &mut velocities[i]);
                             }
-                            got |= bit;
+                            got.insert(i);
                         } else {
-                            *rejoining |= bit;
+                            rejoining.insert(i);
                         }
                     }
-                    (Phase::Step(k), DoneKind::Done) if d.k == k && alive & bit != 0 => {
+                    (Phase::Step(k), DoneKind::Done) if d.k == k && alive.contains(i) => {
                         let (p, v) = (Vec2::from(d.position), Vec2::from(d.velocity));
                         // A state no UAV can reach (a NaN, a jump): a forged
                         // done, never flown or sensed from; the agent's own
@@ -265,16 +254,16 @@ fn run(args: Args) -> Result<ExitCode> {
                             implausible.set(implausible.get() + 1);
                             continue;
                         }
-                        got |= bit;
+                        got.insert(i);
                         positions[i] = p;
                         velocities[i] = v;
                     }
-                    (Phase::Step(_), DoneKind::Done) if alive & bit == 0 => {
+                    (Phase::Step(_), DoneKind::Done) if !alive.contains(i) => {
                         // A lost agent speaks again (a frozen one resumed).
                         // Its UAV is where its failsafe flew it, not where
                         // it thinks: it takes that from its next
                         // measurement message.
-                        *rejoining |= bit;
+                        rejoining.insert(i);
                     }
                     _ => {}
                 }
@@ -286,7 +275,7 @@ fn run(args: Args) -> Result<ExitCode> {
             bus.wait(deadline - now)?;
         }
     };
-    let everyone = colro_core::low_bits(n);
+    let everyone = AgentSet::first(n);
     // Ready, then the connect phase (docs/protocol.md, "Start-up"): once
     // every agent up has all its subscribers, every connection can be made
     // before step 0, which then runs under the ordinary timeouts.
@@ -297,7 +286,7 @@ fn run(args: Args) -> Result<ExitCode> {
             if !bus.connect(alive, startup_timeout)? {
                 tracing::warn!("not every agent up was reachable before the connect phase");
             }
-            for i in (0..n).filter(|i| alive >> i & 1 == 1) {
+            for i in alive {
                 bus.send_sense(i, &SenseMsg::connect(alive))?;
             }
             alive
@@ -316,7 +305,7 @@ fn run(args: Args) -> Result<ExitCode> {
             &mut velocities,
         )?;
         tracing::info!(
-            agents = alive.count_ones(),
+            agents = alive.len(),
             ms = t.elapsed().as_millis() as u64,
             "agents {}",
             if let Phase::Ready = phase {
@@ -328,11 +317,11 @@ fn run(args: Args) -> Result<ExitCode> {
     }
     if alive != everyone {
         tracing::error!(
-            missing = %ids(everyone & !alive),
+            missing = %(everyone - alive),
             "agents did not come up and connect in {startup_timeout:?} each"
         );
     }
-    let mut ever_lost = everyone & !alive;
+    let mut ever_lost = everyone - alive;
     let truth_path = args.out.join("truth.jsonl");
     let mut truth = File::create(&truth_path)
         .and_then(|f| RecordFile::new(f, &truth_path))
@@ -349,16 +338,16 @@ fn run(args: Args) -> Result<ExitCode> {
     for k in 0..settings.launch.steps {
         pacer.wait(k);
         let start_us = t0.elapsed().as_micros() as u64;
-        if rejoining != 0 {
-            tracing::info!(k, ids = %ids(rejoining), "re-admitting agents");
+        if !rejoining.is_empty() {
+            tracing::info!(k, ids = %rejoining, "re-admitting agents");
             alive |= rejoining;
-            rejoining = 0;
+            rejoining = AgentSet::EMPTY;
         }
         // One whole line per write: a kill leaves only complete records, a
         // failed write cuts its own part off.
         truth.append(&to_line(&sim.truth_record()))?;
         let sending = msgs::host_clock_us();
-        for i in (0..n).filter(|i| alive >> i & 1 == 1) {
+        for i in alive {
             bus.send_sense(
                 i,
                 &SenseMsg::from_sense(&sim.sense(i, &positions), positions[i], velocities[i]),
@@ -386,10 +375,10 @@ fn run(args: Args) -> Result<ExitCode> {
         if got != alive {
             tracing::warn!(
                 k,
-                lost = %ids(alive & !got),
+                lost = %(alive - got),
                 "agents silent past the step timeout: declared lost"
             );
-            for i in (0..n).filter(|i| (alive & !got) >> i & 1 == 1) {
+            for i in alive - got {
                 // The state its failsafe starts from, and its peers'
                 // picture of it starts from (docs/model.md, "Collision
                 // freedom").
@@ -403,12 +392,12 @@ fn run(args: Args) -> Result<ExitCode> {
                     "lost agent's UAV halts from its last reported state"
                 );
             }
-            ever_lost |= alive & !got;
+            ever_lost |= alive - got;
             alive = got;
         }
         // Every UAV whose agent did not report this step (lost now or
         // before, never up, or restarting) flies its failsafe to k+1.
-        for i in (0..n).filter(|i| got >> i & 1 == 0) {
+        for i in AgentSet::first(n) - got {
             halt(&mut positions[i], &mut velocities[i]);
         }
         sim.advance();
@@ -427,7 +416,7 @@ fn run(args: Args) -> Result<ExitCode> {
             "done messages ignored over the run"
         );
     }
-    Ok(if ever_lost == 0 {
+    Ok(if ever_lost.is_empty() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_AGENT_LOST)
@@ -436,15 +425,7 @@ fn run(args: Args) -> Result<ExitCode> {
 
 #[cfg(test)]
 mod tests {
-    use super::{ids, log_at};
-
-    #[test]
-    fn a_set_of_agents_is_logged_by_their_ids() {
-        assert_eq!(ids(0b101), "0,2");
-        assert_eq!(ids(0b10), "1");
-        assert_eq!(ids(1 << 63), "63");
-        assert_eq!(ids(0), "-");
-    }
+    use super::log_at;
 
     #[test]
     fn a_repeated_warning_is_logged_at_each_power_of_ten() {

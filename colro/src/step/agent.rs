@@ -16,7 +16,7 @@ use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
 use crate::network::Fate;
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
-use crate::safety;
+use crate::set::AgentSet;
 use crate::trace::{
     AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
     TargetRecord, TrackFusedRecord,
@@ -60,7 +60,7 @@ pub fn check_content(s: &Share, rules: &ContentRules) -> Option<Reason> {
             Err(_) => return Some(Reason::BadCovariance),
         }
     }
-    let mut seen = 0u64;
+    let mut seen = 0u64; // target ids
     for t in &s.tracks {
         if t.target as usize >= rules.targets {
             return Some(Reason::UnknownTarget);
@@ -88,13 +88,13 @@ pub fn check_content(s: &Share, rules: &ContentRules) -> Option<Reason> {
 /// What [`Agent::links`] decided for step k.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkState {
-    /// Peers with an active link at k (bit j).
-    pub active: u64,
+    /// Peers with an active link at k.
+    pub active: AgentSet,
     /// Peers heard at k whose beacon for k was missing.
-    pub lost: u64,
+    pub lost: AgentSet,
     /// Peers beyond beacon range at k (`uav.r-beacon`): not heard, so not
     /// lost either ([`super::heard`]).
-    pub unheard: u64,
+    pub unheard: AgentSet,
 }
 
 impl LinkState {
@@ -102,7 +102,7 @@ impl LinkState {
     /// unavailable for links and left out of the assignment (the lost
     /// ones in the view as their failsafe flies them, the unheard ones not
     /// in it).
-    fn absent(&self) -> u64 {
+    fn absent(&self) -> AgentSet {
         self.lost | self.unheard
     }
 }
@@ -112,11 +112,11 @@ impl LinkState {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Impaired {
     /// Peers whose share to us is lost, or late.
-    lost_in: u64,
-    late_in: u64,
+    lost_in: AgentSet,
+    late_in: AgentSet,
     /// Peers our share will not reach in time (lost or late): not handed
     /// to the transport, though paid for.
-    undelivered_out: u64,
+    undelivered_out: AgentSet,
 }
 
 /// One UAV: its filter, its planner, its battery and its motion.
@@ -136,7 +136,7 @@ pub struct Agent {
     /// Each peer's picture at its last beacon ([`Beacon::picture`]).
     peer_picture: Vec<[f64; MAX_TARGETS]>,
     /// Links requested for the current step.
-    requests: u64,
+    requests: AgentSet,
     /// Several targets: the target ids this UAV follows (announced in its
     /// beacon; 0 before its first assignment), the targets it holds for
     /// coverage, and each peer's announcement heard this step.
@@ -146,7 +146,7 @@ pub struct Agent {
     /// The centroid (and its velocity) this UAV flies toward after its last
     /// step, announced in its beacon; each peer's announced one.
     flying: (Vec2, Vec2),
-    peer_plans: Vec<Option<PeerPlan>>,
+    peer_plans: Vec<Option<Announcement>>,
     /// The weight of each target in f̃track (eq. 13's 1/s_c of its chosen
     /// cluster; 0 when not followed). With one target, always 1.
     weights: Vec<f64>,
@@ -178,7 +178,8 @@ pub struct Agent {
     tracks_in: u64,
     rejected: Rejected,
     received: u64,
-    missed: u64,
+    /// Peers that owed a share this step and sent none.
+    missed: AgentSet,
     sent: u64,
     repairs: u64,
     /// This step's planning problem and the planner's answer to it (kept
@@ -188,8 +189,23 @@ pub struct Agent {
     view: View,
 }
 
+/// A set of targets or clusters (bit l) as a trace writes it.
 fn bits(mask: u64) -> Vec<u32> {
     (0..64).filter(|j| mask >> j & 1 == 1).collect()
+}
+
+/// A set of UAVs as a trace writes it.
+fn ids(set: AgentSet) -> Vec<u32> {
+    set.iter().map(|j| j as u32).collect()
+}
+
+/// A peer's plan as its beacon announced it, its requests by id (the
+/// problem's [`PeerPlan`] numbers them as the view).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Announcement {
+    centroid: Vec2,
+    velocity: Vec2,
+    requests: AgentSet,
 }
 
 fn mat_vec(m: &Cov) -> Vec<f64> {
@@ -262,8 +278,8 @@ impl Agent {
             // every peer for what it has: its first step's requests are all
             // of them (the paper's exchange starts with none).
             requests: match settings.fusion.mode {
-                FusionMode::Tracks => crate::low_bits(n) & !(1 << id),
-                FusionMode::Measurements => 0,
+                FusionMode::Tracks => AgentSet::first(n).without(id),
+                FusionMode::Measurements => AgentSet::EMPTY,
             },
             following: 0,
             held: 0,
@@ -282,15 +298,15 @@ impl Agent {
             belief_k: None,
             k: 0,
             links: LinkState {
-                active: 0,
-                lost: 0,
-                unheard: 0,
+                active: AgentSet::EMPTY,
+                lost: AgentSet::EMPTY,
+                unheard: AgentSet::EMPTY,
             },
             impaired: Impaired::default(),
             own: Sense {
                 k: 0,
                 fixes: Vec::new(),
-                heard: 0,
+                heard: AgentSet::EMPTY,
             },
             priors: vec![None; settings.m()],
             fused: Vec::new(),
@@ -299,11 +315,11 @@ impl Agent {
             tracks_in: 0,
             rejected: Rejected::default(),
             received: 0,
-            missed: 0,
+            missed: AgentSet::EMPTY,
             sent: 0,
             repairs: 0,
             solution: None,
-            view: View::without(n, 0),
+            view: View::without(n, AgentSet::EMPTY),
         }
     }
 
@@ -323,7 +339,7 @@ impl Agent {
     /// fresh measurements; a resumed one's predicts across the gap.
     pub fn rejoin_at(&mut self, state: UavState) {
         self.me = state;
-        self.requests = 0;
+        self.requests = AgentSet::EMPTY;
         self.plan = None;
     }
 
@@ -376,21 +392,16 @@ impl Agent {
         self.affords(k, energy, self.least_cost())
     }
 
-    fn all_peers(&self) -> u64 {
-        let all = if self.n == 64 {
-            u64::MAX
-        } else {
-            (1u64 << self.n) - 1
-        };
-        all & !(1u64 << self.id)
+    fn all_peers(&self) -> AgentSet {
+        AgentSet::first(self.n).without(self.id)
     }
 
     /// Step 1: the beacon of step k.
     pub fn beacon(&self, k: u64) -> Beacon {
         let requests = match self.mode() {
             Mode::Centralized => self.all_peers(),
-            Mode::NoComm => 0,
-            Mode::Colro if !self.can_pay(k, self.energy) => 0,
+            Mode::NoComm => AgentSet::EMPTY,
+            Mode::Colro if !self.can_pay(k, self.energy) => AgentSet::EMPTY,
             Mode::Colro => self.requests,
         };
         Beacon {
@@ -435,7 +446,7 @@ impl Agent {
         self.tracks_in = 0;
         self.rejected = Rejected::default();
         self.received = 0;
-        self.missed = 0;
+        self.missed = AgentSet::EMPTY;
         self.sent = 0;
         self.repairs = 0;
         self.solution = None;
@@ -457,15 +468,16 @@ impl Agent {
         }
         let mine = self.beacon(k);
         let dt = self.settings.launch.dt;
-        let (mut active, mut lost, mut unheard) = (0u64, 0u64, 0u64);
+        let (mut active, mut lost, mut unheard) =
+            (AgentSet::EMPTY, AgentSet::EMPTY, AgentSet::EMPTY);
         for j in 0..self.n {
             if j == self.id {
                 continue;
             }
-            let in_reach = heard >> j & 1 == 1;
+            let in_reach = heard.contains(j);
             let Some(b) = beacons.get(j).copied().flatten().filter(|_| in_reach) else {
                 if in_reach {
-                    lost |= 1 << j;
+                    lost.insert(j);
                     // A lost peer's autopilot holds it, braking to rest
                     // from its last beacon's state, as target-sim flies a
                     // lost agent's UAV (`control::halt`; docs/model.md,
@@ -476,7 +488,7 @@ impl Agent {
                 } else {
                     // Out of beacon range: not in the view, so its picture
                     // waits unchanged for its next beacon.
-                    unheard |= 1 << j;
+                    unheard.insert(j);
                 }
                 self.peer_following[j] = None;
                 self.peer_plans[j] = None;
@@ -494,12 +506,12 @@ impl Agent {
                 held: b.held,
             });
             // A peer that has chosen its cluster has a plan to predict it by.
-            self.peer_plans[j] = (b.targets != 0).then_some(PeerPlan {
+            self.peer_plans[j] = (b.targets != 0).then_some(Announcement {
                 centroid: b.centroid,
                 velocity: b.centroid_velocity,
                 requests: b.requests,
             });
-            let (mine_req, theirs) = (mine.requests >> j & 1 == 1, b.requests >> self.id & 1 == 1);
+            let (mine_req, theirs) = (mine.requests.contains(j), b.requests.contains(self.id));
             let requested = match self.mode() {
                 Mode::Centralized => true,
                 Mode::NoComm => false,
@@ -516,7 +528,7 @@ impl Agent {
                 && self.affords(k, self.energy, cost)
                 && self.affords(k, b.energy_left, cost)
             {
-                active |= 1 << j;
+                active.insert(j);
             }
         }
         self.links = LinkState {
@@ -532,17 +544,17 @@ impl Agent {
     /// Both ends of a link draw its shares' fates from the same key (seed,
     /// k, sender, receiver), so a sender skips what will not arrive and a
     /// receiver waits for none of it, whatever the transport.
-    fn impair(&self, k: u64, active: u64) -> Impaired {
+    fn impair(&self, k: u64, active: AgentSet) -> Impaired {
         let net = &self.settings.network;
         let mut out = Impaired::default();
-        for j in (0..self.n).filter(|j| active >> j & 1 == 1) {
+        for j in active {
             match net.fate(self.seed, k, j, self.id) {
                 Fate::Delivered => {}
-                Fate::Lost => out.lost_in |= 1 << j,
-                Fate::Late => out.late_in |= 1 << j,
+                Fate::Lost => out.lost_in.insert(j),
+                Fate::Late => out.late_in.insert(j),
             }
             if net.fate(self.seed, k, self.id, j) != Fate::Delivered {
-                out.undelivered_out |= 1 << j;
+                out.undelivered_out.insert(j);
             }
         }
         out
@@ -592,7 +604,7 @@ impl Agent {
     pub fn outgoing(&mut self) -> Vec<(usize, Share)> {
         let fixes = self.own_fixes();
         let to: Vec<usize> = (0..self.n)
-            .filter(|j| self.links.active >> j & 1 == 1)
+            .filter(|&j| self.links.active.contains(j))
             .collect();
         self.sent = to.len() as u64;
         let spent: f64 = match self.settings.launch.planner.link_cost_per_m {
@@ -617,7 +629,7 @@ impl Agent {
         let undelivered = self.impaired.undelivered_out;
         let mut out = Vec::with_capacity(to.len());
         for (j, tracks) in to.into_iter().zip(tracks) {
-            if undelivered >> j & 1 == 1 {
+            if undelivered.contains(j) {
                 continue;
             }
             self.tracks.sent(j, self.k, &tracks);
@@ -654,20 +666,20 @@ impl Agent {
 
     /// Peers that owe us a measurement at this step: the active links whose
     /// share the link model delivers in time.
-    pub fn expected(&self) -> u64 {
-        self.links.active & !(self.impaired.lost_in | self.impaired.late_in)
+    pub fn expected(&self) -> AgentSet {
+        self.links.active - (self.impaired.lost_in | self.impaired.late_in)
     }
 
     /// Check one received share; `None` if it is acceptable.
-    fn check(&self, s: &Share, seen: u64) -> Option<Reason> {
+    fn check(&self, s: &Share, seen: AgentSet) -> Option<Reason> {
         let j = s.sender as usize;
         if s.k != self.k {
             return Some(Reason::WrongStep);
         }
-        if j >= self.n || j == self.id || self.expected() >> j & 1 == 0 {
+        if j >= self.n || j == self.id || !self.expected().contains(j) {
             return Some(Reason::UnexpectedSender);
         }
-        if seen >> j & 1 == 1 {
+        if seen.contains(j) {
             return Some(Reason::Duplicate);
         }
         if let Some(r) = check_content(s, &ContentRules::of(&self.settings)) {
@@ -689,11 +701,11 @@ impl Agent {
     /// in sender order. Invalid shares are counted, never fused.
     pub fn fuse(&mut self, shares: &[Share]) {
         let mut accepted: Vec<&Share> = Vec::new();
-        let mut seen = 0u64;
+        let mut seen = AgentSet::EMPTY;
         for s in shares {
             match self.check(s, seen) {
                 None => {
-                    seen |= 1 << s.sender;
+                    seen.insert(s.sender as usize);
                     accepted.push(s);
                 }
                 Some(r) => self.rejected.add(r),
@@ -701,7 +713,7 @@ impl Agent {
         }
         accepted.sort_by_key(|s| s.sender);
         self.received = accepted.len() as u64;
-        self.missed = self.expected() & !seen;
+        self.missed = self.expected() - seen;
         // Our own fixes come from target-sim, checked on arrival; a fix
         // that still cannot be fused (not finite, an unknown target) is
         // counted and left out, never fused.
@@ -835,14 +847,14 @@ impl Agent {
             return None;
         }
         let swarm = self.view_swarm();
-        let mut available = 0u64;
+        let mut available = AgentSet::EMPTY;
         if self.can_pay(self.k, self.energy) {
             for j in 0..self.n {
                 if j != self.id
-                    && self.links.absent() >> j & 1 == 0
+                    && !self.links.absent().contains(j)
                     && self.can_pay(self.k, self.peer_energy[j])
                 {
-                    available |= 1 << j;
+                    available.insert(j);
                 }
             }
         }
@@ -875,8 +887,9 @@ impl Agent {
                     .iter()
                     .map(|&j| {
                         self.peer_plans[j].map(|p| PeerPlan {
+                            centroid: p.centroid,
+                            velocity: p.velocity,
                             requests: view.local(p.requests),
-                            ..p
                         })
                     })
                     .collect()
@@ -904,7 +917,7 @@ impl Agent {
         })
     }
 
-    /// The peers (bit j) whose link counts as one in the field: every peer,
+    /// The peers whose link counts as one in the field: every peer,
     /// but with track fusion and several targets only those whose announced
     /// targets share one with ours (or that announced none, as before any
     /// assignment). Track fusion of several targets flies without the link
@@ -912,16 +925,16 @@ impl Agent {
     /// spreading term alone: a UAV of another cluster is pushed apart as if
     /// unlinked — its link carries tracks, not a formation (docs/model.md,
     /// "Track fusion").
-    fn pull(&self) -> u64 {
+    fn pull(&self) -> AgentSet {
         if self.settings.fusion.mode != FusionMode::Tracks || self.settings.m() == 1 {
-            return u64::MAX;
+            return AgentSet::first(self.n);
         }
         (0..self.n)
             .filter(|&j| {
                 self.peer_following[j]
                     .is_none_or(|a| self.following == 0 || a.targets & self.following != 0)
             })
-            .fold(0u64, |m, j| m | 1 << j)
+            .collect()
     }
 
     /// Paper II-B before eq. 15, with several targets: cluster the own
@@ -958,9 +971,9 @@ impl Agent {
             let v: Vec2 = ids.map(|li| vels[t][li]).sum();
             (p / s, v / s)
         };
-        let alive = (0..n)
-            .filter(|&j| j == self.id || self.links.absent() >> j & 1 == 0)
-            .fold(0u64, |a, j| a | 1 << j);
+        let alive: AgentSet = (0..n)
+            .filter(|&j| j == self.id || !self.links.absent().contains(j))
+            .collect();
         let mut swarm = self.peers.clone();
         swarm[self.id] = self.me;
         // Each UAV's horizon cost of each cluster: it flies the field alone
@@ -979,7 +992,7 @@ impl Agent {
         };
         let costs: Vec<Vec<f64>> = (0..n)
             .map(|j| {
-                if alive >> j & 1 == 1 {
+                if alive.contains(j) {
                     clusters.iter().map(|&c| cost_of(j, c)).collect()
                 } else {
                     vec![f64::INFINITY; clusters.len()]
@@ -1012,11 +1025,10 @@ impl Agent {
             repaired: bits(d.repaired),
             held: bits(d.held),
             kept: bits(d.kept),
-            peer_plans: bits(
-                (0..n)
-                    .filter(|&j| j != self.id && self.peer_plans[j].is_some())
-                    .fold(0u64, |a, j| a | 1 << j),
-            ),
+            peer_plans: (0..n)
+                .filter(|&j| j != self.id && self.peer_plans[j].is_some())
+                .map(|j| j as u32)
+                .collect(),
         });
     }
 
@@ -1089,11 +1101,7 @@ impl Agent {
             dt,
         );
         let next_links = view.global(next_links);
-        let safety = safety::Report {
-            bound: view.global(safety.bound),
-            inside: view.global(safety.inside),
-            ..safety
-        };
+        let (bound, inside) = (view.global(safety.bound), view.global(safety.inside));
         self.requests = next_links;
         self.me = next;
         let planner = match &self.solution {
@@ -1104,7 +1112,7 @@ impl Agent {
                 energy: sol.eval.energy,
                 evaluations: sol.evaluations,
                 centroid: centroid.into(),
-                next_links: bits(next_links),
+                next_links: ids(next_links),
                 deadline_missed: sol.cut,
             },
             None => PlannerRecord {
@@ -1133,13 +1141,13 @@ impl Agent {
             velocity: here.velocity.into(),
             targets,
             fused: std::mem::take(&mut self.fused),
-            links_requested: bits(requested_now),
-            links_active: bits(self.links.active),
-            peers_lost: bits(self.links.lost),
-            peers_unheard: bits(self.links.unheard),
-            missed: bits(self.missed),
-            shares_lost: bits(self.impaired.lost_in),
-            shares_late: bits(self.impaired.late_in),
+            links_requested: ids(requested_now),
+            links_active: ids(self.links.active),
+            peers_lost: ids(self.links.lost),
+            peers_unheard: ids(self.links.unheard),
+            missed: ids(self.missed),
+            shares_lost: ids(self.impaired.lost_in),
+            shares_late: ids(self.impaired.late_in),
             sent: self.sent,
             received: self.received,
             bytes_sent: self.sent * wire.share + self.tracks_out * wire.track,
@@ -1151,8 +1159,8 @@ impl Agent {
             rejected: self.rejected.clone(),
             repairs: self.repairs,
             safety: SafetyRecord {
-                bound: bits(safety.bound),
-                inside: bits(safety.inside),
+                bound: ids(bound),
+                inside: ids(inside),
                 unmet: safety.unmet,
                 relaxed: safety.relaxed,
                 braked: safety.braked,
@@ -1177,7 +1185,7 @@ pub(crate) mod tests {
 
     /// `Sense::heard` for the three UAVs of [`LAUNCH`], every peer within
     /// beacon range (an agent ignores its own bit).
-    const EVERY_PEER: u64 = 0b111;
+    const EVERY_PEER: AgentSet = AgentSet::from_bits(0b111);
 
     /// Three UAVs 100 m behind a target (also metrics.rs's test run).
     pub(crate) const LAUNCH: &str = r#"
@@ -1205,7 +1213,7 @@ pub(crate) mod tests {
             .map(|j| Some(Agent::new(&s, j, 1).beacon(0)))
             .collect();
         let links = a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons);
-        assert_eq!(links.active, 0b110);
+        assert_eq!(links.active.bits(), 0b110);
         (s, a)
     }
 
@@ -1389,7 +1397,7 @@ pub(crate) mod tests {
             position,
             velocity: Vec2::zeros(),
             energy_left,
-            requests,
+            requests: AgentSet::from_bits(requests),
             targets: 0,
             held: 0,
             centroid: Vec2::zeros(),
@@ -1405,7 +1413,7 @@ pub(crate) mod tests {
         let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
         assert_eq!(s.launch.mode, Mode::Colro);
         let mut a = Agent::new(&s, 0, 1);
-        a.requests = requests;
+        a.requests = AgentSet::from_bits(requests);
         let beacons = [None, Some(peers[0]), Some(peers[1])];
         let sim = TargetSim::new(&s, 1);
         a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
@@ -1422,10 +1430,10 @@ pub(crate) mod tests {
         let peers = [beacon_of(1, p1, 1000.0, 0), beacon_of(2, p2, 1000.0, 0b001)];
         assert_eq!(
             colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active,
-            0
+            AgentSet::from_bits(0)
         );
         let either = colro_links(&["planner.link-rule=\"either\""], 0b010, peers);
-        assert_eq!(either.active, 0b110);
+        assert_eq!(either.active.bits(), 0b110);
         // Both ends request 0–1; 0–2 stays one-sided.
         let peers = [
             beacon_of(1, p1, 1000.0, 0b001),
@@ -1433,7 +1441,7 @@ pub(crate) mod tests {
         ];
         assert_eq!(
             colro_links(&["planner.link-rule=\"both\""], 0b010, peers).active,
-            0b010
+            AgentSet::from_bits(0b010)
         );
         // A request for a link between two others is not a request to us.
         let peers = [
@@ -1442,7 +1450,7 @@ pub(crate) mod tests {
         ];
         assert_eq!(
             colro_links(&["planner.link-rule=\"either\""], 0, peers).active,
-            0
+            AgentSet::from_bits(0)
         );
     }
 
@@ -1455,8 +1463,8 @@ pub(crate) mod tests {
             beacon_of(2, far, 1000.0, 0b001),
         ];
         let links = colro_links(&["planner.link-rule=\"both\""], 0b110, peers);
-        assert_eq!(links.active, 0b010);
-        assert_eq!(links.lost, 0);
+        assert_eq!(links.active.bits(), 0b010);
+        assert_eq!(links.lost.bits(), 0);
         // Peer 1 has less than one message's cost left (link cost 0.5).
         let peers = [
             beacon_of(1, p1, 0.4, 0b001),
@@ -1464,7 +1472,7 @@ pub(crate) mod tests {
         ];
         assert_eq!(
             colro_links(&["planner.link-rule=\"both\""], 0b110, peers).active,
-            0
+            AgentSet::from_bits(0)
         );
         // Our own battery empty: we request nothing and take no link.
         let peers = [
@@ -1476,7 +1484,7 @@ pub(crate) mod tests {
             0b110,
             peers,
         );
-        assert_eq!(links.active, 0);
+        assert_eq!(links.active.bits(), 0);
     }
 
     #[test]
@@ -1486,7 +1494,7 @@ pub(crate) mod tests {
         let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
         let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
         let mut a = Agent::new(&s, 0, 1);
-        a.requests = 0b010;
+        a.requests = AgentSet::from_bits(0b010);
         let beacons = [
             None,
             Some(beacon_of(1, p1, 1000.0, 0b001)),
@@ -1496,7 +1504,7 @@ pub(crate) mod tests {
         assert_eq!(
             a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
                 .active,
-            0b010
+            AgentSet::from_bits(0b010)
         );
         let (z, r) = (Vec2::new(1.0, 2.0), Mat2::new(4.0, 0.5, 0.5, 2.0));
         a.fuse(&[share(2, 0, z, r), share(1, 0, z, r)]);
@@ -1522,7 +1530,7 @@ pub(crate) mod tests {
         .to_vec();
         let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
         let mut a = Agent::new(&s, 0, 1);
-        a.requests = 0b110;
+        a.requests = AgentSet::from_bits(0b110);
         let beacons = [
             None,
             Some(beacon_of(1, Vec2::new(-100.0, 50.0), 1000.0, 0)),
@@ -1532,7 +1540,7 @@ pub(crate) mod tests {
         assert_eq!(
             a.links(0, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons)
                 .active,
-            0b110
+            AgentSet::from_bits(0b110)
         );
         let to: Vec<usize> = a.outgoing().into_iter().map(|(j, _)| j).collect();
         assert_eq!(to, vec![1, 2]);
@@ -1547,10 +1555,10 @@ pub(crate) mod tests {
             Some(beacon_of(1, Vec2::new(-100.0, 50.0), 1.0, 0)),
             Some(beacon_of(2, Vec2::new(-100.0, -150.0), 1.0, 0)),
         ];
-        a.requests = 0b110;
+        a.requests = AgentSet::from_bits(0b110);
         assert_eq!(
             a.links(1, sim.sense_at(0, a.me.position), &beacons).active,
-            0b010
+            AgentSet::from_bits(0b010)
         );
     }
 
@@ -1566,7 +1574,7 @@ pub(crate) mod tests {
         let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
         assert_eq!(s.launch.mode, Mode::Colro);
         let mut a = Agent::new(&s, id, 1);
-        a.requests = requests;
+        a.requests = AgentSet::from_bits(requests);
         let sim = TargetSim::new(&s, 1);
         let links = a.links(0, sim.sense_at(id, a.me.position), beacons);
         (a, links)
@@ -1579,13 +1587,13 @@ pub(crate) mod tests {
         let sets: Vec<String> = vec!["uav.battery=0.4".into()];
         let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
         let mut a = Agent::new(&s, 1, 1);
-        a.requests = 0b101;
-        assert_eq!(a.beacon(0).requests, 0);
+        a.requests = AgentSet::from_bits(0b101);
+        assert_eq!(a.beacon(0).requests, AgentSet::from_bits(0));
         // With the default battery the same plan is announced.
         let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
         let mut a = Agent::new(&s, 1, 1);
-        a.requests = 0b101;
-        assert_eq!(a.beacon(0).requests, 0b101);
+        a.requests = AgentSet::from_bits(0b101);
+        assert_eq!(a.beacon(0).requests, AgentSet::from_bits(0b101));
     }
 
     #[test]
@@ -1634,7 +1642,7 @@ pub(crate) mod tests {
         let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
         let sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
-        a.requests = 0b110;
+        a.requests = AgentSet::from_bits(0b110);
         let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
         let beacons = [
             None,
@@ -1642,16 +1650,16 @@ pub(crate) mod tests {
             Some(beacon_of(2, p2, 1000.0, 0b001)),
         ];
         let only_1 = Sense {
-            heard: 0b010,
+            heard: AgentSet::from_bits(0b010),
             ..sim.sense_at(0, a.me.position)
         };
         let links = a.links(0, only_1, &beacons);
         assert_eq!(
             links,
             LinkState {
-                active: 0b010,
-                lost: 0,
-                unheard: 0b100,
+                active: AgentSet::from_bits(0b010),
+                lost: AgentSet::from_bits(0),
+                unheard: AgentSet::from_bits(0b100),
             }
         );
         // Peer 2 told nothing: no announcement, and no link at planning.
@@ -1659,23 +1667,23 @@ pub(crate) mod tests {
         assert_eq!(a.peers[2].position, s.uav_start(2).0);
         // The same beacons with both heard: both links.
         let mut b = Agent::new(&s, 0, 1);
-        b.requests = 0b110;
+        b.requests = AgentSet::from_bits(0b110);
         assert_eq!(
             b.links(0, sim.sense_at(0, b.me.position), &beacons).active,
-            0b110
+            AgentSet::from_bits(0b110)
         );
         // Nobody heard and nothing came: two unheard peers, none lost.
         let mut c = Agent::new(&s, 0, 1);
         let nobody = Sense {
-            heard: 0,
+            heard: AgentSet::from_bits(0),
             ..sim.sense_at(0, c.me.position)
         };
         assert_eq!(
             c.links(0, nobody, &[None, None, None]),
             LinkState {
-                active: 0,
-                lost: 0,
-                unheard: 0b110,
+                active: AgentSet::from_bits(0),
+                lost: AgentSet::from_bits(0),
+                unheard: AgentSet::from_bits(0b110),
             }
         );
         c.fuse(&[]);
@@ -1729,7 +1737,7 @@ pub(crate) mod tests {
                 positions[j] = p;
                 beacons[j] = Some(beacon_of(j as u32, p, 1000.0, 0b1));
             }
-            a.requests = crate::low_bits(n) & !1;
+            a.requests = AgentSet::from_bits(crate::low_bits(n) & !1);
             let links = a.links(0, sim.sense(0, &positions), &beacons);
             a.fuse(&[]);
             a.plan();
@@ -1738,8 +1746,11 @@ pub(crate) mod tests {
         };
         let (links4, rec4, done4) = decide("50.0", &[(1, p1), (2, p2), (3, p3)]);
         let (links3, rec3, done3) = decide("50.0", &[(1, p2), (2, p3)]);
-        assert_eq!((links4.active, links4.unheard), (0b1100, 0b0010));
-        assert_eq!(links3.active, 0b110);
+        assert_eq!(
+            (links4.active.bits(), links4.unheard.bits()),
+            (0b1100, 0b0010)
+        );
+        assert_eq!(links3.active.bits(), 0b110);
         assert_eq!(done4.position, done3.position);
         assert_eq!(rec4.planner.objective, rec3.planner.objective);
         assert_eq!(rec4.planner.centroid, rec3.planner.centroid);
@@ -1748,7 +1759,7 @@ pub(crate) mod tests {
         assert_eq!(rec4.links_active, vec![2, 3]);
         // Heard (r-beacon 60 m, still no link: r-comm 50 m), UAV 1 pushes.
         let (heard, _, done_heard) = decide("60.0", &[(1, p1), (2, p2), (3, p3)]);
-        assert_eq!(heard.unheard, 0);
+        assert_eq!(heard.unheard.bits(), 0);
         assert_ne!(done_heard.position, done4.position);
     }
 
@@ -1765,7 +1776,7 @@ pub(crate) mod tests {
             colro_links_as(0, &["planner.link-rule=\"both\""], 0, &beacons)
                 .1
                 .lost,
-            0b100
+            AgentSet::from_bits(0b100)
         );
         // Agent 1: peer 0's missing, peer 2's came → lost = {0}.
         let beacons = [None, None, Some(beacon_of(2, p2, 1000.0, 0))];
@@ -1773,14 +1784,14 @@ pub(crate) mod tests {
             colro_links_as(1, &["planner.link-rule=\"both\""], 0, &beacons)
                 .1
                 .lost,
-            0b001
+            AgentSet::from_bits(0b001)
         );
         // Agent 2: both missing → lost = {0, 1}; none missing → {}.
         assert_eq!(
             colro_links_as(2, &["planner.link-rule=\"both\""], 0, &[None, None, None])
                 .1
                 .lost,
-            0b011
+            AgentSet::from_bits(0b011)
         );
         let beacons = [
             Some(beacon_of(0, p0, 1000.0, 0)),
@@ -1788,7 +1799,7 @@ pub(crate) mod tests {
             None,
         ];
         let (a, links) = colro_links_as(2, &["planner.link-rule=\"both\""], 0, &beacons);
-        assert_eq!(links.lost, 0);
+        assert_eq!(links.lost.bits(), 0);
         assert_eq!(a.peer_following, vec![None; 3]);
     }
 
@@ -1827,7 +1838,7 @@ pub(crate) mod tests {
                 },
                 &[None, Some(b1), None],
             );
-            assert_eq!(links.lost, 0b100);
+            assert_eq!(links.lost.bits(), 0b100);
             assert!(close(a.peers[2].position, p), "k = {k}: {:?}", a.peers[2]);
             assert!(close(a.peers[2].velocity, v), "k = {k}: {:?}", a.peers[2]);
         }
@@ -1871,7 +1882,7 @@ pub(crate) mod tests {
             let here = a.me.position;
             let beacon = (k == 0).then_some(b1);
             let links = a.links(k, sim.sense(0, &[here, uav1(k)]), &[None, beacon]);
-            assert_eq!(links.lost, (k > 0) as u64 * 0b10, "k = {k}");
+            assert_eq!(links.lost.bits(), (k > 0) as u64 * 0b10, "k = {k}");
             a.fuse(&[]);
             a.plan();
             let (_, done) = a.conclude(WireSizes::default());
@@ -1906,10 +1917,10 @@ pub(crate) mod tests {
             held: 0,
         };
         assert_eq!(a.peer_following, vec![None, Some(said), None]);
-        let plan = PeerPlan {
+        let plan = Announcement {
             centroid: Vec2::new(1.0, 2.0),
             velocity: Vec2::new(3.0, -4.0),
-            requests: 0,
+            requests: AgentSet::EMPTY,
         };
         assert_eq!(a.peer_plans, vec![None, Some(plan), None]);
         // Peer 1 silent at the next step: its announcement is forgotten.
@@ -1942,17 +1953,23 @@ pub(crate) mod tests {
             colro_links_as(1, &["planner.link-rule=\"both\""], 0b001, &beacons)
                 .1
                 .active,
-            0b001
+            AgentSet::from_bits(0b001)
         );
         let either = ["planner.link-rule=\"either\""];
-        assert_eq!(colro_links_as(1, &either, 0, &beacons).1.active, 0b101);
+        assert_eq!(
+            colro_links_as(1, &either, 0, &beacons).1.active,
+            AgentSet::from_bits(0b101)
+        );
         // Peer 2 requesting agent 0 only (bit 0) is no request to agent 1.
         let beacons = [
             Some(beacon_of(0, p0, 1000.0, 0)),
             None,
             Some(beacon_of(2, p2, 1000.0, 0b001)),
         ];
-        assert_eq!(colro_links_as(1, &either, 0, &beacons).1.active, 0);
+        assert_eq!(
+            colro_links_as(1, &either, 0, &beacons).1.active,
+            AgentSet::from_bits(0)
+        );
         // Agent 2 requests peer 1 (bit 1), peer 1 requests agent 2 (bit 2),
         // peer 0 requests agent 1 (bit 1): "both" gives 2–1 only.
         let beacons = [
@@ -1964,9 +1981,12 @@ pub(crate) mod tests {
             colro_links_as(2, &["planner.link-rule=\"both\""], 0b010, &beacons)
                 .1
                 .active,
-            0b010
+            AgentSet::from_bits(0b010)
         );
-        assert_eq!(colro_links_as(2, &either, 0, &beacons).1.active, 0b010);
+        assert_eq!(
+            colro_links_as(2, &either, 0, &beacons).1.active,
+            AgentSet::from_bits(0b010)
+        );
     }
 
     #[test]

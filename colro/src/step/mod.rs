@@ -26,6 +26,7 @@ pub use sim::{TargetSim, plausible_done};
 
 use crate::config::{Mode, Settings};
 use crate::linalg::{Cov, Mat2, State, Vec2};
+use crate::set::AgentSet;
 
 /// The peers an agent may link with at the next step, from where it and
 /// they are now (docs/protocol.md, "Neighbourhoods"): every peer in
@@ -33,18 +34,18 @@ use crate::linalg::{Cov, Mat2, State, Vec2};
 /// within `r_comm + 2·v_max·dt`. Two UAVs close in by at most `2·v_max·dt`
 /// in one step, so a peer beyond that cannot be in range at the next step.
 /// The agent binary opens its inbox publishers for these a step ahead.
-pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> u64 {
+pub fn neighbours(settings: &Settings, me: Vec2, peers: &[(usize, Vec2)]) -> AgentSet {
     let l = &settings.launch;
     let reach = (l.mode != Mode::Centralized).then_some(l.uav.r_comm + 2.0 * l.uav.v_max * l.dt);
     within(me, peers.iter().copied(), reach)
 }
 
-/// The set (bit j) of `peers` within `range` of `me` (all of them with no
-/// range).
-fn within(me: Vec2, peers: impl Iterator<Item = (usize, Vec2)>, range: Option<f64>) -> u64 {
+/// The `peers` within `range` of `me` (all of them with no range).
+fn within(me: Vec2, peers: impl Iterator<Item = (usize, Vec2)>, range: Option<f64>) -> AgentSet {
     peers
         .filter(|(_, p)| range.is_none_or(|r| (p - me).norm() <= r))
-        .fold(0, |mask, (j, _)| mask | 1 << j)
+        .map(|(j, _)| j)
+        .collect()
 }
 
 /// The peers whose beacons UAV `i` hears at a step, every UAV being at
@@ -55,7 +56,7 @@ fn within(me: Vec2, peers: impl Iterator<Item = (usize, Vec2)>, range: Option<f6
 /// tells each agent this set in its measurement message, as a radio
 /// channel would decide it: the agent waits for these beacons and no
 /// other.
-pub fn heard(settings: &Settings, i: usize, positions: &[Vec2]) -> u64 {
+pub fn heard(settings: &Settings, i: usize, positions: &[Vec2]) -> AgentSet {
     let l = &settings.launch;
     let range = l.uav.r_beacon.filter(|_| l.mode != Mode::Centralized);
     let peers = positions
@@ -78,8 +79,8 @@ pub struct Fix {
 pub struct Sense {
     pub k: u64,
     pub fixes: Vec<Fix>,
-    /// Bit j: UAV i hears peer j's beacon at k ([`heard`]).
-    pub heard: u64,
+    /// The peers whose beacons UAV i hears at k ([`heard`]).
+    pub heard: AgentSet,
 }
 
 /// What every UAV broadcasts at step k.
@@ -90,8 +91,8 @@ pub struct Beacon {
     pub position: Vec2,
     pub velocity: Vec2,
     pub energy_left: f64,
-    /// Bit j: link with j requested for step k.
-    pub requests: u64,
+    /// The peers it requests a link with for step k.
+    pub requests: AgentSet,
     /// Several targets: bit l, target l is among those the sender follows
     /// from k on (its assignment A_i; 0 before its first, and with one
     /// target).
@@ -181,7 +182,7 @@ mod tests {
             (3, Vec2::new(72.0, 96.0)),  // 3-4-5: exactly 120 m, inside
             (5, Vec2::new(500.0, 0.0)),  // far
         ];
-        assert_eq!(neighbours(&s, me, &peers), 0b1010);
+        assert_eq!(neighbours(&s, me, &peers).bits(), 0b1010);
     }
 
     #[test]
@@ -194,27 +195,27 @@ mod tests {
             Vec2::new(600.0, 800.0), // 3-4-5: exactly 1000 m, inside
             Vec2::new(0.0, -1000.1), // just beyond
         ];
-        assert_eq!(heard(&s, 0, &positions), 0b0110);
+        assert_eq!(heard(&s, 0, &positions).bits(), 0b0110);
         // UAV 3 at (0, −1000.1) is 1000.1 m from UAV 0, √(999.9² +
         // 1000.1²) ≈ 1414.2 m from 1, √(600² + 1800.1²) ≈ 1897.5 m from 2.
-        assert_eq!(heard(&s, 3, &positions), 0b0000);
-        assert_eq!(heard(&s, 1, &positions), 0b0101); // 1 → 2: √(399.9² + 800²) ≈ 894.4 m
+        assert_eq!(heard(&s, 3, &positions).bits(), 0b0000);
+        assert_eq!(heard(&s, 1, &positions).bits(), 0b0101); // 1 → 2: √(399.9² + 800²) ≈ 894.4 m
         // Without the key every peer is heard, however far; and in
         // centralized mode too.
         let far = [Vec2::zeros(), Vec2::new(1e7, 0.0), Vec2::new(0.0, 1e7)];
-        assert_eq!(heard(&settings(&[]), 0, &far), 0b110);
+        assert_eq!(heard(&settings(&[]), 0, &far).bits(), 0b110);
         let central = settings(&[
             "uav.r-beacon=1000",
             "uav.r-comm=500",
             "mode=\"centralized\"",
         ]);
-        assert_eq!(heard(&central, 2, &far), 0b011);
+        assert_eq!(heard(&central, 2, &far).bits(), 0b011);
     }
 
     #[test]
     fn in_centralized_mode_every_peer_is_a_neighbour() {
         let s = settings(&["uav.r-comm=100", "mode=\"centralized\""]);
         let peers = [(1, Vec2::new(1e6, 0.0)), (2, Vec2::new(0.0, 5.0))];
-        assert_eq!(neighbours(&s, Vec2::zeros(), &peers), 0b110);
+        assert_eq!(neighbours(&s, Vec2::zeros(), &peers).bits(), 0b110);
     }
 }

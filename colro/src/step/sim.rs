@@ -84,7 +84,7 @@ impl TargetSim {
         Sense {
             k: self.k,
             fixes: self.fixes(i, position),
-            heard: crate::low_bits(self.settings.n()) & !(1 << i),
+            heard: crate::AgentSet::first(self.settings.n()).without(i),
         }
     }
 

@@ -147,6 +147,7 @@ mod tests {
     use super::*;
     use crate::linalg::State;
     use crate::model::{ConstantAcceleration, TransitionModel};
+    use crate::set::AgentSet;
 
     fn fz() -> Fusion {
         Fusion {
@@ -308,10 +309,13 @@ mod tests {
         let tracks = tracks_settings(&[]);
         assert_eq!(
             crate::step::Agent::new(&tracks, 1, 1).beacon(0).requests,
-            0b101
+            AgentSet::from_bits(0b101)
         );
         let paper = crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
-        assert_eq!(crate::step::Agent::new(&paper, 1, 1).beacon(0).requests, 0);
+        assert_eq!(
+            crate::step::Agent::new(&paper, 1, 1).beacon(0).requests,
+            AgentSet::from_bits(0)
+        );
     }
 
     #[test]
@@ -392,7 +396,7 @@ mod tests {
                 .map(|j| Some(Agent::new(&s, j, 1).beacon(k)))
                 .collect();
             let links = a.links(k, sim.sense_at(0, Vec2::new(-100.0, 0.0)), &beacons);
-            assert_eq!(links.active, 0b110);
+            assert_eq!(links.active, AgentSet::from_bits(0b110));
             if k == 0 {
                 a.fuse(&[]);
                 a.plan();

@@ -3,6 +3,7 @@
 //! translation of link sets and plans between that numbering and the ids.
 
 use crate::nbo::Plan;
+use crate::set::AgentSet;
 
 /// The UAVs an agent plans and flies among at a step: itself and every
 /// peer it hears (lost ones as their failsafe flies them), in increasing id order. The
@@ -18,9 +19,9 @@ pub(crate) struct View {
 }
 
 impl View {
-    pub(crate) fn without(n: usize, unheard: u64) -> Self {
+    pub(crate) fn without(n: usize, unheard: AgentSet) -> Self {
         View {
-            ids: (0..n).filter(|&j| unheard >> j & 1 == 0).collect(),
+            ids: (0..n).filter(|&j| !unheard.contains(j)).collect(),
         }
     }
 
@@ -29,27 +30,31 @@ impl View {
         self.ids.binary_search(&id).expect("a member")
     }
 
-    /// A set of UAVs by id (bit j) as a set of members (bit i: `ids[i]`);
-    /// non-members drop out.
-    pub(crate) fn local(&self, mask: u64) -> u64 {
+    /// A set of UAVs as a set of members (bit i: `ids[i]`); non-members
+    /// drop out.
+    pub(crate) fn local(&self, set: AgentSet) -> u64 {
         self.ids
             .iter()
             .enumerate()
-            .fold(0, |m, (i, &j)| m | (mask >> j & 1) << i)
+            .fold(0, |m, (i, &j)| m | (set.contains(j) as u64) << i)
     }
 
     /// The inverse of [`Self::local`].
-    pub(crate) fn global(&self, mask: u64) -> u64 {
+    pub(crate) fn global(&self, mask: u64) -> AgentSet {
         self.ids
             .iter()
             .enumerate()
-            .fold(0, |m, (i, &j)| m | (mask >> i & 1) << j)
+            .filter(|&(i, _)| mask >> i & 1 == 1)
+            .map(|(_, &j)| j)
+            .collect()
     }
 
+    /// A plan by id (its links' bit j for UAV j, as [`AgentSet::bits`])
+    /// as a plan of the members.
     pub(crate) fn plan_local(&self, plan: &Plan) -> Plan {
         let mut p = *plan;
         for l in &mut p.links {
-            *l = self.local(*l);
+            *l = self.local(AgentSet::from_bits(*l));
         }
         p
     }
@@ -57,7 +62,7 @@ impl View {
     pub(crate) fn plan_global(&self, plan: &Plan) -> Plan {
         let mut p = *plan;
         for l in &mut p.links {
-            *l = self.global(*l);
+            *l = self.global(*l).bits();
         }
         p
     }
@@ -70,16 +75,18 @@ mod tests {
     #[test]
     fn a_view_numbers_its_members_in_id_order() {
         // Five UAVs, 1 and 3 unheard: members 0, 2, 4 are 0, 1, 2.
-        let v = View::without(5, 0b01010);
+        let set = AgentSet::from_bits;
+        let v = View::without(5, set(0b01010));
         assert_eq!(v.ids, vec![0, 2, 4]);
         assert_eq!(v.index(4), 2);
-        assert_eq!(v.local(0b11111), 0b111);
-        assert_eq!(v.local(0b01010), 0);
-        assert_eq!(v.local(0b10001), 0b101);
-        assert_eq!(v.global(0b110), 0b10100);
-        assert_eq!(v.global(v.local(0b10100)), 0b10100);
+        assert_eq!(v.local(set(0b11111)), 0b111);
+        assert_eq!(v.local(set(0b01010)), 0);
+        assert_eq!(v.local(set(0b10001)), 0b101);
+        assert_eq!(v.global(0b110), set(0b10100));
+        assert_eq!(v.global(v.local(set(0b10100))), set(0b10100));
         // Nobody unheard: the identity.
-        let all = View::without(3, 0);
-        assert_eq!((all.local(0b101), all.global(0b011)), (0b101, 0b011));
+        let all = View::without(3, AgentSet::EMPTY);
+        assert_eq!(all.local(set(0b101)), 0b101);
+        assert_eq!(all.global(0b011), set(0b011));
     }
 }
