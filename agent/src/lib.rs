@@ -291,7 +291,8 @@ fn run(args: Args) -> Result<ExitCode> {
         // Every live peer we hear.
         ports.wait_beacons(k, (sense_msg.0.heard & others) - lost, peer_timeout)?;
         let beacons = ports.mail.take_beacons(k);
-        let links = agent.links(k, sense_msg.0, &beacons);
+        let step = agent.begin(k, sense_msg.0, &beacons);
+        let links = step.links();
         if !links.lost.is_subset(lost) {
             tracing::warn!(
                 k,
@@ -302,30 +303,30 @@ fn run(args: Args) -> Result<ExitCode> {
         lost = links.lost;
 
         // 3. our measurement to every active peer's inbox.
-        let shares = agent.outgoing();
+        let (mut step, shares) = step.outgoing();
         let shared = msgs::host_clock_us();
         for (j, share) in shares.iter().filter(|(j, _)| *j != id) {
             ports.bus.send_share(*j, share)?;
         }
 
         // 4. the measurements we are owed, then fuse.
-        let expected = agent.expected();
+        let expected = step.expected();
         let got = |m: &Mailbox| expected.iter().all(|j| m.has_share(k, j));
         ports.wait_for(peer_timeout, Beacons::Later, &got)?;
         let shares_in = msgs::host_clock_us();
         for r in ports.mail.rejected.drain(..) {
-            agent.reject(r);
+            step.reject(r);
         }
-        agent.fuse(&ports.mail.take_shares(k));
+        let step = step.fuse(&ports.mail.take_shares(k));
 
         // 5–6. plan (timed), fly, record, report.
         let t0 = Instant::now();
-        match decision_budget {
-            Some(d) => agent.plan_within(&|| t0.elapsed() >= d),
-            None => agent.plan(),
-        }
+        let step = match decision_budget {
+            Some(d) => step.plan_within(&|| t0.elapsed() >= d),
+            None => step.plan(),
+        };
         let planner_ns = t0.elapsed().as_nanos() as u64;
-        let (record, done) = agent.conclude(WIRE_SIZES);
+        let (record, done) = step.conclude(WIRE_SIZES);
         next_k = k + 1;
         // 7. the beacon of k+1, before done(k): everything in it (state at
         //    k+1, requests and plan decided at k) is known, and published

@@ -84,19 +84,28 @@ pub fn run(
         let positions: Vec<_> = agents.iter().map(|a| a.state().position).collect();
         let senses: Vec<_> = (0..n).map(|i| sim.sense(i, &positions)).collect();
         let beacons: Vec<Option<Beacon>> = agents.iter().map(|a| Some(a.beacon(k))).collect();
-        for (a, sense) in agents.iter_mut().zip(senses) {
-            a.links(k, sense, &beacons);
-        }
+        let linked: Vec<_> = agents
+            .iter_mut()
+            .zip(senses)
+            .map(|(a, sense)| a.begin(k, sense, &beacons))
+            .collect();
         let mut inbox: Vec<Vec<Share>> = vec![Vec::new(); n];
-        for a in agents.iter_mut() {
-            for (j, share) in a.outgoing() {
+        let mut sent = Vec::with_capacity(n);
+        for step in linked {
+            let (step, shares) = step.outgoing();
+            for (j, share) in shares {
                 inbox[j].push(share);
             }
+            sent.push(step);
         }
-        for (i, a) in agents.iter_mut().enumerate() {
-            a.fuse(&inbox[i]);
-            let ns = timer.time(&mut |stop| a.plan_within(stop));
-            let (record, _done) = a.conclude(wire);
+        for (i, step) in sent.into_iter().enumerate() {
+            // FnMut: the timer calls it once, moving the step on.
+            let mut fused = Some(step.fuse(&inbox[i]));
+            let mut planned = None;
+            let ns = timer.time(&mut |stop| {
+                planned = fused.take().map(|f| f.plan_within(stop));
+            });
+            let (record, _done) = planned.expect("timed once").conclude(wire);
             sink.agent(i, &record);
             sink.timing(i, k, ns);
         }

@@ -436,7 +436,7 @@ impl Agent {
     /// is ignored, and so is the beacon of a peer `own.heard` leaves out,
     /// which a transport may deliver all the same). Also the start of step
     /// k: per-step counters reset and the filter predicted to k here.
-    pub fn links(&mut self, k: u64, own: Sense, beacons: &[Option<Beacon>]) -> LinkState {
+    pub(super) fn links(&mut self, k: u64, own: Sense, beacons: &[Option<Beacon>]) -> LinkState {
         let heard = own.heard;
         self.k = k;
         self.own = own;
@@ -601,7 +601,7 @@ impl Agent {
     /// lacks (`Agent::tracks_for`). The peers returned are those the link
     /// model lets it reach in time; a lost or late message is paid for all
     /// the same (it was transmitted) but not handed to the transport.
-    pub fn outgoing(&mut self) -> Vec<(usize, Share)> {
+    pub(super) fn outgoing(&mut self) -> Vec<(usize, Share)> {
         let fixes = self.own_fixes();
         let to: Vec<usize> = (0..self.n)
             .filter(|&j| self.links.active.contains(j))
@@ -666,7 +666,7 @@ impl Agent {
 
     /// Peers that owe us a measurement at this step: the active links whose
     /// share the link model delivers in time.
-    pub fn expected(&self) -> AgentSet {
+    pub(super) fn expected(&self) -> AgentSet {
         self.links.active - (self.impaired.lost_in | self.impaired.late_in)
     }
 
@@ -693,13 +693,13 @@ impl Agent {
     }
 
     /// Count a message that the transport itself rejected (e.g. malformed).
-    pub fn reject(&mut self, reason: Reason) {
+    pub(super) fn reject(&mut self, reason: Reason) {
         self.rejected.add(reason);
     }
 
     /// Step 4: fuse (onto the prior predicted in `links`) our own fixes and every valid share,
     /// in sender order. Invalid shares are counted, never fused.
-    pub fn fuse(&mut self, shares: &[Share]) {
+    pub(super) fn fuse(&mut self, shares: &[Share]) {
         let mut accepted: Vec<&Share> = Vec::new();
         let mut seen = AgentSet::EMPTY;
         for s in shares {
@@ -818,7 +818,7 @@ impl Agent {
 
     /// The planning problem at this step, from our own estimate, over the
     /// view (its ids are the view's indices).
-    pub fn problem(&self) -> Option<Problem> {
+    pub(super) fn problem(&self) -> Option<Problem> {
         let l = &self.settings.launch;
         let tracks = self.settings.fusion.mode == FusionMode::Tracks;
         // With track fusion every target known counts in f̃track, those
@@ -1033,14 +1033,14 @@ impl Agent {
     }
 
     /// Step 5: solve eq. 4 (the caller times this call).
-    pub fn plan(&mut self) {
+    pub(super) fn plan(&mut self) {
         self.plan_within(&planner::never);
     }
 
     /// Step 5 under a wall-clock deadline the caller's `stop` reads: the
     /// solver returns its best plan so far when it fires, and the record
     /// says the decision was cut (`planner.deadline_missed`).
-    pub fn plan_within(&mut self, stop: &dyn Fn() -> bool) {
+    pub(super) fn plan_within(&mut self, stop: &dyn Fn() -> bool) {
         if self.settings.m() > 1 {
             self.assign();
         }
@@ -1067,7 +1067,7 @@ impl Agent {
     /// Step 6: fly toward C*_{k+1}, keep the links requested for k+1, and
     /// return the step's record and the done message (position at k+1).
     /// `wire` gives the wire sizes the byte counters count.
-    pub fn conclude(&mut self, wire: WireSizes) -> (AgentRecord, Done) {
+    pub(super) fn conclude(&mut self, wire: WireSizes) -> (AgentRecord, Done) {
         let dt = self.settings.launch.dt;
         let k = self.k;
         let here = self.me;

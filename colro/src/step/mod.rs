@@ -3,13 +3,17 @@
 //! messages over iceoryx2; [`crate::inproc`] moves them in memory. Both call
 //! exactly these functions in the same order, so one seed gives one trace.
 //!
-//! Step k of agent i:
+//! Step k of agent i, each stage a value the next consumes (`stages`):
 //! 1. [`Agent::beacon`]: position at k, energy, links requested for k.
-//! 2. [`Agent::links`]: from every beacon of k, the active links at k.
-//! 3. [`Agent::outgoing`]: the measurement share for each active link.
-//! 4. [`Agent::fuse`]: predict to k, validate and fuse own + received.
-//! 5. [`Agent::plan`]: solve eq. 4 for k+1..k+H (the caller times this).
-//! 6. [`Agent::conclude`]: fly toward C*, write the record, report done.
+//! 2. [`Agent::begin`]: from every beacon of k, the active links at k
+//!    ([`Linked`]).
+//! 3. [`Linked::outgoing`]: the measurement share for each active link
+//!    ([`Sent`]).
+//! 4. [`Sent::fuse`]: predict to k, validate and fuse own + received
+//!    ([`Fused`]).
+//! 5. [`Fused::plan`]: solve eq. 4 for k+1..k+H (the caller times this;
+//!    [`Planned`]).
+//! 6. [`Planned::conclude`]: fly toward C*, write the record, report done.
 
 //!
 //! The messages are here; the two processes' logic is in `sim`
@@ -18,11 +22,13 @@
 pub(crate) mod agent;
 pub mod cells;
 mod sim;
+mod stages;
 mod tracks;
 mod view;
 
 pub use agent::{Agent, ContentRules, LinkState, check_content};
 pub use sim::{TargetSim, plausible_done};
+pub use stages::{Fused, Linked, Planned, Sent};
 
 use crate::config::{Mode, Settings};
 use crate::linalg::{Cov, Mat2, State, Vec2};
