@@ -129,12 +129,8 @@ pub struct Agent {
     q: Cov,
     me: UavState,
     energy: f64,
-    /// Last known state of every UAV (own entry unused).
-    peers: Vec<UavState>,
-    /// Peer's energy at its last beacon.
-    peer_energy: Vec<f64>,
-    /// Each peer's picture at its last beacon ([`Beacon::picture`]).
-    peer_picture: Vec<[f64; MAX_TARGETS]>,
+    /// What it knows of every peer.
+    peers: PeerTable,
     /// Links requested for the current step.
     requests: AgentSet,
     /// Several targets: the target ids this UAV follows (announced in its
@@ -142,11 +138,9 @@ pub struct Agent {
     /// coverage, and each peer's announcement heard this step.
     following: u64,
     held: u64,
-    peer_following: Vec<Option<assign::Announced>>,
     /// The centroid (and its velocity) this UAV flies toward after its last
-    /// step, announced in its beacon; each peer's announced one.
+    /// step, announced in its beacon.
     flying: (Vec2, Vec2),
-    peer_plans: Vec<Option<Announcement>>,
     /// The weight of each target in f̃track (eq. 13's 1/s_c of its chosen
     /// cluster; 0 when not followed). With one target, always 1.
     weights: Vec<f64>,
@@ -166,10 +160,29 @@ pub struct Agent {
     /// The step `beliefs` are of during a step (the last one processed
     /// before it), which the tracks sent carry.
     belief_k: Option<u64>,
-    // Per-step scratch, reset by `links`.
+    /// What the step in flight has gathered.
+    step: StepScratch,
+}
+
+/// What an agent knows of its peers (its own entries unused): each one's
+/// state, battery and picture at its last beacon ([`Beacon::picture`]),
+/// and the assignment and plan it announced there (`None` once it falls
+/// silent, or before it chose).
+struct PeerTable {
+    state: Vec<UavState>,
+    energy: Vec<f64>,
+    picture: Vec<[f64; MAX_TARGETS]>,
+    following: Vec<Option<assign::Announced>>,
+    plans: Vec<Option<Announcement>>,
+}
+
+/// What one step gathers from its begin to its conclusion; each begin
+/// starts a fresh one.
+struct StepScratch {
     k: u64,
     links: LinkState,
     impaired: Impaired,
+    /// Our measurement message of the step.
     own: Sense,
     priors: Vec<Option<Gaussian>>,
     fused: Vec<FusedRecord>,
@@ -187,6 +200,34 @@ pub struct Agent {
     /// `view`.
     solution: Option<(Problem, Solution)>,
     view: View,
+}
+
+impl StepScratch {
+    /// Step k of a swarm of n with m targets, nothing gathered yet.
+    fn new(k: u64, own: Sense, n: usize, m: usize) -> Self {
+        StepScratch {
+            k,
+            links: LinkState {
+                active: AgentSet::EMPTY,
+                lost: AgentSet::EMPTY,
+                unheard: AgentSet::EMPTY,
+            },
+            impaired: Impaired::default(),
+            own,
+            priors: vec![None; m],
+            fused: Vec::new(),
+            tracks_fused: Vec::new(),
+            tracks_out: 0,
+            tracks_in: 0,
+            rejected: Rejected::default(),
+            received: 0,
+            missed: AgentSet::EMPTY,
+            sent: 0,
+            repairs: 0,
+            solution: None,
+            view: View::without(n, AgentSet::EMPTY),
+        }
+    }
 }
 
 /// A set of targets or clusters (bit l) as a trace writes it.
@@ -271,9 +312,13 @@ impl Agent {
             q: settings.motion.process_noise(l.dt),
             me: starts[id],
             energy: l.uav.battery,
-            peers: starts,
-            peer_energy: vec![l.uav.battery; n],
-            peer_picture: vec![[0.0; MAX_TARGETS]; n],
+            peers: PeerTable {
+                state: starts,
+                energy: vec![l.uav.battery; n],
+                picture: vec![[0.0; MAX_TARGETS]; n],
+                following: vec![None; n],
+                plans: vec![None; n],
+            },
             // With track fusion a UAV knows nothing at its start and asks
             // every peer for what it has: its first step's requests are all
             // of them (the paper's exchange starts with none).
@@ -283,9 +328,7 @@ impl Agent {
             },
             following: 0,
             held: 0,
-            peer_following: vec![None; n],
             flying: (settings.uav_start(id).0, Vec2::zeros()),
-            peer_plans: vec![None; n],
             weights: vec![1.0; settings.m()],
             assignment: None,
             beliefs: vec![None; settings.m()],
@@ -296,30 +339,16 @@ impl Agent {
             last_k: None,
             tracks: TrackBook::new(settings.fusion.mode, n, settings.m()),
             belief_k: None,
-            k: 0,
-            links: LinkState {
-                active: AgentSet::EMPTY,
-                lost: AgentSet::EMPTY,
-                unheard: AgentSet::EMPTY,
-            },
-            impaired: Impaired::default(),
-            own: Sense {
-                k: 0,
-                fixes: Vec::new(),
-                heard: AgentSet::EMPTY,
-            },
-            priors: vec![None; settings.m()],
-            fused: Vec::new(),
-            tracks_fused: Vec::new(),
-            tracks_out: 0,
-            tracks_in: 0,
-            rejected: Rejected::default(),
-            received: 0,
-            missed: AgentSet::EMPTY,
-            sent: 0,
-            repairs: 0,
-            solution: None,
-            view: View::without(n, AgentSet::EMPTY),
+            step: StepScratch::new(
+                0,
+                Sense {
+                    k: 0,
+                    fixes: Vec::new(),
+                    heard: AgentSet::EMPTY,
+                },
+                n,
+                settings.m(),
+            ),
         }
     }
 
@@ -438,18 +467,7 @@ impl Agent {
     /// k: per-step counters reset and the filter predicted to k here.
     pub(super) fn links(&mut self, k: u64, own: Sense, beacons: &[Option<Beacon>]) -> LinkState {
         let heard = own.heard;
-        self.k = k;
-        self.own = own;
-        self.fused.clear();
-        self.tracks_fused.clear();
-        self.tracks_out = 0;
-        self.tracks_in = 0;
-        self.rejected = Rejected::default();
-        self.received = 0;
-        self.missed = AgentSet::EMPTY;
-        self.sent = 0;
-        self.repairs = 0;
-        self.solution = None;
+        self.step = StepScratch::new(k, own, self.n, self.settings.m());
         // Normally one step; more after a gap (a frozen or restarted agent
         // catching up): the filter predicts across every missed step.
         let gap = match self.last_k {
@@ -459,7 +477,7 @@ impl Agent {
         self.belief_k = self.last_k;
         self.last_k = Some(k);
         for l in 0..self.beliefs.len() {
-            self.priors[l] = self.beliefs[l].map(|mut g| {
+            self.step.priors[l] = self.beliefs[l].map(|mut g| {
                 for _ in 0..gap {
                     g = filter::predict(&g, &self.f, &self.q);
                 }
@@ -484,29 +502,29 @@ impl Agent {
                     // "Collision freedom"). Dead reckoning at its last
                     // velocity flew the picture away from the UAV.
                     let a_max = self.settings.launch.uav.a_max;
-                    self.peers[j] = control::halt(a_max, self.peers[j], dt);
+                    self.peers.state[j] = control::halt(a_max, self.peers.state[j], dt);
                 } else {
                     // Out of beacon range: not in the view, so its picture
                     // waits unchanged for its next beacon.
                     unheard.insert(j);
                 }
-                self.peer_following[j] = None;
-                self.peer_plans[j] = None;
+                self.peers.following[j] = None;
+                self.peers.plans[j] = None;
                 continue;
             };
-            self.peers[j] = UavState {
+            self.peers.state[j] = UavState {
                 position: b.position,
                 velocity: b.velocity,
             };
-            self.peer_energy[j] = b.energy_left;
-            self.peer_picture[j] = b.picture;
+            self.peers.energy[j] = b.energy_left;
+            self.peers.picture[j] = b.picture;
             // 0: nothing chosen yet, which covers nothing.
-            self.peer_following[j] = (b.targets != 0).then_some(assign::Announced {
+            self.peers.following[j] = (b.targets != 0).then_some(assign::Announced {
                 targets: b.targets,
                 held: b.held,
             });
             // A peer that has chosen its cluster has a plan to predict it by.
-            self.peer_plans[j] = (b.targets != 0).then_some(Announcement {
+            self.peers.plans[j] = (b.targets != 0).then_some(Announcement {
                 centroid: b.centroid,
                 velocity: b.centroid_velocity,
                 requests: b.requests,
@@ -531,14 +549,14 @@ impl Agent {
                 active.insert(j);
             }
         }
-        self.links = LinkState {
+        self.step.links = LinkState {
             active,
             lost,
             unheard,
         };
-        self.view = View::without(self.n, unheard);
-        self.impaired = self.impair(k, active);
-        self.links
+        self.step.view = View::without(self.n, unheard);
+        self.step.impaired = self.impair(k, active);
+        self.step.links
     }
 
     /// Both ends of a link draw its shares' fates from the same key (seed,
@@ -574,11 +592,12 @@ impl Agent {
     fn own_fixes(&self) -> Vec<SharedFix> {
         let s = self.me.position;
         let sensor = &self.settings.sensor;
-        self.own
+        self.step
+            .own
             .fixes
             .iter()
             .map(|f| {
-                let r = match self.priors.get(f.target as usize).copied().flatten() {
+                let r = match self.step.priors.get(f.target as usize).copied().flatten() {
                     Some(g) => sensor.fusion_covariance(
                         s,
                         Vec2::new(g.mean[0], g.mean[1]),
@@ -604,14 +623,14 @@ impl Agent {
     pub(super) fn outgoing(&mut self) -> Vec<(usize, Share)> {
         let fixes = self.own_fixes();
         let to: Vec<usize> = (0..self.n)
-            .filter(|&j| self.links.active.contains(j))
+            .filter(|&j| self.step.links.active.contains(j))
             .collect();
-        self.sent = to.len() as u64;
+        self.step.sent = to.len() as u64;
         let spent: f64 = match self.settings.launch.planner.link_cost_per_m {
             None => self.link_cost(self.me.position) * to.len() as f64,
             Some(_) => to
                 .iter()
-                .map(|&j| self.link_cost(self.peers[j].position))
+                .map(|&j| self.link_cost(self.peers.state[j].position))
                 .sum(),
         };
         let tracks: Vec<Vec<SharedTrack>> = to.iter().map(|&j| self.tracks_for(j)).collect();
@@ -619,25 +638,25 @@ impl Agent {
         let per_track: f64 = to
             .iter()
             .zip(&tracks)
-            .map(|(&j, t)| self.link_cost(self.peers[j].position) * t.len() as f64)
+            .map(|(&j, t)| self.link_cost(self.peers.state[j].position) * t.len() as f64)
             .sum();
         self.energy -= spent + self.settings.fusion.track_cost * per_track;
         if self.mode() != Mode::Centralized {
             self.energy = self.energy.max(0.0);
         }
-        self.tracks_out = tracks.iter().map(|t| t.len() as u64).sum();
-        let undelivered = self.impaired.undelivered_out;
+        self.step.tracks_out = tracks.iter().map(|t| t.len() as u64).sum();
+        let undelivered = self.step.impaired.undelivered_out;
         let mut out = Vec::with_capacity(to.len());
         for (j, tracks) in to.into_iter().zip(tracks) {
             if undelivered.contains(j) {
                 continue;
             }
-            self.tracks.sent(j, self.k, &tracks);
+            self.tracks.sent(j, self.step.k, &tracks);
             out.push((
                 j,
                 Share {
                     sender: self.id as u32,
-                    k: self.k,
+                    k: self.step.k,
                     fixes: fixes.clone(),
                     tracks,
                 },
@@ -654,10 +673,10 @@ impl Agent {
         };
         self.tracks.for_peer(
             j,
-            self.k,
+            self.step.k,
             bk,
             &self.beliefs,
-            &self.peer_picture[j],
+            &self.peers.picture[j],
             &self.settings.fusion,
             &self.f,
             &self.q,
@@ -667,13 +686,13 @@ impl Agent {
     /// Peers that owe us a measurement at this step: the active links whose
     /// share the link model delivers in time.
     pub(super) fn expected(&self) -> AgentSet {
-        self.links.active - (self.impaired.lost_in | self.impaired.late_in)
+        self.step.links.active - (self.step.impaired.lost_in | self.step.impaired.late_in)
     }
 
     /// Check one received share; `None` if it is acceptable.
     fn check(&self, s: &Share, seen: AgentSet) -> Option<Reason> {
         let j = s.sender as usize;
-        if s.k != self.k {
+        if s.k != self.step.k {
             return Some(Reason::WrongStep);
         }
         if j >= self.n || j == self.id || !self.expected().contains(j) {
@@ -694,7 +713,7 @@ impl Agent {
 
     /// Count a message that the transport itself rejected (e.g. malformed).
     pub(super) fn reject(&mut self, reason: Reason) {
-        self.rejected.add(reason);
+        self.step.rejected.add(reason);
     }
 
     /// Step 4: fuse (onto the prior predicted in `links`) our own fixes and every valid share,
@@ -708,12 +727,12 @@ impl Agent {
                     seen.insert(s.sender as usize);
                     accepted.push(s);
                 }
-                Some(r) => self.rejected.add(r),
+                Some(r) => self.step.rejected.add(r),
             }
         }
         accepted.sort_by_key(|s| s.sender);
-        self.received = accepted.len() as u64;
-        self.missed = self.expected() - seen;
+        self.step.received = accepted.len() as u64;
+        self.step.missed = self.expected() - seen;
         // Our own fixes come from target-sim, checked on arrival; a fix
         // that still cannot be fused (not finite, an unknown target) is
         // counted and left out, never fused.
@@ -730,30 +749,30 @@ impl Agent {
                 }
             };
             if let Some(r) = reason {
-                self.rejected.add(r);
+                self.step.rejected.add(r);
             }
             reason.is_none()
         });
         let own = Share {
             sender: self.id as u32,
-            k: self.k,
+            k: self.step.k,
             fixes,
             tracks: Vec::new(),
         };
         let fcfg = self.settings.launch.filter.clone();
         let dims = self.settings.motion.state_dim_used();
-        self.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
+        self.step.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
         for l in 0..self.beliefs.len() {
-            let mut g = self.priors[l];
+            let mut g = self.step.priors[l];
             // Peers' tracks first, in sender order, each predicted to k:
             // they are of earlier steps, and this step's fixes are
             // independent of both them and the prior.
             for s in &accepted {
                 for t in s.tracks.iter().filter(|t| t.target as usize == l) {
-                    let (fused, omega) = fuse_track(g, t, self.k, &self.f, &self.q, dims);
+                    let (fused, omega) = fuse_track(g, t, self.step.k, &self.f, &self.q, dims);
                     g = Some(fused);
                     self.tracks.heard(s.sender as usize, t);
-                    self.tracks_fused.push(TrackFusedRecord {
+                    self.step.tracks_fused.push(TrackFusedRecord {
                         sender: s.sender,
                         target: t.target,
                         k: t.k,
@@ -790,7 +809,7 @@ impl Agent {
                         Some(prev) => filter::update(&prev, &fx.z, &fx.r)
                             .expect("validated measurement fuses"),
                     });
-                    self.fused.push(FusedRecord {
+                    self.step.fused.push(FusedRecord {
                         sender: s.sender,
                         target: fx.target,
                         z: fx.z.into(),
@@ -801,7 +820,7 @@ impl Agent {
             if let Some(g) = g.as_mut()
                 && filter::repair_spd(&mut g.cov)
             {
-                self.repairs += 1;
+                self.step.repairs += 1;
             }
             self.beliefs[l] = g;
         }
@@ -809,10 +828,17 @@ impl Agent {
 
     /// The states of the view's members, ours current.
     fn view_swarm(&self) -> Vec<UavState> {
-        self.view
+        self.step
+            .view
             .ids
             .iter()
-            .map(|&j| if j == self.id { self.me } else { self.peers[j] })
+            .map(|&j| {
+                if j == self.id {
+                    self.me
+                } else {
+                    self.peers.state[j]
+                }
+            })
             .collect()
     }
 
@@ -848,11 +874,11 @@ impl Agent {
         }
         let swarm = self.view_swarm();
         let mut available = AgentSet::EMPTY;
-        if self.can_pay(self.k, self.energy) {
+        if self.can_pay(self.step.k, self.energy) {
             for j in 0..self.n {
                 if j != self.id
-                    && !self.links.absent().contains(j)
-                    && self.can_pay(self.k, self.peer_energy[j])
+                    && !self.step.links.absent().contains(j)
+                    && self.can_pay(self.step.k, self.peers.energy[j])
                 {
                     available.insert(j);
                 }
@@ -864,7 +890,7 @@ impl Agent {
             Mode::Centralized => (1.0, f64::INFINITY),
             Mode::NoComm => (1.0, l.uav.r_comm),
         };
-        let view = &self.view;
+        let view = &self.step.view;
         Some(Problem {
             me: view.index(self.id),
             swarm,
@@ -886,7 +912,7 @@ impl Agent {
                 view.ids
                     .iter()
                     .map(|&j| {
-                        self.peer_plans[j].map(|p| PeerPlan {
+                        self.peers.plans[j].map(|p| PeerPlan {
                             centroid: p.centroid,
                             velocity: p.velocity,
                             requests: view.local(p.requests),
@@ -905,7 +931,7 @@ impl Agent {
                         let mut out = [0.0; MAX_TARGETS];
                         if j != self.id {
                             for (b, &id) in ids.iter().enumerate() {
-                                out[b] = self.peer_picture[j][id];
+                                out[b] = self.peers.picture[j][id];
                             }
                         }
                         out
@@ -931,7 +957,7 @@ impl Agent {
         }
         (0..self.n)
             .filter(|&j| {
-                self.peer_following[j]
+                self.peers.following[j]
                     .is_none_or(|a| self.following == 0 || a.targets & self.following != 0)
             })
             .collect()
@@ -972,9 +998,9 @@ impl Agent {
             (p / s, v / s)
         };
         let alive: AgentSet = (0..n)
-            .filter(|&j| j == self.id || !self.links.absent().contains(j))
+            .filter(|&j| j == self.id || !self.step.links.absent().contains(j))
             .collect();
-        let mut swarm = self.peers.clone();
+        let mut swarm = self.peers.state.clone();
         swarm[self.id] = self.me;
         // Each UAV's horizon cost of each cluster: it flies the field alone
         // toward the cluster's centroid (the motion the UAVs fly, without
@@ -999,7 +1025,7 @@ impl Agent {
                 }
             })
             .collect();
-        let mut announced = self.peer_following.clone();
+        let mut announced = self.peers.following.clone();
         announced[self.id] = (self.following != 0).then_some(assign::Announced {
             targets: self.following,
             held: self.held,
@@ -1026,7 +1052,7 @@ impl Agent {
             held: bits(d.held),
             kept: bits(d.kept),
             peer_plans: (0..n)
-                .filter(|&j| j != self.id && self.peer_plans[j].is_some())
+                .filter(|&j| j != self.id && self.peers.plans[j].is_some())
                 .map(|j| j as u32)
                 .collect(),
         });
@@ -1045,7 +1071,7 @@ impl Agent {
             self.assign();
         }
         let Some(prob) = self.problem() else {
-            self.solution = None;
+            self.step.solution = None;
             return;
         };
         let policy = match self.mode() {
@@ -1056,12 +1082,12 @@ impl Agent {
         // The plan is kept by id: the view may differ from the last step's.
         let warm = self
             .plan
-            .map(|p| self.view.plan_local(&p).shifted(prob.horizon));
+            .map(|p| self.step.view.plan_local(&p).shifted(prob.horizon));
         let sol =
             self.planner
                 .plan_within(&prob, policy, &mut self.planner_rng, warm.as_ref(), stop);
-        self.plan = Some(self.view.plan_global(&sol.plan));
-        self.solution = Some((prob, sol));
+        self.plan = Some(self.step.view.plan_global(&sol.plan));
+        self.step.solution = Some((prob, sol));
     }
 
     /// Step 6: fly toward C*_{k+1}, keep the links requested for k+1, and
@@ -1069,14 +1095,14 @@ impl Agent {
     /// `wire` gives the wire sizes the byte counters count.
     pub(super) fn conclude(&mut self, wire: WireSizes) -> (AgentRecord, Done) {
         let dt = self.settings.launch.dt;
-        let k = self.k;
+        let k = self.step.k;
         let here = self.me;
         let requested_now = self.beacon(k).requests;
         let swarm = self.view_swarm();
-        let view = &self.view;
+        let view = &self.step.view;
         // `next_links` in the view's numbering (the problem's) until it
         // is mapped back to ids after the flight.
-        let (centroid, cvel, next_links) = match &self.solution {
+        let (centroid, cvel, next_links) = match &self.step.solution {
             Some((prob, sol)) => {
                 let r = prob.rollout(&sol.plan);
                 (
@@ -1097,14 +1123,14 @@ impl Agent {
             centroid,
             cvel,
             |i| (next_links & pull) >> i & 1 == 1,
-            view.local(self.links.lost),
+            view.local(self.step.links.lost),
             dt,
         );
         let next_links = view.global(next_links);
         let (bound, inside) = (view.global(safety.bound), view.global(safety.inside));
         self.requests = next_links;
         self.me = next;
-        let planner = match &self.solution {
+        let planner = match &self.step.solution {
             Some((_, sol)) => PlannerRecord {
                 solver: self.planner.name().into(),
                 objective: sol.eval.objective,
@@ -1129,8 +1155,8 @@ impl Agent {
         let targets = (0..self.beliefs.len())
             .map(|l| TargetRecord {
                 id: l as u32,
-                prior_mean: self.priors[l].map(|g| g.mean.iter().copied().collect()),
-                prior_cov: self.priors[l].map(|g| mat_vec(&g.cov)),
+                prior_mean: self.step.priors[l].map(|g| g.mean.iter().copied().collect()),
+                prior_cov: self.step.priors[l].map(|g| mat_vec(&g.cov)),
                 mean: self.beliefs[l].map(|g| g.mean.iter().copied().collect()),
                 cov: self.beliefs[l].map(|g| mat_vec(&g.cov)),
             })
@@ -1140,24 +1166,24 @@ impl Agent {
             position: here.position.into(),
             velocity: here.velocity.into(),
             targets,
-            fused: std::mem::take(&mut self.fused),
+            fused: std::mem::take(&mut self.step.fused),
             links_requested: ids(requested_now),
-            links_active: ids(self.links.active),
-            peers_lost: ids(self.links.lost),
-            peers_unheard: ids(self.links.unheard),
-            missed: ids(self.missed),
-            shares_lost: ids(self.impaired.lost_in),
-            shares_late: ids(self.impaired.late_in),
-            sent: self.sent,
-            received: self.received,
-            bytes_sent: self.sent * wire.share + self.tracks_out * wire.track,
-            bytes_received: self.received * wire.share + self.tracks_in * wire.track,
-            tracks_sent: self.tracks_out,
-            tracks_fused: std::mem::take(&mut self.tracks_fused),
+            links_active: ids(self.step.links.active),
+            peers_lost: ids(self.step.links.lost),
+            peers_unheard: ids(self.step.links.unheard),
+            missed: ids(self.step.missed),
+            shares_lost: ids(self.step.impaired.lost_in),
+            shares_late: ids(self.step.impaired.late_in),
+            sent: self.step.sent,
+            received: self.step.received,
+            bytes_sent: self.step.sent * wire.share + self.step.tracks_out * wire.track,
+            bytes_received: self.step.received * wire.share + self.step.tracks_in * wire.track,
+            tracks_sent: self.step.tracks_out,
+            tracks_fused: std::mem::take(&mut self.step.tracks_fused),
             energy_left: self.energy,
             planner,
-            rejected: self.rejected.clone(),
-            repairs: self.repairs,
+            rejected: self.step.rejected.clone(),
+            repairs: self.step.repairs,
             safety: SafetyRecord {
                 bound: ids(bound),
                 inside: ids(inside),
@@ -1264,7 +1290,7 @@ pub(crate) mod tests {
         let accel_in = |text: &str, set: &str| {
             let s = crate::config::parse("t.toml", text, &[set.to_string()]).unwrap();
             let a = Agent::new(&s, 0, 1);
-            let mut swarm = a.peers.clone();
+            let mut swarm = a.peers.state.clone();
             for peer in &mut swarm[1..] {
                 peer.position = Vec2::new(100.0, 0.0);
             }
@@ -1355,7 +1381,7 @@ pub(crate) mod tests {
         for _ in 0..3 {
             g = filter::predict(&g, &a.f, &a.q);
         }
-        assert_eq!(a.priors[0].unwrap(), g);
+        assert_eq!(a.step.priors[0].unwrap(), g);
     }
 
     #[test]
@@ -1385,7 +1411,7 @@ pub(crate) mod tests {
         a.fuse(&[]);
         a.links(2, nan(2), &none);
         a.fuse(&[]);
-        assert_eq!(a.beliefs[0], a.priors[0]);
+        assert_eq!(a.beliefs[0], a.step.priors[0]);
         assert!(a.beliefs[0].is_some());
     }
 
@@ -1627,10 +1653,10 @@ pub(crate) mod tests {
         for _ in 0..3 {
             g = filter::predict(&g, &a.f, &a.q);
         }
-        assert_eq!(a.priors[0].unwrap(), g);
+        assert_eq!(a.step.priors[0].unwrap(), g);
         a.fuse(&[]);
         a.links(9, empty(9), &none);
-        assert_eq!(a.priors[0].unwrap(), filter::predict(&g, &a.f, &a.q));
+        assert_eq!(a.step.priors[0].unwrap(), filter::predict(&g, &a.f, &a.q));
     }
 
     /// `Sense::heard` decides whose beacons count: a beacon the transport
@@ -1663,8 +1689,8 @@ pub(crate) mod tests {
             }
         );
         // Peer 2 told nothing: no announcement, and no link at planning.
-        assert_eq!(a.peer_following[2], None);
-        assert_eq!(a.peers[2].position, s.uav_start(2).0);
+        assert_eq!(a.peers.following[2], None);
+        assert_eq!(a.peers.state[2].position, s.uav_start(2).0);
         // The same beacons with both heard: both links.
         let mut b = Agent::new(&s, 0, 1);
         b.requests = AgentSet::from_bits(0b110);
@@ -1800,7 +1826,7 @@ pub(crate) mod tests {
         ];
         let (a, links) = colro_links_as(2, &["planner.link-rule=\"both\""], 0, &beacons);
         assert_eq!(links.lost.bits(), 0);
-        assert_eq!(a.peer_following, vec![None; 3]);
+        assert_eq!(a.peers.following, vec![None; 3]);
     }
 
     #[test]
@@ -1839,8 +1865,16 @@ pub(crate) mod tests {
                 &[None, Some(b1), None],
             );
             assert_eq!(links.lost.bits(), 0b100);
-            assert!(close(a.peers[2].position, p), "k = {k}: {:?}", a.peers[2]);
-            assert!(close(a.peers[2].velocity, v), "k = {k}: {:?}", a.peers[2]);
+            assert!(
+                close(a.peers.state[2].position, p),
+                "k = {k}: {:?}",
+                a.peers.state[2]
+            );
+            assert!(
+                close(a.peers.state[2].velocity, v),
+                "k = {k}: {:?}",
+                a.peers.state[2]
+            );
         }
     }
 
@@ -1916,13 +1950,13 @@ pub(crate) mod tests {
             targets: 0b101,
             held: 0,
         };
-        assert_eq!(a.peer_following, vec![None, Some(said), None]);
+        assert_eq!(a.peers.following, vec![None, Some(said), None]);
         let plan = Announcement {
             centroid: Vec2::new(1.0, 2.0),
             velocity: Vec2::new(3.0, -4.0),
             requests: AgentSet::EMPTY,
         };
-        assert_eq!(a.peer_plans, vec![None, Some(plan), None]);
+        assert_eq!(a.peers.plans, vec![None, Some(plan), None]);
         // Peer 1 silent at the next step: its announcement is forgotten.
         let empty = Sense {
             k: 1,
@@ -1930,8 +1964,8 @@ pub(crate) mod tests {
             heard: EVERY_PEER,
         };
         a.links(1, empty, &[None, None, Some(b2)]);
-        assert_eq!(a.peer_following, vec![None; 3]);
-        assert_eq!(a.peer_plans, vec![None; 3]);
+        assert_eq!(a.peers.following, vec![None; 3]);
+        assert_eq!(a.peers.plans, vec![None; 3]);
     }
 
     #[test]
