@@ -521,11 +521,11 @@ impl Ports {
     }
 }
 
-fn colro_read(path: &std::path::Path) -> Result<colro_core::config::Settings> {
+fn colro_read(path: &std::path::Path) -> Result<colro_core::settings::Settings> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let file = path.display().to_string();
-    let settings = colro_core::config::parse(&file, &text, &[])?;
+    let settings = colro_core::settings::parse(&file, &text, &[])?;
     msgs::bus::check_built(&file, &settings)?;
     Ok(settings)
 }

@@ -20,79 +20,13 @@
 //! Nothing here allocates or reads a clock; the agent's step
 //! (`crate::step::Agent`) decides what to send and when to fuse.
 
-use serde::{Deserialize, Serialize};
-
-use crate::config::ConfigError;
+use crate::config::error::ConfigError;
 use crate::filter::{self, Gaussian};
 use crate::linalg::{Cov, Mat2, NX, State};
 use crate::model::{Motion, TransitionModel};
 use crate::sensor::SensorModel;
 
-/// What travels over an active link.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FusionMode {
-    /// The paper's exchange (II-A): the step's fixes, one hop, each fused
-    /// once by a Kalman update.
-    #[default]
-    Measurements,
-    /// The fixes, and the sender's own tracks that the receiver's picture
-    /// lacks (covariance intersection on arrival).
-    Tracks,
-}
-
-impl FusionMode {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FusionMode::Measurements => "measurements",
-            FusionMode::Tracks => "tracks",
-        }
-    }
-}
-
-/// `[fusion]` of a launch file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
-pub struct FusionCfg {
-    pub mode: FusionMode,
-    /// The energy one track adds to the message carrying it, in link costs
-    /// (the message itself costs one): a track's wire size against a
-    /// measurement message's (docs/model.md, "Track fusion").
-    pub track_cost: f64,
-    /// A track of a target goes to a peer only when its position trace is
-    /// at most (1 − this) times what the sender predicts the peer's is
-    /// (event-triggered sending; in [0, 1)).
-    pub send_threshold: f64,
-    /// At most one track of a target to a peer per this many steps.
-    pub track_period: u64,
-    /// With several targets, the weight in the planner's f̃track of each
-    /// target outside the chosen clusters (theirs is eq. 13's 1/s_c): what
-    /// a link that brings a better track of it is worth.
-    pub picture_weight: f64,
-}
-
-impl Default for FusionCfg {
-    fn default() -> Self {
-        FusionCfg {
-            mode: FusionMode::Measurements,
-            track_cost: TRACK_COST,
-            send_threshold: 0.2,
-            track_period: 1,
-            picture_weight: 0.3,
-        }
-    }
-}
-
-impl FusionCfg {
-    pub fn is_default(&self) -> bool {
-        *self == FusionCfg::default()
-    }
-}
-
-/// The default `track-cost`: a track's 232 bytes on the wire (its target
-/// id, step, six means and 21 covariance entries) against the 912 of a
-/// measurement message (msgs: `TRACK_BYTES`, `SHARE_BYTES`), rounded.
-pub const TRACK_COST: f64 = 0.25;
+pub use crate::config::{FusionCfg, FusionMode, TRACK_COST};
 
 /// The oldest track a receiver takes, in steps (it predicts the track
 /// over its age, a step at a time).

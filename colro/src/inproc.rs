@@ -6,7 +6,7 @@
 //! It exists for Monte Carlo speed and as the reference the multi-process
 //! runs are tested against.
 
-use crate::config::Settings;
+use crate::settings::Settings;
 use crate::step::{Agent, Beacon, Share, TargetSim, WireSizes};
 use crate::trace::{AgentRecord, TruthRecord};
 

@@ -26,6 +26,7 @@ pub mod rng;
 pub mod safety;
 pub mod sensor;
 pub mod set;
+pub mod settings;
 pub mod step;
 pub mod trace;
 pub mod transport;

@@ -13,7 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::ConfigError;
+use crate::config::error::ConfigError;
 use crate::rng;
 
 /// Largest latency or jitter a launch file may set, ms (an hour, like the
@@ -363,7 +363,7 @@ mod tests {
 
     fn key_of(sets: &[&str]) -> String {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        match crate::config::parse("bad.toml", LAUNCH, &sets) {
+        match crate::settings::parse("bad.toml", LAUNCH, &sets) {
             Err(ConfigError::Invalid { file, key, .. }) => {
                 assert_eq!(file, "bad.toml");
                 key
@@ -396,7 +396,7 @@ mod tests {
             "network.links[0].loss"
         );
         let ok: Vec<String> = vec![pair("[2, 0]"), "network.deadline-ms=1000".into()];
-        assert!(crate::config::parse("ok.toml", LAUNCH, &ok).is_ok());
+        assert!(crate::settings::parse("ok.toml", LAUNCH, &ok).is_ok());
     }
 
     const LAUNCH: &str = include_str!("../../launch/single-3uav.toml");
@@ -404,7 +404,7 @@ mod tests {
     fn run(sets: &[&str]) -> Collect {
         let mut all = vec!["steps=25".to_string()];
         all.extend(sets.iter().map(|s| s.to_string()));
-        let s = crate::config::parse("t.toml", LAUNCH, &all).expect("valid");
+        let s = crate::settings::parse("t.toml", LAUNCH, &all).expect("valid");
         crate::inproc::collect(
             &s,
             s.launch.seed,

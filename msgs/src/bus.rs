@@ -16,7 +16,8 @@
 use core::time::Duration;
 
 use colro_core::AgentSet;
-use colro_core::config::{ConfigError, Settings};
+use colro_core::config::ConfigError;
+use colro_core::settings::Settings;
 use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::Transport;
 
@@ -297,7 +298,7 @@ mod tests {
     fn settings(sets: &[&str]) -> Settings {
         let text = include_str!("../../launch/single-3uav.toml");
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        colro_core::config::parse("single-3uav.toml", text, &sets).unwrap()
+        colro_core::settings::parse("single-3uav.toml", text, &sets).unwrap()
     }
 
     #[test]

@@ -51,7 +51,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Instant;
 
 use colro_core::AgentSet;
-use colro_core::config::Settings;
+use colro_core::settings::Settings;
 use colro_core::step::cells::{BeaconGrid, Cell};
 use colro_core::transport::{TARGET_SIM_NAME, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};

@@ -7,9 +7,9 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
-use colro_core::config::Settings;
 use colro_core::inproc::{Collect, Timer};
 use colro_core::metrics::{StepPoint, Summary, by_step, summarize};
+use colro_core::settings::Settings;
 
 /// Wall-clock timer for the planner call; no deadline.
 pub struct WallTimer;

@@ -135,7 +135,7 @@ fn multi_row(name: &str, text: &str, m: usize, steps: u64, tracks: bool) -> Resu
         format!("steps={steps}"),
         format!("fusion.mode=\"{fusion}\""),
     ];
-    let settings = colro_core::config::parse(name, &toml::to_string(&table)?, &sets)?;
+    let settings = colro_core::settings::parse(name, &toml::to_string(&table)?, &sets)?;
     let mut sink = colro_core::inproc::Collect::default();
     colro_core::inproc::run(
         &settings,

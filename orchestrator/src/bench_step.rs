@@ -41,9 +41,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail, ensure};
 use clap::Args;
-use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Settings, Solver};
+use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Solver};
 use colro_core::inproc::{Collect, Timer};
 use colro_core::metrics::quantile;
+use colro_core::settings::Settings;
 use colro_core::trace::{TimingRecord, to_line};
 use colro_core::transport::Transport;
 use msgs::{DoneMsg, SenseMsg, Wake, WireFix};
@@ -354,7 +355,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         sets.push(format!("uav.r-beacon={r:?}"));
     }
     let settings =
-        colro_core::config::parse(&format!("swarm-{n}"), &launch_of(n, args.layout)?, &sets)?;
+        colro_core::settings::parse(&format!("swarm-{n}"), &launch_of(n, args.layout)?, &sets)?;
     msgs::bus::check_built(&format!("swarm-{n}"), &settings)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
@@ -1078,9 +1079,9 @@ mod tests {
         for n in [16, 32, 64] {
             let path = format!("{}/../launch/swarm-{n}.toml", env!("CARGO_MANIFEST_DIR"));
             let text = fs::read_to_string(&path).unwrap();
-            let file = colro_core::config::parse(&path, &text, &[]).unwrap();
+            let file = colro_core::settings::parse(&path, &text, &[]).unwrap();
             let built =
-                colro_core::config::parse("built", &launch_of(n, Layout::Ring).unwrap(), &[])
+                colro_core::settings::parse("built", &launch_of(n, Layout::Ring).unwrap(), &[])
                     .unwrap();
             assert_eq!(file.n(), n, "{path}");
             assert_eq!(file.launch, built.launch, "{path}");
@@ -1099,7 +1100,7 @@ mod tests {
         assert_eq!(groups_position(6), [4893.9, 343.9]);
         assert_eq!(groups_position(17), [-1106.1, 6556.1]);
         let text = launch_of(64, Layout::Groups).unwrap();
-        let s = colro_core::config::parse("groups", &text, &[]).unwrap();
+        let s = colro_core::settings::parse("groups", &text, &[]).unwrap();
         let p: Vec<[f64; 2]> = (0..64).map(groups_position).collect();
         for i in 0..64 {
             assert_eq!(<[f64; 2]>::from(s.uav_start(i).0), p[i]);

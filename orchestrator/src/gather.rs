@@ -14,7 +14,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context as _, Result};
 use clap::Args;
-use colro_core::config::Settings;
+use colro_core::settings::Settings;
 
 use crate::hosts::{PART, Part};
 use crate::{EXIT_DEGRADED, Usage, report};
@@ -51,7 +51,7 @@ fn launch_of(dir: &Path) -> Result<(String, Settings)> {
             p.display()
         ))
     })?;
-    let settings = colro_core::config::parse(&p.display().to_string(), &text, &[])?;
+    let settings = colro_core::settings::parse(&p.display().to_string(), &text, &[])?;
     Ok((text, settings))
 }
 

@@ -15,7 +15,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context as _, Result};
 use clap::Args;
-use colro_core::config::Settings;
+use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
 use crate::Usage;

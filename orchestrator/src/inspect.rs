@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use colro_core::config::Settings;
 use colro_core::metrics::{self, Separation, quantile};
+use colro_core::settings::Settings;
 use colro_core::trace::{
     AgentRecord, SafetyRecord, TargetRecord, TimingRecord, TruthRecord, TruthTarget,
 };
@@ -111,7 +111,7 @@ impl RunData {
                 dir.display()
             )
         })?;
-        let settings = colro_core::config::parse(&launch.display().to_string(), &text, &[])?;
+        let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;
         let steps = settings.launch.steps;
         let truth: Vec<TruthRecord> =
             files::read_truth(&existing(&dir.join("truth.jsonl"))?, steps)?;
@@ -924,7 +924,8 @@ mod tests {
         let text = std::fs::read_to_string(&file).unwrap();
         let data = RunData {
             dir: PathBuf::from("hand-made"),
-            settings: colro_core::config::parse(&file, &text, &["uav.d-safe=6.0".into()]).unwrap(),
+            settings: colro_core::settings::parse(&file, &text, &["uav.d-safe=6.0".into()])
+                .unwrap(),
             truth: Vec::new(),
             agents: three(),
         };

@@ -244,7 +244,7 @@ fn main() -> ExitCode {
             use clap::error::ErrorKind;
             let usage = !matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion);
             if let (true, Some(key)) = (usage, set_without_value()) {
-                let form = colro_core::config::set_form(&key);
+                let form = colro_core::settings::set_form(&key);
                 eprintln!("colro: error: --set {key}: {form}");
                 return ExitCode::from(2);
             }

@@ -22,8 +22,9 @@ use std::time::Instant;
 use crate::stats::{Wilcoxon, mean, paired_runs_for_power, sd, wilcoxon_signed_rank};
 use anyhow::{Context, Result};
 use clap::Args;
-use colro_core::config::{ConfigError, Settings, Solver};
+use colro_core::config::{ConfigError, Solver};
 use colro_core::metrics::{StepPoint, Summary};
+use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
 #[cfg(test)]
@@ -489,7 +490,7 @@ fn load_solvers(args: &McArgs, text: &str) -> Result<Vec<(Solver, Settings)>> {
         sets.push(format!("planner.solver=\"{solver}\""));
         // The launch file checked with this solver (e.g. exhaustive's size
         // limit).
-        let settings = colro_core::config::parse(&file, text, &sets)
+        let settings = colro_core::settings::parse(&file, text, &sets)
             .with_context(|| format!("--solvers: solver `{solver}`"))?;
         out.push((solver, settings));
     }
@@ -501,7 +502,7 @@ pub fn run(args: McArgs) -> Result<()> {
         file: args.launch.display().to_string(),
         message: format!("cannot read: {e}"),
     })?;
-    let base = colro_core::config::parse(&args.launch.display().to_string(), &text, &args.set)?;
+    let base = colro_core::settings::parse(&args.launch.display().to_string(), &text, &args.set)?;
     msgs::bus::check_built(&args.launch.display().to_string(), &base)?;
     let solvers = load_solvers(&args, &text)?;
     let base_seed = base.launch.seed;

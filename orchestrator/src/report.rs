@@ -4,8 +4,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use colro_core::config::Settings;
 use colro_core::metrics::{AgentStats, Summary, Totals, summarize};
+use colro_core::settings::Settings;
 use colro_core::trace::{AgentRecord, TruthRecord};
 use serde::Serialize;
 
@@ -332,7 +332,7 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
     let launch = dir.join("launch.toml");
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;
-    let settings = colro_core::config::parse(&launch.display().to_string(), &text, &[])?;
+    let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;
     // What only the run itself knew (its clock, its failed processes) is in
     // the summary.json it wrote as it ended; a run that did not end wrote none.
     let written = dir.join("summary.json");

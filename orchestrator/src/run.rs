@@ -11,8 +11,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use colro_core::config::{Mode, Settings};
+use colro_core::config::Mode;
 use colro_core::inproc::Sink;
+use colro_core::settings::Settings;
 use colro_core::trace::{AgentRecord, TimingRecord, TruthRecord, to_line};
 
 use crate::hosts::{Part, Roles, parse_only};
@@ -78,7 +79,7 @@ pub fn resolve(launch: &Path, sets: &[String]) -> Result<Settings> {
         message: format!("cannot read: {e}"),
     })?;
     let file = launch.display().to_string();
-    let settings = colro_core::config::parse(&file, &text, sets)?;
+    let settings = colro_core::settings::parse(&file, &text, sets)?;
     msgs::bus::check_built(&file, &settings)?;
     Ok(settings)
 }

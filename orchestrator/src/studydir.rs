@@ -27,7 +27,7 @@ use serde_json::Value;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use colro_core::config::Settings;
+use colro_core::settings::Settings;
 
 use crate::batch::{self, Outcome};
 use crate::progress;

@@ -17,7 +17,7 @@ use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use colro_core::config::Settings;
+use colro_core::settings::Settings;
 
 use crate::hosts::Roles;
 

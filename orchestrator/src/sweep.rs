@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use colro_core::config::{ConfigError, Mode, Settings, Solver};
+use colro_core::config::{ConfigError, Mode, Solver};
 use colro_core::metrics::Summary;
+use colro_core::settings::Settings;
 use serde::{Deserialize, Deserializer, Serialize};
 
 #[cfg(test)]
@@ -479,7 +480,7 @@ fn load(
 ) -> Result<Settings, ConfigError> {
     let mut all = sets.to_vec();
     all.extend_from_slice(extra);
-    colro_core::config::parse(&file.display().to_string(), text, &all)
+    colro_core::settings::parse(&file.display().to_string(), text, &all)
 }
 
 /// A sweep's launch file: its text, and its settings under `--set`.

@@ -57,7 +57,7 @@ pub struct Pacer {
 }
 
 impl Pacer {
-    pub fn new(settings: &colro_core::config::Settings) -> Self {
+    pub fn new(settings: &colro_core::settings::Settings) -> Self {
         let l = &settings.launch;
         Pacer {
             dt: (l.protocol.pacing == Pacing::Realtime).then(|| Duration::from_secs_f64(l.dt)),
@@ -112,7 +112,7 @@ fn run(args: Args) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.launch)
         .with_context(|| format!("reading {}", args.launch.display()))?;
     let file = args.launch.display().to_string();
-    let settings = colro_core::config::parse(&file, &text, &[])?;
+    let settings = colro_core::settings::parse(&file, &text, &[])?;
     msgs::bus::check_built(&file, &settings)?;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)

@@ -27,8 +27,8 @@ use serde::{Deserialize, Serialize};
 
 pub use picture::GospaStats;
 
-use crate::config::Settings;
 use crate::linalg::Vec2;
+use crate::settings::Settings;
 use crate::trace::{AgentRecord, TruthRecord};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -699,7 +699,8 @@ mod tests {
     fn short_run() -> (Settings, crate::inproc::Collect) {
         let sets = ["steps=25", "planner.p=0.5", "planner.link-cost=0.25"].map(String::from);
         let settings =
-            crate::config::parse("by-step.toml", crate::step::agent::tests::LAUNCH, &sets).unwrap();
+            crate::settings::parse("by-step.toml", crate::step::agent::tests::LAUNCH, &sets)
+                .unwrap();
         let sink = crate::inproc::collect(
             &settings,
             3,

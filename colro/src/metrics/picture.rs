@@ -354,7 +354,7 @@ mod tests {
     /// `at`, following `follows`, with estimates (id, mean, isotropic
     /// variance) of the targets it knows.
     fn record(k: u64, at: [f64; 2], follows: &[u32], est: &[(u32, [f64; 2], f64)]) -> AgentRecord {
-        let settings = crate::config::parse(
+        let settings = crate::settings::parse(
             "p.toml",
             crate::step::agent::tests::LAUNCH,
             &["steps=1".into()],

@@ -28,31 +28,7 @@ use super::{LinkPolicy, Planner, Solution};
 /// Most available peers for which a stage enumerates every link subset.
 const ENUMERATE_MAX: u32 = 6;
 
-/// Which nodes of the (cost, trace) front the beam keeps when the front is
-/// longer than `planner.beam-width` (`planner.beam-rule`); see `prune`.
-/// The default is `Cheapest`: at the same time it planned a lower objective
-/// than `Spread` in 5468 of 9000 decisions of the default scenario (higher
-/// in 565) and 1–2 % lower at n = 16, 32 in `colro bench planner`
-/// (docs/planners.md, "The beam rule").
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum BeamRule {
-    /// The `width` cheapest nodes of the front (default).
-    #[default]
-    Cheapest,
-    /// `width` nodes spread evenly along the front ordered by cost, from the
-    /// cheapest to the least uncertain (the rule until issue #16).
-    Spread,
-}
-
-impl BeamRule {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            BeamRule::Spread => "spread",
-            BeamRule::Cheapest => "cheapest",
-        }
-    }
-}
+pub use crate::config::BeamRule;
 
 /// Link subsets the DP expands at stage t: every subset of the available
 /// peers when there are few (≤ [`ENUMERATE_MAX`]), otherwise nested sets
@@ -1120,11 +1096,11 @@ mod tests {
             id = 0
             position = [-100.0, 0.0]
         "#;
-        let s = crate::config::parse("t.toml", launch, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", launch, &[]).unwrap();
         assert_eq!(s.launch.planner.beam_rule, BeamRule::default());
         for rule in [BeamRule::Spread, BeamRule::Cheapest] {
             let set = format!("planner.beam-rule=\"{}\"", rule.as_str());
-            let s = crate::config::parse("t.toml", launch, &[set]).unwrap();
+            let s = crate::settings::parse("t.toml", launch, &[set]).unwrap();
             assert_eq!(s.launch.planner.beam_rule, rule);
             // from_config hands it to the solver: dp's plan with the rule
             // is the plan of a Dp built with it.
@@ -1141,7 +1117,7 @@ mod tests {
                 b
             );
         }
-        let e = crate::config::parse("t.toml", launch, &["planner.beam-rule=\"widest\"".into()])
+        let e = crate::settings::parse("t.toml", launch, &["planner.beam-rule=\"widest\"".into()])
             .unwrap_err();
         assert!(e.to_string().contains("beam-rule"), "{e}");
     }

@@ -311,7 +311,7 @@ mod tests {
 
     #[test]
     fn config_selects_the_solvers_and_refuses_large_exhaustive_instances() {
-        use crate::config::parse;
+        use crate::settings::parse;
         for (name, want) in [("dp", "dp"), ("pso", "pso"), ("exhaustive", "exhaustive")] {
             let set = format!("planner.solver=\"{name}\"");
             let s = parse("t.toml", &launch(3), &[set]).unwrap();

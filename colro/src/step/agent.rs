@@ -6,7 +6,7 @@ use super::view::View;
 use super::{Beacon, Done, Sense, Share, SharedFix, SharedTrack, WireSizes};
 use crate::assign;
 use crate::cluster;
-use crate::config::{LinkRule, MAX_TARGETS, Mode, RolloutSafety, Safety, Settings};
+use crate::config::{LinkRule, MAX_TARGETS, Mode, RolloutSafety, Safety};
 use crate::control::{self, Field, UavState};
 use crate::filter::{self, Gaussian};
 use crate::fusion::{self, FusionMode};
@@ -17,6 +17,7 @@ use crate::network::Fate;
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
 use crate::set::AgentSet;
+use crate::settings::Settings;
 use crate::trace::{
     AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
     TargetRecord, TrackFusedRecord,
@@ -85,7 +86,7 @@ pub fn check_content(s: &Share, rules: &ContentRules) -> Option<Reason> {
     None
 }
 
-/// What [`Agent::links`] decided for step k.
+/// What the beacons of step k decided ([`Agent::begin`], [`super::Linked::links`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkState {
     /// Peers with an active link at k.
@@ -1232,7 +1233,7 @@ pub(crate) mod tests {
 
     /// Agent 0 at step k with links to 1 and 2 active.
     fn linked_agent() -> (Settings, Agent) {
-        let s = crate::config::parse("t.toml", LAUNCH, &["mode=\"centralized\"".into()]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &["mode=\"centralized\"".into()]).unwrap();
         let mut a = Agent::new(&s, 0, 1);
         let sim = TargetSim::new(&s, 1);
         let beacons: Vec<Option<Beacon>> = (0..3)
@@ -1255,7 +1256,7 @@ pub(crate) mod tests {
                 .map(|s| s.to_string())
                 .collect()
         };
-        let s = crate::config::parse("t.toml", LAUNCH, &sets(&["uav.pacing=0.5"])).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets(&["uav.pacing=0.5"])).unwrap();
         let a = Agent::new(&s, 0, 1);
         assert_eq!(
             [a.reserve(0), a.reserve(50), a.reserve(100)],
@@ -1263,19 +1264,19 @@ pub(crate) mod tests {
         );
         assert!(a.affords(50, 300.0, 50.0) && !a.affords(50, 299.0, 50.0));
         // Off by default: the paper's battery, any charge that covers the cost.
-        let s = crate::config::parse("t.toml", LAUNCH, &sets(&[])).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets(&[])).unwrap();
         let a = Agent::new(&s, 0, 1);
         assert_eq!(a.reserve(0), 0.0);
         assert!(a.affords(50, 50.0, 50.0) && !a.affords(50, 49.0, 50.0));
         // The centralized benchmark ignores energy, pacing too.
-        let s = crate::config::parse(
+        let s = crate::settings::parse(
             "t.toml",
             LAUNCH,
             &sets(&["uav.pacing=0.5", "mode=\"centralized\""]),
         )
         .unwrap();
         assert!(Agent::new(&s, 0, 1).affords(50, 0.0, 50.0));
-        let e = crate::config::parse("t.toml", LAUNCH, &sets(&["uav.pacing=1.5"])).unwrap_err();
+        let e = crate::settings::parse("t.toml", LAUNCH, &sets(&["uav.pacing=1.5"])).unwrap_err();
         assert!(e.to_string().contains("uav.pacing"), "{e}");
     }
 
@@ -1288,7 +1289,7 @@ pub(crate) mod tests {
         // = 40 m); the centralized benchmark's links pull nothing, nor,
         // with several targets, do those of track fusion.
         let accel_in = |text: &str, set: &str| {
-            let s = crate::config::parse("t.toml", text, &[set.to_string()]).unwrap();
+            let s = crate::settings::parse("t.toml", text, &[set.to_string()]).unwrap();
             let a = Agent::new(&s, 0, 1);
             let mut swarm = a.peers.state.clone();
             for peer in &mut swarm[1..] {
@@ -1361,7 +1362,7 @@ pub(crate) mod tests {
     #[test]
     fn a_gap_is_predicted_across() {
         // Predicting 3 steps at once equals predicting step by step.
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let sim = TargetSim::new(&s, 1);
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let mut a = Agent::new(&s, 0, 1);
@@ -1388,7 +1389,7 @@ pub(crate) mod tests {
     fn an_own_fix_that_is_not_finite_is_counted_and_never_fused() {
         // A forged measurement message with a NaN fix: at the first step
         // there is then no estimate at all; at a later one the prior stands.
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let nan = |k| Sense {
             k,
@@ -1436,7 +1437,7 @@ pub(crate) mod tests {
     /// for step 0, given the peers' beacons for step 0.
     fn colro_links(sets: &[&str], requests: u64, peers: [Beacon; 2]) -> LinkState {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets).unwrap();
         assert_eq!(s.launch.mode, Mode::Colro);
         let mut a = Agent::new(&s, 0, 1);
         a.requests = AgentSet::from_bits(requests);
@@ -1518,7 +1519,7 @@ pub(crate) mod tests {
         // Agent 0 linked to peer 1 only; peer 2 is alive (its beacon came)
         // but not linked, so its share is unexpected and not fused.
         let (p1, p2) = (Vec2::new(-100.0, 50.0), Vec2::new(-100.0, -50.0));
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let mut a = Agent::new(&s, 0, 1);
         a.requests = AgentSet::from_bits(0b010);
         let beacons = [
@@ -1554,7 +1555,7 @@ pub(crate) mod tests {
         ]
         .map(String::from)
         .to_vec();
-        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets).unwrap();
         let mut a = Agent::new(&s, 0, 1);
         a.requests = AgentSet::from_bits(0b110);
         let beacons = [
@@ -1597,7 +1598,7 @@ pub(crate) mod tests {
         beacons: &[Option<Beacon>],
     ) -> (Agent, LinkState) {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets).unwrap();
         assert_eq!(s.launch.mode, Mode::Colro);
         let mut a = Agent::new(&s, id, 1);
         a.requests = AgentSet::from_bits(requests);
@@ -1611,12 +1612,12 @@ pub(crate) mod tests {
         // Link cost 0.5 per message (the default); a battery of 0.4 cannot
         // pay one, so whatever was planned, the beacon requests nobody.
         let sets: Vec<String> = vec!["uav.battery=0.4".into()];
-        let s = crate::config::parse("t.toml", LAUNCH, &sets).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &sets).unwrap();
         let mut a = Agent::new(&s, 1, 1);
         a.requests = AgentSet::from_bits(0b101);
         assert_eq!(a.beacon(0).requests, AgentSet::from_bits(0));
         // With the default battery the same plan is announced.
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let mut a = Agent::new(&s, 1, 1);
         a.requests = AgentSet::from_bits(0b101);
         assert_eq!(a.beacon(0).requests, AgentSet::from_bits(0b101));
@@ -1626,7 +1627,7 @@ pub(crate) mod tests {
     fn a_gap_after_a_nonzero_step_predicts_the_missed_steps_only() {
         // Last processed step 5, next 8: three predictions (not 5 + 8), then
         // 8 → 9: one.
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let sim = TargetSim::new(&s, 1);
         let none: Vec<Option<Beacon>> = vec![None; 3];
         let mut a = Agent::new(&s, 0, 1);
@@ -1665,7 +1666,7 @@ pub(crate) mod tests {
     /// of range with no beacon is unheard, not lost.
     #[test]
     fn only_the_beacons_heard_count() {
-        let s = crate::config::parse("t.toml", LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &[]).unwrap();
         let sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
         a.requests = AgentSet::from_bits(0b110);
@@ -1753,7 +1754,7 @@ pub(crate) mod tests {
             for &(j, p) in peers {
                 text += &uav(j, p);
             }
-            let s = crate::config::parse("t.toml", &text, &[]).unwrap();
+            let s = crate::settings::parse("t.toml", &text, &[]).unwrap();
             let n = s.n();
             let sim = TargetSim::new(&s, 1);
             let mut a = Agent::new(&s, 0, 1);
@@ -1836,7 +1837,7 @@ pub(crate) mod tests {
         // m/s along (0.8, −0.6). Silent at steps 1 and 2 (heard, so lost):
         // 27 m/s → v (21.6, −16.2), p (−89.2, −58.1); 24 m/s → v (19.2,
         // −14.4), p (−79.6, −65.3), as target-sim flies a lost UAV.
-        let s = crate::config::parse("t.toml", LAUNCH, &["dt=0.5".into()]).unwrap();
+        let s = crate::settings::parse("t.toml", LAUNCH, &["dt=0.5".into()]).unwrap();
         assert_eq!((s.launch.dt, s.launch.uav.a_max), (0.5, 6.0));
         let sim = TargetSim::new(&s, 1);
         let mut a = Agent::new(&s, 0, 1);
@@ -1903,7 +1904,7 @@ pub(crate) mod tests {
             id = 1
             position = [-60.0, 3.0]
         "#;
-        let s = crate::config::parse("t.toml", launch, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", launch, &[]).unwrap();
         let d_safe = s.launch.uav.d_safe;
         assert_eq!((d_safe, s.launch.uav.a_max, s.launch.dt), (20.0, 6.0, 1.0));
         let mut sim = TargetSim::new(&s, 1);

@@ -26,8 +26,9 @@
 //! so it is not that of the beacon of k (p(k) is within `drift`), which a
 //! slower peer may not have read yet.
 
-use crate::config::{Mode, Settings};
+use crate::config::Mode;
 use crate::linalg::Vec2;
+use crate::settings::Settings;
 
 /// A cell's column and row: `floor(x / side)`, `floor(y / side)`.
 pub type Cell = [i64; 2];
@@ -97,7 +98,7 @@ mod tests {
 
     fn grid(sets: &[&str]) -> Option<BeaconGrid> {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let s = crate::config::parse(
+        let s = crate::settings::parse(
             "test.toml",
             include_str!("../../../launch/single-3uav.toml"),
             &sets,

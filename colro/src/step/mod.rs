@@ -30,9 +30,10 @@ pub use agent::{Agent, ContentRules, LinkState, check_content};
 pub use sim::{TargetSim, plausible_done};
 pub use stages::{Fused, Linked, Planned, Sent};
 
-use crate::config::{Mode, Settings};
+use crate::config::Mode;
 use crate::linalg::{Cov, Mat2, State, Vec2};
 use crate::set::AgentSet;
+use crate::settings::Settings;
 
 /// The peers an agent may link with at the next step, from where it and
 /// they are now (docs/protocol.md, "Neighbourhoods"): every peer in
@@ -169,7 +170,7 @@ mod tests {
 
     fn settings(sets: &[&str]) -> Settings {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        crate::config::parse(
+        crate::settings::parse(
             "test.toml",
             include_str!("../../../launch/single-3uav.toml"),
             &sets,

@@ -1,10 +1,10 @@
 //! target-sim's step logic: ground truth and each UAV's noisy fixes.
 
 use super::{Fix, Sense};
-use crate::config::Settings;
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::{TransitionModel, sample_process_noise};
 use crate::rng::{self, Stream};
+use crate::settings::Settings;
 use crate::trace::{TruthRecord, TruthTarget};
 
 /// Ground truth and sensing.
@@ -147,7 +147,7 @@ mod tests {
     fn a_done_is_plausible_within_one_step_of_top_speed() {
         // v-max 35 m/s, dt 1 s (the defaults): from the origin, a UAV can
         // be 35 m away at 35 m/s; not 35.001 m, not at 36 m/s, not NaN.
-        let s = crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
+        let s = crate::settings::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
         let o = (Vec2::zeros(), Vec2::zeros());
         let ok = |p: Vec2, v: Vec2| plausible_done(&s, o, p, v);
         assert!(ok(Vec2::new(21.0, 28.0), Vec2::new(21.0, 28.0)));
@@ -171,7 +171,7 @@ mod tests {
             Vec2::new(51.0, 0.0)
         ));
         // dt 0.5 s: 17.5 m.
-        let half = crate::config::parse(
+        let half = crate::settings::parse(
             "t.toml",
             crate::step::agent::tests::LAUNCH,
             &["dt=0.5".into()],

@@ -13,7 +13,7 @@
 //! use colro_core::step::{Agent, TargetSim, WireSizes};
 //! let launch = "[[targets]]\nid = 0\nposition = [0.0, 0.0]\nvelocity = [10.0, 0.0]\n\
 //!               [[uavs]]\nid = 0\nposition = [-100.0, 0.0]\n";
-//! let settings = colro_core::config::parse("one.toml", launch, &[]).unwrap();
+//! let settings = colro_core::settings::parse("one.toml", launch, &[]).unwrap();
 //! let sim = TargetSim::new(&settings, 1);
 //! let mut agent = Agent::new(&settings, 0, 1);
 //! let sense = sim.sense(0, &[agent.state().position]);
@@ -30,7 +30,7 @@
 //! # use colro_core::step::{Agent, TargetSim};
 //! # let launch = "[[targets]]\nid = 0\nposition = [0.0, 0.0]\nvelocity = [10.0, 0.0]\n\
 //! #               [[uavs]]\nid = 0\nposition = [-100.0, 0.0]\n";
-//! # let settings = colro_core::config::parse("one.toml", launch, &[]).unwrap();
+//! # let settings = colro_core::settings::parse("one.toml", launch, &[]).unwrap();
 //! # let sim = TargetSim::new(&settings, 1);
 //! # let mut agent = Agent::new(&settings, 0, 1);
 //! # let sense = sim.sense(0, &[agent.state().position]);
@@ -44,7 +44,7 @@
 //! # use colro_core::step::{Agent, TargetSim};
 //! # let launch = "[[targets]]\nid = 0\nposition = [0.0, 0.0]\nvelocity = [10.0, 0.0]\n\
 //! #               [[uavs]]\nid = 0\nposition = [-100.0, 0.0]\n";
-//! # let settings = colro_core::config::parse("one.toml", launch, &[]).unwrap();
+//! # let settings = colro_core::settings::parse("one.toml", launch, &[]).unwrap();
 //! # let sim = TargetSim::new(&settings, 1);
 //! # let mut agent = Agent::new(&settings, 0, 1);
 //! # let sense = sim.sense(0, &[agent.state().position]);

@@ -296,10 +296,10 @@ mod tests {
 
     /// The three-UAV launch text of agent.rs's tests under track fusion,
     /// with `sets`.
-    fn tracks_settings(sets: &[&str]) -> crate::config::Settings {
+    fn tracks_settings(sets: &[&str]) -> crate::settings::Settings {
         let mut all = vec!["fusion.mode=\"tracks\"".to_string()];
         all.extend(sets.iter().map(|s| s.to_string()));
-        crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &all).unwrap()
+        crate::settings::parse("t.toml", crate::step::agent::tests::LAUNCH, &all).unwrap()
     }
 
     #[test]
@@ -311,7 +311,8 @@ mod tests {
             crate::step::Agent::new(&tracks, 1, 1).beacon(0).requests,
             AgentSet::from_bits(0b101)
         );
-        let paper = crate::config::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
+        let paper =
+            crate::settings::parse("t.toml", crate::step::agent::tests::LAUNCH, &[]).unwrap();
         assert_eq!(
             crate::step::Agent::new(&paper, 1, 1).beacon(0).requests,
             AgentSet::from_bits(0)
@@ -385,7 +386,7 @@ mod tests {
     /// Agent 0 of the tracks launch at step 1 with links to 1 and 2
     /// active, having fused step 0; and a valid share of peer `j` carrying
     /// `track`.
-    fn agent_at_step_1() -> (crate::config::Settings, crate::step::Agent) {
+    fn agent_at_step_1() -> (crate::settings::Settings, crate::step::Agent) {
         use crate::linalg::Vec2;
         use crate::step::{Agent, Beacon, TargetSim};
         let s = tracks_settings(&["mode=\"centralized\""]);
@@ -503,7 +504,7 @@ mod tests {
     fn seed_6(sets: &[&str]) -> Vec<(f64, f64, f64, bool)> {
         let text = include_str!("../../../launch/multi-5uav-3tgt.toml");
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let s = crate::config::parse("multi-5uav-3tgt.toml", text, &sets).unwrap();
+        let s = crate::settings::parse("multi-5uav-3tgt.toml", text, &sets).unwrap();
         let sink = crate::inproc::collect(&s, 6, crate::step::WireSizes::default());
         (100..150)
             .map(|k| {

@@ -10,8 +10,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use colro_core::config::{Mode, Settings};
+use colro_core::config::Mode;
 use colro_core::metrics::Summary;
+use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
 use super::{SweepArgs, job_index, jobs_over, read_launch};

@@ -3,35 +3,9 @@
 //! value of the wrong type or out of range that the file sets; and which
 //! `--set` broke a file that parses alone.
 
-use super::{ConfigError, Launch, apply_override};
-
-/// A line and column of a launch file (1-based; the column in characters).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Place {
-    pub line: usize,
-    pub column: usize,
-}
-
-impl Place {
-    /// The place of byte `offset` of `text`.
-    pub fn of(text: &str, offset: usize) -> Place {
-        let mut offset = offset.min(text.len());
-        while !text.is_char_boundary(offset) {
-            offset -= 1;
-        }
-        let before = &text[..offset];
-        let start = before.rfind('\n').map_or(0, |i| i + 1);
-        Place {
-            line: before.matches('\n').count() + 1,
-            column: before[start..].chars().count() + 1,
-        }
-    }
-
-    /// `:line:column`, or nothing.
-    pub(super) fn show(at: &Option<Place>) -> String {
-        at.map_or_else(String::new, |p| format!(":{}:{}", p.line, p.column))
-    }
-}
+use super::apply_override;
+use crate::config::Launch;
+use crate::config::error::{ConfigError, Place};
 
 /// The text's own error as the parser gives it, at its place (or, without
 /// a span, as a message alone).
