@@ -96,6 +96,15 @@ pub struct RunData {
     pub agents: Vec<Vec<AgentRecord>>,
 }
 
+/// A directory that holds no run (no `launch.toml`, which every run
+/// writes first), as a usage error says it.
+pub fn not_a_run(dir: &Path) -> String {
+    format!(
+        "{}: not a run directory (it has no launch.toml; `colro run --out DIR` makes one)",
+        dir.display()
+    )
+}
+
 impl RunData {
     /// Read `launch.toml`, `truth.jsonl` and the traces of `which` agents
     /// (all when `None`). A missing or broken file is an error naming it.
@@ -104,13 +113,11 @@ impl RunData {
         if !dir.is_dir() {
             return Err(crate::Usage(format!("{}: no such run directory", dir.display())).into());
         }
-        let text = std::fs::read_to_string(&launch).with_context(|| {
-            format!(
-                "{}: cannot read it (is {} a run directory?)",
-                launch.display(),
-                dir.display()
-            )
-        })?;
+        if !launch.exists() {
+            return Err(crate::Usage(not_a_run(dir)).into());
+        }
+        let text = std::fs::read_to_string(&launch)
+            .with_context(|| format!("{}: cannot read it", launch.display()))?;
         let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;
         let steps = settings.launch.steps;
         let truth: Vec<TruthRecord> =

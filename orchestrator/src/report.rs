@@ -330,6 +330,9 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
         return Err(crate::Usage(format!("{}: no such run directory", dir.display())).into());
     }
     let launch = dir.join("launch.toml");
+    if !launch.exists() {
+        return Err(crate::Usage(crate::inspect::not_a_run(dir)).into());
+    }
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;
     let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;

@@ -596,6 +596,7 @@ pub fn run_jobs<R: Journaled + Send>(
     bar.set_position(done.load(Ordering::Relaxed) as u64);
     let lines = !quiet && bar.is_hidden();
     let fresh: Mutex<Vec<Option<R>>> = Mutex::new((0..missing.len()).map(|_| None).collect());
+    say_resume_on_interrupt(&study.path);
     batch::run_all(&settings, threads, &|j, o| {
         let i = missing[j];
         let r = reduce(i, o);
@@ -621,6 +622,23 @@ pub fn run_jobs<R: Journaled + Send>(
         .into_iter()
         .map(|r| r.expect("every job ran"))
         .collect())
+}
+
+/// On SIGINT or SIGTERM while jobs run: say that the jobs done are kept
+/// and how to finish the study, and end with the interrupted code (every
+/// job ended is already journaled; the one cut short runs again on
+/// resume). A study runs in process: no child to end, and the only
+/// handler of the process (ctrlc allows one).
+fn say_resume_on_interrupt(journal: &Path) {
+    let journal = journal.to_path_buf();
+    let _ = ctrlc::set_handler(move || {
+        eprintln!(
+            "colro: interrupted; the jobs done are kept in {}: the same command with \
+             --resume finishes the study",
+            journal.display()
+        );
+        std::process::exit(i32::from(crate::EXIT_INTERRUPTED));
+    });
 }
 
 /// One record as a CSV line without a header (floats as the tables write

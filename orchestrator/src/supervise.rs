@@ -399,10 +399,11 @@ pub fn supervise_part(
                         }
                     }
                     Some(i) if !ok => {
-                        eprintln!(
-                            "colro: {name} {}",
-                            ended(&status, &out.join(format!("{name}.log")))
-                        );
+                        let log = out.join(format!("{name}.log"));
+                        eprintln!("colro: {name} {}", ended(&status, &log));
+                        if let Some(hint) = busy_agent_port(i, &log, settings) {
+                            eprintln!("colro: {hint}");
+                        }
                         if !outcome.failed.contains(&(i as u32)) {
                             outcome.failed.push(i as u32);
                         }
@@ -463,15 +464,48 @@ pub fn supervise_part(
 fn busy_port(e: anyhow::Error, settings: &Settings) -> anyhow::Error {
     let endpoint = settings.launch.zenoh.target_sim.as_deref();
     match endpoint {
-        Some(at) if format!("{e:#}").contains("Address already in use") => {
+        Some(at) if format!("{e:#}").contains(IN_USE) => {
             let (head, _) = at.rsplit_once(':').unwrap_or((at, ""));
-            e.context(format!(
-                "target-sim's endpoint {at} (`zenoh.target-sim`) is taken by another run or \
-                 program: choose a free port with --set 'zenoh.target-sim=\"{head}:PORT\"'"
+            e.context(taken(
+                "target-sim",
+                at,
+                "zenoh.target-sim",
+                &format!("a free port with --set 'zenoh.target-sim=\"{head}:PORT\"'"),
             ))
         }
         _ => e,
     }
+}
+
+/// What the OS says of a port another socket holds.
+const IN_USE: &str = "Address already in use";
+
+/// A process's endpoint `at`, set by `key`, is taken: how to choose
+/// another (`how`).
+fn taken(who: &str, at: &str, key: &str, how: &str) -> String {
+    format!("{who}'s endpoint {at} (`{key}`) is taken by another run or program: choose {how}")
+}
+
+/// An agent that ended because its own endpoint (`zenoh.agents`, peer
+/// mode) was taken: the key that holds it and how to choose others.
+fn busy_agent_port(i: usize, log: &Path, settings: &Settings) -> Option<String> {
+    let agents = &settings.launch.zenoh.agents;
+    let at = agents.get(i)?;
+    last_error(log)?.contains(IN_USE).then(|| {
+        let (head, _) = at.rsplit_once(':').unwrap_or((at, ""));
+        let ports: Vec<String> = (0..agents.len())
+            .map(|j| format!("\"{head}:PORT{j}\""))
+            .collect();
+        taken(
+            &format!("agent-{i}"),
+            at,
+            &format!("zenoh.agents[{i}]"),
+            &format!(
+                "free ports, one per agent, with --set 'zenoh.agents=[{}]'",
+                ports.join(", ")
+            ),
+        )
+    })
 }
 
 /// Start target-sim and wait for its `READY` (it has made every service).

@@ -444,8 +444,8 @@ fn has_negative_zero(v: &Value) -> bool {
     }
 }
 
-/// Counts a study could never run, and a run directory that is not there,
-/// are bad arguments (exit 2) that write nothing: 2⁶⁴ − 1 runs is never
+/// Counts a study could never run, and a run directory that is not there
+/// or holds no run, are bad arguments (exit 2) that write nothing: 2⁶⁴ − 1 runs is never
 /// allocated, a missing run directory is not an error of the run.
 #[test]
 fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
@@ -486,5 +486,16 @@ fn impossible_counts_and_missing_directories_exit_2_writing_nothing() {
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", stderr(&r));
         assert!(stderr(&r).contains(says), "{args:?}: {}", stderr(&r));
         assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+    // A directory that is there but holds no run (no launch.toml).
+    let d = dir.to_str().unwrap();
+    for cmd in ["inspect", "summary"] {
+        let r = colro(&[cmd, d]);
+        assert_eq!(r.status.code(), Some(2), "{cmd}: {}", stderr(&r));
+        assert!(
+            stderr(&r).contains("not a run directory"),
+            "{cmd}: {}",
+            stderr(&r)
+        );
     }
 }

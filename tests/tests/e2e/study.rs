@@ -175,6 +175,40 @@ fn a_study_killed_at_ten_points_and_resumed_writes_the_uninterrupted_files() {
     let _ = fs::remove_dir_all(&dir);
 }
 
+/// Interrupted (SIGINT, as Ctrl-C sends it) while its jobs run, a study
+/// says that the jobs done are kept and how to finish it, and exits 130;
+/// the same command with --resume then finishes it.
+#[test]
+fn an_interrupted_study_says_how_to_finish_it() {
+    let dir = fresh_dir("study-int");
+    let out = dir.join("cut");
+    let mut study = start(LAUNCH, JOBS, &out, &[]);
+    assert!(
+        wait_jobs(&out, &mut study, 1),
+        "it ended before a job was done"
+    );
+    kill(study.id(), "-INT");
+    let o = study.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let journal = out.join("jobs.jsonl");
+    assert!(
+        err.contains(&format!(
+            "the jobs done are kept in {}: the same command with --resume finishes the study",
+            journal.display()
+        )),
+        "{err}"
+    );
+    assert!(journal_lines(&out) > 1, "the job done is journaled");
+    let abs = workspace().join(LAUNCH);
+    let o = start(abs.to_str().unwrap(), JOBS, &out, &["--resume"])
+        .wait_with_output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!journal.exists() && out.join("runs.csv").exists());
+    let _ = fs::remove_dir_all(&dir);
+}
+
 /// While a study runs, a second into its directory is refused (exit 2,
 /// naming the first's pid) and changes nothing; an interrupted study is
 /// refused without --resume or --force, --resume of another study names

@@ -478,7 +478,10 @@ fn inspect_shows_what_the_traces_hold() {
     let o = colro(&["inspect", dir, "--agent", "9"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("--agent 9") && err.contains("ids 0 to 2"), "{err}");
+    assert!(
+        err.contains("--agent 9") && err.contains("ids 0 to 2"),
+        "{err}"
+    );
 }
 
 #[test]

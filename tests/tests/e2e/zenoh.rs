@@ -329,6 +329,44 @@ fn a_target_sim_on_a_busy_port_is_reported_with_its_error() {
     drop(busy);
 }
 
+/// An agent whose own endpoint (peer mode) is taken ends at once; colro
+/// says so with the key that holds it and how to choose others, and the
+/// run goes on without that UAV (exit 3: it lost an agent).
+#[cfg(feature = "zenoh")]
+#[test]
+fn an_agent_on_a_busy_port_is_reported_with_the_key_to_change() {
+    let (sim, mut agents) = e2e::zenoh_endpoints(3);
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    agents[1] = format!("tcp/127.0.0.1:{}", busy.local_addr().unwrap().port());
+    let sets = e2e::zenoh_sets_at("peer", &sim, &agents);
+    let out = fresh_dir("zabusy").join("run");
+    let id = e2e::run_id("zabusy");
+    let mut args = vec![
+        "run",
+        LAUNCH,
+        "--out",
+        out.to_str().unwrap(),
+        "--run-id",
+        &id,
+        "--set",
+        "steps=3",
+        "--set",
+        "protocol.startup-timeout-ms=5000",
+    ];
+    args.extend(set_args(&sets));
+    let o = colro(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let want = format!(
+        "agent-1's endpoint {} (`zenoh.agents[1]`) is taken by another run or program: choose \
+         free ports, one per agent, with --set 'zenoh.agents=[\"tcp/127.0.0.1:PORT0\", \
+         \"tcp/127.0.0.1:PORT1\", \"tcp/127.0.0.1:PORT2\"]'",
+        agents[1]
+    );
+    assert!(err.contains(&want), "want `{want}`: {err}");
+    drop(busy);
+}
+
 /// A subscriber that never reads is cut off: a rogue peer
 /// (src/bin/zrogue.rs `--stall`) connects to agent 0 with a 4 KB receive
 /// buffer, subscribes to everything of the run and never returns from its
