@@ -23,8 +23,7 @@
 //!   Var[W+] = n′(n′+1)(2n′+1)/24 − Σ_ties (t³ − t)/48, with a continuity
 //!   correction of ½ toward the mean.
 //!
-//! The normal tail uses our own erfc (series below 3, continued fraction
-//! above), accurate to ~1e-13 absolute, far below what a p-value needs.
+//! The normal tail uses libm's erfc.
 
 use serde::{Deserialize, Serialize};
 
@@ -229,6 +228,14 @@ pub fn paired_runs_for_power(mean_diff: f64, sd_diff: f64) -> Option<u64> {
     Some(n.clamp(MIN_WILCOXON_PAIRS as f64, u64::MAX as f64) as u64)
 }
 
+/// Root mean square of `errs` (`None` when empty).
+pub fn rmse(errs: impl IntoIterator<Item = f64>) -> Option<f64> {
+    let (sq, n) = errs
+        .into_iter()
+        .fold((0.0, 0usize), |(s, n), e| (s + e * e, n + 1));
+    (n > 0).then(|| (sq / n as f64).sqrt())
+}
+
 /// Median (NaN when empty).
 pub fn median(xs: &[f64]) -> f64 {
     if xs.is_empty() {
@@ -249,45 +256,21 @@ pub fn normal_upper_tail(z: f64) -> f64 {
     0.5 * erfc(z / std::f64::consts::SQRT_2)
 }
 
-/// The complementary error function.
+/// The complementary error function (libm's, as musl computes it).
 pub fn erfc(x: f64) -> f64 {
-    if x.is_nan() {
-        return f64::NAN;
-    }
-    if x < 0.0 {
-        return 2.0 - erfc(-x);
-    }
-    if x < 3.0 {
-        // erf(x) = 2/√π Σ_n (−1)^n x^(2n+1) / (n! (2n+1)); at x < 3 the
-        // largest term is ~170, so cancellation costs ~3 of 16 digits.
-        let x2 = x * x;
-        let mut term = x; // (−1)^n x^(2n+1) / n!
-        let mut sum = x;
-        // At x < 3 the terms fall below 1e-17 of the sum well before n = 100.
-        for n in 1..100 {
-            let n = n as f64;
-            term *= -x2 / n;
-            let add = term / (2.0 * n + 1.0);
-            sum += add;
-            if add.abs() <= 1e-17 * sum.abs() {
-                break;
-            }
-        }
-        1.0 - sum * std::f64::consts::FRAC_2_SQRT_PI
-    } else {
-        // erfc(x) = e^(−x²)/√π · 1/(x + (1/2)/(x + 1/(x + (3/2)/(x + …)))),
-        // evaluated from a deep enough tail backwards (x ≥ 3 converges in
-        // far fewer than 60 levels).
-        let mut f = x;
-        for k in (1..=60).rev() {
-            f = x + (k as f64 / 2.0) / f;
-        }
-        (-x * x).exp() / (f * std::f64::consts::PI.sqrt())
-    }
+    libm::erfc(x)
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn rmse_by_hand() {
+        // √((3² + 4²)/2) = √12.5.
+        assert_eq!(super::rmse([3.0, 4.0]), Some(12.5f64.sqrt()));
+        assert_eq!(super::rmse([-2.0]), Some(2.0));
+        assert_eq!(super::rmse([]), None);
+    }
+
     #[test]
     fn runs_for_power_follows_the_normal_approximation() {
         // Effect size μ/σ = 0.5: ((1.95996 + 0.84162)/0.5)² = 31.40 runs for

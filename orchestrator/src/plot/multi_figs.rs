@@ -553,13 +553,6 @@ fn error_points(d: &RunData, a: usize, id: u32) -> Vec<(u64, Option<f64>, bool)>
         .collect()
 }
 
-fn rmse(errs: impl IntoIterator<Item = f64>) -> Option<f64> {
-    let (sq, n) = errs
-        .into_iter()
-        .fold((0.0, 0usize), |(s, n), e| (s + e * e, n + 1));
-    (n > 0).then(|| (sq / n as f64).sqrt())
-}
-
 /// The mean over `b`'s UAVs of their error of target `id`, per step.
 fn mean_over_uavs(b: &RunData, id: u32) -> Vec<(u64, f64)> {
     let mut by_k: BTreeMap<u64, (f64, usize)> = BTreeMap::new();
@@ -677,7 +670,7 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
             .filter(|p| p.1 > 0.0)
             .map(|&(k, e)| (time(b, k), e.max(lo)))
             .collect();
-        let r = rmse(reference.iter().map(|p| p.1)).unwrap_or(f64::NAN);
+        let r = crate::stats::rmse(reference.iter().map(|p| p.1)).unwrap_or(f64::NAN);
         chart
             .draw_series(LineSeries::new(pts, st))
             .map_err(draw_err)?
@@ -689,7 +682,7 @@ fn error(root: &Area, d: &RunData, base: Option<&RunData>, id: u32) -> Result<()
     for (a, pts) in uavs.iter().enumerate() {
         let st = agent_color(a).stroke_width(3);
         let follows = pts.iter().filter(|p| p.2).count();
-        let r = rmse(pts.iter().filter_map(|p| p.1))
+        let r = crate::stats::rmse(pts.iter().filter_map(|p| p.1))
             .map_or("no estimate".to_string(), |r| format!("RMSE {r:.1} m"));
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
