@@ -213,7 +213,7 @@ pub fn check_identities(
                     return Err(ConfigError::Invalid {
                         file: file.into(),
                         key: "zenoh.tls".into(),
-                        reason: format!("{name}: {e}"),
+                        reason: format!("{name}: {}", crate::with_causes(&e)),
                         at: None,
                     });
                 }

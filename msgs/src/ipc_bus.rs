@@ -274,10 +274,7 @@ impl AgentBus for IpcAgent {
                 publishers[&c].send_copy(*msg).map_err(ipc("beacon"))?;
             }
             (Beacons::Cells { .. }, None) => {
-                return Err(BusError::Ipc {
-                    what: "beacon".into(),
-                    detail: "a run with beacon cells sent a beacon without a cell".into(),
-                });
+                return Err(BusError::NoCell);
             }
         }
         Ok(())

@@ -571,8 +571,24 @@ pub fn publisher_node<T: core::fmt::Debug + ZeroCopySend>(
 pub enum BusError {
     #[error("run id `{0}` must be 1–24 characters of [a-z0-9-]")]
     RunId(String),
-    #[error("{what}: {detail}")]
-    Ipc { what: String, detail: String },
+    /// An iceoryx2 operation that failed, with iceoryx2's error.
+    #[error("{what}")]
+    Ipc {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A zenoh operation that failed, with zenoh's error.
+    #[error("{what}")]
+    Zenoh {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A beacon without a cell in a run with beacon cells (the caller's
+    /// bug: every beacon of such a run goes to its sender's cell).
+    #[error("a run with beacon cells sent a beacon without a cell")]
+    NoCell,
     #[error("this build has no zenoh transport: rebuild with `--features zenoh`")]
     NoZenoh,
     /// A `[zenoh.tls]` file that cannot be read, or a certificate that is
@@ -587,13 +603,27 @@ pub enum BusError {
     },
 }
 
-pub(crate) fn ipc_error<E: core::fmt::Debug>(
+/// An error and each of its causes, `: `-separated (as anyhow's `{:#}`).
+pub fn with_causes(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
+}
+
+/// `map_err` for an iceoryx2 call: the operation, and iceoryx2's error as
+/// the source.
+pub(crate) fn ipc_error<E: std::error::Error + Send + Sync + 'static>(
     what: impl Into<String>,
 ) -> impl FnOnce(E) -> BusError {
     let what = what.into();
     move |e| BusError::Ipc {
         what,
-        detail: format!("{e:?}"),
+        source: Box::new(e),
     }
 }
 
@@ -850,6 +880,22 @@ const _: () = assert!(MAX_AGENTS <= 64, "link requests travel as a u64 bitmask")
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The typed cause is kept: an iceoryx2 error is the source of the
+    /// operation's, and the text names both.
+    #[test]
+    fn a_bus_error_keeps_its_cause() {
+        let e = FileName::new(b"a/b")
+            .map_err(ipc_error("iceoryx2 prefix"))
+            .unwrap_err();
+        let source = std::error::Error::source(&e).expect("a source");
+        assert_eq!(e.to_string(), "iceoryx2 prefix");
+        assert_eq!(
+            with_causes(&e),
+            format!("iceoryx2 prefix: {source}"),
+            "{e:?}"
+        );
+    }
 
     #[test]
     fn kinds_decode_as_the_protocol_numbers_them() {

@@ -80,10 +80,7 @@ const TARGET_SIM: &str = TARGET_SIM_NAME;
 
 fn zerr(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
     let what = what.into();
-    move |e| BusError::Ipc {
-        what,
-        detail: e.to_string(),
-    }
+    move |e| BusError::Zenoh { what, source: e }
 }
 
 /// What the callbacks hand the blocked process.
@@ -397,10 +394,7 @@ impl AgentBus for ZenohAgent {
                     .wait()
                     .map_err(zerr("zenoh put"))
             }
-            (BeaconPorts::Cells(_), None) => Err(BusError::Ipc {
-                what: "beacon".into(),
-                detail: "a run with beacon cells sent a beacon without a cell".into(),
-            }),
+            (BeaconPorts::Cells(_), None) => Err(BusError::NoCell),
         }
     }
 
