@@ -119,7 +119,7 @@ fn run(args: Args) -> Result<ExitCode> {
         Duration::from_millis(2 * proto.step_timeout_ms),
     );
 
-    let opened = msgs::bus::open_agent(&settings, run, id, args.rejoin)?;
+    let opened = msgs::open::open_agent(&settings, run, id, args.rejoin)?;
     if let Some(cleaned) = opened.cleaned {
         tracing::info!(cleaned, "dead nodes of the run cleaned up");
     }
@@ -526,7 +526,7 @@ fn colro_read(path: &std::path::Path) -> Result<colro_core::settings::Settings> 
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let file = path.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, &[])?;
-    msgs::bus::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &settings)?;
     Ok(settings)
 }
 

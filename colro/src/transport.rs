@@ -19,7 +19,7 @@
 //! TCP connection per pair, every message one hop. In `client` mode the
 //! agents listen nowhere and connect to target-sim alone, which routes
 //! (`agents` must then be empty). Pure: no IO. Whether a build carries the
-//! transport is msgs' business (its `zenoh` feature, `msgs::bus::check_built`):
+//! transport is msgs' business (its `zenoh` feature, `msgs::open::check_built`):
 //! these settings are checked the same in every build, so that a zenoh run
 //! can be inspected, plotted or gathered by a build without the transport.
 //!

@@ -18,10 +18,10 @@ use iceoryx2::prelude::*;
 
 use colro_core::step::Share;
 
-use crate::bus::{AgentBus, AgentOpened, DoneIn, Received, SimBus};
+use crate::bus::{AgentBus, AgentOpened, DoneIn, Received, SimBus, ipc_error as ipc};
 use crate::{
     BeaconMsg, BusError, DoneMsg, Identities, SenseMsg, ShareMsg, TrackShareMsg, Wake,
-    ipc_error as ipc, publisher_node,
+    publisher_node,
 };
 
 type Pub<T> = Publisher<ipc::Service, T, ()>;

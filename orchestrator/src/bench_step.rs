@@ -356,7 +356,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
     }
     let settings =
         colro_core::settings::parse(&format!("swarm-{n}"), &launch_of(n, args.layout)?, &sets)?;
-    msgs::bus::check_built(&format!("swarm-{n}"), &settings)?;
+    msgs::open::check_built(&format!("swarm-{n}"), &settings)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
     let inproc = in_process(&settings);

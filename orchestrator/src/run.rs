@@ -80,7 +80,7 @@ pub fn resolve(launch: &Path, sets: &[String]) -> Result<Settings> {
     })?;
     let file = launch.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, sets)?;
-    msgs::bus::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &settings)?;
     Ok(settings)
 }
 
@@ -112,7 +112,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
             .iter()
             .map(|&i| colro_core::transport::agent_name(i))
             .chain(roles.target_sim.then(|| TARGET_SIM_NAME.to_string()));
-        msgs::bus::check_identities(&args.launch.display().to_string(), &settings, names)?;
+        msgs::open::check_identities(&args.launch.display().to_string(), &settings, names)?;
     }
     // A run id is one run's: a live run under it (its iceoryx2 nodes) and
     // the two would talk to each other.

@@ -490,7 +490,7 @@ fn read_launch(args: &SweepArgs) -> Result<(String, Settings)> {
         message: format!("cannot read: {e}"),
     })?;
     let base = load(&args.launch, &text, &args.set, &[])?;
-    msgs::bus::check_built(&args.launch.display().to_string(), &base)?;
+    msgs::open::check_built(&args.launch.display().to_string(), &base)?;
     Ok((text, base))
 }
 

@@ -113,7 +113,7 @@ fn run(args: Args) -> Result<ExitCode> {
         .with_context(|| format!("reading {}", args.launch.display()))?;
     let file = args.launch.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, &[])?;
-    msgs::bus::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &settings)?;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)
@@ -128,7 +128,7 @@ fn run(args: Args) -> Result<ExitCode> {
 
     // Every service of the run first, with the swarm's limits (iceoryx2),
     // or the listening session (zenoh).
-    let mut bus = msgs::bus::open_sim(&settings, run)?;
+    let mut bus = msgs::open::open_sim(&settings, run)?;
     println!("READY");
     std::io::Write::flush(&mut std::io::stdout())?;
 
