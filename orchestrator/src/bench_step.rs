@@ -102,9 +102,9 @@ pub enum Layout {
     Groups,
 }
 
-/// One swarm size.
+/// One swarm size on one transport: a row of `colro bench step`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct StepRow {
+pub struct SizeRow {
     pub agents: usize,
     pub steps: u64,
     /// `--layout` (rows before it existed: ring).
@@ -301,7 +301,7 @@ pub fn run(args: StepBenchArgs) -> Result<()> {
 
 /// Per swarm size measured on both transports: zenoh's protocol cost per
 /// step over iceoryx2's, the same invocation.
-fn transport_ratios(rows: &[StepRow]) -> String {
+fn transport_ratios(rows: &[SizeRow]) -> String {
     let mut o = String::new();
     for z in rows.iter().filter(|r| r.transport == Transport::Zenoh) {
         let ice = rows
@@ -342,7 +342,7 @@ fn zenoh_loopback(n: usize) -> Result<Vec<String>> {
     ])
 }
 
-fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> {
+fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<SizeRow> {
     let load_1m = load_1m()?;
     let mut sets = vec![
         format!("steps={}", args.steps),
@@ -456,7 +456,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
         .sending_clock_us
         .context("target-sim's step 0 has no sending_clock_us")?
         .saturating_sub(multi.spawn_clock_us);
-    Ok(StepRow {
+    Ok(SizeRow {
         agents: n,
         steps: args.steps,
         layout: args.layout,
@@ -503,7 +503,7 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<StepRow> 
 }
 
 /// Medians of the parts of the ordinary steps' critical paths, µs (see
-/// [`StepRow`]).
+/// [`SizeRow`]).
 struct CriticalPath {
     sense: Option<f64>,
     links: Option<f64>,
@@ -960,7 +960,7 @@ fn us(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.0}"))
 }
 
-fn table(rows: &[StepRow]) -> String {
+fn table(rows: &[SizeRow]) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,

@@ -226,8 +226,9 @@ struct TargetRow {
     trace_p_m2: Option<f64>,
 }
 
+/// One step of one agent in `colro inspect --agent`.
 #[derive(Debug, Serialize)]
-struct StepRow {
+struct AgentStepRow {
     k: u64,
     position: [f64; 2],
     velocity: [f64; 2],
@@ -332,7 +333,7 @@ struct StepsDoc<'a> {
     scenario: &'a str,
     mode: &'a str,
     agent: usize,
-    rows: &'a [StepRow],
+    rows: &'a [AgentStepRow],
 }
 
 #[derive(Serialize)]
@@ -442,11 +443,11 @@ fn timing_at(t: &[TimingRecord], k: u64) -> Option<f64> {
         .map(files::planner_us)
 }
 
-fn step_rows(data: &RunData, a: usize, timing: &[TimingRecord], r: StepRange) -> Vec<StepRow> {
+fn step_rows(data: &RunData, a: usize, timing: &[TimingRecord], r: StepRange) -> Vec<AgentStepRow> {
     data.agents[a]
         .iter()
         .filter(|rec| r.contains(rec.k))
-        .map(|rec| StepRow {
+        .map(|rec| AgentStepRow {
             k: rec.k,
             position: rec.position,
             velocity: rec.velocity,
@@ -640,7 +641,7 @@ fn header(data: &RunData) -> String {
     )
 }
 
-fn step_table(data: &RunData, a: usize, rows: &[StepRow]) -> String {
+fn step_table(data: &RunData, a: usize, rows: &[AgentStepRow]) -> String {
     let ids_t = data.target_ids();
     // One target (today's scenarios) gets plain column names; several get
     // the target id in each name.

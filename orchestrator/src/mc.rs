@@ -1248,7 +1248,7 @@ mod tests {
         // every step, so a run's mean error is the mean of its step means,
         // and (finite sums exchange) the mean over runs of runs.csv's
         // mean_error_m is the mean over k of steps.csv's mean_error_m.
-        let st: Vec<crate::mc_time::StepRow> = read_csv(&out.join("steps.csv")).unwrap();
+        let st: Vec<crate::mc_time::StepsCsvRow> = read_csv(&out.join("steps.csv")).unwrap();
         assert_eq!(st.len(), 2 * 20);
         let err = column(&rows, Metric::MeanErrorM);
         for (name, per_run) in &err {

@@ -22,7 +22,7 @@ use colro_core::config::Solver;
 /// estimate there. The fields are the columns, in order; `colro plot`
 /// reads them by name.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StepRow {
+pub struct StepsCsvRow {
     pub solver: Solver,
     pub k: u64,
     pub runs: u64,
@@ -52,7 +52,11 @@ fn finite_at<'a>(
 /// at that step: the mean and sd of the step's mean normed error, the root
 /// of the mean squared error, the mean trace(P_pos) and the mean active
 /// links per UAV. `per_solver[i]` holds solver i's runs in run order.
-pub fn step_rows(names: &[Solver], per_solver: &[Vec<&[StepPoint]>], steps: u64) -> Vec<StepRow> {
+pub fn step_rows(
+    names: &[Solver],
+    per_solver: &[Vec<&[StepPoint]>],
+    steps: u64,
+) -> Vec<StepsCsvRow> {
     let mut out = Vec::new();
     for (name, runs) in names.iter().zip(per_solver) {
         for k in 0..steps {
@@ -60,7 +64,7 @@ pub fn step_rows(names: &[Solver], per_solver: &[Vec<&[StepPoint]>], steps: u64)
             let col =
                 |f: &dyn Fn(&StepPoint) -> f64| -> Vec<f64> { pts.iter().map(|p| f(p)).collect() };
             let err = col(&|p| p.mean_error_m);
-            out.push(StepRow {
+            out.push(StepsCsvRow {
                 solver: *name,
                 k,
                 runs: pts.len() as u64,
@@ -248,7 +252,7 @@ mod tests {
         assert_eq!(
             csv::Reader::from_reader(csv.as_bytes())
                 .deserialize()
-                .collect::<Result<Vec<StepRow>, _>>()
+                .collect::<Result<Vec<StepsCsvRow>, _>>()
                 .unwrap(),
             rows
         );

@@ -13,13 +13,13 @@ use super::canvas::{
     title_font,
 };
 use super::time_fig::log_ticks;
-use crate::bench_step::StepRow;
+use crate::bench_step::SizeRow;
 
 /// Read a `colro bench step --json` file: its rows, or why it is not one.
-pub fn read(path: &Path) -> Result<Vec<StepRow>> {
+pub fn read(path: &Path) -> Result<Vec<SizeRow>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let rows: Vec<StepRow> = serde_json::from_str(&text).with_context(|| {
+    let rows: Vec<SizeRow> = serde_json::from_str(&text).with_context(|| {
         format!(
             "{}: not the output of `colro bench step --json`",
             path.display()
@@ -39,8 +39,8 @@ pub(super) struct Series {
 }
 
 /// The time panel's curves, every time in ms.
-pub(super) fn time_series(rows: &[StepRow]) -> Vec<Series> {
-    let of = |label, f: &dyn Fn(&StepRow) -> f64| Series {
+pub(super) fn time_series(rows: &[SizeRow]) -> Vec<Series> {
+    let of = |label, f: &dyn Fn(&SizeRow) -> f64| Series {
         label,
         points: rows.iter().map(|r| (r.agents as f64, f(r))).collect(),
     };
@@ -67,7 +67,7 @@ pub fn scaling(json: &Path, out: &Path) -> Result<PathBuf> {
     Ok(path)
 }
 
-fn figure(root: &Area, rows: &[StepRow], json: &Path) -> Result<()> {
+fn figure(root: &Area, rows: &[SizeRow], json: &Path) -> Result<()> {
     let area = root
         .titled(
             "What one step costs by swarm size (colro bench step)",
@@ -173,7 +173,7 @@ fn figure(root: &Area, rows: &[StepRow], json: &Path) -> Result<()> {
 }
 
 /// The swarm sizes measured: the x ticks.
-fn x_ticks(rows: &[StepRow]) -> Vec<f64> {
+fn x_ticks(rows: &[SizeRow]) -> Vec<f64> {
     let mut n: Vec<f64> = rows.iter().map(|r| r.agents as f64).collect();
     n.sort_by(f64::total_cmp);
     n.dedup();
@@ -191,7 +191,7 @@ mod tests {
         // test), converted by hand: protocol 889.97 µs = 0.88997 ms, step 0
         // 0.001681 s = 1.681 ms, start-up 0.065483 s = 65.483 ms.
         let text = r#"[{"agents": 3, "steps": 20, "solver": "dp", "run_id": "r4ed0-1905f2ab", "periods": 18, "step_median_ms": 1.555, "step_p99_ms": 3.952, "planner_max_median_ms": 0.624996, "protocol_median_us": 889.97, "protocol_p99_us": 2448.224, "protocol_share": 0.5862781228433402, "planner_share": 0.4037643818849449, "latency_median_us": 18.533, "latency_p99_us": 47.574999999999996, "protocol_vs_latency": 48.02082771272865, "path_sense_us": 72.0, "path_links_us": 3.0, "path_shares_us": 765.0, "path_planner_us": 599.483, "path_fuse_us": 16.517000000000053, "path_done_us": 63.0, "path_sim_us": 12.0, "hop_share_us": 726.0, "startup_s": 0.065483, "step0_s": 0.001681, "wall_s": 0.103432264, "steps_per_s": 596.7576169479163, "in_process_steps_per_s": 745.7326381945118, "rss_peak_max_kib": 8908, "rss_peak_median_kib": 8812, "rss_agents": 3, "shm_files": 41, "missed": 0, "lost_agents": 0, "traces_match": true, "load_1m": 0.24}]"#;
-        let rows: Vec<StepRow> = serde_json::from_str(text).unwrap();
+        let rows: Vec<SizeRow> = serde_json::from_str(text).unwrap();
         let s = time_series(&rows[..1]);
         let at = |label: &str| {
             s.iter()

@@ -15,7 +15,7 @@ use super::canvas::{
 };
 use crate::files::read_csv;
 use crate::mc::{McSummary, p_cell};
-use crate::mc_time::StepRow;
+use crate::mc_time::StepsCsvRow;
 use colro_core::config::Solver;
 
 /// One solver's curves, indexed by step.
@@ -26,7 +26,7 @@ struct Curves {
 }
 
 fn read(csv: &Path) -> Result<Vec<Curves>> {
-    let rows: Vec<StepRow> = read_csv(csv)?;
+    let rows: Vec<StepsCsvRow> = read_csv(csv)?;
     let mut out: Vec<Curves> = Vec::new();
     for row in &rows {
         let (k, e, l) = (row.k as f64, row.mean_error_m, row.active_links);
