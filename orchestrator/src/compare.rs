@@ -28,7 +28,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
 
-use crate::mc::Metric;
+use crate::paired::Metric;
 use crate::sweep::{ErrorAxis, Row, read_sweep};
 use colro_core::config::Mode;
 
@@ -342,7 +342,7 @@ fn numbers(x: &Cell) -> String {
         x.mean_difference,
         x.a_lower,
         x.b_lower,
-        crate::mc::p_cell(&x.test)
+        crate::paired::p_cell(&x.test)
     )
 }
 

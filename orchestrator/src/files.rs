@@ -398,6 +398,28 @@ fn remove_empty(d: &Path, dry: bool) -> bool {
     }
 }
 
+/// Read and validate a launch file with `--set` overrides (`sets`).
+pub fn resolve(launch: &Path, sets: &[String]) -> Result<colro_core::settings::Settings> {
+    let text =
+        std::fs::read_to_string(launch).map_err(|e| colro_core::config::ConfigError::Parse {
+            file: launch.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+    let file = launch.display().to_string();
+    let settings = colro_core::settings::parse(&file, &text, sets)?;
+    msgs::open::check_built(&file, &settings)?;
+    Ok(settings)
+}
+
+/// A directory that holds no run (no `launch.toml`, which every run
+/// writes first), as a usage error says it.
+pub fn not_a_run(dir: &Path) -> String {
+    format!(
+        "{}: not a run directory (it has no launch.toml; `colro run --out DIR` makes one)",
+        dir.display()
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -16,7 +16,8 @@ use anyhow::{Context as _, Result};
 use clap::Args;
 use colro_core::settings::Settings;
 
-use crate::hosts::{PART, Part};
+use crate::hosts::Part;
+use crate::rundir::PART;
 use crate::{EXIT_DEGRADED, Usage, report};
 
 #[derive(Args, Debug)]

@@ -19,10 +19,7 @@ use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
 use crate::Usage;
-use crate::rundir::RunDirError;
-
-/// The file a part's directory is recognized by.
-pub const PART: &str = "part.json";
+use crate::rundir::{PART, RunDirError};
 
 /// The processes of a run one orchestrator starts.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -287,7 +284,7 @@ fn prepare(
     if let Some(s) = common.seed {
         sets.push(format!("seed={s}"));
     }
-    let settings = crate::run::resolve(launch, &sets)?;
+    let settings = crate::files::resolve(launch, &sets)?;
     check(&settings)?;
     let out = common
         .out

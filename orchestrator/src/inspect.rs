@@ -96,15 +96,6 @@ pub struct RunData {
     pub agents: Vec<Vec<AgentRecord>>,
 }
 
-/// A directory that holds no run (no `launch.toml`, which every run
-/// writes first), as a usage error says it.
-pub fn not_a_run(dir: &Path) -> String {
-    format!(
-        "{}: not a run directory (it has no launch.toml; `colro run --out DIR` makes one)",
-        dir.display()
-    )
-}
-
 impl RunData {
     /// Read `launch.toml`, `truth.jsonl` and the traces of `which` agents
     /// (all when `None`). A missing or broken file is an error naming it.
@@ -114,7 +105,7 @@ impl RunData {
             return Err(crate::Usage(format!("{}: no such run directory", dir.display())).into());
         }
         if !launch.exists() {
-            return Err(crate::Usage(not_a_run(dir)).into());
+            return Err(crate::Usage(files::not_a_run(dir)).into());
         }
         let text = std::fs::read_to_string(&launch)
             .with_context(|| format!("{}: cannot read it", launch.display()))?;

@@ -23,12 +23,15 @@ mod inspect;
 mod json;
 mod mc;
 mod mc_time;
+mod merge;
+mod paired;
 mod plot;
 mod progress;
 mod report;
 mod run;
 mod rundir;
 mod shard;
+mod share;
 mod stats;
 mod studydir;
 mod supervise;
@@ -272,7 +275,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
         Command::Compare(args) => compare::run(args).map(|_| ExitCode::SUCCESS),
         Command::MonteCarlo(args) => mc::run(args).map(|_| ExitCode::SUCCESS),
-        Command::Merge(args) => shard::merge(args).map(|_| ExitCode::SUCCESS),
+        Command::Merge(args) => merge::merge(args).map(|_| ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(args).map(|_| ExitCode::SUCCESS),
         Command::BenchEcho(args) => bench_step::echo(args).map(|_| ExitCode::SUCCESS),
         Command::Completions { shell } => {

@@ -19,7 +19,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::stats::{Wilcoxon, mean, paired_runs_for_power, sd, wilcoxon_signed_rank};
+use crate::stats::{mean, sd};
 use anyhow::{Context, Result};
 use clap::Args;
 use colro_core::config::{ConfigError, Solver};
@@ -30,8 +30,10 @@ use serde::{Deserialize, Serialize};
 #[cfg(test)]
 use crate::files::read_csv;
 use crate::files::{float, opt_float, write_csv};
+use crate::paired::{Metric, Paired, p_cell, paired_tests};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
-use crate::shard::{self, Manifest, Shard};
+use crate::shard::{self, Manifest};
+use crate::share::Shard;
 use crate::{batch, studydir};
 
 /// The command, as shard.json names the study.
@@ -67,7 +69,7 @@ pub struct McArgs {
     /// solver's) is share (r mod N) + 1's, with the seed and settings the
     /// whole study gives it. Writes the runs' rows and shard.json instead
     /// of the study's files; `colro merge` joins the N directories into them.
-    #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
+    #[arg(long, value_name = "K/N", value_parser = crate::share::parse_shard)]
     pub shard: Option<Shard>,
     #[command(flatten)]
     pub start: studydir::StartArgs,
@@ -306,85 +308,17 @@ pub struct SolverStats {
     pub link_grant_pct: Option<f64>,
 }
 
-/// The paired test of solver `a` against `b` on one per-run metric.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Paired {
-    pub a: Solver,
-    pub b: Solver,
-    pub metric: Metric,
-    /// Runs in which a's value was strictly below b's, and the reverse.
-    pub a_lower_runs: usize,
-    pub b_lower_runs: usize,
-    /// Mean and sd over runs of metric(a) − metric(b), in the metric's unit.
-    pub mean_difference: f64,
-    pub sd_difference: f64,
-    /// Runs a study would need for 80 % power at α = 0.05 if the true mean
-    /// difference were the observed one (`crate::stats::paired_runs_for_power`):
-    /// a planning number, not part of the test.
-    pub runs_for_power_80: Option<u64>,
-    pub test: Wilcoxon,
-}
-
-/// A per-run metric the solvers are compared on: a column of runs.csv, or
-/// the realized eq. 4 cost (`cost_eq4`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Metric {
-    MeanErrorM,
-    RmsePositionM,
-    MeanTracePositionM2,
-    EnergyUsed,
-    CostEq4,
-    /// The mean per-agent GOSPA over the connected steps: the error axis of
-    /// a front of several targets (a sweep.csv column, not one of runs.csv).
-    GospaConnectedM,
-}
-
-impl Metric {
-    /// The metrics compared, pair by pair, in this order: the paper's
-    /// (Fig. 13: each run's average normed position error), then what eq. 4
-    /// trades — the filter's own uncertainty, the energy, and the realized
-    /// eq. 4 cost.
-    pub const ALL: [Metric; 5] = [
-        Metric::MeanErrorM,
-        Metric::RmsePositionM,
-        Metric::MeanTracePositionM2,
-        Metric::EnergyUsed,
-        Metric::CostEq4,
-    ];
-
-    /// This metric of a run of `n` UAVs and `steps` steps whose eq. 4
-    /// weight was `p`.
-    fn of(self, r: &RunRow, n: usize, steps: u64, p: f64) -> f64 {
-        match self {
-            Metric::MeanErrorM => r.mean_error_m,
-            Metric::RmsePositionM => r.rmse_position_m,
-            Metric::MeanTracePositionM2 => r.mean_trace_position_m2,
-            Metric::EnergyUsed => r.energy_used,
-            Metric::CostEq4 => cost_eq4(r, n, steps, p),
-            // Not in [`Metric::ALL`]: runs.csv has no GOSPA.
-            Metric::GospaConnectedM => f64::NAN,
-        }
-    }
-}
-
-impl Metric {
-    /// Its name in the files (summary.json, the runs.csv column).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Metric::MeanErrorM => "mean_error_m",
-            Metric::RmsePositionM => "rmse_position_m",
-            Metric::MeanTracePositionM2 => "mean_trace_position_m2",
-            Metric::EnergyUsed => "energy_used",
-            Metric::CostEq4 => "cost_eq4",
-            Metric::GospaConnectedM => "gospa_connected_m",
-        }
-    }
-}
-
-impl std::fmt::Display for Metric {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.as_str())
+/// Metric `m` of a run of `n` UAVs and `steps` steps whose eq. 4
+/// weight was `p`.
+fn metric_of(m: Metric, r: &RunRow, n: usize, steps: u64, p: f64) -> f64 {
+    match m {
+        Metric::MeanErrorM => r.mean_error_m,
+        Metric::RmsePositionM => r.rmse_position_m,
+        Metric::MeanTracePositionM2 => r.mean_trace_position_m2,
+        Metric::EnergyUsed => r.energy_used,
+        Metric::CostEq4 => cost_eq4(r, n, steps, p),
+        // Not in [`Metric::ALL`]: runs.csv has no GOSPA.
+        Metric::GospaConnectedM => f64::NAN,
     }
 }
 
@@ -438,31 +372,6 @@ fn solver_stats(solver: Solver, runs: &[&McRun]) -> SolverStats {
         links_granted: granted,
         link_grant_pct: grant_pct(requests, granted),
     }
-}
-
-/// Pairwise tests of one metric, in the order the solvers were given;
-/// `values[i]` holds solver i's per-run values in run order.
-pub fn paired_tests(names: &[Solver], metric: Metric, values: &[Vec<f64>]) -> Vec<Paired> {
-    let mut out = Vec::new();
-    for i in 0..names.len() {
-        for j in i + 1..names.len() {
-            let (a, b) = (&values[i], &values[j]);
-            let diffs: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
-            let (md, sdd) = (mean(&diffs), sd(&diffs));
-            out.push(Paired {
-                a: names[i],
-                b: names[j],
-                metric,
-                a_lower_runs: diffs.iter().filter(|d| **d < 0.0).count(),
-                b_lower_runs: diffs.iter().filter(|d| **d > 0.0).count(),
-                mean_difference: md,
-                sd_difference: sdd,
-                runs_for_power_80: paired_runs_for_power(md, sdd),
-                test: wilcoxon_signed_rank(a, b),
-            });
-        }
-    }
-    out
 }
 
 /// A bad command line, reported as a configuration error (exit code 2).
@@ -639,7 +548,7 @@ fn write_study(
             .iter()
             .map(|v| {
                 v.iter()
-                    .map(|r| m.of(&r.row, st.n, st.steps, st.p))
+                    .map(|r| metric_of(m, &r.row, st.n, st.steps, st.p))
                     .collect()
             })
             .collect();
@@ -782,11 +691,6 @@ pub fn merge(args: &shard::MergeArgs) -> Result<()> {
     Ok(())
 }
 
-/// A p-value for a table: `*` marks an exact one.
-pub fn p_cell(t: &Wilcoxon) -> String {
-    format!("{:.2e}{}", t.p_value, if t.exact { "*" } else { "" })
-}
-
 /// The printed report.
 pub fn table(s: &McSummary) -> String {
     let mut o = String::new();
@@ -879,6 +783,7 @@ pub fn table(s: &McSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::wilcoxon_signed_rank;
     use clap::Parser;
     use colro_core::metrics::{PlannerStats, Totals};
 

@@ -15,7 +15,7 @@ use colro_core::metrics::StepPoint;
 use serde::{Deserialize, Serialize};
 
 use crate::files::float;
-use crate::mc::{Metric, Paired, p_cell, paired_tests};
+use crate::paired::{Metric, Paired, p_cell, paired_tests};
 use colro_core::config::Solver;
 
 /// One line of steps.csv: one solver at one step k, over the runs with an

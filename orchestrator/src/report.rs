@@ -331,7 +331,7 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
     }
     let launch = dir.join("launch.toml");
     if !launch.exists() {
-        return Err(crate::Usage(crate::inspect::not_a_run(dir)).into());
+        return Err(crate::Usage(crate::files::not_a_run(dir)).into());
     }
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;

@@ -72,18 +72,6 @@ pub struct RunArgs {
     pub force: bool,
 }
 
-/// Read and validate a launch file with `--set` overrides (`sets`).
-pub fn resolve(launch: &Path, sets: &[String]) -> Result<Settings> {
-    let text = fs::read_to_string(launch).map_err(|e| colro_core::config::ConfigError::Parse {
-        file: launch.display().to_string(),
-        message: format!("cannot read: {e}"),
-    })?;
-    let file = launch.display().to_string();
-    let settings = colro_core::settings::parse(&file, &text, sets)?;
-    msgs::open::check_built(&file, &settings)?;
-    Ok(settings)
-}
-
 /// Read and validate the launch file with the command line's overrides.
 pub fn load(args: &RunArgs) -> Result<Settings> {
     let mut sets = args.set.clone();
@@ -96,7 +84,7 @@ pub fn load(args: &RunArgs) -> Result<Settings> {
     if args.realtime {
         sets.push("protocol.pacing=\"realtime\"".into());
     }
-    resolve(&args.launch, &sets)
+    files::resolve(&args.launch, &sets)
 }
 
 pub fn run(args: RunArgs) -> Result<ExitCode> {

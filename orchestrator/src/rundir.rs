@@ -13,6 +13,9 @@ use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// The file a part's directory is recognized by.
+pub const PART: &str = "part.json";
+
 /// Why a run may not start (its directory or its run id in use, a bad run
 /// id): bad input, exit 2, nothing started.
 #[derive(Debug, thiserror::Error)]
@@ -63,7 +66,7 @@ pub fn is_run_file(name: &str) -> bool {
             | "launch.toml"
             | "target-sim.log"
             | "target-sim.timing.jsonl"
-            | crate::hosts::PART
+            | PART
     ) {
         return true;
     }

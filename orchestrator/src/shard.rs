@@ -16,55 +16,10 @@ use clap::Args;
 use serde::{Deserialize, Serialize};
 
 use crate::Usage;
+use crate::share::Shard;
 
 /// The file a shard directory is recognized by.
 pub const MANIFEST: &str = "shard.json";
-
-/// `--shard K/N`: the K-th of N shares, K from 1 to N.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    pub k: u64,
-    pub n: u64,
-}
-
-impl Shard {
-    /// Whether job `i` of the whole study is this share's.
-    pub fn has(self, i: u64) -> bool {
-        i % self.n == self.k - 1
-    }
-
-    /// The indices of this share among `0..jobs`; a usage error if the study
-    /// has fewer jobs than shares (a share would run nothing).
-    pub fn select(self, jobs: u64) -> Result<Vec<u64>> {
-        if self.n > jobs {
-            return Err(Usage(format!(
-                "--shard {}/{}: the study has {jobs} job(s), fewer than {} shares",
-                self.k, self.n, self.n
-            ))
-            .into());
-        }
-        Ok((0..jobs).filter(|&i| self.has(i)).collect())
-    }
-}
-
-/// clap's parser for `K/N`.
-pub fn parse_shard(s: &str) -> Result<Shard, String> {
-    let (k, n) = s
-        .split_once('/')
-        .ok_or_else(|| format!("`{s}` is not K/N (e.g. 2/3)"))?;
-    let num = |x: &str| -> Result<u64, String> {
-        x.trim()
-            .parse()
-            .map_err(|_| format!("`{x}` in `{s}` is not a whole number"))
-    };
-    let (k, n) = (num(k)?, num(n)?);
-    if n == 0 || k == 0 || k > n {
-        return Err(format!(
-            "share {k} of {n}: K must be from 1 to N and N at least 1"
-        ));
-    }
-    Ok(Shard { k, n })
-}
 
 /// `shard.json`: which study a shard directory is part of. `study` is the
 /// command, `args` everything that decides the study's runs and files
@@ -93,11 +48,11 @@ pub fn write_manifest<A: Serialize>(dir: &Path, m: &Manifest<A>) -> Result<PathB
 
 /// The study a shard directory belongs to, from its manifest alone.
 #[derive(Deserialize)]
-struct Kind {
-    study: String,
+pub struct Kind {
+    pub study: String,
 }
 
-fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
+pub fn read_text(dir: &Path) -> Result<(PathBuf, String)> {
     let path = dir.join(MANIFEST);
     let text = std::fs::read_to_string(&path).map_err(|e| {
         Usage(format!(
@@ -204,27 +159,6 @@ pub struct MergeArgs {
     pub json: bool,
 }
 
-/// `colro merge`: the study the first shard names decides which merge runs.
-pub fn merge(args: MergeArgs) -> Result<()> {
-    let (path, text) = read_text(&args.dirs[0])?;
-    let kind: Kind = serde_json::from_str(&text)
-        .map_err(|e| Usage(format!("{}: not a shard manifest: {e}", path.display())))?;
-    let nonempty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
-    if nonempty || args.out.is_file() {
-        return Err(Usage(format!(
-            "--out {}: exists and is not empty; merge writes only into a new or empty directory",
-            args.out.display()
-        ))
-        .into());
-    }
-    match kind.study.as_str() {
-        crate::mc::STUDY => crate::mc::merge(&args),
-        crate::sweep::STUDY => crate::sweep::merge(&args),
-        crate::sweep::loss::STUDY => crate::sweep::loss::merge(&args),
-        other => Err(Usage(format!("{}: unknown study `{other}`", path.display())).into()),
-    }
-}
-
 /// Put `rows` (from all shards) in the study's order: `index` is a row's
 /// place among the study's `len` rows (`None`: not one of them), and every
 /// place must be filled exactly once.
@@ -314,20 +248,6 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn shares_are_k_of_n_and_cover_every_job_once() {
-        assert_eq!(parse_shard("2/3"), Ok(Shard { k: 2, n: 3 }));
-        for bad in ["0/3", "4/3", "x", "1/0", "1/x", "-1/3", "1/3/2"] {
-            assert!(parse_shard(bad).is_err(), "{bad}");
-        }
-        // 7 jobs in 3 shares: 0,3,6 | 1,4 | 2,5.
-        let parts: Vec<Vec<u64>> = (1..=3)
-            .map(|k| Shard { k, n: 3 }.select(7).unwrap())
-            .collect();
-        assert_eq!(parts, [vec![0, 3, 6], vec![1, 4], vec![2, 5]]);
-        assert!(Shard { k: 1, n: 8 }.select(7).is_err());
-    }
 
     #[test]
     fn rows_go_back_in_order_and_gaps_or_doubles_are_refused() {

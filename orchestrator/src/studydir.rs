@@ -181,7 +181,7 @@ pub fn open<A: Serialize>(
     out: &Path,
     kind: &str,
     args: &A,
-    shard: Option<crate::shard::Shard>,
+    shard: Option<crate::share::Shard>,
     jobs: u64,
     start: Start,
 ) -> Result<Study> {
@@ -536,7 +536,7 @@ impl Study {
 /// What a journal's study must equal to be resumed by this one: every
 /// field of the study's arguments `args` (those of shard.json) but the
 /// launch file's path (its content is their `settings`), and the shard.
-pub fn identity<T: Serialize>(args: &T, shard: Option<crate::shard::Shard>) -> Result<Value> {
+pub fn identity<T: Serialize>(args: &T, shard: Option<crate::share::Shard>) -> Result<Value> {
     let mut v = serde_json::to_value(args)?;
     if let Some(o) = v.as_object_mut() {
         o.remove("launch");

@@ -18,10 +18,11 @@ use serde::{Deserialize, Deserializer, Serialize};
 #[cfg(test)]
 use crate::files::read_csv;
 use crate::files::{self, float, opt_float, write_csv};
-use crate::mc::Metric;
-use crate::plot::{ParetoPoint, write_pareto};
+use crate::paired::Metric;
+use crate::plot::study::ParetoPoint;
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
-use crate::shard::{self, Manifest, Shard};
+use crate::shard::{self, Manifest};
+use crate::share::Shard;
 use crate::{batch, stats, studydir};
 
 pub mod loss;
@@ -72,7 +73,7 @@ pub struct SweepArgs {
     /// seed and settings the whole sweep gives it. Writes the runs' rows
     /// (sweep.csv or loss.csv) and shard.json instead of the sweep's files;
     /// `colro merge` joins them.
-    #[arg(long, value_name = "K/N", value_parser = shard::parse_shard)]
+    #[arg(long, value_name = "K/N", value_parser = crate::share::parse_shard)]
     pub shard: Option<Shard>,
     #[command(flatten)]
     pub start: studydir::StartArgs,
@@ -909,6 +910,42 @@ fn front_label(json: Option<&SweepSummary>, dir: &Path) -> String {
         Some(s) => format!("colro {}", s.as_str()),
         None => format!("colro ({})", dir.display()),
     }
+}
+
+/// The Pareto figure of a sweep (`colro sweep`, or `colro plot SWEEP_DIR`),
+/// its front labelled `label`, with `others` overlaid.
+pub fn write_pareto(
+    path: &Path,
+    scenario: &str,
+    seeds: u64,
+    label: &str,
+    points: &[Point],
+    others: &[(String, Vec<Point>)],
+    axis: ErrorAxis,
+) -> Result<()> {
+    let pts = pareto_points(points, axis);
+    let others: Vec<(String, Vec<ParetoPoint>)> = others
+        .iter()
+        .map(|(l, p)| (l.clone(), pareto_points(p, axis)))
+        .collect();
+    let dominated = pts.iter().filter(|p| p.dominated).count();
+    let sub = format!(
+        "{scenario} · mean over {seeds} seed(s) per point · {}",
+        if dominated == 0 {
+            "no p point is dominated by another".to_string()
+        } else {
+            format!("{dominated} p point(s) dominated")
+        }
+    );
+    crate::plot::study::pareto(
+        path,
+        "Tracking error against energy over p (Pareto front)",
+        &sub,
+        label,
+        axis.describe(),
+        &pts,
+        &others,
+    )
 }
 
 /// Turn the aggregated points into the figure's.

@@ -12,15 +12,11 @@ use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use super::text::Canvas;
+use super::text::{Canvas, FONT};
 
 /// Every figure's size, px: readable on a screen and in a document.
 pub const SIZE: (u32, u32) = (1200, 800);
 
-/// DejaVu Sans, embedded so that figures look the same on every machine and
-/// no system font lookup (fontconfig, font-kit) is needed. License:
-/// `orchestrator/assets/DejaVuSans-LICENSE.txt`.
-pub(super) static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// The family name the figures ask for; registered once per process.
 pub const FAMILY: &str = "sans-serif";
 

@@ -12,25 +12,30 @@ use super::canvas::{
     agent_color, axis_font, draw_err, draw_legend, extent, note_font, padded, render, swatch,
     tick_fmt, tick_font, title_font,
 };
-use crate::sweep::loss::{LossRow, LossStudy};
 
-pub fn loss(path: &Path, study: &LossStudy, rows: &[LossRow]) -> Result<()> {
+/// What the figure draws, in plain numbers: each run's (loss rate, mean
+/// error), each rate's (rate, mean over seeds, its standard error), and
+/// no-comm's mean error, if it ran; `axis` the errors the error axis
+/// must hold besides those (the no-comm runs').
+pub struct LossSeries {
+    pub subtitle: String,
+    pub runs: Vec<(f64, f64)>,
+    pub means: Vec<(f64, f64, f64)>,
+    pub floor: Option<f64>,
+    pub axis: Vec<f64>,
+}
+
+pub fn loss(path: &Path, s: &LossSeries) -> Result<()> {
     render(path, |root| {
         let title = "Tracking error against link loss rate";
-        let sub = format!(
-            "{} · p = {} · {} seed(s) per rate ({}..{}) · in-process runs",
-            study.scenario,
-            study.p,
-            study.seeds,
-            study.base_seed,
-            study.base_seed + study.seeds.saturating_sub(1)
-        );
         let area = root.titled(title, title_font()).map_err(draw_err)?;
-        let area = area.titled(&sub, note_font()).map_err(draw_err)?;
-        let errs = rows
+        let area = area.titled(&s.subtitle, note_font()).map_err(draw_err)?;
+        let errs = s
+            .runs
             .iter()
-            .map(|r| r.mean_error_m)
-            .chain(study.reference.iter().map(|p| p.mean_error_m))
+            .map(|r| r.1)
+            .chain(s.axis.iter().copied())
+            .chain(s.floor)
             .filter(|x| x.is_finite());
         // From 0, so that the rise with loss reads as a share of the error.
         let yr = (0.0, padded(extent(errs).unwrap_or((0.0, 1.0)), 0.1).1);
@@ -57,55 +62,40 @@ pub fn loss(path: &Path, study: &LossStudy, rows: &[LossRow]) -> Result<()> {
         let grey = RGBColor(150, 150, 150);
         chart
             .draw_series(
-                rows.iter()
-                    .filter_map(|r| Some((r.loss?, r.mean_error_m)))
+                s.runs
+                    .iter()
                     .filter(|(_, e)| e.is_finite())
-                    .map(|at| Circle::new(at, 3, grey.filled())),
+                    .map(|&at| Circle::new(at, 3, grey.filled())),
             )
             .map_err(draw_err)?
             .label("one run (one seed)")
             .legend(move |c| Circle::new((c.0 + 12, c.1), 3, grey.filled()));
-        for p in &study.points {
-            let Some(l) = p.loss else { continue };
+        for &(l, mean, se) in &s.means {
             chart
                 .draw_series([PathElement::new(
-                    vec![
-                        (l, p.mean_error_m - p.se_error_m),
-                        (l, p.mean_error_m + p.se_error_m),
-                    ],
+                    vec![(l, mean - se), (l, mean + se)],
                     blue.stroke_width(2),
                 )])
                 .map_err(draw_err)?;
         }
         let st = blue.stroke_width(2);
         chart
-            .draw_series(LineSeries::new(
-                study
-                    .points
-                    .iter()
-                    .filter_map(|p| Some((p.loss?, p.mean_error_m))),
-                st,
-            ))
+            .draw_series(LineSeries::new(s.means.iter().map(|m| (m.0, m.1)), st))
             .map_err(draw_err)?
             .label("colro, mean over seeds ± 1 s.e.")
             .legend(swatch(st));
         chart
             .draw_series(
-                study
-                    .points
+                s.means
                     .iter()
-                    .filter_map(|p| Some((p.loss?, p.mean_error_m)))
-                    .map(|at| Circle::new(at, 6, blue.filled())),
+                    .map(|m| Circle::new((m.0, m.1), 6, blue.filled())),
             )
             .map_err(draw_err)?;
-        if let Some(nc) = &study.reference {
+        if let Some(floor) = s.floor {
             let orange = agent_color(1);
             let st = orange.stroke_width(2);
             chart
-                .draw_series(LineSeries::new(
-                    [(xr.0, nc.mean_error_m), (xr.1, nc.mean_error_m)],
-                    st,
-                ))
+                .draw_series(LineSeries::new([(xr.0, floor), (xr.1, floor)], st))
                 .map_err(draw_err)?
                 .label("no-comm, mean over the same seeds")
                 .legend(swatch(st));

@@ -7,11 +7,11 @@
 
 mod canvas;
 mod gospa_fig;
-mod loss_fig;
+pub mod loss_fig;
 mod multi_figs;
 mod run_figs;
 mod scaling_fig;
-mod study;
+pub mod study;
 mod text;
 mod time_fig;
 
@@ -19,8 +19,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-
-pub use study::ParetoPoint;
 
 use crate::inspect::RunData;
 
@@ -124,52 +122,12 @@ pub fn write_run_figures(dir: &Path, baseline: Option<&Path>, out: &Path) -> Res
         None => None,
     };
     prepare(out)?;
-    run_figs::all(&data, base.as_ref(), out)
-}
-
-/// The Pareto figure of a sweep (`colro sweep`, or `colro plot SWEEP_DIR`),
-/// its front labelled `label`, with `others` overlaid.
-pub fn write_pareto(
-    path: &Path,
-    scenario: &str,
-    seeds: u64,
-    label: &str,
-    points: &[crate::sweep::Point],
-    others: &[(String, Vec<crate::sweep::Point>)],
-    axis: crate::sweep::ErrorAxis,
-) -> Result<()> {
-    let pts = crate::sweep::pareto_points(points, axis);
-    let others: Vec<(String, Vec<study::ParetoPoint>)> = others
-        .iter()
-        .map(|(l, p)| (l.clone(), crate::sweep::pareto_points(p, axis)))
-        .collect();
-    let dominated = pts.iter().filter(|p| p.dominated).count();
-    let sub = format!(
-        "{scenario} · mean over {seeds} seed(s) per point · {}",
-        if dominated == 0 {
-            "no p point is dominated by another".to_string()
-        } else {
-            format!("{dominated} p point(s) dominated")
-        }
-    );
-    study::pareto(
-        path,
-        "Tracking error against energy over p (Pareto front)",
-        &sub,
-        label,
-        axis.describe(),
-        &pts,
-        &others,
-    )
-}
-
-/// The loss sweep's figure (`colro sweep --loss`, or `colro plot LOSS_DIR`).
-pub fn write_loss(
-    path: &Path,
-    study: &crate::sweep::loss::LossStudy,
-    rows: &[crate::sweep::loss::LossRow],
-) -> Result<()> {
-    loss_fig::loss(path, study, rows)
+    let mut written = run_figs::all(&data, base.as_ref(), out)?;
+    // Several targets: the assignment's figures too (none for one target).
+    if multi_figs::applies(&data) {
+        written.extend(multi_figs::all(&data, base.as_ref(), out)?);
+    }
+    Ok(written)
 }
 
 /// `colro run --plot`: the run's figures into RUN_DIR/figures. A figure

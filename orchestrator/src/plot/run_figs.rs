@@ -44,10 +44,6 @@ pub fn all(data: &RunData, base: Option<&RunData>, out: &Path) -> Result<Vec<Pat
     let p = out.join("communication.png");
     render(&p, |root| communication(root, data, base))?;
     written.push(p);
-    // Several targets: the assignment's figures too (none for one target).
-    if super::multi_figs::applies(data) {
-        written.extend(super::multi_figs::all(data, base, out)?);
-    }
     Ok(written)
 }
 

@@ -16,7 +16,10 @@ use plotters_backend::{
     BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingErrorKind,
 };
 
-use super::canvas::FONT;
+/// DejaVu Sans, embedded so that figures look the same on every machine and
+/// no system font lookup (fontconfig, font-kit) is needed. License:
+/// `orchestrator/assets/DejaVuSans-LICENSE.txt`.
+pub(super) static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 type Error = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
 

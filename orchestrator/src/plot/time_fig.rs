@@ -14,8 +14,9 @@ use super::canvas::{
     tick_fmt, tick_font, title_font,
 };
 use crate::files::read_csv;
-use crate::mc::{McSummary, p_cell};
+use crate::mc::McSummary;
 use crate::mc_time::StepsCsvRow;
+use crate::paired::p_cell;
 use colro_core::config::Solver;
 
 /// One solver's curves, indexed by step.

@@ -294,7 +294,7 @@ fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool, quiet: b
     std::fs::write(&json_path, crate::json::to_string_pretty(&study)? + "\n")
         .with_context(|| format!("writing {}", json_path.display()))?;
     let png = out.join("loss.png");
-    crate::plot::write_loss(&png, &study, rows)?;
+    figure(&png, &study, rows)?;
     let wrote = format!(
         "wrote {}, {}, {}",
         csv_path.display(),
@@ -388,8 +388,40 @@ pub fn replot(dir: &Path, out: &Path) -> Result<PathBuf> {
     let study: LossStudy = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a loss study", path.display()))?;
     let png = out.join("loss.png");
-    crate::plot::write_loss(&png, &study, &rows)?;
+    figure(&png, &study, &rows)?;
     Ok(png)
+}
+
+/// loss.png from the study's rows, as plain series: each run's error
+/// (the error as the figure reads it, NaN skipped there), each rate's mean
+/// ± one standard error, and no-comm's mean.
+fn figure(png: &Path, study: &LossStudy, rows: &[LossRow]) -> Result<()> {
+    let series = crate::plot::loss_fig::LossSeries {
+        subtitle: format!(
+            "{} · p = {} · {} seed(s) per rate ({}..{}) · in-process runs",
+            study.scenario,
+            study.p,
+            study.seeds,
+            study.base_seed,
+            study.base_seed + study.seeds.saturating_sub(1)
+        ),
+        runs: rows
+            .iter()
+            .filter_map(|r| Some((r.loss?, r.mean_error_m)))
+            .collect(),
+        means: study
+            .points
+            .iter()
+            .filter_map(|p| Some((p.loss?, p.mean_error_m, p.se_error_m)))
+            .collect(),
+        floor: study.reference.as_ref().map(|p| p.mean_error_m),
+        axis: rows
+            .iter()
+            .filter(|r| r.loss.is_none())
+            .map(|r| r.mean_error_m)
+            .collect(),
+    };
+    crate::plot::loss_fig::loss(png, &series)
 }
 
 #[cfg(test)]
