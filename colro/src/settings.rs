@@ -629,7 +629,7 @@ mod tests {
             ("planner.horizon=0", "planner.horizon"),
             ("sensor.eta-r=-0.1", "sensor.eta-r"),
             ("sensor.r0=nan", "sensor.r0"),
-            // Finite but overflowing (issue #15, items 9 and 10).
+            // Finite but overflowing.
             ("steps=10000001", "steps"),
             (
                 "protocol.step-timeout-ms=9223372036854775807",
@@ -657,7 +657,7 @@ mod tests {
 
     #[test]
     fn huge_start_coordinates_are_refused() {
-        // Finite but huge (issue #15, item 8): dp's arithmetic squares them.
+        // Finite but huge: dp's arithmetic squares them.
         for (text, key) in [
             (
                 MINIMAL.replace("[-100.0, 0.0]", "[1e100, 1e100]"),
@@ -763,7 +763,7 @@ mod tests {
 
     #[test]
     fn a_mistyped_set_is_blamed_with_a_suggestion() {
-        // The file is fine; the --set is not (issue #15, item 11).
+        // The file is fine; the --set is not.
         let e = parse("t.toml", MINIMAL, &["planner.pp=0.1".into()]).unwrap_err();
         let msg = e.to_string();
         assert!(msg.starts_with("--set planner.pp=0.1"), "{msg}");

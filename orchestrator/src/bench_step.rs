@@ -1,6 +1,6 @@
 //! `colro bench step [--agents 3,9,16,32,64] [--steps N] [--json]`: what one
 //! lockstep step costs over real processes, planning excluded, against the
-//! raw cost of one iceoryx2 hop measured in the same invocation (issue #13).
+//! raw cost of one iceoryx2 hop measured in the same invocation.
 //!
 //! Per swarm size n, in this order:
 //! 1. a ping between this process and a child (`colro bench-echo`) over

@@ -1,7 +1,7 @@
 //! The JSON colro writes (`summary.json`, every `--json`): serde_json's
 //! pretty printer with one change, no negative zero. A mean of values that
 //! cancel, or `-x * 0.0`, is `-0.0` in f64, and `-0.0` in a file reads as a
-//! sign where there is none (issue #15, item 16).
+//! sign where there is none.
 //!
 //! Done in the formatter rather than by a pass over `serde_json::Value`:
 //! `Value`'s maps are sorted, which would reorder every file's keys.

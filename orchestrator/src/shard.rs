@@ -1,4 +1,4 @@
-//! Studies across machines (issue #14): `--shard K/N` runs one share of a
+//! Studies across machines: `--shard K/N` runs one share of a
 //! Monte Carlo study or a sweep, and `colro merge` joins the shares into the
 //! files the whole study would have written.
 //!

@@ -35,8 +35,7 @@ pub fn bin_dir() -> &'static Path {
         // none) is what makes cargo resolve features with the
         // dev-dependencies, as a test build does: without it, the features
         // that criterion's tree turns on (regex-automata, zerocopy, …)
-        // are off, and 12 crates were compiled again (1 min 47 s, a fresh
-        // clone's CI at e6836cb).
+        // are off, and a dozen crates are compiled again.
         cmd.args(["build", "--quiet", "--workspace", "--bins", "--examples"]);
         if release {
             cmd.arg("--release");
@@ -50,9 +49,8 @@ pub fn bin_dir() -> &'static Path {
         // What cargo set for this test process describes the e2e package
         // (CARGO_MANIFEST_DIR, CARGO_PKG_NAME, …), not the build: ring's
         // build script reruns when those change (`rerun-if-env-changed`),
-        // and with them rustls and zenoh's tree were compiled again here
-        // (2 min of a fresh clone's CI at af3e67f). The nested cargo gets
-        // the environment the outer one had.
+        // and with them rustls and zenoh's tree would compile again here.
+        // The nested cargo gets the environment the outer one had.
         for (key, _) in std::env::vars_os() {
             let k = key.to_string_lossy();
             if k.starts_with("CARGO_PKG_")

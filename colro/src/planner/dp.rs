@@ -1004,8 +1004,7 @@ mod tests {
 
     #[test]
     fn prune_drops_dominated_nodes() {
-        // Catches issue #16's mutant 1 (the dominance rule disabled: every
-        // node kept).
+        // Catches the dominance rule disabled (every node kept).
         // 0 (1, 5) is cheapest; 1 (2, 5) costs more at the same trace and
         // 2 (3, 6) costs more at a higher trace: both dominated by 0;
         // 3 (4, 1) costs most but is the least uncertain: on the front.
@@ -1024,7 +1023,7 @@ mod tests {
 
     #[test]
     fn prune_ties_within_1e12_are_dominated() {
-        // Catches issue #16's mutant 1 (dominance disabled), and a test
+        // Catches the dominance rule disabled, and a test
         // without the 1e-12 tolerance or without the trace tie-break of
         // equal costs.
         //   0 (1, 3): equal cost to 1 and more uncertain: dropped;
@@ -1047,8 +1046,8 @@ mod tests {
 
     #[test]
     fn spread_beam_keeps_evenly_spaced_front_positions() {
-        // Catches issue #16's mutant 2 (the spread rule keeping the `width`
-        // cheapest: positions 0, 1, 2 = [3, 5, 7]) and mutant 1 (with the
+        // Catches the spread rule keeping the `width`
+        // cheapest (positions 0, 1, 2 = [3, 5, 7]), and the dominance rule disabled (with the
         // two dominated nodes on the "front", 9 long: positions 0, 4, 8 =
         // [3, 7, 2]).
         let nodes = front_of_seven();
@@ -1064,9 +1063,8 @@ mod tests {
 
     #[test]
     fn cheapest_beam_keeps_the_cheapest_front_positions() {
-        // Catches the reverse of issue #16's mutant 2, now that `cheapest`
-        // is the default (the cheapest rule spreading: [3, 0, 2]), and
-        // mutant 1 (the dominated nodes among the cheapest: [3, 1, 6]).
+        // Catches the cheapest rule spreading ([3, 0, 2]) and the dominance
+        // rule disabled (the dominated nodes among the cheapest: [3, 1, 6]).
         let nodes = front_of_seven();
         // F = 7, width 3: positions 0, 1, 2 → indices 3, 5, 7.
         assert_eq!(kept(&nodes, 3, BeamRule::Cheapest), [3, 5, 7]);
@@ -1077,8 +1075,9 @@ mod tests {
     #[test]
     fn width_one_keeps_the_cheapest() {
         // Catches a width-1 spread that takes another end of the front
-        // (`if width == 1 { last }`: index 2, F6) — neither mutant 1 nor 2
-        // changes this case.
+        // (`if width == 1 { last }`: index 2, F6), which neither the
+        // dominance rule disabled nor the spread rule keeping the cheapest
+        // changes.
         let nodes = front_of_seven();
         for rule in [BeamRule::Spread, BeamRule::Cheapest] {
             assert_eq!(kept(&nodes, 1, rule), [3], "{rule:?}");

@@ -1,4 +1,4 @@
-//! End to end: the command line itself (issue #15, item 14): completion
+//! End to end: the command line itself: completion
 //! scripts, the examples in `--help`, and `--json` on stdout.
 
 use std::path::Path;
@@ -429,7 +429,7 @@ fn sweep_and_monte_carlo_json_is_their_summary_file_alone_on_stdout() {
     got.as_object_mut().unwrap().remove("out");
     assert_eq!(got, file_json(&mc.join("summary.json")));
     assert_eq!(got["runs"].as_u64(), Some(6));
-    // No negative zero in what colro writes (issue #15, item 16).
+    // No negative zero in what colro writes.
     for f in [sweep.join("sweep.json"), mc.join("summary.json")] {
         assert!(!has_negative_zero(&file_json(&f)), "{}", f.display());
     }

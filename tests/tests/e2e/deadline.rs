@@ -1,5 +1,5 @@
 //! End to end: the wall-clock decision deadline of realtime runs
-//! (`planner.deadline-ms`, issue #13): a cut decision is recorded in the
+//! (`planner.deadline-ms`): a cut decision is recorded in the
 //! trace and counted in the summary; runs without a deadline keep their
 //! traces (no new field). Real processes over real iceoryx2, and in-process.
 

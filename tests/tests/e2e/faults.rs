@@ -413,7 +413,7 @@ fn a_signal_to_the_whole_process_group_is_an_interrupt() {
     // Ctrl-C in a terminal, or `kill -TERM -PGID`, reaches the children
     // too, and a child's death could arrive before colro's own signal: it
     // exited 1, "target-sim ended with signal 15", about 1 run in 10
-    // (issue #15, items 6 and 7). Each signal, three times.
+    //. Each signal, three times.
     use std::io::Read;
     use std::os::unix::process::CommandExt;
     for sig in ["INT", "TERM"] {
@@ -517,7 +517,7 @@ fn clean_removes_what_a_sigkilled_run_left() {
 
 #[test]
 fn a_stopped_agent_does_not_outlive_a_sigkilled_orchestrator() {
-    // Issue #15, item 5: with SIGTERM as the parent-death signal a stopped
+    // with SIGTERM as the parent-death signal a stopped
     // agent kept it pending and lived on under PID 1.
     let dir = fresh_dir("sigkill-stopped");
     let out = dir.join("run");
@@ -853,7 +853,7 @@ fn bad_launch_files_fail_before_any_process_starts() {
             "this is not toml = = =".to_string(),
             vec!["bad.toml"],
         ),
-        // Finite but past what the run can hold (issue #15, items 8–10):
+        // Finite but past what the run can hold:
         // before the bounds these panicked inside dp, overflowed a Duration
         // after every process had started, or allocated ~96 GB.
         (

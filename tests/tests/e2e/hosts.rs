@@ -1,4 +1,4 @@
-//! End to end: one run over several hosts (issue #14, docs/hosts.md), here
+//! End to end: one run over several hosts (docs/hosts.md), here
 //! on one. Two `colro run --only` orchestrators share a run id and each
 //! starts its share of single-3uav's processes; `colro gather` joins their
 //! directories into the run directory of a plain `colro run`, traces byte
@@ -699,7 +699,7 @@ fn tx_bytes(ns: &str) -> u64 {
     String::from_utf8_lossy(&o.stdout).trim().parse().unwrap()
 }
 
-/// Several hosts on one machine (issue #14): target-sim and each agent in
+/// Several hosts on one machine: target-sim and each agent in
 /// a network namespace of its own, joined only by veth pairs, one `colro
 /// run --only` per "host" over zenoh in peer mode at the namespaces'
 /// addresses, then `colro gather`: the run completes, every host sent its

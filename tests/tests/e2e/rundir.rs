@@ -1,5 +1,5 @@
 //! End to end: runs cannot hurt each other's directories or the user's
-//! files (issue #15, items 3 and 4; docs/traces.md, "The run directory").
+//! files (docs/traces.md, "The run directory").
 
 use std::fs;
 use std::path::Path;
@@ -158,7 +158,7 @@ fn an_earlier_run_is_replaced_only_with_force_and_user_files_stay() {
         fs::read_to_string(dir.join("notes.md")).unwrap(),
         "mine too"
     );
-    // Quiet still says where the run went (issue #15, item 12).
+    // Quiet still says where the run went.
     assert_eq!(
         String::from_utf8_lossy(&o.stdout).trim(),
         format!("run directory: {out}")
@@ -182,7 +182,7 @@ fn an_earlier_run_is_replaced_only_with_force_and_user_files_stay() {
 
 #[test]
 fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
-    // Issue #15, items 1 and 2: a second run under a live run's id, and
+    // a second run under a live run's id, and
     // `colro clean` while it runs, must leave it alone.
     let dir = fresh_dir("runid-live").join("run");
     let out = dir.to_str().unwrap().to_string();

@@ -1,4 +1,4 @@
-//! End to end: studies across machines (issue #14). A Monte Carlo study,
+//! End to end: studies across machines. A Monte Carlo study,
 //! a sweep and a loss sweep run in shards (`--shard K/N`) and joined by `colro merge`
 //! give the files the whole study writes; merge refuses shards that are not
 //! the N shares of one study.

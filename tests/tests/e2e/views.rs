@@ -473,8 +473,7 @@ fn inspect_shows_what_the_traces_hold() {
         .count();
     assert_eq!(lines, 5, "{text}");
 
-    // An agent the run does not have is a bad argument: exit 2 (issue #15,
-    // item 11), naming the agents it has.
+    // An agent the run does not have is a bad argument: exit 2, naming the agents it has.
     let o = colro(&["inspect", dir, "--agent", "9"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -486,7 +485,7 @@ fn inspect_shows_what_the_traces_hold() {
 
 #[test]
 fn summary_of_a_study_directory_says_what_it_is() {
-    // Issue #15, item 15: `colro summary` of a Monte Carlo or sweep
+    // `colro summary` of a Monte Carlo or sweep
     // directory is a bad argument that names the directory's kind.
     let base = fresh_dir("summary-kinds");
     let mc = base.join("mc");
