@@ -129,7 +129,9 @@ pub struct Agent {
     f: Cov,
     q: Cov,
     me: UavState,
+    /// Its own charge, and the rules it and its peers spend by.
     energy: f64,
+    battery: Battery,
     /// What it knows of every peer.
     peers: PeerTable,
     /// Links requested for the current step.
@@ -175,6 +177,75 @@ struct PeerTable {
     picture: Vec<[f64; MAX_TARGETS]>,
     following: Vec<Option<assign::Announced>>,
     plans: Vec<Option<Announcement>>,
+}
+
+/// The battery's rules, which every UAV applies alike to its own charge
+/// and to each peer's (from its beacon), so both ends of a link agree:
+/// what a message costs, and what must stay in reserve at step k. The
+/// centralized benchmark ignores energy.
+#[derive(Clone, Copy, Debug)]
+struct Battery {
+    /// `uav.battery`, E0.
+    capacity: f64,
+    /// `uav.pacing`, ρ.
+    pacing: f64,
+    steps: u64,
+    link_cost: f64,
+    link_cost_per_m: Option<f64>,
+    ignored: bool,
+}
+
+impl Battery {
+    fn of(settings: &Settings) -> Self {
+        let l = &settings.launch;
+        Battery {
+            capacity: l.uav.battery,
+            pacing: l.uav.pacing,
+            steps: l.steps,
+            link_cost: l.planner.link_cost,
+            link_cost_per_m: l.planner.link_cost_per_m,
+            ignored: l.mode == Mode::Centralized,
+        }
+    }
+
+    /// linkcost(i, j) per message from `from` to `to`: the constant, or
+    /// φ·distance (eq. 14) at this step's positions.
+    fn link_cost(&self, from: Vec2, to: Vec2) -> f64 {
+        match self.link_cost_per_m {
+            None => self.link_cost,
+            Some(phi) => phi * (to - from).norm(),
+        }
+    }
+
+    /// The cheapest message a UAV could send: what it must be able to pay
+    /// to request links at all (with φ·distance, any battery left).
+    fn least_cost(&self) -> f64 {
+        match self.link_cost_per_m {
+            None => self.link_cost,
+            Some(_) => f64::MIN_POSITIVE,
+        }
+    }
+
+    /// ρ·E0·(K − k)/K: the battery a UAV keeps at step k (0 without
+    /// pacing).
+    fn reserve(&self, k: u64) -> f64 {
+        if self.pacing == 0.0 {
+            return 0.0;
+        }
+        let left = self.steps.saturating_sub(k) as f64 / self.steps as f64;
+        self.pacing * self.capacity * left
+    }
+
+    /// Whether a battery holding `energy` can pay a message costing `cost`
+    /// at step k, keeping the reserve.
+    fn affords(&self, k: u64, energy: f64, cost: f64) -> bool {
+        self.ignored || energy - self.reserve(k) >= cost
+    }
+
+    /// Whether a battery holding `energy` can take part in a link at all.
+    fn can_pay(&self, k: u64, energy: f64) -> bool {
+        self.affords(k, energy, self.least_cost())
+    }
 }
 
 /// What one step gathers from its begin to its conclusion; each begin
@@ -313,6 +384,7 @@ impl Agent {
             q: settings.motion.process_noise(l.dt),
             me: starts[id],
             energy: l.uav.battery,
+            battery: Battery::of(settings),
             peers: PeerTable {
                 state: starts,
                 energy: vec![l.uav.battery; n],
@@ -377,49 +449,19 @@ impl Agent {
         self.settings.launch.mode
     }
 
-    /// linkcost(i, j) per message to a peer at `peer`: the constant, or
-    /// φ·distance (eq. 14) at this step's positions.
+    /// linkcost(i, j) per message to a peer at `peer`, from here.
     fn link_cost(&self, peer: Vec2) -> f64 {
-        let p = &self.settings.launch.planner;
-        match p.link_cost_per_m {
-            None => p.link_cost,
-            Some(phi) => phi * (peer - self.me.position).norm(),
-        }
+        self.battery.link_cost(self.me.position, peer)
     }
 
-    /// The cheapest message this UAV could send: what it must be able to pay
-    /// to request links at all (with φ·distance, any battery left).
-    fn least_cost(&self) -> f64 {
-        let p = &self.settings.launch.planner;
-        match p.link_cost_per_m {
-            None => p.link_cost,
-            Some(_) => f64::MIN_POSITIVE,
-        }
-    }
-
-    /// Whether a battery holding `energy` can pay a message costing `cost`
-    /// at step k, keeping the pacing reserve ([`Agent::reserve`]); the
-    /// centralized benchmark ignores energy.
+    /// [`Battery::affords`] under this run's rules.
     fn affords(&self, k: u64, energy: f64, cost: f64) -> bool {
-        self.mode() == Mode::Centralized || energy - self.reserve(k) >= cost
+        self.battery.affords(k, energy, cost)
     }
 
-    /// `uav.pacing` = ρ: the battery a UAV keeps at step k, ρ·E0·(K − k)/K;
-    /// 0 without pacing. Every UAV computes the same reserve for every
-    /// peer (from its beacon's battery), so both ends of a link agree.
-    fn reserve(&self, k: u64) -> f64 {
-        let l = &self.settings.launch;
-        if l.uav.pacing == 0.0 {
-            return 0.0;
-        }
-        let left = l.steps.saturating_sub(k) as f64 / l.steps as f64;
-        l.uav.pacing * l.uav.battery * left
-    }
-
-    /// A UAV can take part in a link only if it can pay for its message;
-    /// the centralized benchmark ignores energy.
+    /// [`Battery::can_pay`] under this run's rules.
     fn can_pay(&self, k: u64, energy: f64) -> bool {
-        self.affords(k, energy, self.least_cost())
+        self.battery.can_pay(k, energy)
     }
 
     fn all_peers(&self) -> AgentSet {
@@ -1259,14 +1301,18 @@ pub(crate) mod tests {
         let s = crate::settings::parse("t.toml", LAUNCH, &sets(&["uav.pacing=0.5"])).unwrap();
         let a = Agent::new(&s, 0, 1);
         assert_eq!(
-            [a.reserve(0), a.reserve(50), a.reserve(100)],
+            [
+                a.battery.reserve(0),
+                a.battery.reserve(50),
+                a.battery.reserve(100)
+            ],
             [500.0, 250.0, 0.0]
         );
         assert!(a.affords(50, 300.0, 50.0) && !a.affords(50, 299.0, 50.0));
         // Off by default: the paper's battery, any charge that covers the cost.
         let s = crate::settings::parse("t.toml", LAUNCH, &sets(&[])).unwrap();
         let a = Agent::new(&s, 0, 1);
-        assert_eq!(a.reserve(0), 0.0);
+        assert_eq!(a.battery.reserve(0), 0.0);
         assert!(a.affords(50, 50.0, 50.0) && !a.affords(50, 49.0, 50.0));
         // The centralized benchmark ignores energy, pacing too.
         let s = crate::settings::parse(
