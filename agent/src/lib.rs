@@ -526,7 +526,7 @@ fn colro_read(path: &std::path::Path) -> Result<colro_core::settings::Settings> 
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let file = path.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, &[])?;
-    msgs::open::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &text, &[], &settings)?;
     Ok(settings)
 }
 

@@ -210,9 +210,9 @@ pub struct Launch {
     pub network: crate::network::NetworkCfg,
     /// The wire between the processes, and zenoh's endpoints
     /// (crate::transport, docs/protocol.md "Transports").
-    pub transport: crate::transport::Transport,
-    #[serde(skip_serializing_if = "crate::transport::ZenohCfg::is_default")]
-    pub zenoh: crate::transport::ZenohCfg,
+    pub transport: Transport,
+    #[serde(skip_serializing_if = "ZenohCfg::is_default")]
+    pub zenoh: ZenohCfg,
     pub targets: Vec<TargetCfg>,
     pub uavs: Vec<UavStartCfg>,
 }
@@ -623,3 +623,69 @@ impl FusionCfg {
 /// id, step, six means and 21 covariance entries) against the 912 of a
 /// measurement message (msgs: `TRACK_BYTES`, `SHARE_BYTES`), rounded.
 pub const TRACK_COST: f64 = 0.25;
+
+/// The wire between the run's processes (`transport`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Transport {
+    /// iceoryx2 shared memory: every process on one host (default).
+    #[default]
+    Iceoryx2,
+    /// zenoh over TCP: the processes may be on different hosts.
+    Zenoh,
+}
+
+impl Transport {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Zenoh => "zenoh",
+        }
+    }
+}
+
+/// How the zenoh sessions of a run connect (`zenoh.mode`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ZenohMode {
+    /// A full mesh of peers (default).
+    #[default]
+    Peer,
+    /// Agents are clients of target-sim, which routes.
+    Client,
+}
+
+/// The `[zenoh]` table as written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct ZenohCfg {
+    pub mode: ZenohMode,
+    /// target-sim's endpoint, `tcp/<ip>:<port>`.
+    pub target_sim: Option<String>,
+    /// Agent i's endpoint at index i (peer mode; empty in client mode).
+    pub agents: Vec<String>,
+    /// `[zenoh.tls]`: TLS with a certificate per process, and access control.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tls: Option<TlsCfg>,
+}
+
+/// The `[zenoh.tls]` table as written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct TlsCfg {
+    /// The CA certificate (PEM) every process's certificate chains to.
+    pub ca: Option<String>,
+    /// Each process's certificate (PEM), `{name}` standing for its name.
+    pub certificate: Option<String>,
+    /// Each process's private key (PEM), `{name}` as in `certificate`.
+    pub key: Option<String>,
+}
+
+impl ZenohCfg {
+    /// Whether the table is absent (it is then left out of the resolved
+    /// launch file).
+    pub fn is_default(&self) -> bool {
+        *self == ZenohCfg::default()
+    }
+}

@@ -29,7 +29,6 @@ pub mod set;
 pub mod settings;
 pub mod step;
 pub mod trace;
-pub mod transport;
 
 pub use set::AgentSet;
 

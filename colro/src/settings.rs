@@ -22,7 +22,6 @@ pub struct Settings {
     pub motion: Motion,
     pub sensor: SensorModel,
     pub network: crate::network::Network,
-    pub transport: crate::transport::TransportSettings,
     pub fusion: crate::fusion::Fusion,
 }
 
@@ -46,6 +45,12 @@ impl Settings {
 /// How a `--set` is written, for one of `key` that is not.
 pub fn set_form(key: &str) -> String {
     format!("a --set takes KEY=VALUE as one argument: `--set {key}=VALUE`")
+}
+
+/// An error of a check made outside this module on settings parsed from
+/// `text` (the transport's, msgs'), at the place the file sets its key.
+pub fn place(e: ConfigError, text: &str, overrides: &[String]) -> ConfigError {
+    placed(e, text, overrides)
 }
 
 /// Parse and validate a launch file's text; `file` names it in errors.
@@ -494,7 +499,6 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         fusion_r: l.sensor.fusion_r,
     };
     let network = crate::network::Network::from_cfg(file, &l.network, n, l.dt)?;
-    let transport = crate::transport::validate(file, l.transport, &l.zenoh, n)?;
     let fusion = crate::fusion::Fusion::from_cfg(file, &l.fusion, || {
         crate::fusion::track_floor(&motion, &sensor, &l.filter, n, l.steps, l.dt)
     })?;
@@ -503,7 +507,6 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         motion,
         sensor,
         network,
-        transport,
         fusion,
     })
 }

@@ -176,6 +176,10 @@ pub enum BusError {
     /// bug: every beacon of such a run goes to its sender's cell).
     #[error("a run with beacon cells sent a beacon without a cell")]
     NoCell,
+    /// Settings a process was given unchecked (each checks its own before
+    /// it opens anything).
+    #[error("invalid settings")]
+    Settings(#[source] colro_core::config::ConfigError),
     #[error("this build has no zenoh transport: rebuild with `--features zenoh`")]
     NoZenoh,
     /// A `[zenoh.tls]` file that cannot be read, or a certificate that is

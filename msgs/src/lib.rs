@@ -28,6 +28,7 @@ pub mod ipc;
 pub mod ipc_bus;
 pub mod open;
 pub mod records;
+pub mod transport;
 pub mod wire;
 #[cfg(feature = "zenoh")]
 pub mod zenoh_bus;

@@ -3,26 +3,35 @@
 //! factory of each process's endpoints.
 
 use colro_core::config::ConfigError;
+use colro_core::config::Transport;
 use colro_core::settings::Settings;
 use colro_core::step::cells::BeaconGrid;
-use colro_core::transport::Transport;
 
 use crate::bus::{AgentOpened, BusError, SimBus, tracks};
 
 /// Whether this build carries the zenoh transport (msgs' `zenoh` feature).
 pub const ZENOH_BUILT: bool = cfg!(feature = "zenoh");
 
-/// Refuse, before anything starts, a launch file whose transport this
-/// build does not carry; `file` names it in the error (exit 2). Only what
-/// opens a transport asks: reading a finished zenoh run needs no zenoh.
-pub fn check_built(file: &str, settings: &Settings) -> Result<(), ConfigError> {
+/// Refuse, before anything starts, a launch file whose `transport` and
+/// `[zenoh]` are not valid (at the place `text`, the file, or `overrides`
+/// set them) or whose transport this build does not carry; `file` names it
+/// in the error (exit 2). Only what opens a transport asks: reading a
+/// finished zenoh run needs no zenoh.
+pub fn check_built(
+    file: &str,
+    text: &str,
+    overrides: &[String],
+    settings: &Settings,
+) -> Result<(), ConfigError> {
+    crate::transport::of(file, settings)
+        .map_err(|e| colro_core::settings::place(e, text, overrides))?;
     check_carried(file, settings, ZENOH_BUILT)
 }
 
 /// [`check_built`] for a build that carries zenoh or not (`zenoh`), so
 /// that both answers are tested in either build.
 fn check_carried(file: &str, settings: &Settings, zenoh: bool) -> Result<(), ConfigError> {
-    if settings.transport.kind == Transport::Zenoh && !zenoh {
+    if settings.launch.transport == Transport::Zenoh && !zenoh {
         return Err(ConfigError::Invalid {
             file: file.into(),
             key: "transport".into(),
@@ -46,11 +55,10 @@ pub fn check_identities(
     names: impl IntoIterator<Item = String>,
 ) -> Result<(), ConfigError> {
     #[cfg(feature = "zenoh")]
-    if let Some(tls) = settings
-        .transport
+    if let Some(tls) = crate::transport::of(file, settings)?
         .zenoh
+        .and_then(|z| z.tls)
         .as_ref()
-        .and_then(|z| z.tls.as_ref())
     {
         for name in names {
             match crate::zenoh_bus::identity_files(tls, &name) {
@@ -92,7 +100,7 @@ pub fn open_agent(
     id: usize,
     rejoin: bool,
 ) -> Result<AgentOpened, BusError> {
-    match settings.transport.kind {
+    match settings.launch.transport {
         Transport::Iceoryx2 => crate::ipc_bus::IpcAgent::open(
             settings.n(),
             run,
@@ -108,7 +116,7 @@ pub fn open_agent(
 /// Open target-sim's endpoints, creating every service of the run where
 /// the transport has services to create.
 pub fn open_sim(settings: &Settings, run: &str) -> Result<Box<dyn SimBus>, BusError> {
-    match settings.transport.kind {
+    match settings.launch.transport {
         Transport::Iceoryx2 => Ok(Box::new(crate::ipc_bus::IpcSim::open(
             settings.n(),
             run,
@@ -159,7 +167,7 @@ mod tests {
         for built in [false, true] {
             assert!(check_carried("f", &settings(&[]), built).is_ok());
         }
-        assert!(check_built("f", &settings(&[])).is_ok());
+        assert!(check_built("f", "", &[], &settings(&[])).is_ok());
     }
 
     /// Zenoh settings parse in every build; only a build that carries the
@@ -185,6 +193,29 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
-        assert_eq!(check_built("f", &s).is_ok(), ZENOH_BUILT);
+        assert_eq!(check_built("f", "", &[], &s).is_ok(), ZENOH_BUILT);
+    }
+
+    /// A `[zenoh]` value out of its form is refused before anything
+    /// starts, at the line and column of the value the file sets.
+    #[test]
+    fn a_bad_endpoint_is_refused_at_its_place() {
+        let base = include_str!("../../launch/single-3uav.toml");
+        let text = format!(
+            "transport = \"zenoh\"\n{base}\n[zenoh]\nmode = \"client\"\ntarget-sim = \"tcp/nowhere\"\n"
+        );
+        let s = colro_core::settings::parse("f.toml", &text, &[]).unwrap();
+        let line = 1 + text
+            .lines()
+            .position(|l| l.starts_with("target-sim"))
+            .unwrap();
+        match check_built("f.toml", &text, &[], &s) {
+            // The value starts after `target-sim = `: column 14.
+            Err(ConfigError::Invalid { key, at, .. }) => {
+                assert_eq!(key, "zenoh.target-sim");
+                assert_eq!(at, Some(colro_core::config::Place { line, column: 14 }));
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }

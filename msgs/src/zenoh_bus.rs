@@ -1,6 +1,6 @@
 //! The zenoh backend of the transport seam ([`crate::bus`]): the processes
 //! of a run on any hosts, over TCP between the endpoints the launch file
-//! names (colro_core::transport; docs/protocol.md, "Transports").
+//! names (crate::transport; docs/protocol.md, "Transports").
 //!
 //! Key expressions of run R (the last segment is the publisher):
 //!
@@ -50,10 +50,11 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Instant;
 
+use crate::transport::{TARGET_SIM_NAME, ZenohSettings, agent_name};
 use colro_core::AgentSet;
+use colro_core::config::ZenohMode;
 use colro_core::settings::Settings;
 use colro_core::step::cells::{BeaconGrid, Cell};
-use colro_core::transport::{TARGET_SIM_NAME, ZenohMode, ZenohSettings, agent_name};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
@@ -261,12 +262,12 @@ pub struct ZenohAgent {
     session: Session,
 }
 
-fn zenoh_settings(settings: &Settings) -> &ZenohSettings {
-    settings
-        .transport
-        .zenoh
-        .as_ref()
-        .expect("validated: zenoh settings with transport = zenoh")
+/// The run's zenoh settings; a launch file whose are not valid is a
+/// settings error (every process checks them before it opens anything,
+/// `crate::open::check_built`).
+fn zenoh_settings(settings: &Settings) -> Result<ZenohSettings, BusError> {
+    let t = crate::transport::of("the launch file", settings).map_err(BusError::Settings)?;
+    Ok(t.zenoh.expect("transport = zenoh: zenoh settings"))
 }
 
 impl ZenohAgent {
@@ -274,7 +275,7 @@ impl ZenohAgent {
     /// timeout) until target-sim's done subscriber is known, so that our
     /// ready message is not published into the void.
     pub fn open(settings: &Settings, run: &str, id: usize) -> Result<Self, BusError> {
-        let z = zenoh_settings(settings);
+        let z = &zenoh_settings(settings)?;
         let sim = z.locator(&z.target_sim);
         let who = z.tls.as_ref().map(|tls| Identity {
             tls,
@@ -530,7 +531,7 @@ pub struct ZenohSim {
 
 impl ZenohSim {
     pub fn open(settings: &Settings, run: &str) -> Result<Self, BusError> {
-        let z = zenoh_settings(settings);
+        let z = &zenoh_settings(settings)?;
         let mode = match z.mode {
             ZenohMode::Peer => "peer",
             ZenohMode::Client => "router",

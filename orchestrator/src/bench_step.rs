@@ -41,12 +41,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail, ensure};
 use clap::Args;
+use colro_core::config::Transport;
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS, Solver};
 use colro_core::inproc::{Collect, Timer};
 use colro_core::metrics::quantile;
 use colro_core::settings::Settings;
 use colro_core::trace::{TimingRecord, to_line};
-use colro_core::transport::Transport;
 use msgs::{DoneMsg, SenseMsg, Wake, WireFix};
 use serde::{Deserialize, Serialize};
 
@@ -354,9 +354,9 @@ fn row(n: usize, transport: Transport, args: &StepBenchArgs) -> Result<SizeRow> 
     if let Some(r) = args.r_beacon {
         sets.push(format!("uav.r-beacon={r:?}"));
     }
-    let settings =
-        colro_core::settings::parse(&format!("swarm-{n}"), &launch_of(n, args.layout)?, &sets)?;
-    msgs::open::check_built(&format!("swarm-{n}"), &settings)?;
+    let (name, text) = (format!("swarm-{n}"), launch_of(n, args.layout)?);
+    let settings = colro_core::settings::parse(&name, &text, &sets)?;
+    msgs::open::check_built(&name, &text, &sets, &settings)?;
     let (latency_median_us, latency_p99_us) = ping(args.pings)?;
     let multi = multi_process(&settings)?;
     let inproc = in_process(&settings);

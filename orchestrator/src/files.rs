@@ -407,7 +407,7 @@ pub fn resolve(launch: &Path, sets: &[String]) -> Result<colro_core::settings::S
         })?;
     let file = launch.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, sets)?;
-    msgs::open::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &text, sets, &settings)?;
     Ok(settings)
 }
 

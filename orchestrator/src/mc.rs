@@ -412,7 +412,7 @@ pub fn run(args: McArgs) -> Result<()> {
         message: format!("cannot read: {e}"),
     })?;
     let base = colro_core::settings::parse(&args.launch.display().to_string(), &text, &args.set)?;
-    msgs::open::check_built(&args.launch.display().to_string(), &base)?;
+    msgs::open::check_built(&args.launch.display().to_string(), &text, &args.set, &base)?;
     let solvers = load_solvers(&args, &text)?;
     let base_seed = base.launch.seed;
     if base_seed.checked_add(args.runs - 1).is_none() {

@@ -2,7 +2,7 @@
 //! one agent process per UAV (the default), or run the same step code in
 //! this process (`--in-process`); then summarize the traces.
 
-use colro_core::transport::TARGET_SIM_NAME;
+use msgs::transport::TARGET_SIM_NAME;
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -98,7 +98,7 @@ pub fn run(args: RunArgs) -> Result<ExitCode> {
         let names = roles
             .agents
             .iter()
-            .map(|&i| colro_core::transport::agent_name(i))
+            .map(|&i| msgs::transport::agent_name(i))
             .chain(roles.target_sim.then(|| TARGET_SIM_NAME.to_string()));
         msgs::open::check_identities(&args.launch.display().to_string(), &settings, names)?;
     }

@@ -491,7 +491,7 @@ fn read_launch(args: &SweepArgs) -> Result<(String, Settings)> {
         message: format!("cannot read: {e}"),
     })?;
     let base = load(&args.launch, &text, &args.set, &[])?;
-    msgs::open::check_built(&args.launch.display().to_string(), &base)?;
+    msgs::open::check_built(&args.launch.display().to_string(), &text, &args.set, &base)?;
     Ok((text, base))
 }
 

@@ -113,7 +113,7 @@ fn run(args: Args) -> Result<ExitCode> {
         .with_context(|| format!("reading {}", args.launch.display()))?;
     let file = args.launch.display().to_string();
     let settings = colro_core::settings::parse(&file, &text, &[])?;
-    msgs::open::check_built(&file, &settings)?;
+    msgs::open::check_built(&file, &text, &[], &settings)?;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(false)

@@ -1,7 +1,7 @@
 //! A zenoh session's configuration, and with `[zenoh.tls]` its access
 //! control (docs/protocol.md, "TLS and access control").
 
-use colro_core::transport::{TARGET_SIM_NAME, TlsSettings, agent_name};
+use crate::transport::{TARGET_SIM_NAME, TlsSettings, agent_name};
 
 use super::zerr;
 use crate::BusError;

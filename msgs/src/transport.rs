@@ -1,5 +1,7 @@
-//! The launch file's `transport` key and `[zenoh]` table, validated once
-//! into typed [`TransportSettings`] (docs/protocol.md, "Transports").
+//! The launch file's `transport` key and `[zenoh]` table (their
+//! vocabulary in `colro_core::config`), validated into typed
+//! [`TransportSettings`] before anything starts (docs/protocol.md,
+//! "Transports").
 //!
 //! `transport = "iceoryx2"` (default): shared memory, one host. `transport
 //! = "zenoh"`: TCP between the processes, each at an address the launch
@@ -18,10 +20,9 @@
 //! those of target-sim and of the agents with a lower id: a full mesh, one
 //! TCP connection per pair, every message one hop. In `client` mode the
 //! agents listen nowhere and connect to target-sim alone, which routes
-//! (`agents` must then be empty). Pure: no IO. Whether a build carries the
-//! transport is msgs' business (its `zenoh` feature, `msgs::open::check_built`):
-//! these settings are checked the same in every build, so that a zenoh run
-//! can be inspected, plotted or gathered by a build without the transport.
+//! (`agents` must then be empty). No IO here. Whether a build carries the
+//! transport is checked apart (the `zenoh` feature, `crate::open::check_built`):
+//! these settings are checked the same in every build.
 //!
 //! An optional `[zenoh.tls]` table puts every link on mutually
 //! authenticated TLS, each process with a certificate of its own, and
@@ -46,67 +47,8 @@
 
 use std::net::SocketAddr;
 
-use serde::{Deserialize, Serialize};
-
-use crate::config::error::ConfigError;
-
-/// The wire between the run's processes (`transport`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "kebab-case")]
-pub enum Transport {
-    /// iceoryx2 shared memory: every process on one host (default).
-    #[default]
-    Iceoryx2,
-    /// zenoh over TCP: the processes may be on different hosts.
-    Zenoh,
-}
-
-impl Transport {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Transport::Iceoryx2 => "iceoryx2",
-            Transport::Zenoh => "zenoh",
-        }
-    }
-}
-
-/// How the zenoh sessions of a run connect (`zenoh.mode`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ZenohMode {
-    /// A full mesh of peers (default).
-    #[default]
-    Peer,
-    /// Agents are clients of target-sim, which routes.
-    Client,
-}
-
-/// The `[zenoh]` table as written.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
-pub struct ZenohCfg {
-    pub mode: ZenohMode,
-    /// target-sim's endpoint, `tcp/<ip>:<port>`.
-    pub target_sim: Option<String>,
-    /// Agent i's endpoint at index i (peer mode; empty in client mode).
-    pub agents: Vec<String>,
-    /// `[zenoh.tls]`: TLS with a certificate per process, and access control.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tls: Option<TlsCfg>,
-}
-
-/// The `[zenoh.tls]` table as written.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct TlsCfg {
-    /// The CA certificate (PEM) every process's certificate chains to.
-    pub ca: Option<String>,
-    /// Each process's certificate (PEM), `{name}` standing for its name.
-    pub certificate: Option<String>,
-    /// Each process's private key (PEM), `{name}` as in `certificate`.
-    pub key: Option<String>,
-}
+use colro_core::config::{ConfigError, TlsCfg, Transport, ZenohCfg, ZenohMode};
+use colro_core::settings::Settings;
 
 /// The placeholder for a process's name in `certificate` and `key`.
 pub const NAME: &str = "{name}";
@@ -138,14 +80,6 @@ pub fn agent_name(i: usize) -> String {
 
 /// The certificate name of target-sim.
 pub const TARGET_SIM_NAME: &str = "target-sim";
-
-impl ZenohCfg {
-    /// Whether the table is absent (it is then left out of the resolved
-    /// launch file).
-    pub fn is_default(&self) -> bool {
-        *self == ZenohCfg::default()
-    }
-}
 
 /// A TCP endpoint at one named address.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -186,6 +120,13 @@ pub struct TransportSettings {
     pub kind: Transport,
     /// Some exactly when `kind` is zenoh.
     pub zenoh: Option<ZenohSettings>,
+}
+
+/// The run's transport from its validated settings; `file` names the
+/// launch file in errors.
+pub fn of(file: &str, settings: &Settings) -> Result<TransportSettings, ConfigError> {
+    let l = &settings.launch;
+    validate(file, l.transport, &l.zenoh, settings.n())
 }
 
 /// Validate `transport` and `[zenoh]` for a swarm of `n`; `file` names the
