@@ -85,10 +85,34 @@ pub fn workspace() -> PathBuf {
 
 /// A fresh, empty directory for one test's run.
 pub fn fresh_dir(name: &str) -> PathBuf {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    SWEPT.call_once(sweep_dead_runs);
     let d = std::env::temp_dir().join(format!("colro-e2e-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("creating test dir");
     d
+}
+
+/// Remove the test directories of test processes that have ended
+/// (`colro-e2e-<pid>-…` with no /proc/<pid>): each run leaves its own
+/// behind for a look after a failure, until the next run starts.
+fn sweep_dead_runs() {
+    let Ok(entries) = fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let pid = name
+            .strip_prefix("colro-e2e-")
+            .and_then(|r| r.split('-').next())
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = pid
+            && pid != std::process::id()
+            && !Path::new(&format!("/proc/{pid}")).exists()
+        {
+            let _ = fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 /// Run `colro` with `args`; it spawns its processes as `colro agent` and
