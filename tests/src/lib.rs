@@ -94,7 +94,7 @@ pub fn fresh_dir(name: &str) -> PathBuf {
 }
 
 /// Remove the test directories of test processes that have ended
-/// (`colro-e2e-<pid>-…` with no /proc/<pid>): each run leaves its own
+/// (`colro-e2e-<pid>-…` with no `/proc/<pid>`): each run leaves its own
 /// behind for a look after a failure, until the next run starts.
 fn sweep_dead_runs() {
     let Ok(entries) = fs::read_dir(std::env::temp_dir()) else {
