@@ -179,7 +179,8 @@ fn run(args: Args) -> Result<ExitCode> {
             let mut arrived = Vec::new();
             bus.drain(&mut |d| arrived.push(d))?;
             for DoneIn { publisher, msg } in arrived {
-                let Ok(d) = msg else {
+                // A done of no known kind does not decode either.
+                let Ok((d, kind)) = msg.and_then(|d| Ok((d, d.kind()?))) else {
                     if tally(&undecodable) {
                         tracing::warn!(
                             ?publisher,
@@ -202,17 +203,6 @@ fn run(args: Args) -> Result<ExitCode> {
                     }
                     continue;
                 }
-                let Ok(kind) = d.kind() else {
-                    if tally(&undecodable) {
-                        tracing::warn!(
-                            agent = i,
-                            kind = d.kind,
-                            count = undecodable.get(),
-                            "done message of no known kind: ignored"
-                        );
-                    }
-                    continue;
-                };
                 match (phase, kind) {
                     (Phase::Ready, DoneKind::Ready) => got.insert(i),
                     (Phase::Connected, DoneKind::Connected) if need.contains(i) => got.insert(i),

@@ -454,16 +454,6 @@ impl Agent {
         self.battery.link_cost(self.me.position, peer)
     }
 
-    /// [`Battery::affords`] under this run's rules.
-    fn affords(&self, k: u64, energy: f64, cost: f64) -> bool {
-        self.battery.affords(k, energy, cost)
-    }
-
-    /// [`Battery::can_pay`] under this run's rules.
-    fn can_pay(&self, k: u64, energy: f64) -> bool {
-        self.battery.can_pay(k, energy)
-    }
-
     fn all_peers(&self) -> AgentSet {
         AgentSet::first(self.n).without(self.id)
     }
@@ -473,7 +463,7 @@ impl Agent {
         let requests = match self.mode() {
             Mode::Centralized => self.all_peers(),
             Mode::NoComm => AgentSet::EMPTY,
-            Mode::Colro if !self.can_pay(k, self.energy) => AgentSet::EMPTY,
+            Mode::Colro if !self.battery.can_pay(k, self.energy) => AgentSet::EMPTY,
             Mode::Colro => self.requests,
         };
         Beacon {
@@ -586,8 +576,8 @@ impl Agent {
             let cost = self.link_cost(b.position);
             if requested
                 && in_range
-                && self.affords(k, self.energy, cost)
-                && self.affords(k, b.energy_left, cost)
+                && self.battery.affords(k, self.energy, cost)
+                && self.battery.affords(k, b.energy_left, cost)
             {
                 active.insert(j);
             }
@@ -917,11 +907,11 @@ impl Agent {
         }
         let swarm = self.view_swarm();
         let mut available = AgentSet::EMPTY;
-        if self.can_pay(self.step.k, self.energy) {
+        if self.battery.can_pay(self.step.k, self.energy) {
             for j in 0..self.n {
                 if j != self.id
                     && !self.step.links.absent().contains(j)
-                    && self.can_pay(self.step.k, self.peers.energy[j])
+                    && self.battery.can_pay(self.step.k, self.peers.energy[j])
                 {
                     available.insert(j);
                 }
@@ -1308,12 +1298,12 @@ pub(crate) mod tests {
             ],
             [500.0, 250.0, 0.0]
         );
-        assert!(a.affords(50, 300.0, 50.0) && !a.affords(50, 299.0, 50.0));
+        assert!(a.battery.affords(50, 300.0, 50.0) && !a.battery.affords(50, 299.0, 50.0));
         // Off by default: the paper's battery, any charge that covers the cost.
         let s = crate::settings::parse("t.toml", LAUNCH, &sets(&[])).unwrap();
         let a = Agent::new(&s, 0, 1);
         assert_eq!(a.battery.reserve(0), 0.0);
-        assert!(a.affords(50, 50.0, 50.0) && !a.affords(50, 49.0, 50.0));
+        assert!(a.battery.affords(50, 50.0, 50.0) && !a.battery.affords(50, 49.0, 50.0));
         // The centralized benchmark ignores energy, pacing too.
         let s = crate::settings::parse(
             "t.toml",
@@ -1321,7 +1311,7 @@ pub(crate) mod tests {
             &sets(&["uav.pacing=0.5", "mode=\"centralized\""]),
         )
         .unwrap();
-        assert!(Agent::new(&s, 0, 1).affords(50, 0.0, 50.0));
+        assert!(Agent::new(&s, 0, 1).battery.affords(50, 0.0, 50.0));
         let e = crate::settings::parse("t.toml", LAUNCH, &sets(&["uav.pacing=1.5"])).unwrap_err();
         assert!(e.to_string().contains("uav.pacing"), "{e}");
     }
