@@ -33,6 +33,7 @@ mod rundir;
 mod shard;
 mod share;
 mod stats;
+mod study;
 mod studydir;
 mod supervise;
 mod sweep;

@@ -17,7 +17,6 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use crate::stats::{mean, sd};
 use anyhow::{Context, Result};
@@ -32,8 +31,9 @@ use crate::files::read_csv;
 use crate::files::{float, opt_float, write_csv};
 use crate::paired::{Metric, Paired, p_cell, paired_tests};
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
-use crate::shard::{self, Manifest};
+use crate::shard;
 use crate::share::Shard;
+use crate::study::{self, Ran, Study};
 use crate::{batch, studydir};
 
 /// The command, as shard.json names the study.
@@ -423,15 +423,21 @@ pub fn run(args: McArgs) -> Result<()> {
         .into());
     }
     let scenario = base.launch.scenario.clone();
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-mc")));
-    let picked: Vec<u64> = match args.shard {
-        Some(sh) => sh.select(args.runs)?,
-        None => (0..args.runs).collect(),
+    let options = study::Options {
+        out: args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-mc"))),
+        shard: args.shard,
+        start: args.start.start(),
+        threads: args
+            .threads
+            .map(|t| t as usize)
+            .unwrap_or_else(batch::default_threads),
+        json: args.json,
+        quiet: args.quiet,
     };
-    let study = McStudy {
+    let args = McStudy {
         launch: args.launch.display().to_string(),
         scenario,
         base_seed,
@@ -443,53 +449,141 @@ pub fn run(args: McArgs) -> Result<()> {
         sets: args.set.clone(),
         settings: base.to_toml(),
     };
-
     // Run r of every solver side by side, so that a study cut short still
     // has pairs, and the bar moves evenly.
     let mut jobs: Vec<Settings> = Vec::new();
-    for &r in &picked {
+    for r in 0..args.runs {
         for (_, s) in &solvers {
             let mut job = s.clone();
             job.launch.seed = base_seed + r;
             jobs.push(job);
         }
     }
-    let threads = args
-        .threads
-        .map(|t| t as usize)
-        .unwrap_or_else(batch::default_threads);
-    let dir = studydir::open(
-        &out,
-        STUDY,
-        &study,
-        args.shard,
-        jobs.len() as u64,
-        args.start.start(),
-    )?;
-    std::fs::write(out.join("launch.toml"), &study.settings).context("writing launch.toml")?;
-    let t0 = Instant::now();
-    let k = solvers.len();
-    let runs = studydir::run_jobs(&dir, STUDY, &jobs, threads, args.quiet, &|idx, o| {
-        McRun::of(study.solvers[idx % k], picked[idx / k], o)
-    })?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let written = match args.shard {
-        Some(sh) => write_shard(&out, study, sh, threads, wall_s, &runs, args.quiet),
-        None => {
-            let summary = write_study(&out, &study, threads, wall_s, &runs, args.json, args.quiet)?;
-            let lost: usize = summary
-                .solvers
-                .iter()
-                .map(|s| s.runs_with_lost_agents)
-                .sum();
-            if lost > 0 {
-                eprintln!("colro monte-carlo: warning: {lost} run(s) lost an agent (see runs.csv)");
-            }
-            Ok(())
+    study::drive(&MonteCarlo { args, jobs }, &options)
+}
+
+/// The Monte Carlo study: run r of every solver, for r from 0 to `runs`.
+pub struct MonteCarlo {
+    args: McStudy,
+    jobs: Vec<Settings>,
+}
+
+impl Study for MonteCarlo {
+    const NAME: &'static str = STUDY;
+    const COMMAND: &'static str = "colro monte-carlo";
+    type Args = McStudy;
+    type Result = McRun;
+
+    fn args(&self) -> &McStudy {
+        &self.args
+    }
+
+    fn jobs(&self) -> &[Settings] {
+        &self.jobs
+    }
+
+    fn jobs_per_share(&self) -> usize {
+        self.args.solvers.len()
+    }
+
+    fn result(&self, job: usize, o: &batch::Outcome) -> McRun {
+        let k = self.args.solvers.len();
+        McRun::of(self.args.solvers[job % k], (job / k) as u64, o)
+    }
+
+    /// launch.toml: the resolved launch file before each run's seed and
+    /// solver.
+    fn prepare(st: &McStudy, out: &Path) -> Result<()> {
+        std::fs::write(out.join("launch.toml"), &st.settings).context("writing launch.toml")
+    }
+
+    fn write(
+        st: &McStudy,
+        out: &Path,
+        runs: &[McRun],
+        ran: Ran,
+        json: bool,
+        quiet: bool,
+    ) -> Result<()> {
+        let summary = write_study(out, st, ran.threads, ran.wall_s, runs, json, quiet)?;
+        let lost: usize = summary
+            .solvers
+            .iter()
+            .map(|s| s.runs_with_lost_agents)
+            .sum();
+        if lost > 0 {
+            eprintln!("colro monte-carlo: warning: {lost} run(s) lost an agent (see runs.csv)");
         }
-    };
-    written?;
-    dir.finish()
+        Ok(())
+    }
+
+    /// Its runs' rows (runs.csv), and what summary.json and steps.csv need
+    /// beyond them (shard-runs.csv, shard-steps.csv); no study aggregate,
+    /// which needs every run.
+    fn write_shard(out: &Path, runs: &[McRun]) -> Result<Vec<PathBuf>> {
+        let rows: Vec<RunRow> = runs.iter().map(|r| r.row.clone()).collect();
+        let lost: Vec<ShardRun> = runs
+            .iter()
+            .map(|r| ShardRun {
+                solver: r.row.solver,
+                run: r.row.run,
+                lost_agents: r.lost_agents,
+            })
+            .collect();
+        let steps: Vec<ShardStep> = runs
+            .iter()
+            .flat_map(|r| r.by_step.iter().map(|p| ShardStep::of(&r.row, p)))
+            .collect();
+        let paths = ["runs.csv", "shard-runs.csv", "shard-steps.csv"].map(|f| out.join(f));
+        write_csv(&paths[0], &rows)?;
+        write_csv(&paths[1], &lost)?;
+        write_csv(&paths[2], &steps)?;
+        Ok(paths.to_vec())
+    }
+
+    fn read_shards(st: &McStudy, dirs: &[PathBuf]) -> Result<Vec<McRun>> {
+        let k = st.solvers.len();
+        let steps = st.steps as usize;
+        // A run's place in the study: run-major, solvers in order.
+        let place = |solver: Solver, run: u64| -> Option<usize> {
+            let si = st.solvers.iter().position(|s| *s == solver)?;
+            (run < st.runs).then(|| run as usize * k + si)
+        };
+        let len = st.runs as usize * k;
+        let rows = shard::in_order(
+            shard::read_rows::<RunRow>(dirs, "runs.csv")?,
+            len,
+            |r| place(r.solver, r.run),
+            "runs.csv",
+        )?;
+        let lost = shard::in_order(
+            shard::read_rows::<ShardRun>(dirs, "shard-runs.csv")?,
+            len,
+            |r| place(r.solver, r.run),
+            "shard-runs.csv",
+        )?;
+        let points = shard::in_order(
+            shard::read_rows::<ShardStep>(dirs, "shard-steps.csv")?,
+            len * steps,
+            |p| {
+                Some(
+                    place(p.solver, p.run)? * steps
+                        + usize::try_from(p.k).ok().filter(|&k| k < steps)?,
+                )
+            },
+            "shard-steps.csv",
+        )?;
+        Ok(rows
+            .into_iter()
+            .zip(lost)
+            .zip(points.chunks(steps.max(1)))
+            .map(|((row, l), pts)| McRun {
+                row,
+                lost_agents: l.lost_agents,
+                by_step: pts.iter().map(ShardStep::point).collect(),
+            })
+            .collect())
+    }
 }
 
 /// What decides a study's runs and files: equal in every shard of one
@@ -582,113 +676,6 @@ fn write_study(
     );
     crate::json::report_study(json, quiet, &table(&summary), &wrote, &summary, out)?;
     Ok(summary)
-}
-
-/// A shard's files: its runs' rows (runs.csv), what summary.json and
-/// steps.csv need beyond them (shard-runs.csv, shard-steps.csv), and
-/// shard.json; no study aggregate, which needs every run.
-fn write_shard(
-    out: &Path,
-    study: McStudy,
-    shard: Shard,
-    threads: usize,
-    wall_s: f64,
-    runs: &[McRun],
-    quiet: bool,
-) -> Result<()> {
-    let rows: Vec<RunRow> = runs.iter().map(|r| r.row.clone()).collect();
-    write_csv(&out.join("runs.csv"), &rows)?;
-    let lost: Vec<ShardRun> = runs
-        .iter()
-        .map(|r| ShardRun {
-            solver: r.row.solver,
-            run: r.row.run,
-            lost_agents: r.lost_agents,
-        })
-        .collect();
-    write_csv(&out.join("shard-runs.csv"), &lost)?;
-    let steps: Vec<ShardStep> = runs
-        .iter()
-        .flat_map(|r| r.by_step.iter().map(|p| ShardStep::of(&r.row, p)))
-        .collect();
-    write_csv(&out.join("shard-steps.csv"), &steps)?;
-    let path = shard::write_manifest(
-        out,
-        &Manifest {
-            study: STUDY.into(),
-            colro: env!("CARGO_PKG_VERSION").into(),
-            shard,
-            args: study,
-            threads,
-            wall_s,
-        },
-    )?;
-    if !quiet {
-        eprintln!(
-            "colro monte-carlo: shard {}/{}: {} run(s); wrote {}",
-            shard.k,
-            shard.n,
-            runs.len(),
-            path.display()
-        );
-    }
-    Ok(())
-}
-
-/// `colro merge` of Monte Carlo shards: the study's files, as the whole
-/// study writes them. `wall_s` is the shards' summed wall time and
-/// `threads` the most any shard used (neither decides a result).
-pub fn merge(args: &shard::MergeArgs) -> Result<()> {
-    let ms = shard::read_all::<McStudy>(STUDY, &args.dirs)?;
-    let st = &ms[0].args;
-    let k = st.solvers.len();
-    let steps = st.steps as usize;
-    // A run's place in the study: run-major, solvers in order.
-    let place = |solver: Solver, run: u64| -> Option<usize> {
-        let si = st.solvers.iter().position(|s| *s == solver)?;
-        (run < st.runs).then(|| run as usize * k + si)
-    };
-    let len = st.runs as usize * k;
-    let rows = shard::in_order(
-        shard::read_rows::<RunRow>(&args.dirs, "runs.csv")?,
-        len,
-        |r| place(r.solver, r.run),
-        "runs.csv",
-    )?;
-    let lost = shard::in_order(
-        shard::read_rows::<ShardRun>(&args.dirs, "shard-runs.csv")?,
-        len,
-        |r| place(r.solver, r.run),
-        "shard-runs.csv",
-    )?;
-    let points = shard::in_order(
-        shard::read_rows::<ShardStep>(&args.dirs, "shard-steps.csv")?,
-        len * steps,
-        |p| {
-            Some(
-                place(p.solver, p.run)? * steps
-                    + usize::try_from(p.k).ok().filter(|&k| k < steps)?,
-            )
-        },
-        "shard-steps.csv",
-    )?;
-    let runs: Vec<McRun> = rows
-        .into_iter()
-        .zip(lost)
-        .zip(points.chunks(steps.max(1)))
-        .map(|((row, l), pts)| McRun {
-            row,
-            lost_agents: l.lost_agents,
-            by_step: pts.iter().map(ShardStep::point).collect(),
-        })
-        .collect();
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    std::fs::write(args.out.join("launch.toml"), &st.settings).context("writing launch.toml")?;
-    let wall_s = ms.iter().map(|m| m.wall_s).sum();
-    let threads = ms.iter().map(|m| m.threads).max().unwrap_or(1);
-    write_study(&args.out, st, threads, wall_s, &runs, args.json, args.quiet)?;
-    Ok(())
 }
 
 /// The printed report.

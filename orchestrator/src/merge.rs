@@ -5,6 +5,7 @@ use anyhow::Result;
 
 use crate::Usage;
 use crate::shard::{Kind, MergeArgs, read_text};
+use crate::study;
 
 /// `colro merge`: the study the first shard names decides which merge runs.
 pub fn merge(args: MergeArgs) -> Result<()> {
@@ -20,9 +21,9 @@ pub fn merge(args: MergeArgs) -> Result<()> {
         .into());
     }
     match kind.study.as_str() {
-        crate::mc::STUDY => crate::mc::merge(&args),
-        crate::sweep::STUDY => crate::sweep::merge(&args),
-        crate::sweep::loss::STUDY => crate::sweep::loss::merge(&args),
+        crate::mc::STUDY => study::merge::<crate::mc::MonteCarlo>(&args),
+        crate::sweep::STUDY => study::merge::<crate::sweep::Sweep>(&args),
+        crate::sweep::loss::STUDY => study::merge::<crate::sweep::loss::LossSweep>(&args),
         other => Err(Usage(format!("{}: unknown study `{other}`", path.display())).into()),
     }
 }

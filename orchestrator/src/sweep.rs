@@ -15,15 +15,17 @@ use colro_core::metrics::Summary;
 use colro_core::settings::Settings;
 use serde::{Deserialize, Deserializer, Serialize};
 
+use crate::batch::{self, Outcome};
 #[cfg(test)]
 use crate::files::read_csv;
 use crate::files::{self, float, opt_float, write_csv};
 use crate::paired::Metric;
 use crate::plot::study::ParetoPoint;
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
-use crate::shard::{self, Manifest};
+use crate::shard;
 use crate::share::Shard;
-use crate::{batch, stats, studydir};
+use crate::study::{self, Ran, Study};
+use crate::{stats, studydir};
 
 pub mod loss;
 
@@ -550,75 +552,110 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let mut ps = args.p.clone();
     ps.sort_by(f64::total_cmp);
     ps.dedup();
-    let jobs = jobs_over(
+    let (values, jobs) = jobs_over(
         &args,
         &text,
         base_seed,
         ("planner.p", &ps),
         &[Mode::Centralized, Mode::NoComm],
-    )?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-sweep")));
-    let picked = match args.shard {
-        Some(sh) => sh.select(jobs.len() as u64)?,
-        None => (0..jobs.len() as u64).collect(),
-    };
-    let jobs: Vec<(Option<f64>, Settings)> =
-        picked.iter().map(|&i| jobs[i as usize].clone()).collect();
-    let study = SweepStudy {
-        launch: args.launch.display().to_string(),
-        settings: base.to_toml(),
-        sets: args.set.clone(),
-        solver: base.launch.planner.solver,
-        scenario,
-        base_seed,
-        seeds: args.seeds,
-        p: ps,
-        targets: base.m(),
-    };
-    let dir = studydir::open(
-        &out,
-        STUDY,
-        &study,
-        args.shard,
-        jobs.len() as u64,
-        args.start.start(),
-    )?;
-    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
-    let threads = args.threads.unwrap_or_else(batch::default_threads);
-    let t0 = std::time::Instant::now();
-    let rows = studydir::run_jobs(&dir, STUDY, &settings, threads, args.quiet, &|i, o| {
-        Row::from_summary(jobs[i].0, jobs[i].1.launch.mode, &o.summary)
-    })?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let Some(sh) = args.shard else {
-        write_study(&out, &study, &rows, args.json, args.quiet)?;
-        return dir.finish();
-    };
-    let csv_path = out.join("sweep.csv");
-    write_csv(&csv_path, &rows)?;
-    let path = shard::write_manifest(
-        &out,
-        &Manifest {
-            study: STUDY.into(),
-            colro: env!("CARGO_PKG_VERSION").into(),
-            shard: sh,
-            args: study,
-            threads,
-            wall_s,
+    )?
+    .into_iter()
+    .unzip();
+    let options = options(&args, format!("runs/{scenario}-sweep"));
+    let sweep = Sweep {
+        args: SweepStudy {
+            launch: args.launch.display().to_string(),
+            settings: base.to_toml(),
+            sets: args.set.clone(),
+            solver: base.launch.planner.solver,
+            scenario,
+            base_seed,
+            seeds: args.seeds,
+            p: ps,
+            targets: base.m(),
         },
-    )?;
-    eprintln!(
-        "colro sweep: shard {}/{}: {} run(s); wrote {}, {}",
-        sh.k,
-        sh.n,
-        rows.len(),
-        csv_path.display(),
-        path.display()
-    );
-    dir.finish()
+        values,
+        jobs,
+    };
+    study::drive(&sweep, &options)
+}
+
+/// Where and how a sweep runs, from its command line; `out` unless `--out`.
+fn options(args: &SweepArgs, out: String) -> study::Options {
+    study::Options {
+        out: args.out.clone().unwrap_or_else(|| PathBuf::from(out)),
+        shard: args.shard,
+        start: args.start.start(),
+        threads: args.threads.unwrap_or_else(batch::default_threads),
+        json: args.json,
+        quiet: args.quiet,
+    }
+}
+
+/// The sweep over p: a run per value and seed, then per reference mode
+/// and seed ([`jobs_over`]).
+pub struct Sweep {
+    args: SweepStudy,
+    /// Each job's p (`None`: a reference mode's run).
+    values: Vec<Option<f64>>,
+    jobs: Vec<Settings>,
+}
+
+impl Study for Sweep {
+    const NAME: &'static str = STUDY;
+    const COMMAND: &'static str = "colro sweep";
+    type Args = SweepStudy;
+    type Result = Row;
+
+    fn args(&self) -> &SweepStudy {
+        &self.args
+    }
+
+    fn jobs(&self) -> &[Settings] {
+        &self.jobs
+    }
+
+    fn result(&self, job: usize, o: &Outcome) -> Row {
+        Row::from_summary(self.values[job], self.jobs[job].launch.mode, &o.summary)
+    }
+
+    fn write(
+        st: &SweepStudy,
+        out: &Path,
+        rows: &[Row],
+        _: Ran,
+        json: bool,
+        quiet: bool,
+    ) -> Result<()> {
+        write_study(out, st, rows, json, quiet)
+    }
+
+    fn write_shard(out: &Path, rows: &[Row]) -> Result<Vec<PathBuf>> {
+        let path = out.join("sweep.csv");
+        write_csv(&path, rows)?;
+        Ok(vec![path])
+    }
+
+    fn read_shards(st: &SweepStudy, dirs: &[PathBuf]) -> Result<Vec<Row>> {
+        let seeds = st.seeds as usize;
+        // A row's place in the sweep's job order: each p's seeds, then each
+        // reference mode's.
+        let place = |r: &Row| -> Option<usize> {
+            let group = match (r.p, r.mode) {
+                (Some(p), Mode::Colro) => st.p.iter().position(|x| *x == p)?,
+                (None, Mode::Centralized) => st.p.len(),
+                (None, Mode::NoComm) => st.p.len() + 1,
+                _ => return None,
+            };
+            job_index(group, r.seed, st.base_seed, seeds)
+        };
+        shard::in_order(
+            shard::read_rows::<Row>(dirs, "sweep.csv")?,
+            (st.p.len() + 2) * seeds,
+            place,
+            "sweep.csv",
+        )
+    }
 }
 
 impl studydir::TableRow for Row {}
@@ -702,34 +739,6 @@ fn write_study(out: &Path, st: &SweepStudy, rows: &[Row], json: bool, quiet: boo
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see sweep.csv)");
     }
     Ok(())
-}
-
-/// `colro merge` of sweep shards: the sweep's files, as the whole sweep
-/// writes them.
-pub fn merge(args: &shard::MergeArgs) -> Result<()> {
-    let ms = shard::read_all::<SweepStudy>(STUDY, &args.dirs)?;
-    let st = &ms[0].args;
-    let seeds = st.seeds as usize;
-    // A row's place in the sweep's job order: each p's seeds, then each
-    // reference mode's.
-    let place = |r: &Row| -> Option<usize> {
-        let group = match (r.p, r.mode) {
-            (Some(p), Mode::Colro) => st.p.iter().position(|x| *x == p)?,
-            (None, Mode::Centralized) => st.p.len(),
-            (None, Mode::NoComm) => st.p.len() + 1,
-            _ => return None,
-        };
-        job_index(group, r.seed, st.base_seed, seeds)
-    };
-    let rows = shard::in_order(
-        shard::read_rows::<Row>(&args.dirs, "sweep.csv")?,
-        (st.p.len() + 2) * seeds,
-        place,
-        "sweep.csv",
-    )?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    write_study(&args.out, st, &rows, args.json, args.quiet)
 }
 
 fn fmt_p(p: &Point) -> String {

@@ -15,10 +15,12 @@ use colro_core::metrics::Summary;
 use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
-use super::{SweepArgs, job_index, jobs_over, read_launch};
+use super::{SweepArgs, job_index, jobs_over, options, read_launch};
+use crate::batch::Outcome;
 use crate::files::{self, float, opt_float, write_csv};
-use crate::shard::{self, Manifest};
-use crate::{batch, stats, studydir};
+use crate::shard;
+use crate::study::{self, Ran, Study};
+use crate::{stats, studydir};
 
 /// `--loss`'s values: probabilities.
 pub fn parse_loss(s: &str) -> Result<f64, String> {
@@ -202,73 +204,93 @@ pub fn run(args: &SweepArgs) -> Result<()> {
     rates.dedup();
     // Job order (what a shard's share and merge's order refer to): each
     // rate's seeds, ascending rates, then no-comm's seeds.
-    let jobs = jobs_over(
+    let (values, jobs) = jobs_over(
         args,
         &text,
         base_seed,
         ("network.loss", &rates),
         &[Mode::NoComm],
-    )?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/{scenario}-loss")));
-    let picked = match args.shard {
-        Some(sh) => sh.select(jobs.len() as u64)?,
-        None => (0..jobs.len() as u64).collect(),
-    };
-    let jobs: Vec<&(Option<f64>, Settings)> = picked.iter().map(|&i| &jobs[i as usize]).collect();
-    let st = LossArgs {
-        launch: args.launch.display().to_string(),
-        settings: base.to_toml(),
-        sets: args.set.clone(),
-        scenario,
-        base_seed,
-        seeds: args.seeds,
-        p: base.launch.planner.p,
-        loss: rates,
-    };
-    let dir = studydir::open(
-        &out,
-        STUDY,
-        &st,
-        args.shard,
-        jobs.len() as u64,
-        args.start.start(),
-    )?;
-    let settings: Vec<Settings> = jobs.iter().map(|(_, s)| s.clone()).collect();
-    let threads = args.threads.unwrap_or_else(batch::default_threads);
-    let t0 = std::time::Instant::now();
-    let rows = studydir::run_jobs(&dir, STUDY, &settings, threads, args.quiet, &|i, o| {
-        LossRow::from_summary(jobs[i].0, jobs[i].1.launch.mode, &o.summary)
-    })?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let Some(sh) = args.shard else {
-        write_study(&out, &st, &rows, args.json, args.quiet)?;
-        return dir.finish();
-    };
-    let csv_path = out.join("loss.csv");
-    write_csv(&csv_path, &rows)?;
-    let path = shard::write_manifest(
-        &out,
-        &Manifest {
-            study: STUDY.into(),
-            colro: env!("CARGO_PKG_VERSION").into(),
-            shard: sh,
-            args: st,
-            threads,
-            wall_s,
+    )?
+    .into_iter()
+    .unzip();
+    let options = options(args, format!("runs/{scenario}-loss"));
+    let sweep = LossSweep {
+        args: LossArgs {
+            launch: args.launch.display().to_string(),
+            settings: base.to_toml(),
+            sets: args.set.clone(),
+            scenario,
+            base_seed,
+            seeds: args.seeds,
+            p: base.launch.planner.p,
+            loss: rates,
         },
-    )?;
-    eprintln!(
-        "colro sweep --loss: shard {}/{}: {} run(s); wrote {}, {}",
-        sh.k,
-        sh.n,
-        rows.len(),
-        csv_path.display(),
-        path.display()
-    );
-    dir.finish()
+        values,
+        jobs,
+    };
+    study::drive(&sweep, &options)
+}
+
+/// The loss sweep: a run per rate and seed, then no-comm's per seed.
+pub struct LossSweep {
+    args: LossArgs,
+    /// Each job's loss rate (`None`: a no-comm run).
+    values: Vec<Option<f64>>,
+    jobs: Vec<Settings>,
+}
+
+impl Study for LossSweep {
+    const NAME: &'static str = STUDY;
+    const COMMAND: &'static str = "colro sweep --loss";
+    type Args = LossArgs;
+    type Result = LossRow;
+
+    fn args(&self) -> &LossArgs {
+        &self.args
+    }
+
+    fn jobs(&self) -> &[Settings] {
+        &self.jobs
+    }
+
+    fn result(&self, job: usize, o: &Outcome) -> LossRow {
+        LossRow::from_summary(self.values[job], self.jobs[job].launch.mode, &o.summary)
+    }
+
+    fn write(
+        st: &LossArgs,
+        out: &Path,
+        rows: &[LossRow],
+        _: Ran,
+        json: bool,
+        quiet: bool,
+    ) -> Result<()> {
+        write_study(out, st, rows, json, quiet)
+    }
+
+    fn write_shard(out: &Path, rows: &[LossRow]) -> Result<Vec<PathBuf>> {
+        let path = out.join("loss.csv");
+        write_csv(&path, rows)?;
+        Ok(vec![path])
+    }
+
+    fn read_shards(st: &LossArgs, dirs: &[PathBuf]) -> Result<Vec<LossRow>> {
+        let seeds = st.seeds as usize;
+        let place = |r: &LossRow| -> Option<usize> {
+            let group = match (r.loss, r.mode) {
+                (Some(l), Mode::Colro) => st.loss.iter().position(|x| *x == l)?,
+                (None, Mode::NoComm) => st.loss.len(),
+                _ => return None,
+            };
+            job_index(group, r.seed, st.base_seed, seeds)
+        };
+        shard::in_order(
+            shard::read_rows::<LossRow>(dirs, "loss.csv")?,
+            (st.loss.len() + 1) * seeds,
+            place,
+            "loss.csv",
+        )
+    }
 }
 
 impl studydir::TableRow for LossRow {}
@@ -307,31 +329,6 @@ fn write_study(out: &Path, st: &LossArgs, rows: &[LossRow], json: bool, quiet: b
         eprintln!("colro sweep: warning: {lost} agent(s) lost across the runs (see loss.csv)");
     }
     Ok(())
-}
-
-/// `colro merge` of loss-sweep shards: the sweep's files, as the whole
-/// sweep writes them.
-pub fn merge(args: &shard::MergeArgs) -> Result<()> {
-    let ms = shard::read_all::<LossArgs>(STUDY, &args.dirs)?;
-    let st = &ms[0].args;
-    let seeds = st.seeds as usize;
-    let place = |r: &LossRow| -> Option<usize> {
-        let group = match (r.loss, r.mode) {
-            (Some(l), Mode::Colro) => st.loss.iter().position(|x| *x == l)?,
-            (None, Mode::NoComm) => st.loss.len(),
-            _ => return None,
-        };
-        job_index(group, r.seed, st.base_seed, seeds)
-    };
-    let rows = shard::in_order(
-        shard::read_rows::<LossRow>(&args.dirs, "loss.csv")?,
-        (st.loss.len() + 1) * seeds,
-        place,
-        "loss.csv",
-    )?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    write_study(&args.out, st, &rows, args.json, args.quiet)
 }
 
 fn report(v: &LossStudy) -> String {
