@@ -19,17 +19,16 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::stats::{mean, sd};
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use colro_core::config::{ConfigError, Solver};
 use colro_core::metrics::{StepPoint, Summary};
 use colro_core::settings::Settings;
 use serde::{Deserialize, Serialize};
 
-#[cfg(test)]
-use crate::files::read_csv;
-use crate::files::{float, opt_float, write_csv};
+use crate::files::{float, opt_float, read_csv, write_csv};
 use crate::paired::{Metric, Paired, p_cell, paired_tests};
+use crate::plot::time_fig::Quarter;
 use crate::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use crate::shard;
 use crate::share::Shard;
@@ -676,6 +675,63 @@ fn write_study(
     );
     crate::json::report_study(json, quiet, &table(&summary), &wrote, &summary, out)?;
     Ok(summary)
+}
+
+/// `colro plot` of a Monte Carlo directory: `mc-error.png` from runs.csv,
+/// and `mc-error-time.png` from steps.csv when the study has one.
+pub fn figures(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    let csv = dir.join("runs.csv");
+    let rows: Vec<RunRow> = read_csv(&csv)?;
+    let mut groups: Vec<(Solver, Vec<f64>)> = Vec::new();
+    for row in &rows {
+        // A run without an estimate has a NaN error: not plotted.
+        let e = row.mean_error_m;
+        if !e.is_finite() {
+            continue;
+        }
+        match groups.iter_mut().find(|(g, _)| *g == row.solver) {
+            Some((_, v)) => v.push(e),
+            None => groups.push((row.solver, vec![e])),
+        }
+    }
+    if groups.is_empty() {
+        bail!("{}: no run with a finite mean_error_m", csv.display());
+    }
+    let mut figs = vec![crate::plot::study::monte_carlo(&groups, dir, out)?];
+    if dir.join("steps.csv").is_file() {
+        figs.push(over_time(dir, out)?);
+    }
+    Ok(figs)
+}
+
+/// `mc-error-time.png` from steps.csv, with the quarters' paired tests
+/// from summary.json when it is there and readable (the curves alone are
+/// still worth drawing without them).
+fn over_time(dir: &Path, out: &Path) -> Result<PathBuf> {
+    let curves = crate::mc_time::curves(&dir.join("steps.csv"))?;
+    let summary: Option<McSummary> = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok());
+    let quarters: Vec<Quarter> = summary.as_ref().map_or(Vec::new(), |s| {
+        s.phases
+            .iter()
+            .map(|ph| Quarter {
+                from: ph.from,
+                // a − b with a the first solver, as the difference curve.
+                note: ph
+                    .paired
+                    .first()
+                    .map(|p| format!("{:+.3} m, p {}", p.mean_difference, p_cell(&p.test))),
+            })
+            .collect()
+    });
+    crate::plot::time_fig::monte_carlo_over_time(
+        &curves,
+        summary.as_ref().map(|s| s.runs),
+        &quarters,
+        dir,
+        out,
+    )
 }
 
 /// The printed report.

@@ -14,8 +14,13 @@ use crate::stats::{mean, sd};
 use colro_core::metrics::StepPoint;
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
+use anyhow::Result;
+
 use crate::files::float;
 use crate::paired::{Metric, Paired, p_cell, paired_tests};
+use crate::plot::time_fig::Curves;
 use colro_core::config::Solver;
 
 /// One line of steps.csv: one solver at one step k, over the runs with an
@@ -192,6 +197,35 @@ pub fn table(phases: &[Phase]) -> String {
         let _ = writeln!(o, "{}", line.trim_end_matches(" ·"));
     }
     o
+}
+
+/// steps.csv's curves for the figure over time, one per solver in the
+/// table's order; a step no run had an estimate at (a NaN mean) is a gap.
+pub fn curves(csv: &Path) -> Result<Vec<Curves>> {
+    let rows: Vec<StepsCsvRow> = crate::files::read_csv(csv)?;
+    let mut out: Vec<Curves> = Vec::new();
+    for row in &rows {
+        let (k, e, l) = (row.k as f64, row.mean_error_m, row.active_links);
+        let c = match out.iter().position(|c| c.name == row.solver) {
+            Some(i) => &mut out[i],
+            None => {
+                out.push(Curves {
+                    name: row.solver,
+                    error: Vec::new(),
+                    links: Vec::new(),
+                });
+                out.last_mut().expect("just pushed")
+            }
+        };
+        if e.is_finite() {
+            c.error.push((k, e));
+        }
+        c.links.push((k, l));
+    }
+    if out.iter().all(|c| c.error.is_empty()) {
+        anyhow::bail!("{}: no step with a finite mean_error_m", csv.display());
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ mod run_figs;
 mod scaling_fig;
 pub mod study;
 mod text;
-mod time_fig;
+pub mod time_fig;
 
 use std::path::{Path, PathBuf};
 
@@ -56,12 +56,7 @@ pub fn run(args: PlotArgs) -> Result<()> {
     let written = if args.dir.join("runs.csv").is_file() {
         baseline_unused(&args);
         prepare(&out)?;
-        let mut figs = vec![study::monte_carlo(&args.dir.join("runs.csv"), &out)?];
-        // steps.csv: studies since the study over time was added.
-        if args.dir.join("steps.csv").is_file() {
-            figs.push(time_fig::monte_carlo_over_time(&args.dir, &out)?);
-        }
-        figs
+        crate::mc::figures(&args.dir, &out)?
     } else if args.dir.join("loss.csv").is_file() {
         baseline_unused(&args);
         prepare(&out)?;

@@ -1,10 +1,10 @@
 //! Figures of batch studies: the per-solver distribution of the mean normed
-//! error over Monte Carlo runs (Fig. 13, from `runs.csv`), and the Pareto
-//! front of tracking error against energy over p (from a sweep).
+//! error over Monte Carlo runs (Fig. 13), and the Pareto front of tracking
+//! error against energy over p.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -14,8 +14,6 @@ use super::canvas::{
 };
 use colro_core::metrics::quantile;
 
-use crate::files::read_csv;
-use crate::mc::RunRow;
 use colro_core::config::Solver;
 
 /// Five-number summary for a box plot (Tukey whiskers: the furthest points
@@ -59,29 +57,12 @@ fn box_stats(xs: &[f64]) -> BoxStats {
     }
 }
 
-/// `runs.csv` → `mc-error.png`: per solver, a box plot and a histogram of
-/// the per-run mean normed error.
-pub fn monte_carlo(csv: &Path, out: &Path) -> Result<PathBuf> {
-    let rows: Vec<RunRow> = read_csv(csv)?;
-    let mut groups: Vec<(Solver, Vec<f64>)> = Vec::new();
-    for row in &rows {
-        // A run without an estimate has a NaN error: not plotted.
-        let e = row.mean_error_m;
-        if !e.is_finite() {
-            continue;
-        }
-        let name = row.solver;
-        match groups.iter_mut().find(|(g, _)| *g == name) {
-            Some((_, v)) => v.push(e),
-            None => groups.push((name, vec![e])),
-        }
-    }
-    if groups.is_empty() {
-        bail!("{}: no run with a finite mean_error_m", csv.display());
-    }
+/// `mc-error.png`: per solver, a box plot and a histogram of the per-run
+/// mean normed error (`groups`: each solver's finite values, in the
+/// study's order). `dir` names the study.
+pub fn monte_carlo(groups: &[(Solver, Vec<f64>)], dir: &Path, out: &Path) -> Result<PathBuf> {
     let path = out.join("mc-error.png");
-    let dir = csv.parent().unwrap_or(Path::new("."));
-    render(&path, |root| mc_figure(root, &groups, dir))?;
+    render(&path, |root| mc_figure(root, groups, dir))?;
     Ok(path)
 }
 

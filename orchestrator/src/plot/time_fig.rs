@@ -1,11 +1,11 @@
-//! `steps.csv` of a Monte Carlo study → `mc-error-time.png`: per solver and
+//! A Monte Carlo study over time → `mc-error-time.png`: per solver and
 //! step, the mean over runs of the normed error (log scale), its difference
 //! from the first solver's, with the quarters of the run and their paired
-//! tests (from summary.json when present), and the active links per UAV.
+//! tests, and the active links per UAV.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
@@ -13,58 +13,35 @@ use super::canvas::{
     Area, agent_color, axis_font, draw_err, draw_legend, extent, note_font, padded, render, swatch,
     tick_fmt, tick_font, title_font,
 };
-use crate::files::read_csv;
-use crate::mc::McSummary;
-use crate::mc_time::StepsCsvRow;
-use crate::paired::p_cell;
 use colro_core::config::Solver;
 
 /// One solver's curves, indexed by step.
-struct Curves {
-    name: Solver,
-    error: Vec<(f64, f64)>,
-    links: Vec<(f64, f64)>,
+pub struct Curves {
+    pub name: Solver,
+    /// (step, mean normed error), steps without a finite mean left out.
+    pub error: Vec<(f64, f64)>,
+    /// (step, active links per UAV).
+    pub links: Vec<(f64, f64)>,
 }
 
-fn read(csv: &Path) -> Result<Vec<Curves>> {
-    let rows: Vec<StepsCsvRow> = read_csv(csv)?;
-    let mut out: Vec<Curves> = Vec::new();
-    for row in &rows {
-        let (k, e, l) = (row.k as f64, row.mean_error_m, row.active_links);
-        let name = row.solver;
-        let c = match out.iter_mut().position(|c| c.name == name) {
-            Some(i) => &mut out[i],
-            None => {
-                out.push(Curves {
-                    name,
-                    error: Vec::new(),
-                    links: Vec::new(),
-                });
-                out.last_mut().expect("just pushed")
-            }
-        };
-        // A step no run had an estimate at has a NaN mean: a gap.
-        if e.is_finite() {
-            c.error.push((k, e));
-        }
-        c.links.push((k, l));
-    }
-    if out.iter().all(|c| c.error.is_empty()) {
-        bail!("{}: no step with a finite mean_error_m", csv.display());
-    }
-    Ok(out)
+/// A quarter of the run: the step it begins at, and the note written in it
+/// (its paired test of the first pair of solvers).
+pub struct Quarter {
+    pub from: u64,
+    pub note: Option<String>,
 }
 
-/// Draw `DIR/steps.csv` into `out/mc-error-time.png`.
-pub fn monte_carlo_over_time(dir: &Path, out: &Path) -> Result<PathBuf> {
-    let curves = read(&dir.join("steps.csv"))?;
-    // The phases' tests, if the study's summary is there and readable; the
-    // curves alone are still worth drawing without them.
-    let summary: Option<McSummary> = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok());
+/// Draw the curves into `out/mc-error-time.png`; `runs` per solver and the
+/// `quarters` when the study's summary gives them. `dir` names the study.
+pub fn monte_carlo_over_time(
+    curves: &[Curves],
+    runs: Option<u64>,
+    quarters: &[Quarter],
+    dir: &Path,
+    out: &Path,
+) -> Result<PathBuf> {
     let path = out.join("mc-error-time.png");
-    render(&path, |root| figure(root, &curves, summary.as_ref(), dir))?;
+    render(&path, |root| figure(root, curves, runs, quarters, dir))?;
     Ok(path)
 }
 
@@ -127,14 +104,20 @@ fn differences(curves: &[Curves]) -> Vec<(usize, Vec<(f64, f64)>)> {
         .collect()
 }
 
-fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> Result<()> {
+fn figure(
+    root: &Area,
+    curves: &[Curves],
+    runs: Option<u64>,
+    phases: &[Quarter],
+    dir: &Path,
+) -> Result<()> {
     let area = root
         .titled(
             "Monte Carlo study over time: mean normed error and links, by solver",
             title_font(),
         )
         .map_err(draw_err)?;
-    let runs = s.map_or(String::new(), |s| format!(" · {} runs per solver", s.runs));
+    let runs = runs.map_or(String::new(), |r| format!(" · {r} runs per solver"));
     let area = area
         .titled(
             &format!(
@@ -152,9 +135,10 @@ fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> 
         .flat_map(|c| c.links.iter().map(|p| p.0))
         .fold(0.0, f64::max);
     let xr = (0.0, k_max.max(1.0));
-    let quarters: Vec<f64> = match s {
-        Some(s) if s.phases.len() > 1 => s.phases.iter().skip(1).map(|p| p.from as f64).collect(),
-        _ => Vec::new(),
+    let quarters: Vec<f64> = if phases.len() > 1 {
+        phases.iter().skip(1).map(|p| p.from as f64).collect()
+    } else {
+        Vec::new()
     };
 
     // 1. Mean error, log scale: the start is ten times the rest.
@@ -246,20 +230,18 @@ fn figure(root: &Area, curves: &[Curves], s: Option<&McSummary>, dir: &Path) -> 
         .draw_series(quarter_lines(&quarters, (dr.0, dr.1)))
         .map_err(draw_err)?;
     // Each quarter's paired test of the first pair, written in the quarter.
-    if let Some(s) = s {
-        for ph in &s.phases {
-            let Some(p) = ph.paired.first() else { continue };
-            let x = ph.from as f64 + 0.03 * (xr.1 - xr.0);
-            // The test is a − b with a the first solver, as the curve.
-            let text = format!("{:+.3} m, p {}", p.mean_difference, p_cell(&p.test));
-            chart
-                .draw_series([Text::new(
-                    text,
-                    (x, dr.1 - 0.08 * (dr.1 - dr.0)),
-                    note_font(),
-                )])
-                .map_err(draw_err)?;
-        }
+    for ph in phases {
+        let Some(text) = ph.note.clone() else {
+            continue;
+        };
+        let x = ph.from as f64 + 0.03 * (xr.1 - xr.0);
+        chart
+            .draw_series([Text::new(
+                text,
+                (x, dr.1 - 0.08 * (dr.1 - dr.0)),
+                note_font(),
+            )])
+            .map_err(draw_err)?;
     }
 
     // 3. Active links per UAV and step.
