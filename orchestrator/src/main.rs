@@ -11,32 +11,9 @@
 //!   codes (docs/protocol.md), and 2 for bad input;
 //! * 130 — interrupted (SIGINT or SIGTERM): every child ended, shared memory removed.
 
-mod batch;
-mod bench;
-mod bench_step;
-mod compare;
-mod compare_runs;
-mod files;
-mod gather;
-mod hosts;
-mod inspect;
-mod json;
-mod mc;
-mod mc_time;
-mod merge;
-mod paired;
-mod plot;
-mod progress;
-mod report;
-mod run;
-mod rundir;
-mod shard;
-mod share;
-mod stats;
-mod study;
-mod studydir;
-mod supervise;
-mod sweep;
+use colro_data::{EXIT_BAD_INPUT, EXIT_ERROR, Usage, files, inspect, report, rundir};
+use colro_run::{gather, hosts, run};
+use colro_study::{bench, bench_step, compare, figures, mc, merge, shard, studydir, sweep};
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -44,22 +21,6 @@ use std::process::ExitCode;
 
 use anyhow::{Context as _, Result};
 use clap::{CommandFactory, Parser, Subcommand};
-
-pub const EXIT_ERROR: u8 = 1;
-pub const EXIT_BAD_INPUT: u8 = 2;
-pub const EXIT_DEGRADED: u8 = 3;
-pub const EXIT_INTERRUPTED: u8 = 130;
-
-/// The most runs a study's `--runs` or `--seeds` asks for: a million, far
-/// beyond a study's days of CPU, and the job lists stay allocatable (#30
-/// F14: 2⁶⁴ − 1 runs panicked on the allocation; now exit 2).
-pub const MAX_STUDY_RUNS: u64 = 1_000_000;
-
-/// A bad argument found after parsing (a directory of the wrong kind, an
-/// agent the run does not have): exit 2, like clap's own usage errors.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct Usage(pub String);
 
 /// What `colro --help` ends with: the exit codes, as the README gives them.
 const EXIT_CODES: &str = "Exit codes: 0 success; 1 error; 2 bad arguments or launch file \
@@ -191,7 +152,7 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// PNG figures of a run, a Monte Carlo study or a sweep (paper Figs. 3–13).
     #[command(after_help = PLOT_EXAMPLES)]
-    Plot(plot::PlotArgs),
+    Plot(figures::PlotArgs),
     /// Runs over p and seeds, in process: sweep.csv, the Pareto front and its check.
     #[command(after_help = SWEEP_EXAMPLES)]
     Sweep(sweep::SweepArgs),
@@ -271,7 +232,7 @@ fn main() -> ExitCode {
             .and_then(|_| inspect::run(args))
             .map(|_| ExitCode::SUCCESS),
         Command::Plot(args) => hosts::refuse_part(&args.dir)
-            .and_then(|_| plot::run(args))
+            .and_then(|_| figures::run(args))
             .map(|_| ExitCode::SUCCESS),
         Command::Sweep(args) => sweep::run(args).map(|_| ExitCode::SUCCESS),
         Command::Compare(args) => compare::run(args).map(|_| ExitCode::SUCCESS),

@@ -1,6 +1,6 @@
 //! The swarm launch files beyond the paper's sizes over real processes on
 //! this 2-core machine (not timed). That the swarm files are the layout
-//! `colro bench step` runs is checked in `orchestrator/src/bench_step.rs`.
+//! `colro bench step` runs is checked in `orchestrator/study/src/bench_step.rs`.
 
 use std::fs;
 
