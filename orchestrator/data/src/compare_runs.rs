@@ -14,6 +14,7 @@ use colro_core::metrics::picture::{Followers, followers_against};
 use serde::Serialize;
 
 use crate::inspect::RunData;
+use crate::table::Table;
 
 /// One measure of both runs.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -128,21 +129,11 @@ pub fn table(c: &RunComparison) -> String {
         "colro compare: {} against {} (baseline)",
         c.run, c.baseline
     );
-    let _ = writeln!(
-        o,
-        "{:>16} {:>12} {:>12} {:>12}",
-        "", "run", "baseline", "run/base"
-    );
+    let mut table = Table::new(&[("", 16), ("run", 12), ("baseline", 12), ("run/base", 12)]);
     for l in &c.lines {
-        let _ = writeln!(
-            o,
-            "{:>16} {:>12} {:>12} {:>12}",
-            l.name,
-            cell(l.run),
-            cell(l.baseline),
-            cell(l.ratio)
-        );
+        table.row(&[&l.name, &cell(l.run), &cell(l.baseline), &cell(l.ratio)]);
     }
+    o += &table.finish();
     let _ = match &c.followers {
         Some(f) => writeln!(
             o,

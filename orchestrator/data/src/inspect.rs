@@ -20,6 +20,7 @@ use serde::Serialize;
 use crate::files;
 use crate::report::{grant_pct, metres_cell, metres_text, pct_cell};
 use crate::stats;
+use crate::table::Table;
 
 #[derive(Args, Debug)]
 pub struct InspectArgs {
@@ -648,61 +649,56 @@ fn step_table(data: &RunData, a: usize, rows: &[AgentStepRow]) -> String {
         s,
         "agent {a}, one row per step (error against truth at the same k)"
     );
-    let _ = write!(s, "{:>5} {:>9} {:>9}", "k", "x_m", "y_m");
+    let mut columns = vec![("k".to_string(), 5), ("x_m".into(), 9), ("y_m".into(), 9)];
     for &id in &ids_t {
-        let _ = write!(
-            s,
-            " {:>9} {:>10}",
-            name("err", "m", id),
-            name("trP", "m2", id)
-        );
+        columns.push((name("err", "m", id), 9));
+        columns.push((name("trP", "m2", id), 10));
     }
-    let _ = writeln!(
-        s,
-        " {:>8} {:>8} {:>4} {:>4} {:>8} {:>10} {:>9} {:>4} {:>6} {:>6} {:>5}",
-        "req",
-        "active",
-        "out",
-        "in",
-        "energy",
-        "objective",
-        "plan_us",
-        "rej",
-        "bound",
-        "inside",
-        "unmet"
-    );
+    for (c, w) in [
+        ("req", 8),
+        ("active", 8),
+        ("out", 4),
+        ("in", 4),
+        ("energy", 8),
+        ("objective", 10),
+        ("plan_us", 9),
+        ("rej", 4),
+        ("bound", 6),
+        ("inside", 6),
+        ("unmet", 5),
+    ] {
+        columns.push((c.into(), w));
+    }
+    let mut table = Table::new(&columns);
     for r in rows {
-        let _ = write!(
-            s,
-            "{:>5} {:>9.1} {:>9.1}",
-            r.k, r.position[0], r.position[1]
-        );
+        let mut cells: Vec<String> = vec![
+            r.k.to_string(),
+            format!("{:.1}", r.position[0]),
+            format!("{:.1}", r.position[1]),
+        ];
         for &id in &ids_t {
             let t = r.targets.iter().find(|t| t.id == id);
-            let _ = write!(
-                s,
-                " {:>9} {:>10}",
-                opt(t.and_then(|t| t.error_m), 2),
-                opt(t.and_then(|t| t.trace_p_m2), 2)
-            );
+            cells.push(opt(t.and_then(|t| t.error_m), 2));
+            cells.push(opt(t.and_then(|t| t.trace_p_m2), 2));
         }
-        let _ = writeln!(
-            s,
-            " {:>8} {:>8} {:>4} {:>4} {:>8.2} {:>10.3} {:>9} {:>4} {:>6} {:>6} {:>5}",
+        cells.extend([
             ids(&r.links_requested),
             ids(&r.links_active),
-            r.sent,
-            r.received,
-            r.energy_left,
-            r.objective,
+            r.sent.to_string(),
+            r.received.to_string(),
+            format!("{:.2}", r.energy_left),
+            format!("{:.3}", r.objective),
             opt(r.planner_us, 0),
-            r.rejected,
+            r.rejected.to_string(),
             ids(&r.safety.bound),
             ids(&r.safety.inside),
-            unmet(&r.safety)
-        );
+            unmet(&r.safety).to_string(),
+        ]);
+        let cells: Vec<&dyn std::fmt::Display> =
+            cells.iter().map(|c| c as &dyn std::fmt::Display).collect();
+        table.row(&cells);
     }
+    s.push_str(&table.finish());
     s
 }
 
@@ -728,60 +724,57 @@ fn totals_table(data: &RunData, t: &[AgentTotals], run: &RunTotals) -> String {
          any peer, m; bound, unmet: steps the safety layer changed the command, could not meet \
          a demand"
     );
-    let _ = writeln!(
-        s,
-        "{:>5} {:>5} {:>8} {:>8} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>4} {:>7} {:>8} {:>5} {:>5}",
-        "agent",
-        "steps",
-        "gospa",
-        "gospa_c",
-        "mean_err",
-        "rmse_m",
-        "max_err",
-        "mean_trP",
-        "req",
-        "active",
-        "out",
-        "in",
-        "e_left",
-        "e_used",
-        "mean_obj",
-        "plan_med",
-        "plan_p99",
-        "rej",
-        "grant",
-        "min_sep",
-        "bound",
-        "unmet"
-    );
+    let mut table = Table::new(&[
+        ("agent", 5),
+        ("steps", 5),
+        ("gospa", 8),
+        ("gospa_c", 8),
+        ("mean_err", 9),
+        ("rmse_m", 9),
+        ("max_err", 9),
+        ("mean_trP", 10),
+        ("req", 5),
+        ("active", 6),
+        ("out", 5),
+        ("in", 5),
+        ("e_left", 8),
+        ("e_used", 8),
+        ("mean_obj", 10),
+        ("plan_med", 9),
+        ("plan_p99", 9),
+        ("rej", 4),
+        ("grant", 7),
+        ("min_sep", 8),
+        ("bound", 5),
+        ("unmet", 5),
+    ]);
     for a in t {
-        let _ = writeln!(
-            s,
-            "{:>5} {:>5} {:>8} {:>8} {:>9} {:>9} {:>9} {:>10} {:>5} {:>6} {:>5} {:>5} {:>8} {:>8.2} {:>10} {:>7}us {:>7}us {:>4} {:>7} {:>8} {:>5} {:>5}",
-            a.id,
-            a.steps,
-            opt(a.gospa_m, 3),
-            opt(a.gospa_connected_m, 3),
-            opt(a.mean_error_m, 3),
-            opt(a.rmse_position_m, 3),
-            opt(a.max_error_m, 2),
-            opt(a.mean_trace_p_m2, 3),
-            a.links_requested,
-            a.links_active,
-            a.sent,
-            a.received,
-            opt(a.energy_left, 2),
-            a.energy_used,
-            opt(a.mean_objective, 3),
-            opt(a.planner_median_us, 0),
-            opt(a.planner_p99_us, 0),
-            a.rejected,
-            pct_cell(a.link_grant_pct),
-            metres_cell(a.min_separation_m),
-            a.safety_bound,
-            a.safety_unmet
-        );
+        table.row(&[
+            &a.id,
+            &a.steps,
+            &opt(a.gospa_m, 3),
+            &opt(a.gospa_connected_m, 3),
+            &opt(a.mean_error_m, 3),
+            &opt(a.rmse_position_m, 3),
+            &opt(a.max_error_m, 2),
+            &opt(a.mean_trace_p_m2, 3),
+            &a.links_requested,
+            &a.links_active,
+            &a.sent,
+            &a.received,
+            &opt(a.energy_left, 2),
+            &format!("{:.2}", a.energy_used),
+            &opt(a.mean_objective, 3),
+            &format!("{}us", opt(a.planner_median_us, 0)),
+            &format!("{}us", opt(a.planner_p99_us, 0)),
+            &a.rejected,
+            &pct_cell(a.link_grant_pct),
+            &metres_cell(a.min_separation_m),
+            &a.safety_bound,
+            &a.safety_unmet,
+        ]);
     }
+    s.push_str(&table.finish());
     let _ = writeln!(
         s,
         "run: min separation {}, {} pair-step(s) under d-safe = {} m\n     \

@@ -13,6 +13,7 @@ pub mod report;
 pub mod rows;
 pub mod rundir;
 pub mod stats;
+pub mod table;
 
 /// Exit codes (`colro --help`, docs/protocol.md).
 pub const EXIT_ERROR: u8 = 1;

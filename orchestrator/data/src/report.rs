@@ -10,6 +10,7 @@ use colro_core::trace::{AgentRecord, TruthRecord};
 use serde::Serialize;
 
 use crate::files::{read_timing_us, read_trace, read_truth};
+use crate::table::Table;
 
 /// Read a run directory's traces and summarize them.
 pub fn summarize_dir(
@@ -223,57 +224,52 @@ pub fn table(s: &Summary) -> String {
             s.steps_run, s.steps
         );
     }
-    let _ = writeln!(
-        o,
-        "{:>6} {:>8} {:>8} {:>9} {:>10} {:>6} {:>8} {:>6} {:>8} {:>10} {:>9} {:>8}",
-        "agent",
-        "gospa_m",
-        "gospa_c",
-        "rmse_m",
-        "trP_m2",
-        "sent",
-        "energy",
-        "duty",
-        "rejected",
-        "plan_med",
-        "plan_p99",
-        "granted"
-    );
+    let mut table = Table::new(&[
+        ("agent", 6),
+        ("gospa_m", 8),
+        ("gospa_c", 8),
+        ("rmse_m", 9),
+        ("trP_m2", 10),
+        ("sent", 6),
+        ("energy", 8),
+        ("duty", 6),
+        ("rejected", 8),
+        ("plan_med", 10),
+        ("plan_p99", 9),
+        ("granted", 8),
+    ]);
     for a in &s.agents {
-        let _ = writeln!(
-            o,
-            "{:>6} {:>8} {:>8} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
-            a.id,
-            gospa_cell(a.gospa.map(|g| g.mean_m)),
-            gospa_cell(a.gospa_connected.map(|g| g.mean_m)),
-            a.rmse_position_m,
-            a.mean_trace_position_m2,
-            a.messages_sent,
-            a.energy_used,
-            a.link_duty,
-            a.rejected,
-            a.planner.median_us,
-            a.planner.p99_us,
-            pct_cell(grant_pct(a.link_requests, a.links_granted))
-        );
+        table.row(&[
+            &a.id,
+            &gospa_cell(a.gospa.map(|g| g.mean_m)),
+            &gospa_cell(a.gospa_connected.map(|g| g.mean_m)),
+            &format!("{:.3}", a.rmse_position_m),
+            &format!("{:.3}", a.mean_trace_position_m2),
+            &a.messages_sent,
+            &format!("{:.1}", a.energy_used),
+            &format!("{:.3}", a.link_duty),
+            &a.rejected,
+            &format!("{:.0}us", a.planner.median_us),
+            &format!("{:.0}us", a.planner.p99_us),
+            &pct_cell(grant_pct(a.link_requests, a.links_granted)),
+        ]);
     }
     let t = &s.totals;
-    let _ = writeln!(
-        o,
-        "{:>6} {:>8} {:>8} {:>9.3} {:>10.3} {:>6} {:>8.1} {:>6.3} {:>8} {:>8.0}us {:>7.0}us {:>8}",
-        "all",
-        gospa_cell(t.gospa_m),
-        gospa_cell(t.gospa_connected_m),
-        t.rmse_position_m,
-        t.mean_trace_position_m2,
-        t.messages_sent,
-        t.energy_used,
-        t.link_duty,
-        t.rejected,
-        t.planner.median_us,
-        t.planner.p99_us,
-        pct_cell(grant_pct(t.link_requests, t.links_granted))
-    );
+    table.row(&[
+        &"all",
+        &gospa_cell(t.gospa_m),
+        &gospa_cell(t.gospa_connected_m),
+        &format!("{:.3}", t.rmse_position_m),
+        &format!("{:.3}", t.mean_trace_position_m2),
+        &t.messages_sent,
+        &format!("{:.1}", t.energy_used),
+        &format!("{:.3}", t.link_duty),
+        &t.rejected,
+        &format!("{:.0}us", t.planner.median_us),
+        &format!("{:.0}us", t.planner.p99_us),
+        &pct_cell(grant_pct(t.link_requests, t.links_granted)),
+    ]);
+    o.push_str(&table.finish());
     let _ = writeln!(
         o,
         "separation: min {}, {} pair-step(s) under d-safe; safety layer: bound {}, unmet {} agent-step(s); links: {} of {} requests granted",

@@ -35,6 +35,7 @@ use colro_core::rng::stream;
 use serde::Serialize;
 
 use colro_data::stats::mean;
+use colro_data::table::Table;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -376,63 +377,65 @@ fn table(r: &Report) -> String {
         r.pso_particles,
         r.pso_iterations
     );
-    let _ = writeln!(
-        o,
-        "{:>3} {:>2} {:>11} {:>11} {:>11} {:>10} {:>9} {:>9} {:>9} {:>8} {:>8}",
-        "n",
-        "H",
-        "solver",
-        "median_us",
-        "p99_us",
-        "objective",
-        "evals",
-        "gap_mean%",
-        "gap_max%",
-        "time/dp",
-        "obj/dp"
-    );
+    let mut table = Table::new(&[
+        ("n", 3),
+        ("H", 2),
+        ("solver", 11),
+        ("median_us", 11),
+        ("p99_us", 11),
+        ("objective", 10),
+        ("evals", 9),
+        ("gap_mean%", 9),
+        ("gap_max%", 9),
+        ("time/dp", 8),
+        ("obj/dp", 8),
+    ]);
     let pct = |x: Option<f64>| x.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into());
     for row in &r.rows {
-        let _ = writeln!(
-            o,
-            "{:>3} {:>2} {:>11} {:>11.0} {:>11.0} {:>10.3} {:>9.0} {:>9} {:>9} {:>8.2} {:>8.4}",
-            row.n,
-            row.horizon,
-            row.solver,
-            row.median_us,
-            row.p99_us,
-            row.mean_objective,
-            row.mean_evaluations,
-            pct(row.gap_mean_pct),
-            pct(row.gap_max_pct),
-            row.time_vs_dp,
-            row.objective_vs_dp
-        );
+        table.row(&[
+            &row.n,
+            &row.horizon,
+            &row.solver,
+            &format!("{:.0}", row.median_us),
+            &format!("{:.0}", row.p99_us),
+            &format!("{:.3}", row.mean_objective),
+            &format!("{:.0}", row.mean_evaluations),
+            &pct(row.gap_mean_pct),
+            &pct(row.gap_max_pct),
+            &format!("{:.2}", row.time_vs_dp),
+            &format!("{:.4}", row.objective_vs_dp),
+        ]);
     }
+    o += &table.finish();
     let _ = writeln!(
         o,
         "\nseveral targets: one agent's decision (clusters, assignment, dp), every step of a \
          150-step in-process run, all agents"
     );
-    let _ = writeln!(
-        o,
-        "{:>16} {:>12} {:>3} {:>3} {:>9} {:>11} {:>11} {:>9} {:>9}",
-        "scenario", "fusion", "n", "m", "decisions", "median_us", "p99_us", "clusters", "followed"
-    );
+    let mut table = Table::new(&[
+        ("scenario", 16),
+        ("fusion", 12),
+        ("n", 3),
+        ("m", 3),
+        ("decisions", 9),
+        ("median_us", 11),
+        ("p99_us", 11),
+        ("clusters", 9),
+        ("followed", 9),
+    ]);
     for row in &r.multi {
-        let _ = writeln!(
-            o,
-            "{:>16} {:>12} {:>3} {:>3} {:>9} {:>11.0} {:>11.0} {:>9.2} {:>9.2}",
-            row.scenario,
-            row.fusion,
-            row.n,
-            row.m,
-            row.decisions,
-            row.median_us,
-            row.p99_us,
-            row.mean_clusters,
-            row.mean_followed
-        );
+        table.row(&[
+            &row.scenario,
+            &row.fusion,
+            &row.n,
+            &row.m,
+            &row.decisions,
+            &format!("{:.0}", row.median_us),
+            &format!("{:.0}", row.p99_us),
+            &format!("{:.2}", row.mean_clusters),
+            &format!("{:.2}", row.mean_followed),
+        ]);
     }
+    o += &table.finish();
     o
 }

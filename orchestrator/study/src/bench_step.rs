@@ -50,6 +50,7 @@ use colro_core::trace::{TimingRecord, to_line};
 use msgs::{DoneMsg, SenseMsg, Wake, WireFix};
 
 pub use colro_data::rows::{Layout, SizeRow};
+use colro_data::table::Table;
 
 #[derive(Args, Debug)]
 pub struct StepBenchArgs {
@@ -849,95 +850,89 @@ fn table(rows: &[SizeRow]) -> String {
             .and_then(|r| r.r_beacon)
             .map_or("none".to_string(), |r| format!("{r} m")),
     );
-    let _ = writeln!(
-        o,
-        "{:>3} {:>9} {:>10} {:>11} {:>11} {:>8} {:>7} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>5} {:>5} {:>9}",
-        "n",
-        "step_ms",
-        "planner_ms",
-        "protocol_us",
-        "p99_us",
-        "lat_us",
-        "ratio",
-        "proto%",
-        "startup_s",
-        "step0_s",
-        "steps/s",
-        "inproc/s",
-        "rss_MiB",
-        "shm",
-        "missed",
-        "lost",
-        "same",
-        "load",
-        "transport"
-    );
+    let mut table = Table::new(&[
+        ("n", 3),
+        ("step_ms", 9),
+        ("planner_ms", 10),
+        ("protocol_us", 11),
+        ("p99_us", 11),
+        ("lat_us", 8),
+        ("ratio", 7),
+        ("proto%", 7),
+        ("startup_s", 9),
+        ("step0_s", 8),
+        ("steps/s", 8),
+        ("inproc/s", 8),
+        ("rss_MiB", 8),
+        ("shm", 8),
+        ("missed", 6),
+        ("lost", 6),
+        ("same", 5),
+        ("load", 5),
+        ("transport", 9),
+    ]);
     for r in rows {
-        let _ = writeln!(
-            o,
-            "{:>3} {:>9.2} {:>10.2} {:>11.0} {:>11.0} {:>8.1} {:>7.1} {:>7.1} {:>9.2} {:>8.2} {:>8.2} {:>8.2} {:>8.1} {:>8} {:>6} {:>6} {:>5} {:>5.1} {:>9}",
-            r.agents,
-            r.step_median_ms,
-            r.planner_max_median_ms,
-            r.protocol_median_us,
-            r.protocol_p99_us,
-            r.latency_median_us,
-            r.protocol_vs_latency,
-            100.0 * r.protocol_share,
-            r.startup_s,
-            r.step0_s,
-            r.steps_per_s,
-            r.in_process_steps_per_s,
-            r.rss_peak_max_kib as f64 / 1024.0,
-            r.shm_files,
-            r.missed,
-            r.lost_agents,
-            if r.traces_match { "yes" } else { "NO" },
-            r.load_1m,
-            r.transport.as_str()
-        );
+        table.row(&[
+            &r.agents,
+            &format!("{:.2}", r.step_median_ms),
+            &format!("{:.2}", r.planner_max_median_ms),
+            &format!("{:.0}", r.protocol_median_us),
+            &format!("{:.0}", r.protocol_p99_us),
+            &format!("{:.1}", r.latency_median_us),
+            &format!("{:.1}", r.protocol_vs_latency),
+            &format!("{:.1}", 100.0 * r.protocol_share),
+            &format!("{:.2}", r.startup_s),
+            &format!("{:.2}", r.step0_s),
+            &format!("{:.2}", r.steps_per_s),
+            &format!("{:.2}", r.in_process_steps_per_s),
+            &format!("{:.1}", r.rss_peak_max_kib as f64 / 1024.0),
+            &r.shm_files,
+            &r.missed,
+            &r.lost_agents,
+            &if r.traces_match { "yes" } else { "NO" },
+            &format!("{:.1}", r.load_1m),
+            &r.transport.as_str(),
+        ]);
     }
+    o.push_str(&table.finish());
     let _ = writeln!(
         o,
         "\nan ordinary step along its critical path (through the agent whose done came last), \
          medians, µs, host clock; docs/protocol.md, \"One step\"; cpu = every process's CPU \
          time in the step, busy = cpu / period of the cores:"
     );
-    let _ = writeln!(
-        o,
-        "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>9} {:>8}",
-        "n",
-        "sense",
-        "links",
-        "shares",
-        "planner",
-        "fuse",
-        "done",
-        "sim",
-        "share_hop",
-        "cpu",
-        "busy"
-    );
+    let mut table = Table::new(&[
+        ("n", 3),
+        ("sense", 9),
+        ("links", 9),
+        ("shares", 9),
+        ("planner", 9),
+        ("fuse", 9),
+        ("done", 9),
+        ("sim", 9),
+        ("share_hop", 11),
+        ("cpu", 9),
+        ("busy", 8),
+    ]);
     for r in rows {
         let busy = r
             .cores_busy
             .map_or("-".into(), |b| format!("{b:.2}/{}", r.cores));
-        let _ = writeln!(
-            o,
-            "{:>3} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>9} {:>8}",
-            r.agents,
-            us(r.path_sense_us),
-            us(r.path_links_us),
-            us(r.path_shares_us),
-            us(r.path_planner_us),
-            us(r.path_fuse_us),
-            us(r.path_done_us),
-            us(r.path_sim_us),
-            us(r.hop_share_us),
-            us(r.cpu_median_us),
-            busy
-        );
+        table.row(&[
+            &r.agents,
+            &us(r.path_sense_us),
+            &us(r.path_links_us),
+            &us(r.path_shares_us),
+            &us(r.path_planner_us),
+            &us(r.path_fuse_us),
+            &us(r.path_done_us),
+            &us(r.path_sim_us),
+            &us(r.hop_share_us),
+            &us(r.cpu_median_us),
+            &busy,
+        ]);
     }
+    o.push_str(&table.finish());
     o
 }
 

@@ -26,6 +26,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use colro_data::stats::{Wilcoxon, mean, wilcoxon_signed_rank};
+use colro_data::table::Table;
 use serde::Serialize;
 
 use crate::sweep::{ErrorAxis, Row, read_sweep};
@@ -325,25 +326,41 @@ fn p_label(p: Option<f64>) -> String {
     p.map_or_else(|| "all".to_string(), |p| p.to_string())
 }
 
-fn numbers_header(h: &[&str; 6]) -> String {
-    format!(
-        "{:>11} {:>11} {:>11} {:>8} {:>8} {:>10}",
-        h[0], h[1], h[2], h[3], h[4], h[5]
-    )
+/// The columns both tables end with: a cell's means, difference, counts
+/// and p-value.
+const NUMBERS: [(&str, usize); 6] = [
+    ("mean a", 11),
+    ("mean b", 11),
+    ("a − b", 11),
+    ("a lower", 8),
+    ("b lower", 8),
+    ("p-value", 10),
+];
+
+/// [`NUMBERS`]' cells of `x`.
+fn numbers(x: &Cell) -> [String; 6] {
+    [
+        format!("{:.4}", x.mean_a),
+        format!("{:.4}", x.mean_b),
+        format!("{:+.4}", x.mean_difference),
+        x.a_lower.to_string(),
+        x.b_lower.to_string(),
+        colro_data::paired::p_cell(&x.test),
+    ]
 }
 
-/// A cell's means, difference, counts and p-value: the columns both tables
-/// end with.
-fn numbers(x: &Cell) -> String {
-    format!(
-        "{:>11.4} {:>11.4} {:>+11.4} {:>8} {:>8} {:>10}",
-        x.mean_a,
-        x.mean_b,
-        x.mean_difference,
-        x.a_lower,
-        x.b_lower,
-        colro_data::paired::p_cell(&x.test)
-    )
+/// A table whose columns are `first`'s, then [`NUMBERS`].
+fn with_numbers(first: &[(&str, usize)]) -> Table {
+    let columns: Vec<(&str, usize)> = first.iter().chain(&NUMBERS).copied().collect();
+    Table::new(&columns)
+}
+
+/// One row: `first`'s cells, then `x`'s [`numbers`].
+fn row_with_numbers(t: &mut Table, first: &[String], x: &Cell) {
+    let cells: Vec<String> = first.iter().cloned().chain(numbers(x)).collect();
+    let cells: Vec<&dyn std::fmt::Display> =
+        cells.iter().map(|c| c as &dyn std::fmt::Display).collect();
+    t.row(&cells);
 }
 
 pub fn table(c: &Comparison) -> String {
@@ -356,25 +373,15 @@ pub fn table(c: &Comparison) -> String {
             c.unpaired_a, c.unpaired_b
         );
     }
-    const NUMBERS: [&str; 6] = ["mean a", "mean b", "a − b", "a lower", "b lower", "p-value"];
-    let _ = writeln!(
-        o,
-        "{:>22} {:>6} {:>6} {}",
-        "metric",
-        "p",
-        "pairs",
-        numbers_header(&NUMBERS)
-    );
+    let mut t = with_numbers(&[("metric", 22), ("p", 6), ("pairs", 6)]);
     for x in &c.cells {
-        let _ = writeln!(
-            o,
-            "{:>22} {:>6} {:>6} {}",
-            x.metric,
-            p_label(x.p),
-            x.pairs,
-            numbers(x)
+        row_with_numbers(
+            &mut t,
+            &[x.metric.to_string(), p_label(x.p), x.pairs.to_string()],
+            x,
         );
     }
+    o += &t.finish();
     let _ = writeln!(
         o,
         "paired Wilcoxon signed-rank, two-sided (* exact); \"all\" pools every p, pairs still within a p and seed"
@@ -383,29 +390,28 @@ pub fn table(c: &Comparison) -> String {
         o,
         "at equal energy (per seed, one side's error interpolated along its curve over energy at the other side's run):"
     );
-    let _ = writeln!(
-        o,
-        "{:>22} {:>9} {:>6} {:>6} {:>5} {}",
-        "metric",
-        "energy of",
-        "p",
-        "pairs",
-        "out",
-        numbers_header(&NUMBERS)
-    );
+    let mut t = with_numbers(&[
+        ("metric", 22),
+        ("energy of", 9),
+        ("p", 6),
+        ("pairs", 6),
+        ("out", 5),
+    ]);
     for m in &c.equal_energy {
         let x = &m.cell;
-        let _ = writeln!(
-            o,
-            "{:>22} {:>9} {:>6} {:>6} {:>5} {}",
-            x.metric,
-            m.at,
-            p_label(x.p),
-            x.pairs,
-            m.left_out,
-            numbers(x)
+        row_with_numbers(
+            &mut t,
+            &[
+                x.metric.to_string(),
+                m.at.to_string(),
+                p_label(x.p),
+                x.pairs.to_string(),
+                m.left_out.to_string(),
+            ],
+            x,
         );
     }
+    o += &t.finish();
     let _ = writeln!(
         o,
         "\"energy of b\": each run of b against a's curve (mean a is interpolated); \"out\": runs outside the other's energy range or seeds"

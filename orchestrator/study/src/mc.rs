@@ -33,6 +33,7 @@ use crate::studydir;
 use colro_data::files::{float, opt_float, read_csv, write_csv};
 use colro_data::paired::{Metric, Paired, p_cell, paired_tests};
 use colro_data::report::{grant_pct, metres_cell, min_separation, pct_cell};
+use colro_data::table::Table;
 use colro_plot::time_fig::Quarter;
 use colro_run::batch;
 
@@ -753,68 +754,70 @@ pub fn table(s: &McSummary) -> String {
         s.wall_s,
         s.threads
     );
-    let _ = writeln!(
-        o,
-        "{:>11} {:>10} {:>8} {:>9} {:>8} {:>11} {:>10} {:>9} {:>6} {:>8} {:>9} {:>5} {:>7}",
-        "solver",
-        "err_mean_m",
-        "err_sd",
-        "rmse_mean",
-        "rmse_sd",
-        "plan_med_us",
-        "plan_p99",
-        "evals",
-        "duty",
-        "energy",
-        "min_sep_m",
-        "viol",
-        "grant"
-    );
+    let mut table = Table::new(&[
+        ("solver", 11),
+        ("err_mean_m", 10),
+        ("err_sd", 8),
+        ("rmse_mean", 9),
+        ("rmse_sd", 8),
+        ("plan_med_us", 11),
+        ("plan_p99", 10),
+        ("evals", 9),
+        ("duty", 6),
+        ("energy", 8),
+        ("min_sep_m", 9),
+        ("viol", 5),
+        ("grant", 7),
+    ]);
     for v in &s.solvers {
-        let _ = writeln!(
-            o,
-            "{:>11} {:>10.3} {:>8.3} {:>9.3} {:>8.3} {:>11.0} {:>10.0} {:>9.0} {:>6.3} {:>8.1} {:>9} {:>5} {:>7}",
-            v.solver,
-            v.mean_error_m.mean,
-            v.mean_error_m.sd,
-            v.rmse_position_m.mean,
-            v.rmse_position_m.sd,
-            v.planner_median_us,
-            v.planner_p99_us,
-            v.evaluations_mean,
-            v.link_duty,
-            v.energy_used,
-            metres_cell(v.min_separation_m),
-            v.separation_violations,
-            pct_cell(v.link_grant_pct)
-        );
+        table.row(&[
+            &v.solver,
+            &format!("{:.3}", v.mean_error_m.mean),
+            &format!("{:.3}", v.mean_error_m.sd),
+            &format!("{:.3}", v.rmse_position_m.mean),
+            &format!("{:.3}", v.rmse_position_m.sd),
+            &format!("{:.0}", v.planner_median_us),
+            &format!("{:.0}", v.planner_p99_us),
+            &format!("{:.0}", v.evaluations_mean),
+            &format!("{:.3}", v.link_duty),
+            &format!("{:.1}", v.energy_used),
+            &metres_cell(v.min_separation_m),
+            &v.separation_violations,
+            &pct_cell(v.link_grant_pct),
+        ]);
     }
+    o += &table.finish();
     if !s.paired.is_empty() {
         let _ = writeln!(
             o,
             "paired Wilcoxon signed-rank tests (a − b per run; p two-sided; runs80: runs for 80 % power at the observed difference):"
         );
-        let _ = writeln!(
-            o,
-            "{:>11} {:>22} {:>11} {:>10} {:>9} {:>9} {:>7} {:>10} {:>8}",
-            "a vs b", "metric", "mean diff", "sd diff", "a lower", "b lower", "z", "p", "runs80"
-        );
-    }
-    for p in &s.paired {
-        let _ = writeln!(
-            o,
-            "{:>11} {:>22} {:>+11.4} {:>10.4} {:>9} {:>9} {:>7.2} {:>10} {:>8}",
-            format!("{} vs {}", p.a, p.b),
-            p.metric,
-            p.mean_difference,
-            p.sd_difference,
-            format!("{}/{}", p.a_lower_runs, p.test.n),
-            format!("{}/{}", p.b_lower_runs, p.test.n),
-            p.test.z,
-            p_cell(&p.test),
-            p.runs_for_power_80
-                .map_or_else(|| "-".to_string(), |n| n.to_string()),
-        );
+        let mut table = Table::new(&[
+            ("a vs b", 11),
+            ("metric", 22),
+            ("mean diff", 11),
+            ("sd diff", 10),
+            ("a lower", 9),
+            ("b lower", 9),
+            ("z", 7),
+            ("p", 10),
+            ("runs80", 8),
+        ]);
+        for p in &s.paired {
+            table.row(&[
+                &format!("{} vs {}", p.a, p.b),
+                &p.metric,
+                &format!("{:+.4}", p.mean_difference),
+                &format!("{:.4}", p.sd_difference),
+                &format!("{}/{}", p.a_lower_runs, p.test.n),
+                &format!("{}/{}", p.b_lower_runs, p.test.n),
+                &format!("{:.2}", p.test.z),
+                &p_cell(&p.test),
+                &p.runs_for_power_80
+                    .map_or_else(|| "-".to_string(), |n| n.to_string()),
+            ]);
+        }
+        o += &table.finish();
     }
     o += &crate::mc_time::table(&s.phases);
     if s.paired

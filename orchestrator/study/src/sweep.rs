@@ -25,6 +25,7 @@ use colro_data::files::{self, float, opt_float, write_csv};
 use colro_data::paired::Metric;
 use colro_data::report::{grant_pct, metres_cell, min_separation, pct_cell};
 use colro_data::stats;
+use colro_data::table::Table;
 use colro_plot::study::ParetoPoint;
 use colro_run::batch::{self, Outcome};
 
@@ -766,19 +767,19 @@ fn report(v: &SweepSummary) -> String {
         s,
         "(each ± is the standard error of the mean over the seeds, as in the figure)"
     );
-    let _ = writeln!(
-        s,
-        "{:>12} {:>14} {:>14} {:>16} {:>10} {:>6} {:>9} {:>5} {:>7}  dominated by",
-        "point",
-        "mean_err_m",
-        "gospa_c_m",
-        "energy_used",
-        "messages",
-        "duty",
-        "min_sep_m",
-        "viol",
-        "grant"
-    );
+    let mut table = Table::new(&[
+        ("point", 12),
+        ("mean_err_m", 14),
+        ("gospa_c_m", 14),
+        ("energy_used", 16),
+        ("messages", 10),
+        ("duty", 6),
+        ("min_sep_m", 9),
+        ("viol", 5),
+        ("grant", 7),
+        // Two spaces before it, and unpadded: the last column.
+        (" dominated by", 0),
+    ]);
     for p in v.points.iter().chain(&v.references) {
         let by = if p.p.is_none() {
             if p.dominates.is_empty() {
@@ -791,23 +792,23 @@ fn report(v: &SweepSummary) -> String {
         } else {
             format!("p = {:?}", p.dominated_by)
         };
-        let _ = writeln!(
-            s,
-            "{:>12} {:>7.3} ± {:<5.3} {:>7.3} ± {:<5.3} {:>8.2} ± {:<5.2} {:>10.1} {:>6.3} {:>9} {:>5} {:>7}  {by}",
-            fmt_p(p),
-            p.mean_error_m,
-            p.se_error_m,
-            p.gospa_connected_m,
-            p.se_gospa_connected_m,
-            p.energy_used,
-            p.se_energy_used,
-            p.messages_sent,
-            p.link_duty,
-            metres_cell(p.min_separation_m),
-            p.separation_violations,
-            pct_cell(p.link_grant_pct)
-        );
+        table.row(&[
+            &fmt_p(p),
+            &format!("{:>7.3} ± {:<5.3}", p.mean_error_m, p.se_error_m),
+            &format!(
+                "{:>7.3} ± {:<5.3}",
+                p.gospa_connected_m, p.se_gospa_connected_m
+            ),
+            &format!("{:>8.2} ± {:<5.2}", p.energy_used, p.se_energy_used),
+            &format!("{:.1}", p.messages_sent),
+            &format!("{:.3}", p.link_duty),
+            &metres_cell(p.min_separation_m),
+            &p.separation_violations,
+            &pct_cell(p.link_grant_pct),
+            &format!(" {by}"),
+        ]);
     }
+    s.push_str(&table.finish());
     if !v.paired.is_empty() {
         let _ = writeln!(s, "seed by seed, from one p to the next:");
         for st in &v.paired {

@@ -21,6 +21,7 @@ use crate::study::{self, Ran, Study};
 use crate::studydir;
 use colro_data::files::{self, float, opt_float, write_csv};
 use colro_data::stats;
+use colro_data::table::Table;
 use colro_run::batch::Outcome;
 
 /// `--loss`'s values: probabilities.
@@ -350,11 +351,16 @@ fn report(v: &LossStudy) -> String {
         s,
         "(mean ± sd over the seeds; change: seed by seed against loss 0, ± its standard error)"
     );
-    let _ = writeln!(
-        s,
-        "{:>8} {:>15} {:>15} {:>9} {:>9} {:>6}  change vs loss 0",
-        "loss", "mean_err_m", "rmse_m", "messages", "lost", "duty"
-    );
+    let mut table = Table::new(&[
+        ("loss", 8),
+        ("mean_err_m", 15),
+        ("rmse_m", 15),
+        ("messages", 9),
+        ("lost", 9),
+        ("duty", 6),
+        // Two spaces before it, and unpadded: the last column.
+        (" change vs loss 0", 0),
+    ]);
     for p in v.points.iter().chain(&v.reference) {
         let name = p.loss.map_or_else(|| p.mode.to_string(), |l| l.to_string());
         let change = match (p.error_change_m, p.error_change_se, p.seeds_worse) {
@@ -366,17 +372,17 @@ fn report(v: &LossStudy) -> String {
         let lost = p
             .lost_fraction
             .map_or_else(|| "-".into(), |f| format!("{:.1} %", 100.0 * f));
-        let _ = writeln!(
-            s,
-            "{name:>8} {:>7.3} ± {:<5.3} {:>7.3} ± {:<5.3} {:>9.1} {lost:>9} {:>6.3}  {change}",
-            p.mean_error_m,
-            p.sd_error_m,
-            p.rmse_position_m,
-            p.sd_rmse_m,
-            p.messages_sent,
-            p.link_duty
-        );
+        table.row(&[
+            &name,
+            &format!("{:>7.3} ± {:<5.3}", p.mean_error_m, p.sd_error_m),
+            &format!("{:>7.3} ± {:<5.3}", p.rmse_position_m, p.sd_rmse_m),
+            &format!("{:.1}", p.messages_sent),
+            &lost,
+            &format!("{:.3}", p.link_duty),
+            &format!(" {change}"),
+        ]);
     }
+    s.push_str(&table.finish());
     s
 }
 
