@@ -8,7 +8,10 @@ use std::sync::OnceLock;
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
+use colro_core::metrics::Summary;
+use colro_core::trace::{AgentRecord, TruthRecord};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 
 /// The launch file of the fault tests.
 const FAULT_LAUNCH: &str = "launch/single-3uav.toml";
@@ -159,13 +162,40 @@ pub fn run_launch(launch: &str, name: &str, extra: &[&str], standalone: bool) ->
     out
 }
 
-/// Lines of a JSONL file parsed as JSON values.
-pub fn jsonl(path: &Path) -> Vec<serde_json::Value> {
+/// The lines of a JSON Lines file, each read as a `T` (a trace's records:
+/// [`AgentRecord`], [`TruthRecord`], `TimingRecord`).
+pub fn jsonl<T: Serialize + DeserializeOwned>(path: &Path) -> Vec<T> {
     std::fs::read_to_string(path)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .map(|l| record(l.as_bytes(), path))
         .collect()
+}
+
+/// One line of the JSON Lines file `path` read as a `T`, which must write
+/// it back byte for byte: the read lost nothing (a key the type does not
+/// know, a key it would default or leave out, or a value in another form
+/// would each differ).
+fn record<T: Serialize + DeserializeOwned>(line: &[u8], path: &Path) -> T {
+    let r: T = serde_json::from_slice(line).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let back = colro_core::trace::to_line(&r);
+    assert!(
+        back.as_bytes() == line,
+        "{}: a record reads back otherwise:\n{}\n{back}",
+        path.display(),
+        String::from_utf8_lossy(line)
+    );
+    r
+}
+
+/// Agent `i`'s trace in run directory `dir`.
+pub fn agent_trace(dir: &Path, i: usize) -> Vec<AgentRecord> {
+    jsonl(&dir.join(format!("agent-{i}.jsonl")))
+}
+
+/// The truth of run directory `dir`.
+pub fn truth_trace(dir: &Path) -> Vec<TruthRecord> {
+    jsonl(&dir.join("truth.jsonl"))
 }
 
 pub fn assert_ok(out: &Output) {
@@ -306,13 +336,10 @@ pub fn pid_of(id: &str, role: &str, extra: &str) -> u32 {
 /// The whole records of a JSONL file a process may be writing now: the
 /// lines up to the last newline (a line being written is not yet one),
 /// parsed; none if the file is not there yet.
-pub fn whole_records(path: &Path) -> Vec<Value> {
+pub fn whole_records<T: Serialize + DeserializeOwned>(path: &Path) -> Vec<T> {
     let text = fs::read_to_string(path).unwrap_or_default();
     let whole = text.rfind('\n').map_or("", |end| &text[..end]);
-    whole
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
-        .collect()
+    whole.lines().map(|l| record(l.as_bytes(), path)).collect()
 }
 
 /// Wait until `done` holds of agent `i`'s whole records so far, checking
@@ -320,7 +347,12 @@ pub fn whole_records(path: &Path) -> Vec<Value> {
 /// failure. The bound is only a failure bound (far above any stall of a
 /// loaded machine): the verdict is what the trace shows. Each look reads
 /// and parses only what was appended since the last.
-pub fn wait_trace(out: &Path, i: usize, what: &str, done: impl Fn(&[Value]) -> bool) -> Vec<Value> {
+pub fn wait_trace(
+    out: &Path,
+    i: usize,
+    what: &str,
+    done: impl Fn(&[AgentRecord]) -> bool,
+) -> Vec<AgentRecord> {
     use std::io::{Read, Seek, SeekFrom};
     let p = out.join(format!("agent-{i}.jsonl"));
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -332,10 +364,7 @@ pub fn wait_trace(out: &Path, i: usize, what: &str, done: impl Fn(&[Value]) -> b
             f.read_to_end(&mut buf).unwrap();
             if let Some(end) = buf.iter().rposition(|&c| c == b'\n') {
                 for line in buf[..end].split(|&c| c == b'\n') {
-                    recs.push(
-                        serde_json::from_slice(line)
-                            .unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-                    );
+                    recs.push(record(line, &p));
                 }
                 offset += end as u64 + 1;
             }
@@ -415,7 +444,7 @@ pub const PATIENT: [&str; 4] = [
 /// leaves complete JSON lines" does not hold; until it does, that last
 /// line is not read here. (The tests of what a kill or a signal leaves
 /// read their traces whole: [`jsonl`].)
-pub fn interrupted_jsonl(path: &Path) -> Vec<Value> {
+pub fn interrupted_jsonl<T: Serialize + DeserializeOwned>(path: &Path) -> Vec<T> {
     assert!(path.exists(), "{}: not there", path.display());
     whole_records(path)
 }
@@ -489,20 +518,52 @@ pub fn kill(pid: u32, sig: &str) {
     );
 }
 
-/// The run's summary.json.
-pub fn summary(out: &Path) -> Value {
-    serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+/// The run's summary.json, which must hold what its [`Summary`] writes, no
+/// more and no less (no key the type does not know, none it defaults).
+pub fn summary(out: &Path) -> Summary {
+    let p = out.join("summary.json");
+    let text = fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let s: Summary = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let file: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(
+        serde_json::to_value(&s).unwrap() == file,
+        "{}: reads back otherwise as a Summary",
+        p.display()
+    );
+    s
+}
+
+/// A reason a record's `rejected` counts: its name in the trace, and its
+/// count.
+pub type Reason = (&'static str, fn(&colro_core::trace::Rejected) -> u64);
+
+/// A record of one step: an agent's or the truth's.
+pub trait Step {
+    /// The step it is of.
+    fn k(&self) -> u64;
+}
+
+impl Step for AgentRecord {
+    fn k(&self) -> u64 {
+        self.k
+    }
+}
+
+impl Step for TruthRecord {
+    fn k(&self) -> u64 {
+        self.k
+    }
 }
 
 /// The steps `k` of a trace's records, in order.
-pub fn steps_of(recs: &[Value]) -> Vec<u64> {
-    recs.iter().map(|r| r["k"].as_u64().unwrap()).collect()
+pub fn steps_of(recs: &[impl Step]) -> Vec<u64> {
+    recs.iter().map(Step::k).collect()
 }
 
 /// The trace of an agent that was killed and restarted, or frozen and
 /// resumed: its steps have a gap. Returns its steps and the index of the
 /// last record before the gap.
-pub fn steps_with_gap(recs: &[Value]) -> (Vec<u64>, usize) {
+pub fn steps_with_gap(recs: &[AgentRecord]) -> (Vec<u64>, usize) {
     let ks = steps_of(recs);
     let gap = ks
         .windows(2)
@@ -512,8 +573,8 @@ pub fn steps_with_gap(recs: &[Value]) -> (Vec<u64>, usize) {
 }
 
 /// The step of a trace's last record (none: no record).
-pub fn last_k(recs: &[Value]) -> Option<u64> {
-    recs.last().map(|r| r["k"].as_u64().unwrap())
+pub fn last_k(recs: &[AgentRecord]) -> Option<u64> {
+    recs.last().map(|r| r.k)
 }
 
 /// Wait until a whole line of the log `path` (a process may be writing it
@@ -645,16 +706,16 @@ pub fn assert_never_up_left_out(run: Held, out: &Path, id: &str, steps: usize) -
     );
     let mut longest = 0;
     for i in [0, 2] {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs: Vec<AgentRecord> = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
         assert!(recs.len() >= steps, "agent {i}: {} records", recs.len());
         let want: Vec<u64> = (0..recs.len() as u64).collect();
         assert_eq!(steps_of(&recs), want, "agent {i}");
         for r in &recs {
-            assert_eq!(r["peers_lost"], serde_json::json!([1]), "agent {i}: {r}");
+            assert_eq!(r.peers_lost, [1], "agent {i}: {r:?}");
         }
         longest = longest.max(recs.len());
     }
-    let truth = interrupted_jsonl(&out.join("truth.jsonl"));
+    let truth: Vec<TruthRecord> = interrupted_jsonl(&out.join("truth.jsonl"));
     assert!(truth.len() >= longest, "target-sim: {} steps", truth.len());
     assert_eq!(processes_of(id), 0, "the sleeper was ended with the run");
     said
@@ -721,13 +782,10 @@ pub fn beacons_asked(out: &Path, n: usize) -> Vec<(u64, u64)> {
 /// How often a trace's UAV changed beacon cells of side `side` (m) from
 /// one record to the next (`colro_core::step::cells`: `floor(x / side)`,
 /// `floor(y / side)`), from the positions it recorded.
-pub fn cell_changes(recs: &[Value], side: f64) -> usize {
-    let cell = |r: &Value| {
-        let p = &r["position"];
-        (
-            (p[0].as_f64().unwrap() / side).floor(),
-            (p[1].as_f64().unwrap() / side).floor(),
-        )
+pub fn cell_changes(recs: &[AgentRecord], side: f64) -> usize {
+    let cell = |r: &AgentRecord| {
+        let [x, y] = r.position;
+        ((x / side).floor(), (y / side).floor())
     };
     recs.windows(2)
         .filter(|w| cell(&w[0]) != cell(&w[1]))

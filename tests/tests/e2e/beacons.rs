@@ -3,6 +3,8 @@
 
 use std::fs;
 
+use colro_core::trace::AgentRecord;
+
 fn same_traces(a: &std::path::Path, b: &std::path::Path, n: usize) {
     for name in (0..n)
         .map(|i| format!("agent-{i}.jsonl"))
@@ -42,16 +44,13 @@ fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
     let global = e2e::run_launch(launch, "beacon-global", &sets(&[]), false);
     same_traces(&cells, &global, 3);
     for i in 0..3 {
-        let recs = e2e::jsonl(&cells.join(format!("agent-{i}.jsonl")));
+        let recs = e2e::agent_trace(&cells, i);
         assert_eq!(recs.len(), 60);
         assert!(
             e2e::cell_changes(&recs, 740.0) >= 2,
             "agent {i} stayed in its cells"
         );
-        assert!(
-            recs.iter()
-                .all(|r| r["peers_lost"] == serde_json::json!([]))
-        );
+        assert!(recs.iter().all(|r| r.peers_lost.is_empty()));
     }
 }
 
@@ -70,11 +69,11 @@ fn a_swarm_wider_than_its_radios_hears_its_group_only() {
         false,
     );
     same_traces(&multi, &inproc, 16);
-    for i in 0..16u64 {
-        let others: Vec<u64> = (0..16).filter(|j| j / 4 != i / 4).collect();
-        for r in e2e::jsonl(&multi.join(format!("agent-{i}.jsonl"))) {
-            assert_eq!(r["peers_unheard"], serde_json::json!(others), "agent {i}");
-            assert_eq!(r["peers_lost"], serde_json::json!([]), "agent {i}");
+    for i in 0..16 {
+        let others: Vec<u32> = (0..16).filter(|j| j / 4 != i / 4).collect();
+        for r in e2e::agent_trace(&multi, i as usize) {
+            assert_eq!(r.peers_unheard, others, "agent {i}");
+            assert!(r.peers_lost.is_empty(), "agent {i}");
         }
     }
 }
@@ -148,36 +147,33 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
         said.contains("agent-1 ended with") && said.contains("restarted agent-1 (restart 1 of"),
         "the loss and the restart are reported: {said}"
     );
-    let recs = e2e::interrupted_jsonl(&out.join("agent-1.jsonl"));
+    let recs: Vec<AgentRecord> = e2e::interrupted_jsonl(&out.join("agent-1.jsonl"));
     let at = recs
         .iter()
-        .position(|r| r["k"] == back)
+        .position(|r| r.k == back)
         .expect("a record of its first step back");
-    let k = |r: &serde_json::Value| r["k"].as_u64().unwrap();
+    let k = |r: &AgentRecord| r.k;
     assert!(
         recs.windows(2).all(|w| k(&w[1]) > k(&w[0])),
         "steps increase"
     );
     // Every step before its death and after its return.
-    let every = |recs: &[serde_json::Value], from: u64| {
+    let every = |recs: &[AgentRecord], from: u64| {
         recs.iter()
             .enumerate()
             .all(|(j, r)| k(r) == from + j as u64)
     };
     assert!(every(&recs[..at], 0), "before its death");
     assert!(every(&recs[at..], back), "after its return");
-    assert!(
-        recs[at]["targets"][0]["prior_mean"].is_null(),
-        "a fresh filter"
-    );
+    assert!(recs[at].targets[0].prior_mean.is_none(), "a fresh filter");
     // The cells it read at its start (those meeting the square of
     // half-side 300 + 2·35·1 = 370 m around it, of 740 m) are none of those
     // around where it resumed: they would not carry its peers' beacons.
-    let listen = |r: &serde_json::Value| {
+    let listen = |r: &AgentRecord| {
         let span =
             |v: f64| ((v - 370.0) / 740.0).floor() as i64..=((v + 370.0) / 740.0).floor() as i64;
-        let p = &r["position"];
-        let (xs, ys) = (span(p[0].as_f64().unwrap()), span(p[1].as_f64().unwrap()));
+        let [x, y] = r.position;
+        let (xs, ys) = (span(x), span(y));
         let mut cells = Vec::new();
         for y in ys {
             for x in xs.clone() {
@@ -193,19 +189,19 @@ pub(crate) fn restarted_with_cells(name: &str, extra: &[&str]) {
     );
     // Steps k and k + 1 may lose the peers; none is lost after them.
     for r in &recs[at + 2..] {
-        assert_eq!(r["peers_lost"], serde_json::json!([]), "k = {}", r["k"]);
+        assert!(r.peers_lost.is_empty(), "k = {}: {:?}", r.k, r.peers_lost);
     }
     // And its peers, which ran every step, hear it again from the step
     // after its return on.
     for i in [0, 2] {
-        let peer = e2e::interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let peer: Vec<AgentRecord> = e2e::interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
         assert!(every(&peer, 0), "agent {i}: every step");
         for r in peer.iter().filter(|r| k(r) > back) {
-            assert_eq!(
-                r["peers_lost"],
-                serde_json::json!([]),
-                "agent {i}, k = {}",
-                r["k"]
+            assert!(
+                r.peers_lost.is_empty(),
+                "agent {i}, k = {}: {:?}",
+                r.k,
+                r.peers_lost
             );
         }
     }

@@ -5,7 +5,7 @@
 
 use std::fs;
 
-use e2e::{jsonl, run_launch};
+use e2e::{agent_trace, run_launch, summary};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 const N: usize = 3;
@@ -23,10 +23,6 @@ fn paced<'a>(steps: &'a str, deadline: &'a str) -> Vec<&'a str> {
         "--set",
         deadline,
     ]
-}
-
-fn summary(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 #[test]
@@ -47,18 +43,12 @@ fn an_absurdly_short_deadline_cuts_every_decision_and_is_counted() {
         let s = summary(&dir);
         let mut total = 0;
         for i in 0..N {
-            let recs = jsonl(&dir.join(format!("agent-{i}.jsonl")));
+            let recs = agent_trace(&dir, i);
             assert_eq!(recs.len(), STEPS, "{name} agent {i}: every step recorded");
-            let cut = recs
-                .iter()
-                .filter(|r| r["planner"]["deadline_missed"] == serde_json::json!(true))
-                .count();
+            let cut = recs.iter().filter(|r| r.planner.deadline_missed).count();
             // Every step but those without an estimate to plan on (none
             // here: the first fix arrives at step 0) is cut.
-            let planned = recs
-                .iter()
-                .filter(|r| r["planner"]["evaluations"].as_u64().unwrap() > 0)
-                .count();
+            let planned = recs.iter().filter(|r| r.planner.evaluations > 0).count();
             assert_eq!(cut, planned, "{name} agent {i}");
             assert!(
                 planned >= STEPS - 1,
@@ -66,15 +56,14 @@ fn an_absurdly_short_deadline_cuts_every_decision_and_is_counted() {
             );
             // Each cut plan is still a plan: finite, with its centroid.
             for r in &recs {
-                assert!(r["planner"]["objective"].as_f64().unwrap().is_finite());
+                assert!(r.planner.objective.is_finite());
             }
-            let counted = s["agents"][i]["planner"]["deadline_misses"].as_u64();
-            assert_eq!(counted, Some(cut as u64), "{name} agent {i}: summary");
+            let counted = s.agents[i].planner.deadline_misses;
+            assert_eq!(counted, cut as u64, "{name} agent {i}: summary");
             total += cut;
         }
         assert_eq!(
-            s["totals"]["planner"]["deadline_misses"].as_u64(),
-            Some(total as u64),
+            s.totals.planner.deadline_misses, total as u64,
             "{name}: totals"
         );
     }
@@ -92,10 +81,7 @@ fn without_a_deadline_the_trace_has_no_deadline_field() {
         let text = fs::read_to_string(dir.join(format!("agent-{i}.jsonl"))).unwrap();
         assert!(!text.contains("deadline_missed"), "agent {i}");
     }
-    assert_eq!(
-        summary(&dir)["totals"]["planner"]["deadline_misses"].as_u64(),
-        Some(0)
-    );
+    assert_eq!(summary(&dir).totals.planner.deadline_misses, 0);
 }
 
 /// docs/scaling.md: a realtime run whose deadline cut no decision has the
@@ -133,9 +119,9 @@ fn a_deadline_that_cuts_nothing_keeps_the_lockstep_traces() {
     // The first step any agent's decision was cut at (none: every step).
     let first_cut = (0..N)
         .filter_map(|i| {
-            jsonl(&loose.join(format!("agent-{i}.jsonl")))
+            agent_trace(&loose, i)
                 .iter()
-                .position(|r| r["planner"]["deadline_missed"] == serde_json::json!(true))
+                .position(|r| r.planner.deadline_missed)
         })
         .min()
         .unwrap_or(STEPS);

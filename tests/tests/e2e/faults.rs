@@ -12,10 +12,11 @@ use std::process::{Command, Stdio};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
+use colro_core::trace::{AgentRecord, Rejected, TruthRecord};
 use e2e::{
-    HELD, Held, LOSS, PATIENT, assert_ok, bin_dir, colro, fresh_dir, interrupt, interrupted_jsonl,
-    jsonl, kill, last_k, log_field, pid_of, processes_of, run_id, start_with, stderr_of, steps_of,
-    wait_log, wait_records, wait_trace, whole_records, workspace,
+    HELD, Held, LOSS, PATIENT, agent_trace, assert_ok, bin_dir, colro, fresh_dir, interrupt,
+    interrupted_jsonl, kill, last_k, log_field, pid_of, processes_of, run_id, start_with,
+    stderr_of, steps_of, truth_trace, wait_log, wait_records, wait_trace, whole_records, workspace,
 };
 use serde_json::Value;
 
@@ -35,8 +36,13 @@ fn start_patient(out: &Path, id: &str, extra: &[&str]) -> Held {
 }
 
 /// The steps of every record, 0 on: none missing.
-fn every_step(recs: &[Value]) -> Vec<u64> {
+fn every_step<R>(recs: &[R]) -> Vec<u64> {
     (0..recs.len() as u64).collect()
+}
+
+/// Agent `i`'s trace in run `out` as a run ended by [`interrupt`] left it.
+fn interrupted_trace(out: &Path, i: usize) -> Vec<AgentRecord> {
+    interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")))
 }
 
 /// The "declared lost" lines of run `out`'s target-sim log, each as (k,
@@ -129,7 +135,7 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
     );
     let mut longest = 0;
     for i in [0, 2] {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = interrupted_trace(&out, i);
         assert_eq!(steps_of(&recs), every_step(&recs), "survivor {i}");
         longest = longest.max(recs.len());
     }
@@ -137,11 +143,13 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
     // agent 1 alone lost, and no clock (nothing wrote summary.json).
     let summary = colro(&["summary", out.to_str().unwrap(), "--json"]);
     assert_ok(&summary);
+    // The orchestrator's object (summary.json's figures and the table's),
+    // read as JSON.
     let s: Value = serde_json::from_slice(&summary.stdout).unwrap();
     assert_eq!(s["steps_run"], longest as u64, "{s}");
     assert_eq!(s["lost_agents"], serde_json::json!([1]), "{s}");
     assert!(s["wall_s"].is_null(), "{s}");
-    let dead = jsonl(&out.join("agent-1.jsonl")); // valid JSON lines, every one
+    let dead = agent_trace(&out, 1); // valid records, every line
     assert!(dead.len() >= 20, "{} records", dead.len());
     assert_eq!(steps_of(&dead), every_step(&dead));
     // Its last record is of a step before the one it was lost at, or of
@@ -153,7 +161,7 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
         dead.len() - 1
     );
     assert!(
-        interrupted_jsonl(&out.join("truth.jsonl")).len() >= longest,
+        interrupted_jsonl::<TruthRecord>(&out.join("truth.jsonl")).len() >= longest,
         "target-sim did not stall"
     );
     // target-sim flies its UAV by its failsafe from its last reported
@@ -179,19 +187,13 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
         halted.push(([p[0] + v[0], p[1] + v[1]], v));
     }
     for i in [0, 2] {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
-        for r in recs.iter().filter(|r| r["k"].as_u64().unwrap() > lost_at) {
-            let k = r["k"].as_u64().unwrap();
+        let recs = interrupted_trace(&out, i);
+        for r in recs.iter().filter(|r| r.k > lost_at) {
+            let k = r.k;
             let (q, _) = halted[(k - lost_at) as usize];
-            let p = [
-                r["position"][0].as_f64().unwrap(),
-                r["position"][1].as_f64().unwrap(),
-            ];
+            let p = r.position;
             let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
-            let inside = r["safety"]["inside"]
-                .as_array()
-                .unwrap()
-                .contains(&1.into());
+            let inside = r.safety.inside.contains(&1);
             if (d - crate::safety::D_SAFE).abs() > 1e-6 {
                 assert_eq!(inside, d < crate::safety::D_SAFE, "agent {i} k {k}: {d} m");
             }
@@ -199,14 +201,7 @@ pub(crate) fn killed_agent_lost(name: &str, extra: &[&str]) {
         // After the kill, the survivors saw agent 1 as lost and linked
         // with it no more.
         let last = recs.last().unwrap();
-        assert!(
-            last["links_active"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .all(|v| v != 1),
-            "agent {i}: {last}"
-        );
+        assert!(!last.links_active.contains(&1), "agent {i}: {last:?}");
     }
 }
 
@@ -284,31 +279,29 @@ fn a_restarted_agent_rejoins_with_a_fresh_filter() {
     assert!(said.contains("restarted agent-1 (restart 1 of"), "{said}");
     assert!(!said.contains("(restart 2 of"), "{said}");
     // Every whole line a record, the killed agent's last one too.
-    let recs = interrupted_jsonl(&out.join("agent-1.jsonl"));
+    let recs = interrupted_trace(&out, 1);
     let (ks, gap) = e2e::steps_with_gap(&recs);
     assert!(ks[gap + 1] > ks[gap] + 1);
     assert_eq!(ks[gap + 1], back, "its log and its trace agree");
     let back = &recs[gap + 1];
     assert!(
-        back["targets"][0]["prior_mean"].is_null(),
+        back.targets[0].prior_mean.is_none(),
         "filter re-initialized from fresh measurements"
     );
-    assert!(!back["targets"][0]["mean"].is_null());
+    assert!(back.targets[0].mean.is_some());
     assert!(
         ks.windows(2).all(|w| w[1] > w[0]),
         "steps strictly increase"
     );
     // Its estimate converges again: error 100 steps after its return like
     // its peers'.
-    let truth = interrupted_jsonl(&out.join("truth.jsonl"));
-    let err = |r: &Value| {
-        let m = &r["targets"][0]["mean"];
-        let t = &truth[r["k"].as_u64().unwrap() as usize]["targets"][0]["state"];
-        ((m[0].as_f64().unwrap() - t[0].as_f64().unwrap()).powi(2)
-            + (m[1].as_f64().unwrap() - t[1].as_f64().unwrap()).powi(2))
-        .sqrt()
+    let truth: Vec<TruthRecord> = interrupted_jsonl(&out.join("truth.jsonl"));
+    let err = |r: &AgentRecord| {
+        let m = r.targets[0].mean.as_ref().unwrap();
+        let t = truth[r.k as usize].targets[0].state;
+        ((m[0] - t[0]).powi(2) + (m[1] - t[1]).powi(2)).sqrt()
     };
-    let then = recs.iter().find(|r| r["k"] == settled).unwrap();
+    let then = recs.iter().find(|r| r.k == settled).unwrap();
     // 60 m: several times the steady-state error (~5 m), far below the
     // ~200 m of a first fix at range.
     assert!(err(then) < 60.0, "{}", err(then));
@@ -332,10 +325,10 @@ pub(crate) fn frozen_agent_not_waited_for(name: &str, extra: &[&str], timeouts: 
     kill(pid, "-STOP");
     e2e::wait_stopped(pid);
     let a0 = out.join("agent-0.jsonl");
-    let frozen_at = whole_records(&a0).len() as u64;
+    let frozen_at = whole_records::<AgentRecord>(&a0).len() as u64;
     // The others stall one step timeout, then go on.
     wait_records(&out, 0, frozen_at as usize + 50);
-    let resumed_at = whole_records(&a0).len() as u64;
+    let resumed_at = whole_records::<AgentRecord>(&a0).len() as u64;
     kill(pid, "-CONT");
     wait_trace(&out, 1, "20 steps after its resume", |r| {
         last_k(r).is_some_and(|k| k >= resumed_at + 20)
@@ -345,7 +338,7 @@ pub(crate) fn frozen_agent_not_waited_for(name: &str, extra: &[&str], timeouts: 
     // have been a step ahead, and may finish a step it was sent before
     // it was timed out) to no earlier than where agent 0 was when it
     // resumed.
-    let (ks, gap) = e2e::steps_with_gap(&interrupted_jsonl(&out.join("agent-1.jsonl")));
+    let (ks, gap) = e2e::steps_with_gap(&interrupted_trace(&out, 1));
     assert!(ks[gap] <= frozen_at + 2, "{} then {frozen_at}", ks[gap]);
     assert!(
         ks[gap + 1] >= resumed_at,
@@ -363,7 +356,7 @@ pub(crate) fn frozen_agent_not_waited_for(name: &str, extra: &[&str], timeouts: 
         &ks[gap + 1..]
     );
     for i in [0, 2] {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = interrupted_trace(&out, i);
         assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
     }
     // The freeze is reported: lost, then re-admitted.
@@ -393,9 +386,9 @@ fn killing_target_sim_ends_the_run_with_a_clear_error() {
     assert_eq!(o.status.code(), Some(1));
     let err = stderr_of(&o);
     assert!(err.contains("target-sim"), "{err}");
-    let truth = jsonl(&out.join("truth.jsonl")); // panics on an invalid line
+    let truth = truth_trace(&out); // panics on an invalid line
     for i in 0..3 {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = agent_trace(&out, i);
         // Each agent stopped where target-sim did: no step of its own.
         assert!(
             !recs.is_empty() && recs.len() <= truth.len(),
@@ -479,7 +472,7 @@ fn sigint_and_sigterm_end_every_child_and_remove_shared_memory() {
             shm_files_of(&id)
         );
         for i in 0..3 {
-            assert!(!jsonl(&out.join(format!("agent-{i}.jsonl"))).is_empty());
+            assert!(!agent_trace(&out, i).is_empty());
         }
     }
 }
@@ -593,36 +586,34 @@ fn an_empty_battery_stops_sending_and_keeps_tracking() {
     ];
     assert_ok(&colro(&[&args[..], &PATIENT].concat()));
     for i in 0..3 {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = agent_trace(&out, i);
         assert_eq!(recs.len(), 150);
-        let sent: u64 = recs.iter().map(|r| r["sent"].as_u64().unwrap()).sum();
+        let sent: u64 = recs.iter().map(|r| r.sent).sum();
         assert!(sent <= 12, "agent {i} sent {sent}");
         let empty = recs
             .iter()
-            .position(|r| r["energy_left"].as_f64().unwrap() < 0.25)
+            .position(|r| r.energy_left < 0.25)
             .expect("the battery ran out");
         for r in &recs[empty + 1..] {
-            assert_eq!(r["sent"], 0);
-            assert!(r["links_requested"].as_array().unwrap().is_empty());
-            let fused = r["fused"].as_array().unwrap();
+            assert_eq!(r.sent, 0);
+            assert!(r.links_requested.is_empty());
             assert!(
-                fused.iter().any(|f| f["sender"] == i),
+                r.fused.iter().any(|f| f.sender as usize == i),
                 "agent {i} k {}: own fix fused",
-                r["k"]
+                r.k
             );
-            assert!(!r["targets"][0]["mean"].is_null());
+            assert!(r.targets[0].mean.is_some());
         }
-        assert!(
-            recs.iter()
-                .all(|r| r["energy_left"].as_f64().unwrap() >= 0.0)
-        );
+        assert!(recs.iter().all(|r| r.energy_left >= 0.0));
     }
 }
 
-/// Every field of two records but `rejected`.
-fn without_rejected(mut v: Value) -> Value {
-    v.as_object_mut().unwrap().remove("rejected");
-    v
+/// Every field of a record but `rejected`.
+fn without_rejected(r: &AgentRecord) -> AgentRecord {
+    AgentRecord {
+        rejected: Rejected::default(),
+        ..r.clone()
+    }
 }
 
 #[test]
@@ -680,27 +671,26 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
         );
     }
     // What each victim must have counted rejected, in its trace.
-    let wanted: [(usize, &[&str]); 3] = [
+    let wanted: [(usize, &[e2e::Reason]); 3] = [
         (
             0,
             &[
-                "non_finite",
-                "bad_covariance",
-                "unknown_target",
-                "wrong_step",
+                ("non_finite", |r| r.non_finite),
+                ("bad_covariance", |r| r.bad_covariance),
+                ("unknown_target", |r| r.unknown_target),
+                ("wrong_step", |r| r.wrong_step),
             ],
         ),
-        (1, &["unexpected_sender"]),
-        (2, &["spoofed"]),
+        (1, &[("unexpected_sender", |r| r.unexpected_sender)]),
+        (2, &[("spoofed", |r| r.spoofed)]),
     ];
-    let rejected = |recs: &[Value], key: &str| -> u64 {
-        recs.iter()
-            .map(|r| r["rejected"][key].as_u64().unwrap())
-            .sum()
+    let rejected = |recs: &[AgentRecord], reason: fn(&Rejected) -> u64| -> u64 {
+        recs.iter().map(|r| reason(&r.rejected)).sum()
     };
-    for (i, keys) in wanted {
+    for (i, reasons) in wanted {
+        let keys: Vec<&str> = reasons.iter().map(|r| r.0).collect();
         wait_trace(&out, i, &format!("{keys:?} rejected"), |r| {
-            keys.iter().all(|key| rejected(r, key) > 0)
+            reasons.iter().all(|&(_, reason)| rejected(r, reason) > 0)
         });
     }
     interrupt(run);
@@ -721,10 +711,10 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
         q[0],
         q[1],
     ]));
-    let mut totals = serde_json::Map::new();
-    for (i, name) in names.iter().enumerate() {
-        let got = interrupted_jsonl(&out.join(name));
-        let want = jsonl(&refdir.join(name));
+    let mut traces = Vec::new();
+    for i in 0..names.len() {
+        let got = interrupted_trace(&out, i);
+        let want = agent_trace(&refdir, i);
         assert!(
             got.len() <= want.len(),
             "agent {i}: {} against {}",
@@ -732,32 +722,24 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
             want.len()
         );
         for (g, w) in got.iter().zip(&want) {
-            assert_eq!(
-                g["missed"],
-                serde_json::json!([]),
+            assert!(
+                g.missed.is_empty(),
                 "agent {i} k {}: a legitimate measurement was lost",
-                g["k"]
+                g.k
             );
             assert_eq!(
-                without_rejected(g.clone()),
-                without_rejected(w.clone()),
+                without_rejected(g),
+                without_rejected(w),
                 "agent {i} k {}: the rogue changed the estimate",
-                g["k"]
+                g.k
             );
         }
-        let mut sum = std::collections::BTreeMap::<String, u64>::new();
-        for g in &got {
-            for (key, v) in g["rejected"].as_object().unwrap() {
-                *sum.entry(key.clone()).or_default() += v.as_u64().unwrap();
-            }
-        }
-        totals.insert(i.to_string(), serde_json::to_value(&sum).unwrap());
+        traces.push(got);
     }
-    let t = |i: &str, key: &str| totals[i][key].as_u64().unwrap();
-    for (i, keys) in wanted {
-        for key in keys {
-            let i = i.to_string();
-            assert!(t(&i, key) > 0, "agent {i} {key}: {:?}", totals[&i]);
+    for (i, reasons) in wanted {
+        for &(key, reason) in reasons {
+            let n = rejected(&traces[i], reason);
+            assert!(n > 0, "agent {i} {key}: {n}");
         }
     }
 }
@@ -1001,10 +983,10 @@ fn an_agent_that_cannot_write_its_trace_says_so_and_the_run_goes_on() {
     // whole and every step.
     let text = fs::read_to_string(out.join("agent-1.jsonl")).unwrap();
     assert!(text.ends_with('\n'), "a partial record left");
-    let recs = jsonl(&out.join("agent-1.jsonl"));
+    let recs = agent_trace(&out, 1);
     assert_eq!(steps_of(&recs), every_step(&recs));
     for i in [0, 2] {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = interrupted_trace(&out, i);
         assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
     }
     let _ = fs::remove_dir_all(&dir);
@@ -1066,10 +1048,10 @@ fn a_target_sim_that_cannot_write_ends_the_run_saying_why() {
             "{name}: a partial record left"
         );
     }
-    let truth = jsonl(&out.join("truth.jsonl"));
+    let truth = truth_trace(&out);
     assert_eq!(steps_of(&truth), every_step(&truth));
     for i in 0..3 {
-        let recs = interrupted_jsonl(&out.join(format!("agent-{i}.jsonl")));
+        let recs = interrupted_trace(&out, i);
         assert_eq!(steps_of(&recs), every_step(&recs), "agent {i}");
     }
     let _ = fs::remove_dir_all(&dir);

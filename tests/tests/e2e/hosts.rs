@@ -12,7 +12,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use e2e::{PATIENT, assert_ok, bin_dir, colro, fresh_dir, run_id, workspace};
-use serde_json::Value;
+use serde_json::{Value, json};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
@@ -128,6 +128,7 @@ fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
+/// A JSON file of the orchestrator's own (part.json), read as JSON.
 fn json_file(p: &Path) -> Value {
     serde_json::from_slice(&bytes(p)).unwrap()
 }
@@ -232,6 +233,8 @@ fn two_parts_gathered_are_the_plain_run_byte_for_byte() {
         "--json",
     ]);
     assert_ok(&o);
+    // `--json`'s object is the orchestrator's (summary.json's figures and
+    // the table's), read as JSON.
     let gathered: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_same_traces(&g, &p.plain);
     for f in [
@@ -245,32 +248,29 @@ fn two_parts_gathered_are_the_plain_run_byte_for_byte() {
     }
     assert!(!g.join("part.json").exists() && !g.join(".colro.lock").exists());
     // The summary is the plain run's, but for what a clock measures.
-    let plain: Value = json_file(&p.plain.join("summary.json"));
-    let mine: Value = json_file(&g.join("summary.json"));
-    assert_eq!(mine["lost_agents"], serde_json::json!([]));
-    for k in ["scenario", "seed", "n", "steps", "in_process", "targets"] {
-        assert_eq!(mine[k], plain[k], "{k}");
-    }
-    for k in [
-        "rmse_position_m",
-        "messages_sent",
-        "energy_used",
-        "link_duty",
-        "min_separation_m",
-    ] {
-        assert_eq!(mine["totals"][k], plain["totals"][k], "totals.{k}");
-    }
-    assert_eq!(
-        gathered["totals"]["messages_sent"],
-        plain["totals"]["messages_sent"]
-    );
+    let plain = e2e::summary(&p.plain);
+    let mine = e2e::summary(&g);
+    assert!(mine.lost_agents.is_empty());
+    assert_eq!(mine.scenario, plain.scenario);
+    assert_eq!(mine.seed, plain.seed);
+    assert_eq!(mine.n, plain.n);
+    assert_eq!(mine.steps, plain.steps);
+    assert_eq!(mine.in_process, plain.in_process);
+    assert_eq!(mine.targets, plain.targets);
+    let (t, pt) = (&mine.totals, &plain.totals);
+    assert_eq!(t.rmse_position_m, pt.rmse_position_m);
+    assert_eq!(t.messages_sent, pt.messages_sent);
+    assert_eq!(t.energy_used, pt.energy_used);
+    assert_eq!(t.link_duty, pt.link_duty);
+    assert_eq!(t.min_separation_m, pt.min_separation_m);
+    assert_eq!(gathered["totals"]["messages_sent"], json!(pt.messages_sent));
     // What reads a run reads it.
     let o = colro(&["summary", g.to_str().unwrap(), "--json"]);
     assert_ok(&o);
     let again: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(
         again["totals"]["rmse_position_m"],
-        plain["totals"]["rmse_position_m"]
+        json!(pt.rmse_position_m)
     );
     let o = colro(&[
         "inspect",

@@ -7,7 +7,8 @@
 use std::fs;
 use std::path::Path;
 
-use e2e::{IMPAIRED, colro, fresh_dir, jsonl};
+use colro_core::trace::AgentRecord;
+use e2e::{IMPAIRED, agent_trace, colro, fresh_dir};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 
@@ -31,10 +32,9 @@ fn files(dir: &Path) -> Vec<(String, String)> {
         .collect()
 }
 
-fn count(recs: &[serde_json::Value], key: &str) -> u64 {
-    recs.iter()
-        .map(|r| r[key].as_array().map_or(0, Vec::len) as u64)
-        .sum()
+/// How many peers the list `ids` of each record names, over the trace.
+fn count(recs: &[AgentRecord], ids: impl Fn(&AgentRecord) -> &Vec<u32>) -> u64 {
+    recs.iter().map(|r| ids(r).len() as u64).sum()
 }
 
 #[test]
@@ -49,36 +49,25 @@ fn a_lossy_network_repeats_and_matches_in_process() {
     let (mut lost, mut late, mut active, mut sent, mut received) = (0, 0, 0, 0, 0);
     // Shares owed over the link 0–2 and over the others, and those lost.
     let (mut n02, mut lost02, mut n_other, mut lost_other) = (0u64, 0u64, 0u64, 0u64);
-    for i in 0..3u64 {
-        let recs = jsonl(&a.join(format!("agent-{i}.jsonl")));
+    for i in 0..3u32 {
+        let recs = agent_trace(&a, i as usize);
         assert_eq!(recs.len(), 150);
-        lost += count(&recs, "shares_lost");
-        late += count(&recs, "shares_late");
-        active += count(&recs, "links_active");
+        lost += count(&recs, |r| &r.shares_lost);
+        late += count(&recs, |r| &r.shares_late);
+        active += count(&recs, |r| &r.links_active);
         // Nothing waited for in vain: a lost or late share is not missed.
-        assert_eq!(count(&recs, "missed"), 0, "agent {i}");
+        assert_eq!(count(&recs, |r| &r.missed), 0, "agent {i}");
         for r in &recs {
-            sent += r["sent"].as_u64().unwrap();
-            received += r["received"].as_u64().unwrap();
-            let ids = |key: &str| -> Vec<u64> {
-                r[key].as_array().map_or_else(Vec::new, |a| {
-                    a.iter().map(|v| v.as_u64().unwrap()).collect()
-                })
-            };
-            let (links, gone_lost, gone_late) =
-                (ids("links_active"), ids("shares_lost"), ids("shares_late"));
-            let fused: Vec<u64> = r["fused"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|f| f["sender"].as_u64().unwrap())
-                .collect();
-            for j in gone_lost.iter().chain(&gone_late) {
+            sent += r.sent;
+            received += r.received;
+            let (links, gone_lost, gone_late) = (&r.links_active, &r.shares_lost, &r.shares_late);
+            let fused: Vec<u32> = r.fused.iter().map(|f| f.sender).collect();
+            for j in gone_lost.iter().chain(gone_late) {
                 // Only an active peer's share can be lost, and it is not fused.
                 assert!(links.contains(j), "agent {i}: {j} not linked");
                 assert!(!fused.contains(j), "agent {i}: {j} fused");
             }
-            for j in &links {
+            for j in links {
                 let is_lost = u64::from(gone_lost.contains(j));
                 if i + j == 2 && i != *j {
                     n02 += 1;
@@ -108,13 +97,13 @@ fn a_lossy_network_repeats_and_matches_in_process() {
             "{name}: {l} of {n} lost, want {q}"
         );
     }
-    let s: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["totals"]["shares_lost"].as_u64(), Some(lost));
-    assert_eq!(s["totals"]["shares_late"].as_u64(), Some(late));
-    assert_eq!(s["totals"]["missed"].as_u64(), Some(0));
-    assert_eq!(s["totals"]["messages_sent"].as_u64(), Some(sent));
-    // `colro inspect --json` counts them per agent, from the same traces.
+    let t = e2e::summary(&a).totals;
+    assert_eq!(t.shares_lost, lost);
+    assert_eq!(t.shares_late, late);
+    assert_eq!(t.missed, 0);
+    assert_eq!(t.messages_sent, sent);
+    // `colro inspect --json` counts them per agent, from the same traces
+    // (its object is the orchestrator's, read as JSON).
     let o = colro(&["inspect", a.to_str().unwrap(), "--json"]);
     e2e::assert_ok(&o);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -4,7 +4,8 @@
 
 use std::fs;
 
-use e2e::{assert_ok, colro, fresh_dir, jsonl};
+use colro_core::trace::AgentRecord;
+use e2e::{agent_trace, assert_ok, colro, fresh_dir, summary, truth_trace};
 
 const LAUNCH: &str = "launch/multi-5uav-3tgt.toml";
 const N: usize = 5;
@@ -12,10 +13,6 @@ const M: usize = 3;
 
 fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
     e2e::run_launch(LAUNCH, name, extra, false)
-}
-
-fn summary(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 #[test]
@@ -34,11 +31,9 @@ fn five_uavs_three_targets_over_processes() {
             "{name}: in-process differs from multi-process"
         );
     }
-    let truth = jsonl(&mp.join("truth.jsonl"));
+    let truth = truth_trace(&mp);
     let steps = truth.len();
-    let agents: Vec<Vec<serde_json::Value>> = (0..N)
-        .map(|i| jsonl(&mp.join(format!("agent-{i}.jsonl"))))
-        .collect();
+    let agents: Vec<Vec<AgentRecord>> = (0..N).map(|i| agent_trace(&mp, i)).collect();
     for (i, recs) in agents.iter().enumerate() {
         assert_eq!(recs.len(), steps, "agent {i}");
         // Every target ends tracked by every agent: over the last 20 steps
@@ -49,13 +44,10 @@ fn five_uavs_three_targets_over_processes() {
             let ratios: Vec<f64> = recs[steps - 20..]
                 .iter()
                 .map(|r| {
-                    let k = r["k"].as_u64().unwrap() as usize;
-                    let x = &truth[k]["targets"][l]["state"];
-                    let mean = &r["targets"][l]["mean"];
-                    let e = (mean[0].as_f64().unwrap() - x[0].as_f64().unwrap())
-                        .hypot(mean[1].as_f64().unwrap() - x[1].as_f64().unwrap());
-                    let d = (r["position"][0].as_f64().unwrap() - x[0].as_f64().unwrap())
-                        .hypot(r["position"][1].as_f64().unwrap() - x[1].as_f64().unwrap());
+                    let x = truth[r.k as usize].targets[l].state;
+                    let mean = r.targets[l].mean.as_ref().unwrap();
+                    let e = (mean[0] - x[0]).hypot(mean[1] - x[1]);
+                    let d = (r.position[0] - x[0]).hypot(r.position[1] - x[1]);
                     e / (0.1 * d.max(50.0))
                 })
                 .collect();
@@ -64,65 +56,46 @@ fn five_uavs_three_targets_over_processes() {
         }
         // The assignment is recorded at every step, and names real targets.
         for r in recs {
-            let a = &r["assignment"];
-            assert!(!a.is_null(), "agent {i} k {}: no assignment", r["k"]);
-            for t in a["targets"].as_array().unwrap() {
-                assert!((t.as_u64().unwrap() as usize) < M);
+            let a = r.assignment.as_ref();
+            let a = a.unwrap_or_else(|| panic!("agent {i} k {}: no assignment", r.k));
+            for &t in &a.targets {
+                assert!((t as usize) < M);
             }
         }
     }
     // Coverage: once every UAV has chosen (step 0's choice is announced at
     // step 1), every target is followed by some UAV at every step.
+    let followed_by = |r: &AgentRecord| r.assignment.as_ref().unwrap().targets.clone();
     for k in 0..steps {
         let followed: u64 = agents
             .iter()
-            .flat_map(|recs| recs[k]["assignment"]["targets"].as_array().unwrap().clone())
-            .fold(0, |acc, t| acc | 1 << t.as_u64().unwrap());
+            .flat_map(|recs| followed_by(&recs[k]))
+            .fold(0, |acc, t| acc | 1 << t);
         assert_eq!(followed, 0b111, "step {k}: targets followed {followed:03b}");
     }
     // summary.json: one entry per target, followed_by from the traces.
     let s = summary(&mp);
-    let targets = s["targets"].as_array().unwrap();
-    assert_eq!(targets.len(), M);
-    for (l, t) in targets.iter().enumerate() {
-        assert_eq!(t["id"].as_u64(), Some(l as u64));
-        assert_eq!(t["per_agent"].as_array().unwrap().len(), N);
-        let by: u64 = t["followed_by"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|f| f["steps"].as_u64().unwrap())
-            .sum();
+    assert_eq!(s.targets.len(), M);
+    for (l, t) in s.targets.iter().enumerate() {
+        assert_eq!(t.id, l as u32);
+        assert_eq!(t.per_agent.len(), N);
+        let by: u64 = t.followed_by.iter().map(|f| f.steps).sum();
         let counted = agents
             .iter()
             .flatten()
-            .filter(|r| {
-                r["assignment"]["targets"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .any(|t| t.as_u64() == Some(l as u64))
-            })
+            .filter(|r| followed_by(r).contains(&(l as u32)))
             .count() as u64;
         assert_eq!(by, counted, "target {l}: followed_by");
     }
-    let cost: f64 = s["communication_cost_by_step"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c.as_f64().unwrap())
-        .sum();
-    let energy = s["totals"]["energy_used"].as_f64().unwrap();
+    let cost: f64 = s.communication_cost_by_step.iter().sum();
+    let energy = s.totals.energy_used;
     assert!(
         (cost - energy).abs() <= 1e-9 * energy.max(1.0),
         "{cost} vs {energy}"
     );
     // Far less communication than the centralized benchmark.
     let c = run("multi-central", &["--in-process", "--mode", "centralized"]);
-    let (mine, central) = (
-        s["totals"]["messages_sent"].as_u64().unwrap(),
-        summary(&c)["totals"]["messages_sent"].as_u64().unwrap(),
-    );
+    let (mine, central) = (s.totals.messages_sent, summary(&c).totals.messages_sent);
     assert!(mine < central, "messages {mine} vs centralized {central}");
 }
 
@@ -237,9 +210,9 @@ fn studies_run_multi_target_files() {
         &["--in-process", "--mode", "no-comm", "--set", "steps=20"],
     );
     let s = summary(&nc);
-    assert_eq!(s["totals"]["messages_sent"].as_u64(), Some(0));
-    for t in s["targets"].as_array().unwrap() {
-        assert!(!t["followed_by"].as_array().unwrap().is_empty(), "{t}");
+    assert_eq!(s.totals.messages_sent, 0);
+    for t in &s.targets {
+        assert!(!t.followed_by.is_empty(), "{t:?}");
     }
 }
 
@@ -257,25 +230,22 @@ fn the_centralized_benchmark_follows_every_target_after_the_split() {
         "multi-central-follows",
         &["--in-process", "--mode", "centralized", "--set", "steps=80"],
     );
-    let truth = jsonl(&dir.join("truth.jsonl"));
-    let agents: Vec<Vec<serde_json::Value>> = (0..N)
-        .map(|i| jsonl(&dir.join(format!("agent-{i}.jsonl"))))
-        .collect();
-    let xy = |v: &serde_json::Value| (v[0].as_f64().unwrap(), v[1].as_f64().unwrap());
+    let truth = truth_trace(&dir);
+    let agents: Vec<Vec<AgentRecord>> = (0..N).map(|i| agent_trace(&dir, i)).collect();
     for (k, t) in truth.iter().enumerate().skip(30) {
-        for target in t["targets"].as_array().unwrap() {
-            let (tx, ty) = xy(&target["state"]);
+        for target in &t.targets {
+            let [tx, ty, ..] = target.state;
             let nearest = agents
                 .iter()
                 .map(|a| {
-                    let (x, y) = xy(&a[k]["position"]);
+                    let [x, y] = a[k].position;
                     (x - tx).hypot(y - ty)
                 })
                 .fold(f64::INFINITY, f64::min);
             assert!(
                 nearest < 150.0,
                 "k {k}, target {}: nearest UAV {nearest:.0} m away",
-                target["id"]
+                target.id
             );
         }
     }

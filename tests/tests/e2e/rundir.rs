@@ -5,6 +5,7 @@ use std::fs;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
+use colro_core::trace::AgentRecord;
 use e2e::{Held, bin_dir, colro, fresh_dir, run_id, workspace};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
@@ -219,12 +220,12 @@ fn a_live_run_keeps_its_run_id_and_its_shared_memory() {
     e2e::interrupt(first);
     let (mut requests, mut granted) = (0, 0);
     for i in 0..3 {
-        for r in e2e::interrupted_jsonl(&dir.join(format!("agent-{i}.jsonl"))) {
-            assert_eq!(r["missed"], serde_json::json!([]), "agent {i}: {r}");
-            let active = r["links_active"].as_array().unwrap();
-            for j in r["links_requested"].as_array().unwrap() {
+        let recs: Vec<AgentRecord> = e2e::interrupted_jsonl(&dir.join(format!("agent-{i}.jsonl")));
+        for r in recs {
+            assert!(r.missed.is_empty(), "agent {i}: {r:?}");
+            for j in &r.links_requested {
                 requests += 1;
-                granted += usize::from(active.contains(j));
+                granted += usize::from(r.links_active.contains(j));
             }
         }
     }

@@ -4,24 +4,15 @@
 //! from the traces' `position`, `links_requested` and `links_active`
 //! fields, as a user would, not from the code's own metrics.
 
-use std::fs;
 use std::path::Path;
 
-use e2e::jsonl;
+use e2e::{agent_trace, summary};
 
 pub(crate) const D_SAFE: f64 = 20.0; // uav.d-safe's default (docs/model.md)
 
 fn positions(dir: &Path, n: usize) -> Vec<Vec<[f64; 2]>> {
     (0..n)
-        .map(|i| {
-            jsonl(&dir.join(format!("agent-{i}.jsonl")))
-                .iter()
-                .map(|r| {
-                    let p = r["position"].as_array().unwrap();
-                    [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
-                })
-                .collect()
-        })
+        .map(|i| agent_trace(dir, i).iter().map(|r| r.position).collect())
         .collect()
 }
 
@@ -59,10 +50,6 @@ fn separation(path: &[Vec<[f64; 2]>]) -> (f64, usize) {
     (least, under)
 }
 
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
 #[test]
 fn closest_approach_by_hand() {
     // Head-on, 10 m apart at the start, swapping places: they meet at τ = ½.
@@ -97,23 +84,16 @@ fn no_pair_under_d_safe_over_processes() {
         let (least, under) = separation(&positions(&dir, 3));
         assert!(least >= D_SAFE, "seed {seed}: {least} m");
         assert_eq!(under, 0, "seed {seed}");
-        let t = &summary(&dir)["totals"];
-        assert!(t["min_separation_m"].as_f64().unwrap() >= D_SAFE);
-        assert_eq!(t["separation_violations"].as_u64(), Some(0));
-        assert_eq!(t["safety_unmet"].as_u64(), Some(0));
+        let t = summary(&dir).totals;
+        assert!(t.min_separation_m.unwrap() >= D_SAFE);
+        assert_eq!(t.separation_violations, 0);
+        assert_eq!(t.safety_unmet, 0);
         // The layer did act: some step's command was bound by a peer.
-        assert!(t["safety_bound"].as_u64().unwrap() > 0, "seed {seed}");
+        assert!(t.safety_bound > 0, "seed {seed}");
         // Velocities within v_max, and changes within a_max·dt (35 m/s,
         // 6 m/s² · 1 s: docs/model.md's defaults).
         for i in 0..3 {
-            let recs = jsonl(&dir.join(format!("agent-{i}.jsonl")));
-            let v: Vec<[f64; 2]> = recs
-                .iter()
-                .map(|r| {
-                    let v = r["velocity"].as_array().unwrap();
-                    [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()]
-                })
-                .collect();
+            let v: Vec<[f64; 2]> = agent_trace(&dir, i).iter().map(|r| r.velocity).collect();
             for w in v.windows(2) {
                 assert!((w[1][0].hypot(w[1][1])) <= 35.0 + 1e-6);
                 assert!((w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) <= 6.0 + 1e-6);
@@ -135,10 +115,7 @@ fn no_pair_under_d_safe_over_processes() {
     );
     let (least, under) = separation(&positions(&off, 3));
     assert!(least < D_SAFE && under > 0, "{least} m, {under}");
-    assert_eq!(
-        summary(&off)["totals"]["separation_violations"].as_u64(),
-        Some(under as u64)
-    );
+    assert_eq!(summary(&off).totals.separation_violations, under as u64);
 }
 
 #[test]
@@ -151,16 +128,10 @@ fn requested_links_are_granted_over_processes() {
     let dir = e2e::run_launch("launch/single-3uav.toml", "grant", &e2e::PATIENT, false);
     let (mut asked, mut granted) = (0u64, 0u64);
     for i in 0..3 {
-        for r in jsonl(&dir.join(format!("agent-{i}.jsonl"))) {
-            let active: Vec<u64> = r["links_active"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_u64().unwrap())
-                .collect();
-            for j in r["links_requested"].as_array().unwrap() {
+        for r in agent_trace(&dir, i) {
+            for j in &r.links_requested {
                 asked += 1;
-                granted += active.contains(&j.as_u64().unwrap()) as u64;
+                granted += r.links_active.contains(j) as u64;
             }
         }
     }
@@ -169,9 +140,9 @@ fn requested_links_are_granted_over_processes() {
         granted as f64 >= 0.95 * asked as f64,
         "{granted} of {asked}"
     );
-    let t = &summary(&dir)["totals"];
-    assert_eq!(t["link_requests"].as_u64(), Some(asked));
-    assert_eq!(t["links_granted"].as_u64(), Some(granted));
+    let t = summary(&dir).totals;
+    assert_eq!(t.link_requests, asked);
+    assert_eq!(t.links_granted, granted);
     // Under "both", the same scenario grants far fewer (the planner's
     // assumption the default rule removes).
     let both = e2e::run_launch(
@@ -180,8 +151,8 @@ fn requested_links_are_granted_over_processes() {
         &["--in-process", "--set", "planner.link-rule=\"both\""],
         false,
     );
-    let t = &summary(&both)["totals"];
-    let rate = t["links_granted"].as_f64().unwrap() / t["link_requests"].as_f64().unwrap();
+    let t = summary(&both).totals;
+    let rate = t.links_granted as f64 / t.link_requests as f64;
     assert!(rate < 0.95, "both: {rate}");
 }
 
@@ -201,8 +172,8 @@ fn roll_outs_without_the_layer_still_fly_it() {
     let (least, under) = separation(&positions(&off, 3));
     assert!(least >= D_SAFE, "{least} m");
     assert_eq!(under, 0);
-    let t = &summary(&off)["totals"];
-    assert_eq!(t["safety_unmet"].as_u64(), Some(0));
-    assert!(t["safety_bound"].as_u64().unwrap() > 0);
+    let t = summary(&off).totals;
+    assert_eq!(t.safety_unmet, 0);
+    assert!(t.safety_bound > 0);
     assert_ne!(positions(&off, 3), positions(&flown, 3));
 }

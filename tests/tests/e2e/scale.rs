@@ -24,15 +24,9 @@ fn run(name: &str, extra: &[&str]) -> std::path::PathBuf {
 fn sixteen_agents_run_over_processes_to_the_end() {
     let out = run("swarm16", &[]);
     for i in 0..16 {
-        assert_eq!(
-            e2e::jsonl(&out.join(format!("agent-{i}.jsonl"))).len(),
-            3,
-            "agent {i}"
-        );
+        assert_eq!(e2e::agent_trace(&out, i).len(), 3, "agent {i}");
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["lost_agents"], serde_json::json!([]));
+    assert!(e2e::summary(&out).lost_agents.is_empty());
     // The truth does not depend on the messages: the same as in process.
     let inproc = run("swarm16-truth", &["--in-process"]);
     assert!(

@@ -4,7 +4,8 @@
 
 use std::fs;
 
-use e2e::{colro, fresh_dir, jsonl};
+use colro_core::trace::{TimingRecord, TruthRecord};
+use e2e::{agent_trace, colro, fresh_dir, jsonl, summary};
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 const STEPS: usize = 150;
@@ -24,98 +25,59 @@ fn run_with(name: &str, extra: &[&str], standalone: bool) -> std::path::PathBuf 
 fn three_uav_run_completes_with_every_file() {
     let out = run("complete", &[]);
     for i in 0..3 {
-        let recs = jsonl(&out.join(format!("agent-{i}.jsonl")));
+        // Read as `AgentRecord`s: every field the schema requires is there
+        // (position, velocity, fused, links, sent, received, energy_left,
+        // planner, rejected, …), or the read fails.
+        let recs = agent_trace(&out, i);
         assert_eq!(recs.len(), STEPS, "agent {i} records");
         for (k, r) in recs.iter().enumerate() {
-            assert_eq!(r["k"].as_u64(), Some(k as u64));
-            let t = &r["targets"][0];
-            assert_eq!(t["mean"].as_array().map(Vec::len), Some(6));
-            assert_eq!(t["cov"].as_array().map(Vec::len), Some(36));
-            for key in [
-                "position",
-                "velocity",
-                "fused",
-                "links_requested",
-                "links_active",
-                "sent",
-                "received",
-                "energy_left",
-                "planner",
-                "rejected",
-            ] {
-                assert!(!r[key].is_null(), "agent {i} k {k}: {key} missing");
-            }
+            assert_eq!(r.k, k as u64);
+            let t = &r.targets[0];
+            assert_eq!(t.mean.as_ref().map(Vec::len), Some(6));
+            assert_eq!(t.cov.as_ref().map(Vec::len), Some(36));
         }
-        assert_eq!(
-            jsonl(&out.join(format!("agent-{i}.timing.jsonl"))).len(),
-            STEPS
-        );
+        let timing: Vec<TimingRecord> = jsonl(&out.join(format!("agent-{i}.timing.jsonl")));
+        assert_eq!(timing.len(), STEPS);
     }
-    assert_eq!(jsonl(&out.join("truth.jsonl")).len(), STEPS);
+    assert_eq!(jsonl::<TruthRecord>(&out.join("truth.jsonl")).len(), STEPS);
     assert!(out.join("launch.toml").exists());
-    let s: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    for key in ["scenario", "seed", "mode", "steps", "agents", "totals"] {
-        assert!(!s[key].is_null(), "summary.{key}");
+    // A `Summary`: scenario, seed, mode, steps, agents and totals are there,
+    // and each figure is a number.
+    let s = summary(&out);
+    for planner in [&s.totals.planner, &s.agents[0].planner] {
+        assert!(planner.median_us > 0.0);
+        assert_eq!(planner.name, "dp");
     }
-    for part in [&s["totals"], &s["agents"][0]] {
-        for key in [
-            "rmse_position_m",
-            "mean_trace_position_m2",
-            "messages_sent",
-            "energy_used",
-            "link_duty",
-        ] {
-            assert!(part[key].is_number(), "{key}");
-        }
-        assert!(part["planner"]["median_us"].as_f64().unwrap() > 0.0);
-        assert!(part["planner"]["p99_us"].is_number());
-        assert_eq!(part["planner"]["name"], "dp");
-    }
-    assert!(s["lost_agents"].as_array().unwrap().is_empty());
+    assert!(s.lost_agents.is_empty());
 }
 
 #[test]
 #[allow(clippy::needless_range_loop)] // k and i index two dimensions of one table
 fn measurement_messages_are_twice_the_active_link_steps() {
     let out = run("messages", &[]);
-    let agents: Vec<_> = (0..3)
-        .map(|i| jsonl(&out.join(format!("agent-{i}.jsonl"))))
-        .collect();
+    let agents: Vec<_> = (0..3).map(|i| agent_trace(&out, i)).collect();
     let (mut sent, mut received, mut link_steps) = (0u64, 0u64, 0u64);
     let (mut requests, mut granted) = ([0u64; 3], [0u64; 3]);
     for k in 0..STEPS {
         for i in 0..3 {
             let r = &agents[i][k];
-            sent += r["sent"].as_u64().unwrap();
-            received += r["received"].as_u64().unwrap();
-            let active: Vec<u64> = r["links_active"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_u64().unwrap())
-                .collect();
-            for j in r["links_requested"].as_array().unwrap() {
+            sent += r.sent;
+            received += r.received;
+            let active = &r.links_active;
+            for j in &r.links_requested {
                 requests[i] += 1;
-                granted[i] += active.contains(&j.as_u64().unwrap()) as u64;
+                granted[i] += active.contains(j) as u64;
             }
             // Links are undirected: both ends agree on every active link.
-            for &j in &active {
-                let back = agents[j as usize][k]["links_active"].as_array().unwrap();
-                assert!(
-                    back.iter().any(|v| v.as_u64() == Some(i as u64)),
-                    "k {k}: {i}->{j} not symmetric"
-                );
-                if (i as u64) < j {
+            for &j in active {
+                let back = &agents[j as usize][k].links_active;
+                assert!(back.contains(&(i as u32)), "k {k}: {i}->{j} not symmetric");
+                if (i as u32) < j {
                     link_steps += 1;
                 }
             }
             // An agent fuses its own fix plus one per active link.
-            assert_eq!(
-                r["fused"].as_array().unwrap().len(),
-                1 + active.len(),
-                "k {k} agent {i}"
-            );
+            assert_eq!(r.fused.len(), 1 + active.len(), "k {k} agent {i}");
         }
     }
     assert!(link_steps > 0, "the scenario must use links");
@@ -123,17 +85,16 @@ fn measurement_messages_are_twice_the_active_link_steps() {
     assert_eq!(received, sent, "every message sent was received and fused");
     // summary.json counts the requests and those granted, per agent and in
     // total, as the traces list them.
-    let summary: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary(&out);
     for i in 0..3 {
-        let a = &summary["agents"][i];
-        assert_eq!(a["link_requests"].as_u64(), Some(requests[i]), "agent {i}");
-        assert_eq!(a["links_granted"].as_u64(), Some(granted[i]), "agent {i}");
+        let a = &summary.agents[i];
+        assert_eq!(a.link_requests, requests[i], "agent {i}");
+        assert_eq!(a.links_granted, granted[i], "agent {i}");
         assert!(granted[i] <= requests[i]);
     }
-    let t = &summary["totals"];
-    assert_eq!(t["link_requests"].as_u64(), Some(requests.iter().sum()));
-    assert_eq!(t["links_granted"].as_u64(), Some(granted.iter().sum()));
+    let t = &summary.totals;
+    assert_eq!(t.link_requests, requests.iter().sum::<u64>());
+    assert_eq!(t.links_granted, granted.iter().sum::<u64>());
 }
 
 #[test]
@@ -214,12 +175,12 @@ fn realtime_pacing_waits_for_the_clock_and_changes_no_trace() {
         );
     }
     let starts = |dir: &std::path::Path| -> Vec<u64> {
-        jsonl(&dir.join("target-sim.timing.jsonl"))
+        jsonl::<TimingRecord>(&dir.join("target-sim.timing.jsonl"))
             .iter()
             .enumerate()
             .map(|(k, r)| {
-                assert_eq!(r["k"].as_u64(), Some(k as u64));
-                r["start_us"].as_u64().unwrap()
+                assert_eq!(r.k, k as u64);
+                r.start_us.unwrap()
             })
             .collect()
     };
@@ -244,7 +205,6 @@ fn realtime_pacing_waits_for_the_clock_and_changes_no_trace() {
         fs::read(inproc.join("agent-0.jsonl")).unwrap(),
         fs::read(lock.join("agent-0.jsonl")).unwrap()
     );
-    let s: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(inproc.join("summary.json")).unwrap()).unwrap();
-    assert!(s["wall_s"].as_f64().unwrap() >= 0.55, "{}", s["wall_s"]);
+    let wall = summary(&inproc).wall_s;
+    assert!(wall.unwrap() >= 0.55, "{wall:?}");
 }

@@ -7,6 +7,9 @@
 use std::fs;
 use std::path::Path;
 
+use colro_core::trace::{AgentRecord, Rejected};
+use serde_json::json;
+
 const LAUNCH: &str = "launch/multi-5uav-3tgt.toml";
 const N: usize = 5;
 
@@ -25,9 +28,9 @@ fn assert_tracks_flowed(run: &Path) {
     assert!(launch.contains("mode = \"tracks\""), "{launch}");
     let (mut sent, mut fused) = (0, 0);
     for i in 0..N {
-        for r in e2e::jsonl(&run.join(format!("agent-{i}.jsonl"))) {
-            sent += r["tracks_sent"].as_u64().unwrap_or(0);
-            fused += r["tracks_fused"].as_array().map_or(0, |a| a.len());
+        for r in e2e::agent_trace(run, i) {
+            sent += r.tracks_sent;
+            fused += r.tracks_fused.len();
         }
     }
     assert!(sent > 0 && fused > 0, "sent {sent}, fused {fused}");
@@ -79,6 +82,8 @@ fn a_run_compares_with_its_centralized_baseline() {
     let (r, b) = (run.to_str().unwrap(), base.to_str().unwrap());
     let o = e2e::colro(&["compare", r, b, "--json"]);
     e2e::assert_ok(&o);
+    // `colro compare --json` and `colro inspect --json` print the
+    // orchestrator's objects, read here as JSON.
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let line = |name: &str| {
         c["lines"]
@@ -93,11 +98,11 @@ fn a_run_compares_with_its_centralized_baseline() {
         let s = e2e::summary(dir);
         assert_eq!(
             line("gospa_connected")[side],
-            s["totals"]["gospa_connected_m"]
+            json!(s.totals.gospa_connected_m)
         );
         assert_eq!(
             line("messages")[side].as_f64(),
-            s["totals"]["messages_sent"].as_f64()
+            Some(s.totals.messages_sent as f64)
         );
     }
     // Centralized: every UAV gets every message, n(n−1) a step.
@@ -110,16 +115,18 @@ fn a_run_compares_with_its_centralized_baseline() {
     e2e::assert_ok(&o);
     let ins: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let s = e2e::summary(&run);
-    for i in 0..N {
+    for (i, a) in s.agents.iter().enumerate() {
         assert_eq!(
-            ins["agents"][i]["gospa_connected_m"], s["agents"][i]["gospa_connected"]["mean_m"],
+            ins["agents"][i]["gospa_connected_m"],
+            json!(a.gospa_connected.map(|g| g.mean_m)),
             "agent {i}"
         );
         assert_eq!(
             ins["agents"][i]["gospa_m"],
-            s["agents"][i]["gospa"]["mean_m"]
+            json!(a.gospa.map(|g| g.mean_m))
         );
     }
+    assert_eq!(s.agents.len(), N);
     // Another seed: another truth.
     let mut other = TRACKS.to_vec();
     other.extend(["--in-process", "--seed", "2"]);
@@ -171,19 +178,17 @@ fn hostile_tracks_are_rejected_by_reason_and_change_nothing() {
         "rogue: {}",
         String::from_utf8_lossy(&rogue.stderr)
     );
-    let reasons = [
-        "non_finite",
-        "bad_covariance",
-        "too_certain",
-        "unknown_target",
+    let reasons: [e2e::Reason; 4] = [
+        ("non_finite", |r| r.non_finite),
+        ("bad_covariance", |r| r.bad_covariance),
+        ("too_certain", |r| r.too_certain),
+        ("unknown_target", |r| r.unknown_target),
     ];
-    let count = |recs: &[serde_json::Value], key: &str| -> u64 {
-        recs.iter()
-            .map(|r| r["rejected"][key].as_u64().unwrap_or(0))
-            .sum()
+    let count = |recs: &[AgentRecord], reason: fn(&Rejected) -> u64| -> u64 {
+        recs.iter().map(|r| reason(&r.rejected)).sum()
     };
     e2e::wait_trace(&out, 0, "every bad track rejected", |r| {
-        reasons.iter().all(|key| count(r, key) > 0)
+        reasons.iter().all(|&(_, reason)| count(r, reason) > 0)
     });
     e2e::interrupt(run);
     let names: Vec<String> = (0..3).map(|i| format!("agent-{i}.jsonl")).collect();
@@ -191,20 +196,20 @@ fn hostile_tracks_are_rejected_by_reason_and_change_nothing() {
     let mut args = sets.to_vec();
     args.extend(["--set", &steps, "--in-process"]);
     let clean = e2e::run_launch("launch/single-3uav.toml", "trogue-clean", &args, false);
-    let strip = |mut v: serde_json::Value| {
-        v.as_object_mut().unwrap().remove("rejected");
-        v
+    let strip = |r: &AgentRecord| AgentRecord {
+        rejected: Rejected::default(),
+        ..r.clone()
     };
     for (i, name) in names.iter().enumerate() {
-        let got = e2e::interrupted_jsonl(&out.join(name));
-        let want = e2e::jsonl(&clean.join(name));
+        let got: Vec<AgentRecord> = e2e::interrupted_jsonl(&out.join(name));
+        let want: Vec<AgentRecord> = e2e::jsonl(&clean.join(name));
         assert!(got.len() <= want.len(), "agent {i}");
         for (g, w) in got.iter().zip(&want) {
-            assert_eq!(strip(g.clone()), strip(w.clone()), "agent {i} k {}", g["k"]);
+            assert_eq!(strip(g), strip(w), "agent {i} k {}", g.k);
         }
         if i == 0 {
-            for key in reasons {
-                assert!(count(&got, key) > 0, "{key}");
+            for (key, reason) in reasons {
+                assert!(count(&got, reason) > 0, "{key}");
             }
         }
     }

@@ -10,7 +10,9 @@ use std::fs;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use e2e::{assert_ok, colro, fresh_dir, jsonl};
+use colro_core::trace::TimingRecord;
+use e2e::{agent_trace, assert_ok, colro, fresh_dir, jsonl, truth_trace};
+use serde_json::json;
 
 const LAUNCH: &str = "launch/single-3uav.toml";
 const STEPS: &str = "steps=30";
@@ -349,42 +351,38 @@ fn inspect_shows_what_the_traces_hold() {
         "inspect", dir, "--agent", "1", "--steps", "10..13", "--json",
     ]);
     assert_ok(&o);
+    // `colro inspect --json` prints the orchestrator's object, read as
+    // JSON; the traces it is checked against are read as their records.
     let doc: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("inspect --json");
     let rows = doc["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 3, "steps 10, 11, 12");
-    let trace = jsonl(&run.join("agent-1.jsonl"));
-    let truth = jsonl(&run.join("truth.jsonl"));
-    let timing = jsonl(&run.join("agent-1.timing.jsonl"));
+    let trace = agent_trace(&run, 1);
+    let truth = truth_trace(&run);
+    let timing: Vec<TimingRecord> = jsonl(&run.join("agent-1.timing.jsonl"));
     for row in rows {
         let k = row["k"].as_u64().unwrap();
-        let rec = trace.iter().find(|r| r["k"] == k).unwrap();
+        let rec = trace.iter().find(|r| r.k == k).unwrap();
         for c in 0..2 {
-            assert!(close(
-                row["position"][c].as_f64().unwrap(),
-                rec["position"][c].as_f64().unwrap()
-            ));
+            assert!(close(row["position"][c].as_f64().unwrap(), rec.position[c]));
         }
-        let cov = rec["targets"][0]["cov"].as_array().unwrap();
-        let tr = cov[0].as_f64().unwrap() + cov[7].as_f64().unwrap();
+        let cov = rec.targets[0].cov.as_ref().unwrap();
+        let tr = cov[0] + cov[7];
         let t = &row["targets"][0];
         assert!(close(t["trace_p_m2"].as_f64().unwrap(), tr), "k {k}");
-        let mean = rec["targets"][0]["mean"].as_array().unwrap();
-        let x = &truth.iter().find(|r| r["k"] == k).unwrap()["targets"][0]["state"];
-        let err = (mean[0].as_f64().unwrap() - x[0].as_f64().unwrap())
-            .hypot(mean[1].as_f64().unwrap() - x[1].as_f64().unwrap());
+        let mean = rec.targets[0].mean.as_ref().unwrap();
+        let x = truth.iter().find(|r| r.k == k).unwrap().targets[0].state;
+        let err = (mean[0] - x[0]).hypot(mean[1] - x[1]);
         assert!(close(t["error_m"].as_f64().unwrap(), err), "k {k}");
-        assert_eq!(row["links_active"], rec["links_active"]);
-        assert_eq!(row["sent"], rec["sent"]);
+        assert_eq!(row["links_active"], json!(rec.links_active));
+        assert_eq!(row["sent"], json!(rec.sent));
+        assert!(close(row["energy_left"].as_f64().unwrap(), rec.energy_left));
+        let ns = timing.iter().find(|r| r.k == k).unwrap().planner_ns;
         assert!(close(
-            row["energy_left"].as_f64().unwrap(),
-            rec["energy_left"].as_f64().unwrap()
+            row["planner_us"].as_f64().unwrap(),
+            ns.unwrap() as f64 / 1e3
         ));
-        let ns = timing.iter().find(|r| r["k"] == k).unwrap()["planner_ns"]
-            .as_f64()
-            .unwrap();
-        assert!(close(row["planner_us"].as_f64().unwrap(), ns / 1e3));
         // The safety layer's record, as traced.
-        assert_eq!(row["safety"], rec["safety"], "k {k}");
+        assert_eq!(row["safety"], json!(rec.safety), "k {k}");
     }
 
     // Totals: one row per agent, the trace's sums.
@@ -394,37 +392,29 @@ fn inspect_shows_what_the_traces_hold() {
     let agents = doc["agents"].as_array().unwrap();
     assert_eq!(agents.len(), 3);
     for (i, a) in agents.iter().enumerate() {
-        let recs = jsonl(&run.join(format!("agent-{i}.jsonl")));
-        let sent: u64 = recs.iter().map(|r| r["sent"].as_u64().unwrap()).sum();
+        let recs = agent_trace(&run, i);
+        let sent: u64 = recs.iter().map(|r| r.sent).sum();
         assert_eq!(a["sent"].as_u64(), Some(sent), "agent {i}");
         assert_eq!(a["steps"].as_u64(), Some(30));
-        let bound = recs
-            .iter()
-            .filter(|r| !r["safety"]["bound"].as_array().unwrap().is_empty())
-            .count() as u64;
+        let bound = recs.iter().filter(|r| !r.safety.bound.is_empty()).count() as u64;
         assert_eq!(a["safety_bound"].as_u64(), Some(bound), "agent {i}");
     }
     // Over the whole run, the run's totals are summary.json's: the same
     // closest approach (inside steps too), violations, safety counts and
     // link grants, computed again from the traces.
-    let summary: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
-    let (got, want) = (&doc["totals"], &summary["totals"]);
-    for key in [
-        "min_separation_m",
-        "separation_violations",
-        "safety_bound",
-        "safety_unmet",
-        "link_requests",
-        "links_granted",
+    let (got, want) = (&doc["totals"], e2e::summary(&run).totals);
+    for (key, value) in [
+        ("min_separation_m", json!(want.min_separation_m)),
+        ("separation_violations", json!(want.separation_violations)),
+        ("safety_bound", json!(want.safety_bound)),
+        ("safety_unmet", json!(want.safety_unmet)),
+        ("link_requests", json!(want.link_requests)),
+        ("links_granted", json!(want.links_granted)),
     ] {
-        assert_eq!(got[key], want[key], "{key}");
+        assert_eq!(got[key], value, "{key}");
     }
     assert!(got["min_separation_m"].as_f64().unwrap() > 0.0);
-    let (req, granted) = (
-        want["link_requests"].as_u64().unwrap(),
-        want["links_granted"].as_u64().unwrap(),
-    );
+    let (req, granted) = (want.link_requests, want.links_granted);
     if req > 0 {
         let pct = 100.0 * granted as f64 / req as f64;
         assert!(close(got["link_grant_pct"].as_f64().unwrap(), pct));
@@ -443,10 +433,7 @@ fn inspect_shows_what_the_traces_hold() {
         let d: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
         d["totals"]["separation_violations"].as_u64().unwrap()
     };
-    assert_eq!(
-        viol("0..15") + viol("15.."),
-        want["separation_violations"].as_u64().unwrap()
-    );
+    assert_eq!(viol("0..15") + viol("15.."), want.separation_violations);
     let o = colro(&["inspect", dir]);
     assert_ok(&o);
     let text = stdout(&o);

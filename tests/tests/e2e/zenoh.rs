@@ -157,12 +157,8 @@ fn impaired_links_give_the_iceoryx2_traces_over_zenoh() {
     }
     // The network really was impaired: shares were lost and some late
     // (loss 0.1 to 0.5 per link over 150 steps; 2.4 % of the rest late).
-    let s = e2e::summary(&z);
-    let (lost, late) = (&s["totals"]["shares_lost"], &s["totals"]["shares_late"]);
-    assert!(
-        lost.as_u64().unwrap() > 0 && late.as_u64().unwrap() > 0,
-        "{s}"
-    );
+    let t = e2e::summary(&z).totals;
+    assert!(t.shares_lost > 0 && t.shares_late > 0, "{t:?}");
 }
 
 /// A beacon range over zenoh (docs/protocol.md, "Beacons: range and
@@ -208,20 +204,19 @@ fn a_beacon_range_over_zenoh_gives_the_iceoryx2_traces() {
             assert_eq!(asked, answered, "{mode}, agent {i}");
         }
     }
-    let recs = |i: usize| e2e::jsonl(&ice.join(format!("agent-{i}.jsonl")));
-    assert_eq!(recs(1)[0]["peers_unheard"], serde_json::json!([2]));
-    assert_eq!(recs(2)[0]["peers_unheard"], serde_json::json!([1]));
-    assert_eq!(recs(0)[0].get("peers_unheard"), None);
+    let recs = |i: usize| e2e::agent_trace(&ice, i);
+    assert_eq!(recs(1)[0].peers_unheard, [2]);
+    assert_eq!(recs(2)[0].peers_unheard, [1]);
+    // Empty, so without the key: the read checks that the record writes
+    // back to its bytes.
+    assert!(recs(0)[0].peers_unheard.is_empty());
     for i in 0..3 {
         let r = recs(i);
         assert!(
             e2e::cell_changes(&r, 340.0) >= 2,
             "agent {i} stayed in its cells"
         );
-        assert!(
-            r.iter().all(|x| x["peers_lost"] == serde_json::json!([])),
-            "agent {i}"
-        );
+        assert!(r.iter().all(|x| x.peers_lost.is_empty()), "agent {i}");
     }
 }
 
@@ -406,7 +401,7 @@ fn a_subscriber_that_never_reads_does_not_stall_the_swarm() {
         l.contains("Unable to push non droppable network message")
     });
     eprintln!("{closed}");
-    let at = e2e::whole_records(&out.join("agent-0.jsonl")).len();
+    let at = e2e::whole_records::<colro_core::trace::AgentRecord>(&out.join("agent-0.jsonl")).len();
     e2e::wait_records(&out, 0, at + 20);
     let _ = rogue.kill();
     let _ = rogue.wait();

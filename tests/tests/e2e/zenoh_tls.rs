@@ -12,6 +12,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+use colro_core::trace::AgentRecord;
 use e2e::{fresh_dir, run_id, start_with, wait_records, zenoh_endpoints, zenoh_sets_at};
 use serde_json::Value;
 
@@ -217,7 +218,9 @@ fn beacon_cells_over_tls_give_the_iceoryx2_traces() {
     }
 }
 
-/// What a rogue printed.
+/// What a rogue printed: zrogue's one JSON line, whose keys differ by
+/// outcome (`session` "refused" with `error`; "open" with its counts),
+/// read as JSON.
 fn report(child: std::process::Child) -> Value {
     let o = child.wait_with_output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
@@ -280,11 +283,9 @@ fn rogue(id: &str, connect: &str, sender: &str, creds: &[&str]) -> std::process:
         .expect("zrogue")
 }
 
-/// How many messages these records of agent 0 rejected as `why`.
-fn rejected_in(recs: &[Value], why: &str) -> u64 {
-    recs.iter()
-        .map(|r| r["rejected"][why].as_u64().unwrap())
-        .sum()
+/// How many messages these records of agent 0 rejected as spoofed.
+fn spoofed_in(recs: &[AgentRecord]) -> u64 {
+    recs.iter().map(|r| r.rejected.spoofed).sum()
 }
 
 #[test]
@@ -309,7 +310,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         let perfect = rogue(&id, &agents[0], "1", &[]);
         let marker = rogue(&id, &agents[0], "2", &[]);
         let (perfect, marker) = (report(perfect), report(marker));
-        let reported = e2e::whole_records(&out.join("agent-0.jsonl")).len();
+        let reported = e2e::whole_records::<AgentRecord>(&out.join("agent-0.jsonl")).len();
         for r in [&perfect, &marker] {
             assert_eq!(r["session"], "open", "{r}");
             assert_eq!(r["matched"], true, "{r}");
@@ -318,11 +319,11 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         }
         // Each marker put that arrives is counted once.
         let heard = e2e::wait_trace(&out, 0, "the marker's 100 puts counted", |r| {
-            rejected_in(r, "spoofed") >= 100
+            spoofed_in(r) >= 100
         });
         e2e::interrupt(run);
         assert_eq!(
-            rejected_in(&e2e::jsonl(&out.join("agent-0.jsonl")), "spoofed"),
+            spoofed_in(&e2e::agent_trace(&out, 0)),
             100,
             "the marker was not heard once a put without TLS"
         );
@@ -367,7 +368,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     // Twice the steps the puts took to be counted without TLS, and at
     // least ten: had the access control let them through, they would be
     // counted by then.
-    let reported = e2e::whole_records(&out.join("agent-0.jsonl")).len();
+    let reported = e2e::whole_records::<AgentRecord>(&out.join("agent-0.jsonl")).len();
     wait_records(&out, 0, reported + (2 * lag).max(10));
     e2e::interrupt(run);
     assert_eq!(none["session"], "refused", "no certificate: {none}");
@@ -388,7 +389,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     // certificate, and the access control never reads a payload: so
     // every trace is byte for byte the clean run's, as far as it went.
     assert_eq!(
-        rejected_in(&e2e::jsonl(&out.join("agent-0.jsonl")), "spoofed"),
+        spoofed_in(&e2e::agent_trace(&out, 0)),
         0,
         "a forged share reached agent 0"
     );
