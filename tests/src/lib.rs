@@ -18,7 +18,9 @@ const FAULT_LAUNCH: &str = "launch/single-3uav.toml";
 
 /// The directory holding `colro`, `agent` and `target-sim`, built for the
 /// profile these tests were built with. `cargo test` builds only the
-/// binaries of the package under test, so the others are built here, once.
+/// binaries of the package under test (`rogue` and `zrogue`, which the
+/// tests find at `CARGO_BIN_EXE_<name>`), and names only those, so the
+/// others are built here, once.
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {

@@ -632,7 +632,7 @@ fn hostile_messages_are_rejected_counted_and_change_nothing() {
     // (exit 2), or a service before target-sim fixes its limits.
     wait_records(&out, 0, 1);
     let rogue = |victim: &str, name: &str, claim: &str, attack: &str, rate: &str, count: &str| {
-        Command::new(bin_dir().join("rogue"))
+        Command::new(env!("CARGO_BIN_EXE_rogue"))
             .args([
                 "--run-id", &id, "--n", "3", "--victim", victim, "--name", name, "--claim", claim,
                 "--attack", attack, "--rate", rate, "--count", count,

@@ -161,7 +161,7 @@ fn hostile_tracks_are_rejected_by_reason_and_change_nothing() {
     let extra = [&e2e::HELD[..], &sets[..]].concat();
     let run = e2e::start_with(&out, &id, &extra, &e2e::PATIENT);
     e2e::wait_records(&out, 0, 1);
-    let rogue = Command::new(e2e::bin_dir().join("rogue"))
+    let rogue = Command::new(env!("CARGO_BIN_EXE_rogue"))
         .args([
             "--run-id", &id, "--n", "3", "--victim", "0", "--name", "agent-1",
         ])

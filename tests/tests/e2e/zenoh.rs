@@ -385,7 +385,7 @@ fn a_subscriber_that_never_reads_does_not_stall_the_swarm() {
     sets.push("target-model.q=1e-6".into());
     let run = e2e::start_with(&out, &id, &set_args(&sets), &[]);
     e2e::wait_records(&out, 0, 1);
-    let mut rogue = std::process::Command::new(e2e::bin_dir().join("zrogue"))
+    let mut rogue = std::process::Command::new(env!("CARGO_BIN_EXE_zrogue"))
         .args(["--run-id", &id, "--connect"])
         .arg(format!("{}#so_rcvbuf=4096", agents[0]))
         .arg("--stall")

@@ -272,7 +272,7 @@ fn clean_run(held: &Path, name: &str) -> PathBuf {
 /// else in these runs is (the key is always the publisher's own id), not
 /// even a message held back by a stalled link.
 fn rogue(id: &str, connect: &str, sender: &str, creds: &[&str]) -> std::process::Child {
-    Command::new(e2e::bin_dir().join("zrogue"))
+    Command::new(env!("CARGO_BIN_EXE_zrogue"))
         .args(["--run-id", id, "--connect", connect])
         .args(["--victim", "0", "--claim", "1", "--sender", sender])
         .args(["--count", "100", "--rate", "100"])
