@@ -3,8 +3,9 @@
 //! byte layout other transports carry them in (`wire`). Beside it, apart:
 //! the transport traits (`bus`), iceoryx2's services (`ipc`) and endpoints
 //! (`ipc_bus`), zenoh's (`zenoh_bus`), the factory that opens a launch
-//! file's transport (`open`), the host's clocks (`clock`) and the record
-//! files (`records`).
+//! file's transport (`open`), the host's clocks (`clock`), the record
+//! files (`records`) and the shape of the processes that use them all
+//! (`driver`).
 //!
 //! Services of run `R` with `n` UAVs (docs/protocol.md):
 //!
@@ -24,6 +25,7 @@
 
 pub mod bus;
 pub mod clock;
+pub mod driver;
 pub mod ipc;
 pub mod ipc_bus;
 pub mod open;
