@@ -2,13 +2,16 @@
 //! transport (`msgs::bus`: iceoryx2 on one host, or zenoh).
 //!
 //! Spawned by the orchestrator (`colro run`); see docs/protocol.md for the
-//! step protocol and exit codes. All math is in `colro_core::step::Agent`; this is
-//! the loop that moves its messages and blocks (never spins) between them.
+//! step protocol and exit codes. All math is in `colro_core::step::Agent`;
+//! this is the driver (`msgs::driver`) that moves its messages and blocks
+//! (never spins) between them.
 
 mod mailbox;
+mod ports;
 
 use std::fs::{File, OpenOptions};
-use std::path::PathBuf;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -16,23 +19,15 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use colro_core::AgentSet;
 use colro_core::control::UavState;
-use colro_core::linalg::Vec2;
+use colro_core::settings::Settings;
 use colro_core::step::cells::BeaconGrid;
-use colro_core::step::{Agent, neighbours};
-use colro_core::trace::{TimingRecord, to_line};
-use mailbox::Mailbox;
-use msgs::bus::AgentBus;
+use colro_core::step::{Agent, Beacon, Done, Sense, neighbours};
+use colro_core::trace::{AgentRecord, TimingRecord, to_line};
+use mailbox::{Mailbox, SenseMail};
+use msgs::driver::{Driver, Flow};
 use msgs::records::RecordFile;
-use msgs::{BeaconMsg, DoneKind, DoneMsg, WIRE_SIZES};
-
-/// How [`Ports::wait_sense`] asks a target-sim that went on without us
-/// to re-admit us.
-struct Resend {
-    done: Option<DoneMsg>,
-    every: Duration,
-    stalled: bool,
-    fresh: Duration,
-}
+use msgs::{DoneKind, DoneMsg, WIRE_SIZES};
+use ports::{Beacons, Ports, Resend};
 
 /// Exit codes (docs/protocol.md): 0 done, 1 error, 2 bad arguments or launch
 /// file, 3 target-sim went silent, 5 its files could not be written
@@ -59,18 +54,7 @@ pub struct Args {
 }
 
 pub fn main_with(args: Args) -> ExitCode {
-    msgs::records::file_size_limit_is_an_error();
-    match run(args) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("agent: error: {e:#}");
-            if msgs::records::is_write_error(e.as_ref()) {
-                ExitCode::from(msgs::records::EXIT_CANNOT_WRITE)
-            } else {
-                ExitCode::FAILURE
-            }
-        }
-    }
+    msgs::driver::main::<Process>(args)
 }
 
 /// Cut a file back to its last newline: the record a killed process was
@@ -97,164 +81,301 @@ fn cut_partial_tail(f: &File) -> Result<()> {
     Ok(())
 }
 
-fn run(args: Args) -> Result<ExitCode> {
-    let settings = colro_read(&args.launch)?;
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .init();
-    let (n, id, run) = (settings.n(), args.id, args.run_id.as_str());
-    if id >= n {
-        bail!("--id {id} but the launch file has {n} UAVs");
-    }
-    let proto = &settings.launch.protocol;
-    // target-sim may itself wait one step timeout for a silent agent before
-    // it sends the next step, so an agent gives target-sim twice that
-    // before it concludes target-sim is gone.
-    let (peer_timeout, step_timeout) = (
-        Duration::from_millis(proto.peer_timeout_ms),
-        Duration::from_millis(2 * proto.step_timeout_ms),
-    );
+/// The two record files of an agent: its trace and its timing.
+struct Records {
+    trace: RecordFile,
+    timing: RecordFile,
+}
 
-    let opened = msgs::open::open_agent(&settings, run, id, args.rejoin)?;
-    if let Some(cleaned) = opened.cleaned {
-        tracing::info!(cleaned, "dead nodes of the run cleaned up");
+impl Records {
+    fn open(out: &Path, id: usize, rejoin: bool) -> Result<Records> {
+        Ok(Records {
+            trace: open_record(&out.join(format!("agent-{id}.jsonl")), rejoin)?,
+            timing: open_record(&out.join(format!("agent-{id}.timing.jsonl")), rejoin)?,
+        })
     }
-    let mut ports = Ports {
-        bus: opened.bus,
-        mail: Mailbox::new(id, n, colro_core::step::ContentRules::of(&settings)),
-        grid: BeaconGrid::of(&settings),
+}
+
+/// One whole line per write: a process killed at any moment leaves a
+/// trace of complete JSON lines, but for the one being written when it
+/// died (a write can be cut at a page boundary; a restarted agent cuts
+/// it off, [`cut_partial_tail`]). A write that fails cuts its own.
+fn open_record(p: &Path, rejoin: bool) -> Result<RecordFile> {
+    let mut o = OpenOptions::new();
+    if rejoin {
+        // Read too: its tail is checked for a cut record.
+        o.read(true).append(true).create(true)
+    } else {
+        o.write(true).create(true).truncate(true)
     };
+    let f = o
+        .open(p)
+        .with_context(|| format!("opening {}", p.display()))?;
+    if rejoin {
+        cut_partial_tail(&f).with_context(|| format!("mending {}", p.display()))?;
+    }
+    RecordFile::new(f, p).with_context(|| format!("opening {}", p.display()))
+}
 
-    // One whole line per write: a process killed at any moment leaves a
-    // trace of complete JSON lines, but for the one being written when it
-    // died (a write can be cut at a page boundary; a restarted agent cuts
-    // it off, [`cut_partial_tail`]). A write that fails cuts its own.
-    let open = |name: String| -> Result<RecordFile> {
-        let p = args.out.join(name);
-        let mut o = OpenOptions::new();
-        if args.rejoin {
-            // Read too: its tail is checked for a cut record.
-            o.read(true).append(true).create(true)
-        } else {
-            o.write(true).create(true).truncate(true)
-        };
-        let f = o
-            .open(&p)
-            .with_context(|| format!("opening {}", p.display()))?;
-        if args.rejoin {
-            cut_partial_tail(&f).with_context(|| format!("mending {}", p.display()))?;
+/// What an agent waits for its peers and target-sim.
+#[derive(Clone, Copy)]
+struct Timeouts {
+    /// A peer's beacon or shares.
+    peer: Duration,
+    /// target-sim's measurement: target-sim may itself wait one step
+    /// timeout for a silent agent before it sends the next step, so an
+    /// agent gives target-sim twice that before it concludes target-sim
+    /// is gone.
+    sense: Duration,
+    /// target-sim's own step timeout: a step of ours that outlasts it
+    /// means we were stopped or stalled and target-sim went on without us
+    /// (`Ports::wait_sense`).
+    sim_step: Duration,
+    /// target-sim's start-up timeout (each phase of it).
+    startup: Duration,
+}
+
+impl Timeouts {
+    fn of(settings: &Settings) -> Timeouts {
+        let proto = &settings.launch.protocol;
+        Timeouts {
+            peer: Duration::from_millis(proto.peer_timeout_ms),
+            sense: Duration::from_millis(2 * proto.step_timeout_ms),
+            sim_step: Duration::from_millis(proto.step_timeout_ms),
+            startup: Duration::from_millis(proto.startup_timeout_ms),
         }
-        RecordFile::new(f, &p).with_context(|| format!("opening {}", p.display()))
-    };
-    let mut trace = open(format!("agent-{id}.jsonl"))?;
-    let mut timing = open(format!("agent-{id}.timing.jsonl"))?;
-
-    let mut agent = Agent::new(&settings, id, settings.launch.seed);
-    // The decision's wall-clock budget (realtime runs with
-    // `planner.deadline-ms` only; validated when the launch file is read).
-    let decision_budget = settings.launch.planner.deadline();
-    let start = agent.state();
-    // With beacon cells, those around the start before our ready: they
-    // then exist before any beacon of step 0, 1 or 2 is sent.
-    ports.beacon_cells(start.position)?;
-    let done_msg = |kind: DoneKind| DoneMsg {
-        sender: id as u32,
-        kind: kind as u32,
-        k: 0,
-        position: start.position.into(),
-        velocity: start.velocity.into(),
-    };
-    ports.bus.send_done(&done_msg(DoneKind::Ready))?;
-
-    let others = AgentSet::first(n).without(id);
-    // The step whose beacon we last published.
-    let mut beacon_sent: Option<u64> = None;
-
-    // The connect phase (docs/protocol.md, "Start-up"): target-sim says
-    // who is up once every agent reported ready; then every publisher
-    // connects to its subscribers here, before step 0, with our real
-    // beacon of step 0 as the first message on the beacon service. A
-    // restarted agent skips it: target-sim sends it a step's measurements.
-    // target-sim may wait a start-up timeout for the slowest agent, in each
-    // phase, from about when we started: we give it twice that.
-    let startup = Duration::from_millis(proto.startup_timeout_ms);
-    if !ports.wait_for(2 * startup, Beacons::Later, &|m| {
-        m.connect.is_some() || !m.senses.is_empty()
-    })? {
-        tracing::error!(
-            "target-sim started neither the connect phase nor a step within {:?}; ending",
-            2 * startup
-        );
-        return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
     }
-    // Peers not up at the connect phase are not waited for at step 0; one
-    // that comes up later is re-admitted when its beacon arrives.
-    let mut lost: AgentSet = others - ports.mail.connect.unwrap_or(others);
-    let mut first = true;
-    if let Some(up) = ports.mail.connect.filter(|_| ports.mail.senses.is_empty()) {
+}
+
+/// One agent's process: its UAV's step logic, its ports and records, and
+/// what it carries from one step to the next.
+struct Process {
+    settings: Settings,
+    id: usize,
+    /// Every agent of the run but this one.
+    others: AgentSet,
+    /// A restarted agent (`--rejoin`).
+    rejoin: bool,
+    ports: Ports,
+    records: Records,
+    agent: Agent,
+    /// The decision's wall-clock budget (realtime runs with
+    /// `planner.deadline-ms` only; validated when the launch file is read).
+    budget: Option<Duration>,
+    timeouts: Timeouts,
+    /// The step whose beacon we last published.
+    beacon_sent: Option<u64>,
+    /// Peers not waited for: silent at our last step, or not up at the
+    /// connect phase; one that comes back is re-admitted when its beacon
+    /// arrives.
+    lost: AgentSet,
+    /// No measurement of target-sim's taken yet.
+    first: bool,
+    /// Our last done, and when we took our last measurement: a step that
+    /// outlasts target-sim's step timeout means we were stopped or stalled
+    /// and target-sim went on without us (`Ports::wait_sense`).
+    last_done: Option<DoneMsg>,
+    step_began: Instant,
+}
+
+/// target-sim went silent.
+fn silent<T>() -> Flow<T> {
+    ControlFlow::Break(ExitCode::from(EXIT_TARGET_SIM_SILENT))
+}
+
+impl Driver for Process {
+    type Args = Args;
+    const NAME: &'static str = "agent";
+
+    fn launch(args: &Args) -> &Path {
+        &args.launch
+    }
+
+    fn connect(args: Args, settings: Settings) -> Result<Flow<Process>> {
+        let (n, id) = (settings.n(), args.id);
+        if id >= n {
+            bail!("--id {id} but the launch file has {n} UAVs");
+        }
+        let opened = msgs::open::open_agent(&settings, &args.run_id, id, args.rejoin)?;
+        if let Some(cleaned) = opened.cleaned {
+            tracing::info!(cleaned, "dead nodes of the run cleaned up");
+        }
+        let ports = Ports {
+            bus: opened.bus,
+            mail: Mailbox::new(id, n, colro_core::step::ContentRules::of(&settings)),
+            grid: BeaconGrid::of(&settings),
+        };
+        let records = Records::open(&args.out, id, args.rejoin)?;
+        let mut process = Process {
+            agent: Agent::new(&settings, id, settings.launch.seed),
+            budget: settings.launch.planner.deadline(),
+            timeouts: Timeouts::of(&settings),
+            others: AgentSet::first(n).without(id),
+            settings,
+            id,
+            rejoin: args.rejoin,
+            ports,
+            records,
+            beacon_sent: None,
+            lost: AgentSet::EMPTY,
+            first: true,
+            last_done: None,
+            step_began: Instant::now(),
+        };
+        if let ControlFlow::Break(code) = process.start_up()? {
+            return Ok(ControlFlow::Break(code));
+        }
+        process.step_began = Instant::now();
+        Ok(ControlFlow::Continue(process))
+    }
+
+    fn steps(&self) -> u64 {
+        self.settings.launch.steps
+    }
+
+    /// Step `next_k`, or the later one target-sim is at if we were frozen
+    /// and it moved on (we jump to its step).
+    fn step(&mut self, next_k: u64) -> Result<Flow<u64>> {
+        let Some((sense, sensed)) = self.sense(next_k)? else {
+            return Ok(silent());
+        };
+        let k = sense.0.k;
+        let beacons = self.beacons(k, sense.0.heard)?;
+        let (record, done, mut marks) = self.decide(k, sense.0, &beacons)?;
+        marks.sensed_clock_us = Some(sensed);
+        marks.done_clock_us = Some(self.report(k, &done)?);
+        self.prepare(k + 1, &beacons)?;
+        self.records.trace.append(&to_line(&record))?;
+        marks.cpu_us = Some(msgs::process_cpu_us());
+        self.records.timing.append(&to_line(&marks))?;
+        Ok(ControlFlow::Continue(k + 1))
+    }
+
+    fn finish(mut self) -> Result<ExitCode> {
+        // target-sim may wait a step timeout for another agent's last done.
+        self.ports.bus.finish(self.timeouts.sense)?;
+        let (fetched, answered) = self.ports.bus.beacons_fetched();
+        if fetched > 0 {
+            tracing::info!(
+                fetched,
+                answered,
+                "beacons asked for, which the push had not brought in time"
+            );
+        }
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+impl Process {
+    /// A done of start-up (ready, connected), from where our UAV starts.
+    fn start_done(&self, kind: DoneKind) -> DoneMsg {
+        let start = self.agent.state();
+        DoneMsg {
+            sender: self.id as u32,
+            kind: kind as u32,
+            k: 0,
+            position: start.position.into(),
+            velocity: start.velocity.into(),
+        }
+    }
+
+    /// Ready, then the connect phase (docs/protocol.md, "Start-up"):
+    /// target-sim says who is up once every agent reported ready. A
+    /// restarted agent skips the connect phase: target-sim sends it a
+    /// step's measurements.
+    fn start_up(&mut self) -> Result<Flow<()>> {
+        // With beacon cells, those around the start before our ready: they
+        // then exist before any beacon of step 0, 1 or 2 is sent.
+        self.ports.beacon_cells(self.agent.state().position)?;
+        self.ports
+            .bus
+            .send_done(&self.start_done(DoneKind::Ready))?;
+        // target-sim may wait a start-up timeout for the slowest agent, in
+        // each phase, from about when we started: we give it twice that.
+        let startup = self.timeouts.startup;
+        if !self.ports.wait_for(2 * startup, Beacons::Later, &|m| {
+            m.connect.is_some() || !m.senses.is_empty()
+        })? {
+            tracing::error!(
+                "target-sim started neither the connect phase nor a step within {:?}; ending",
+                2 * startup
+            );
+            return Ok(silent());
+        }
+        // Peers not up at the connect phase are not waited for at step 0.
+        let mail = &self.ports.mail;
+        self.lost = self.others - mail.connect.unwrap_or(self.others);
+        match mail.connect.filter(|_| mail.senses.is_empty()) {
+            Some(up) => self.connect_phase(up),
+            None => Ok(ControlFlow::Continue(())),
+        }
+    }
+
+    /// The connect phase, with the agents `up`: every publisher connects
+    /// to its subscribers here, before step 0, with our real beacon of
+    /// step 0 as the first message on the beacon service.
+    fn connect_phase(&mut self, up: AgentSet) -> Result<Flow<()>> {
+        let (id, startup) = (self.id, self.timeouts.startup);
         // The inboxes of the peers we may link with at step 0 (or 1).
-        let peers: Vec<_> = (0..n)
+        let peers: Vec<_> = (0..self.settings.n())
             .filter(|&j| j != id && up.contains(j))
-            .map(|j| (j, settings.uav_start(j).0))
+            .map(|j| (j, self.settings.uav_start(j).0))
             .collect();
-        ports.open_inboxes(neighbours(&settings, start.position, &peers))?;
+        let start = self.agent.state().position;
+        self.ports
+            .open_inboxes(neighbours(&self.settings, start, &peers))?;
         // Where the transport needs it (zenoh), until a message to every
         // peer up will reach it; a peer not reached then is waited for at
         // step 0 like any other, under the peer timeout. Half a start-up
         // timeout, so that our connected still reaches target-sim within
         // the start-up timeout it allows from its connect message.
-        if !ports.bus.connect(up & others, startup / 2)? {
+        if !self.ports.bus.connect(up & self.others, startup / 2)? {
             tracing::warn!("not every peer up was reachable by the end of the connect phase");
         }
-        ports.send_beacon(&agent, 0)?;
-        beacon_sent = Some(0);
-        ports.bus.send_done(&done_msg(DoneKind::Connected))?;
+        self.ports.send_beacon(&self.agent, 0)?;
+        self.beacon_sent = Some(0);
+        self.ports
+            .bus
+            .send_done(&self.start_done(DoneKind::Connected))?;
         // target-sim starts step 0 once the slowest agent is connected.
-        if !ports.wait_for(2 * startup, Beacons::Later, &|m| !m.senses.is_empty())? {
+        if !self
+            .ports
+            .wait_for(2 * startup, Beacons::Later, &|m| !m.senses.is_empty())?
+        {
             tracing::error!(
                 "target-sim did not start step 0 within {:?} of the connect phase; ending",
                 2 * startup
             );
-            return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
+            return Ok(silent());
         }
-        first = false;
+        self.first = false;
+        Ok(ControlFlow::Continue(()))
     }
 
-    let steps = settings.launch.steps;
-    let mut next_k = 0u64;
-    // Our last done, and when we took our last measurement: a step that
-    // outlasts target-sim's step timeout means we were stopped or stalled
-    // and target-sim went on without us (`Ports::wait_sense`).
-    let mut last_done: Option<DoneMsg> = None;
-    let mut step_began = Instant::now();
-    let sim_step_timeout = Duration::from_millis(proto.step_timeout_ms);
-    while next_k < steps {
-        // 1. our measurement from target-sim: step next_k, or later if we
-        //    were frozen and target-sim moved on (we jump to its step).
-        //    A restarted agent's first one may take as long as start-up:
-        //    target-sim ends the step it is in before re-admitting it.
-        let timeout = if first { startup } else { step_timeout };
-        let stalled = last_done.is_some() && step_began.elapsed() > sim_step_timeout;
+    /// 1. Our measurement from target-sim, of step `next_k` or later, and
+    ///    when we took it; None if target-sim went silent. A restarted
+    ///    agent's first one may take as long as start-up: target-sim ends
+    ///    the step it is in before re-admitting it.
+    fn sense(&mut self, next_k: u64) -> Result<Option<(SenseMail, u64)>> {
+        let t = self.timeouts;
+        let timeout = if self.first { t.startup } else { t.sense };
+        let stalled = self.last_done.is_some() && self.step_began.elapsed() > t.sim_step;
         let again = Resend {
-            done: last_done,
-            every: peer_timeout,
+            done: self.last_done,
+            every: t.peer,
             stalled,
-            fresh: startup.max(step_timeout),
+            fresh: t.startup.max(t.sense),
         };
-        if !ports.wait_sense(timeout, next_k, again)? {
+        if !self.ports.wait_sense(timeout, next_k, again)? {
             tracing::error!(
                 k = next_k,
                 "target-sim sent no measurement within {timeout:?}; ending"
             );
-            return Ok(ExitCode::from(EXIT_TARGET_SIM_SILENT));
+            return Ok(None);
         }
-        let sense_msg = ports.mail.take_sense(next_k).expect("present");
+        let sense_msg = self.ports.mail.take_sense(next_k).expect("present");
         let sensed = msgs::host_clock_us();
-        step_began = Instant::now();
+        self.step_began = Instant::now();
         let k = sense_msg.0.k;
         if k != next_k {
             tracing::warn!(
@@ -266,268 +387,131 @@ fn run(args: Args) -> Result<ExitCode> {
         // Back after a gap, restarted or resumed: our UAV is where its
         // failsafe flew it while we were silent (target-sim's state of it,
         // in this message), not where we last put it.
-        if first && args.rejoin || k != next_k {
-            agent.rejoin_at(UavState {
+        if self.first && self.rejoin || k != next_k {
+            self.agent.rejoin_at(UavState {
                 position: sense_msg.1,
                 velocity: sense_msg.2,
             });
             // The cells around where we resume (not our start, nor where
             // we fell silent); this step's beacons were sent before they
             // were open.
-            ports.beacon_cells(sense_msg.1)?;
+            self.ports.beacon_cells(sense_msg.1)?;
         }
-        if first && args.rejoin {
+        if self.first && self.rejoin {
             tracing::info!(k, "rejoined the run");
         }
-        first = false;
-        ports.mail.advance_to(k);
+        self.first = false;
+        self.ports.mail.advance_to(k);
+        Ok(Some((sense_msg, sensed)))
+    }
 
-        // 2. beacons: ours out (already, unless we jumped steps or are
-        //    new), every live peer's in that target-sim says we hear.
-        if beacon_sent != Some(k) {
-            ports.send_beacon(&agent, k)?;
-            beacon_sent = Some(k);
+    /// 2. Beacons of step `k`: ours out (already, unless we jumped steps
+    ///    or are new), then every live peer's in that target-sim says we
+    ///    hear (`heard`).
+    fn beacons(&mut self, k: u64, heard: AgentSet) -> Result<Vec<Option<Beacon>>> {
+        if self.beacon_sent != Some(k) {
+            self.ports.send_beacon(&self.agent, k)?;
+            self.beacon_sent = Some(k);
         }
-        // Every live peer we hear.
-        ports.wait_beacons(k, (sense_msg.0.heard & others) - lost, peer_timeout)?;
-        let beacons = ports.mail.take_beacons(k);
-        let step = agent.begin(k, sense_msg.0, &beacons);
+        let expect = (heard & self.others) - self.lost;
+        self.ports.wait_beacons(k, expect, self.timeouts.peer)?;
+        Ok(self.ports.mail.take_beacons(k))
+    }
+
+    /// 3–6. The step's stages: links, our measurement to every active
+    /// peer's inbox, the measurements we are owed, fused, then the plan
+    /// (timed) and the flight. The step's record and done, and its timing
+    /// so far.
+    fn decide(
+        &mut self,
+        k: u64,
+        sense: Sense,
+        beacons: &[Option<Beacon>],
+    ) -> Result<(AgentRecord, Done, TimingRecord)> {
+        let step = self.agent.begin(k, sense, beacons);
         let links = step.links();
-        if !links.lost.is_subset(lost) {
+        if !links.lost.is_subset(self.lost) {
             tracing::warn!(
                 k,
                 lost = %links.lost,
                 "peers silent; not waiting for them until they return"
             );
         }
-        lost = links.lost;
+        self.lost = links.lost;
 
-        // 3. our measurement to every active peer's inbox.
         let (mut step, shares) = step.outgoing();
         let shared = msgs::host_clock_us();
-        for (j, share) in shares.iter().filter(|(j, _)| *j != id) {
-            ports.bus.send_share(*j, share)?;
+        for (j, share) in shares.iter().filter(|(j, _)| *j != self.id) {
+            self.ports.bus.send_share(*j, share)?;
         }
 
-        // 4. the measurements we are owed, then fuse.
         let expected = step.expected();
         let got = |m: &Mailbox| expected.iter().all(|j| m.has_share(k, j));
-        ports.wait_for(peer_timeout, Beacons::Later, &got)?;
+        self.ports
+            .wait_for(self.timeouts.peer, Beacons::Later, &got)?;
         let shares_in = msgs::host_clock_us();
-        for r in ports.mail.rejected.drain(..) {
+        for r in self.ports.mail.rejected.drain(..) {
             step.reject(r);
         }
-        let step = step.fuse(&ports.mail.take_shares(k));
+        let step = step.fuse(&self.ports.mail.take_shares(k));
 
-        // 5–6. plan (timed), fly, record, report.
         let t0 = Instant::now();
-        let step = match decision_budget {
+        let step = match self.budget {
             Some(d) => step.plan_within(&|| t0.elapsed() >= d),
             None => step.plan(),
         };
         let planner_ns = t0.elapsed().as_nanos() as u64;
         let (record, done) = step.conclude(WIRE_SIZES);
-        next_k = k + 1;
-        // 7. the beacon of k+1, before done(k): everything in it (state at
-        //    k+1, requests and plan decided at k) is known, and published
-        //    now it is in every peer's queue before target-sim, which waits
-        //    for our done(k), wakes them for step k+1 — so no beacon round
-        //    and no beacon wake-up (docs/protocol.md). Our window moves
-        //    first, so that a peer's share of k+1 (sent once it has this
-        //    beacon) is taken.
-        if next_k < steps {
-            ports.mail.advance_to(next_k);
-            ports.send_beacon(&agent, next_k)?;
-            beacon_sent = Some(next_k);
+        let marks = TimingRecord {
+            shared_clock_us: Some(shared),
+            shares_in_clock_us: Some(shares_in),
+            ..TimingRecord::planner(k, planner_ns)
+        };
+        Ok((record, done, marks))
+    }
+
+    /// 7. The beacon of k+1, then done(k); when the done went. The beacon
+    ///    goes first: everything in it (state at k+1, requests and plan
+    ///    decided at k) is known, and published now it is in every peer's
+    ///    queue before target-sim, which waits for our done(k), wakes them
+    ///    for step k+1 — so no beacon round and no beacon wake-up
+    ///    (docs/protocol.md). Our window moves first, so that a peer's
+    ///    share of k+1 (sent once it has this beacon) is taken.
+    fn report(&mut self, k: u64, done: &Done) -> Result<u64> {
+        let next_k = k + 1;
+        if next_k < self.steps() {
+            self.ports.mail.advance_to(next_k);
+            self.ports.send_beacon(&self.agent, next_k)?;
+            self.beacon_sent = Some(next_k);
         }
         let done_at = msgs::host_clock_us();
-        let done_msg = DoneMsg::from_done(&done);
-        ports.bus.send_done(&done_msg)?;
-        last_done = Some(done_msg);
-        // Off the critical path: the inboxes of the next step's possible
-        // links, then the trace.
+        let done_msg = DoneMsg::from_done(done);
+        self.ports.bus.send_done(&done_msg)?;
+        self.last_done = Some(done_msg);
+        Ok(done_at)
+    }
+
+    /// Off the critical path, after done(k): the inboxes of step
+    /// `next_k`'s possible links (from the `beacons` of k), the beacon
+    /// cells around where we will be, and the means to wake the peers of
+    /// the links we asked for at `next_k` (iceoryx2's notifiers); those a
+    /// peer asks for are opened at their first share.
+    fn prepare(&mut self, next_k: u64, beacons: &[Option<Beacon>]) -> Result<()> {
         let peers: Vec<_> = beacons
             .iter()
             .flatten()
-            .filter(|b| b.sender as usize != id)
+            .filter(|b| b.sender as usize != self.id)
             .map(|b| (b.sender as usize, b.position))
             .collect();
-        ports.open_inboxes(neighbours(&settings, agent.state().position, &peers))?;
-        ports.beacon_cells(agent.state().position)?;
-        // And the means to wake the peers of the links we asked for at
-        // k+1 (iceoryx2's notifiers); those a peer asks for are opened at
-        // their first share.
-        let asked = agent.beacon(next_k).requests;
-        for j in asked {
-            ports.bus.open_wake(j)?;
-        }
-        trace.append(&to_line(&record))?;
-        let marks = TimingRecord {
-            sensed_clock_us: Some(sensed),
-            shared_clock_us: Some(shared),
-            shares_in_clock_us: Some(shares_in),
-            done_clock_us: Some(done_at),
-            cpu_us: Some(msgs::process_cpu_us()),
-            ..TimingRecord::planner(k, planner_ns)
-        };
-        timing.append(&to_line(&marks))?;
-    }
-    // target-sim may wait a step timeout for another agent's last done.
-    ports.bus.finish(step_timeout)?;
-    let (fetched, answered) = ports.bus.beacons_fetched();
-    if fetched > 0 {
-        tracing::info!(
-            fetched,
-            answered,
-            "beacons asked for, which the push had not brought in time"
-        );
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Whether a wait reads the beacons: only the beacon wait needs them, and
-/// each beacon subscriber is a read at every wake-up.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Beacons {
-    Now,
-    Later,
-}
-
-/// An agent's endpoints (over whichever transport the launch file names)
-/// and what they delivered and it has not used yet.
-struct Ports {
-    bus: Box<dyn AgentBus>,
-    mail: Mailbox,
-    /// The beacon cells (`uav.r-beacon`), or None: one beacon service.
-    grid: Option<BeaconGrid>,
-}
-
-impl Ports {
-    /// Block until `ready(mail)` or `timeout`; false on timeout. Drains
-    /// after every wake-up (they coalesce) and never spins; the beacons
-    /// only in the beacon wait.
-    fn wait_for(
-        &mut self,
-        timeout: Duration,
-        beacons: Beacons,
-        ready: &dyn Fn(&Mailbox) -> bool,
-    ) -> Result<bool> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let mail = &mut self.mail;
-            self.bus
-                .drain(beacons == Beacons::Now, &mut |r| mail.admit(r))?;
-            if ready(&self.mail) {
-                return Ok(true);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(false);
-            }
-            self.bus.wait(deadline - now)?;
-        }
-    }
-
-    /// Wait up to `timeout` for target-sim's measurement of step `k` or
-    /// later. If we were stopped or stalled past target-sim's step timeout
-    /// (`again.stalled`, or a wait here that overslept by a second), it
-    /// has declared us lost and re-admits us when it hears a done of ours;
-    /// the one we sent may have been dropped while the transport's
-    /// sessions were down (zenoh closes them past its lease), so our last
-    /// done goes again every `again.every`, and the wait starts afresh
-    /// (`again.fresh`) from when we noticed.
-    fn wait_sense(&mut self, timeout: Duration, k: u64, again: Resend) -> Result<bool> {
-        let ready = |m: &Mailbox| m.senses.iter().any(|s| s.0.k >= k);
-        let slack = Duration::from_secs(1);
-        let mut stalled = again.stalled;
-        let mut deadline = Instant::now() + if stalled { again.fresh } else { timeout };
-        if stalled {
-            tracing::warn!(
-                k,
-                "stalled past the step timeout; asking target-sim to re-admit us"
-            );
-        }
-        loop {
-            if stalled && let Some(d) = &again.done {
-                self.bus.send_done(d)?;
-            }
-            let slice = again
-                .every
-                .min(deadline.saturating_duration_since(Instant::now()));
-            let t = Instant::now();
-            if self.wait_for(slice, Beacons::Later, &ready)? {
-                return Ok(true);
-            }
-            let now = Instant::now();
-            if !stalled && now - t > slice + slack {
-                tracing::warn!(
-                    k,
-                    stopped_ms = (now - t).as_millis() as u64,
-                    "resumed after a stop; asking target-sim to re-admit us"
-                );
-                stalled = true;
-                deadline = now + again.fresh;
-            }
-            if now >= deadline {
-                return Ok(false);
-            }
-        }
-    }
-
-    /// Wait (up to `timeout`) for the beacon of step k of every peer in
-    /// `expect`. Those the push has not brought by the first look
-    /// are asked for, once, where the transport may have dropped them
-    /// (zenoh's cells: `AgentBus::fetch_beacons`); a peer whose beacon
-    /// still does not come is the step logic's to call lost.
-    fn wait_beacons(&mut self, k: u64, expect: AgentSet, timeout: Duration) -> Result<()> {
-        let owed =
-            |m: &Mailbox| -> AgentSet { expect.iter().filter(|&j| !m.has_beacon(k, j)).collect() };
-        let want = |m: &Mailbox| owed(m).is_empty();
-        if !self.wait_for(Duration::ZERO, Beacons::Now, &want)? {
-            self.bus.fetch_beacons(k, owed(&self.mail), timeout)?;
-            self.wait_for(timeout, Beacons::Now, &want)?;
+        let at = self.agent.state().position;
+        self.ports
+            .open_inboxes(neighbours(&self.settings, at, &peers))?;
+        self.ports.beacon_cells(at)?;
+        for j in self.agent.beacon(next_k).requests {
+            self.ports.bus.open_wake(j)?;
         }
         Ok(())
     }
-
-    /// Publish our beacon of step k. It wakes nobody: it is published
-    /// before our done(k − 1), so it is in every peer's queue before
-    /// target-sim's measurements of step k wake them.
-    fn send_beacon(&mut self, agent: &Agent, k: u64) -> Result<()> {
-        let beacon = agent.beacon(k);
-        let cell = self.grid.map(|g| g.cell(beacon.position));
-        self.bus
-            .send_beacon(cell, &BeaconMsg::from_beacon(&beacon))?;
-        Ok(())
-    }
-
-    /// With beacon cells, the cells' ports for an agent that will be at
-    /// `next` (`colro_core::step::cells`: opened a step ahead, off the
-    /// step's critical path).
-    fn beacon_cells(&mut self, next: Vec2) -> Result<()> {
-        if let Some(g) = self.grid {
-            self.bus.beacon_cells(&g.listen(next), &g.speak(next))?;
-        }
-        Ok(())
-    }
-
-    /// Open the inboxes of `peers` not yet open, a step before their
-    /// first share (docs/protocol.md, "Neighbourhoods").
-    fn open_inboxes(&mut self, peers: AgentSet) -> Result<()> {
-        for j in peers {
-            self.bus.open_inbox(j)?;
-        }
-        Ok(())
-    }
-}
-
-fn colro_read(path: &std::path::Path) -> Result<colro_core::settings::Settings> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let file = path.display().to_string();
-    let settings = colro_core::settings::parse(&file, &text, &[])?;
-    msgs::open::check_built(&file, &text, &[], &settings)?;
-    Ok(settings)
 }
 
 #[cfg(test)]
@@ -561,142 +545,5 @@ mod tests {
             );
         }
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-    use colro_core::step::Share;
-    use colro_core::step::cells::Cell;
-    use msgs::BusError;
-    use msgs::bus::Received;
-    use std::collections::VecDeque;
-    use std::sync::{Arc, Mutex};
-
-    /// A transport whose pushes are `queued` and which has the beacons of
-    /// `on_ask` to give when asked; it records what it was asked for.
-    #[derive(Default)]
-    struct Fake {
-        queued: VecDeque<Received>,
-        on_ask: Vec<BeaconMsg>,
-        /// (k, peers) of each `fetch_beacons`, kept by the test too.
-        asked: Arc<Mutex<Vec<(u64, AgentSet)>>>,
-    }
-
-    fn beacon(sender: u32, k: u64) -> BeaconMsg {
-        BeaconMsg {
-            sender,
-            k,
-            ..BeaconMsg::default()
-        }
-    }
-
-    fn pushed(b: BeaconMsg) -> Received {
-        Received::Beacon {
-            publisher: Some(b.sender),
-            msg: Ok(b),
-        }
-    }
-
-    impl AgentBus for Fake {
-        fn send_done(&mut self, _: &DoneMsg) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn send_beacon(&mut self, _: Option<Cell>, _: &BeaconMsg) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn beacon_cells(&mut self, _: &[Cell], _: &[Cell]) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn open_inbox(&mut self, _: usize) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn open_wake(&mut self, _: usize) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn send_share(&mut self, _: usize, _: &Share) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn connect(&mut self, _: AgentSet, _: Duration) -> Result<bool, BusError> {
-            Ok(true)
-        }
-        fn drain(&mut self, _: bool, sink: &mut dyn FnMut(Received)) -> Result<(), BusError> {
-            self.queued.drain(..).for_each(sink);
-            Ok(())
-        }
-        /// Nothing more comes by waiting: a short sleep, not a spin.
-        fn wait(&mut self, timeout: Duration) -> Result<bool, BusError> {
-            std::thread::sleep(timeout.min(Duration::from_millis(5)));
-            Ok(false)
-        }
-        fn fetch_beacons(&mut self, k: u64, peers: AgentSet, _: Duration) -> Result<(), BusError> {
-            self.asked.lock().unwrap().push((k, peers));
-            for b in &self.on_ask {
-                if b.k == k && peers.contains(b.sender as usize) {
-                    self.queued.push_back(pushed(*b));
-                }
-            }
-            Ok(())
-        }
-    }
-
-    fn ports(fake: Fake) -> Ports {
-        let mut mail = Mailbox::new(
-            0,
-            4,
-            colro_core::step::ContentRules {
-                targets: 1,
-                dims: 6,
-                floor: 0.0,
-            },
-        );
-        mail.advance_to(7);
-        Ports {
-            bus: Box::new(fake),
-            mail,
-            grid: None,
-        }
-    }
-
-    /// Agent 0 of 4 at step 7 hears 1, 2 and 3. 1's beacon was pushed;
-    /// 2's and 3's were not: it asks for exactly those two, once, and has
-    /// all three beacons after (3's from the asking, 2's from neither: 2
-    /// is left for the step logic to call lost).
-    #[test]
-    fn the_beacons_the_push_did_not_bring_are_asked_for_once() {
-        let fake = Fake {
-            queued: [pushed(beacon(1, 7))].into(),
-            on_ask: vec![beacon(3, 7), beacon(3, 8)],
-            ..Fake::default()
-        };
-        let asked = fake.asked.clone();
-        let mut p = ports(fake);
-        p.wait_beacons(7, AgentSet::from_bits(0b1110), Duration::from_millis(30))
-            .unwrap();
-        assert!(p.mail.has_beacon(7, 1) && p.mail.has_beacon(7, 3));
-        assert!(!p.mail.has_beacon(7, 2) && !p.mail.has_beacon(8, 3));
-        assert_eq!(
-            *asked.lock().unwrap(),
-            vec![(7, AgentSet::from_bits(0b1100))]
-        );
-    }
-
-    /// Every beacon expected already pushed (the usual case), or none
-    /// expected: nothing is asked for. A peer not expected (lost, or
-    /// unheard) is not asked for even when its beacon is missing.
-    #[test]
-    fn nothing_is_asked_for_when_the_push_brought_every_beacon() {
-        for (queued, expect) in [
-            (vec![pushed(beacon(1, 7)), pushed(beacon(3, 7))], 0b1010),
-            (vec![], 0),
-        ] {
-            let fake = Fake {
-                queued: queued.into(),
-                on_ask: vec![beacon(2, 7)],
-                ..Fake::default()
-            };
-            let asked = fake.asked.clone();
-            let mut p = ports(fake);
-            p.wait_beacons(7, AgentSet::from_bits(expect), Duration::from_millis(30))
-                .unwrap();
-            assert!(asked.lock().unwrap().is_empty(), "{expect:b}");
-            assert!(!p.mail.has_beacon(7, 2));
-        }
     }
 }
