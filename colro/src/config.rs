@@ -277,6 +277,20 @@ pub struct SensorCfg {
     /// The `R` a fix is fused with: "expected" (`E[R]` over the predicted
     /// position, default) or "mean" (R at the predicted mean).
     pub fusion_r: FusionR,
+    /// The chance that a target in range is detected at a step, at range 0
+    /// (1: every target in range, every step).
+    #[serde(skip_serializing_if = "is_one")]
+    pub detection_probability: f64,
+    /// Range, m, at which the detection probability has fallen to half of
+    /// `detection-probability` (P_D(r) = P_D · 2^−(r/r½)²); unset: the same
+    /// at every range.
+    pub detection_half_range: Option<f64>,
+}
+
+/// A default of 1 is left out of the resolved launch file, which then reads
+/// as it did before the key existed.
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
 }
 
 impl Default for SensorCfg {
@@ -288,6 +302,8 @@ impl Default for SensorCfg {
             r0: d.r0,
             max_range: d.max_range,
             fusion_r: d.fusion_r,
+            detection_probability: d.detection_probability,
+            detection_half_range: d.detection_half_range,
         }
     }
 }

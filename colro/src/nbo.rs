@@ -479,6 +479,10 @@ impl Problem {
 
     /// The R of UAV j's fix of target l at step t (evaluated with the
     /// stage's `prior`), or `None` if the target is outside j's range.
+    /// A sensor that misses a target with probability 1 − P_D is planned
+    /// with the fix's expected information, P_D·R⁻¹: the fix counted at
+    /// R / P_D (the information reduction factor of a sensor without
+    /// clutter; docs/model.md, "Missed detections").
     fn fix_r(&self, r: &Rollout, t: usize, j: usize, l: usize, prior: &StagePrior) -> Option<Mat2> {
         if !self.beliefs[l].fixes {
             return None;
@@ -486,9 +490,15 @@ impl Problem {
         let m = &r.means[t][l];
         let target = Vec2::new(m[0], m[1]);
         let s = r.positions[t][j];
-        self.sensor
-            .in_range(s, target)
-            .then(|| self.sensor.fused_r(s, target, &prior.spread))
+        if !self.sensor.in_range(s, target) {
+            return None;
+        }
+        let rm = self.sensor.fused_r(s, target, &prior.spread);
+        if self.sensor.always_detects() {
+            return Some(rm);
+        }
+        let pd = self.sensor.detection_probability(s, target);
+        (pd > 0.0).then(|| rm / pd)
     }
 
     /// The R of every fix of stage t that [`Problem::fuse_fix`] would fuse,
@@ -860,6 +870,27 @@ pub(crate) mod tests {
         prob.available = 0b110;
         prob.r_comm = 200.0;
         assert_eq!(prob.effective_links(&r, 0, 0b110), 0b110);
+    }
+
+    #[test]
+    fn a_sensor_that_misses_half_the_time_is_planned_with_twice_the_r() {
+        // Expected information P_D·R⁻¹ = (R / P_D)⁻¹: at P_D = ½ every
+        // predicted fix counts at 2R, exactly (a halving is exact); a UAV
+        // out of range still has none.
+        let mut prob = three_uav_problem(0.2);
+        prob.sensor.max_range = Some(1500.0);
+        let mut r = Rollout::zeroed();
+        r.positions[0][0] = Vec2::new(300.0, 0.0);
+        r.positions[0][1] = Vec2::new(0.0, 800.0);
+        r.positions[0][2] = Vec2::new(-2000.0, 0.0);
+        let prior = [prob.stage_prior(&prob.beliefs[0].cov)];
+        let full = prob.stage_fixes(&r, 0, 0b111, &prior);
+        prob.sensor.detection_probability = 0.5;
+        let half = prob.stage_fixes(&r, 0, 0b111, &prior);
+        for j in 0..2 {
+            assert_eq!(half[0][j], Some(full[0][j].unwrap() * 2.0), "UAV {j}");
+        }
+        assert_eq!((full[0][2], half[0][2]), (None, None));
     }
 
     #[test]

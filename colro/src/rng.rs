@@ -1,7 +1,8 @@
 //! Seeded, portable random streams.
 //!
 //! Every stream is derived from the run seed and a fixed label (docs/model.md,
-//! "Randomness"): `truth`, `sensor` + UAV index, `planner` + UAV index. Adding a
+//! "Randomness"): `truth`, `sensor` + UAV index, `detect` + UAV index (only
+//! with a detection probability below 1), `planner` + UAV index. Adding a
 //! UAV therefore never changes the draws another UAV or the truth sees. The
 //! generator is ChaCha8 (`rand_chacha`: a named algorithm that will not change
 //! between releases, unlike `StdRng`); uniforms come from `rand`'s standard

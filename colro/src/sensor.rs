@@ -59,6 +59,11 @@ pub struct SensorModel {
     pub max_range: Option<f64>,
     /// The `R` a fix is fused with.
     pub fusion_r: FusionR,
+    /// Detection probability at range 0.
+    pub detection_probability: f64,
+    /// Range (m) at which the detection probability is half of
+    /// `detection_probability`; `None`: the same at every range.
+    pub detection_half_range: Option<f64>,
 }
 
 impl Default for SensorModel {
@@ -71,6 +76,8 @@ impl Default for SensorModel {
             r0: 10.0,
             max_range: None,
             fusion_r: FusionR::Expected,
+            detection_probability: 1.0,
+            detection_half_range: None,
         }
     }
 }
@@ -188,6 +195,27 @@ impl SensorModel {
         }
         let (iso, g) = (vc * iso * 0.125, (vr - vc) * 0.125);
         Mat2::new(iso + g * xx, g * xy, g * xy, iso + g * yy)
+    }
+
+    /// The chance that a sensor at `sensor` detects a target at `target` at a
+    /// step: 0 outside the sensing range, else `P_D · 2^−(r/r½)²` with `r`
+    /// the range (`P_D` itself without a half range).
+    pub fn detection_probability(&self, sensor: Vec2, target: Vec2) -> f64 {
+        if !self.in_range(sensor, target) {
+            return 0.0;
+        }
+        match self.detection_half_range {
+            None => self.detection_probability,
+            Some(h) => {
+                let x = (target - sensor).norm() / h;
+                self.detection_probability * (-x * x * std::f64::consts::LN_2).exp()
+            }
+        }
+    }
+
+    /// Whether every target in range is detected at every step.
+    pub fn always_detects(&self) -> bool {
+        self.detection_probability == 1.0 && self.detection_half_range.is_none()
     }
 
     /// Whether the target is inside the sensing range (always with `None`).
@@ -489,5 +517,29 @@ mod tests {
         assert!(m.in_range(s, Vec2::new(105.0, 0.0)));
         assert!(m.in_range(s, Vec2::new(100.0, 10.0)));
         assert!(!m.in_range(s, Vec2::new(115.0, 0.0)));
+    }
+
+    #[test]
+    fn the_detection_probability_halves_at_the_half_range_and_is_0_out_of_range() {
+        let s = Vec2::zeros();
+        let m = SensorModel {
+            detection_probability: 0.8,
+            max_range: Some(300.0),
+            ..SensorModel::default()
+        };
+        // No half range: P_D wherever in range, 0 beyond it.
+        assert_eq!(m.detection_probability(s, Vec2::new(299.0, 0.0)), 0.8);
+        assert_eq!(m.detection_probability(s, Vec2::new(301.0, 0.0)), 0.0);
+        assert!(!m.always_detects());
+        // r½ = 100 m: 0.8 at 0; 0.8 · 2^−1 = 0.4 at 100 m; 0.8 · 2^−4 = 0.05
+        // at 200 m (by hand).
+        let h = SensorModel {
+            detection_half_range: Some(100.0),
+            ..m
+        };
+        assert_eq!(h.detection_probability(s, s), 0.8);
+        assert!((h.detection_probability(s, Vec2::new(0.0, 100.0)) - 0.4).abs() < 1e-15);
+        assert!((h.detection_probability(s, Vec2::new(120.0, 160.0)) - 0.05).abs() < 1e-15);
+        assert!(SensorModel::default().always_detects());
     }
 }

@@ -150,6 +150,16 @@ impl SensorCfg {
         if let Some(r) = self.max_range {
             positive("sensor.max-range", r)?;
         }
+        let pd = self.detection_probability;
+        if !(pd > 0.0 && pd <= 1.0) {
+            return bad(
+                "sensor.detection-probability",
+                format!("must be above 0 and at most 1, got {pd}"),
+            );
+        }
+        if let Some(h) = self.detection_half_range {
+            positive("sensor.detection-half-range", h)?;
+        }
         Ok(())
     }
 }
@@ -497,6 +507,8 @@ fn validate(file: &str, launch: Launch) -> Result<Settings, ConfigError> {
         r0: l.sensor.r0,
         max_range: l.sensor.max_range,
         fusion_r: l.sensor.fusion_r,
+        detection_probability: l.sensor.detection_probability,
+        detection_half_range: l.sensor.detection_half_range,
     };
     let network = crate::network::Network::from_cfg(file, &l.network, n, l.dt)?;
     let fusion = crate::fusion::Fusion::from_cfg(file, &l.fusion, || {
@@ -656,6 +668,41 @@ mod tests {
             let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
             assert!(e.to_string().contains(key), "{set}: {e}");
         }
+    }
+
+    #[test]
+    fn a_detection_probability_outside_0_to_1_is_refused_at_its_line() {
+        // MINIMAL's eight lines, then [sensor] at 9 and the key at 10.
+        let with = |v: &str| format!("{MINIMAL}[sensor]\ndetection-probability = {v}\n");
+        for v in ["0.0", "-0.1", "1.5", "nan"] {
+            let e = parse("t.toml", &with(v), &[]).unwrap_err().to_string();
+            assert!(
+                e.contains("t.toml:10:")
+                    && e.contains("sensor.detection-probability")
+                    && e.contains("must be above 0 and at most 1"),
+                "{v}: {e}"
+            );
+        }
+        for v in ["1.0", "0.25"] {
+            assert!(parse("t.toml", &with(v), &[]).is_ok(), "{v}");
+        }
+        let e = parse("t.toml", MINIMAL, &["sensor.detection-half-range=0".into()]).unwrap_err();
+        assert!(e.to_string().contains("sensor.detection-half-range"), "{e}");
+    }
+
+    #[test]
+    fn a_sensor_that_always_detects_leaves_the_resolved_file_as_it_was() {
+        // The two keys at their defaults are not written (study files keep
+        // their bytes); set, they are.
+        let plain = parse("t.toml", MINIMAL, &[]).unwrap().to_toml();
+        assert!(!plain.contains("detection"), "{plain}");
+        let set = parse(
+            "t.toml",
+            MINIMAL,
+            &["sensor.detection-probability=0.9".into()],
+        )
+        .unwrap();
+        assert!(set.to_toml().contains("detection-probability = 0.9"));
     }
 
     #[test]

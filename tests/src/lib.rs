@@ -813,3 +813,20 @@ mod tests {
         assert_eq!(super::HELD[1], format!("steps={}", super::HELD_STEPS));
     }
 }
+
+/// Runs `a` and `b` wrote the same traces, byte for byte: the `n` agents'
+/// and the truth.
+pub fn same_traces(a: &Path, b: &Path, n: usize) {
+    for name in (0..n)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+    {
+        // Not assert_eq!: a difference would print two traces as bytes.
+        assert!(
+            fs::read(a.join(&name)).unwrap() == fs::read(b.join(&name)).unwrap(),
+            "{name}: {} differs from {}",
+            a.display(),
+            b.display()
+        );
+    }
+}

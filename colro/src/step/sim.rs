@@ -91,18 +91,38 @@ impl TargetSim {
     /// UAV i's measurements at the current step from `position`. Each UAV's
     /// noise comes from its own stream, drawn at step k afresh from
     /// (seed, "sensor", i·2^20 + k), so that a UAV missing a step (a fault)
-    /// does not shift anybody's later draws.
+    /// does not shift anybody's later draws. With a detection probability
+    /// below 1, whether each target in range is detected is drawn from a
+    /// stream of its own, (seed, "detect", i·2^20 + k), after the noise of
+    /// every target in range is: a detected target's fix is the one it has
+    /// with every target detected, and a sensor that always detects draws
+    /// nothing more.
     fn fixes(&self, i: usize, position: Vec2) -> Vec<Fix> {
-        let mut r = rng::stream(self.seed, "sensor", ((i as u64) << 20) + self.k);
-        self.truth
+        let key = ((i as u64) << 20) + self.k;
+        let mut r = rng::stream(self.seed, "sensor", key);
+        let sensor = &self.settings.sensor;
+        let fixes: Vec<Fix> = self
+            .truth
             .iter()
             .enumerate()
             .filter_map(|(l, x)| {
                 let p = Vec2::new(x[0], x[1]);
-                self.settings.sensor.in_range(position, p).then(|| Fix {
+                sensor.in_range(position, p).then(|| Fix {
                     target: l as u32,
-                    z: self.settings.sensor.sample(position, p, &mut r),
+                    z: sensor.sample(position, p, &mut r),
                 })
+            })
+            .collect();
+        if sensor.always_detects() {
+            return fixes;
+        }
+        let mut d = rng::stream(self.seed, "detect", key);
+        fixes
+            .into_iter()
+            .filter(|f| {
+                let x = &self.truth[f.target as usize];
+                let pd = sensor.detection_probability(position, Vec2::new(x[0], x[1]));
+                rng::uniform01(&mut d) < pd
             })
             .collect()
     }
@@ -189,5 +209,41 @@ mod tests {
             Vec2::new(17.6, 0.0),
             Vec2::new(35.0, 0.0)
         ));
+    }
+
+    #[test]
+    fn a_sensor_that_misses_drops_fixes_at_its_rate_and_keeps_the_others_as_they_were() {
+        let launch = crate::step::agent::tests::LAUNCH;
+        let always = crate::settings::parse("t.toml", launch, &[]).unwrap();
+        let half = crate::settings::parse(
+            "t.toml",
+            launch,
+            &["sensor.detection-probability=0.5".into()],
+        )
+        .unwrap();
+        let (mut a, mut h) = (TargetSim::new(&always, 7), TargetSim::new(&half, 7));
+        let at = Vec2::new(100.0, -50.0);
+        let (mut offered, mut detected) = (0usize, 0usize);
+        for _ in 0..200 {
+            let (all, some) = (a.sense_at(0, at).fixes, h.sense_at(0, at).fixes);
+            offered += all.len();
+            detected += some.len();
+            // Each fix detected is the one the sensor that always detects
+            // has of that target at that step.
+            for f in &some {
+                let same = all.iter().find(|g| g.target == f.target).unwrap();
+                assert_eq!(same.z, f.z);
+            }
+            a.advance();
+            h.advance();
+        }
+        // Binomial(offered, ½): within 4 standard deviations, √offered / 2
+        // each, of offered / 2.
+        let (mean, sd) = (offered as f64 / 2.0, (offered as f64).sqrt() / 2.0);
+        assert!(offered >= 200, "{offered}");
+        assert!(
+            (detected as f64 - mean).abs() <= 4.0 * sd,
+            "{detected} of {offered}"
+        );
     }
 }

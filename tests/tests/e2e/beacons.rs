@@ -1,24 +1,7 @@
 //! Beacon range and beacon cells (`uav.r-beacon`; docs/protocol.md,
 //! "Neighbourhoods") over real processes and iceoryx2.
 
-use std::fs;
-
 use colro_core::trace::AgentRecord;
-
-fn same_traces(a: &std::path::Path, b: &std::path::Path, n: usize) {
-    for name in (0..n)
-        .map(|i| format!("agent-{i}.jsonl"))
-        .chain(["truth.jsonl".to_string()])
-    {
-        // Not assert_eq!: a difference would print two traces as bytes.
-        assert!(
-            fs::read(a.join(&name)).unwrap() == fs::read(b.join(&name)).unwrap(),
-            "{name}: {} differs from {}",
-            a.display(),
-            b.display()
-        );
-    }
-}
 
 /// With a beacon range wider than the swarm every peer is heard, so beacon
 /// cells must change nothing: the traces are the one beacon service's
@@ -42,7 +25,7 @@ fn beacon_cells_change_nothing_when_every_peer_is_in_range() {
     let launch = "launch/single-3uav.toml";
     let cells = e2e::run_launch(launch, "beacon-cells", &sets(&["uav.r-beacon=300"]), false);
     let global = e2e::run_launch(launch, "beacon-global", &sets(&[]), false);
-    same_traces(&cells, &global, 3);
+    e2e::same_traces(&cells, &global, 3);
     for i in 0..3 {
         let recs = e2e::agent_trace(&cells, i);
         assert_eq!(recs.len(), 60);
@@ -68,7 +51,7 @@ fn a_swarm_wider_than_its_radios_hears_its_group_only() {
         &[&sets[..], &["--in-process"]].concat(),
         false,
     );
-    same_traces(&multi, &inproc, 16);
+    e2e::same_traces(&multi, &inproc, 16);
     for i in 0..16 {
         let others: Vec<u32> = (0..16).filter(|j| j / 4 != i / 4).collect();
         for r in e2e::agent_trace(&multi, i as usize) {

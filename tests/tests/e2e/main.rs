@@ -18,6 +18,7 @@ mod readme;
 mod rundir;
 mod safety;
 mod scale;
+mod sensing;
 mod shard;
 mod study;
 mod tracker;
