@@ -806,14 +806,6 @@ pub fn rejoined_at(out: &Path, i: usize) -> u64 {
         .unwrap()
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn held_sets_the_held_steps() {
-        assert_eq!(super::HELD[1], format!("steps={}", super::HELD_STEPS));
-    }
-}
-
 /// Runs `a` and `b` wrote the same traces, byte for byte: the `n` agents'
 /// and the truth.
 pub fn same_traces(a: &Path, b: &Path, n: usize) {
@@ -828,5 +820,13 @@ pub fn same_traces(a: &Path, b: &Path, n: usize) {
             a.display(),
             b.display()
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn held_sets_the_held_steps() {
+        assert_eq!(super::HELD[1], format!("steps={}", super::HELD_STEPS));
     }
 }
