@@ -6,6 +6,7 @@
 
 use std::hint::black_box;
 
+use colro_core::config::{DpCfg, PsoCfg};
 use colro_core::filter::{self, Gaussian};
 use colro_core::linalg::{Cov, State, Vec2};
 use colro_core::nbo::Plan;
@@ -72,7 +73,7 @@ fn decisions(c: &mut Criterion) {
     g.sample_size(20);
     for n in [3usize, 9] {
         let prob = instance(n, 6, 0);
-        let mut dp = Dp::new(8, 6, 40.0, 150.0);
+        let mut dp = Dp::from_cfg(&DpCfg::default(), 150.0);
         g.bench_function(format!("dp_n{n}_h6"), |b| {
             b.iter(|| {
                 let mut rng = stream(1, "planner", 0);
@@ -81,7 +82,7 @@ fn decisions(c: &mut Criterion) {
         });
     }
     let prob = instance(3, 6, 0);
-    let mut pso = Pso::new(0.7298, 1.49618, 1.49618, 30, 50, 75.0, 4.0, 150.0);
+    let mut pso = Pso::from_cfg(&PsoCfg::default(), 150.0);
     g.bench_function("pso_n3_h6", |b| {
         b.iter(|| {
             let mut rng = stream(1, "planner", 0);

@@ -39,7 +39,8 @@ pub mod error;
 pub use error::{ConfigError, Place};
 
 /// Which nodes of the (cost, trace) front the beam keeps when the front is
-/// longer than `planner.beam-width` (`planner.beam-rule`); see `planner::dp`'s `prune`.
+/// longer than `planner.dp.beam-width` (`planner.dp.beam-rule`); see
+/// `planner::dp`'s `prune`.
 /// The default is `Cheapest`: at the same time it planned a lower objective
 /// than `Spread` in 5468 of 9000 decisions of the default scenario (higher
 /// in 565) and 1–2 % lower at n = 16, 32 in `colro bench planner`
@@ -381,36 +382,9 @@ pub struct PlannerCfg {
     /// link-cost units per metre.
     pub link_cost_per_m: Option<f64>,
     pub link_rule: LinkRule,
-    /// dp: beam width of the link search.
-    pub beam_width: usize,
-    /// dp: which nodes of the (cost, trace) front the beam keeps when there
-    /// are more than `beam_width`: "cheapest" (default) or "spread"
-    /// (docs/planners.md, "The beam rule").
-    pub beam_rule: BeamRule,
-    /// dp: pattern-search rounds over the centroid offsets.
-    pub centroid_rounds: usize,
-    /// dp: first pattern-search step, m.
-    pub centroid_step: f64,
-    /// Largest centroid offset from the predicted target position, m.
+    /// Largest centroid offset from the predicted target position, m (every
+    /// solver's search stays inside this disk).
     pub max_offset: f64,
-    /// pso: inertia weight w of eq. 16.
-    pub pso_inertia: f64,
-    /// pso: cognitive factor c1 of eq. 16.
-    pub pso_c1: f64,
-    /// pso: social factor c2 of eq. 16.
-    pub pso_c2: f64,
-    /// pso: swarm size.
-    pub pso_particles: usize,
-    /// pso: generations, the initial swarm included (particles × iterations
-    /// evaluations).
-    pub pso_iterations: usize,
-    /// pso: clamp of the centroid-offset velocities, m per iteration.
-    pub pso_vmax: f64,
-    /// pso: clamp of the link-bit velocities (sigmoid rule, eq. 18).
-    pub pso_vmax_binary: f64,
-    /// pso: start particle 0 at the warm start (the previous plan, shifted)
-    /// instead of at random like the rest of the swarm.
-    pub pso_warm_start: bool,
     /// A wall-clock budget for one decision, ms, under
     /// `protocol.pacing = "realtime"` only: when it runs out the solver
     /// returns its best plan so far and the step records a miss. Unset (the
@@ -420,6 +394,10 @@ pub struct PlannerCfg {
     /// Whether the roll-outs fly the safety layer (`controller.safety`) or
     /// the field alone.
     pub rollout_safety: RolloutSafety,
+    /// `[planner.dp]`: the dp solver's search (also exhaustive's start).
+    pub dp: DpCfg,
+    /// `[planner.pso]`: the PSO solver's swarm.
+    pub pso: PsoCfg,
 }
 
 impl PlannerCfg {
@@ -440,31 +418,106 @@ impl Default for PlannerCfg {
             link_cost: 0.5,
             link_cost_per_m: None,
             link_rule: LinkRule::Either,
+            max_offset: 150.0,
+            deadline_ms: None,
+            rollout_safety: RolloutSafety::AsFlown,
+            dp: DpCfg::default(),
+            pso: PsoCfg::default(),
+        }
+    }
+}
+
+/// `[planner.dp]`: dynamic-programming beam search over the links, then a
+/// pattern search over the centroid offsets (docs/planners.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct DpCfg {
+    /// Beam width of the link search.
+    pub beam_width: usize,
+    /// Which nodes of the (cost, trace) front the beam keeps when there are
+    /// more than `beam-width`: "cheapest" (default) or "spread"
+    /// (docs/planners.md, "The beam rule").
+    pub beam_rule: BeamRule,
+    /// Pattern-search rounds over the centroid offsets.
+    pub centroid_rounds: usize,
+    /// First pattern-search step, m.
+    pub centroid_step: f64,
+}
+
+impl Default for DpCfg {
+    fn default() -> Self {
+        DpCfg {
             beam_width: 8,
             beam_rule: BeamRule::default(),
             centroid_rounds: 6,
             centroid_step: 40.0,
-            max_offset: 150.0,
-            // Clerc–Kennedy constriction values (χ = 0.7298, χ·2.05): the
-            // standard settings that converge without tuning; see
-            // docs/planners.md for these and the budget.
-            pso_inertia: 0.7298,
-            pso_c1: 1.49618,
-            pso_c2: 1.49618,
-            pso_particles: 30,
-            pso_iterations: 50,
-            // Half the default max-offset: a particle crosses the disk in a
-            // few iterations but cannot jump across it in one.
-            pso_vmax: 75.0,
-            // Kennedy–Eberhart's binary-PSO clamp: Sig(±4) keeps every bit a
-            // ≥ 1.8 % chance to flip.
-            pso_vmax_binary: 4.0,
-            pso_warm_start: true,
-            deadline_ms: None,
-            rollout_safety: RolloutSafety::AsFlown,
         }
     }
 }
+
+/// `[planner.pso]`: the paper's hybrid particle swarm (eqs. 16–19).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct PsoCfg {
+    /// Swarm size.
+    pub particles: usize,
+    /// Generations, the initial swarm included (particles × iterations
+    /// evaluations).
+    pub iterations: usize,
+    /// Inertia weight w of eq. 16.
+    pub inertia: f64,
+    /// Cognitive factor c1 of eq. 16.
+    pub c1: f64,
+    /// Social factor c2 of eq. 16.
+    pub c2: f64,
+    /// Clamp of the centroid-offset velocities, m per iteration.
+    pub vmax: f64,
+    /// Clamp of the link-bit velocities (sigmoid rule, eq. 18).
+    pub vmax_binary: f64,
+    /// Start particle 0 at the warm start (the previous plan, shifted)
+    /// instead of at random like the rest of the swarm.
+    pub warm_start: bool,
+}
+
+impl Default for PsoCfg {
+    fn default() -> Self {
+        PsoCfg {
+            particles: 30,
+            iterations: 50,
+            // Clerc–Kennedy constriction values (χ = 0.7298, χ·2.05): the
+            // standard settings that converge without tuning; see
+            // docs/planners.md for these and the budget.
+            inertia: 0.7298,
+            c1: 1.49618,
+            c2: 1.49618,
+            // Half the default max-offset: a particle crosses the disk in a
+            // few iterations but cannot jump across it in one.
+            vmax: 75.0,
+            // Kennedy–Eberhart's binary-PSO clamp: Sig(±4) keeps every bit a
+            // ≥ 1.8 % chance to flip.
+            vmax_binary: 4.0,
+            warm_start: true,
+        }
+    }
+}
+
+/// The planner keys that moved into `[planner.dp]` and `[planner.pso]`:
+/// (the old dotted key, the new one). A launch file or `--set` that still
+/// names an old key is refused with the new one (`settings::parse`).
+pub const MOVED_KEYS: &[(&str, &str)] = &[
+    ("planner.beam-width", "planner.dp.beam-width"),
+    ("planner.beam-rule", "planner.dp.beam-rule"),
+    ("planner.centroid-rounds", "planner.dp.centroid-rounds"),
+    ("planner.centroid-step", "planner.dp.centroid-step"),
+    ("planner.pso-particles", "planner.pso.particles"),
+    ("planner.pso-iterations", "planner.pso.iterations"),
+    ("planner.pso-inertia", "planner.pso.inertia"),
+    ("planner.pso-c1", "planner.pso.c1"),
+    ("planner.pso-c2", "planner.pso.c2"),
+    ("planner.pso-vmax", "planner.pso.vmax"),
+    ("planner.pso-vmax-binary", "planner.pso.vmax-binary"),
+    ("planner.pso-warm-start", "planner.pso.warm-start"),
+];
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case", default)]

@@ -13,7 +13,7 @@ use crate::model::{ConstantAcceleration, ConstantVelocity, Motion};
 use crate::sensor::SensorModel;
 
 mod diagnose;
-use diagnose::{blame, placed, syntax};
+use diagnose::{blame, moved, placed, syntax};
 
 /// Validated settings: what every process runs on.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,6 +56,7 @@ pub fn place(e: ConfigError, text: &str, overrides: &[String]) -> ConfigError {
 /// Parse and validate a launch file's text; `file` names it in errors.
 pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, ConfigError> {
     let base: toml::Table = toml::from_str(text).map_err(|e| syntax(file, text, &e))?;
+    moved(file, text, &base, overrides)?;
     let mut value = base.clone();
     for arg in overrides {
         apply_override(&mut value, arg)?;
@@ -218,41 +219,52 @@ impl PlannerCfg {
         if let Some(phi) = self.link_cost_per_m {
             non_negative("planner.link-cost-per-m", phi)?;
         }
-        for (k, v, max) in [
-            ("planner.beam-width", self.beam_width, MAX_BEAM_WIDTH),
-            (
-                "planner.centroid-rounds",
-                self.centroid_rounds,
-                MAX_CENTROID_ROUNDS,
-            ),
-            (
-                "planner.pso-particles",
-                self.pso_particles,
-                MAX_PSO_PARTICLES,
-            ),
-            (
-                "planner.pso-iterations",
-                self.pso_iterations,
-                MAX_PSO_ITERATIONS,
-            ),
-        ] {
-            if v == 0 || v > max {
-                return bad(k, format!("must be from 1 to {max}, got {v}"));
-            }
-        }
-        // planner.beam-rule: a name other than "spread" or "cheapest" fails
-        // the parse, naming the key; either rule is valid at every width.
-        positive("planner.centroid-step", self.centroid_step)?;
         non_negative("planner.max-offset", self.max_offset)?;
+        self.dp.validate()?;
+        self.pso.validate()
+    }
+}
+
+/// A count that bounds one factor of a decision's work: from 1 to `max`.
+fn count(key: &str, v: usize, max: usize) -> Check {
+    if v == 0 || v > max {
+        return bad(key, format!("must be from 1 to {max}, got {v}"));
+    }
+    Ok(())
+}
+
+impl DpCfg {
+    fn validate(&self) -> Check {
+        count("planner.dp.beam-width", self.beam_width, MAX_BEAM_WIDTH)?;
+        count(
+            "planner.dp.centroid-rounds",
+            self.centroid_rounds,
+            MAX_CENTROID_ROUNDS,
+        )?;
+        // planner.dp.beam-rule: a name other than "spread" or "cheapest"
+        // fails the parse, naming the key; either rule is valid at every
+        // width.
+        positive("planner.dp.centroid-step", self.centroid_step)
+    }
+}
+
+impl PsoCfg {
+    fn validate(&self) -> Check {
+        count("planner.pso.particles", self.particles, MAX_PSO_PARTICLES)?;
+        count(
+            "planner.pso.iterations",
+            self.iterations,
+            MAX_PSO_ITERATIONS,
+        )?;
         for (k, v) in [
-            ("planner.pso-inertia", self.pso_inertia),
-            ("planner.pso-c1", self.pso_c1),
-            ("planner.pso-c2", self.pso_c2),
+            ("planner.pso.inertia", self.inertia),
+            ("planner.pso.c1", self.c1),
+            ("planner.pso.c2", self.c2),
         ] {
             non_negative(k, v)?;
         }
-        positive("planner.pso-vmax", self.pso_vmax)?;
-        positive("planner.pso-vmax-binary", self.pso_vmax_binary)
+        positive("planner.pso.vmax", self.vmax)?;
+        positive("planner.pso.vmax-binary", self.vmax_binary)
     }
 }
 
@@ -642,13 +654,15 @@ mod tests {
                 "protocol.peer-timeout-ms=3600001",
                 "protocol.peer-timeout-ms",
             ),
-            ("planner.pso-particles=1000000000", "planner.pso-particles"),
-            ("planner.pso-iterations=10001", "planner.pso-iterations"),
+            ("planner.pso.particles=1000000000", "planner.pso.particles"),
+            ("planner.pso.iterations=10001", "planner.pso.iterations"),
             (
-                "planner.centroid-rounds=1000000000000",
-                "planner.centroid-rounds",
+                "planner.dp.centroid-rounds=1000000000000",
+                "planner.dp.centroid-rounds",
             ),
-            ("planner.beam-width=1001", "planner.beam-width"),
+            ("planner.dp.beam-width=1001", "planner.dp.beam-width"),
+            ("planner.dp.centroid-step=0", "planner.dp.centroid-step"),
+            ("planner.pso.c2=-0.5", "planner.pso.c2"),
             ("uav.r-beacon=inf", "uav.r-beacon"),
             // Below r-comm (2,000 m by default): a link needs the beacon.
             ("uav.r-beacon=1999.9", "uav.r-beacon"),
@@ -782,6 +796,154 @@ mod tests {
         assert!(
             e.to_string().contains("t.toml") && e.to_string().contains("bogus"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn the_planner_sections_are_read_from_their_tables_and_from_dotted_sets() {
+        let text = format!(
+            "{MINIMAL}        [planner.dp]\n        beam-width = 4\n        beam-rule = \"spread\"\n\
+             [planner.pso]\n        particles = 12\n        warm-start = false\n"
+        );
+        let sets = [
+            "planner.pso.particles=40".into(),
+            "planner.dp.centroid-step=20".into(),
+        ];
+        let s = parse("t.toml", &text, &sets).unwrap();
+        let p = &s.launch.planner;
+        assert_eq!(
+            p.dp,
+            DpCfg {
+                beam_width: 4,
+                beam_rule: BeamRule::Spread,
+                centroid_rounds: 6,
+                centroid_step: 20.0,
+            }
+        );
+        assert_eq!((p.pso.particles, p.pso.iterations), (40, 50));
+        assert!(!p.pso.warm_start);
+        // A key of one section in the other is unknown there.
+        let e = parse("t.toml", MINIMAL, &["planner.pso.beam-width=4".into()]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("unknown key `planner.pso.beam-width`"),
+            "{e}"
+        );
+        // A value out of range in a section's table: at the value (line 11
+        // of MINIMAL with `[planner.pso]` at 9 and `inertia` at 10, column
+        // 19 after 8 spaces and `inertia = `).
+        let bad = format!("{MINIMAL}        [planner.pso]\n        inertia = -1.0\n");
+        let e = parse("t.toml", &bad, &[]).unwrap_err();
+        assert!(
+            e.to_string().starts_with(
+                "t.toml:10:19: key `planner.pso.inertia`: must be a finite number >= 0"
+            ),
+            "{e}"
+        );
+    }
+
+    /// Every key that moved, written as a `--set`, and the error it gets:
+    /// both written out here by hand.
+    #[test]
+    fn each_moved_key_names_its_new_one() {
+        for (set, message) in [
+            (
+                "planner.beam-width=8",
+                "--set planner.beam-width=8: `planner.beam-width` is now `planner.dp.beam-width` ([planner.dp] beam-width)",
+            ),
+            (
+                "planner.beam-rule=\"spread\"",
+                "--set planner.beam-rule=\"spread\": `planner.beam-rule` is now `planner.dp.beam-rule` ([planner.dp] beam-rule)",
+            ),
+            (
+                "planner.centroid-rounds=6",
+                "--set planner.centroid-rounds=6: `planner.centroid-rounds` is now `planner.dp.centroid-rounds` ([planner.dp] centroid-rounds)",
+            ),
+            (
+                "planner.centroid-step=40",
+                "--set planner.centroid-step=40: `planner.centroid-step` is now `planner.dp.centroid-step` ([planner.dp] centroid-step)",
+            ),
+            (
+                "planner.pso-particles=30",
+                "--set planner.pso-particles=30: `planner.pso-particles` is now `planner.pso.particles` ([planner.pso] particles)",
+            ),
+            (
+                "planner.pso-iterations=50",
+                "--set planner.pso-iterations=50: `planner.pso-iterations` is now `planner.pso.iterations` ([planner.pso] iterations)",
+            ),
+            (
+                "planner.pso-inertia=0.7",
+                "--set planner.pso-inertia=0.7: `planner.pso-inertia` is now `planner.pso.inertia` ([planner.pso] inertia)",
+            ),
+            (
+                "planner.pso-c1=1.5",
+                "--set planner.pso-c1=1.5: `planner.pso-c1` is now `planner.pso.c1` ([planner.pso] c1)",
+            ),
+            (
+                "planner.pso-c2=1.5",
+                "--set planner.pso-c2=1.5: `planner.pso-c2` is now `planner.pso.c2` ([planner.pso] c2)",
+            ),
+            (
+                "planner.pso-vmax=75",
+                "--set planner.pso-vmax=75: `planner.pso-vmax` is now `planner.pso.vmax` ([planner.pso] vmax)",
+            ),
+            (
+                "planner.pso-vmax-binary=4",
+                "--set planner.pso-vmax-binary=4: `planner.pso-vmax-binary` is now `planner.pso.vmax-binary` ([planner.pso] vmax-binary)",
+            ),
+            (
+                "planner.pso-warm-start=false",
+                "--set planner.pso-warm-start=false: `planner.pso-warm-start` is now `planner.pso.warm-start` ([planner.pso] warm-start)",
+            ),
+        ] {
+            let e = parse("t.toml", MINIMAL, &[set.into()]).unwrap_err();
+            assert!(matches!(e, ConfigError::Override { .. }), "{set}: {e:?}");
+            assert_eq!(e.to_string(), message);
+        }
+        // Twelve keys moved; each new one is a key of the resolved file.
+        assert_eq!(MOVED_KEYS.len(), 12);
+        let resolved: toml::Table =
+            toml::from_str(&parse("t.toml", MINIMAL, &[]).unwrap().to_toml()).unwrap();
+        for (_, new) in MOVED_KEYS {
+            let mut parts = new.split('.');
+            let mut v = resolved.get(parts.next().unwrap());
+            for part in parts {
+                v = v.and_then(|v| v.get(part));
+            }
+            assert!(v.is_some(), "{new} is not in the resolved file");
+        }
+    }
+
+    #[test]
+    fn a_moved_key_in_the_file_is_refused_at_its_place() {
+        // In `[planner]` at line 10 (MINIMAL's 8 lines, then the table), the
+        // key at column 9 after its indent.
+        let text = format!("{MINIMAL}        [planner]\n        pso-particles = 30\n");
+        let e = parse("t.toml", &text, &[]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.toml:10:9: `planner.pso-particles` is now `planner.pso.particles` ([planner.pso] particles)"
+        );
+        // As a dotted key at the top: line 1, column 9 (`planner.` before it).
+        let text = format!("planner.beam-rule = \"spread\"\n{MINIMAL}");
+        let e = parse("t.toml", &text, &[]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.toml:1:9: `planner.beam-rule` is now `planner.dp.beam-rule` ([planner.dp] beam-rule)"
+        );
+        // The file's is reported before a --set's, and a --set that writes
+        // the table whole is read too.
+        let e = parse("t.toml", &text, &["planner.pso-c1=1".into()]).unwrap_err();
+        assert!(e.to_string().starts_with("t.toml:1:9: "), "{e}");
+        let e = parse(
+            "t.toml",
+            MINIMAL,
+            &["planner={ centroid-step = 10 }".into()],
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "--set planner={ centroid-step = 10 }: `planner.centroid-step` is now `planner.dp.centroid-step` ([planner.dp] centroid-step)"
         );
     }
 

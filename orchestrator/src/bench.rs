@@ -6,7 +6,7 @@
 //! Groups: n = 3 with H = 3, where `exhaustive` gives the reference optimum
 //! and the gap of every other solver to it, and n = 3, 5, 9, 16, 32 with
 //! H = 6 (the paper's horizon). Solvers: `dp` (with the default
-//! `planner.beam-rule`); `dp-cheapest` or `dp-spread`, dp with the other
+//! `planner.dp.beam-rule`); `dp-cheapest` or `dp-spread`, dp with the other
 //! beam rule, on the same instances; `pso` at its launch-file
 //! defaults (the paper-like budget); `pso@dp` — the same swarm with as many
 //! generations as make particles × iterations ≈ dp's evaluations on that
@@ -24,7 +24,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use colro_core::config::{PlannerCfg, Safety};
+use colro_core::config::{PlannerCfg, PsoCfg, Safety};
 use colro_core::metrics::quantile;
 use colro_core::nbo::Problem;
 use colro_core::planner::dp::BeamRule;
@@ -217,30 +217,20 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
     let with_exhaustive = exhaustive::feasible(n - 1, h) && (n - 1) * h <= EXHAUSTIVE_BITS;
     let mut dp = dp_from_config(cfg);
     // The beam rule the default does not use, measured beside it.
-    let other_rule = match cfg.beam_rule {
+    let other_rule = match cfg.dp.beam_rule {
         BeamRule::Spread => BeamRule::Cheapest,
         BeamRule::Cheapest => BeamRule::Spread,
     };
     let mut dp_other = dp.clone().with_beam_rule(other_rule);
     let pso_with = |iterations: usize| {
-        Pso::new(
-            cfg.pso_inertia,
-            cfg.pso_c1,
-            cfg.pso_c2,
-            cfg.pso_particles,
+        let swarm = PsoCfg {
             iterations,
-            cfg.pso_vmax,
-            cfg.pso_vmax_binary,
-            cfg.max_offset,
-        )
+            ..cfg.pso.clone()
+        };
+        Pso::from_cfg(&swarm, cfg.max_offset)
     };
-    let mut pso = pso_with(cfg.pso_iterations);
-    let mut ex = Exhaustive::new(
-        dp.clone(),
-        cfg.centroid_step,
-        3 * cfg.centroid_rounds,
-        cfg.max_offset,
-    );
+    let mut pso = pso_with(cfg.pso.iterations);
+    let mut ex = Exhaustive::around(dp.clone());
     let mut accs = vec![
         Acc::new("dp"),
         Acc::new(&format!("dp-{}", other_rule.as_str())),
@@ -263,7 +253,7 @@ fn group(n: usize, h: usize, args: &PlannerBenchArgs, cfg: &PlannerCfg) -> Vec<R
         accs[2].push(&s);
         // PSO given dp's budget on this instance (its 2 constant-policy
         // checks aside).
-        let iters = ((d.evaluations as f64 / cfg.pso_particles as f64).round() as usize).max(1);
+        let iters = ((d.evaluations as f64 / cfg.pso.particles as f64).round() as usize).max(1);
         let mut matched = pso_with(iters);
         let m = time_decision(&mut matched, &prob, seed, args.repeats, &mut accs[3].times);
         accs[3].push(&m);
@@ -351,9 +341,9 @@ fn planner(args: PlannerBenchArgs) -> Result<()> {
     multi.push(multi_row("multi-9uav-5tgt.toml", MULTI_9_5, 5, 150, true)?);
     let report = Report {
         variants: args.variants,
-        beam_rule: cfg.beam_rule,
-        pso_particles: cfg.pso_particles,
-        pso_iterations: cfg.pso_iterations,
+        beam_rule: cfg.dp.beam_rule,
+        pso_particles: cfg.pso.particles,
+        pso_iterations: cfg.pso.iterations,
         rows,
         multi,
     };

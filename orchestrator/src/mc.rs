@@ -1060,9 +1060,9 @@ mod tests {
             "steps=20",
             // A small swarm keeps the debug-build test quick.
             "--set",
-            "planner.pso-particles=8",
+            "planner.pso.particles=8",
             "--set",
-            "planner.pso-iterations=5",
+            "planner.pso.iterations=5",
             "--threads",
             "2",
             "--quiet",

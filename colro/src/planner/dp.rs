@@ -16,7 +16,7 @@
 //! re-simulates and re-evaluates steps t.. only (`Trail`), bit for bit
 //! what `Problem::evaluate` (eq. 4) would give.
 
-use crate::config::{MAX_HORIZON, MAX_TARGETS};
+use crate::config::{DpCfg, MAX_HORIZON, MAX_TARGETS};
 use crate::control::{self, UavState};
 use crate::filter;
 use crate::linalg::{Cov, Vec2};
@@ -159,8 +159,8 @@ struct LinkScratch {
 #[derive(Clone, Debug)]
 pub struct Dp {
     pub beam_width: usize,
-    /// Which front nodes the beam keeps ([`BeamRule::default`] from
-    /// [`Dp::new`]; set with [`Dp::with_beam_rule`]).
+    /// Which front nodes the beam keeps (`beam-rule` of [`Dp::from_cfg`];
+    /// another with [`Dp::with_beam_rule`]).
     pub beam_rule: BeamRule,
     pub centroid_rounds: usize,
     pub centroid_step: f64,
@@ -173,17 +173,14 @@ pub struct Dp {
 }
 
 impl Dp {
-    pub fn new(
-        beam_width: usize,
-        centroid_rounds: usize,
-        centroid_step: f64,
-        max_offset: f64,
-    ) -> Self {
+    /// The solver of `[planner.dp]`, its centroids inside `max_offset`
+    /// (`planner.max-offset`, which every solver shares).
+    pub fn from_cfg(cfg: &DpCfg, max_offset: f64) -> Self {
         Dp {
-            beam_width: beam_width.max(1),
-            beam_rule: BeamRule::default(),
-            centroid_rounds,
-            centroid_step,
+            beam_width: cfg.beam_width.max(1),
+            beam_rule: cfg.beam_rule,
+            centroid_rounds: cfg.centroid_rounds,
+            centroid_step: cfg.centroid_step,
             max_offset,
             scratch: LinkScratch::default(),
         }
@@ -787,8 +784,10 @@ mod tests {
     use crate::nbo::tests::three_uav_problem;
     use crate::rng::stream;
 
+    /// dp at its launch-file defaults: beam 8, 6 rounds from 40 m, offsets
+    /// within 150 m.
     fn dp() -> Dp {
-        Dp::new(8, 6, 40.0, 150.0)
+        Dp::from_cfg(&DpCfg::default(), 150.0)
     }
 
     #[test]
@@ -852,7 +851,13 @@ mod tests {
         let prob = three_uav_problem(0.2);
         let plan = Plan::empty();
         let r = prob.rollout(&plan);
-        let (best, _) = Dp::new(64, 0, 1.0, 150.0).link_pass(&prob, &r, &plan);
+        let wide = DpCfg {
+            beam_width: 64,
+            centroid_rounds: 0,
+            centroid_step: 1.0,
+            ..DpCfg::default()
+        };
+        let (best, _) = Dp::from_cfg(&wide, 150.0).link_pass(&prob, &r, &plan);
         let got = prob.evaluate_on(&r, &best).objective;
         let mut opt = f64::INFINITY;
         for code in 0..(1u32 << 12) {
@@ -1096,11 +1101,11 @@ mod tests {
             position = [-100.0, 0.0]
         "#;
         let s = crate::settings::parse("t.toml", launch, &[]).unwrap();
-        assert_eq!(s.launch.planner.beam_rule, BeamRule::default());
+        assert_eq!(s.launch.planner.dp.beam_rule, BeamRule::default());
         for rule in [BeamRule::Spread, BeamRule::Cheapest] {
-            let set = format!("planner.beam-rule=\"{}\"", rule.as_str());
+            let set = format!("planner.dp.beam-rule=\"{}\"", rule.as_str());
             let s = crate::settings::parse("t.toml", launch, &[set]).unwrap();
-            assert_eq!(s.launch.planner.beam_rule, rule);
+            assert_eq!(s.launch.planner.dp.beam_rule, rule);
             // from_config hands it to the solver: dp's plan with the rule
             // is the plan of a Dp built with it.
             let prob = three_uav_problem(0.2);
@@ -1116,9 +1121,13 @@ mod tests {
                 b
             );
         }
-        let e = crate::settings::parse("t.toml", launch, &["planner.beam-rule=\"widest\"".into()])
-            .unwrap_err();
-        assert!(e.to_string().contains("beam-rule"), "{e}");
+        let e = crate::settings::parse(
+            "t.toml",
+            launch,
+            &["planner.dp.beam-rule=\"widest\"".into()],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("planner.dp.beam-rule"), "{e}");
     }
 
     #[test]

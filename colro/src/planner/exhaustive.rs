@@ -50,15 +50,16 @@ pub struct Exhaustive {
 }
 
 impl Exhaustive {
-    /// `rounds` per sequence; [`super::from_config`] gives it three times
-    /// dp's rounds, so that each sequence's search runs down to centimetre
-    /// steps and the reference's own centroid error is negligible.
-    pub fn new(dp: Dp, centroid_step: f64, rounds: usize, max_offset: f64) -> Self {
+    /// Around `dp`: its plan seeds the search, and each sequence's centroid
+    /// search starts at dp's first step, inside dp's offset bound, with
+    /// three times dp's rounds, so that it runs down to centimetre steps
+    /// and the reference's own centroid error is negligible.
+    pub fn around(dp: Dp) -> Self {
         Exhaustive {
+            centroid_step: dp.centroid_step,
+            rounds: 3 * dp.centroid_rounds,
+            max_offset: dp.max_offset,
             dp,
-            centroid_step,
-            rounds,
-            max_offset,
         }
     }
 }
@@ -242,8 +243,16 @@ mod tests {
     use super::*;
     use crate::rng::stream;
 
+    /// dp at its defaults (beam 8, 6 rounds from 40 m, offsets within
+    /// 150 m), and 18 rounds per sequence.
+    fn dp() -> Dp {
+        Dp::from_cfg(&crate::config::DpCfg::default(), 150.0)
+    }
+
     fn solver() -> Exhaustive {
-        Exhaustive::new(Dp::new(8, 6, 40.0, 150.0), 40.0, 18, 150.0)
+        let x = Exhaustive::around(dp());
+        assert_eq!((x.centroid_step, x.rounds, x.max_offset), (40.0, 18, 150.0));
+        x
     }
 
     #[test]
@@ -279,12 +288,7 @@ mod tests {
     fn exhaustive_is_never_worse_than_dp() {
         for variant in 0..3 {
             let prob = instance(3, 3, variant);
-            let d = Dp::new(8, 6, 40.0, 150.0).plan(
-                &prob,
-                LinkPolicy::Free,
-                &mut stream(1, "planner", 0),
-                None,
-            );
+            let d = dp().plan(&prob, LinkPolicy::Free, &mut stream(1, "planner", 0), None);
             let x = solver().plan(&prob, LinkPolicy::Free, &mut stream(1, "planner", 0), None);
             assert!(x.eval.objective <= d.eval.objective + 1e-12);
             assert!(x.evaluations > d.evaluations);
@@ -328,11 +332,11 @@ mod tests {
         let e = parse("t.toml", &launch(3), &["planner.solver=\"simplex\"".into()]).unwrap_err();
         assert!(e.to_string().contains("simplex"), "{e}");
         for (set, key) in [
-            ("planner.pso-particles=0", "planner.pso-particles"),
-            ("planner.pso-iterations=0", "planner.pso-iterations"),
-            ("planner.pso-inertia=-1.0", "planner.pso-inertia"),
-            ("planner.pso-vmax=0.0", "planner.pso-vmax"),
-            ("planner.pso-vmax-binary=nan", "planner.pso-vmax-binary"),
+            ("planner.pso.particles=0", "planner.pso.particles"),
+            ("planner.pso.iterations=0", "planner.pso.iterations"),
+            ("planner.pso.inertia=-1.0", "planner.pso.inertia"),
+            ("planner.pso.vmax=0.0", "planner.pso.vmax"),
+            ("planner.pso.vmax-binary=nan", "planner.pso.vmax-binary"),
         ] {
             let e = parse("t.toml", &launch(3), &[set.into()]).unwrap_err();
             assert!(e.to_string().contains(key), "{set}: {e}");

@@ -86,43 +86,20 @@ pub fn never() -> bool {
     false
 }
 
-/// The solver `cfg.solver` names, with its settings.
+/// The solver `cfg.solver` names, built from its section
+/// (`[planner.dp]`, `[planner.pso]`) and the shared `max-offset`.
 pub fn from_config(cfg: &PlannerCfg) -> Box<dyn Planner> {
     match cfg.solver {
         Solver::Dp => Box::new(dp_from_config(cfg)),
-        Solver::Pso => {
-            let mut pso = pso::Pso::new(
-                cfg.pso_inertia,
-                cfg.pso_c1,
-                cfg.pso_c2,
-                cfg.pso_particles,
-                cfg.pso_iterations,
-                cfg.pso_vmax,
-                cfg.pso_vmax_binary,
-                cfg.max_offset,
-            );
-            pso.warm_start = cfg.pso_warm_start;
-            Box::new(pso)
-        }
-        Solver::Exhaustive => Box::new(exhaustive::Exhaustive::new(
-            dp_from_config(cfg),
-            cfg.centroid_step,
-            3 * cfg.centroid_rounds,
-            cfg.max_offset,
-        )),
+        Solver::Pso => Box::new(pso::Pso::from_cfg(&cfg.pso, cfg.max_offset)),
+        Solver::Exhaustive => Box::new(exhaustive::Exhaustive::around(dp_from_config(cfg))),
         Solver::Fixed => Box::new(fixed::Fixed),
     }
 }
 
 /// `dp` with `cfg`'s settings (also `exhaustive`'s start).
 pub fn dp_from_config(cfg: &PlannerCfg) -> dp::Dp {
-    dp::Dp::new(
-        cfg.beam_width,
-        cfg.centroid_rounds,
-        cfg.centroid_step,
-        cfg.max_offset,
-    )
-    .with_beam_rule(cfg.beam_rule)
+    dp::Dp::from_cfg(&cfg.dp, cfg.max_offset)
 }
 
 /// Test support shared by the solvers' contract tests.

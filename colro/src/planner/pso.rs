@@ -34,7 +34,7 @@
 //! comparison is then about the search, not about who remembers the last
 //! decision.
 
-use crate::config::MAX_HORIZON;
+use crate::config::{MAX_HORIZON, PsoCfg};
 use crate::linalg::Vec2;
 use crate::nbo::{Eval, Plan, Problem};
 use crate::rng::{Stream, uniform01};
@@ -102,27 +102,19 @@ struct Particle {
 }
 
 impl Pso {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        inertia: f64,
-        c1: f64,
-        c2: f64,
-        particles: usize,
-        iterations: usize,
-        vmax: f64,
-        vmax_binary: f64,
-        max_offset: f64,
-    ) -> Self {
+    /// The solver of `[planner.pso]`, its centroids inside `max_offset`
+    /// (`planner.max-offset`, which every solver shares).
+    pub fn from_cfg(cfg: &PsoCfg, max_offset: f64) -> Self {
         Pso {
-            inertia,
-            c1,
-            c2,
-            particles: particles.max(1),
-            iterations: iterations.max(1),
-            vmax,
-            vmax_binary,
+            inertia: cfg.inertia,
+            c1: cfg.c1,
+            c2: cfg.c2,
+            particles: cfg.particles.max(1),
+            iterations: cfg.iterations.max(1),
+            vmax: cfg.vmax,
+            vmax_binary: cfg.vmax_binary,
             max_offset,
-            warm_start: true,
+            warm_start: cfg.warm_start,
             swarm: Vec::new(),
             bin_v: Vec::new(),
         }
@@ -316,8 +308,14 @@ mod tests {
     use crate::planner::exhaustive::instance;
     use crate::rng::stream;
 
+    /// A swarm of 12 at the launch file's other defaults.
     fn pso(iterations: usize) -> Pso {
-        Pso::new(0.7298, 1.49618, 1.49618, 12, iterations, 75.0, 4.0, 150.0)
+        let cfg = PsoCfg {
+            particles: 12,
+            iterations,
+            ..PsoCfg::default()
+        };
+        Pso::from_cfg(&cfg, 150.0)
     }
 
     #[test]

@@ -4,8 +4,8 @@
 //! `--set` broke a file that parses alone.
 
 use super::apply_override;
-use crate::config::Launch;
 use crate::config::error::{ConfigError, Place};
+use crate::config::{Launch, MOVED_KEYS};
 
 /// The text's own error as the parser gives it, at its place (or, without
 /// a span, as a message alone).
@@ -160,12 +160,18 @@ pub(super) fn placed(e: ConfigError, text: &str, overrides: &[String]) -> Config
 /// Where the file sets `key`, a dotted path whose parts may carry an index
 /// (`uavs[2].position`): the start of its value.
 fn locate(text: &str, key: &str) -> Option<Place> {
+    written(text, key).map(|(_, value)| value)
+}
+
+/// Where the file writes `key` (as [`locate`]'s): the start of the key's
+/// last part and of its value.
+fn written(text: &str, key: &str) -> Option<(Place, Place)> {
     use toml::de::{DeTable, DeValue};
     let root = DeTable::parse(text).ok()?;
     let mut table: &DeTable = root.get_ref();
-    let mut value = None;
+    let mut found = None;
     for part in key.split('.') {
-        if let Some(v) = value {
+        if let Some((_, v)) = found {
             let DeValue::Table(t) = toml::Spanned::get_ref(v) else {
                 return None;
             };
@@ -175,14 +181,79 @@ fn locate(text: &str, key: &str) -> Option<Place> {
             Some((name, rest)) => (name, Some(rest.strip_suffix(']')?.parse::<usize>().ok()?)),
             None => (part, None),
         };
-        let v = table.get(name)?;
-        value = Some(match (index, v.get_ref()) {
-            (None, _) => v,
-            (Some(k), DeValue::Array(a)) => a.get(k)?,
-            _ => return None,
+        let (k, v) = table.get_key_value(name)?;
+        found = Some((
+            k,
+            match (index, v.get_ref()) {
+                (None, _) => v,
+                (Some(i), DeValue::Array(a)) => a.get(i)?,
+                _ => return None,
+            },
+        ));
+    }
+    found.map(|(k, v)| {
+        (
+            Place::of(text, k.span().start),
+            Place::of(text, v.span().start),
+        )
+    })
+}
+
+/// A key that moved ([`MOVED_KEYS`]) and is still written in the file or a
+/// `--set`: the file's at the place it writes it, else the first `--set`
+/// that names one.
+pub(super) fn moved(
+    file: &str,
+    text: &str,
+    base: &toml::Table,
+    overrides: &[String],
+) -> Result<(), ConfigError> {
+    if let Some((old, new)) = moved_in(base) {
+        let message = moved_to(old, new);
+        return Err(match written(text, old) {
+            Some((at, _)) => ConfigError::Syntax {
+                file: file.into(),
+                line: at.line,
+                column: at.column,
+                message,
+            },
+            None => ConfigError::Parse {
+                file: file.into(),
+                message,
+            },
         });
     }
-    value.map(|v| Place::of(text, v.span().start))
+    for arg in overrides {
+        let mut alone = toml::Table::new();
+        if apply_override(&mut alone, arg).is_ok()
+            && let Some((old, new)) = moved_in(&alone)
+        {
+            return Err(ConfigError::Override {
+                arg: arg.clone(),
+                reason: moved_to(old, new),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The first moved key that `table` sets, with its new name.
+fn moved_in(table: &toml::Table) -> Option<(&'static str, &'static str)> {
+    MOVED_KEYS.iter().copied().find(|(old, _)| {
+        let (head, last) = old.rsplit_once('.').expect("a moved key is in a table");
+        let mut t = Some(table);
+        for part in head.split('.') {
+            t = t.and_then(|t| t.get(part)).and_then(toml::Value::as_table);
+        }
+        t.is_some_and(|t| t.contains_key(last))
+    })
+}
+
+/// "`planner.pso-particles` is now `planner.pso.particles` ([planner.pso]
+/// particles)": the new key dotted and as its table writes it.
+fn moved_to(old: &str, new: &str) -> String {
+    let (table, key) = new.rsplit_once('.').expect("a moved key is in a table");
+    format!("`{old}` is now `{new}` ([{table}] {key})")
 }
 
 /// A parse error is the file's unless the file alone parses: then it is

@@ -876,13 +876,21 @@ step-timeout-ms = 9223372036854775807
         ),
         (
             "a billion particles",
-            base.replace("solver = \"dp\"", "solver = \"pso\"\npso-particles = 1000000000"),
-            vec!["planner.pso-particles"],
+            base.replace("solver = \"dp\"", "solver = \"pso\"\npso.particles = 1000000000"),
+            vec!["planner.pso.particles"],
         ),
         (
             "a trillion centroid rounds",
-            base.replace("horizon = 6", "horizon = 6\ncentroid-rounds = 1000000000000"),
-            vec!["planner.centroid-rounds"],
+            base.replace("horizon = 6", "horizon = 6\ndp.centroid-rounds = 1000000000000"),
+            vec!["planner.dp.centroid-rounds"],
+        ),
+        (
+            "a planner key that moved into its solver's table",
+            base.replace("horizon = 6", "horizon = 6\npso-particles = 30"),
+            vec![
+                "bad.toml:",
+                "`planner.pso-particles` is now `planner.pso.particles` ([planner.pso] particles)",
+            ],
         ),
     ];
     for (what, text, words) in cases {

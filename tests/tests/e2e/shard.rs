@@ -15,9 +15,9 @@ const FAST: [&str; 8] = [
     "--set",
     "steps=10",
     "--set",
-    "planner.pso-particles=8",
+    "planner.pso.particles=8",
     "--set",
-    "planner.pso-iterations=5",
+    "planner.pso.iterations=5",
     "--threads",
     "1",
 ];

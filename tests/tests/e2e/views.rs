@@ -716,9 +716,9 @@ fn compare_pairs_two_sweeps_run_by_run() {
             "planner.link-rule=\"both\"",
             // A small swarm keeps the debug build quick.
             "--set",
-            "planner.pso-particles=6",
+            "planner.pso.particles=6",
             "--set",
-            "planner.pso-iterations=3",
+            "planner.pso.iterations=3",
             "--threads",
             "2",
             "--out",
