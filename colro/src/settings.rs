@@ -931,8 +931,19 @@ mod tests {
             e.to_string(),
             "t.toml:1:9: `planner.beam-rule` is now `planner.dp.beam-rule` ([planner.dp] beam-rule)"
         );
+        // Of two, the first the file writes (line 11 before line 12),
+        // whatever their order in the table of moved keys.
+        let text = format!(
+            "{MINIMAL}        [planner]\n        horizon = 6\n        pso-vmax = 75.0\n        beam-width = 8\n"
+        );
+        let e = parse("t.toml", &text, &[]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "t.toml:11:9: `planner.pso-vmax` is now `planner.pso.vmax` ([planner.pso] vmax)"
+        );
         // The file's is reported before a --set's, and a --set that writes
         // the table whole is read too.
+        let text = format!("planner.beam-rule = \"spread\"\n{MINIMAL}");
         let e = parse("t.toml", &text, &["planner.pso-c1=1".into()]).unwrap_err();
         assert!(e.to_string().starts_with("t.toml:1:9: "), "{e}");
         let e = parse(

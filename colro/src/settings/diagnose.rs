@@ -200,18 +200,23 @@ fn written(text: &str, key: &str) -> Option<(Place, Place)> {
 }
 
 /// A key that moved ([`MOVED_KEYS`]) and is still written in the file or a
-/// `--set`: the file's at the place it writes it, else the first `--set`
-/// that names one.
+/// `--set`: the file's first, at the place it writes it, else the first
+/// `--set` that names one.
 pub(super) fn moved(
     file: &str,
     text: &str,
     base: &toml::Table,
     overrides: &[String],
 ) -> Result<(), ConfigError> {
-    if let Some((old, new)) = moved_in(base) {
+    let first = MOVED_KEYS
+        .iter()
+        .filter(|(old, _)| sets(base, old))
+        .map(|&(old, new)| (written(text, old).map(|(at, _)| at), old, new))
+        .min_by_key(|(at, ..)| at.map_or((usize::MAX, 0), |p| (p.line, p.column)));
+    if let Some((at, old, new)) = first {
         let message = moved_to(old, new);
-        return Err(match written(text, old) {
-            Some((at, _)) => ConfigError::Syntax {
+        return Err(match at {
+            Some(at) => ConfigError::Syntax {
                 file: file.into(),
                 line: at.line,
                 column: at.column,
@@ -225,9 +230,10 @@ pub(super) fn moved(
     }
     for arg in overrides {
         let mut alone = toml::Table::new();
-        if apply_override(&mut alone, arg).is_ok()
-            && let Some((old, new)) = moved_in(&alone)
-        {
+        if apply_override(&mut alone, arg).is_err() {
+            continue;
+        }
+        if let Some((old, new)) = MOVED_KEYS.iter().find(|(old, _)| sets(&alone, old)) {
             return Err(ConfigError::Override {
                 arg: arg.clone(),
                 reason: moved_to(old, new),
@@ -237,16 +243,14 @@ pub(super) fn moved(
     Ok(())
 }
 
-/// The first moved key that `table` sets, with its new name.
-fn moved_in(table: &toml::Table) -> Option<(&'static str, &'static str)> {
-    MOVED_KEYS.iter().copied().find(|(old, _)| {
-        let (head, last) = old.rsplit_once('.').expect("a moved key is in a table");
-        let mut t = Some(table);
-        for part in head.split('.') {
-            t = t.and_then(|t| t.get(part)).and_then(toml::Value::as_table);
-        }
-        t.is_some_and(|t| t.contains_key(last))
-    })
+/// Whether `table` sets the dotted `key`.
+fn sets(table: &toml::Table, key: &str) -> bool {
+    let mut parts = key.split('.');
+    let mut v = parts.next().and_then(|p| table.get(p));
+    for part in parts {
+        v = v.and_then(|v| v.get(part));
+    }
+    v.is_some()
 }
 
 /// "`planner.pso-particles` is now `planner.pso.particles` ([planner.pso]
