@@ -68,6 +68,43 @@ pub fn parse(file: &str, text: &str, overrides: &[String]) -> Result<Settings, C
     validate(file, launch).map_err(|e| placed(e, text, overrides))
 }
 
+/// A resolved launch file colro wrote (a run's or a study's
+/// `launch.toml`): as [`parse`], but the keys an older colro wrote at
+/// their old places ([`crate::config::MOVED_KEYS`]) are read at their new
+/// ones, so that runs and studies of before the move still open. Errors
+/// then refer to the file as rewritten.
+pub fn parse_saved(file: &str, text: &str) -> Result<Settings, ConfigError> {
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| syntax(file, text, &e))?;
+    let mut moved_any = false;
+    for (old, new) in crate::config::MOVED_KEYS {
+        let (Some(old), Some(new)) = (old.strip_prefix("planner."), new.strip_prefix("planner."))
+        else {
+            continue;
+        };
+        let Some(toml::Value::Table(planner)) = table.get_mut("planner") else {
+            break;
+        };
+        let Some(v) = planner.remove(old) else {
+            continue;
+        };
+        let (sub, key) = new
+            .split_once('.')
+            .expect("a moved key goes into a sub-table");
+        let entry = planner
+            .entry(sub)
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(t) = entry {
+            t.insert(key.to_string(), v);
+        }
+        moved_any = true;
+    }
+    if !moved_any {
+        return parse(file, text, &[]);
+    }
+    let text = toml::to_string(&table).expect("a table read from TOML writes back");
+    parse(file, &text, &[])
+}
+
 /// `--set key.path=value`: the value is parsed as a TOML value (so `0.01`,
 /// `"dp"`, `[1, 2]` and `true` all work), falling back to a bare string.
 pub fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
@@ -717,6 +754,28 @@ mod tests {
         )
         .unwrap();
         assert!(set.to_toml().contains("detection-probability = 0.9"));
+    }
+
+    #[test]
+    fn a_saved_file_of_an_older_colro_opens_with_its_planner_keys_moved() {
+        // The flat keys an older colro wrote, read at their new places.
+        let old = format!(
+            "{MINIMAL}[planner]\nbeam-width = 5\npso-particles = 12\npso-warm-start = false\n"
+        );
+        let s = parse_saved("launch.toml", &old).unwrap();
+        let p = &s.launch.planner;
+        assert_eq!(
+            (p.dp.beam_width, p.pso.particles, p.pso.warm_start),
+            (5, 12, false)
+        );
+        // A file of today's keys reads as parse reads it.
+        let now = parse("t.toml", MINIMAL, &[]).unwrap();
+        assert_eq!(
+            parse_saved("t.toml", &now.to_toml()).unwrap().launch,
+            now.launch
+        );
+        // A launch file a user writes still gets the error naming the new key.
+        assert!(parse("t.toml", &old, &[]).is_err());
     }
 
     #[test]

@@ -110,7 +110,7 @@ impl RunData {
         }
         let text = std::fs::read_to_string(&launch)
             .with_context(|| format!("{}: cannot read it", launch.display()))?;
-        let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;
+        let settings = colro_core::settings::parse_saved(&launch.display().to_string(), &text)?;
         let steps = settings.launch.steps;
         let truth: Vec<TruthRecord> =
             files::read_truth(&existing(&dir.join("truth.jsonl"))?, steps)?;

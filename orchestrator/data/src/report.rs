@@ -331,7 +331,7 @@ pub fn print_existing(dir: &Path, json: bool) -> Result<()> {
     }
     let text = std::fs::read_to_string(&launch)
         .with_context(|| format!("reading {}", launch.display()))?;
-    let settings = colro_core::settings::parse(&launch.display().to_string(), &text, &[])?;
+    let settings = colro_core::settings::parse_saved(&launch.display().to_string(), &text)?;
     // What only the run itself knew (its clock, its failed processes) is in
     // the summary.json it wrote as it ended; a run that did not end wrote none.
     let written = dir.join("summary.json");

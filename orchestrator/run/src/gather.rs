@@ -52,7 +52,7 @@ fn launch_of(dir: &Path) -> Result<(String, Settings)> {
             p.display()
         ))
     })?;
-    let settings = colro_core::settings::parse(&p.display().to_string(), &text, &[])?;
+    let settings = colro_core::settings::parse_saved(&p.display().to_string(), &text)?;
     Ok((text, settings))
 }
 

@@ -823,3 +823,38 @@ fn an_unknown_solver_or_mode_is_refused_with_the_known_ones() {
         stderr(&o)
     );
 }
+
+/// A run directory written before the planner's keys moved into
+/// `[planner.dp]` and `[planner.pso]` (its launch.toml with the flat
+/// `beam-width`, `pso-particles`, …) still opens: summary, inspect and
+/// plot read it (colro_core::settings::parse_saved).
+#[test]
+fn a_run_of_an_older_colro_with_the_flat_planner_keys_still_opens() {
+    let dir = short_run("old-keys", &[]);
+    let path = dir.join("launch.toml");
+    let now = std::fs::read_to_string(&path).unwrap();
+    // Today's file back to the old layout: the two sub-tables' keys in
+    // [planner] (it is followed by [planner.dp], then [planner.pso]), pso's
+    // with their old prefix.
+    let mut old = String::new();
+    let mut section = "";
+    for line in now.lines() {
+        if line.starts_with('[') {
+            section = line;
+            if line == "[planner.dp]" || line == "[planner.pso]" {
+                continue;
+            }
+        }
+        match section {
+            "[planner.pso]" if line.contains(" = ") => old += &format!("pso-{line}\n"),
+            _ => old += &format!("{line}\n"),
+        }
+    }
+    assert!(old.contains("\npso-particles = ") && old.contains("\nbeam-width = "));
+    std::fs::write(&path, old).unwrap();
+    let d = dir.to_str().unwrap();
+    for args in [&["summary", d][..], &["inspect", d], &["plot", d]] {
+        let o = e2e::colro(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    }
+}
