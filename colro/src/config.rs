@@ -612,10 +612,25 @@ impl Default for ProtocolCfg {
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct TargetCfg {
     pub id: u32,
+    /// Where the target is, and its motion, at the step it appears.
     pub position: [f64; 2],
     pub velocity: [f64; 2],
     #[serde(default)]
     pub acceleration: [f64; 2],
+    /// The first step the target exists at (unset: 0); before it, no truth
+    /// and no detection of it, and it does not move.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub appear: Option<u64>,
+    /// The first step it no longer exists at (unset: it stays to the end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vanish: Option<u64>,
+}
+
+impl TargetCfg {
+    /// Whether the target exists at step `k`.
+    pub fn alive(&self, k: u64) -> bool {
+        k >= self.appear.unwrap_or(0) && self.vanish.is_none_or(|v| k < v)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -459,6 +459,24 @@ fn targets(l: &Launch) -> Check {
             &t.position,
             &[&t.velocity, &t.acceleration],
         )?;
+        let appear = t.appear.unwrap_or(0);
+        if appear >= l.steps {
+            return bad(
+                format!("targets[{i}].appear"),
+                format!(
+                    "step {appear} is not one of the run's (0 to {}): the target would never appear",
+                    l.steps.saturating_sub(1)
+                ),
+            );
+        }
+        if let Some(v) = t.vanish
+            && v <= appear
+        {
+            return bad(
+                format!("targets[{i}].vanish"),
+                format!("step {v} is not after the target appears (step {appear})"),
+            );
+        }
     }
     Ok(())
 }
@@ -776,6 +794,42 @@ mod tests {
         );
         // A launch file a user writes still gets the error naming the new key.
         assert!(parse("t.toml", &old, &[]).is_err());
+    }
+
+    #[test]
+    fn a_target_must_appear_within_the_run_and_vanish_after_it_appears() {
+        // MINIMAL's target is [[targets]] at line 2; its run has 10 steps
+        // (--set steps=10): it may appear at 0 to 9 and vanish after that.
+        let with = |sets: &[&str]| {
+            let mut all = vec!["steps=10".to_string()];
+            all.extend(sets.iter().map(|s| s.to_string()));
+            parse("t.toml", MINIMAL, &all)
+        };
+        let set = |key: &str, v: u64| {
+            format!(
+                "targets=[{{ id = 0, position = [0.0, 0.0], velocity = [1.0, 0.0], {key} = {v} }}]"
+            )
+        };
+        for (sets, key, why) in [
+            (
+                vec![set("appear", 10)],
+                "targets[0].appear",
+                "step 10 is not one of the run's (0 to 9)",
+            ),
+            (
+                vec![set("vanish", 0)],
+                "targets[0].vanish",
+                "step 0 is not after the target appears (step 0)",
+            ),
+        ] {
+            let refs: Vec<&str> = sets.iter().map(String::as_str).collect();
+            let e = with(&refs).unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains(why), "{e}");
+        }
+        let ok = "targets=[{ id = 0, position = [0.0, 0.0], velocity = [1.0, 0.0], appear = 9, vanish = 10 }]";
+        let s = with(&[ok]).unwrap();
+        let t = &s.launch.targets[0];
+        assert!(!t.alive(8) && t.alive(9) && !t.alive(10));
     }
 
     #[test]

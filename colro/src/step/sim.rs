@@ -51,6 +51,12 @@ impl TargetSim {
         self.k
     }
 
+    /// Whether target l exists at the current step.
+    fn alive(&self, l: usize) -> bool {
+        self.settings.launch.targets[l].alive(self.k)
+    }
+
+    /// The truth of the current step: the targets that exist at it.
     pub fn truth_record(&self) -> TruthRecord {
         TruthRecord {
             k: self.k,
@@ -58,6 +64,7 @@ impl TargetSim {
                 .truth
                 .iter()
                 .enumerate()
+                .filter(|(l, _)| self.alive(*l))
                 .map(|(l, x)| TruthTarget {
                     id: l as u32,
                     state: (*x).into(),
@@ -107,7 +114,7 @@ impl TargetSim {
             .enumerate()
             .filter_map(|(l, x)| {
                 let p = Vec2::new(x[0], x[1]);
-                sensor.in_range(position, p).then(|| Fix {
+                (self.alive(l) && sensor.in_range(position, p)).then(|| Fix {
                     target: l as u32,
                     z: sensor.sample(position, p, &mut r),
                 })
@@ -127,11 +134,17 @@ impl TargetSim {
             .collect()
     }
 
-    /// Truth to the next step, through the motion model with process noise.
+    /// Truth to the next step, through the motion model with process noise:
+    /// the targets that exist at this step and the next (one appearing
+    /// next step does so where its launch file puts it; the draws are the
+    /// moving targets', in order).
     pub fn advance(&mut self) {
-        for x in &mut self.truth {
-            let v = sample_process_noise(&self.q, &mut self.truth_rng);
-            *x = self.f * *x + v;
+        let targets = &self.settings.launch.targets;
+        for (x, t) in self.truth.iter_mut().zip(targets) {
+            if t.alive(self.k) && t.alive(self.k + 1) {
+                let v = sample_process_noise(&self.q, &mut self.truth_rng);
+                *x = self.f * *x + v;
+            }
         }
         self.k += 1;
     }
@@ -245,5 +258,41 @@ mod tests {
             (detected as f64 - mean).abs() <= 4.0 * sd,
             "{detected} of {offered}"
         );
+    }
+
+    #[test]
+    fn a_target_exists_from_its_appear_step_to_the_one_before_it_vanishes() {
+        // Target 0 of the agent tests' file, there from step 2 to step 4
+        // (vanish 5): in the truth and detected only then, and at step 2
+        // where the file puts it.
+        let launch = crate::step::agent::tests::LAUNCH;
+        let s = crate::settings::parse("t.toml", launch, &[]).unwrap();
+        let t = &s.launch.targets[0];
+        let set = format!(
+            "targets=[{{ id = 0, position = [{:?}, {:?}], velocity = [{:?}, {:?}], appear = 2, vanish = 5 }}]",
+            t.position[0], t.position[1], t.velocity[0], t.velocity[1]
+        );
+        let s = crate::settings::parse("t.toml", launch, &[set]).unwrap();
+        assert_eq!(s.m(), 1, "the file has one target");
+        let mut sim = TargetSim::new(&s, 3);
+        let at = Vec2::new(100.0, -50.0);
+        for k in 0..7u64 {
+            let there = (2..5).contains(&k);
+            let truth = sim.truth_record();
+            assert_eq!(truth.targets.len(), usize::from(there), "k = {k}");
+            assert_eq!(
+                sim.sense_at(0, at).fixes.len(),
+                usize::from(there),
+                "k = {k}"
+            );
+            if k == 2 {
+                let x = truth.targets[0].state;
+                assert_eq!(
+                    [x[0], x[1], x[2], x[3]],
+                    [t.position[0], t.position[1], t.velocity[0], t.velocity[1]]
+                );
+            }
+            sim.advance();
+        }
     }
 }

@@ -44,3 +44,37 @@ fn a_sensor_that_misses_gives_the_same_traces_in_and_out_of_process_at_its_rate(
         );
     }
 }
+
+/// launch/come-and-go-5uav-3tgt.toml over its first 110 steps: target 2
+/// appears at step 40 and target 0 vanishes at step 100. truth.jsonl lists
+/// the targets that exist at each step; no agent has an estimate of target
+/// 2 before step 40 and each has one from its first detection there; the
+/// multi-process traces are the in-process ones.
+#[test]
+fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_exist() {
+    let launch = "launch/come-and-go-5uav-3tgt.toml";
+    let sets = [&["--set", "steps=110"][..], &e2e::PATIENT].concat();
+    let multi = e2e::run_launch(launch, "come-and-go", &sets, false);
+    let inproc = e2e::run_launch(
+        launch,
+        "come-and-go-in",
+        &[&sets[..], &["--in-process"]].concat(),
+        false,
+    );
+    e2e::same_traces(&multi, &inproc, 5);
+    for t in e2e::truth_trace(&multi) {
+        let ids: Vec<u32> = t.targets.iter().map(|x| x.id).collect();
+        let want: Vec<u32> = match t.k {
+            0..40 => vec![0, 1],
+            40..100 => vec![0, 1, 2],
+            _ => vec![1, 2],
+        };
+        assert_eq!(ids, want, "k = {}", t.k);
+    }
+    for i in 0..5 {
+        for r in e2e::agent_trace(&multi, i) {
+            let two = r.targets.iter().find(|t| t.id == 2).unwrap();
+            assert_eq!(two.mean.is_some(), r.k >= 40, "agent {i}, k = {}", r.k);
+        }
+    }
+}
