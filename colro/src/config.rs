@@ -207,6 +207,9 @@ pub struct Launch {
     /// (crate::fusion, docs/model.md "Track fusion").
     #[serde(skip_serializing_if = "FusionCfg::is_default")]
     pub fusion: FusionCfg,
+    /// Track management (docs/model.md, "Track deletion").
+    #[serde(skip_serializing_if = "TrackerCfg::is_default")]
+    pub tracker: TrackerCfg,
     pub protocol: ProtocolCfg,
     pub network: crate::network::NetworkCfg,
     /// The wire between the processes, and zenoh's endpoints
@@ -235,6 +238,7 @@ impl Default for Launch {
             filter: FilterCfg::default(),
             clustering: ClusteringCfg::default(),
             fusion: Default::default(),
+            tracker: TrackerCfg::default(),
             protocol: ProtocolCfg::default(),
             network: Default::default(),
             transport: Default::default(),
@@ -700,6 +704,21 @@ impl Default for FusionCfg {
 impl FusionCfg {
     pub fn is_default(&self) -> bool {
         *self == FusionCfg::default()
+    }
+}
+
+/// `[tracker]`: how an agent manages its estimates.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub struct TrackerCfg {
+    /// An estimate no fix or track has updated for this many steps in a row
+    /// is deleted (unset: never); the target's next fix starts a new one.
+    pub delete_after: Option<u64>,
+}
+
+impl TrackerCfg {
+    pub fn is_default(&self) -> bool {
+        *self == TrackerCfg::default()
     }
 }
 

@@ -120,3 +120,48 @@ pub fn collect(settings: &Settings, seed: u64, wire: WireSizes) -> Collect {
     run(settings, seed, wire, &mut sink, &mut NoTimer);
     sink
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_estimate_no_fix_updates_for_delete_after_steps_is_deleted() {
+        // come-and-go's target 0 vanishes at step 100: every agent's last
+        // fix of it is at 99 (P_D 1, no sensing range, fixes shared, no
+        // tracks), so with delete-after 5 the steps 100–104 go without and
+        // each agent deletes it at 104, and has no estimate of it from
+        // then on; nothing else is ever deleted.
+        let text = include_str!("../../launch/come-and-go-5uav-3tgt.toml");
+        let s = crate::settings::parse(
+            "come-and-go.toml",
+            text,
+            &["steps=110".into(), "tracker.delete-after=5".into()],
+        )
+        .unwrap();
+        let wire = WireSizes {
+            share: 64,
+            track: 0,
+        };
+        let sink = collect(&s, s.launch.seed, wire);
+        for (i, recs) in sink.agents.iter().enumerate() {
+            for r in recs {
+                let want: &[u32] = if r.k == 104 { &[0] } else { &[] };
+                assert_eq!(r.deleted, want, "agent {i}, k = {}", r.k);
+                let zero = r.targets.iter().find(|t| t.id == 0).unwrap();
+                assert_eq!(zero.mean.is_none(), r.k >= 104, "agent {i}, k = {}", r.k);
+            }
+        }
+        // Without the key (the file's [tracker] emptied) nothing is
+        // deleted: the estimate goes on.
+        let s = crate::settings::parse(
+            "come-and-go.toml",
+            text,
+            &["steps=110".into(), "tracker={}".into()],
+        )
+        .unwrap();
+        let sink = collect(&s, s.launch.seed, wire);
+        assert!(sink.agents.iter().flatten().all(|r| r.deleted.is_empty()));
+        assert!(sink.agents[0][109].targets[0].mean.is_some());
+    }
+}

@@ -180,6 +180,24 @@ fn start(key: &str, pos: &[f64; 2], rates: &[&[f64; 2]]) -> Check {
     Ok(())
 }
 
+impl TrackerCfg {
+    fn validate(&self, steps: u64) -> Check {
+        match self.delete_after {
+            Some(0) => bad(
+                "tracker.delete-after",
+                "must be at least 1 step (unset: never delete)".into(),
+            ),
+            Some(d) if d > steps => bad(
+                "tracker.delete-after",
+                format!(
+                    "{d} steps is longer than the run ({steps}): it would never delete; leave it unset"
+                ),
+            ),
+            _ => Ok(()),
+        }
+    }
+}
+
 impl SensorCfg {
     fn validate(&self) -> Check {
         positive("sensor.eta-r", self.eta_r)?;
@@ -439,6 +457,7 @@ fn targets(l: &Launch) -> Check {
         );
     }
     l.clustering.validate()?;
+    l.tracker.validate(l.steps)?;
     for (i, t) in l.targets.iter().enumerate() {
         if t.id as usize != i {
             return bad(
@@ -830,6 +849,35 @@ mod tests {
         let s = with(&[ok]).unwrap();
         let t = &s.launch.targets[0];
         assert!(!t.alive(8) && t.alive(9) && !t.alive(10));
+    }
+
+    #[test]
+    fn delete_after_is_at_least_one_step_and_within_the_run() {
+        let with = |v: &str| {
+            parse(
+                "t.toml",
+                MINIMAL,
+                &["steps=10".into(), format!("tracker.delete-after={v}")],
+            )
+        };
+        for (v, why) in [
+            ("0", "must be at least 1 step"),
+            ("11", "longer than the run (10)"),
+        ] {
+            let e = with(v).unwrap_err().to_string();
+            assert!(
+                e.contains("tracker.delete-after") && e.contains(why),
+                "{v}: {e}"
+            );
+        }
+        assert_eq!(with("10").unwrap().launch.tracker.delete_after, Some(10));
+        // Unset, the section is left out of the resolved file.
+        assert!(
+            !parse("t.toml", MINIMAL, &[])
+                .unwrap()
+                .to_toml()
+                .contains("[tracker]")
+        );
     }
 
     #[test]

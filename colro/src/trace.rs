@@ -171,6 +171,10 @@ pub struct AgentRecord {
     pub rejected: Rejected,
     /// Covariances repaired after losing positive definiteness.
     pub repairs: u64,
+    /// Targets whose estimate was deleted this step, no fix or track having
+    /// updated it for `tracker.delete-after` steps (absent when empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub deleted: Vec<u32>,
     /// What the safety layer did to the command flown from k to k+1.
     #[serde(default)]
     pub safety: SafetyRecord,

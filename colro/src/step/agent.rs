@@ -149,6 +149,9 @@ pub struct Agent {
     weights: Vec<f64>,
     assignment: Option<AssignmentRecord>,
     beliefs: Vec<Option<Gaussian>>,
+    /// Per target, the steps in a row its estimate has gone without a fix
+    /// or a track (`tracker.delete-after`).
+    unupdated: Vec<u64>,
     plan: Option<Plan>,
     planner: Box<dyn Planner>,
     planner_rng: Stream,
@@ -267,6 +270,8 @@ struct StepScratch {
     missed: AgentSet,
     sent: u64,
     repairs: u64,
+    /// Targets whose estimate this step deleted.
+    deleted: Vec<u32>,
     /// This step's planning problem and the planner's answer to it (kept
     /// so that flying the plan does not rebuild either), numbered as
     /// `view`.
@@ -296,6 +301,7 @@ impl StepScratch {
             missed: AgentSet::EMPTY,
             sent: 0,
             repairs: 0,
+            deleted: Vec::new(),
             solution: None,
             view: View::without(n, AgentSet::EMPTY),
         }
@@ -405,6 +411,7 @@ impl Agent {
             weights: vec![1.0; settings.m()],
             assignment: None,
             beliefs: vec![None; settings.m()],
+            unupdated: vec![0; settings.m()],
             plan: None,
             planner: planner::from_config(p),
             planner_rng: rng::stream(seed, "planner", id as u64),
@@ -797,6 +804,7 @@ impl Agent {
         self.step.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
         for l in 0..self.beliefs.len() {
             let mut g = self.step.priors[l];
+            let fused_before = (self.step.fused.len(), self.step.tracks_fused.len());
             // Peers' tracks first, in sender order, each predicted to k:
             // they are of earlier steps, and this step's fixes are
             // independent of both them and the prior.
@@ -855,7 +863,27 @@ impl Agent {
             {
                 self.step.repairs += 1;
             }
+            let updated = fused_before != (self.step.fused.len(), self.step.tracks_fused.len());
+            if self.stale(l, g.is_some(), updated) {
+                g = None;
+                self.step.deleted.push(l as u32);
+            }
             self.beliefs[l] = g;
+        }
+    }
+
+    /// Whether target l's estimate (`held`: there is one) has now gone
+    /// `tracker.delete-after` steps without a fix or a track (this step's
+    /// `updated` or not), counting the steps in a row without.
+    fn stale(&mut self, l: usize, held: bool, updated: bool) -> bool {
+        let quiet = &mut self.unupdated[l];
+        *quiet = if held && !updated { *quiet + 1 } else { 0 };
+        match self.settings.launch.tracker.delete_after {
+            Some(d) if *quiet >= d => {
+                *quiet = 0;
+                true
+            }
+            _ => false,
         }
     }
 
@@ -1217,6 +1245,7 @@ impl Agent {
             planner,
             rejected: self.step.rejected.clone(),
             repairs: self.step.repairs,
+            deleted: std::mem::take(&mut self.step.deleted),
             safety: SafetyRecord {
                 bound: ids(bound),
                 inside: ids(inside),

@@ -48,8 +48,9 @@ fn a_sensor_that_misses_gives_the_same_traces_in_and_out_of_process_at_its_rate(
 /// launch/come-and-go-5uav-3tgt.toml over its first 110 steps: target 2
 /// appears at step 40 and target 0 vanishes at step 100. truth.jsonl lists
 /// the targets that exist at each step; no agent has an estimate of target
-/// 2 before step 40 and each has one from its first detection there; the
-/// multi-process traces are the in-process ones.
+/// 2 before step 40 and each has one from its first detection there; each
+/// deletes its estimate of target 0 at step 104, its last fix at 99 and
+/// `delete-after` 5; the multi-process traces are the in-process ones.
 #[test]
 fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_exist() {
     let launch = "launch/come-and-go-5uav-3tgt.toml";
@@ -75,6 +76,8 @@ fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_e
         for r in e2e::agent_trace(&multi, i) {
             let two = r.targets.iter().find(|t| t.id == 2).unwrap();
             assert_eq!(two.mean.is_some(), r.k >= 40, "agent {i}, k = {}", r.k);
+            let deleted: &[u32] = if r.k == 104 { &[0] } else { &[] };
+            assert_eq!(r.deleted, deleted, "agent {i}, k = {}", r.k);
         }
     }
 }
