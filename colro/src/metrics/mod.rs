@@ -23,6 +23,25 @@
 
 pub mod picture;
 
+/// JSON holds a NaN (a mean of nothing) as `null`: these read it back as
+/// NaN, so a summary colro wrote reads back whole.
+pub mod null_nan {
+    use serde::{Deserialize, Deserializer};
+
+    /// A number, or NaN for `null`.
+    pub fn f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+
+    /// Numbers, each NaN for `null`.
+    pub fn vec<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Ok(Vec::<Option<f64>>::deserialize(d)?
+            .into_iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect())
+    }
+}
+
 use serde::{Deserialize, Serialize};
 
 pub use picture::GospaStats;
@@ -47,9 +66,12 @@ pub struct PlannerStats {
 pub struct AgentStats {
     pub id: u32,
     pub steps: u64,
+    #[serde(deserialize_with = "null_nan::f64")]
     pub rmse_position_m: f64,
     /// Mean normed position error |p̂ − p| (the paper's Figs. 6, 13), m.
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_error_m: f64,
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_trace_position_m2: f64,
     pub messages_sent: u64,
     pub messages_received: u64,
@@ -85,8 +107,11 @@ pub struct AgentStats {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Totals {
+    #[serde(deserialize_with = "null_nan::f64")]
     pub rmse_position_m: f64,
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_error_m: f64,
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_trace_position_m2: f64,
     pub messages_sent: u64,
     pub energy_used: f64,
@@ -174,9 +199,11 @@ pub struct Summary {
 pub struct TargetStats {
     pub id: u32,
     /// sqrt(mean |p̂ − p|²) over every agent's estimates of this target.
+    #[serde(deserialize_with = "null_nan::f64")]
     pub rmse_position_m: f64,
     /// Each agent's RMSE for this target (null where it never had an
     /// estimate).
+    #[serde(deserialize_with = "null_nan::vec")]
     pub per_agent: Vec<f64>,
     /// UAVs that had this target assigned, and for how many steps (with one
     /// target, every UAV at every step it planned).
@@ -710,6 +737,33 @@ mod tests {
             },
         );
         (settings, sink)
+    }
+
+    #[test]
+    fn a_summary_of_means_of_nothing_reads_back_whole() {
+        // A sensing range of 1 m with every UAV far from the target: no fix
+        // and no estimate ever, so every error mean is of nothing (NaN),
+        // which JSON holds as null; read back, each is NaN again and the
+        // rest is as written.
+        let sets = ["steps=5", "sensor.max-range=1.0"].map(String::from);
+        let settings =
+            crate::settings::parse("none.toml", crate::step::agent::tests::LAUNCH, &sets).unwrap();
+        let wire = crate::step::WireSizes {
+            share: 64,
+            track: 0,
+        };
+        let sink = crate::inproc::collect(&settings, 3, wire);
+        let s = summarize(&settings, true, None, &sink.truth, &sink.agents, &[], &[]);
+        assert!(s.totals.rmse_position_m.is_nan() && s.targets[0].per_agent[0].is_nan());
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("\"rmse_position_m\":null"), "{json}");
+        let back: Summary = serde_json::from_str(&json).unwrap();
+        let nan = |x: f64| x.is_nan();
+        assert!(nan(back.totals.rmse_position_m) && nan(back.totals.mean_error_m));
+        assert!(nan(back.agents[1].mean_trace_position_m2));
+        assert!(back.targets[0].per_agent.iter().all(|x| x.is_nan()));
+        assert!(nan(back.targets[0].rmse_position_m));
+        assert_eq!(serde_json::to_string(&back).unwrap(), json);
     }
 
     #[test]

@@ -12,8 +12,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use colro_core::config::{ConfigError, Mode, Solver};
 use colro_core::metrics::Summary;
+use colro_core::metrics::null_nan;
 use colro_core::settings::Settings;
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
 use crate::shard;
 use crate::share::Shard;
@@ -228,28 +229,28 @@ fn mean_se(xs: impl IntoIterator<Item = f64>) -> (f64, f64) {
 }
 
 /// The means over seeds of one p (or of one reference mode). A mean of no
-/// finite value is NaN, which sweep.json holds as null (`null_is_nan`).
+/// finite value is NaN, which sweep.json holds as null (`colro_core::metrics::null_nan`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Point {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub p: Option<f64>,
     pub mode: Mode,
     pub runs: usize,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_error_m: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub se_error_m: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub energy_used: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub se_energy_used: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub rmse_position_m: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub mean_trace_position_m2: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub messages_sent: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub link_duty: f64,
     /// The smallest of the runs' `min_separation_m`, m (null with one UAV).
     #[serde(default)]
@@ -267,9 +268,9 @@ pub struct Point {
     pub link_grant_pct: Option<f64>,
     /// Mean and standard error of the runs' connected GOSPA (null where no
     /// run has one).
-    #[serde(default = "nan", deserialize_with = "null_is_nan")]
+    #[serde(default = "nan", deserialize_with = "null_nan::f64")]
     pub gospa_connected_m: f64,
-    #[serde(default = "nan", deserialize_with = "null_is_nan")]
+    #[serde(default = "nan", deserialize_with = "null_nan::f64")]
     pub se_gospa_connected_m: f64,
     /// For a p point: the other p values that dominate it. For a reference:
     /// the p values it dominates (for information; the verdict is over the
@@ -416,21 +417,16 @@ pub struct Step {
     pub to_p: f64,
     pub seeds: usize,
     /// Mean over seeds of error(to_p) − error(from_p), and its standard error.
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub error_change_m: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub error_change_se: f64,
     /// Seeds on which the larger p tracked better.
     pub seeds_with_lower_error: usize,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub energy_change: f64,
-    #[serde(deserialize_with = "null_is_nan")]
+    #[serde(deserialize_with = "null_nan::f64")]
     pub energy_change_se: f64,
-}
-
-/// A float that serde_json wrote as null: it was NaN (JSON has no NaN).
-fn null_is_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Seed-by-seed differences between neighbouring p values (ascending), in
