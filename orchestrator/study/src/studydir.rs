@@ -278,7 +278,7 @@ pub fn open<A: Serialize>(
                     }
                     .into());
                 }
-                if let Some(d) = differs(&h.identity, &identity) {
+                if let Some(d) = differs(&as_today(h.identity), &identity) {
                     return Err(StudyDirError::NotResumable {
                         dir,
                         what: format!(
@@ -533,6 +533,19 @@ impl Study {
     }
 }
 
+/// A journal's identity with its resolved launch file (`settings`) as
+/// this colro writes it: a study interrupted before a launch key moved
+/// ([`colro_core::config::MOVED_KEYS`]) is the same study, and resumes.
+/// Settings that do not parse are left as they are (and then differ).
+fn as_today(mut identity: Value) -> Value {
+    if let Some(text) = identity.get("settings").and_then(Value::as_str)
+        && let Ok(s) = colro_core::settings::parse_saved("the journal's settings", text)
+    {
+        identity["settings"] = Value::String(s.to_toml());
+    }
+    identity
+}
+
 /// What a journal's study must equal to be resumed by this one: every
 /// field of the study's arguments `args` (those of shard.json) but the
 /// launch file's path (its content is their `settings`), and the shard.
@@ -677,6 +690,41 @@ pub fn progress_line(what: &str, done: usize, total: usize) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_journal_written_before_the_planner_keys_moved_is_the_same_study() {
+        // single-3uav's resolved file as this colro writes it, and as one
+        // written before [planner.dp] / [planner.pso]: their keys in
+        // [planner] (which [planner.dp], then [planner.pso], follow), pso's
+        // with the old prefix.
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../launch/single-3uav.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let now = colro_core::settings::parse("single-3uav.toml", &text, &[])
+            .unwrap()
+            .to_toml();
+        let mut old = String::new();
+        let mut section = "";
+        for line in now.lines() {
+            if line.starts_with('[') {
+                section = line;
+                if line == "[planner.dp]" || line == "[planner.pso]" {
+                    continue;
+                }
+            }
+            if section == "[planner.pso]" && line.contains(" = ") {
+                old += "pso-";
+            }
+            old += line;
+            old += "\n";
+        }
+        assert!(old.contains("\npso-particles = ") && old != now);
+        let id = |settings: &str| serde_json::json!({ "seeds": 2, "settings": settings });
+        assert_eq!(differs(&as_today(id(&old)), &id(&now)), None);
+        // Another study still differs, and names what.
+        let other = now.replace("seed = 1", "seed = 2");
+        let d = differs(&as_today(id(&other)), &id(&now)).unwrap();
+        assert_eq!(d.field, "settings");
+    }
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("colro-studydir-{}-{name}", std::process::id()));
