@@ -694,9 +694,7 @@ fn step_table(data: &RunData, a: usize, rows: &[AgentStepRow]) -> String {
             ids(&r.safety.inside),
             unmet(&r.safety).to_string(),
         ]);
-        let cells: Vec<&dyn std::fmt::Display> =
-            cells.iter().map(|c| c as &dyn std::fmt::Display).collect();
-        table.row(&cells);
+        table.row_of(&cells);
     }
     s.push_str(&table.finish());
     s

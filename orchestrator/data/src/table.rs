@@ -25,17 +25,18 @@ impl Table {
             text: String::new(),
         };
         let headings: Vec<&str> = columns.iter().map(|c| c.0.as_ref()).collect();
-        t.line(&headings);
+        t.row_of(&headings);
         t
     }
 
     /// One row, a cell per column (formatted by the caller: precision,
     /// units); a cell wider than its column pushes the rest right.
     pub fn row(&mut self, cells: &[&dyn Display]) {
-        self.line(cells);
+        self.row_of(cells);
     }
 
-    fn line<C: Display>(&mut self, cells: &[C]) {
+    /// [`Table::row`] of cells of one type (e.g. `String`s).
+    pub fn row_of<C: Display>(&mut self, cells: &[C]) {
         assert_eq!(cells.len(), self.widths.len(), "a cell per column");
         for (i, (c, w)) in cells.iter().zip(&self.widths).enumerate() {
             if i > 0 {
@@ -60,7 +61,7 @@ mod tests {
     fn cells_are_right_aligned_in_their_columns_one_space_apart() {
         let mut t = Table::new(&[("k", 3), ("err_m", 6)]);
         t.row(&[&7, &format!("{:.2}", 1.5)]);
-        t.row(&[&12345, &"-"]);
+        t.row_of(&["12345", "-"]);
         // By hand: "  k" + " " + " err_m"; "  7" + " " + "  1.50"; a cell
         // wider than its column ("12345" in 3) is printed whole.
         assert_eq!(t.finish(), "  k  err_m\n  7   1.50\n12345      -\n");

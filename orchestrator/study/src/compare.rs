@@ -358,9 +358,7 @@ fn with_numbers(first: &[(&str, usize)]) -> Table {
 /// One row: `first`'s cells, then `x`'s [`numbers`].
 fn row_with_numbers(t: &mut Table, first: &[String], x: &Cell) {
     let cells: Vec<String> = first.iter().cloned().chain(numbers(x)).collect();
-    let cells: Vec<&dyn std::fmt::Display> =
-        cells.iter().map(|c| c as &dyn std::fmt::Display).collect();
-    t.row(&cells);
+    t.row_of(&cells);
 }
 
 pub fn table(c: &Comparison) -> String {
