@@ -289,6 +289,7 @@ mod tests {
             3,
             ContentRules {
                 targets: 2,
+                labelled: true,
                 dims: 6,
                 floor: 0.0,
             },
@@ -297,7 +298,7 @@ mod tests {
 
     fn fix(target: u32) -> SharedFix {
         SharedFix {
-            target,
+            target: Some(target),
             z: Vec2::new(10.0, -5.0),
             r: Mat2::new(4.0, 1.0, 1.0, 3.0),
         }
@@ -332,7 +333,7 @@ mod tests {
         let s = Sense {
             k,
             fixes: vec![Fix {
-                target: 1,
+                target: Some(1),
                 z: Vec2::new(3.0, 4.0),
             }],
             heard: AgentSet::from_bits(0b110),
@@ -464,7 +465,7 @@ mod tests {
     fn a_wrong_step_share_is_wrong_step_before_its_content_is_judged() {
         let mut m = mailbox();
         let mut bad = share(1, 1);
-        bad.fixes[1].target = 7;
+        bad.fixes[1].target = Some(7);
         m.admit_share(Some(1), Ok(bad));
         assert_eq!(m.rejected, vec![Reason::WrongStep]);
     }
@@ -495,7 +496,7 @@ mod tests {
         not_pd.fixes[0].r = Mat2::new(1.0, 2.0, 2.0, 1.0); // eigenvalues 3, -1
         m.admit_share(Some(1), Ok(not_pd));
         let mut unknown = share(1, 0);
-        unknown.fixes[1].target = 2; // targets are 0 and 1
+        unknown.fixes[1].target = Some(2); // targets are 0 and 1
         m.admit_share(Some(1), Ok(unknown));
         assert_eq!(
             m.rejected,

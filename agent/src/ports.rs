@@ -241,6 +241,7 @@ mod tests {
             4,
             colro_core::step::ContentRules {
                 targets: 1,
+                labelled: true,
                 dims: 6,
                 floor: 0.0,
             },

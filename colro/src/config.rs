@@ -290,6 +290,35 @@ pub struct SensorCfg {
     /// `detection-probability` (P_D(r) = P_D · 2^−(r/r½)²); unset: the same
     /// at every range.
     pub detection_half_range: Option<f64>,
+    /// Expected false detections per UAV and step (Poisson), uniform over
+    /// the disc of `clutter-radius` around the UAV (0: none).
+    #[serde(skip_serializing_if = "is_zero_f")]
+    pub clutter_per_scan: f64,
+    /// The radius, m, of the disc clutter falls in; unset: `max-range`.
+    pub clutter_radius: Option<f64>,
+    /// Whether a detection carries the id of the target it is of.
+    #[serde(skip_serializing_if = "Association::is_known")]
+    pub association: Association,
+}
+
+/// `sensor.association`: "known", each detection labelled with its target
+/// (the paper's II-B), or "unknown", no label and the scan shuffled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Association {
+    #[default]
+    Known,
+    Unknown,
+}
+
+impl Association {
+    fn is_known(&self) -> bool {
+        *self == Association::Known
+    }
+}
+
+fn is_zero_f(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// A default of 1 is left out of the resolved launch file, which then reads
@@ -309,6 +338,9 @@ impl Default for SensorCfg {
             fusion_r: d.fusion_r,
             detection_probability: d.detection_probability,
             detection_half_range: d.detection_half_range,
+            clutter_per_scan: 0.0,
+            clutter_radius: None,
+            association: Association::Known,
         }
     }
 }
@@ -713,12 +745,65 @@ impl FusionCfg {
 pub struct TrackerCfg {
     /// An estimate no fix or track has updated for this many steps in a row
     /// is deleted (unset: never); the target's next fix starts a new one.
+    /// With unknown association, a confirmed track's.
     pub delete_after: Option<u64>,
+    /// Unknown association only: how detections are assigned to tracks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub association: Option<TrackerAssociation>,
+    /// Unknown association only: the probability that a detection of a
+    /// track falls inside its gate (χ² on the innovation, 2 degrees of
+    /// freedom); default [`GATE_PROBABILITY`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gate_probability: Option<f64>,
+    /// Unknown association only: a tentative track is confirmed once
+    /// `confirm-hits` of its first `confirm-steps` steps updated it, and
+    /// deleted when they cannot; defaults [`CONFIRM_HITS`] of
+    /// [`CONFIRM_STEPS`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub confirm_hits: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub confirm_steps: Option<u64>,
 }
+
+/// `tracker.association`: global nearest neighbour or joint probabilistic
+/// data association.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackerAssociation {
+    #[default]
+    Gnn,
+    Jpda,
+}
+
+/// Default `tracker.gate-probability`.
+pub const GATE_PROBABILITY: f64 = 0.99;
+/// Default `tracker.confirm-hits` and `tracker.confirm-steps` (2 of 3).
+pub const CONFIRM_HITS: u64 = 2;
+pub const CONFIRM_STEPS: u64 = 3;
 
 impl TrackerCfg {
     pub fn is_default(&self) -> bool {
         *self == TrackerCfg::default()
+    }
+    pub fn association(&self) -> TrackerAssociation {
+        self.association.unwrap_or_default()
+    }
+    pub fn gate_probability(&self) -> f64 {
+        self.gate_probability.unwrap_or(GATE_PROBABILITY)
+    }
+    /// (M, N) of the M-of-N confirmation.
+    pub fn confirm(&self) -> (u64, u64) {
+        (
+            self.confirm_hits.unwrap_or(CONFIRM_HITS),
+            self.confirm_steps.unwrap_or(CONFIRM_STEPS),
+        )
+    }
+    /// Whether any key that applies to unknown association only is set.
+    pub fn sets_association_keys(&self) -> bool {
+        self.association.is_some()
+            || self.gate_probability.is_some()
+            || self.confirm_hits.is_some()
+            || self.confirm_steps.is_some()
     }
 }
 

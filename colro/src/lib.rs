@@ -29,6 +29,7 @@ pub mod set;
 pub mod settings;
 pub mod step;
 pub mod trace;
+pub mod tracker;
 
 pub use set::AgentSet;
 

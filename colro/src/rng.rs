@@ -2,7 +2,8 @@
 //!
 //! Every stream is derived from the run seed and a fixed label (docs/model.md,
 //! "Randomness"): `truth`, `sensor` + UAV index, `detect` + UAV index (only
-//! with a detection probability below 1), `planner` + UAV index. Adding a
+//! with a detection probability below 1), `clutter` and `shuffle` + UAV
+//! index (only with clutter, and with unknown association), `planner` + UAV index. Adding a
 //! UAV therefore never changes the draws another UAV or the truth sees. The
 //! generator is ChaCha8 (`rand_chacha`: a named algorithm that will not change
 //! between releases, unlike `StdRng`); uniforms come from `rand`'s standard
@@ -54,6 +55,20 @@ pub fn uniform01(rng: &mut Stream) -> f64 {
 /// in the same order; every stream here has a single consumer that does.
 pub fn standard_normal(rng: &mut Stream) -> f64 {
     StandardNormal.sample(rng)
+}
+
+/// A Poisson count of mean `lambda` (> 0), by `rand_distr`'s `Poisson`.
+pub fn poisson(rng: &mut Stream, lambda: f64) -> u64 {
+    let p = rand_distr::Poisson::new(lambda).expect("validated: a positive, finite mean");
+    p.sample(rng) as u64
+}
+
+/// Shuffle `v` in place (Fisher–Yates, from the last element down).
+pub fn shuffle<T>(rng: &mut Stream, v: &mut [T]) {
+    for i in (1..v.len()).rev() {
+        let j = (uniform01(rng) * (i + 1) as f64) as usize;
+        v.swap(i, j.min(i));
+    }
 }
 
 #[cfg(test)]

@@ -216,8 +216,95 @@ impl SensorCfg {
         if let Some(h) = self.detection_half_range {
             positive("sensor.detection-half-range", h)?;
         }
+        let c = self.clutter_per_scan;
+        if !(c.is_finite() && (0.0..=MAX_CLUTTER).contains(&c)) {
+            return bad(
+                "sensor.clutter-per-scan",
+                format!("must be from 0 to {MAX_CLUTTER} false detections per scan, got {c}"),
+            );
+        }
+        if let Some(r) = self.clutter_radius {
+            positive("sensor.clutter-radius", r)?;
+        }
+        if c > 0.0 {
+            if self.association == Association::Known {
+                return bad(
+                    "sensor.clutter-per-scan",
+                    "needs sensor.association = \"unknown\": a false detection has no target id"
+                        .into(),
+                );
+            }
+            if self.clutter_radius.or(self.max_range).is_none() {
+                return bad(
+                    "sensor.clutter-per-scan",
+                    "needs sensor.clutter-radius or sensor.max-range: the area clutter falls in"
+                        .into(),
+                );
+            }
+        }
         Ok(())
     }
+}
+
+/// The most clutter `sensor.clutter-per-scan` may ask for: a scan carries
+/// at most [`crate::config::MAX_TARGETS`] detections on the wire, and 12
+/// expected false ones leave room for a few targets most of the time (the
+/// rest are dropped and counted: docs/model.md, "Clutter").
+pub const MAX_CLUTTER: f64 = 12.0;
+
+/// Unknown association: the tracker's keys, and what it cannot do yet.
+fn association_fits(l: &Launch) -> Check {
+    let t = &l.tracker;
+    if l.sensor.association == Association::Known {
+        if t.sets_association_keys() {
+            return bad(
+                "tracker",
+                "association, gate-probability and confirm-* apply only with sensor.association = \"unknown\""
+                    .into(),
+            );
+        }
+        return Ok(());
+    }
+    let p = t.gate_probability();
+    if !(p > 0.0 && p < 1.0) {
+        return bad(
+            "tracker.gate-probability",
+            format!("must be above 0 and below 1, got {p}"),
+        );
+    }
+    let (hits, of) = t.confirm();
+    if of == 0 || of > l.steps {
+        return bad(
+            "tracker.confirm-steps",
+            format!("must be from 1 to the run's {} steps, got {of}", l.steps),
+        );
+    }
+    if hits == 0 || hits > of {
+        return bad(
+            "tracker.confirm-hits",
+            format!("must be from 1 to confirm-steps ({of}), got {hits}"),
+        );
+    }
+    if t.delete_after.is_none() {
+        return bad(
+            "tracker.delete-after",
+            "sensor.association = \"unknown\" needs it: a confirmed track of clutter would never end"
+                .into(),
+        );
+    }
+    if l.fusion.mode == crate::config::FusionMode::Tracks {
+        return bad(
+            "fusion.mode",
+            "\"tracks\" with sensor.association = \"unknown\" needs track-to-track association, which colro does not have yet; use \"measurements\"".into(),
+        );
+    }
+    if l.uavs.len() > 1 && l.targets.len() > 1 {
+        return bad(
+            "sensor.association",
+            "\"unknown\" with several UAVs and several targets needs the UAVs to agree on which track is which target (the cluster assignment announces targets by id), which colro does not have yet: one UAV, or one target".into(),
+        );
+    }
+    Ok(())
 }
 
 impl UavCfg {
@@ -458,6 +545,7 @@ fn targets(l: &Launch) -> Check {
     }
     l.clustering.validate()?;
     l.tracker.validate(l.steps)?;
+    association_fits(l)?;
     for (i, t) in l.targets.iter().enumerate() {
         if t.id as usize != i {
             return bad(

@@ -23,10 +23,34 @@ pub struct TargetRecord {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FusedRecord {
     pub sender: u32,
+    /// The target's id; with unknown association the local id of the track
+    /// the detection updated or started (with JPDA, the track of its
+    /// largest association probability).
     pub target: u32,
     pub z: [f64; 2],
     #[serde(rename = "R")]
     pub r: [f64; 4],
+    /// JPDA: the detection was more likely clutter than any track's
+    /// (absent when false).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub clutter: bool,
+}
+
+fn is_false(x: &bool) -> bool {
+    !*x
+}
+
+/// Unknown association: one of the agent's tracks after the step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackRecord {
+    /// Its local id.
+    pub id: u32,
+    pub status: crate::tracker::Status,
+    /// Its slot in the picture (`targets[slot]`), once it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slot: Option<u32>,
+    pub mean: Vec<f64>,
+    pub cov: Vec<f64>,
 }
 
 /// The planner's result at this step (wall time goes to the timing file).
@@ -83,6 +107,10 @@ pub struct Rejected {
     /// agent last sent it.
     #[serde(skip_serializing_if = "is_zero")]
     pub echo: u64,
+    /// A fix with a target id where association is unknown, or without one
+    /// where it is known (absent when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub wrong_label: u64,
 }
 
 fn is_zero(x: &u64) -> bool {
@@ -103,6 +131,7 @@ impl Rejected {
             Reason::Spoofed => self.spoofed += 1,
             Reason::TooCertain => self.too_certain += 1,
             Reason::Echo => self.echo += 1,
+            Reason::WrongLabel => self.wrong_label += 1,
         }
     }
 }
@@ -120,6 +149,7 @@ pub enum Reason {
     Spoofed,
     TooCertain,
     Echo,
+    WrongLabel,
 }
 
 /// One agent, one step.
@@ -175,6 +205,10 @@ pub struct AgentRecord {
     /// updated it for `tracker.delete-after` steps (absent when empty).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub deleted: Vec<u32>,
+    /// Unknown association (absent otherwise): every track, tentative and
+    /// confirmed, in the order they started.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tracks: Vec<TrackRecord>,
     /// What the safety layer did to the command flown from k to k+1.
     #[serde(default)]
     pub safety: SafetyRecord,

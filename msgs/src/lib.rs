@@ -49,11 +49,22 @@ use iceoryx2::prelude::*;
 #[repr(C)]
 #[type_name("colro_core::WireFix")]
 pub struct WireFix {
+    /// The target id, or [`NO_LABEL`] for a detection without one.
     pub target: u32,
     pub _pad: u32,
     pub z: [f64; 2],
     /// Row-major R (unused in a [`SenseMsg`]).
     pub r: [f64; 4],
+}
+
+/// A [`WireFix`]'s `target` when the detection has no target id
+/// (`sensor.association = "unknown"`, clutter).
+pub const NO_LABEL: u32 = u32::MAX;
+
+impl WireFix {
+    fn label(&self) -> Option<u32> {
+        (self.target != NO_LABEL).then_some(self.target)
+    }
 }
 
 /// What a [`SenseMsg`] carries: on the wire its `kind` as a `u32`,
@@ -254,7 +265,7 @@ impl SenseMsg {
         let mut fixes = [WireFix::default(); MAX_TARGETS];
         for (w, f) in fixes.iter_mut().zip(&s.fixes) {
             *w = WireFix {
-                target: f.target,
+                target: f.target.unwrap_or(NO_LABEL),
                 _pad: 0,
                 z: f.z.into(),
                 r: [0.0; 4],
@@ -300,7 +311,7 @@ impl SenseMsg {
             fixes: self.fixes[..n]
                 .iter()
                 .map(|w| Fix {
-                    target: w.target,
+                    target: w.label(),
                     z: Vec2::from(w.z),
                 })
                 .collect(),
@@ -348,7 +359,7 @@ impl ShareMsg {
         let mut fixes = [WireFix::default(); MAX_TARGETS];
         for (w, f) in fixes.iter_mut().zip(&s.fixes) {
             *w = WireFix {
-                target: f.target,
+                target: f.target.unwrap_or(NO_LABEL),
                 _pad: 0,
                 z: f.z.into(),
                 r: mat_to(&f.r),
@@ -372,7 +383,7 @@ impl ShareMsg {
             fixes: self.fixes[..n]
                 .iter()
                 .map(|w| SharedFix {
-                    target: w.target,
+                    target: w.label(),
                     z: Vec2::from(w.z),
                     r: mat_from(&w.r),
                 })
@@ -495,7 +506,7 @@ mod tests {
             sender: 2,
             k: 17,
             fixes: vec![SharedFix {
-                target: 0,
+                target: Some(0),
                 z: Vec2::new(1.5, -2.25),
                 r: Mat2::new(4.0, 0.5, 0.5, 1.0),
             }],
@@ -530,7 +541,7 @@ mod tests {
             sender: 1,
             k: 17,
             fixes: vec![SharedFix {
-                target: 2,
+                target: Some(2),
                 z: Vec2::new(3.0, 4.0),
                 r: Mat2::new(2.0, 0.25, 0.25, 1.0),
             }],

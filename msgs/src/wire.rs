@@ -264,7 +264,7 @@ mod tests {
             sender: 2,
             k: 0x0102_0304_0506_0708,
             fixes: vec![SharedFix {
-                target: 1,
+                target: Some(1),
                 z: Vec2::new(1.5, -2.25),
                 r: Mat2::new(4.0, 0.5, 0.5, 1.0),
             }],
@@ -288,7 +288,7 @@ mod tests {
             &Sense {
                 k: 9,
                 fixes: vec![Fix {
-                    target: 0,
+                    target: Some(0),
                     z: Vec2::new(3.0, 4.0),
                 }],
                 heard: colro_core::AgentSet::from_bits(0b1010),

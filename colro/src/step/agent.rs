@@ -20,8 +20,9 @@ use crate::set::AgentSet;
 use crate::settings::Settings;
 use crate::trace::{
     AgentRecord, AssignmentRecord, FusedRecord, PlannerRecord, Reason, Rejected, SafetyRecord,
-    TargetRecord, TrackFusedRecord,
+    TargetRecord, TrackFusedRecord, TrackRecord,
 };
+use crate::tracker::{self, Detection, Tracker, TrackerRules};
 
 /// What a share's content is checked against: the run's targets, and with
 /// track fusion the states a track uses and the least position covariance
@@ -29,6 +30,8 @@ use crate::trace::{
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContentRules {
     pub targets: usize,
+    /// Whether fixes carry target ids (`sensor.association = "known"`).
+    pub labelled: bool,
     pub dims: usize,
     pub floor: f64,
 }
@@ -37,6 +40,7 @@ impl ContentRules {
     pub fn of(settings: &Settings) -> Self {
         ContentRules {
             targets: settings.m(),
+            labelled: settings.launch.sensor.association == crate::config::Association::Known,
             dims: settings.motion.state_dim_used(),
             floor: settings.fusion.floor,
         }
@@ -52,8 +56,11 @@ impl ContentRules {
 /// room) and the step logic again.
 pub fn check_content(s: &Share, rules: &ContentRules) -> Option<Reason> {
     for f in &s.fixes {
-        if f.target as usize >= rules.targets {
-            return Some(Reason::UnknownTarget);
+        match f.target {
+            Some(_) if !rules.labelled => return Some(Reason::WrongLabel),
+            None if rules.labelled => return Some(Reason::WrongLabel),
+            Some(l) if l as usize >= rules.targets => return Some(Reason::UnknownTarget),
+            _ => {}
         }
         match filter::validate_measurement(&f.z, &f.r) {
             Ok(()) => {}
@@ -166,6 +173,9 @@ pub struct Agent {
     /// The step `beliefs` are of during a step (the last one processed
     /// before it), which the tracks sent carry.
     belief_k: Option<u64>,
+    /// Unknown association only: its tracks, of which the confirmed ones
+    /// with a slot are `beliefs`.
+    tracker: Option<Tracker>,
     /// What the step in flight has gathered.
     step: StepScratch,
 }
@@ -308,6 +318,48 @@ impl StepScratch {
     }
 }
 
+/// A target's first estimate, from its first fix: position from it, R as
+/// its uncertainty; velocity (and with `ca` acceleration) from the
+/// configured priors.
+fn initial(z: Vec2, r: &crate::linalg::Mat2, fcfg: &crate::config::FilterCfg, ca: bool) -> Gaussian {
+    let mut mean = State::zeros();
+    mean[0] = z[0];
+    mean[1] = z[1];
+    let mut cov = Cov::zeros();
+    cov.fixed_view_mut::<2, 2>(0, 0).copy_from(r);
+    let sv = fcfg.init_velocity_sd.powi(2);
+    let acc = if ca {
+        fcfg.init_acceleration_sd.powi(2)
+    } else {
+        0.0
+    };
+    for (i, v) in [(2, sv), (3, sv), (4, acc), (5, acc)] {
+        cov[(i, i)] = v;
+    }
+    Gaussian { mean, cov }
+}
+
+/// The tracker of an agent with unknown association: the launch file's
+/// `[tracker]`, the clutter density from `[sensor]`, a slot per target.
+fn tracker_rules(settings: &Settings) -> TrackerRules {
+    let (t, s) = (&settings.launch.tracker, &settings.launch.sensor);
+    let density = match s.clutter_radius.or(s.max_range) {
+        Some(r) if s.clutter_per_scan > 0.0 => {
+            s.clutter_per_scan / (std::f64::consts::PI * r * r)
+        }
+        _ => 0.0,
+    };
+    TrackerRules {
+        association: t.association(),
+        gate: tracker::gate_threshold(t.gate_probability()),
+        gate_probability: t.gate_probability(),
+        confirm: t.confirm(),
+        delete_after: t.delete_after.expect("validated: unknown association has delete-after"),
+        clutter_density: density,
+        slots: settings.m(),
+    }
+}
+
 /// A set of targets or clusters (bit l) as a trace writes it.
 fn bits(mask: u64) -> Vec<u32> {
     (0..64).filter(|j| mask >> j & 1 == 1).collect()
@@ -419,6 +471,8 @@ impl Agent {
             last_k: None,
             tracks: TrackBook::new(settings.fusion.mode, n, settings.m()),
             belief_k: None,
+            tracker: (l.sensor.association == crate::config::Association::Unknown)
+                .then(|| Tracker::new(tracker_rules(settings))),
             step: StepScratch::new(
                 0,
                 Sense {
@@ -523,6 +577,13 @@ impl Agent {
                 }
                 g
             });
+        }
+        if let Some(tr) = self.tracker.as_mut() {
+            for t in tr.tracks.iter_mut() {
+                for _ in 0..gap {
+                    t.g = filter::predict(&t.g, &self.f, &self.q);
+                }
+            }
         }
         let mine = self.beacon(k);
         let dt = self.settings.launch.dt;
@@ -632,12 +693,16 @@ impl Agent {
     fn own_fixes(&self) -> Vec<SharedFix> {
         let s = self.me.position;
         let sensor = &self.settings.sensor;
+        if let Some(tr) = &self.tracker {
+            return self.own_detections(tr);
+        }
         self.step
             .own
             .fixes
             .iter()
             .map(|f| {
-                let r = match self.step.priors.get(f.target as usize).copied().flatten() {
+                let prior = f.target.and_then(|l| self.step.priors.get(l as usize).copied().flatten());
+                let r = match prior {
                     Some(g) => sensor.fusion_covariance(
                         s,
                         Vec2::new(g.mean[0], g.mean[1]),
@@ -652,6 +717,114 @@ impl Agent {
                 }
             })
             .collect()
+    }
+
+    /// Unknown association: our detections with their R. Which track a
+    /// detection is of is not known, so R is evaluated as for a labelled
+    /// fix from the prediction of the track global nearest neighbour gives
+    /// it among every track (gated with R at the detection itself), and at
+    /// the detection when none (docs/model.md, "Association"). The share
+    /// carries this R and the agent fuses with it.
+    fn own_detections(&self, tr: &Tracker) -> Vec<SharedFix> {
+        let s = self.me.position;
+        let sensor = &self.settings.sensor;
+        let own = &self.step.own.fixes;
+        let cost: Vec<Vec<Option<f64>>> = tr
+            .tracks
+            .iter()
+            .map(|t| {
+                own.iter()
+                    .map(|f| {
+                        let (nu, sc) = tracker::innovation(&t.g, &f.z, &sensor.covariance(s, f.z));
+                        tracker::distance(&nu, &sc)
+                            .map(|(d2, _)| d2)
+                            .filter(|d2| *d2 <= tr.rules.gate)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut of: Vec<Option<usize>> = vec![None; own.len()];
+        for (t, j) in tracker::gnn(&cost, own.len(), tr.rules.gate).into_iter().enumerate() {
+            if let Some(j) = j {
+                of[j] = Some(t);
+            }
+        }
+        own.iter()
+            .zip(of)
+            .map(|(f, t)| {
+                let r = match t {
+                    Some(t) => {
+                        let g = &tr.tracks[t].g;
+                        sensor.fusion_covariance(
+                            s,
+                            Vec2::new(g.mean[0], g.mean[1]),
+                            &filter::position_cov(&g.cov),
+                        )
+                    }
+                    None => sensor.covariance(s, f.z),
+                };
+                SharedFix {
+                    target: None,
+                    z: f.z,
+                    r,
+                }
+            })
+            .collect()
+    }
+
+    /// Unknown association, step 4: associate our scan, then each accepted
+    /// share's in sender order, with the tracker, as labelled fixes are
+    /// fused (own first, then the senders'); then manage the tracks and lay
+    /// the confirmed ones with a slot out as the picture.
+    fn fuse_unlabelled(&mut self, own: &Share, accepted: &[&Share]) {
+        let mut tr = self.tracker.take().expect("unknown association has a tracker");
+        let fcfg = self.settings.launch.filter.clone();
+        let ca = self.settings.motion.state_dim_used() == 6;
+        let start = |d: &Detection| initial(d.z, &d.r, &fcfg, ca);
+        for s in std::iter::once(own).chain(accepted.iter().copied()) {
+            let at = if s.sender as usize == self.id {
+                self.me.position
+            } else {
+                self.peers.state[s.sender as usize].position
+            };
+            let sensor = &self.settings.sensor;
+            let pd = |g: &Gaussian| sensor.detection_probability(at, Vec2::new(g.mean[0], g.mean[1]));
+            let dets: Vec<Detection> = s
+                .fixes
+                .iter()
+                .map(|f| Detection {
+                    sender: s.sender,
+                    z: f.z,
+                    r: f.r,
+                })
+                .collect();
+            for (d, fate) in dets.iter().zip(tr.scan(&dets, &pd, &start)) {
+                let (target, clutter) = match fate {
+                    tracker::Fate::Updated(id) | tracker::Fate::Started(id) => (id, false),
+                    tracker::Fate::Clutter(id) => (id, true),
+                };
+                self.step.fused.push(FusedRecord {
+                    sender: d.sender,
+                    target,
+                    z: d.z.into(),
+                    r: [d.r[(0, 0)], d.r[(0, 1)], d.r[(1, 0)], d.r[(1, 1)]],
+                    clutter,
+                });
+            }
+        }
+        for t in tr.tracks.iter_mut() {
+            if filter::repair_spd(&mut t.g.cov) {
+                self.step.repairs += 1;
+            }
+        }
+        self.step.deleted = tr.conclude().iter().map(|t| t.id).collect();
+        self.beliefs.iter_mut().for_each(|b| *b = None);
+        for t in &tr.tracks {
+            if let Some(l) = t.slot {
+                self.beliefs[l] = Some(t.g);
+            }
+        }
+        self.tracker = Some(tr);
     }
 
     /// Step 3: the share to send to each active peer, with the peer it
@@ -778,8 +951,11 @@ impl Agent {
         // counted and left out, never fused.
         let mut fixes = self.own_fixes();
         let m = self.settings.m();
+        let labelled = self.tracker.is_none();
         fixes.retain(|f| {
-            let reason = if f.target as usize >= m {
+            let reason = if f.target.is_some() != labelled {
+                Some(Reason::WrongLabel)
+            } else if f.target.is_some_and(|l| l as usize >= m) {
                 Some(Reason::UnknownTarget)
             } else {
                 match filter::validate_measurement(&f.z, &f.r) {
@@ -799,6 +975,10 @@ impl Agent {
             fixes,
             tracks: Vec::new(),
         };
+        if self.tracker.is_some() {
+            self.fuse_unlabelled(&own, &accepted);
+            return;
+        }
         let fcfg = self.settings.launch.filter.clone();
         let dims = self.settings.motion.state_dim_used();
         self.step.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
@@ -822,39 +1002,18 @@ impl Agent {
                 }
             }
             for s in std::iter::once(&own).chain(accepted.iter().copied()) {
-                for fx in s.fixes.iter().filter(|f| f.target as usize == l) {
+                for fx in s.fixes.iter().filter(|f| f.target == Some(l as u32)) {
                     g = Some(match g {
-                        // First fix ever: position from it, R as its
-                        // uncertainty; velocity and acceleration from the
-                        // configured priors.
-                        None => {
-                            let mut mean = State::zeros();
-                            mean[0] = fx.z[0];
-                            mean[1] = fx.z[1];
-                            let mut cov = Cov::zeros();
-                            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&fx.r);
-                            let (sv, sa) = (
-                                fcfg.init_velocity_sd.powi(2),
-                                fcfg.init_acceleration_sd.powi(2),
-                            );
-                            let acc = if self.settings.motion.state_dim_used() == 6 {
-                                sa
-                            } else {
-                                0.0
-                            };
-                            for (i, v) in [(2, sv), (3, sv), (4, acc), (5, acc)] {
-                                cov[(i, i)] = v;
-                            }
-                            Gaussian { mean, cov }
-                        }
+                        None => initial(fx.z, &fx.r, &fcfg, dims == 6),
                         Some(prev) => filter::update(&prev, &fx.z, &fx.r)
                             .expect("validated measurement fuses"),
                     });
                     self.step.fused.push(FusedRecord {
                         sender: s.sender,
-                        target: fx.target,
+                        target: l as u32,
                         z: fx.z.into(),
                         r: [fx.r[(0, 0)], fx.r[(0, 1)], fx.r[(1, 0)], fx.r[(1, 1)]],
+                        clutter: false,
                     });
                 }
             }
@@ -1246,6 +1405,18 @@ impl Agent {
             rejected: self.step.rejected.clone(),
             repairs: self.step.repairs,
             deleted: std::mem::take(&mut self.step.deleted),
+            tracks: self.tracker.as_ref().map_or_else(Vec::new, |tr| {
+                tr.tracks
+                    .iter()
+                    .map(|t| TrackRecord {
+                        id: t.id,
+                        status: t.status,
+                        slot: t.slot.map(|s| s as u32),
+                        mean: t.g.mean.iter().copied().collect(),
+                        cov: mat_vec(&t.g.cov),
+                    })
+                    .collect()
+            }),
             safety: SafetyRecord {
                 bound: ids(bound),
                 inside: ids(inside),
@@ -1385,7 +1556,7 @@ pub(crate) mod tests {
         Share {
             sender,
             k,
-            fixes: vec![SharedFix { target: 0, z, r }],
+            fixes: vec![SharedFix { target: Some(0), z, r }],
             tracks: Vec::new(),
         }
     }
@@ -1459,7 +1630,7 @@ pub(crate) mod tests {
         let nan = |k| Sense {
             k,
             fixes: vec![super::super::Fix {
-                target: 0,
+                target: Some(0),
                 z: Vec2::new(f64::NAN, 1.0),
             }],
             heard: EVERY_PEER,

@@ -74,10 +74,12 @@ pub fn heard(settings: &Settings, i: usize, positions: &[Vec2]) -> AgentSet {
     within(positions[i], peers, range)
 }
 
-/// One position fix of one target.
+/// One detection: a position fix of a target, or with clutter a false one.
+/// `target` is the id of the target it is of with `sensor.association =
+/// "known"`, `None` with "unknown" (and for every false detection).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Fix {
-    pub target: u32,
+    pub target: Option<u32>,
     pub z: Vec2,
 }
 
@@ -121,7 +123,8 @@ pub struct Beacon {
 /// One measurement inside a share: the sender's fix and the R it computed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SharedFix {
-    pub target: u32,
+    /// As [`Fix::target`].
+    pub target: Option<u32>,
     pub z: Vec2,
     pub r: Mat2,
 }

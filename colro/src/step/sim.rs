@@ -1,11 +1,15 @@
 //! target-sim's step logic: ground truth and each UAV's noisy fixes.
 
 use super::{Fix, Sense};
+use crate::config::{Association, MAX_TARGETS};
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::{TransitionModel, sample_process_noise};
 use crate::rng::{self, Stream};
 use crate::settings::Settings;
 use crate::trace::{TruthRecord, TruthTarget};
+
+/// The most detections a scan carries (the wire's slots).
+pub const MAX_DETECTIONS: usize = MAX_TARGETS;
 
 /// Ground truth and sensing.
 pub struct TargetSim {
@@ -103,35 +107,63 @@ impl TargetSim {
     /// stream of its own, (seed, "detect", i·2^20 + k), after the noise of
     /// every target in range is: a detected target's fix is the one it has
     /// with every target detected, and a sensor that always detects draws
-    /// nothing more.
+    /// nothing more. With `sensor.association = "unknown"` the ids are
+    /// dropped, a Poisson number of false detections (mean
+    /// `clutter-per-scan`, uniform over the disc of `clutter-radius` around
+    /// the UAV) is drawn from (seed, "clutter", i·2^20 + k), and the scan is
+    /// shuffled by (seed, "shuffle", i·2^20 + k).
     fn fixes(&self, i: usize, position: Vec2) -> Vec<Fix> {
         let key = ((i as u64) << 20) + self.k;
         let mut r = rng::stream(self.seed, "sensor", key);
         let sensor = &self.settings.sensor;
-        let fixes: Vec<Fix> = self
+        let mut fixes: Vec<Fix> = self
             .truth
             .iter()
             .enumerate()
             .filter_map(|(l, x)| {
                 let p = Vec2::new(x[0], x[1]);
                 (self.alive(l) && sensor.in_range(position, p)).then(|| Fix {
-                    target: l as u32,
+                    target: Some(l as u32),
                     z: sensor.sample(position, p, &mut r),
                 })
             })
             .collect();
-        if sensor.always_detects() {
-            return fixes;
-        }
-        let mut d = rng::stream(self.seed, "detect", key);
-        fixes
-            .into_iter()
-            .filter(|f| {
-                let x = &self.truth[f.target as usize];
+        if !sensor.always_detects() {
+            let mut d = rng::stream(self.seed, "detect", key);
+            fixes.retain(|f| {
+                let x = &self.truth[f.target.expect("labelled here") as usize];
                 let pd = sensor.detection_probability(position, Vec2::new(x[0], x[1]));
                 rng::uniform01(&mut d) < pd
-            })
-            .collect()
+            });
+        }
+        let cfg = &self.settings.launch.sensor;
+        if cfg.association == Association::Known {
+            return fixes;
+        }
+        for f in fixes.iter_mut() {
+            f.target = None;
+        }
+        if cfg.clutter_per_scan > 0.0 {
+            let radius = cfg
+                .clutter_radius
+                .or(cfg.max_range)
+                .expect("validated: clutter has an area");
+            let mut c = rng::stream(self.seed, "clutter", key);
+            // A scan reports at most MAX_DETECTIONS returns, the targets'
+            // first (stronger than clutter's): the count is capped.
+            let room = MAX_DETECTIONS.saturating_sub(fixes.len()) as u64;
+            for _ in 0..rng::poisson(&mut c, cfg.clutter_per_scan).min(room) {
+                // Uniform over the disc: the radius's square is uniform.
+                let rho = radius * rng::uniform01(&mut c).sqrt();
+                let phi = std::f64::consts::TAU * rng::uniform01(&mut c);
+                fixes.push(Fix {
+                    target: None,
+                    z: position + Vec2::new(rho * phi.cos(), rho * phi.sin()),
+                });
+            }
+        }
+        rng::shuffle(&mut rng::stream(self.seed, "shuffle", key), &mut fixes);
+        fixes
     }
 
     /// Truth to the next step, through the motion model with process noise:

@@ -183,7 +183,7 @@ fn main() -> Result<()> {
             k: *k.lock().unwrap(),
             tracks: Vec::new(),
             fixes: vec![SharedFix {
-                target: 0,
+                target: Some(0),
                 z: Vec2::new(1.0, 2.0),
                 r: Mat2::new(4.0, 0.5, 0.5, 2.0),
             }],
