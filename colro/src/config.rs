@@ -776,7 +776,7 @@ pub enum TrackerAssociation {
 }
 
 /// Default `tracker.gate-probability`.
-pub const GATE_PROBABILITY: f64 = 0.99;
+pub const GATE_PROBABILITY: f64 = 0.999;
 /// Default `tracker.confirm-hits` and `tracker.confirm-steps` (2 of 3).
 pub const CONFIRM_HITS: u64 = 2;
 pub const CONFIRM_STEPS: u64 = 3;

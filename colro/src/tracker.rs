@@ -432,11 +432,330 @@ impl Tracker {
             if self.tracks[i].status != Status::Confirmed || self.tracks[i].slot.is_some() {
                 continue;
             }
-            let free = (0..self.rules.slots).find(|&s| self.tracks.iter().all(|t| t.slot != Some(s)));
+            let free =
+                (0..self.rules.slots).find(|&s| self.tracks.iter().all(|t| t.slot != Some(s)));
             match free {
                 Some(s) => self.tracks[i].slot = Some(s),
                 None => return,
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linalg::{Cov, State};
+    use crate::rng::{stream, uniform01};
+
+    /// A track at (x, y) at rest, position variance 1 m² (the rest 100),
+    /// and R = I: S = 2 I for every detection.
+    fn at(x: f64, y: f64) -> Gaussian {
+        let mut cov = Cov::identity() * 100.0;
+        cov[(0, 0)] = 1.0;
+        cov[(1, 1)] = 1.0;
+        Gaussian {
+            mean: State::from([x, y, 0.0, 0.0, 0.0, 0.0]),
+            cov,
+        }
+    }
+
+    fn det(x: f64, y: f64) -> Detection {
+        Detection {
+            sender: 0,
+            z: Vec2::new(x, y),
+            r: Mat2::identity(),
+        }
+    }
+
+    fn rules(association: TrackerAssociation, confirm: (u64, u64)) -> TrackerRules {
+        TrackerRules {
+            association,
+            gate: gate_threshold(0.99),
+            gate_probability: 0.99,
+            confirm,
+            delete_after: 3,
+            clutter_density: 1e-4,
+            slots: 1,
+        }
+    }
+
+    fn start(d: &Detection) -> Gaussian {
+        at(d.z[0], d.z[1])
+    }
+
+    fn one(_: &Gaussian) -> f64 {
+        0.9
+    }
+
+    #[test]
+    fn the_gate_is_the_chi_square_quantile_of_two_degrees_of_freedom() {
+        // χ²₂ table values (e.g. NIST/SEMATECH e-Handbook, table 1.3.6.7.4):
+        // 5.991 at 0.95, 9.210 at 0.99, 13.816 at 0.999.
+        assert!((gate_threshold(0.95) - 5.991).abs() < 5e-4);
+        assert!((gate_threshold(0.99) - 9.210).abs() < 5e-4);
+        assert!((gate_threshold(0.999) - 13.816).abs() < 5e-4);
+    }
+
+    #[test]
+    fn a_detection_on_the_gate_is_inside_and_just_beyond_it_starts_a_track() {
+        // S = 2 I, so d² = |ν|²/2: the gate's edge is at |ν| = √(2γ).
+        let edge = (2.0 * gate_threshold(0.99)).sqrt();
+        for (r, inside) in [(edge * (1.0 - 1e-9), true), (edge * (1.0 + 1e-9), false)] {
+            let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
+            t.tracks.push(Track {
+                id: 0,
+                g: at(0.0, 0.0),
+                status: Status::Confirmed,
+                slot: Some(0),
+                age: 5,
+                hits: 1,
+                quiet: 0,
+                hit: false,
+            });
+            t.next_id = 1;
+            let fate = t.scan(&[det(r, 0.0)], &one, &start);
+            let want = if inside {
+                Fate::Updated(0)
+            } else {
+                Fate::Started(1)
+            };
+            assert_eq!(fate, vec![want], "|ν| = {r}, edge {edge}");
+        }
+    }
+
+    #[test]
+    fn gnn_takes_the_least_total_distance_not_the_closest_pair_first() {
+        // Tracks A at 0 and B at 1 (x axis); detections at 0.6 and 2.0.
+        // d² = |ν|²/2. Closest pair first: B–0.6 (0.08) then A–2.0 (2.0),
+        // total 2.08. Least total: A–0.6 (0.18) and B–2.0 (0.5), 0.68.
+        let cost = vec![
+            vec![Some(0.36 / 2.0), Some(4.0 / 2.0)],
+            vec![Some(0.16 / 2.0), Some(1.0 / 2.0)],
+        ];
+        assert_eq!(gnn(&cost, 2, 9.21), vec![Some(0), Some(1)]);
+        // A detection outside every gate goes to no track, and a track
+        // whose only detection another takes goes without.
+        let cost = vec![vec![Some(1.0), None], vec![Some(0.5), None]];
+        assert_eq!(gnn(&cost, 2, 9.21), vec![None, Some(0)]);
+        // Going without (γ) beats a pair dearer than γ? Never offered: a
+        // pair beyond the gate is None. Two tracks, no detection.
+        assert_eq!(gnn(&[vec![], vec![]], 0, 9.21), vec![None, None]);
+    }
+
+    #[test]
+    fn jpda_probabilities_by_hand() {
+        // One track, two detections: PDA, β_j = w_j / (miss + Σ w):
+        // w = 2, 1, miss 0.5 → 2/3.5, 1/3.5, 0.5/3.5.
+        let b = jpda(&[vec![Some(2.0), Some(1.0)]], &[0.5], 2);
+        for (got, want) in b[0].iter().zip([2.0 / 3.5, 1.0 / 3.5, 0.5 / 3.5]) {
+            assert!((got - want).abs() < 1e-15);
+        }
+        // Two tracks, one detection: events none 0.5·0.25 = 0.125, track 0
+        // takes it 2·0.25 = 0.5, track 1 takes it 0.5·3 = 1.5 (sum 2.125).
+        let b = jpda(&[vec![Some(2.0)], vec![Some(3.0)]], &[0.5, 0.25], 1);
+        let want = [[0.5 / 2.125, 1.625 / 2.125], [1.5 / 2.125, 0.625 / 2.125]];
+        for t in 0..2 {
+            for j in 0..2 {
+                assert!((b[t][j] - want[t][j]).abs() < 1e-15, "{t} {j}");
+            }
+        }
+    }
+
+    /// β by enumerating, for every detection, its origin (clutter or a
+    /// track), keeping the maps that give no track two detections.
+    fn brute(w: &[Vec<Option<f64>>], miss: &[f64], d: usize) -> Vec<Vec<f64>> {
+        let t = w.len();
+        let mut beta = vec![vec![0.0; d + 1]; t];
+        let mut total = 0.0;
+        let mut origin = vec![0usize; d]; // 0 clutter, 1 + track
+        loop {
+            let mut taken = vec![None; t];
+            let mut ok = true;
+            let mut p = 1.0;
+            for (j, &o) in origin.iter().enumerate() {
+                if o > 0 {
+                    match (taken[o - 1], w[o - 1][j]) {
+                        (None, Some(x)) => {
+                            taken[o - 1] = Some(j);
+                            p *= x;
+                        }
+                        _ => ok = false,
+                    }
+                }
+            }
+            if ok {
+                for (tr, tk) in taken.iter().enumerate() {
+                    if tk.is_none() {
+                        p *= miss[tr];
+                    }
+                }
+                total += p;
+                for (tr, tk) in taken.iter().enumerate() {
+                    beta[tr][tk.unwrap_or(d)] += p;
+                }
+            }
+            // Next map, as a number in base t + 1.
+            let mut i = 0;
+            while i < d {
+                origin[i] += 1;
+                if origin[i] <= t {
+                    break;
+                }
+                origin[i] = 0;
+                i += 1;
+            }
+            if i == d {
+                break;
+            }
+        }
+        beta.iter()
+            .map(|r| r.iter().map(|x| x / total).collect())
+            .collect()
+    }
+
+    #[test]
+    fn jpda_matches_brute_force_enumeration_of_joint_events() {
+        let mut rng = stream(5, "jpda-test", 0);
+        for case in 0..300 {
+            let t = 1 + (uniform01(&mut rng) * 4.0) as usize;
+            let d = (uniform01(&mut rng) * 5.0) as usize;
+            let w: Vec<Vec<Option<f64>>> = (0..t)
+                .map(|_| {
+                    (0..d)
+                        .map(|_| {
+                            (uniform01(&mut rng) < 0.6).then(|| 0.01 + 5.0 * uniform01(&mut rng))
+                        })
+                        .collect()
+                })
+                .collect();
+            let miss: Vec<f64> = (0..t).map(|_| 0.05 + 0.9 * uniform01(&mut rng)).collect();
+            let (a, b) = (jpda(&w, &miss, d), brute(&w, &miss, d));
+            for tr in 0..t {
+                for j in 0..=d {
+                    assert!(
+                        (a[tr][j] - b[tr][j]).abs() < 1e-12,
+                        "case {case}: {a:?} {b:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn with_one_r_the_mixture_is_the_textbook_pda_update() {
+        // Bar-Shalom & Fortmann's PDA: x = x̄ + K ν, ν = Σ β_j ν_j;
+        // P = β0 P̄ + (1 − β0) P_c + K (Σ β_j ν_j ν_jᵀ − ν νᵀ) Kᵀ,
+        // P_c = P̄ − K S Kᵀ.
+        let prior = at(1.0, 2.0);
+        let r = Mat2::new(2.0, 0.3, 0.3, 1.0);
+        let zs = [Vec2::new(1.5, 2.5), Vec2::new(0.2, 1.1)];
+        let (b1, b2, b0) = (0.5, 0.3, 0.2);
+        let updates: Vec<(f64, Gaussian)> = zs
+            .iter()
+            .zip([b1, b2])
+            .map(|(z, b)| (b, filter::update(&prior, z, &r).unwrap()))
+            .collect();
+        let got = mixture(&prior, &updates, b0);
+        let mut h = nalgebra::SMatrix::<f64, 2, 6>::zeros();
+        h[(0, 0)] = 1.0;
+        h[(1, 1)] = 1.0;
+        let s = h * prior.cov * h.transpose() + r;
+        let k = prior.cov * h.transpose() * s.try_inverse().unwrap();
+        let nus: Vec<Vec2> = zs.iter().map(|z| z - h * prior.mean).collect();
+        let nu = nus[0] * b1 + nus[1] * b2;
+        let mean = prior.mean + k * nu;
+        let pc = prior.cov - k * s * k.transpose();
+        let spread = nus[0] * nus[0].transpose() * b1 + nus[1] * nus[1].transpose() * b2
+            - nu * nu.transpose();
+        let cov = prior.cov * b0 + pc * (1.0 - b0) + k * spread * k.transpose();
+        assert!((got.mean - mean).norm() < 1e-9);
+        assert!((got.cov - cov).norm() < 1e-9);
+    }
+
+    /// Steps a tracker of one track through hits (true) and misses.
+    fn life(confirm: (u64, u64), hits: &[bool]) -> Vec<(Option<Status>, Vec<u32>)> {
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, confirm));
+        hits.iter()
+            .map(|&hit| {
+                let scan = if hit { vec![det(0.0, 0.0)] } else { vec![] };
+                t.scan(&scan, &one, &start);
+                let gone = t.conclude().iter().map(|x| x.id).collect();
+                (t.tracks.first().map(|x| x.status), gone)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn m_of_n_confirms_and_deletes_at_the_step_counts() {
+        use Status::*;
+        // 2 of 3: hit, miss, hit → confirmed at its third step.
+        let l = life((2, 3), &[true, false, true]);
+        assert_eq!(
+            l.iter().map(|x| x.0).collect::<Vec<_>>(),
+            [Some(Tentative), Some(Tentative), Some(Confirmed)]
+        );
+        // Hit, miss, miss: at the third step one hit of three, deleted then
+        // (after the second it could still have made two).
+        let l = life((2, 3), &[true, false, false]);
+        assert_eq!(l[1], (Some(Tentative), vec![]));
+        assert_eq!(l[2], (None, vec![0]));
+        // 3 of 3: a first miss already makes it impossible.
+        let l = life((3, 3), &[true, false]);
+        assert_eq!(l[1], (None, vec![0]));
+        // 1 of 1: confirmed at its first step; then delete-after = 3 misses
+        // in a row delete it at the third, not before.
+        let l = life((1, 1), &[true, false, false, false]);
+        assert_eq!(l[0].0, Some(Confirmed));
+        assert_eq!(l[2], (Some(Confirmed), vec![]));
+        assert_eq!(l[3], (None, vec![0]));
+        // A hit between misses restarts the count.
+        let l = life((1, 1), &[true, false, false, true, false, false, false]);
+        assert_eq!(l[5].1, Vec::<u32>::new());
+        assert_eq!(l[6].1, vec![0]);
+    }
+
+    #[test]
+    fn a_track_confirmed_while_every_slot_is_taken_waits_for_one() {
+        // One slot; tracks at 0 and 100 m, both confirmed at once (1 of 1):
+        // the first started has the slot. When it is deleted (3 steps
+        // without), the other takes it.
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
+        t.scan(&[det(0.0, 0.0), det(100.0, 0.0)], &one, &start);
+        t.conclude();
+        assert_eq!(
+            t.tracks.iter().map(|x| x.slot).collect::<Vec<_>>(),
+            [Some(0), None]
+        );
+        for _ in 0..3 {
+            t.scan(&[det(100.0, 0.0)], &one, &start);
+            t.conclude();
+        }
+        assert_eq!(t.tracks.len(), 1);
+        assert_eq!((t.tracks[0].id, t.tracks[0].slot), (1, Some(0)));
+    }
+
+    #[test]
+    fn scans_of_clutter_alone_confirm_nothing_with_two_of_three() {
+        // Uniform clutter over a 1 km square, 5 per scan, no target: a
+        // tentative track needs a second detection in its gate (|ν| ≤ 4.3 m
+        // with S = 2 I) within three steps; at 5 / 10⁶ m² that happens for
+        // about 5 · π · 4.3² / 10⁶ ≈ 3e-4 of tracks per later step.
+        let mut rng = stream(9, "clutter-test", 0);
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (2, 3)));
+        let mut confirmed = 0;
+        for _ in 0..200 {
+            let scan: Vec<Detection> = (0..5)
+                .map(|_| det(1000.0 * uniform01(&mut rng), 1000.0 * uniform01(&mut rng)))
+                .collect();
+            t.scan(&scan, &one, &start);
+            t.conclude();
+            confirmed += t
+                .tracks
+                .iter()
+                .filter(|x| x.status == Status::Confirmed)
+                .count();
+        }
+        assert_eq!(confirmed, 0);
     }
 }

@@ -321,7 +321,12 @@ impl StepScratch {
 /// A target's first estimate, from its first fix: position from it, R as
 /// its uncertainty; velocity (and with `ca` acceleration) from the
 /// configured priors.
-fn initial(z: Vec2, r: &crate::linalg::Mat2, fcfg: &crate::config::FilterCfg, ca: bool) -> Gaussian {
+fn initial(
+    z: Vec2,
+    r: &crate::linalg::Mat2,
+    fcfg: &crate::config::FilterCfg,
+    ca: bool,
+) -> Gaussian {
     let mut mean = State::zeros();
     mean[0] = z[0];
     mean[1] = z[1];
@@ -344,9 +349,7 @@ fn initial(z: Vec2, r: &crate::linalg::Mat2, fcfg: &crate::config::FilterCfg, ca
 fn tracker_rules(settings: &Settings) -> TrackerRules {
     let (t, s) = (&settings.launch.tracker, &settings.launch.sensor);
     let density = match s.clutter_radius.or(s.max_range) {
-        Some(r) if s.clutter_per_scan > 0.0 => {
-            s.clutter_per_scan / (std::f64::consts::PI * r * r)
-        }
+        Some(r) if s.clutter_per_scan > 0.0 => s.clutter_per_scan / (std::f64::consts::PI * r * r),
         _ => 0.0,
     };
     TrackerRules {
@@ -354,7 +357,9 @@ fn tracker_rules(settings: &Settings) -> TrackerRules {
         gate: tracker::gate_threshold(t.gate_probability()),
         gate_probability: t.gate_probability(),
         confirm: t.confirm(),
-        delete_after: t.delete_after.expect("validated: unknown association has delete-after"),
+        delete_after: t
+            .delete_after
+            .expect("validated: unknown association has delete-after"),
         clutter_density: density,
         slots: settings.m(),
     }
@@ -701,7 +706,9 @@ impl Agent {
             .fixes
             .iter()
             .map(|f| {
-                let prior = f.target.and_then(|l| self.step.priors.get(l as usize).copied().flatten());
+                let prior = f
+                    .target
+                    .and_then(|l| self.step.priors.get(l as usize).copied().flatten());
                 let r = match prior {
                     Some(g) => sensor.fusion_covariance(
                         s,
@@ -744,7 +751,10 @@ impl Agent {
             })
             .collect();
         let mut of: Vec<Option<usize>> = vec![None; own.len()];
-        for (t, j) in tracker::gnn(&cost, own.len(), tr.rules.gate).into_iter().enumerate() {
+        for (t, j) in tracker::gnn(&cost, own.len(), tr.rules.gate)
+            .into_iter()
+            .enumerate()
+        {
             if let Some(j) = j {
                 of[j] = Some(t);
             }
@@ -777,7 +787,10 @@ impl Agent {
     /// fused (own first, then the senders'); then manage the tracks and lay
     /// the confirmed ones with a slot out as the picture.
     fn fuse_unlabelled(&mut self, own: &Share, accepted: &[&Share]) {
-        let mut tr = self.tracker.take().expect("unknown association has a tracker");
+        let mut tr = self
+            .tracker
+            .take()
+            .expect("unknown association has a tracker");
         let fcfg = self.settings.launch.filter.clone();
         let ca = self.settings.motion.state_dim_used() == 6;
         let start = |d: &Detection| initial(d.z, &d.r, &fcfg, ca);
@@ -788,7 +801,8 @@ impl Agent {
                 self.peers.state[s.sender as usize].position
             };
             let sensor = &self.settings.sensor;
-            let pd = |g: &Gaussian| sensor.detection_probability(at, Vec2::new(g.mean[0], g.mean[1]));
+            let pd =
+                |g: &Gaussian| sensor.detection_probability(at, Vec2::new(g.mean[0], g.mean[1]));
             let dets: Vec<Detection> = s
                 .fixes
                 .iter()
@@ -1556,7 +1570,11 @@ pub(crate) mod tests {
         Share {
             sender,
             k,
-            fixes: vec![SharedFix { target: Some(0), z, r }],
+            fixes: vec![SharedFix {
+                target: Some(0),
+                z,
+                r,
+            }],
             tracks: Vec::new(),
         }
     }

@@ -155,7 +155,11 @@ fn main() {
                 sender,
                 k: step,
                 tracks: Vec::new(),
-                fixes: vec![SharedFix { target: Some(target), z, r }],
+                fixes: vec![SharedFix {
+                    target: Some(target),
+                    z,
+                    r,
+                }],
             }
         };
         let ok = match (&inbox, &track_inbox) {
