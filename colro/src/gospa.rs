@@ -55,33 +55,43 @@ pub fn gospa(truth: &[Vec2], estimates: &[Vec2], c: f64, p: f64) -> Gospa {
         false_: half * ny as f64,
         assigned: 0,
     };
-    if nx > 0 && ny > 0 {
-        // The smaller set as rows; a pair at or beyond c costs c^p, as
-        // much as leaving both unassigned, so the optimum over complete
-        // assignments of the cut distances is GOSPA's optimum.
-        let (rows, cols) = if nx <= ny {
-            (truth, estimates)
-        } else {
-            (estimates, truth)
-        };
-        let cost: Vec<f64> = rows
-            .iter()
-            .flat_map(|r| cols.iter().map(move |c_| (r - c_).norm()))
-            .map(|d| d.min(c).powf(p))
-            .collect();
-        let matched = crate::assign::hungarian(&cost, rows.len(), cols.len());
-        for (i, &j) in matched.iter().enumerate() {
-            let d = (rows[i] - cols[j]).norm();
-            if d < c {
-                g.localisation += d.powf(p);
-                g.assigned += 1;
-            }
-        }
-        g.missed = half * (nx - g.assigned) as f64;
-        g.false_ = half * (ny - g.assigned) as f64;
+    for (i, j) in assignment(truth, estimates, c, p) {
+        g.localisation += (truth[i] - estimates[j]).norm().powf(p);
+        g.assigned += 1;
     }
+    g.missed = half * (nx - g.assigned) as f64;
+    g.false_ = half * (ny - g.assigned) as f64;
     g.distance = (g.localisation + g.missed + g.false_).powf(1.0 / p);
     g
+}
+
+/// GOSPA's optimal assignment: the (truth, estimate) index pairs closer
+/// than `c`, in the order of the smaller set (truth's on a tie).
+pub fn assignment(truth: &[Vec2], estimates: &[Vec2], c: f64, p: f64) -> Vec<(usize, usize)> {
+    let (nx, ny) = (truth.len(), estimates.len());
+    if nx == 0 || ny == 0 {
+        return Vec::new();
+    }
+    // The smaller set as rows; a pair at or beyond c costs c^p, as much
+    // as leaving both unassigned, so the optimum over complete
+    // assignments of the cut distances is GOSPA's optimum.
+    let flip = nx > ny;
+    let (rows, cols) = if flip {
+        (estimates, truth)
+    } else {
+        (truth, estimates)
+    };
+    let cost: Vec<f64> = rows
+        .iter()
+        .flat_map(|r| cols.iter().map(move |c_| (r - c_).norm()))
+        .map(|d| d.min(c).powf(p))
+        .collect();
+    crate::assign::hungarian(&cost, rows.len(), cols.len())
+        .into_iter()
+        .enumerate()
+        .filter(|&(i, j)| (rows[i] - cols[j]).norm() < c)
+        .map(|(i, j)| if flip { (j, i) } else { (i, j) })
+        .collect()
 }
 
 #[cfg(test)]

@@ -882,6 +882,96 @@ mod tests {
     }
 
     #[test]
+    fn clutter_and_unknown_association_are_refused_at_their_key_when_wrong() {
+        let try_ = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            parse("t.toml", MINIMAL, &sets)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        };
+        let unknown = ["sensor.association=\"unknown\"", "tracker.delete-after=3"];
+        assert!(try_(&unknown).is_ok());
+        for (extra, key, why) in [
+            (
+                vec!["sensor.clutter-per-scan=-1"],
+                "sensor.clutter-per-scan",
+                "from 0",
+            ),
+            (
+                vec!["sensor.clutter-per-scan=13"],
+                "sensor.clutter-per-scan",
+                "from 0",
+            ),
+            (
+                vec!["sensor.clutter-per-scan=nan"],
+                "sensor.clutter-per-scan",
+                "from 0",
+            ),
+            (
+                vec!["sensor.clutter-per-scan=2"],
+                "sensor.clutter-per-scan",
+                "clutter-radius",
+            ),
+            (vec!["sensor.clutter-radius=0"], "sensor.clutter-radius", ""),
+            (
+                vec!["tracker.gate-probability=1"],
+                "tracker.gate-probability",
+                "below 1",
+            ),
+            (
+                vec!["tracker.gate-probability=0"],
+                "tracker.gate-probability",
+                "above 0",
+            ),
+            (
+                vec!["tracker.confirm-hits=4"],
+                "tracker.confirm-hits",
+                "confirm-steps (3)",
+            ),
+            (
+                vec!["tracker.confirm-hits=0"],
+                "tracker.confirm-hits",
+                "from 1",
+            ),
+            (
+                vec!["tracker.confirm-steps=0"],
+                "tracker.confirm-steps",
+                "from 1",
+            ),
+            (
+                vec!["fusion.mode=\"tracks\""],
+                "fusion.mode",
+                "track-to-track",
+            ),
+        ] {
+            let mut sets = unknown.to_vec();
+            sets.extend(extra.iter().copied());
+            let e = try_(&sets).unwrap_err();
+            assert!(e.contains(key) && e.contains(why), "{extra:?}: {e}");
+        }
+        // Unknown association needs delete-after; clutter needs unknown
+        // association; the tracker's keys need it too.
+        let e = try_(&["sensor.association=\"unknown\""]).unwrap_err();
+        assert!(e.contains("tracker.delete-after"), "{e}");
+        let e = try_(&["sensor.max-range=500", "sensor.clutter-per-scan=1"]).unwrap_err();
+        assert!(
+            e.contains("sensor.clutter-per-scan") && e.contains("unknown"),
+            "{e}"
+        );
+        let e = try_(&["tracker.association=\"jpda\""]).unwrap_err();
+        assert!(e.contains("tracker") && e.contains("unknown"), "{e}");
+        let e = try_(&["sensor.association=\"guess\""]).unwrap_err();
+        assert!(e.contains("association"), "{e}");
+        // At their defaults none is written: a file without them reads and
+        // writes as before.
+        let plain = parse("t.toml", MINIMAL, &[]).unwrap().to_toml();
+        assert!(
+            !plain.contains("clutter") && !plain.contains("association"),
+            "{plain}"
+        );
+    }
+
+    #[test]
     fn a_saved_file_of_an_older_colro_opens_with_its_planner_keys_moved() {
         // The flat keys an older colro wrote, read at their new places.
         let old = format!(

@@ -25,6 +25,10 @@
 //!   a gated detection.
 //! * **Start**: a detection no track took (GNN), or inside no track's gate
 //!   (JPDA), starts a tentative track with the next local id.
+//! * **Merge**: at a step's end, of two tracks whose positions are inside
+//!   the gate on their difference (Δpᵀ (P₁ + P₂)⁻¹ Δp ≤ γ) the tentative or
+//!   younger one is deleted: two tracks of one target, each fed by another
+//!   UAV's detections, would otherwise both live on.
 //! * **M of N**: a tentative track is confirmed once M of its first N steps
 //!   updated it, and deleted as soon as it no longer can; a confirmed track
 //!   is deleted after `delete-after` steps in a row without an update.
@@ -394,7 +398,7 @@ impl Tracker {
     /// newly confirmed tracks their slots. Returns the tracks deleted.
     pub fn conclude(&mut self) -> Vec<Track> {
         let (m, n) = self.rules.confirm;
-        let mut gone = Vec::new();
+        let mut gone = self.merge();
         let mut kept = Vec::with_capacity(self.tracks.len());
         for mut t in std::mem::take(&mut self.tracks) {
             t.age += 1;
@@ -424,6 +428,34 @@ impl Tracker {
         }
         self.tracks = kept;
         self.give_slots();
+        gone
+    }
+
+    /// Two tracks of one target: their positions closer than the gate on
+    /// the difference, Δpᵀ (P₁ + P₂)⁻¹ Δp ≤ γ. The younger (or the
+    /// tentative one) is deleted; what updated it is in the other.
+    fn merge(&mut self) -> Vec<Track> {
+        let mut gone = Vec::new();
+        let mut i = 0;
+        while i < self.tracks.len() {
+            let a = &self.tracks[i];
+            let pa = Vec2::new(a.g.mean[0], a.g.mean[1]);
+            let dup = (0..self.tracks.len()).find(|&j| {
+                let b = &self.tracks[j];
+                // b outranks a: confirmed where a is not, or as confirmed
+                // and older.
+                let better = (b.status == Status::Confirmed && a.status == Status::Tentative)
+                    || (b.status == a.status && b.id < a.id);
+                let d = pa - Vec2::new(b.g.mean[0], b.g.mean[1]);
+                let s = filter::position_cov(&a.g.cov) + filter::position_cov(&b.g.cov);
+                j != i && better && distance(&d, &s).is_some_and(|(d2, _)| d2 <= self.rules.gate)
+            });
+            if dup.is_some() {
+                gone.push(self.tracks.remove(i));
+            } else {
+                i += 1;
+            }
+        }
         gone
     }
 
@@ -757,5 +789,38 @@ mod tests {
                 .count();
         }
         assert_eq!(confirmed, 0);
+    }
+
+    #[test]
+    fn two_tracks_inside_the_gate_on_their_difference_merge_into_the_older() {
+        // P_pos = I each: Δpᵀ (2 I)⁻¹ Δp ≤ γ(0.99) = 9.21 for |Δp| ≤ 4.29 m.
+        for (dx, kept) in [(4.2, vec![0]), (4.4, vec![0, 1]), (30.0, vec![0, 1])] {
+            let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
+            t.scan(&[det(0.0, 0.0), det(dx, 0.0)], &one, &start);
+            let gone = t.conclude();
+            assert_eq!(
+                t.tracks.iter().map(|x| x.id).collect::<Vec<_>>(),
+                kept,
+                "{dx}"
+            );
+            assert_eq!(gone.len(), 2 - kept.len());
+        }
+        // A confirmed track outranks an older tentative one.
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (2, 3)));
+        t.scan(&[det(0.0, 0.0)], &one, &start);
+        t.conclude();
+        t.tracks[0].status = Status::Tentative;
+        t.tracks.push(Track {
+            id: 7,
+            g: at(1.0, 0.0),
+            status: Status::Confirmed,
+            slot: Some(0),
+            age: 3,
+            hits: 3,
+            quiet: 0,
+            hit: true,
+        });
+        let gone = t.conclude();
+        assert_eq!((gone[0].id, t.tracks[0].id), (0, 7));
     }
 }

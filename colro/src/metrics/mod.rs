@@ -22,6 +22,7 @@
 //!   `deadline_misses`: decisions cut short by `planner.deadline-ms`.
 
 pub mod picture;
+pub mod relabel;
 
 /// JSON holds a NaN (a mean of nothing) as `null`: these read it back as
 /// NaN, so a summary colro wrote reads back whole.
@@ -103,6 +104,10 @@ pub struct AgentStats {
     pub connected_steps: Vec<u64>,
     #[serde(default)]
     pub mean_nees_position: Option<f64>,
+    /// Unknown association only (absent otherwise): ID switches, track
+    /// losses, false tracks and time to confirm ([`relabel`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking: Option<relabel::TrackingStats>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -156,6 +161,10 @@ pub struct Totals {
     pub swarm_gospa: Option<GospaStats>,
     #[serde(default)]
     pub mean_nees_position: Option<f64>,
+    /// Unknown association only: the agents' counts summed, and per target
+    /// the longest any agent took to confirm it (null if one never did).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking: Option<relabel::TrackingStats>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -519,6 +528,16 @@ pub fn summarize(
     } else {
         steps_run
     };
+    let (owned, tracking): (Vec<Vec<AgentRecord>>, Vec<relabel::TrackingStats>) =
+        if l.sensor.association == crate::config::Association::Unknown {
+            agents
+                .iter()
+                .map(|recs| relabel::relabel(settings.m(), truth, recs))
+                .unzip()
+        } else {
+            (Vec::new(), Vec::new())
+        };
+    let agents: &[Vec<AgentRecord>] = if tracking.is_empty() { agents } else { &owned };
     let pictures = picture::pictures(settings.m(), l.uav.r_comm, truth, agents);
     for (i, recs) in agents.iter().enumerate() {
         let a = accumulate(recs, truth);
@@ -606,6 +625,7 @@ pub fn summarize(
             gospa_connected: pictures[i].gospa_connected,
             connected_steps: pictures[i].connected_steps.clone(),
             mean_nees_position: pictures[i].mean_nees_position,
+            tracking: tracking.get(i).cloned(),
         });
     }
     let (swarm_rmse, swarm_gospa) = picture::swarm(settings.m(), truth, agents);
@@ -685,6 +705,19 @@ pub fn summarize(
             gospa_connected_m,
             swarm_gospa,
             mean_nees_position: (nees_count > 0).then(|| nees_sum / nees_count as f64),
+            tracking: (!tracking.is_empty()).then(|| relabel::TrackingStats {
+                id_switches: tracking.iter().map(|t| t.id_switches).sum(),
+                track_losses: tracking.iter().map(|t| t.track_losses).sum(),
+                false_track_steps: tracking.iter().map(|t| t.false_track_steps).sum(),
+                confirm_steps: (0..settings.m())
+                    .map(|l| {
+                        tracking
+                            .iter()
+                            .map(|t| t.confirm_steps[l])
+                            .try_fold(0, |worst, c| c.map(|c| c.max(worst)))
+                    })
+                    .collect(),
+            }),
         },
         targets,
         communication_cost_by_step: {
