@@ -273,6 +273,7 @@ fn beacon_is_finite(b: &Beacon) -> bool {
     b.energy_left.is_finite()
         && v.iter().all(|x| x.iter().all(|c| c.is_finite()))
         && b.picture.iter().all(|t| t.is_finite() && *t >= 0.0)
+        && b.picture_at.iter().all(|p| p.iter().all(|c| c.is_finite()))
 }
 
 #[cfg(test)]
@@ -326,6 +327,7 @@ mod tests {
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
             picture: [0.0; 16],
+            picture_at: [Vec2::zeros(); 16],
         }
     }
 

@@ -298,12 +298,6 @@ fn association_fits(l: &Launch) -> Check {
             "\"tracks\" with sensor.association = \"unknown\" needs track-to-track association, which colro does not have yet; use \"measurements\"".into(),
         );
     }
-    if l.uavs.len() > 1 && l.targets.len() > 1 {
-        return bad(
-            "sensor.association",
-            "\"unknown\" with several UAVs and several targets needs the UAVs to agree on which track is which target (the cluster assignment announces targets by id), which colro does not have yet: one UAV, or one target".into(),
-        );
-    }
     Ok(())
 }
 

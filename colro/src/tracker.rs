@@ -25,10 +25,11 @@
 //!   a gated detection.
 //! * **Start**: a detection no track took (GNN), or inside no track's gate
 //!   (JPDA), starts a tentative track with the next local id.
-//! * **Merge**: at a step's end, of two tracks whose positions are inside
-//!   the gate on their difference (Δpᵀ (P₁ + P₂)⁻¹ Δp ≤ γ) the tentative or
-//!   younger one is deleted: two tracks of one target, each fed by another
-//!   UAV's detections, would otherwise both live on.
+//! * **Merge**: at a step's end, of a tentative track and another inside
+//!   the gate on their difference (Δpᵀ (P₁ + P₂)⁻¹ Δp ≤ γ), or of two
+//!   confirmed tracks within [`MERGE_CONFIRMED`], the tentative or younger
+//!   one is deleted: two tracks of one target, each fed by another UAV's
+//!   detections, would otherwise both live on.
 //! * **M of N**: a tentative track is confirmed once M of its first N steps
 //!   updated it, and deleted as soon as it no longer can; a confirmed track
 //!   is deleted after `delete-after` steps in a row without an update.
@@ -207,6 +208,28 @@ pub fn mixture(prior: &Gaussian, updates: &[(f64, Gaussian)], beta0: f64) -> Gau
     }
 }
 
+/// Which of our picture's slots each of a peer's is of, by the peer's
+/// beacon (its estimates' positions and position traces; a trace of 0 is
+/// no estimate): global nearest neighbour on Δpᵀ (P_pos + tr/2 · I)⁻¹ Δp,
+/// P_pos ours, tr/2 the peer's variance per axis (its covariance is not on
+/// the beacon), gated by `gate`.
+pub fn slot_map(own: &[Option<Gaussian>], theirs: &[(Vec2, f64)], gate: f64) -> Vec<Option<usize>> {
+    let cost: Vec<Vec<Option<f64>>> = theirs
+        .iter()
+        .map(|&(p, tr)| {
+            own.iter()
+                .map(|g| {
+                    let g = g.as_ref().filter(|_| tr > 0.0)?;
+                    let d = p - Vec2::new(g.mean[0], g.mean[1]);
+                    let s = filter::position_cov(&g.cov) + Mat2::identity() * (tr / 2.0);
+                    distance(&d, &s).map(|x| x.0).filter(|d2| *d2 <= gate)
+                })
+                .collect()
+        })
+        .collect();
+    gnn(&cost, own.len(), gate)
+}
+
 /// A track's standing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -262,6 +285,12 @@ pub struct TrackerRules {
     /// The picture's slots.
     pub slots: usize,
 }
+
+/// The gate two confirmed tracks merge within (χ²₂ at 0.39: their means
+/// about one standard deviation of the difference apart). Tracks of one
+/// target fed alike converge far closer; tracks of two targets whose
+/// gates overlap (far from every sensor) are not merged by γ.
+pub const MERGE_CONFIRMED: f64 = 1.0;
 
 /// The least clutter density JPDA assumes, m⁻²: a tracker that held
 /// clutter impossible could not weigh two detections in one gate.
@@ -448,7 +477,12 @@ impl Tracker {
                     || (b.status == a.status && b.id < a.id);
                 let d = pa - Vec2::new(b.g.mean[0], b.g.mean[1]);
                 let s = filter::position_cov(&a.g.cov) + filter::position_cov(&b.g.cov);
-                j != i && better && distance(&d, &s).is_some_and(|(d2, _)| d2 <= self.rules.gate)
+                let within = if a.status == Status::Tentative {
+                    self.rules.gate
+                } else {
+                    MERGE_CONFIRMED
+                };
+                j != i && better && distance(&d, &s).is_some_and(|(d2, _)| d2 <= within)
             });
             if dup.is_some() {
                 gone.push(self.tracks.remove(i));
@@ -804,6 +838,16 @@ mod tests {
                 "{dx}"
             );
             assert_eq!(gone.len(), 2 - kept.len());
+        }
+        // Two confirmed tracks merge only within MERGE_CONFIRMED = 1:
+        // |Δp|²/2 ≤ 1, |Δp| ≤ 1.414 m.
+        for (dx, left) in [(1.4, 1), (1.5, 2)] {
+            let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
+            t.scan(&[det(0.0, 0.0), det(30.0, 0.0)], &one, &start);
+            t.conclude();
+            t.tracks[1].g = at(dx, 0.0);
+            t.conclude();
+            assert_eq!(t.tracks.len(), left, "{dx}");
         }
         // A confirmed track outranks an older tentative one.
         let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (2, 3)));

@@ -133,6 +133,8 @@ pub struct BeaconMsg {
     pub centroid_velocity: [f64; 2],
     /// Per target id, the position trace of its estimate (0: none).
     pub picture: [f64; MAX_TARGETS],
+    /// Per target id, its estimate's position (0: none).
+    pub picture_at: [[f64; 2]; MAX_TARGETS],
 }
 
 /// Agent → a linked peer's inbox: the sender's measurements at step k.
@@ -335,6 +337,7 @@ impl BeaconMsg {
             centroid: b.centroid.into(),
             centroid_velocity: b.centroid_velocity.into(),
             picture: b.picture,
+            picture_at: b.picture_at.map(Into::into),
         }
     }
     pub fn to_beacon(&self) -> Beacon {
@@ -350,6 +353,7 @@ impl BeaconMsg {
             centroid: Vec2::from(self.centroid),
             centroid_velocity: Vec2::from(self.centroid_velocity),
             picture: self.picture,
+            picture_at: self.picture_at.map(Vec2::from),
         }
     }
 }

@@ -18,8 +18,8 @@ use colro_core::config::MAX_TARGETS;
 /// The first four bytes of every message.
 pub const MAGIC: [u8; 4] = *b"CLRO";
 /// The layout's version: bumped by any change to a payload's fields
-/// (2: the beacon's picture).
-pub const VERSION: u16 = 2;
+/// (2: the beacon's picture; 3: its positions).
+pub const VERSION: u16 = 3;
 /// Bytes before the payload.
 pub const HEADER: usize = 8;
 
@@ -166,6 +166,9 @@ impl Wire for BeaconMsg {
         w.f64s(&self.centroid);
         w.f64s(&self.centroid_velocity);
         w.f64s(&self.picture);
+        for p in &self.picture_at {
+            w.f64s(p);
+        }
     }
     fn get(r: &mut Reader<'_>) -> Self {
         BeaconMsg {
@@ -181,6 +184,7 @@ impl Wire for BeaconMsg {
             centroid: r.f64s(),
             centroid_velocity: r.f64s(),
             picture: r.f64s(),
+            picture_at: core::array::from_fn(|_| r.f64s()),
         }
     }
 }
@@ -308,6 +312,7 @@ mod tests {
             centroid: Vec2::new(-3.0, 4.0),
             centroid_velocity: Vec2::new(0.25, 0.0),
             picture: core::array::from_fn(|l| l as f64 * 1.5),
+            picture_at: core::array::from_fn(|l| Vec2::new(l as f64, -(l as f64))),
         });
         let done = DoneMsg::from_done(&Done {
             sender: 2,

@@ -188,6 +188,7 @@ struct PeerTable {
     state: Vec<UavState>,
     energy: Vec<f64>,
     picture: Vec<[f64; MAX_TARGETS]>,
+    picture_at: Vec<[Vec2; MAX_TARGETS]>,
     following: Vec<Option<assign::Announced>>,
     plans: Vec<Option<Announcement>>,
 }
@@ -452,6 +453,7 @@ impl Agent {
                 state: starts,
                 energy: vec![l.uav.battery; n],
                 picture: vec![[0.0; MAX_TARGETS]; n],
+                picture_at: vec![[Vec2::zeros(); MAX_TARGETS]; n],
                 following: vec![None; n],
                 plans: vec![None; n],
             },
@@ -544,11 +546,31 @@ impl Agent {
             centroid: self.flying.0,
             centroid_velocity: self.flying.1,
             picture: self.picture(),
+            picture_at: self.picture_at(k),
         }
     }
 
     /// Our picture as a beacon announces it: per target, the position
     /// trace of our estimate (0: none).
+    /// Each estimate's position predicted to step k (by the mean alone;
+    /// 0 for none): what the beacon of k announces it at.
+    fn picture_at(&self, k: u64) -> [Vec2; MAX_TARGETS] {
+        let ahead = self.last_k.map_or(0, |last| k.saturating_sub(last));
+        core::array::from_fn(|l| {
+            self.beliefs
+                .get(l)
+                .copied()
+                .flatten()
+                .map_or(Vec2::zeros(), |g| {
+                    let mut x = g.mean;
+                    for _ in 0..ahead {
+                        x = self.f * x;
+                    }
+                    Vec2::new(x[0], x[1])
+                })
+        })
+    }
+
     fn picture(&self) -> [f64; MAX_TARGETS] {
         let mut out = [0.0; MAX_TARGETS];
         for (o, b) in out.iter_mut().zip(&self.beliefs) {
@@ -624,6 +646,7 @@ impl Agent {
             };
             self.peers.energy[j] = b.energy_left;
             self.peers.picture[j] = b.picture;
+            self.peers.picture_at[j] = b.picture_at;
             // 0: nothing chosen yet, which covers nothing.
             self.peers.following[j] = (b.targets != 0).then_some(assign::Announced {
                 targets: b.targets,
@@ -729,20 +752,34 @@ impl Agent {
     /// Unknown association: our detections with their R. Which track a
     /// detection is of is not known, so R is evaluated as for a labelled
     /// fix from the prediction of the track global nearest neighbour gives
-    /// it among every track (gated with R at the detection itself), and at
-    /// the detection when none (docs/model.md, "Association"). The share
+    /// it among every track (each pair gated with the R it would have), and
+    /// at the detection when none (docs/model.md, "Association"). The share
     /// carries this R and the agent fuses with it.
     fn own_detections(&self, tr: &Tracker) -> Vec<SharedFix> {
         let s = self.me.position;
         let sensor = &self.settings.sensor;
         let own = &self.step.own.fixes;
-        let cost: Vec<Vec<Option<f64>>> = tr
+        // R of each detection were it of each track: as a labelled fix's,
+        // from the track's prediction.
+        let rs: Vec<crate::linalg::Mat2> = tr
             .tracks
             .iter()
             .map(|t| {
+                sensor.fusion_covariance(
+                    s,
+                    Vec2::new(t.g.mean[0], t.g.mean[1]),
+                    &filter::position_cov(&t.g.cov),
+                )
+            })
+            .collect();
+        let cost: Vec<Vec<Option<f64>>> = tr
+            .tracks
+            .iter()
+            .zip(&rs)
+            .map(|(t, r)| {
                 own.iter()
                     .map(|f| {
-                        let (nu, sc) = tracker::innovation(&t.g, &f.z, &sensor.covariance(s, f.z));
+                        let (nu, sc) = tracker::innovation(&t.g, &f.z, r);
                         tracker::distance(&nu, &sc)
                             .map(|(d2, _)| d2)
                             .filter(|d2| *d2 <= tr.rules.gate)
@@ -761,23 +798,10 @@ impl Agent {
         }
         own.iter()
             .zip(of)
-            .map(|(f, t)| {
-                let r = match t {
-                    Some(t) => {
-                        let g = &tr.tracks[t].g;
-                        sensor.fusion_covariance(
-                            s,
-                            Vec2::new(g.mean[0], g.mean[1]),
-                            &filter::position_cov(&g.cov),
-                        )
-                    }
-                    None => sensor.covariance(s, f.z),
-                };
-                SharedFix {
-                    target: None,
-                    z: f.z,
-                    r,
-                }
+            .map(|(f, t)| SharedFix {
+                target: None,
+                z: f.z,
+                r: t.map_or_else(|| sensor.covariance(s, f.z), |t| rs[t]),
             })
             .collect()
     }
@@ -1260,6 +1284,29 @@ impl Agent {
             })
             .collect();
         let mut announced = self.peers.following.clone();
+        if let Some(tr) = &self.tracker {
+            // Unknown association: a peer announces its own slots; read
+            // them as ours by where its estimates are.
+            for j in (0..n).filter(|&j| j != self.id) {
+                let Some(a) = announced[j].as_mut() else {
+                    continue;
+                };
+                let theirs: Vec<(Vec2, f64)> = (0..m)
+                    .map(|s| (self.peers.picture_at[j][s], self.peers.picture[j][s]))
+                    .collect();
+                let map = tracker::slot_map(&self.beliefs, &theirs, tr.rules.gate);
+                let ours = |mask: u64| {
+                    (0..m)
+                        .filter(|&s| mask >> s & 1 == 1)
+                        .filter_map(|s| map[s])
+                        .fold(0u64, |acc, l| acc | 1 << l)
+                };
+                *a = assign::Announced {
+                    targets: ours(a.targets),
+                    held: ours(a.held),
+                };
+            }
+        }
         announced[self.id] = (self.following != 0).then_some(assign::Announced {
             targets: self.following,
             held: self.held,
@@ -1684,6 +1731,7 @@ pub(crate) mod tests {
             centroid: Vec2::zeros(),
             centroid_velocity: Vec2::zeros(),
             picture: [0.0; MAX_TARGETS],
+            picture_at: [Vec2::zeros(); MAX_TARGETS],
         }
     }
 

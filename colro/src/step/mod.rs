@@ -118,6 +118,11 @@ pub struct Beacon {
     /// estimate after its last step (m²; 0: none). With track fusion its
     /// peers plan and send tracks by it (docs/model.md, "Track fusion").
     pub picture: [f64; crate::config::MAX_TARGETS],
+    /// The position of each of those estimates predicted to k (0 for
+    /// none): with unknown
+    /// association, peers match the targets it announces to their own
+    /// tracks by them (docs/model.md, "Association").
+    pub picture_at: [Vec2; crate::config::MAX_TARGETS],
 }
 
 /// One measurement inside a share: the sender's fix and the R it computed.

@@ -409,6 +409,7 @@ mod tests {
             gospa_connected: None,
             connected_steps: Vec::new(),
             mean_nees_position: None,
+            tracking: None,
         }
     }
 
@@ -447,6 +448,7 @@ mod tests {
                 gospa_connected_m: None,
                 swarm_gospa: None,
                 mean_nees_position: Some(2.5),
+                tracking: None,
             },
             targets: Vec::new(),
             communication_cost_by_step: Vec::new(),

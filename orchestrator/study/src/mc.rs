@@ -885,6 +885,7 @@ mod tests {
                 gospa_connected_m: None,
                 swarm_gospa: None,
                 mean_nees_position: None,
+                tracking: None,
             },
             targets: Vec::new(),
             communication_cost_by_step: Vec::new(),
