@@ -760,6 +760,8 @@ pub struct TrackerCfg {
     /// deleted when they cannot; defaults [`CONFIRM_HITS`] of
     /// [`CONFIRM_STEPS`].
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub management: Option<Management>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub confirm_hits: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub confirm_steps: Option<u64>,
@@ -773,6 +775,15 @@ pub enum TrackerAssociation {
     #[default]
     Gnn,
     Jpda,
+}
+
+/// `tracker.management`: M-of-N counting, or the track score.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Management {
+    #[default]
+    MOfN,
+    Score,
 }
 
 /// Default `tracker.gate-probability`.
@@ -802,6 +813,7 @@ impl TrackerCfg {
     pub fn sets_association_keys(&self) -> bool {
         self.association.is_some()
             || self.gate_probability.is_some()
+            || self.management.is_some()
             || self.confirm_hits.is_some()
             || self.confirm_steps.is_some()
     }

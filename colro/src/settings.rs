@@ -272,6 +272,14 @@ fn association_fits(l: &Launch) -> Check {
             format!("must be above 0 and below 1, got {p}"),
         );
     }
+    if t.management.unwrap_or_default() == Management::Score
+        && (t.confirm_hits.is_some() || t.confirm_steps.is_some())
+    {
+        return bad(
+            "tracker.confirm-hits",
+            "confirm-hits and confirm-steps are M-of-N's; with management = \"score\" the score's thresholds confirm".into(),
+        );
+    }
     let (hits, of) = t.confirm();
     if of == 0 || of > l.steps {
         return bad(

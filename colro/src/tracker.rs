@@ -33,6 +33,18 @@
 //! * **M of N**: a tentative track is confirmed once M of its first N steps
 //!   updated it, and deleted as soon as it no longer can; a confirmed track
 //!   is deleted after `delete-after` steps in a row without an update.
+//! * **Score** (`tracker.management = "score"`, instead of M of N): each
+//!   track carries its log-likelihood ratio, target against clutter
+//!   (Blackman & Popoli, 1999, §6.2), from 0 at its start: a detection t
+//!   takes adds ln(P_D N(ν; 0, S) / λ) (JPDA: ln(1 − P_D P_G + Σ_j P_D
+//!   N(ν_j; 0, S_j) / λ) over its gated detections), a scan of its own
+//!   sensor without one adds ln(1 − P_D P_G); it is confirmed at
+//!   [`SCORE_CONFIRM`], deleted at [`SCORE_DELETE`] while tentative, and
+//!   once confirmed when its score falls [`SCORE_CONFIRM`] −
+//!   [`SCORE_DELETE`] below its best (or after `delete-after` steps
+//!   without a detection). A track fed by clutter at random inside a wide
+//!   gate gains little per detection and loses much per miss; one of a
+//!   target gains much (its detections fall near its prediction).
 //! * **Slots**: a confirmed track takes the lowest free slot of the
 //!   agent's picture (as many as the run's targets: what the planner plans
 //!   over); one confirmed while every slot is taken waits for one.
@@ -114,16 +126,15 @@ pub fn jpda(w: &[Vec<Option<f64>>], miss: &[f64], detections: usize) -> Vec<Vec<
         }
         t
     }
-    for j in 0..detections {
-        let mut first = None;
-        for t in 0..tracks {
-            if w[t][j].is_some() {
-                match first {
-                    None => first = Some(t),
-                    Some(f) => {
-                        let (a, b) = (root(&mut group, f), root(&mut group, t));
-                        group[a.max(b)] = a.min(b);
-                    }
+    let mut first: Vec<Option<usize>> = vec![None; detections];
+    for (t, row) in w.iter().enumerate() {
+        for (f, x) in first.iter_mut().zip(row) {
+            match (x, *f) {
+                (None, _) => {}
+                (Some(_), None) => *f = Some(t),
+                (Some(_), Some(u)) => {
+                    let (a, b) = (root(&mut group, u), root(&mut group, t));
+                    group[a.max(b)] = a.min(b);
                 }
             }
         }
@@ -255,6 +266,10 @@ pub struct Track {
     quiet: u64,
     /// Whether the step in flight has updated it.
     hit: bool,
+    /// Its log-likelihood ratio, target against clutter (0 at its start),
+    /// and the most it has been.
+    pub score: f64,
+    best: f64,
 }
 
 /// What became of one detection in a scan.
@@ -277,6 +292,8 @@ pub struct TrackerRules {
     /// γ ([`gate_threshold`] of `tracker.gate-probability`) and P_G.
     pub gate: f64,
     pub gate_probability: f64,
+    /// M of N, or the score.
+    pub management: Management,
     /// (M, N).
     pub confirm: (u64, u64),
     pub delete_after: u64,
@@ -291,6 +308,17 @@ pub struct TrackerRules {
 /// target fed alike converge far closer; tracks of two targets whose
 /// gates overlap (far from every sensor) are not merged by γ.
 pub const MERGE_CONFIRMED: f64 = 1.0;
+
+/// How tracks are confirmed and deleted (`tracker.management`).
+pub use crate::config::Management;
+
+/// Score management: Wald's sequential test with false-confirmation and
+/// missed-confirmation probabilities of 1 % each confirms a tentative
+/// track at ln(0.99/0.01) and deletes it at ln(0.01/0.99); a confirmed
+/// track is deleted once its score has fallen the distance between the
+/// two below the most it reached (Blackman & Popoli, 1999, §6.2).
+pub const SCORE_CONFIRM: f64 = 4.59511985013459;
+pub const SCORE_DELETE: f64 = -4.59511985013459;
 
 /// The least clutter density JPDA assumes, m⁻²: a tracker that held
 /// clutter impossible could not weigh two detections in one gate.
@@ -316,13 +344,19 @@ impl Tracker {
     /// Associate one scan and update (or start) tracks by it. `pd` gives
     /// the scan's sensor's detection probability of a track, `start` the
     /// first estimate of a track a detection starts.
+    /// `own`: the scan is the agent's own sensor's (a track it misses
+    /// scores a miss; a peer shares only what it associated, so a track
+    /// missing from a peer's scan scores nothing).
     pub fn scan(
         &mut self,
         detections: &[Detection],
+        own: bool,
         pd: &dyn Fn(&Gaussian) -> f64,
         start: &dyn Fn(&Detection) -> Gaussian,
     ) -> Vec<Fate> {
         let d = detections.len();
+        let lambda = self.rules.clutter_density.max(LEAST_CLUTTER);
+        let pg = self.rules.gate_probability;
         let pairs: Vec<Vec<Option<(f64, f64)>>> = self
             .tracks
             .iter()
@@ -344,18 +378,24 @@ impl Tracker {
                     .map(|r| r.iter().map(|p| p.map(|(d2, _)| d2)).collect())
                     .collect();
                 for (t, j) in gnn(&cost, d, self.rules.gate).into_iter().enumerate() {
-                    if let Some(j) = j {
-                        let x = &detections[j];
-                        let track = &mut self.tracks[t];
-                        track.g = filter::update(&track.g, &x.z, &x.r)
-                            .expect("a detection is validated before it is associated");
-                        track.hit = true;
-                        fate[j] = Some(Fate::Updated(track.id));
+                    let track = &mut self.tracks[t];
+                    let p = pd(&track.g);
+                    match j {
+                        Some(j) => {
+                            let x = &detections[j];
+                            let n = pairs[t][j].expect("assigned inside the gate").1;
+                            track.score += (p * n / lambda).ln();
+                            track.g = filter::update(&track.g, &x.z, &x.r)
+                                .expect("a detection is validated before it is associated");
+                            track.hit = true;
+                            fate[j] = Some(Fate::Updated(track.id));
+                        }
+                        None if own => track.score += (1.0 - p * pg).ln(),
+                        None => {}
                     }
                 }
             }
             TrackerAssociation::Jpda => {
-                let lambda = self.rules.clutter_density.max(LEAST_CLUTTER);
                 let pds: Vec<f64> = self.tracks.iter().map(|t| pd(&t.g)).collect();
                 let w: Vec<Vec<Option<f64>>> = pairs
                     .iter()
@@ -378,6 +418,12 @@ impl Tracker {
                             (beta[t][j], g)
                         })
                         .collect();
+                    // The PDA likelihood ratio of the scan: missed, or
+                    // any one of the gated detections.
+                    let ratio = miss[t] + w[t].iter().flatten().sum::<f64>();
+                    if own || !updates.is_empty() {
+                        track.score += ratio.ln();
+                    }
                     if updates.is_empty() {
                         continue;
                     }
@@ -416,6 +462,8 @@ impl Tracker {
                         hits: 0,
                         quiet: 0,
                         hit: true,
+                        score: 0.0,
+                        best: 0.0,
                     });
                     Fate::Started(id)
                 })
@@ -440,14 +488,24 @@ impl Tracker {
                 t.quiet += 1;
             }
             t.hit = false;
-            let delete = match t.status {
-                Status::Tentative if t.hits >= m => {
+            t.best = t.best.max(t.score);
+            let quiet = t.quiet >= self.rules.delete_after;
+            let delete = match (self.rules.management, t.status) {
+                (Management::MOfN, Status::Tentative) if t.hits >= m => {
                     t.status = Status::Confirmed;
                     false
                 }
                 // The steps left of its first N cannot make up the hits.
-                Status::Tentative => t.hits + n.saturating_sub(t.age) < m,
-                Status::Confirmed => t.quiet >= self.rules.delete_after,
+                (Management::MOfN, Status::Tentative) => t.hits + n.saturating_sub(t.age) < m,
+                (Management::Score, Status::Tentative) if t.score >= SCORE_CONFIRM => {
+                    t.status = Status::Confirmed;
+                    false
+                }
+                (Management::Score, Status::Tentative) => t.score <= SCORE_DELETE,
+                (Management::MOfN, Status::Confirmed) => quiet,
+                (Management::Score, Status::Confirmed) => {
+                    quiet || t.best - t.score >= SCORE_CONFIRM - SCORE_DELETE
+                }
             };
             if delete {
                 gone.push(t);
@@ -537,6 +595,7 @@ mod tests {
     fn rules(association: TrackerAssociation, confirm: (u64, u64)) -> TrackerRules {
         TrackerRules {
             association,
+            management: Management::MOfN,
             gate: gate_threshold(0.99),
             gate_probability: 0.99,
             confirm,
@@ -578,9 +637,11 @@ mod tests {
                 hits: 1,
                 quiet: 0,
                 hit: false,
+                score: 0.0,
+                best: 0.0,
             });
             t.next_id = 1;
-            let fate = t.scan(&[det(r, 0.0)], &one, &start);
+            let fate = t.scan(&[det(r, 0.0)], true, &one, &start);
             let want = if inside {
                 Fate::Updated(0)
             } else {
@@ -745,7 +806,7 @@ mod tests {
         hits.iter()
             .map(|&hit| {
                 let scan = if hit { vec![det(0.0, 0.0)] } else { vec![] };
-                t.scan(&scan, &one, &start);
+                t.scan(&scan, true, &one, &start);
                 let gone = t.conclude().iter().map(|x| x.id).collect();
                 (t.tracks.first().map(|x| x.status), gone)
             })
@@ -787,14 +848,14 @@ mod tests {
         // the first started has the slot. When it is deleted (3 steps
         // without), the other takes it.
         let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
-        t.scan(&[det(0.0, 0.0), det(100.0, 0.0)], &one, &start);
+        t.scan(&[det(0.0, 0.0), det(100.0, 0.0)], true, &one, &start);
         t.conclude();
         assert_eq!(
             t.tracks.iter().map(|x| x.slot).collect::<Vec<_>>(),
             [Some(0), None]
         );
         for _ in 0..3 {
-            t.scan(&[det(100.0, 0.0)], &one, &start);
+            t.scan(&[det(100.0, 0.0)], true, &one, &start);
             t.conclude();
         }
         assert_eq!(t.tracks.len(), 1);
@@ -814,7 +875,7 @@ mod tests {
             let scan: Vec<Detection> = (0..5)
                 .map(|_| det(1000.0 * uniform01(&mut rng), 1000.0 * uniform01(&mut rng)))
                 .collect();
-            t.scan(&scan, &one, &start);
+            t.scan(&scan, true, &one, &start);
             t.conclude();
             confirmed += t
                 .tracks
@@ -830,7 +891,7 @@ mod tests {
         // P_pos = I each: Δpᵀ (2 I)⁻¹ Δp ≤ γ(0.99) = 9.21 for |Δp| ≤ 4.29 m.
         for (dx, kept) in [(4.2, vec![0]), (4.4, vec![0, 1]), (30.0, vec![0, 1])] {
             let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
-            t.scan(&[det(0.0, 0.0), det(dx, 0.0)], &one, &start);
+            t.scan(&[det(0.0, 0.0), det(dx, 0.0)], true, &one, &start);
             let gone = t.conclude();
             assert_eq!(
                 t.tracks.iter().map(|x| x.id).collect::<Vec<_>>(),
@@ -843,7 +904,7 @@ mod tests {
         // |Δp|²/2 ≤ 1, |Δp| ≤ 1.414 m.
         for (dx, left) in [(1.4, 1), (1.5, 2)] {
             let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (1, 1)));
-            t.scan(&[det(0.0, 0.0), det(30.0, 0.0)], &one, &start);
+            t.scan(&[det(0.0, 0.0), det(30.0, 0.0)], true, &one, &start);
             t.conclude();
             t.tracks[1].g = at(dx, 0.0);
             t.conclude();
@@ -851,7 +912,7 @@ mod tests {
         }
         // A confirmed track outranks an older tentative one.
         let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (2, 3)));
-        t.scan(&[det(0.0, 0.0)], &one, &start);
+        t.scan(&[det(0.0, 0.0)], true, &one, &start);
         t.conclude();
         t.tracks[0].status = Status::Tentative;
         t.tracks.push(Track {
@@ -863,6 +924,8 @@ mod tests {
             hits: 3,
             quiet: 0,
             hit: true,
+            score: 0.0,
+            best: 0.0,
         });
         let gone = t.conclude();
         assert_eq!((gone[0].id, t.tracks[0].id), (0, 7));

@@ -355,6 +355,7 @@ fn tracker_rules(settings: &Settings) -> TrackerRules {
     };
     TrackerRules {
         association: t.association(),
+        management: t.management.unwrap_or_default(),
         gate: tracker::gate_threshold(t.gate_probability()),
         gate_probability: t.gate_probability(),
         confirm: t.confirm(),
@@ -722,7 +723,7 @@ impl Agent {
         let s = self.me.position;
         let sensor = &self.settings.sensor;
         if let Some(tr) = &self.tracker {
-            return self.own_detections(tr);
+            return self.own_detections(tr).into_iter().map(|d| d.0).collect();
         }
         self.step
             .own
@@ -755,7 +756,7 @@ impl Agent {
     /// it among every track (each pair gated with the R it would have), and
     /// at the detection when none (docs/model.md, "Association"). The share
     /// carries this R and the agent fuses with it.
-    fn own_detections(&self, tr: &Tracker) -> Vec<SharedFix> {
+    fn own_detections(&self, tr: &Tracker) -> Vec<(SharedFix, bool)> {
         let s = self.me.position;
         let sensor = &self.settings.sensor;
         let own = &self.step.own.fixes;
@@ -798,12 +799,34 @@ impl Agent {
         }
         own.iter()
             .zip(of)
-            .map(|(f, t)| SharedFix {
-                target: None,
-                z: f.z,
-                r: t.map_or_else(|| sensor.covariance(s, f.z), |t| rs[t]),
+            .map(|(f, t)| {
+                let fix = SharedFix {
+                    target: None,
+                    z: f.z,
+                    r: t.map_or_else(|| sensor.covariance(s, f.z), |t| rs[t]),
+                };
+                let confirmed =
+                    t.is_some_and(|t| tr.tracks[t].status == tracker::Status::Confirmed);
+                (fix, confirmed)
             })
             .collect()
+    }
+
+    /// The fixes a share carries: every own fix; with unknown association
+    /// the detections its nearest neighbour gives to a confirmed track of
+    /// ours (docs/model.md, "Association": a peer's clutter is not
+    /// multiplied by every receiver, and a target another UAV sees is
+    /// shared once that UAV has confirmed it).
+    fn shared_fixes(&self) -> Vec<SharedFix> {
+        match &self.tracker {
+            None => self.own_fixes(),
+            Some(tr) => self
+                .own_detections(tr)
+                .into_iter()
+                .filter(|d| d.1)
+                .map(|d| d.0)
+                .collect(),
+        }
     }
 
     /// Unknown association, step 4: associate our scan, then each accepted
@@ -836,7 +859,8 @@ impl Agent {
                     r: f.r,
                 })
                 .collect();
-            for (d, fate) in dets.iter().zip(tr.scan(&dets, &pd, &start)) {
+            let mine = s.sender as usize == self.id;
+            for (d, fate) in dets.iter().zip(tr.scan(&dets, mine, &pd, &start)) {
                 let (target, clutter) = match fate {
                     tracker::Fate::Updated(id) | tracker::Fate::Started(id) => (id, false),
                     tracker::Fate::Clutter(id) => (id, true),
@@ -872,7 +896,7 @@ impl Agent {
     /// model lets it reach in time; a lost or late message is paid for all
     /// the same (it was transmitted) but not handed to the transport.
     pub(super) fn outgoing(&mut self) -> Vec<(usize, Share)> {
-        let fixes = self.own_fixes();
+        let fixes = self.shared_fixes();
         let to: Vec<usize> = (0..self.n)
             .filter(|&j| self.step.links.active.contains(j))
             .collect();
