@@ -755,10 +755,11 @@ pub struct TrackerCfg {
     /// freedom); default [`GATE_PROBABILITY`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gate_probability: Option<f64>,
-    /// Unknown association only: a tentative track is confirmed once
-    /// `confirm-hits` of its first `confirm-steps` steps updated it, and
-    /// deleted when they cannot; defaults [`CONFIRM_HITS`] of
-    /// [`CONFIRM_STEPS`].
+    /// Unknown association only: how tracks are confirmed and deleted,
+    /// by their score (default) or M of N.
+    /// With "m-of-n", a tentative track is confirmed once `confirm-hits`
+    /// of its first `confirm-steps` steps updated it, and deleted when they
+    /// cannot; defaults [`CONFIRM_HITS`] of [`CONFIRM_STEPS`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub management: Option<Management>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -781,8 +782,8 @@ pub enum TrackerAssociation {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Management {
-    #[default]
     MOfN,
+    #[default]
     Score,
 }
 

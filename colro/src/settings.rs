@@ -277,7 +277,7 @@ fn association_fits(l: &Launch) -> Check {
     {
         return bad(
             "tracker.confirm-hits",
-            "confirm-hits and confirm-steps are M-of-N's; with management = \"score\" the score's thresholds confirm".into(),
+            "confirm-hits and confirm-steps need tracker.management = \"m-of-n\" (the default, \"score\", confirms by the track's score)".into(),
         );
     }
     let (hits, of) = t.confirm();
@@ -926,17 +926,17 @@ mod tests {
                 "above 0",
             ),
             (
-                vec!["tracker.confirm-hits=4"],
+                vec!["tracker.management=\"m-of-n\"", "tracker.confirm-hits=4"],
                 "tracker.confirm-hits",
                 "confirm-steps (3)",
             ),
             (
-                vec!["tracker.confirm-hits=0"],
+                vec!["tracker.management=\"m-of-n\"", "tracker.confirm-hits=0"],
                 "tracker.confirm-hits",
                 "from 1",
             ),
             (
-                vec!["tracker.confirm-steps=0"],
+                vec!["tracker.management=\"m-of-n\"", "tracker.confirm-steps=0"],
                 "tracker.confirm-steps",
                 "from 1",
             ),

@@ -593,6 +593,7 @@ mod tests {
     }
 
     fn rules(association: TrackerAssociation, confirm: (u64, u64)) -> TrackerRules {
+        // Every test here counts M of N but the score's own.
         TrackerRules {
             association,
             management: Management::MOfN,

@@ -350,7 +350,7 @@ mod tests {
     #[test]
     fn the_header_is_magic_version_tag_little_endian() {
         let b = share().encode();
-        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 2, 0, 3, 0]);
+        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 3, 0, 3, 0]);
         // sender 2 as a little-endian u32, then count 1, then k's low byte.
         assert_eq!(&b[8..13], &[2, 0, 0, 0, 1]);
         assert_eq!(b[16], 0x08);

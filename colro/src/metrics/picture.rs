@@ -13,8 +13,9 @@
 //!   alone, whatever the links and whatever the mode: the steps at which
 //!   a picture of l could have reached i over the radio.
 //! * `gospa`: per agent, at each step it has a record, GOSPA between the
-//!   true positions of every target and its estimates of them, averaged
-//!   over those steps (the parts too: their mean, m²).
+//!   true positions of every target that exists and all its estimates (of
+//!   those targets, of targets gone, false tracks), averaged over those
+//!   steps (the parts too: their mean, m²).
 //!   `gospa_connected`: the same with truth and estimates restricted to
 //!   the targets connected for it at that step, over the steps with at
 //!   least one.
@@ -192,6 +193,15 @@ pub fn pictures(
                         nees[i].0 += (d.transpose() * inv * d)[(0, 0)];
                         nees[i].1 += 1;
                     }
+                }
+            }
+            // Estimates of no target that exists at k (one that vanished,
+            // a false track) are false ones, after those of the targets.
+            for e in &r.targets {
+                if !t.targets.iter().any(|x| x.id == e.id)
+                    && let Some((p, _)) = estimate(r, e.id)
+                {
+                    ys.push(p);
                 }
             }
             all[i].add(gospa::gospa(&xs, &ys, gospa::C, gospa::P));
