@@ -164,4 +164,48 @@ mod tests {
         assert!(sink.agents.iter().flatten().all(|r| r.deleted.is_empty()));
         assert!(sink.agents[0][109].targets[0].mean.is_some());
     }
+
+    #[test]
+    fn with_every_target_seen_and_no_clutter_unknown_association_gives_the_known_estimates() {
+        // single-3uav (P_D 1, no clutter): with unknown association, a
+        // track confirmed at its first detection (M-of-N, 1 of 1) and no
+        // detection ever outside its track's gate, association is trivial
+        // and every agent's estimate at every step is bit for bit the
+        // known-association one (its one track in slot 0), its fixes fused
+        // in the same order with the same R. Deleting after 5 steps never
+        // happens (every step detects the target).
+        let text = include_str!("../../launch/single-3uav.toml");
+        let wire = WireSizes {
+            share: 64,
+            track: 0,
+        };
+        let known = crate::settings::parse("single-3uav.toml", text, &[]).unwrap();
+        let unknown = crate::settings::parse(
+            "single-3uav.toml",
+            text,
+            &[
+                "sensor.association=\"unknown\"".into(),
+                "tracker.management=\"m-of-n\"".into(),
+                "tracker.confirm-hits=1".into(),
+                "tracker.confirm-steps=1".into(),
+                "tracker.delete-after=5".into(),
+            ],
+        )
+        .unwrap();
+        let a = collect(&known, 1, wire);
+        let b = collect(&unknown, 1, wire);
+        for (i, (ra, rb)) in a.agents.iter().zip(&b.agents).enumerate() {
+            assert_eq!(ra.len(), 150);
+            for (x, y) in ra.iter().zip(rb) {
+                assert_eq!(x.targets, y.targets, "agent {i}, k = {}", x.k);
+                assert_eq!(x.position, y.position, "agent {i}, k = {}", x.k);
+                let z = |r: &AgentRecord| -> Vec<([f64; 2], [f64; 4])> {
+                    r.fused.iter().map(|f| (f.z, f.r)).collect()
+                };
+                assert_eq!(z(x), z(y), "agent {i}, k = {}", x.k);
+                assert_eq!(y.tracks.len(), 1, "agent {i}, k = {}", x.k);
+                assert!(y.deleted.is_empty());
+            }
+        }
+    }
 }

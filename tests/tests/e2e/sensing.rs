@@ -81,3 +81,62 @@ fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_e
         }
     }
 }
+
+/// launch/clutter-5uav-3tgt.toml over 40 steps (P_D 0.9, 5 false
+/// detections per scan, no target ids): the multi-process traces are the
+/// in-process ones; each agent used its own scans at their rate (per step
+/// Binomial(3, 0.9) detections of targets and Poisson(5) false ones:
+/// mean 7.7, variance 3 · 0.9 · 0.1 + 5 = 5.27); every detection a peer
+/// sent is one of that peer's own of the step, z and R alike; and every
+/// agent had a confirmed track of each target within 5 steps of the start.
+#[test]
+fn detections_without_ids_in_clutter_are_tracked_alike_in_and_out_of_process() {
+    let launch = "launch/clutter-5uav-3tgt.toml";
+    let sets = [&["--set", "steps=40"][..], &e2e::PATIENT].concat();
+    let multi = e2e::run_launch(launch, "clutter", &sets, false);
+    let inproc = e2e::run_launch(
+        launch,
+        "clutter-in",
+        &[&sets[..], &["--in-process"]].concat(),
+        false,
+    );
+    e2e::same_traces(&multi, &inproc, 5);
+    let traces: Vec<_> = (0..5).map(|i| e2e::agent_trace(&multi, i)).collect();
+    for (i, trace) in traces.iter().enumerate() {
+        assert_eq!(trace.len(), 40);
+        let own = trace
+            .iter()
+            .flat_map(|r| &r.fused)
+            .filter(|f| f.sender == i as u32)
+            .count() as f64;
+        let (mean, sd) = (40.0 * 7.7, (40.0 * 5.27f64).sqrt());
+        assert!(
+            (own - mean).abs() <= 4.0 * sd,
+            "agent {i}: {own} own detections"
+        );
+        for r in trace {
+            for f in r.fused.iter().filter(|f| f.sender != i as u32) {
+                let theirs = &traces[f.sender as usize][r.k as usize];
+                assert!(
+                    theirs
+                        .fused
+                        .iter()
+                        .any(|g| g.sender == f.sender && g.z == f.z && g.r == f.r),
+                    "agent {i}, k = {}: a detection {} never made",
+                    r.k,
+                    f.sender
+                );
+            }
+        }
+    }
+    let s = e2e::summary(&multi);
+    let t = s
+        .totals
+        .tracking
+        .expect("unknown association counts tracking");
+    assert!(
+        t.confirm_steps.iter().all(|c| c.is_some_and(|c| c <= 5)),
+        "{:?}",
+        t.confirm_steps
+    );
+}
