@@ -289,6 +289,22 @@ pub fn table(s: &Summary) -> String {
             .map_or_else(|| "—".to_string(), |x| format!("{x:.2}")),
         colro_core::metrics::picture::NEES_FROM
     );
+    // Unknown association only (the summary has it only then).
+    if let Some(tr) = &t.tracking {
+        let confirm: Vec<String> = tr
+            .confirm_steps
+            .iter()
+            .map(|c| c.map_or_else(|| "never".to_string(), |c| c.to_string()))
+            .collect();
+        let _ = writeln!(
+            o,
+            "tracking: {} ID switch(es), {} track loss(es), {} false-track step(s); steps to confirm each target (slowest agent): {}",
+            tr.id_switches,
+            tr.track_losses,
+            tr.false_track_steps,
+            confirm.join(", ")
+        );
+    }
     // Only impaired runs have the line, so unimpaired tables keep theirs.
     if t.shares_lost + t.shares_late > 0 {
         let _ = writeln!(
