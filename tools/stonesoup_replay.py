@@ -408,12 +408,15 @@ class Replica:
         return [t for t in self.tracks if t.status == "confirmed"]
 
 
-def stock_tracker(models):
+def stock_tracker(models, min_points=2, hold=3):
     """Stone Soup's MultiTargetTracker with its own management: a track is
-    held until 2 updates (MultiMeasurementInitiator, holding tracks deleted
-    after 3 steps without one), and deleted after `delete-after` steps
+    held until `min_points` updates, its first included
+    (MultiMeasurementInitiator; a held track is dropped after `hold` steps
+    in a row without an update), and deleted after `delete-after` steps
     without an update (UpdateTimeStepsDeleter). Same predictor, updater,
-    gate and GNN as the replica."""
+    gate and GNN as the replica. The defaults are the count rule nearest
+    colro's score in a clutter-free case: confirmed at its second
+    detection, a tentative track dropped at its third miss in a row."""
     predictor = KalmanPredictor(models.transition)
     updater = KalmanUpdater(
         measurement_model=None, use_joseph_cov=True, force_symmetric_covariance=True
@@ -427,10 +430,10 @@ def stock_tracker(models):
     associator = GNNWith2DAssignment(hypothesiser)
     initiator = MultiMeasurementInitiator(
         prior_state=models.prior,
-        deleter=UpdateTimeStepsDeleter(time_steps_since_update=3),
+        deleter=UpdateTimeStepsDeleter(time_steps_since_update=hold),
         data_associator=associator,
         updater=updater,
-        min_points=2,
+        min_points=min_points,
     )
     return MultiTargetTracker(
         initiator=initiator,
@@ -448,14 +451,23 @@ def stock_tracker(models):
 METRIC = GOSPAMetric(c=GOSPA_C, p=GOSPA_P)
 
 
+PARTS = ("distance", "localisation", "missed", "false")
+
+
 def gospa(truth_xy, est_xy, when):
-    """Stone Soup's GOSPA (α = 2) between two lists of positions at `when`."""
+    """Stone Soup's GOSPA (α = 2) between two lists of positions at `when`:
+    the distance (m) and its parts (m², adding up to the distance squared)."""
     if not truth_xy and not est_xy:
-        return 0.0
+        return dict.fromkeys(PARTS, 0.0)
     ts = [State(np.array([[x], [y]]), timestamp=when) for x, y in truth_xy]
     es = [State(np.array([[x], [y]]), timestamp=when) for x, y in est_xy]
     metric, _ = METRIC.compute_gospa_metric(es, ts)
-    return float(metric.value["distance"])
+    return {k: float(metric.value[k]) for k in PARTS}
+
+
+def mean_parts(per_step):
+    """Each part averaged over the steps."""
+    return {k: sum(g[k] for g in per_step) / len(per_step) for k in PARTS}
 
 
 # ---------------------------------------------------------------------------
@@ -463,7 +475,7 @@ def gospa(truth_xy, est_xy, when):
 # ---------------------------------------------------------------------------
 
 
-def replay(run, agent=0):
+def replay(run, agent=0, stock_min_points=2, stock_hold=3):
     run = Path(run)
     launch = tomllib.loads((run / "launch.toml").read_text())
     models = Models(launch)
@@ -481,8 +493,34 @@ def replay(run, agent=0):
         for r in records if sender == agent else jsonl(p):
             positions[(sender, r["k"])] = r["position"]
 
+    # The predictor against colro's own numbers: each picture estimate after
+    # step k-1 (targets[].mean, cov) predicted by Stone Soup to k, against
+    # colro's prediction (targets[].prior_mean, prior_cov at k).
+    predictor = KalmanPredictor(models.transition)
+    perm = np.array(models.perm)
+    pred_err = 0.0
+    for prev, rec in zip(records, records[1:]):
+        for a, b in zip(prev["targets"], rec["targets"]):
+            if a["mean"] is None or b["prior_mean"] is None or rec["k"] != prev["k"] + 1:
+                continue
+            n = int(math.isqrt(len(a["cov"])))
+            prior = GaussianState(
+                np.array(a["mean"])[perm].reshape(-1, 1),
+                np.array(a["cov"]).reshape(n, n)[np.ix_(perm, perm)],
+                timestamp=timestamp(prev["k"], models.dt),
+            )
+            got = predictor.predict(prior, timestamp=timestamp(rec["k"], models.dt))
+            want_m = np.array(b["prior_mean"])[perm]
+            want_c = np.array(b["prior_cov"]).reshape(n, n)[np.ix_(perm, perm)]
+            scale = max(1.0, float(np.abs(want_c).max()), float(np.abs(want_m).max()))
+            err = max(
+                float(np.abs(got.state_vector.ravel() - want_m).max()),
+                float(np.abs(got.covar - want_c).max()),
+            )
+            pred_err = max(pred_err, err / scale)
+
     replica = Replica(models)
-    stock = stock_tracker(models)
+    stock = stock_tracker(models, stock_min_points, stock_hold)
     g_rep, g_stock, g_colro = [], [], []
     fate_diff = 0  # detections colro and the replica gave different tracks
     set_diff = 0  # steps whose confirmed sets (ids) differ
@@ -532,20 +570,31 @@ def replay(run, agent=0):
                 d = math.dist(t["mean"][:2], rep_by_id[t["id"]].position(models.pos))
                 max_mean_diff = max(max_mean_diff, d)
 
-    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
     colro_summary = summary["agents"][agent]["gospa"]["mean_m"]
+    p_rep, p_stock, p_colro = mean_parts(g_rep), mean_parts(g_stock), mean_parts(g_colro)
     out = {
         "run": str(run),
         "seed": summary.get("seed"),
         "steps": len(records),
         "f_max_abs_diff": f_err,
         "q_max_abs_diff": q_err,
+        "predictor_vs_colro_rel": pred_err,
         "gate": models.gate,
         "clutter_density": models.clutter_density,
         "colro_summary_gospa": colro_summary,
-        "colro_trace_gospa_stonesoup_metric": mean(g_colro),
-        "stonesoup_replica_gospa": mean(g_rep),
-        "stonesoup_stock_gospa": mean(g_stock),
+        "colro_trace_gospa_stonesoup_metric": p_colro["distance"],
+        "stonesoup_replica_gospa": p_rep["distance"],
+        "stonesoup_stock_gospa": p_stock["distance"],
+        "parts_m2": {
+            "colro_summary": {
+                k: summary["agents"][agent]["gospa"][f"{k}_m2"]
+                for k in ("localisation", "missed", "false")
+            },
+            "colro_trace": p_colro,
+            "replica": p_rep,
+            "stock": p_stock,
+        },
+        "stock_rule": {"min_points": stock_min_points, "hold": stock_hold},
         "detections": n_det,
         "detections_assigned_differently": fate_diff,
         "steps_confirmed_sets_differ": set_diff,
@@ -563,14 +612,30 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="colro run directories")
     ap.add_argument("--agent", type=int, default=0, help="whose detections (default 0)")
+    ap.add_argument(
+        "--stock-min-points",
+        type=int,
+        default=2,
+        help="stock tracker: updates (the first included) that confirm a track (default 2)",
+    )
+    ap.add_argument(
+        "--stock-hold",
+        type=int,
+        default=3,
+        help="stock tracker: steps in a row without an update that drop a held track (default 3)",
+    )
     ap.add_argument("--json", help="also write the per-run results here")
     a = ap.parse_args(argv)
-    results = [replay(r, a.agent) for r in a.runs]
+    results = [replay(r, a.agent, a.stock_min_points, a.stock_hold) for r in a.runs]
     r0 = results[0]
     print(
         f"models: |F_stonesoup - F_colro|max {r0['f_max_abs_diff']:.3g}, "
         f"|Q_stonesoup - Q_colro|max {r0['q_max_abs_diff']:.3g}; gate d² ≤ {r0['gate']:.4f}; "
         f"clutter density {r0['clutter_density']:.4g} /m²"
+    )
+    print(
+        "KalmanPredictor against colro's predictions in its traces: max relative difference "
+        f"{max(r['predictor_vs_colro_rel'] for r in results):.1e}"
     )
     print(
         f"{'seed':>5} {'colro':>9} {'replica':>9} {'ratio':>7} {'stock':>9} {'ratio':>7}"
@@ -584,6 +649,13 @@ def main(argv=None):
             f" {r['metric_cross_check_rel']:9.1e} {r['detections_assigned_differently']:6d}"
             f" {r['steps_confirmed_sets_differ']:6d}"
         )
+    print(
+        f"replica against colro's trace: {sum(r['detections'] for r in results)} detections, "
+        f"{sum(r['detections_assigned_differently'] for r in results)} given another track; "
+        f"{sum(r['steps_confirmed_sets_differ'] for r in results)} steps with other confirmed "
+        f"tracks; confirmed means at most "
+        f"{max(r['max_confirmed_mean_diff_m'] for r in results):.1e} m apart"
+    )
     if len(results) > 1:
         for key, name in [("ratio_colro_to_replica", "replica"), ("ratio_colro_to_stock", "stock")]:
             xs = [r[key] for r in results]

@@ -2,7 +2,7 @@
 //! the fused R (at the mean, and expected over the predicted position),
 //! one NBO objective evaluation (eq. 4) and one planner decision, on the
 //! seeded instances of `planner::exhaustive::instance` (the ones
-//! `colro bench planner` measures). Run with `cargo bench -p colro-core`.
+//! `colro bench planner` measures), and one agent's association at a step. Run with `cargo bench -p colro-core`.
 
 use std::hint::black_box;
 
@@ -92,5 +92,92 @@ fn decisions(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, filter_update, nbo_evaluate, decisions);
+/// One agent's association and filtering at a step of n = 9 UAVs and
+/// m = 5 targets with 10 false detections per scan (issue 33's case): its
+/// own scan (5 detections of targets and 10 of clutter, shuffled) and 8
+/// peers' (5 each: a peer shares the detections of its confirmed tracks),
+/// against its 5 confirmed tracks, then the step's track management.
+fn association(c: &mut Criterion) {
+    use colro_core::config::{Management, TrackerAssociation};
+    use colro_core::rng::{shuffle, uniform01};
+    use colro_core::tracker::{Detection, Tracker, TrackerRules, gate_threshold};
+    let sensor = SensorModel::default();
+    let uav = Vec2::new(0.0, -300.0);
+    let targets: Vec<Vec2> = (0..5)
+        .map(|l| Vec2::new(150.0 * l as f64 - 300.0, 0.0))
+        .collect();
+    let start = |d: &Detection| {
+        let mut cov = Cov::from_diagonal(&State::from([0.0, 0.0, 100.0, 100.0, 1.0, 1.0]));
+        cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&d.r);
+        Gaussian {
+            mean: State::from([d.z[0], d.z[1], 0.0, 0.0, 0.0, 0.0]),
+            cov,
+        }
+    };
+    let pd = |_: &Gaussian| 0.9;
+    let mut rng = stream(3, "bench-association", 0);
+    let detect = |p: Vec2, rng: &mut colro_core::rng::Stream| Detection {
+        sender: 0,
+        z: sensor.sample(uav, p, rng),
+        r: sensor.covariance(uav, p),
+    };
+    for (name, association) in [
+        ("gnn", TrackerAssociation::Gnn),
+        ("jpda", TrackerAssociation::Jpda),
+    ] {
+        let rules = TrackerRules {
+            association,
+            management: Management::Score,
+            gate: gate_threshold(0.999),
+            gate_probability: 0.999,
+            confirm: (2, 3),
+            delete_after: 5,
+            clutter_density: 10.0 / (std::f64::consts::PI * 1e6),
+            slots: 5,
+        };
+        let mut tracker = Tracker::new(rules);
+        for _ in 0..5 {
+            let scan: Vec<Detection> = targets.iter().map(|&p| detect(p, &mut rng)).collect();
+            tracker.scan(&scan, true, &pd, &start);
+            tracker.conclude();
+        }
+        let mut own: Vec<Detection> = targets.iter().map(|&p| detect(p, &mut rng)).collect();
+        for _ in 0..10 {
+            let (r, a) = (
+                1000.0 * uniform01(&mut rng).sqrt(),
+                std::f64::consts::TAU * uniform01(&mut rng),
+            );
+            let z = uav + Vec2::new(r * a.cos(), r * a.sin());
+            own.push(Detection {
+                sender: 0,
+                z,
+                r: sensor.covariance(uav, z),
+            });
+        }
+        shuffle(&mut rng, &mut own);
+        let peers: Vec<Vec<Detection>> = (1..9)
+            .map(|j| {
+                targets
+                    .iter()
+                    .map(|&p| Detection {
+                        sender: j,
+                        ..detect(p, &mut rng)
+                    })
+                    .collect()
+            })
+            .collect();
+        c.bench_function(&format!("association_{name}_n9_m5_c10"), |b| {
+            b.iter(|| {
+                let mut t = tracker.clone();
+                t.scan(black_box(&own), true, &pd, &start);
+                for p in &peers {
+                    t.scan(black_box(p), false, &pd, &start);
+                }
+                t.conclude()
+            })
+        });
+    }
+}
+
+criterion_group!(benches, filter_update, nbo_evaluate, decisions, association);
 criterion_main!(benches);

@@ -800,8 +800,10 @@ impl Agent {
         own.iter()
             .zip(of)
             .map(|(f, t)| {
+                // A label here is forged (target-sim sends none): kept, so
+                // that fuse rejects it and no share carries it.
                 let fix = SharedFix {
-                    target: None,
+                    target: f.target,
                     z: f.z,
                     r: t.map_or_else(|| sensor.covariance(s, f.z), |t| rs[t]),
                 };
@@ -823,7 +825,7 @@ impl Agent {
             Some(tr) => self
                 .own_detections(tr)
                 .into_iter()
-                .filter(|d| d.1)
+                .filter(|d| d.1 && d.0.target.is_none())
                 .map(|d| d.0)
                 .collect(),
         }
@@ -1739,6 +1741,64 @@ pub(crate) mod tests {
         a.fuse(&[]);
         assert_eq!(a.beliefs[0], a.step.priors[0]);
         assert!(a.beliefs[0].is_some());
+    }
+
+    #[test]
+    fn a_fix_labelled_against_the_association_is_rejected_as_wrong_label() {
+        // Known association: an own fix without a target id is counted and
+        // left out. Unknown: one with an id is, and a share carrying one
+        // fails the content check, as does an unlabelled one with a NaN z
+        // or an R that is not positive definite.
+        let fix = |target| Sense {
+            k: 0,
+            fixes: vec![super::super::Fix {
+                target,
+                z: Vec2::new(10.0, 1.0),
+            }],
+            heard: EVERY_PEER,
+        };
+        let none: Vec<Option<Beacon>> = vec![None; 3];
+        let unknown: Vec<String> = ["sensor.association=\"unknown\"", "tracker.delete-after=3"]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        for (sets, target) in [(vec![], None), (unknown.clone(), Some(0))] {
+            let s = crate::settings::parse("t.toml", LAUNCH, &sets).unwrap();
+            let mut a = Agent::new(&s, 0, 1);
+            a.links(0, fix(target), &none);
+            a.fuse(&[]);
+            let rec = a.conclude(WireSizes::default()).0;
+            assert_eq!(
+                (rec.rejected.total, rec.rejected.wrong_label),
+                (1, 1),
+                "{sets:?}"
+            );
+            assert!(rec.fused.is_empty() && rec.tracks.is_empty());
+        }
+        let s = crate::settings::parse("t.toml", LAUNCH, &unknown).unwrap();
+        let rules = ContentRules::of(&s);
+        let with = |target, z: Vec2, r: Mat2| Share {
+            sender: 1,
+            k: 0,
+            fixes: vec![SharedFix { target, z, r }],
+            tracks: Vec::new(),
+        };
+        let (z, r) = (Vec2::new(1.0, 2.0), Mat2::identity());
+        assert_eq!(check_content(&with(None, z, r), &rules), None);
+        assert_eq!(
+            check_content(&with(Some(0), z, r), &rules),
+            Some(Reason::WrongLabel)
+        );
+        let nan = Vec2::new(f64::NAN, 0.0);
+        assert_eq!(
+            check_content(&with(None, nan, r), &rules),
+            Some(Reason::NonFinite)
+        );
+        let flat = Mat2::new(1.0, 2.0, 2.0, 1.0);
+        assert_eq!(
+            check_content(&with(None, z, flat), &rules),
+            Some(Reason::BadCovariance)
+        );
     }
 
     /// A peer's beacon for step 0, written by hand.
