@@ -319,7 +319,10 @@ class Replica:
                 density = math.exp(-0.5 * float(hyp.distance)) / (
                     2.0 * math.pi * math.sqrt(np.linalg.det(s))
                 )
-                t.score += math.log(pd * density / lam)
+                # colro adds ln(P_D N / λ), -inf when P_D is 0 at the
+                # prediction (beyond sensor.max-range) yet a detection gated.
+                ratio = pd * density / lam
+                t.score += math.log(ratio) if ratio > 0 else -math.inf
                 t.track.append(self.updater.update(hyp))
                 t.hit = True
                 fate[id(hyp.measurement)] = t.id

@@ -430,6 +430,32 @@ mod tests {
     }
 
     #[test]
+    fn an_estimate_of_a_target_that_does_not_exist_is_a_false_one() {
+        // Truth at k: targets 0 and 1 (at (0, 0) and (5000, 0)). The agent
+        // estimates 0 at (3, 4), 1 exactly, and 2 — which exists at no
+        // step (vanished, or a false track relabelled past the targets) —
+        // at (100, 100): localisation 25, false 100²/2 = 5000, so GOSPA
+        // √5025; without the false one it was 5 m.
+        let k = 3;
+        let agents = vec![vec![record(
+            k,
+            [0.0, 0.0],
+            &[0, 1],
+            &[
+                (0, [3.0, 4.0], 4.0),
+                (1, [5000.0, 0.0], 4.0),
+                (2, [100.0, 100.0], 4.0),
+            ],
+        )]];
+        let p = pictures(2, 2000.0, &truth_at(k), &agents);
+        let g = p[0].gospa.unwrap();
+        assert!(close(g.false_m2, 5000.0) && close(g.localisation_m2, 25.0), "{g:?}");
+        assert!(close(g.mean_m, 5025f64.sqrt()));
+        // Connected GOSPA is of the targets followed alone: 5 m.
+        assert!(close(p[0].gospa_connected.unwrap().mean_m, 5.0));
+    }
+
+    #[test]
     fn pictures_by_hand() {
         // Targets 0 at (0, 0) and 1 at (5000, 0); r-comm 2000 m. Agents 0
         // at (0, 100) following 0 and 1 at (1500, 0) following nothing
