@@ -449,7 +449,10 @@ mod tests {
         )]];
         let p = pictures(2, 2000.0, &truth_at(k), &agents);
         let g = p[0].gospa.unwrap();
-        assert!(close(g.false_m2, 5000.0) && close(g.localisation_m2, 25.0), "{g:?}");
+        assert!(
+            close(g.false_m2, 5000.0) && close(g.localisation_m2, 25.0),
+            "{g:?}"
+        );
         assert!(close(g.mean_m, 5025f64.sqrt()));
         // Connected GOSPA is of the targets followed alone: 5 m.
         assert!(close(p[0].gospa_connected.unwrap().mean_m, 5.0));
