@@ -60,7 +60,6 @@ from stonesoup.tracker.simple import MultiTargetTracker
 from stonesoup.types.detection import Detection
 from stonesoup.types.groundtruth import GroundTruthPath, GroundTruthState
 from stonesoup.types.state import GaussianState, State
-from stonesoup.types.update import Update
 from stonesoup.updater.kalman import KalmanUpdater
 
 # colro/src/gospa.rs: C, P. colro/src/tracker.rs: SCORE_CONFIRM,
@@ -299,7 +298,7 @@ class Replica:
         self.next_id = 0
 
     def scan(self, detections, when, own, sensor_at):
-        """tracker.rs `Tracker::scan`, GNN. Returns {detection: track id}."""
+        """tracker.rs `Tracker::scan`, GNN. Returns {id(detection): track id}."""
         lam = max(self.m.clutter_density, LEAST_CLUTTER)
         by_track = {t.track: t for t in self.tracks}
         fate = {}
@@ -319,9 +318,10 @@ class Replica:
                 density = math.exp(-0.5 * float(hyp.distance)) / (
                     2.0 * math.pi * math.sqrt(np.linalg.det(s))
                 )
-                # colro adds ln(P_D N / λ), -inf when P_D is 0 at the
-                # prediction (beyond sensor.max-range) yet a detection gated.
-                ratio = pd * density / lam
+                # colro adds ln(P_D N / λ), P_D at the detection (it was
+                # in view); the miss below takes P_D at the prediction.
+                z = np.asarray(hyp.measurement.state_vector, dtype=float).ravel()
+                ratio = self.m.detection_probability(sensor_at, z) * density / lam
                 t.score += math.log(ratio) if ratio > 0 else -math.inf
                 t.track.append(self.updater.update(hyp))
                 t.hit = True

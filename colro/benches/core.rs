@@ -114,7 +114,7 @@ fn association(c: &mut Criterion) {
             cov,
         }
     };
-    let pd = |_: &Gaussian| 0.9;
+    let pd = |_: Vec2| 0.9;
     let mut rng = stream(3, "bench-association", 0);
     let detect = |p: Vec2, rng: &mut colro_core::rng::Stream| Detection {
         sender: 0,

@@ -241,6 +241,10 @@ pub fn slot_map(own: &[Option<Gaussian>], theirs: &[(Vec2, f64)], gate: f64) -> 
     gnn(&cost, own.len(), gate)
 }
 
+fn mean_of(g: &Gaussian) -> Vec2 {
+    Vec2::new(g.mean[0], g.mean[1])
+}
+
 /// A track's standing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -342,7 +346,9 @@ impl Tracker {
     }
 
     /// Associate one scan and update (or start) tracks by it. `pd` gives
-    /// the scan's sensor's detection probability of a track, `start` the
+    /// the scan's sensor's detection probability at a position (a track's
+    /// predicted one for a miss, a detection's for a detection: it was in
+    /// view), `start` the
     /// first estimate of a track a detection starts.
     /// `own`: the scan is the agent's own sensor's (a track it misses
     /// scores a miss; a peer shares only what it associated, so a track
@@ -351,7 +357,7 @@ impl Tracker {
         &mut self,
         detections: &[Detection],
         own: bool,
-        pd: &dyn Fn(&Gaussian) -> f64,
+        pd: &dyn Fn(Vec2) -> f64,
         start: &dyn Fn(&Detection) -> Gaussian,
     ) -> Vec<Fate> {
         let d = detections.len();
@@ -379,28 +385,31 @@ impl Tracker {
                     .collect();
                 for (t, j) in gnn(&cost, d, self.rules.gate).into_iter().enumerate() {
                     let track = &mut self.tracks[t];
-                    let p = pd(&track.g);
                     match j {
                         Some(j) => {
                             let x = &detections[j];
                             let n = pairs[t][j].expect("assigned inside the gate").1;
-                            track.score += (p * n / lambda).ln();
+                            track.score += (pd(x.z) * n / lambda).ln();
                             track.g = filter::update(&track.g, &x.z, &x.r)
                                 .expect("a detection is validated before it is associated");
                             track.hit = true;
                             fate[j] = Some(Fate::Updated(track.id));
                         }
-                        None if own => track.score += (1.0 - p * pg).ln(),
+                        None if own => track.score += (1.0 - pd(mean_of(&track.g)) * pg).ln(),
                         None => {}
                     }
                 }
             }
             TrackerAssociation::Jpda => {
-                let pds: Vec<f64> = self.tracks.iter().map(|t| pd(&t.g)).collect();
+                let pds: Vec<f64> = self.tracks.iter().map(|t| pd(mean_of(&t.g))).collect();
                 let w: Vec<Vec<Option<f64>>> = pairs
                     .iter()
-                    .zip(&pds)
-                    .map(|(r, p)| r.iter().map(|x| x.map(|(_, n)| p * n / lambda)).collect())
+                    .map(|r| {
+                        r.iter()
+                            .zip(detections)
+                            .map(|(x, det)| x.map(|(_, n)| pd(det.z) * n / lambda))
+                            .collect()
+                    })
                     .collect();
                 let miss: Vec<f64> = pds
                     .iter()
@@ -610,7 +619,7 @@ mod tests {
         at(d.z[0], d.z[1])
     }
 
-    fn one(_: &Gaussian) -> f64 {
+    fn one(_: Vec2) -> f64 {
         0.9
     }
 

@@ -850,8 +850,7 @@ impl Agent {
                 self.peers.state[s.sender as usize].position
             };
             let sensor = &self.settings.sensor;
-            let pd =
-                |g: &Gaussian| sensor.detection_probability(at, Vec2::new(g.mean[0], g.mean[1]));
+            let pd = |p: Vec2| sensor.detection_probability(at, p);
             let dets: Vec<Detection> = s
                 .fixes
                 .iter()
