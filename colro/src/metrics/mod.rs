@@ -708,6 +708,7 @@ pub fn summarize(
             tracking: (!tracking.is_empty()).then(|| relabel::TrackingStats {
                 id_switches: tracking.iter().map(|t| t.id_switches).sum(),
                 track_losses: tracking.iter().map(|t| t.track_losses).sum(),
+                followed_losses: tracking.iter().map(|t| t.followed_losses).sum(),
                 false_track_steps: tracking.iter().map(|t| t.false_track_steps).sum(),
                 confirm_steps: (0..settings.m())
                     .map(|l| {

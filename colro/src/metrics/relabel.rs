@@ -13,7 +13,8 @@
 //! * an **ID switch** of target l: the track matched to l at k is not the
 //!   one matched at the last step l was matched;
 //! * a **track loss** of target l: l matched at k − 1, existing at k and
-//!   matched to nothing;
+//!   matched to nothing; a *followed* one when the agent followed l at
+//!   k − 1 (its assignment there; with one target, always);
 //! * **false tracks**: confirmed tracks matched to no target, summed over
 //!   steps;
 //! * **time to confirm** target l: from the first step l exists to the
@@ -30,6 +31,9 @@ use crate::tracker::Status;
 pub struct TrackingStats {
     pub id_switches: u64,
     pub track_losses: u64,
+    /// Of them, losses of a target the agent followed at the step before.
+    #[serde(default)]
+    pub followed_losses: u64,
     /// Confirmed tracks matched to no target, summed over steps.
     pub false_track_steps: u64,
     /// Per target id, steps from its first to its first matched track
@@ -59,6 +63,7 @@ pub fn relabel(
     // Per target: the track last matched, and whether at the step before.
     let mut last: Vec<Option<u32>> = vec![None; m];
     let mut before: Vec<bool> = vec![false; m];
+    let mut followed: Vec<bool> = vec![m == 1; m];
     let out = records
         .iter()
         .map(|r| {
@@ -103,7 +108,10 @@ pub fn relabel(
                                 Some(r.k - first_seen[l].unwrap_or(r.k).min(r.k));
                         }
                     }
-                    None if exists && before[l] => stats.track_losses += 1,
+                    None if exists && before[l] => {
+                        stats.track_losses += 1;
+                        stats.followed_losses += followed[l] as u64;
+                    }
                     None => {}
                 }
                 before[l] = matched[l].is_some();
@@ -142,6 +150,9 @@ pub fn relabel(
                     out
                 };
                 a.targets = map(&a.targets);
+                for (l, f) in followed.iter_mut().enumerate() {
+                    *f = a.targets.contains(&(l as u32));
+                }
                 a.held = map(&a.held);
                 a.kept = map(&a.kept);
                 a.repaired = map(&a.repaired);

@@ -298,9 +298,10 @@ pub fn table(s: &Summary) -> String {
             .collect();
         let _ = writeln!(
             o,
-            "tracking: {} ID switch(es), {} track loss(es), {} false-track step(s); steps to confirm each target (slowest agent): {}",
+            "tracking: {} ID switch(es), {} track loss(es) ({} of a followed target), {} false-track step(s); steps to confirm each target (slowest agent): {}",
             tr.id_switches,
             tr.track_losses,
+            tr.followed_losses,
             tr.false_track_steps,
             confirm.join(", ")
         );

@@ -1,5 +1,22 @@
 //! Sensing beyond the paper's ideal sensor (docs/model.md, "Missed
-//! detections") over real processes and iceoryx2.
+//! detections", "Association") over real processes and iceoryx2.
+
+use std::path::PathBuf;
+
+/// `launch` with `sets` run over real processes as `name` and in process
+/// as `name-in`, their traces checked equal (n agents): the first's
+/// directory.
+fn both(launch: &str, name: &str, sets: &[&str], n: usize) -> PathBuf {
+    let multi = e2e::run_launch(launch, name, sets, false);
+    let inproc = e2e::run_launch(
+        launch,
+        &format!("{name}-in"),
+        &[sets, &["--in-process"]].concat(),
+        false,
+    );
+    e2e::same_traces(&multi, &inproc, n);
+    multi
+}
 
 /// multi-5uav-3tgt with a detection probability of 0.7: the multi-process
 /// traces are the in-process ones, and each agent fused its own fix of a
@@ -18,14 +35,7 @@ fn a_sensor_that_misses_gives_the_same_traces_in_and_out_of_process_at_its_rate(
     ]
     .concat();
     let launch = "launch/multi-5uav-3tgt.toml";
-    let multi = e2e::run_launch(launch, "misses", &sets, false);
-    let inproc = e2e::run_launch(
-        launch,
-        "misses-in",
-        &[&sets[..], &["--in-process"]].concat(),
-        false,
-    );
-    e2e::same_traces(&multi, &inproc, 5);
+    let multi = both(launch, "misses", &sets, 5);
     for i in 0..5u32 {
         let trace = e2e::agent_trace(&multi, i as usize);
         let offered = trace.len() * 3;
@@ -55,14 +65,7 @@ fn a_sensor_that_misses_gives_the_same_traces_in_and_out_of_process_at_its_rate(
 fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_exist() {
     let launch = "launch/come-and-go-5uav-3tgt.toml";
     let sets = [&["--set", "steps=110"][..], &e2e::PATIENT].concat();
-    let multi = e2e::run_launch(launch, "come-and-go", &sets, false);
-    let inproc = e2e::run_launch(
-        launch,
-        "come-and-go-in",
-        &[&sets[..], &["--in-process"]].concat(),
-        false,
-    );
-    e2e::same_traces(&multi, &inproc, 5);
+    let multi = both(launch, "come-and-go", &sets, 5);
     for t in e2e::truth_trace(&multi) {
         let ids: Vec<u32> = t.targets.iter().map(|x| x.id).collect();
         let want: Vec<u32> = match t.k {
@@ -93,14 +96,7 @@ fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_e
 fn detections_without_ids_in_clutter_are_tracked_alike_in_and_out_of_process() {
     let launch = "launch/clutter-5uav-3tgt.toml";
     let sets = [&["--set", "steps=40"][..], &e2e::PATIENT].concat();
-    let multi = e2e::run_launch(launch, "clutter", &sets, false);
-    let inproc = e2e::run_launch(
-        launch,
-        "clutter-in",
-        &[&sets[..], &["--in-process"]].concat(),
-        false,
-    );
-    e2e::same_traces(&multi, &inproc, 5);
+    let multi = both(launch, "clutter", &sets, 5);
     let traces: Vec<_> = (0..5).map(|i| e2e::agent_trace(&multi, i)).collect();
     for (i, trace) in traces.iter().enumerate() {
         assert_eq!(trace.len(), 40);
