@@ -208,4 +208,65 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn two_agents_tracks_of_one_target_end_as_one() {
+        // multi-5uav-3tgt, seed 2, P_D 1, no clutter, unknown association
+        // and track fusion: each agent's tracks have local ids, a peer's
+        // come in the peer's slots. Associated track to track, a peer's
+        // track of a target the agent tracks is fused into that track
+        // (its id held at the step before), never started beside it; at
+        // the run's end every agent holds three confirmed tracks, each
+        // nearest another target. Starting every peer's track as a new
+        // one would leave (until a merge) two of one target; fusing by
+        // slot would pull tracks of different targets together.
+        let text = include_str!("../../launch/multi-5uav-3tgt.toml");
+        let s = crate::settings::parse(
+            "multi-5uav-3tgt.toml",
+            text,
+            &[
+                "sensor.association=\"unknown\"".into(),
+                "tracker.delete-after=5".into(),
+                "fusion.mode=\"tracks\"".into(),
+            ],
+        )
+        .unwrap();
+        let wire = WireSizes {
+            share: 64,
+            track: 64,
+        };
+        let sink = collect(&s, 2, wire);
+        let truth = sink.truth.last().unwrap();
+        for (i, recs) in sink.agents.iter().enumerate() {
+            let mut into_held = 0;
+            for w in recs.windows(2) {
+                let held: Vec<u32> = w[0].tracks.iter().map(|t| t.id).collect();
+                into_held += w[1]
+                    .tracks_fused
+                    .iter()
+                    .filter(|f| held.contains(&f.target))
+                    .count();
+            }
+            assert!(into_held > 0, "agent {i} fused no peer's track");
+            let last = recs.last().unwrap();
+            let mut nearest: Vec<u32> = last
+                .tracks
+                .iter()
+                .filter(|t| t.status == crate::tracker::Status::Confirmed)
+                .map(|t| {
+                    let d = |x: &crate::trace::TruthTarget| {
+                        (t.mean[0] - x.state[0]).hypot(t.mean[1] - x.state[1])
+                    };
+                    let near = truth
+                        .targets
+                        .iter()
+                        .min_by(|a, b| d(a).total_cmp(&d(b)))
+                        .unwrap();
+                    near.id
+                })
+                .collect();
+            nearest.sort();
+            assert_eq!(nearest, [0, 1, 2], "agent {i}: {:?}", last.tracks);
+        }
+    }
 }

@@ -300,12 +300,6 @@ fn association_fits(l: &Launch) -> Check {
                 .into(),
         );
     }
-    if l.fusion.mode == crate::config::FusionMode::Tracks {
-        return bad(
-            "fusion.mode",
-            "\"tracks\" with sensor.association = \"unknown\" needs track-to-track association, which colro does not have yet; use \"measurements\"".into(),
-        );
-    }
     Ok(())
 }
 
@@ -939,11 +933,6 @@ mod tests {
                 vec!["tracker.management=\"m-of-n\"", "tracker.confirm-steps=0"],
                 "tracker.confirm-steps",
                 "from 1",
-            ),
-            (
-                vec!["fusion.mode=\"tracks\""],
-                "fusion.mode",
-                "track-to-track",
             ),
         ] {
             let mut sets = unknown.to_vec();

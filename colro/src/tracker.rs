@@ -45,6 +45,15 @@
 //!   without a detection). A track fed by clutter at random inside a wide
 //!   gate gains little per detection and loses much per miss; one of a
 //!   target gains much (its detections fall near its prediction).
+//! * **Peers' tracks** (`[fusion] mode = "tracks"`): a peer's confirmed
+//!   track, predicted to the step, is associated with ours before any
+//!   scan, track to track: GNN over the gate on their difference,
+//!   Δpᵀ (P_ours + P_theirs)⁻¹ Δp ≤ γ (the two taken as independent; their
+//!   correlation only shrinks the difference's true covariance, so the
+//!   gate admits at least what it should). A matched pair is fused by
+//!   covariance intersection (`crate::fusion::intersect`) and confirmed if
+//!   it was tentative; an unmatched one starts a confirmed track (its
+//!   sender confirmed it). Either counts as an update of the track.
 //! * **Slots**: a confirmed track takes the lowest free slot of the
 //!   agent's picture (as many as the run's targets: what the planner plans
 //!   over); one confirmed while every slot is taken waits for one.
@@ -276,6 +285,16 @@ pub struct Track {
     best: f64,
 }
 
+/// What became of a peer's track ([`Tracker::take`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Taken {
+    /// Fused into this track by covariance intersection; ω is the weight
+    /// of ours.
+    Fused(u32, f64),
+    /// It started this confirmed track.
+    Started(u32),
+}
+
 /// What became of one detection in a scan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fate {
@@ -480,6 +499,65 @@ impl Tracker {
             .collect()
     }
 
+    /// Associate one peer's confirmed tracks (`theirs`, predicted to this
+    /// step) with ours, track to track, and fuse or start each over the
+    /// used states `0..dims` (module docs, "Peers' tracks").
+    pub fn take(&mut self, theirs: &[Gaussian], dims: usize) -> Vec<Taken> {
+        let gate = self.rules.gate;
+        let cost: Vec<Vec<Option<f64>>> = self
+            .tracks
+            .iter()
+            .map(|t| {
+                theirs
+                    .iter()
+                    .map(|x| {
+                        let d = mean_of(&t.g) - mean_of(x);
+                        let s = filter::position_cov(&t.g.cov) + filter::position_cov(&x.cov);
+                        distance(&d, &s).map(|x| x.0).filter(|d2| *d2 <= gate)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut fate: Vec<Option<Taken>> = vec![None; theirs.len()];
+        for (t, j) in gnn(&cost, theirs.len(), gate).into_iter().enumerate() {
+            let Some(j) = j else { continue };
+            let track = &mut self.tracks[t];
+            // Both were checked positive definite; should round-off make
+            // one fail, ours is kept.
+            let (g, omega) =
+                crate::fusion::intersect(&track.g, &theirs[j], dims).unwrap_or((track.g, 1.0));
+            track.g = g;
+            track.hit = true;
+            if track.status == Status::Tentative {
+                track.status = Status::Confirmed;
+                track.score = track.score.max(SCORE_CONFIRM);
+            }
+            fate[j] = Some(Taken::Fused(track.id, omega));
+        }
+        fate.into_iter()
+            .zip(theirs)
+            .map(|(f, x)| {
+                f.unwrap_or_else(|| {
+                    let id = self.next_id;
+                    self.next_id += 1;
+                    self.tracks.push(Track {
+                        id,
+                        g: *x,
+                        status: Status::Confirmed,
+                        slot: None,
+                        age: 0,
+                        hits: 0,
+                        quiet: 0,
+                        hit: true,
+                        score: SCORE_CONFIRM,
+                        best: SCORE_CONFIRM,
+                    });
+                    Taken::Started(id)
+                })
+            })
+            .collect()
+    }
+
     /// The step is over: count it for every track, confirm, delete, give
     /// newly confirmed tracks their slots. Returns the tracks deleted.
     pub fn conclude(&mut self) -> Vec<Track> {
@@ -621,6 +699,104 @@ mod tests {
 
     fn one(_: Vec2) -> f64 {
         0.9
+    }
+
+    /// A tentative track of ours with local id `id` at `g`.
+    fn tentative(id: u32, g: Gaussian) -> Track {
+        Track {
+            id,
+            g,
+            status: Status::Tentative,
+            slot: None,
+            age: 1,
+            hits: 1,
+            quiet: 0,
+            hit: false,
+            score: 0.0,
+            best: 0.0,
+        }
+    }
+
+    /// `at` with the position variances `vx`, `vy`.
+    fn spread(x: f64, y: f64, vx: f64, vy: f64) -> Gaussian {
+        let mut g = at(x, y);
+        g.cov[(0, 0)] = vx;
+        g.cov[(1, 1)] = vy;
+        g
+    }
+
+    #[test]
+    fn a_peers_track_of_our_target_is_fused_into_ours_by_covariance_intersection() {
+        // Ours at (0, 0), P_pos = diag(1, 4); theirs at (1, 1), diag(4, 1);
+        // the other states alike (100). Difference: S = diag(5, 5), d² =
+        // 1/5 + 1/5 = 0.4 ≤ γ(0.99) = 9.21: one target. The position trace
+        // of CI, 1/(ω + (1−ω)/4) + 1/(ω/4 + (1−ω)), is symmetric about
+        // ω = 1/2 and convex: ω = 1/2, P_pos⁻¹ = ½ diag(1, 1/4) + ½
+        // diag(1/4, 1) = 0.625 I, P_pos = 1.6 I, and the mean P(½ P_b⁻¹ b)
+        // = 1.6 · ½ · (1/4, 1) = (0.2, 0.8).
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (3, 3)));
+        t.tracks.push(tentative(4, spread(0.0, 0.0, 1.0, 4.0)));
+        let taken = t.take(&[spread(1.0, 1.0, 4.0, 1.0)], 6);
+        let [Taken::Fused(4, omega)] = taken[..] else {
+            panic!("{taken:?}")
+        };
+        assert!((omega - 0.5).abs() < 1e-6, "{omega}");
+        let g = &t.tracks[0].g;
+        for (got, want) in [
+            (g.mean[0], 0.2),
+            (g.mean[1], 0.8),
+            (g.cov[(0, 0)], 1.6),
+            (g.cov[(1, 1)], 1.6),
+            (g.cov[(0, 1)], 0.0),
+        ] {
+            assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+        }
+        // One track, now confirmed (its peer confirmed it), updated.
+        assert_eq!(t.tracks.len(), 1);
+        assert_eq!(t.tracks[0].status, Status::Confirmed);
+        t.conclude();
+        assert_eq!(t.tracks[0].quiet, 0);
+        assert_eq!(t.tracks[0].slot, Some(0));
+    }
+
+    #[test]
+    fn a_peers_track_beyond_the_gate_starts_a_confirmed_track_of_ours() {
+        // P_pos = I each: S = 2 I, d² = |Δ|²/2; the gate's edge at
+        // |Δ| = √(2γ) = 4.292 (γ(0.99) = 9.210).
+        let edge = (2.0 * gate_threshold(0.99)).sqrt();
+        for (x, fused) in [(edge * (1.0 - 1e-9), true), (edge * (1.0 + 1e-9), false)] {
+            let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (3, 3)));
+            t.tracks.push(tentative(0, at(0.0, 0.0)));
+            t.next_id = 1;
+            let taken = t.take(&[at(x, 0.0)], 6);
+            if fused {
+                assert!(matches!(taken[..], [Taken::Fused(0, _)]), "{taken:?}");
+                assert_eq!(t.tracks.len(), 1);
+            } else {
+                assert_eq!(taken, vec![Taken::Started(1)]);
+                assert_eq!(t.tracks.len(), 2);
+                assert_eq!(t.tracks[1].status, Status::Confirmed);
+                assert_eq!(t.tracks[1].g, at(x, 0.0));
+                assert_eq!(t.tracks[0].status, Status::Tentative);
+            }
+        }
+    }
+
+    #[test]
+    fn peers_tracks_pair_with_ours_by_least_total_distance() {
+        // Ours at x = 0 and 10, theirs at 9 and 1 (P_pos = I each, S = 2 I):
+        // 0–1 and 10–9 cost 0.5 each; 0–9 and 10–1 cost 40.5, beyond γ.
+        let mut t = Tracker::new(rules(TrackerAssociation::Gnn, (3, 3)));
+        t.tracks.push(tentative(0, at(0.0, 0.0)));
+        t.tracks.push(tentative(1, at(10.0, 0.0)));
+        let taken = t.take(&[at(9.0, 0.0), at(1.0, 0.0)], 6);
+        assert!(
+            matches!(taken[..], [Taken::Fused(1, _), Taken::Fused(0, _)]),
+            "{taken:?}"
+        );
+        // Equal covariances: ω is any (the trace is flat), the mean between.
+        assert!(t.tracks[0].g.mean[0] >= 0.0 && t.tracks[0].g.mean[0] <= 1.0);
+        assert!(t.tracks[1].g.mean[0] >= 9.0 && t.tracks[1].g.mean[0] <= 10.0);
     }
 
     #[test]

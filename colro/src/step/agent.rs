@@ -1,7 +1,7 @@
 //! One UAV's step logic: links from beacons, shares, fusion, planning,
 //! motion, and its trace record.
 
-use super::tracks::{TrackBook, fuse_track};
+use super::tracks::{TrackBook, fuse_track, predicted};
 use super::view::View;
 use super::{Beacon, Done, Sense, Share, SharedFix, SharedTrack, WireSizes};
 use crate::assign;
@@ -843,6 +843,33 @@ impl Agent {
         let fcfg = self.settings.launch.filter.clone();
         let ca = self.settings.motion.state_dim_used() == 6;
         let start = |d: &Detection| initial(d.z, &d.r, &fcfg, ca);
+        // Peers' tracks first, in sender order, each predicted to k, as
+        // with labelled fixes.
+        self.step.tracks_in = accepted.iter().map(|s| s.tracks.len() as u64).sum();
+        let dims = self.settings.motion.state_dim_used();
+        for s in accepted.iter().filter(|s| !s.tracks.is_empty()) {
+            let theirs: Vec<Gaussian> = s
+                .tracks
+                .iter()
+                .map(|t| predicted(t, self.step.k, &self.f, &self.q))
+                .collect();
+            for (t, taken) in s.tracks.iter().zip(tr.take(&theirs, dims)) {
+                let (id, omega) = match taken {
+                    tracker::Taken::Fused(id, omega) => (id, omega),
+                    tracker::Taken::Started(id) => (id, 0.0),
+                };
+                let slot = tr.tracks.iter().find(|x| x.id == id).and_then(|x| x.slot);
+                if let Some(l) = slot {
+                    self.tracks.heard_as(s.sender as usize, l, t);
+                }
+                self.step.tracks_fused.push(TrackFusedRecord {
+                    sender: s.sender,
+                    target: id,
+                    k: t.k,
+                    omega,
+                });
+            }
+        }
         for s in std::iter::once(own).chain(accepted.iter().copied()) {
             let at = if s.sender as usize == self.id {
                 self.me.position
@@ -947,16 +974,42 @@ impl Agent {
         let Some(bk) = self.belief_k else {
             return Vec::new();
         };
+        let announced = match &self.tracker {
+            None => self.peers.picture[j].to_vec(),
+            Some(tr) => self.in_our_slots(j, tr.rules.gate, &self.peers.picture[j]),
+        };
         self.tracks.for_peer(
             j,
             self.step.k,
             bk,
             &self.beliefs,
-            &self.peers.picture[j],
+            &announced,
             &self.settings.fusion,
             &self.f,
             &self.q,
         )
+    }
+
+    /// Unknown association: peer j's per-slot `values` laid out in our
+    /// slots, by where its beacon's estimates are ([`tracker::slot_map`]);
+    /// 0 where none of its slots maps to ours.
+    fn in_our_slots(&self, j: usize, gate: f64, values: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.beliefs.len()];
+        for (s, l) in self.slots_of(j, gate).into_iter().enumerate() {
+            if let Some(l) = l {
+                out[l] = values[s];
+            }
+        }
+        out
+    }
+
+    /// Unknown association: which of our slots each of peer j's is of, by
+    /// its beacon ([`tracker::slot_map`]).
+    fn slots_of(&self, j: usize, gate: f64) -> Vec<Option<usize>> {
+        let theirs: Vec<(Vec2, f64)> = (0..self.settings.m())
+            .map(|s| (self.peers.picture_at[j][s], self.peers.picture[j][s]))
+            .collect();
+        tracker::slot_map(&self.beliefs, &theirs, gate)
     }
 
     /// Peers that owe us a measurement at this step: the active links whose
@@ -1316,10 +1369,7 @@ impl Agent {
                 let Some(a) = announced[j].as_mut() else {
                     continue;
                 };
-                let theirs: Vec<(Vec2, f64)> = (0..m)
-                    .map(|s| (self.peers.picture_at[j][s], self.peers.picture[j][s]))
-                    .collect();
-                let map = tracker::slot_map(&self.beliefs, &theirs, tr.rules.gate);
+                let map = self.slots_of(j, tr.rules.gate);
                 let ours = |mask: u64| {
                     (0..m)
                         .filter(|&s| mask >> s & 1 == 1)

@@ -112,8 +112,26 @@ impl TrackBook {
 
     /// `t` came from peer j.
     pub(crate) fn heard(&mut self, j: usize, t: &SharedTrack) {
-        self.heard[j][t.target as usize] = Some(*t);
+        self.heard_as(j, t.target as usize, t);
     }
+
+    /// `t` came from peer j and is of our target (slot) l: with unknown
+    /// association a peer's slots are not ours.
+    pub(crate) fn heard_as(&mut self, j: usize, l: usize, t: &SharedTrack) {
+        self.heard[j][l] = Some(*t);
+    }
+}
+
+/// Track `t` predicted to step k.
+pub(crate) fn predicted(t: &SharedTrack, k: u64, f: &Cov, q: &Cov) -> Gaussian {
+    let mut g = Gaussian {
+        mean: t.mean,
+        cov: t.cov,
+    };
+    for _ in t.k..k {
+        g = filter::predict(&g, f, q);
+    }
+    g
 }
 
 /// Fuse track `t`, predicted to step k, into `g` by covariance intersection
@@ -127,13 +145,7 @@ pub(crate) fn fuse_track(
     q: &Cov,
     dims: usize,
 ) -> (Gaussian, f64) {
-    let mut tr = Gaussian {
-        mean: t.mean,
-        cov: t.cov,
-    };
-    for _ in t.k..k {
-        tr = filter::predict(&tr, f, q);
-    }
+    let tr = predicted(t, k, f, q);
     match g {
         None => (tr, 0.0),
         // Both were checked positive definite; should round-off make one

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use colro_core::tracker::Status;
+
 /// `launch` with `sets` run over real processes as `name` and in process
 /// as `name-in`, their traces checked equal (n agents): the first's
 /// directory.
@@ -135,4 +137,41 @@ fn detections_without_ids_in_clutter_are_tracked_alike_in_and_out_of_process() {
         "{:?}",
         t.confirm_steps
     );
+}
+
+/// launch/clutter-5uav-3tgt.toml with track fusion over 40 steps: the
+/// multi-process traces are the in-process ones; every agent fused peers'
+/// tracks, each associated track to track with its own (a peer's slots
+/// are not its); each fused track was sent at that step by a peer that
+/// held a confirmed track in a slot at the step the track is of.
+#[test]
+fn peers_tracks_without_ids_are_fused_alike_in_and_out_of_process() {
+    let launch = "launch/clutter-5uav-3tgt.toml";
+    let sets = [
+        &["--set", "steps=40", "--set", "fusion.mode=\"tracks\""][..],
+        &e2e::PATIENT,
+    ]
+    .concat();
+    let multi = both(launch, "clutter-tracks", &sets, 5);
+    let traces: Vec<_> = (0..5).map(|i| e2e::agent_trace(&multi, i)).collect();
+    for (i, trace) in traces.iter().enumerate() {
+        let fused: Vec<_> = trace
+            .iter()
+            .flat_map(|r| r.tracks_fused.iter().map(move |f| (r.k, f)))
+            .collect();
+        assert!(!fused.is_empty(), "agent {i} fused no peer's track");
+        for (k, f) in fused {
+            let sender = &traces[f.sender as usize];
+            assert!(sender[k as usize].tracks_sent > 0, "agent {i}, k = {k}");
+            assert!(
+                sender[f.k as usize]
+                    .tracks
+                    .iter()
+                    .any(|t| t.status == Status::Confirmed && t.slot.is_some()),
+                "agent {i}, k = {k}: {} held no confirmed track at {}",
+                f.sender,
+                f.k
+            );
+        }
+    }
 }
