@@ -528,15 +528,7 @@ pub fn summarize(
     } else {
         steps_run
     };
-    let (owned, tracking): (Vec<Vec<AgentRecord>>, Vec<relabel::TrackingStats>) =
-        if l.sensor.association == crate::config::Association::Unknown {
-            agents
-                .iter()
-                .map(|recs| relabel::relabel(settings.m(), truth, recs))
-                .unzip()
-        } else {
-            (Vec::new(), Vec::new())
-        };
+    let (owned, tracking) = relabel::labelled(settings, truth, agents).unwrap_or_default();
     let agents: &[Vec<AgentRecord>] = if tracking.is_empty() { agents } else { &owned };
     let pictures = picture::pictures(settings.m(), l.uav.r_comm, truth, agents);
     for (i, recs) in agents.iter().enumerate() {

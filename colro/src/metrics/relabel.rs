@@ -41,6 +41,23 @@ pub struct TrackingStats {
     pub confirm_steps: Vec<Option<u64>>,
 }
 
+/// Every agent's records as the metrics read them: with unknown
+/// association ([`Settings::launch`]'s `sensor.association`) relabelled by
+/// [`relabel`], with what each matching counted; `None` with known
+/// association (the records are read as written).
+pub fn labelled(
+    settings: &crate::settings::Settings,
+    truth: &[TruthRecord],
+    agents: &[Vec<AgentRecord>],
+) -> Option<(Vec<Vec<AgentRecord>>, Vec<TrackingStats>)> {
+    (settings.launch.sensor.association == crate::config::Association::Unknown).then(|| {
+        agents
+            .iter()
+            .map(|recs| relabel(settings.m(), truth, recs))
+            .unzip()
+    })
+}
+
 /// One agent's records with targets relabelled by the truth they match,
 /// and what the matching counted. `m` is the run's targets.
 pub fn relabel(

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use colro_core::metrics::relabel::{TrackingStats, relabel};
 use colro_core::metrics::{self, Separation, quantile};
 use colro_core::settings::Settings;
 use colro_core::trace::{
@@ -93,8 +94,15 @@ pub struct RunData {
     pub dir: PathBuf,
     pub settings: Settings,
     pub truth: Vec<TruthRecord>,
-    /// `agents[i]`: agent i's records (empty for agents not loaded).
+    /// `agents[i]`: agent i's records (empty for agents not loaded); with
+    /// unknown association relabelled as the metrics read them
+    /// (`colro_core::metrics::relabel`: `targets[l]` the track matched to
+    /// target l, false tracks after), so every figure and table agrees
+    /// with summary.json.
     pub agents: Vec<Vec<AgentRecord>>,
+    /// With unknown association the records as written (their `targets`
+    /// are the agent's slots); empty otherwise.
+    pub written: Vec<Vec<AgentRecord>>,
 }
 
 impl RunData {
@@ -128,11 +136,17 @@ impl RunData {
             agents[i] =
                 files::read_trace(&existing(&dir.join(format!("agent-{i}.jsonl")))?, steps)?;
         }
+        let (agents, written) =
+            match colro_core::metrics::relabel::labelled(&settings, &truth, &agents) {
+                Some((relabelled, _)) => (relabelled, agents),
+                None => (agents, Vec::new()),
+            };
         Ok(RunData {
             dir: dir.to_path_buf(),
             settings,
             truth,
             agents,
+            written,
         })
     }
 
@@ -259,6 +273,10 @@ struct AgentTotals {
     /// and over the connected ones (docs/traces.md, "Summary").
     gospa_m: Option<f64>,
     gospa_connected_m: Option<f64>,
+    /// Unknown association: what matching its tracks to the targets
+    /// counted over the selected steps (docs/traces.md, `tracking`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tracking: Option<TrackingStats>,
     /// Over the steps with an estimate, every target pooled.
     mean_error_m: Option<f64>,
     rmse_position_m: Option<f64>,
@@ -563,6 +581,10 @@ fn agent_totals(
         last_k: recs.last().map(|x| x.k),
         gospa_m: picture.gospa.map(|g| g.mean_m),
         gospa_connected_m: picture.gospa_connected.map(|g| g.mean_m),
+        tracking: data.written.get(i).map(|w| {
+            let recs: Vec<AgentRecord> = w.iter().filter(|x| r.contains(x.k)).cloned().collect();
+            relabel(data.settings.m(), &data.truth, &recs).1
+        }),
         mean_error_m: mean(&errs),
         rmse_position_m: mean(&errs.iter().map(|e| e * e).collect::<Vec<_>>()).map(f64::sqrt),
         max_error_m: errs.iter().copied().reduce(f64::max),
@@ -700,6 +722,42 @@ fn step_table(data: &RunData, a: usize, rows: &[AgentStepRow]) -> String {
     s
 }
 
+/// Unknown association: per agent what matching its tracks to the targets
+/// counted (docs/traces.md, `tracking`).
+fn tracking_table(t: &[AgentTotals]) -> String {
+    let mut s = String::from(
+        "tracking: id_sw, lost: ID switches and track losses (followed: of a target it \
+         followed); false: confirmed tracks of no target, summed over steps; confirm: steps \
+         from each target's first to its first matched track\n",
+    );
+    let mut table = Table::new(&[
+        ("agent", 5),
+        ("id_sw", 5),
+        ("lost", 5),
+        ("followed", 8),
+        ("false", 6),
+        ("confirm", 12),
+    ]);
+    for a in t {
+        let Some(x) = &a.tracking else { continue };
+        let confirm: Vec<String> = x
+            .confirm_steps
+            .iter()
+            .map(|c| c.map_or("-".into(), |c| c.to_string()))
+            .collect();
+        table.row(&[
+            &a.id,
+            &x.id_switches,
+            &x.track_losses,
+            &x.followed_losses,
+            &x.false_track_steps,
+            &confirm.join(","),
+        ]);
+    }
+    s.push_str(&table.finish());
+    s
+}
+
 /// The safety layer's verdict on a step: `brake`, `yes` (relaxed), or `-`.
 fn unmet(s: &SafetyRecord) -> &'static str {
     match (s.braked, s.unmet) {
@@ -773,6 +831,9 @@ fn totals_table(data: &RunData, t: &[AgentTotals], run: &RunTotals) -> String {
         ]);
     }
     s.push_str(&table.finish());
+    if t.iter().any(|a| a.tracking.is_some()) {
+        s.push_str(&tracking_table(t));
+    }
     let _ = writeln!(
         s,
         "run: min separation {}, {} pair-step(s) under d-safe = {} m\n     \

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use colro_core::inproc::{Collect, Timer};
+use colro_core::metrics::relabel::labelled;
 use colro_core::metrics::{StepPoint, Summary, by_step, summarize};
 use colro_core::settings::Settings;
 
@@ -82,7 +83,11 @@ pub fn run_one(settings: &Settings) -> Outcome {
             &sink.timing_us,
             &[],
         ),
-        by_step: by_step(settings.launch.steps, &sink.truth, &sink.agents),
+        // With unknown association the errors are of the matched tracks.
+        by_step: match labelled(settings, &sink.truth, &sink.agents) {
+            Some((agents, _)) => by_step(settings.launch.steps, &sink.truth, &agents),
+            None => by_step(settings.launch.steps, &sink.truth, &sink.agents),
+        },
     }
 }
 

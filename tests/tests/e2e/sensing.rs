@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use colro_core::tracker::Status;
+use serde_json::json;
 
 /// `launch` with `sets` run over real processes as `name` and in process
 /// as `name-in`, their traces checked equal (n agents): the first's
@@ -92,8 +93,9 @@ fn targets_that_come_and_go_are_in_the_truth_and_the_estimates_only_while_they_e
 /// in-process ones; each agent used its own scans at their rate (per step
 /// Binomial(3, 0.9) detections of targets and Poisson(5) false ones:
 /// mean 7.7, variance 3 · 0.9 · 0.1 + 5 = 5.27); every detection a peer
-/// sent is one of that peer's own of the step, z and R alike; and every
-/// agent had a confirmed track of each target within 5 steps of the start.
+/// sent is one of that peer's own of the step, z and R alike; every
+/// agent had a confirmed track of each target within 5 steps of the start;
+/// and `colro inspect` reads the tracks as summary.json does.
 #[test]
 fn detections_without_ids_in_clutter_are_tracked_alike_in_and_out_of_process() {
     let launch = "launch/clutter-5uav-3tgt.toml";
@@ -137,6 +139,28 @@ fn detections_without_ids_in_clutter_are_tracked_alike_in_and_out_of_process() {
         "{:?}",
         t.confirm_steps
     );
+    // `colro inspect` over the whole run reads the tracks as summary.json
+    // does (matched to the targets): each agent's GOSPA, errors and
+    // tracking counts are the summary's.
+    let o = e2e::colro(&["inspect", multi.to_str().unwrap(), "--json"]);
+    e2e::assert_ok(&o);
+    let ins: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for (i, a) in s.agents.iter().enumerate() {
+        let got = &ins["agents"][i];
+        assert_eq!(
+            got["gospa_m"],
+            json!(a.gospa.map(|g| g.mean_m)),
+            "agent {i}"
+        );
+        // Summed in another order: equal to round-off.
+        let rmse = got["rmse_position_m"].as_f64().unwrap();
+        assert!(
+            (rmse - a.rmse_position_m).abs() <= 1e-9 * a.rmse_position_m,
+            "agent {i}: {rmse} vs {}",
+            a.rmse_position_m
+        );
+        assert_eq!(got["tracking"], json!(a.tracking), "agent {i}");
+    }
 }
 
 /// launch/clutter-5uav-3tgt.toml with track fusion over 40 steps: the
