@@ -982,6 +982,7 @@ mod tests {
                 .unwrap(),
             truth: Vec::new(),
             agents: three(),
+            written: Vec::new(),
         };
         let all = StepRange {
             start: 0,
