@@ -135,6 +135,28 @@ fn components(at: &[(usize, Vec2)], range: f64) -> Vec<usize> {
     }
 }
 
+/// GOSPA of record `r`'s picture against truth `t` of its step: every
+/// target that exists against all its estimates, those of no target that
+/// exists (one that vanished, a false track) false ones.
+fn step_gospa(t: &TruthRecord, r: &AgentRecord) -> Gospa {
+    let xs: Vec<Vec2> = t
+        .targets
+        .iter()
+        .map(|x| Vec2::new(x.state[0], x.state[1]))
+        .collect();
+    // Those of the targets in truth's order, then the others in the
+    // record's.
+    let exists = |id: u32| t.targets.iter().any(|x| x.id == id);
+    let ys: Vec<Vec2> = t
+        .targets
+        .iter()
+        .map(|x| x.id)
+        .chain(r.targets.iter().map(|e| e.id).filter(|&id| !exists(id)))
+        .filter_map(|id| estimate(r, id).map(|(p, _)| p))
+        .collect();
+    gospa::gospa(&xs, &ys, gospa::C, gospa::P)
+}
+
 /// Every agent's [`Picture`], `m` targets (ids 0..m), radio range `r_comm`.
 pub fn pictures(
     m: usize,
@@ -170,11 +192,10 @@ pub fn pictures(
         }
         for (a, &(i, r)) in recs.iter().enumerate() {
             let reach = followed[label[a]];
-            let (mut xs, mut ys, mut cx, mut cy) = (vec![], vec![], vec![], vec![]);
+            let (mut cx, mut cy) = (vec![], vec![]);
             for x in &t.targets {
                 let p = Vec2::new(x.state[0], x.state[1]);
                 let on = reach >> x.id & 1 == 1;
-                xs.push(p);
                 if on {
                     cx.push(p);
                     if let Some(c) = connected_steps[i].get_mut(x.id as usize) {
@@ -182,7 +203,6 @@ pub fn pictures(
                     }
                 }
                 if let Some((e, cov)) = estimate(r, x.id) {
-                    ys.push(e);
                     if on {
                         cy.push(e);
                     }
@@ -195,16 +215,7 @@ pub fn pictures(
                     }
                 }
             }
-            // Estimates of no target that exists at k (one that vanished,
-            // a false track) are false ones, after those of the targets.
-            for e in &r.targets {
-                if !t.targets.iter().any(|x| x.id == e.id)
-                    && let Some((p, _)) = estimate(r, e.id)
-                {
-                    ys.push(p);
-                }
-            }
-            all[i].add(gospa::gospa(&xs, &ys, gospa::C, gospa::P));
+            all[i].add(step_gospa(t, r));
             if !cx.is_empty() {
                 conn[i].add(gospa::gospa(&cx, &cy, gospa::C, gospa::P));
             }
@@ -221,29 +232,31 @@ pub fn pictures(
         .collect()
 }
 
-/// Each agent's GOSPA over every target at each step it has a record (the
-/// per-step values [`pictures`]' `gospa` averages): `(k, distance)`.
-pub fn gospa_by_step(truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<Vec<(u64, f64)>> {
+/// Each agent's GOSPA over every target, with its parts, at each step it
+/// has a record and truth has the step (the per-step values [`pictures`]'
+/// `gospa` averages): `(k, GOSPA)`.
+pub fn gospa_parts_by_step(
+    truth: &[TruthRecord],
+    agents: &[Vec<AgentRecord>],
+) -> Vec<Vec<(u64, Gospa)>> {
     agents
         .iter()
         .map(|recs| {
             recs.iter()
                 .filter_map(|r| {
                     let t = truth.get(r.k as usize).filter(|t| t.k == r.k)?;
-                    let xs: Vec<Vec2> = t
-                        .targets
-                        .iter()
-                        .map(|x| Vec2::new(x.state[0], x.state[1]))
-                        .collect();
-                    let ys: Vec<Vec2> = t
-                        .targets
-                        .iter()
-                        .filter_map(|x| estimate(r, x.id).map(|(e, _)| e))
-                        .collect();
-                    Some((r.k, gospa::gospa(&xs, &ys, gospa::C, gospa::P).distance))
+                    Some((r.k, step_gospa(t, r)))
                 })
                 .collect()
         })
+        .collect()
+}
+
+/// [`gospa_parts_by_step`]'s distances alone: `(k, distance)`.
+pub fn gospa_by_step(truth: &[TruthRecord], agents: &[Vec<AgentRecord>]) -> Vec<Vec<(u64, f64)>> {
+    gospa_parts_by_step(truth, agents)
+        .into_iter()
+        .map(|s| s.into_iter().map(|(k, g)| (k, g.distance)).collect())
         .collect()
 }
 
@@ -527,6 +540,93 @@ mod tests {
         }
         // Agent 0: 5 m and target 1 missed: √(25 + 5000).
         assert!(close(series[0][0].1, 5025f64.sqrt()));
+    }
+
+    #[test]
+    fn the_parts_at_each_step_by_hand() {
+        // Truth: at k = 0 target 0 at (0, 0) and target 1 at (5000, 0); at
+        // k = 1 target 0 alone (1 vanished). c = 100 m, c²/2 = 5000.
+        let at = |id, x: f64| TruthTarget {
+            id,
+            state: [x, 0.0, 0.0, 0.0, 0.0, 0.0],
+        };
+        let truth = vec![
+            TruthRecord {
+                k: 0,
+                targets: vec![at(0, 0.0), at(1, 5000.0)],
+            },
+            TruthRecord {
+                k: 1,
+                targets: vec![at(0, 0.0)],
+            },
+        ];
+        let agents = vec![
+            vec![
+                // k = 0: 0 at (3, 4), 25; 1 at (5006, 8), 36 + 64 = 100.
+                // Localisation 125, nothing missed or false: √125.
+                record(
+                    0,
+                    [0.0, 0.0],
+                    &[0],
+                    &[(0, [3.0, 4.0], 1.0), (1, [5006.0, 8.0], 1.0)],
+                ),
+                // k = 1: 0 at (0, 6), 36; the estimates of 1 (gone) and 2
+                // (never was) are false: 2 · 5000. √10036.
+                record(
+                    1,
+                    [0.0, 0.0],
+                    &[0],
+                    &[
+                        (0, [0.0, 6.0], 1.0),
+                        (1, [5000.0, 0.0], 1.0),
+                        (2, [300.0, 0.0], 1.0),
+                    ],
+                ),
+            ],
+            vec![
+                // k = 0: its one estimate is 150 m from target 0, beyond c:
+                // both targets missed (10000) and the estimate false
+                // (5000): √15000.
+                record(0, [0.0, 0.0], &[], &[(0, [150.0, 0.0], 1.0)]),
+                // k = 2: truth has no such step; left out.
+                record(2, [0.0, 0.0], &[], &[(0, [0.0, 0.0], 1.0)]),
+            ],
+        ];
+        let parts = gospa_parts_by_step(&truth, &agents);
+        let want = [
+            vec![(0, 125.0, 0.0, 0.0), (1, 36.0, 0.0, 10000.0)],
+            vec![(0, 0.0, 10000.0, 5000.0)],
+        ];
+        for (got, want) in parts.iter().zip(&want) {
+            assert_eq!(got.len(), want.len());
+            for (&(k, g), &(wk, loc, missed, false_)) in got.iter().zip(want) {
+                assert_eq!(k, wk);
+                assert!(close(g.localisation, loc), "k {k}: {g:?}");
+                assert!(
+                    close(g.missed, missed) && close(g.false_, false_),
+                    "k {k}: {g:?}"
+                );
+                assert!(
+                    close(g.distance, (loc + missed + false_).sqrt()),
+                    "k {k}: {g:?}"
+                );
+            }
+        }
+        // The distances are gospa_by_step's, and their mean the picture's.
+        let by_step = gospa_by_step(&truth, &agents);
+        for (d, p) in by_step.iter().zip(&parts) {
+            let ds: Vec<(u64, f64)> = p.iter().map(|&(k, g)| (k, g.distance)).collect();
+            assert_eq!(d, &ds);
+        }
+        let g = pictures(3, 2000.0, &truth, &agents)[0].gospa.unwrap();
+        assert!(
+            close(g.mean_m, (125f64.sqrt() + 10036f64.sqrt()) / 2.0),
+            "{g:?}"
+        );
+        assert!(
+            close(g.localisation_m2, 80.5) && close(g.false_m2, 5000.0),
+            "{g:?}"
+        );
     }
 
     #[test]
