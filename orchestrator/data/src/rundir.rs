@@ -90,6 +90,8 @@ pub fn is_figure_file(name: &str) -> bool {
             | "multi-trajectories.png"
             | "multi-communication.png"
             | "gospa.png"
+            | "gospa-parts.png"
+            | "detections.png"
     ) {
         return true;
     }
@@ -262,6 +264,7 @@ mod tests {
             assert!(!is_run_file(n), "{n}");
         }
         assert!(is_figure_file("error-target-3.png") && is_figure_file("links.png"));
+        assert!(is_figure_file("gospa-parts.png") && is_figure_file("detections.png"));
         assert!(!is_figure_file("error-target-.png") && !is_figure_file("mine.png"));
     }
 

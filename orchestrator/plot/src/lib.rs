@@ -1,17 +1,21 @@
-//! The figures: PNGs of a run (the paper's Figs. 3–12, and the assignment's
-//! with several targets), drawn from the loaded run; of the studies (Fig.
+//! The figures: PNGs of a run (the paper's Figs. 3–12, the assignment's
+//! with several targets, GOSPA's parts, and with unknown association the
+//! detections and tracks), drawn from the loaded run; of the studies (Fig.
 //! 13, the study over time, the Pareto front, the loss sweep), drawn from
 //! the plain series the studies give; and of `colro bench step --json`'s
 //! rows (`scaling.png`). plotters draws into memory; the `png`
 //! crate writes the file. No external tools, no system fonts.
 
 mod canvas;
+mod detections_fig;
 mod gospa_fig;
 pub mod loss_fig;
 mod multi_figs;
 mod run_figs;
 pub mod scaling_fig;
 pub mod study;
+#[cfg(test)]
+mod test_records;
 mod text;
 pub mod time_fig;
 
@@ -57,6 +61,18 @@ pub fn write_run_figures(dir: &Path, baseline: Option<&Path>, out: &Path) -> Res
     // Several targets: the assignment's figures too (none for one target).
     if multi_figs::applies(&data) {
         written.extend(multi_figs::all(&data, base.as_ref(), out)?);
+    }
+    // Several targets or unknown association: GOSPA's parts.
+    if gospa_fig::parts_apply(&data) {
+        let p = out.join("gospa-parts.png");
+        gospa_fig::draw_parts(&p, &data)?;
+        written.push(p);
+    }
+    // Unknown association: the detections and the tracks.
+    if detections_fig::applies(&data) {
+        let p = out.join("detections.png");
+        detections_fig::draw(&p, &data)?;
+        written.push(p);
     }
     Ok(written)
 }

@@ -269,8 +269,12 @@ fn plot_of_a_multi_target_run_draws_the_assignment_figures() {
         let n = pixels_of(&map, rgb);
         assert!(n > 200, "{}: colour {rgb:?} on {n} pixels", map.display());
     }
-    // No target 3 in a three-target run.
+    // No target 3 in a three-target run. GOSPA's parts for several
+    // targets, but no detections where every fix names its target.
     assert!(!figs.join("multi-error-target-3.png").exists());
+    assert_figure(&figs.join("gospa-parts.png"));
+    assert!(stdout(&o).contains("gospa-parts.png"), "{}", stdout(&o));
+    assert!(!figs.join("detections.png").exists());
 
     // Without a baseline the figures are drawn all the same, less the
     // baseline's black reference curve.
@@ -312,7 +316,32 @@ fn plot_of_a_multi_target_run_draws_the_assignment_figures() {
         "the cost per step from the traces differs from summary.json's"
     );
 
-    // A single-target run gets its usual figures and none of these.
+    // A run with unknown association (clutter, missed detections) gets
+    // the detections and GOSPA's parts besides the assignment's figures.
+    let clutter = dir.join("clutter");
+    assert_ok(&colro(&[
+        "run",
+        "launch/clutter-5uav-3tgt.toml",
+        "--in-process",
+        "--quiet",
+        "--set",
+        STEPS,
+        "--out",
+        clutter.to_str().unwrap(),
+    ]));
+    let o = colro(&["plot", clutter.to_str().unwrap()]);
+    assert_ok(&o);
+    for name in ["detections.png", "gospa-parts.png", "gospa.png"] {
+        assert_figure(&clutter.join("figures").join(name));
+        assert!(
+            stdout(&o).contains(name),
+            "{name} not listed:\n{}",
+            stdout(&o)
+        );
+    }
+
+    // A single-target run of known association gets its usual figures and
+    // none of these (no gospa-parts.png, no detections.png).
     let single = short_run("plot-single", &[]);
     let out = single.parent().unwrap().join("figs");
     let o = colro(&[
