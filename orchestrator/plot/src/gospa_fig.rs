@@ -4,11 +4,11 @@
 //! share one estimate, so one black line); `gospa-parts.png`, the swarm's
 //! mean localisation, missed and false parts at each step.
 //!
-//! Both score the records summary.json's `gospa` scores: with unknown
-//! association each step's confirmed tracks relabelled by the targets they
-//! match, false tracks after them (`colro_core::metrics::relabel`).
+//! Both score the records summary.json's `gospa` scores: the loaded run's,
+//! which with unknown association are each step's confirmed tracks
+//! relabelled by the targets they match, false tracks after them
+//! (`RunData::load`, `colro_core::metrics::relabel`).
 
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -16,7 +16,6 @@ use anyhow::Result;
 use colro_core::config::Association;
 use colro_core::gospa;
 use colro_core::metrics::picture::{gospa_by_step, gospa_parts_by_step};
-use colro_core::metrics::relabel::relabel;
 use colro_core::trace::{AgentRecord, TruthRecord};
 use plotters::prelude::*;
 
@@ -34,31 +33,11 @@ pub fn parts_apply(d: &RunData) -> bool {
     d.settings.m() > 1 || d.settings.launch.sensor.association == Association::Unknown
 }
 
-/// The records GOSPA is scored on: `agents` as they are, or with unknown
-/// association each agent's relabelled (`m` targets), as the summary does.
-fn scored<'a>(
-    m: usize,
-    unknown: bool,
-    truth: &[TruthRecord],
-    agents: &'a [Vec<AgentRecord>],
-) -> Cow<'a, [Vec<AgentRecord>]> {
-    if unknown {
-        Cow::Owned(agents.iter().map(|r| relabel(m, truth, r).0).collect())
-    } else {
-        Cow::Borrowed(agents)
-    }
-}
-
-fn scored_of(d: &RunData) -> Cow<'_, [Vec<AgentRecord>]> {
-    let unknown = d.settings.launch.sensor.association == Association::Unknown;
-    scored(d.settings.m(), unknown, &d.truth, &d.agents)
-}
-
 /// Each agent's series as (time, GOSPA), equal ones drawn once.
 fn series(d: &RunData) -> Vec<(Vec<usize>, Series)> {
     let dt = d.settings.launch.dt;
     dedup(
-        gospa_by_step(&d.truth, &scored_of(d))
+        gospa_by_step(&d.truth, &d.agents)
             .into_iter()
             .map(|s| s.into_iter().map(|(k, g)| (k as f64 * dt, g)).collect())
             .enumerate()
@@ -126,7 +105,7 @@ pub(super) fn mean_parts(truth: &[TruthRecord], agents: &[Vec<AgentRecord>], dt:
 /// (c²/2 = 5000 m² per target missed or estimate false; the right axis
 /// counts them per UAV).
 pub fn draw_parts(path: &Path, d: &RunData) -> Result<()> {
-    let p = mean_parts(&d.truth, &scored_of(d), d.settings.launch.dt);
+    let p = mean_parts(&d.truth, &d.agents, d.settings.launch.dt);
     super::canvas::render(path, |root| {
         let area = titled(
             root,
@@ -216,6 +195,7 @@ pub fn draw_parts(path: &Path, d: &RunData) -> Result<()> {
 mod tests {
     use super::*;
     use crate::test_records::rec;
+    use colro_core::metrics::relabel::relabel;
     use colro_core::trace::TruthTarget;
 
     /// Truth of steps 0..n: target 0 at (0, 0) and target 1 at (1000, 0).
@@ -289,13 +269,15 @@ mod tests {
                 (7, true, [500.0, 0.0]),
             ],
         )]];
-        let p = mean_parts(&truth, &scored(1, true, &truth, &agents), 1.0);
+        let relabelled: Vec<Vec<AgentRecord>> =
+            agents.iter().map(|r| relabel(1, &truth, r).0).collect();
+        let p = mean_parts(&truth, &relabelled, 1.0);
         assert!(close(p.localisation[0].1, 9.0), "{p:?}");
         assert!(
             p.missed[0].1 == 0.0 && close(p.false_[0].1, 5000.0),
             "{p:?}"
         );
-        let p = mean_parts(&truth, &scored(1, false, &truth, &agents), 1.0);
+        let p = mean_parts(&truth, &agents, 1.0);
         assert!(
             close(p.missed[0].1, 5000.0) && p.false_[0].1 == 0.0,
             "{p:?}"
