@@ -203,6 +203,25 @@ pub struct Summary {
     pub communication_cost_by_step: Vec<f64>,
 }
 
+impl Summary {
+    /// The means over the agents that have one of their GOSPA's missed and
+    /// false parts, m² (a study's row; `None` without any).
+    pub fn gospa_missed_false_m2(&self) -> Option<(f64, f64)> {
+        let g: Vec<&GospaStats> = self
+            .agents
+            .iter()
+            .filter_map(|a| a.gospa.as_ref())
+            .collect();
+        (!g.is_empty()).then(|| {
+            let n = g.len() as f64;
+            (
+                g.iter().map(|x| x.missed_m2).sum::<f64>() / n,
+                g.iter().map(|x| x.false_m2).sum::<f64>() / n,
+            )
+        })
+    }
+}
+
 /// One target over a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TargetStats {

@@ -440,6 +440,12 @@ mod tests {
                 link_requests: 0,
                 links_granted: 0,
                 gospa_connected_m: None,
+                gospa_m: None,
+                gospa_missed_m2: None,
+                gospa_false_m2: None,
+                id_switches: None,
+                track_losses: None,
+                false_track_steps: None,
             },
         )
     }

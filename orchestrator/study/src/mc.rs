@@ -112,6 +112,23 @@ pub struct RunRow {
     pub link_requests: u64,
     #[serde(default)]
     pub links_granted: u64,
+    /// Mean per-agent GOSPA over every target (`Totals::gospa_m`) and the
+    /// agents' means of its missed and false parts (m, m²); empty in
+    /// studies from before them.
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_m: Option<f64>,
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_missed_m2: Option<f64>,
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_false_m2: Option<f64>,
+    /// Unknown association: ID switches, track losses and false-track
+    /// steps summed over the agents (`Totals::tracking`); empty otherwise.
+    #[serde(default)]
+    pub id_switches: Option<u64>,
+    #[serde(default)]
+    pub track_losses: Option<u64>,
+    #[serde(default)]
+    pub false_track_steps: Option<u64>,
 }
 
 /// One run of one solver as the study's files need it: its runs.csv row,
@@ -252,6 +269,12 @@ impl RunRow {
             separation_violations: t.separation_violations,
             link_requests: t.link_requests,
             links_granted: t.links_granted,
+            gospa_m: t.gospa_m,
+            gospa_missed_m2: s.gospa_missed_false_m2().map(|p| p.0),
+            gospa_false_m2: s.gospa_missed_false_m2().map(|p| p.1),
+            id_switches: t.tracking.as_ref().map(|x| x.id_switches),
+            track_losses: t.tracking.as_ref().map(|x| x.track_losses),
+            false_track_steps: t.tracking.as_ref().map(|x| x.false_track_steps),
         }
     }
 }
@@ -947,6 +970,12 @@ mod tests {
             &summary(1, Some(20.019_950_149_657_57), 3, 139, 120),
         );
         a.link_duty = 0.231_111_111_111_111_1;
+        a.gospa_m = Some(5.5);
+        a.gospa_missed_m2 = Some(312.5);
+        a.gospa_false_m2 = Some(0.0);
+        a.id_switches = Some(3);
+        a.track_losses = Some(2);
+        a.false_track_steps = Some(41);
         let b = RunRow::from_summary(Solver::Pso, 0, &summary(1, None, 0, 0, 0));
         assert_eq!(
             (
@@ -970,9 +999,11 @@ mod tests {
             "solver,run,seed,mean_error_m,rmse_position_m,mean_trace_position_m2,\
              link_duty,messages_sent,energy_used,planner_median_us,planner_p99_us,\
              evaluations_mean,min_separation_m,separation_violations,\
-             link_requests,links_granted\n\
-             dp,0,1,1.5,2,4,0.2311111111111111,240,60,400,900,180,20.01995014965757,3,139,120\n\
-             pso,0,1,1.5,2,4,0.25,0,0,400,900,180,,0,0,0\n"
+             link_requests,links_granted,gospa_m,gospa_missed_m2,gospa_false_m2,\
+             id_switches,track_losses,false_track_steps\n\
+             dp,0,1,1.5,2,4,0.2311111111111111,240,60,400,900,180,20.01995014965757,3,139,120,\
+             5.5,312.5,0,3,2,41\n\
+             pso,0,1,1.5,2,4,0.25,0,0,400,900,180,,0,0,0,,,,,,\n"
         );
         // A study from before the last four columns still reads.
         std::fs::write(
@@ -984,6 +1015,7 @@ mod tests {
         .unwrap();
         let old = read_csv::<RunRow>(&path).unwrap();
         assert_eq!((old[0].seed, old[0].min_separation_m), (1, None));
+        assert_eq!((old[0].gospa_m, old[0].id_switches), (None, None));
         assert_eq!((old[0].link_requests, old[0].links_granted), (0, 0));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -138,6 +138,23 @@ pub struct Row {
     /// (`Totals::gospa_connected_m`; empty in sweeps from before it).
     #[serde(default, serialize_with = "opt_float")]
     pub gospa_connected_m: Option<f64>,
+    /// Mean per-agent GOSPA over every target (`Totals::gospa_m`) and the
+    /// agents' means of its missed and false parts (m, m²); empty in
+    /// studies from before them.
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_m: Option<f64>,
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_missed_m2: Option<f64>,
+    #[serde(default, serialize_with = "opt_float")]
+    pub gospa_false_m2: Option<f64>,
+    /// Unknown association: ID switches, track losses and false-track
+    /// steps summed over the agents (`Totals::tracking`); empty otherwise.
+    #[serde(default)]
+    pub id_switches: Option<u64>,
+    #[serde(default)]
+    pub track_losses: Option<u64>,
+    #[serde(default)]
+    pub false_track_steps: Option<u64>,
 }
 
 /// The error a sweep's front is drawn and judged by: the paper's mean
@@ -217,6 +234,12 @@ impl Row {
             link_requests: t.link_requests,
             links_granted: t.links_granted,
             gospa_connected_m: t.gospa_connected_m,
+            gospa_m: t.gospa_m,
+            gospa_missed_m2: s.gospa_missed_false_m2().map(|p| p.0),
+            gospa_false_m2: s.gospa_missed_false_m2().map(|p| p.1),
+            id_switches: t.tracking.as_ref().map(|x| x.id_switches),
+            track_losses: t.tracking.as_ref().map(|x| x.track_losses),
+            false_track_steps: t.tracking.as_ref().map(|x| x.false_track_steps),
         }
     }
 }
@@ -995,6 +1018,12 @@ mod tests {
             link_requests: 0,
             links_granted: 0,
             gospa_connected_m: None,
+            gospa_m: None,
+            gospa_missed_m2: None,
+            gospa_false_m2: None,
+            id_switches: None,
+            track_losses: None,
+            false_track_steps: None,
         }
     }
 
@@ -1018,6 +1047,12 @@ mod tests {
         a.link_requests = 139;
         a.links_granted = 120;
         a.gospa_connected_m = Some(4.375);
+        a.gospa_m = Some(5.5);
+        a.gospa_missed_m2 = Some(312.5);
+        a.gospa_false_m2 = Some(0.0);
+        a.id_switches = Some(3);
+        a.track_losses = Some(2);
+        a.false_track_steps = Some(41);
         // A reference run with one UAV: no separation (an empty cell).
         let mut b = row(None, Mode::NoComm, 4, 7.0, 0.0);
         b.min_separation_m = None;
@@ -1026,18 +1061,19 @@ mod tests {
         write_csv(&path, &[a.clone(), b.clone()]).unwrap();
         assert_eq!(read_csv::<Row>(&path).unwrap(), vec![a, b]);
         // The bytes sweep.csv had when it was written with format!: the
-        // columns in their order (the last five added later), floats as
-        // Display writes them, no p, no separation and no GOSPA as empty
-        // cells.
+        // columns in their order (the last eleven added later), floats as
+        // Display writes them, no p, no separation, no GOSPA and no
+        // tracking counts as empty cells.
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
             "p,seed,mode,mean_error_m,rmse_position_m,mean_trace_position_m2,\
              energy_used,messages_sent,link_duty,lost_agents,\
              min_separation_m,separation_violations,link_requests,links_granted,\
-             gospa_connected_m\n\
+             gospa_connected_m,gospa_m,gospa_missed_m2,gospa_false_m2,\
+             id_switches,track_losses,false_track_steps\n\
              0.2,3,colro,2.5,3.125,17.0625,41.25,208,0.2311111111111111,1,\
-             20.01995014965757,4,139,120,4.375\n\
-             ,4,no-comm,7,7,1,0,0,0,0,,0,0,0,\n"
+             20.01995014965757,4,139,120,4.375,5.5,312.5,0,3,2,41\n\
+             ,4,no-comm,7,7,1,0,0,0,0,,0,0,0,,,,,,,\n"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -199,3 +199,60 @@ fn peers_tracks_without_ids_are_fused_alike_in_and_out_of_process() {
         }
     }
 }
+
+/// A Monte Carlo study of launch/clutter-1uav.toml: each row of runs.csv
+/// carries the run's GOSPA parts and tracking counts, those of the same
+/// seed's `colro run` summary (the study runs in process, as the run with
+/// `--in-process`).
+#[test]
+fn a_studys_rows_carry_the_runs_gospa_parts_and_tracking_counts() {
+    let root = e2e::fresh_dir("mc-clutter");
+    let out = root.join("mc");
+    let o = e2e::colro(&[
+        "monte-carlo",
+        "launch/clutter-1uav.toml",
+        "--runs",
+        "2",
+        "--solvers",
+        "dp",
+        "--set",
+        "steps=40",
+        "--threads",
+        "1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    e2e::assert_ok(&o);
+    let text = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |row: &[&str], name: &str| -> String {
+        let i = head.iter().position(|h| *h == name).unwrap();
+        row[i].to_string()
+    };
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        let seed = col(row, "seed");
+        let run = e2e::run_launch(
+            "launch/clutter-1uav.toml",
+            &format!("mc-clutter-{seed}"),
+            &["--set", "steps=40", "--seed", &seed, "--in-process"],
+            false,
+        );
+        let s = e2e::summary(&run);
+        let g = s.agents[0].gospa.unwrap();
+        let t = s.totals.tracking.unwrap();
+        for (name, want) in [
+            ("gospa_m", s.totals.gospa_m.unwrap().to_string()),
+            ("gospa_missed_m2", g.missed_m2.to_string()),
+            ("gospa_false_m2", g.false_m2.to_string()),
+            ("id_switches", t.id_switches.to_string()),
+            ("track_losses", t.track_losses.to_string()),
+            ("false_track_steps", t.false_track_steps.to_string()),
+        ] {
+            assert_eq!(col(row, name), want, "seed {seed}: {name}");
+        }
+    }
+}
