@@ -27,8 +27,9 @@
 //!   (JPDA), starts a tentative track with the next local id.
 //! * **Merge**: at a step's end, of a tentative track and another inside
 //!   the gate on their difference (Δpᵀ (P₁ + P₂)⁻¹ Δp ≤ γ), or of two
-//!   confirmed tracks within [`MERGE_CONFIRMED`], the tentative or younger
-//!   one is deleted: two tracks of one target, each fed by another UAV's
+//!   confirmed tracks within [`MERGE_CONFIRMED`] (a track started at the
+//!   step merges as a tentative one), the tentative or younger one is
+//!   deleted: two tracks of one target, each fed by another UAV's
 //!   detections, would otherwise both live on.
 //! * **M of N**: a tentative track is confirmed once M of its first N steps
 //!   updated it, and deleted as soon as it no longer can; a confirmed track
@@ -45,6 +46,8 @@
 //!   without a detection). A track fed by clutter at random inside a wide
 //!   gate gains little per detection and loses much per miss; one of a
 //!   target gains much (its detections fall near its prediction).
+//!   Without clutter (λ = 0) a detection cannot be false: the ratio is
+//!   infinite from the first, and a track is confirmed as it starts.
 //! * **Peers' tracks** (`[fusion] mode = "tracks"`): a peer's confirmed
 //!   track, predicted to the step, is associated with ours before any
 //!   scan, track to track: GNN over the gate on their difference,
@@ -475,6 +478,15 @@ impl Tracker {
                 }
             }
         }
+        // Without clutter every detection is of a target: the score's
+        // ratio of target against clutter is infinite from the first, so
+        // a track is confirmed as it starts (M of N counts as set).
+        let sure = self.rules.management == Management::Score && self.rules.clutter_density == 0.0;
+        let (status, score) = if sure {
+            (Status::Confirmed, SCORE_CONFIRM)
+        } else {
+            (Status::Tentative, 0.0)
+        };
         fate.into_iter()
             .zip(detections)
             .map(|(f, x)| {
@@ -484,14 +496,14 @@ impl Tracker {
                     self.tracks.push(Track {
                         id,
                         g: start(x),
-                        status: Status::Tentative,
+                        status,
                         slot: None,
                         age: 0,
                         hits: 0,
                         quiet: 0,
                         hit: true,
-                        score: 0.0,
-                        best: 0.0,
+                        score,
+                        best: score,
                     });
                     Fate::Started(id)
                 })
@@ -622,7 +634,9 @@ impl Tracker {
                     || (b.status == a.status && b.id < a.id);
                 let d = pa - Vec2::new(b.g.mean[0], b.g.mean[1]);
                 let s = filter::position_cov(&a.g.cov) + filter::position_cov(&b.g.cov);
-                let within = if a.status == Status::Tentative {
+                // A track started this step (age 0: confirmed at its
+                // start without clutter) merges as a tentative one.
+                let within = if a.status == Status::Tentative || a.age == 0 {
                     self.rules.gate
                 } else {
                     MERGE_CONFIRMED
@@ -723,6 +737,38 @@ mod tests {
         g.cov[(0, 0)] = vx;
         g.cov[(1, 1)] = vy;
         g
+    }
+
+    #[test]
+    fn without_clutter_a_scored_track_is_confirmed_as_it_starts() {
+        // λ = 0: a detection cannot be false, so the score's ratio is
+        // infinite from the first detection; with any clutter (or M of N)
+        // the track starts tentative at 0.
+        for (management, lambda, status, score) in [
+            (Management::Score, 0.0, Status::Confirmed, SCORE_CONFIRM),
+            (Management::Score, 1e-4, Status::Tentative, 0.0),
+            (Management::MOfN, 0.0, Status::Tentative, 0.0),
+        ] {
+            let mut r = rules(TrackerAssociation::Gnn, (2, 3));
+            r.management = management;
+            r.clutter_density = lambda;
+            let mut t = Tracker::new(r);
+            assert_eq!(
+                t.scan(&[det(0.0, 0.0)], true, &one, &start),
+                vec![Fate::Started(0)]
+            );
+            assert_eq!((t.tracks[0].status, t.tracks[0].score), (status, score));
+            // Two detections 2 m apart in one scan, no track yet: two
+            // tracks start; at the step's end the younger merges into the
+            // older, within γ on their difference (P = I each: d² = 4/2 =
+            // 2 ≤ 9.21), as a tentative one does, though confirmed tracks
+            // merge only within 1.
+            let mut t = Tracker::new(r);
+            t.scan(&[det(0.0, 0.0), det(2.0, 0.0)], true, &one, &start);
+            assert_eq!(t.tracks.len(), 2);
+            let gone = t.conclude();
+            assert_eq!(gone.iter().map(|g| g.id).collect::<Vec<_>>(), [1]);
+        }
     }
 
     #[test]

@@ -129,7 +129,7 @@ fn a_merge_takes_the_launch_file_by_content_and_refuses_other_columns() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("cut/runs.csv: not the columns this colro writes (missing: links_granted; unknown: none)"),
+        err.contains("cut/runs.csv: not the columns this colro writes (missing: false_track_steps; unknown: none)"),
         "{err}"
     );
     assert!(!out.exists(), "nothing written");

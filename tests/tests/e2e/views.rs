@@ -622,12 +622,19 @@ fn sweep_writes_one_row_per_p_and_seed() {
         "link_requests",
         "links_granted",
         "gospa_connected_m",
+        "gospa_m",
+        "gospa_missed_m2",
+        "gospa_false_m2",
+        "id_switches",
+        "track_losses",
+        "false_track_steps",
     ] {
         assert!(header.iter().any(|h| h == col), "sweep.csv lacks {col}");
     }
     // The columns added later come last, the older ones keep their places.
     assert_eq!(header[..3], ["p", "seed", "mode"]);
-    assert_eq!(header[header.len() - 1], "gospa_connected_m");
+    assert_eq!(header[header.len() - 7], "gospa_connected_m");
+    assert_eq!(header[header.len() - 1], "false_track_steps");
     let at = |name: &str| header.iter().position(|h| h == name).unwrap();
     let mut keys: Vec<(String, String, String)> = rows
         .iter()
