@@ -83,7 +83,7 @@ impl Mailbox {
                 from_target_sim,
                 msg: Ok(s),
             } if s.kind() == Ok(msgs::SenseKind::Connect) => {
-                self.admit_connect(from_target_sim, AgentSet::from_bits(s.peers));
+                self.admit_connect(from_target_sim, AgentSet::from_words(s.peers));
             }
             Received::Sense {
                 from_target_sim,

@@ -67,7 +67,18 @@ impl<const W: usize> IdSet<W> {
         s
     }
 
-    /// The set a wire message carries: bit j for UAV j (ids below 64).
+    /// The set as a wire message carries it: bit j % 64 of word j / 64
+    /// for id j.
+    pub const fn from_words(words: [u64; W]) -> Self {
+        IdSet(words)
+    }
+
+    /// The inverse of [`IdSet::from_words`].
+    pub const fn words(self) -> [u64; W] {
+        self.0
+    }
+
+    /// The set of the ids below 64 whose bits are set: bit j for UAV j.
     pub const fn from_bits(bits: u64) -> Self {
         let mut s = Self::EMPTY;
         if W > 0 {
@@ -76,9 +87,8 @@ impl<const W: usize> IdSet<W> {
         s
     }
 
-    /// The wire's form of the set: bit j for UAV j. Only the ids below 64
-    /// travel so (the wire's limit, `msgs`); the debug build catches one
-    /// above.
+    /// Its members below 64 as bits: bit j for UAV j (a plan's links, the
+    /// tests' literals); the debug build catches a member above.
     pub fn bits(self) -> u64 {
         debug_assert!(self.0.iter().skip(1).all(|&w| w == 0));
         if W > 0 { self.0[0] } else { 0 }

@@ -42,6 +42,7 @@ pub use ipc::*;
 use colro_core::AgentSet;
 use colro_core::config::{MAX_AGENTS, MAX_TARGETS};
 use colro_core::linalg::{Cov, Mat2, State, Vec2};
+use colro_core::set::AGENT_WORDS;
 use colro_core::step::{Beacon, Done, Fix, Sense, Share, SharedFix, SharedTrack};
 use iceoryx2::prelude::*;
 
@@ -102,8 +103,8 @@ pub struct SenseMsg {
     pub kind: u32,
     /// With [`SenseKind::Connect`]: bit j, agent j is up; with
     /// [`SenseKind::Fixes`]: bit j, the agent hears agent j's beacon at
-    /// step k (`colro_core::step::heard`).
-    pub peers: u64,
+    /// step k (`colro_core::step::heard`); [`AgentSet::words`].
+    pub peers: [u64; AGENT_WORDS],
     pub fixes: [WireFix; MAX_TARGETS],
     /// The UAV's position and velocity as the system last knew them (its own
     /// report): what a restarted agent resumes from (a GPS fix).
@@ -122,8 +123,8 @@ pub struct BeaconMsg {
     pub position: [f64; 2],
     pub velocity: [f64; 2],
     pub energy_left: f64,
-    /// Bit j: a link with j requested for step k.
-    pub requests: u64,
+    /// Bit j: a link with j requested for step k; [`AgentSet::words`].
+    pub requests: [u64; AGENT_WORDS],
     /// Bit l: the sender follows target l from k on (0: none chosen yet).
     pub targets: u64,
     /// The part of `targets` it follows only to keep them covered.
@@ -277,7 +278,7 @@ impl SenseMsg {
             k: s.k,
             count: s.fixes.len().min(MAX_TARGETS) as u32,
             kind: SenseKind::Fixes as u32,
-            peers: s.heard.bits(),
+            peers: s.heard.words(),
             fixes,
             position: position.into(),
             velocity: velocity.into(),
@@ -289,7 +290,7 @@ impl SenseMsg {
             k: 0,
             count: 0,
             kind: SenseKind::Connect as u32,
-            peers: peers.bits(),
+            peers: peers.words(),
             fixes: [WireFix::default(); MAX_TARGETS],
             position: [0.0; 2],
             velocity: [0.0; 2],
@@ -317,7 +318,7 @@ impl SenseMsg {
                     z: Vec2::from(w.z),
                 })
                 .collect(),
-            heard: AgentSet::from_bits(self.peers),
+            heard: AgentSet::from_words(self.peers),
         })
     }
 }
@@ -331,7 +332,7 @@ impl BeaconMsg {
             position: b.position.into(),
             velocity: b.velocity.into(),
             energy_left: b.energy_left,
-            requests: b.requests.bits(),
+            requests: b.requests.words(),
             targets: b.targets,
             held: b.held,
             centroid: b.centroid.into(),
@@ -347,7 +348,7 @@ impl BeaconMsg {
             position: Vec2::from(self.position),
             velocity: Vec2::from(self.velocity),
             energy_left: self.energy_left,
-            requests: AgentSet::from_bits(self.requests),
+            requests: AgentSet::from_words(self.requests),
             targets: self.targets,
             held: self.held,
             centroid: Vec2::from(self.centroid),
@@ -474,7 +475,12 @@ impl DoneMsg {
     }
 }
 
-const _: () = assert!(MAX_AGENTS <= 64, "link requests travel as a u64 bitmask");
+// A set travels as its words: more than 64 agents widens the sense and
+// beacon messages, a change of layout (`wire::VERSION`).
+const _: () = assert!(
+    MAX_AGENTS <= 64 && AGENT_WORDS == 1,
+    "wider sets change the wire's layout: bump wire::VERSION"
+);
 
 #[cfg(test)]
 mod tests {

@@ -78,6 +78,11 @@ impl Writer {
     fn u64(&mut self, x: u64) {
         self.0.extend_from_slice(&x.to_le_bytes());
     }
+    fn u64s(&mut self, xs: &[u64]) {
+        for &x in xs {
+            self.u64(x);
+        }
+    }
     fn f64s(&mut self, xs: &[f64]) {
         for x in xs {
             self.0.extend_from_slice(&x.to_le_bytes());
@@ -114,6 +119,9 @@ impl Reader<'_> {
     fn f64(&mut self) -> f64 {
         f64::from_le_bytes(self.take())
     }
+    fn u64s<const N: usize>(&mut self) -> [u64; N] {
+        core::array::from_fn(|_| self.u64())
+    }
     fn f64s<const N: usize>(&mut self) -> [f64; N] {
         core::array::from_fn(|_| self.f64())
     }
@@ -133,7 +141,7 @@ impl Wire for SenseMsg {
         w.u64(self.k);
         w.u32(self.count);
         w.u32(self.kind);
-        w.u64(self.peers);
+        w.u64s(&self.peers);
         w.fixes(&self.fixes);
         w.f64s(&self.position);
         w.f64s(&self.velocity);
@@ -143,7 +151,7 @@ impl Wire for SenseMsg {
             k: r.u64(),
             count: r.u32(),
             kind: r.u32(),
-            peers: r.u64(),
+            peers: r.u64s(),
             fixes: r.fixes(),
             position: r.f64s(),
             velocity: r.f64s(),
@@ -160,7 +168,7 @@ impl Wire for BeaconMsg {
         w.f64s(&self.position);
         w.f64s(&self.velocity);
         w.f64s(&[self.energy_left]);
-        w.u64(self.requests);
+        w.u64s(&self.requests);
         w.u64(self.targets);
         w.u64(self.held);
         w.f64s(&self.centroid);
@@ -178,7 +186,7 @@ impl Wire for BeaconMsg {
             position: r.f64s(),
             velocity: r.f64s(),
             energy_left: r.f64(),
-            requests: r.u64(),
+            requests: r.u64s(),
             targets: r.u64(),
             held: r.u64(),
             centroid: r.f64s(),

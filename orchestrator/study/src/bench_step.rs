@@ -802,7 +802,7 @@ fn ping(pings: u64) -> Result<(f64, f64)> {
                 k,
                 count: 0,
                 kind: msgs::SenseKind::Fixes as u32,
-                peers: 0,
+                peers: colro_core::AgentSet::EMPTY.words(),
                 fixes: [WireFix::default(); MAX_TARGETS],
                 position: [0.0; 2],
                 velocity: [0.0; 2],
