@@ -10,8 +10,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::sensor::FusionR;
 
-/// Most agents one run supports: link requests travel as a `u64` bitmask.
-pub const MAX_AGENTS: usize = 64;
+/// Most agents one run supports: a set of agents (`AgentSet`) has a bit
+/// for each, and travels as its words (docs/protocol.md).
+pub const MAX_AGENTS: usize = 1024;
+/// Most UAVs one agent plans and flies among at a step (its view: itself
+/// and its nearest heard peers, `step::view`): the planner's, the field's
+/// and the safety layer's sets of members are `u64` masks, their loops the
+/// hot ones.
+pub const MAX_VIEW: usize = 64;
 /// Most targets one run supports (fixed-size wire payloads).
 pub const MAX_TARGETS: usize = 16;
 /// Longest horizon a planner accepts (fixed-size plan buffers).

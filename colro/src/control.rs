@@ -20,7 +20,7 @@
 //! `controller.safety`), which keeps every pair at d_safe or more; the UAV
 //! flies the filtered velocity, in a straight line over the step.
 
-use crate::config::{ControllerCfg, MAX_AGENTS, Safety, UavCfg};
+use crate::config::{ControllerCfg, MAX_VIEW, Safety, UavCfg};
 use crate::linalg::Vec2;
 use crate::safety;
 
@@ -255,12 +255,12 @@ pub struct StepPairs {
     /// i's pairs with later peers that the law does not skip, in
     /// increasing order, from `start[i]`.
     terms: Vec<PairTerm>,
-    start: [usize; MAX_AGENTS],
+    start: [usize; MAX_VIEW],
     /// Both ends of each pair in `terms`.
-    kept: [u64; MAX_AGENTS],
+    kept: [u64; MAX_VIEW],
     /// The rows and candidates, for the per-UAV sum when a row is one-way.
-    row: [u64; MAX_AGENTS],
-    near: [u64; MAX_AGENTS],
+    row: [u64; MAX_VIEW],
+    near: [u64; MAX_VIEW],
     symmetric: bool,
     /// Prepared under `Safety::Barrier` only.
     shared: safety::Shared,
@@ -271,10 +271,10 @@ impl Default for StepPairs {
         StepPairs {
             n: 0,
             terms: Vec::new(),
-            start: [0; MAX_AGENTS],
-            kept: [0; MAX_AGENTS],
-            row: [0; MAX_AGENTS],
-            near: [0; MAX_AGENTS],
+            start: [0; MAX_VIEW],
+            kept: [0; MAX_VIEW],
+            row: [0; MAX_VIEW],
+            near: [0; MAX_VIEW],
             symmetric: true,
             shared: safety::Shared::default(),
         }
@@ -316,7 +316,7 @@ impl StepPairs {
         let reach2 = reach * reach;
         let (terms, row) = (&mut self.terms, &self.row);
         terms.clear();
-        self.kept = [0; MAX_AGENTS];
+        self.kept = [0; MAX_VIEW];
         for i in 0..self.n {
             self.start[i] = terms.len();
             let pi = swarm[i].position;
@@ -384,7 +384,7 @@ impl StepPairs {
         dt: f64,
         out: &mut [UavState],
     ) {
-        let mut acc = [Vec2::zeros(); MAX_AGENTS];
+        let mut acc = [Vec2::zeros(); MAX_VIEW];
         self.accelerations(f, swarm, &centroid, &mut acc);
         for (i, o) in out.iter_mut().enumerate().take(self.n) {
             let want = clamp_norm(swarm[i].velocity + acc[i] * dt, f.v_max);

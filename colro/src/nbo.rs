@@ -21,7 +21,7 @@
 //! available (alive, battery left, allowed by the mode) and inside r_comm at
 //! the predicted positions; i assumes the peer will grant what i requests.
 
-use crate::config::{MAX_AGENTS, MAX_HORIZON, MAX_TARGETS};
+use crate::config::{MAX_HORIZON, MAX_TARGETS, MAX_VIEW};
 use crate::control::{self, Field, UavState};
 use crate::filter;
 use crate::linalg::{Cov, Mat2, State, Vec2};
@@ -156,7 +156,7 @@ pub struct PeerPlan {
 /// the other peers' links are unknown and taken as off.
 #[derive(Clone, Copy, Debug)]
 pub struct Motion {
-    peer_links: [u64; MAX_AGENTS],
+    peer_links: [u64; MAX_VIEW],
     /// [`Problem::pull`].
     pull: u64,
 }
@@ -185,11 +185,11 @@ pub struct Rollout {
     /// Predicted target means at k+t+1.
     pub means: [[State; MAX_TARGETS]; MAX_HORIZON],
     /// Positions at k+t+1 of every UAV.
-    pub positions: [[Vec2; MAX_AGENTS]; MAX_HORIZON],
+    pub positions: [[Vec2; MAX_VIEW]; MAX_HORIZON],
     /// The swarm before and after one step of the roll-out, alternating:
     /// kept here so that an evaluation neither initializes nor copies two
-    /// MAX_AGENTS arrays (~4 KB) when n is small.
-    swarm: [[UavState; MAX_AGENTS]; 2],
+    /// MAX_VIEW arrays (~4 KB) when n is small.
+    swarm: [[UavState; MAX_VIEW]; 2],
 }
 
 thread_local! {
@@ -206,11 +206,11 @@ impl Rollout {
             centroid: [Vec2::zeros(); MAX_HORIZON],
             centroid_velocity: [Vec2::zeros(); MAX_HORIZON],
             means: [[State::zeros(); MAX_TARGETS]; MAX_HORIZON],
-            positions: [[Vec2::zeros(); MAX_AGENTS]; MAX_HORIZON],
+            positions: [[Vec2::zeros(); MAX_VIEW]; MAX_HORIZON],
             swarm: [[UavState {
                 position: Vec2::zeros(),
                 velocity: Vec2::zeros(),
-            }; MAX_AGENTS]; 2],
+            }; MAX_VIEW]; 2],
         }
     }
 }
@@ -281,13 +281,13 @@ impl Problem {
     /// announced plans ([`Motion`]): the same for every plan of i's.
     pub fn motion(&self) -> Motion {
         let me = self.me;
-        let mut peer_links = [0u64; MAX_AGENTS];
+        let mut peer_links = [0u64; MAX_VIEW];
         let plan_of = |u: usize| self.plan_of(u);
         let planned = (0..self.n())
             .filter(|&u| plan_of(u).is_some())
             .fold(0u64, |m, u| m | 1 << u);
         // asked_by[a] bit b: peer b requested a.
-        let mut asked_by = [0u64; MAX_AGENTS];
+        let mut asked_by = [0u64; MAX_VIEW];
         for b in crate::near::bits(planned) {
             let req = plan_of(b).map_or(0, |p| p.requests) & planned;
             for a in crate::near::bits(req) {
@@ -511,8 +511,8 @@ impl Problem {
         t: usize,
         peers: u64,
         prior: &[StagePrior],
-    ) -> [[Option<Mat2>; MAX_AGENTS]; MAX_TARGETS] {
-        let mut out = [[None; MAX_AGENTS]; MAX_TARGETS];
+    ) -> [[Option<Mat2>; MAX_VIEW]; MAX_TARGETS] {
+        let mut out = [[None; MAX_VIEW]; MAX_TARGETS];
         for (l, prior) in prior.iter().enumerate().take(self.beliefs.len()) {
             for j in crate::near::bits(peers) {
                 out[l][j] = self.fix_r(r, t, j, l, prior);

@@ -13,7 +13,7 @@
 //! own exact test visits the same pairs in the same order as the full loop
 //! did: the sums, and the traces, are bit for bit those of the O(n²) loop.
 
-use crate::config::MAX_AGENTS;
+use crate::config::MAX_VIEW;
 use crate::linalg::Vec2;
 
 /// Cells per axis of the grid at most: 16 × 16 masks on the stack.
@@ -24,8 +24,8 @@ const GRID: usize = 16;
 /// A non-finite position or range makes every mask full, which keeps the
 /// callers' exact tests in charge (they then see every pair, as before).
 pub fn within(position: impl Fn(usize) -> Vec2, n: usize, r: f64, out: &mut [u64]) {
-    assert!(n <= MAX_AGENTS && out.len() >= n);
-    let mut p = [Vec2::zeros(); MAX_AGENTS];
+    assert!(n <= MAX_VIEW && out.len() >= n);
+    let mut p = [Vec2::zeros(); MAX_VIEW];
     let (mut lo, mut hi) = (Vec2::repeat(f64::INFINITY), Vec2::repeat(f64::NEG_INFINITY));
     let mut finite = r.is_finite();
     for (i, q) in p.iter_mut().enumerate().take(n) {
@@ -51,7 +51,7 @@ pub fn within(position: impl Fn(usize) -> Vec2, n: usize, r: f64, out: &mut [u64
         (c(q.x - lo.x), c(q.y - lo.y))
     };
     let mut grid = [0u64; GRID * GRID];
-    let mut at = [(0usize, 0usize); MAX_AGENTS];
+    let mut at = [(0usize, 0usize); MAX_VIEW];
     for i in 0..n {
         at[i] = index(&p[i]);
         grid[at[i].1 * GRID + at[i].0] |= 1 << i;

@@ -8,7 +8,7 @@
 //! `safety`, `control`, `near`), sets of the *view's* members (numbered
 //! 0..m at a step, `step::view`) stay plain `u64` masks: their loops are
 //! the hot ones, and a view never holds more than
-//! [`crate::config::MAX_AGENTS`] members. Sets of targets and clusters
+//! [`crate::config::MAX_VIEW`] members. Sets of targets and clusters
 //! are `u64` masks too (bit l for target l).
 
 use std::fmt;

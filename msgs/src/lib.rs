@@ -475,11 +475,11 @@ impl DoneMsg {
     }
 }
 
-// A set travels as its words: more than 64 agents widens the sense and
-// beacon messages, a change of layout (`wire::VERSION`).
+// A set travels as its words: their count is part of the layout
+// (`wire::VERSION` 4: 16 words).
 const _: () = assert!(
-    MAX_AGENTS <= 64 && AGENT_WORDS == 1,
-    "wider sets change the wire's layout: bump wire::VERSION"
+    AGENT_WORDS == 16 && MAX_AGENTS <= 64 * AGENT_WORDS,
+    "another set width changes the wire's layout: bump wire::VERSION"
 );
 
 #[cfg(test)]

@@ -18,8 +18,9 @@ use colro_core::config::MAX_TARGETS;
 /// The first four bytes of every message.
 pub const MAGIC: [u8; 4] = *b"CLRO";
 /// The layout's version: bumped by any change to a payload's fields
-/// (2: the beacon's picture; 3: its positions).
-pub const VERSION: u16 = 3;
+/// (2: the beacon's picture; 3: its positions; 4: sets of agents as 16
+/// words, for 1,024 agents).
+pub const VERSION: u16 = 4;
 /// Bytes before the payload.
 pub const HEADER: usize = 8;
 
@@ -358,7 +359,7 @@ mod tests {
     #[test]
     fn the_header_is_magic_version_tag_little_endian() {
         let b = share().encode();
-        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 3, 0, 3, 0]);
+        assert_eq!(&b[..8], &[b'C', b'L', b'R', b'O', 4, 0, 3, 0]);
         // sender 2 as a little-endian u32, then count 1, then k's low byte.
         assert_eq!(&b[8..13], &[2, 0, 0, 0, 1]);
         assert_eq!(b[16], 0x08);

@@ -15,7 +15,7 @@
 //! the decision times are measured (`colro bench planner`, the benches, the
 //! solver tests), so that every measurement speaks about the same problems.
 
-use crate::config::{ControllerCfg, MAX_AGENTS, UavCfg};
+use crate::config::{ControllerCfg, MAX_VIEW, UavCfg};
 use crate::control::{Field, UavState};
 use crate::filter;
 use crate::linalg::{Cov, State, Vec2};
@@ -65,8 +65,8 @@ impl Exhaustive {
 }
 
 /// The available peers in increasing id order, and how many there are.
-pub(crate) fn peer_list(available: u64) -> ([usize; MAX_AGENTS], usize) {
-    let mut out = [0usize; MAX_AGENTS];
+pub(crate) fn peer_list(available: u64) -> ([usize; MAX_VIEW], usize) {
+    let mut out = [0usize; MAX_VIEW];
     let mut k = 0;
     let mut bits = available;
     while bits != 0 {
@@ -174,7 +174,7 @@ impl Planner for Exhaustive {
 /// that the gap is measured at several trade-offs. The geometry depends on
 /// (n, variant) only, not on the horizon.
 pub fn instance(n: usize, horizon: usize, variant: u64) -> Problem {
-    assert!((1..=MAX_AGENTS).contains(&n), "instance: n = {n}");
+    assert!((1..=MAX_VIEW).contains(&n), "instance: n = {n}");
     let mut r = rng::stream(variant, "instance", n as u64);
     let model = ConstantAcceleration { q: 1e-3 };
     let sensor = SensorModel {

@@ -2,7 +2,7 @@
 //! motion, and its trace record.
 
 use super::tracks::{TrackBook, fuse_track, predicted};
-use super::view::View;
+use super::view::{GlobalPlan, View};
 use super::{Beacon, Done, Sense, Share, SharedFix, SharedTrack, WireSizes};
 use crate::assign;
 use crate::cluster;
@@ -12,7 +12,7 @@ use crate::filter::{self, Gaussian};
 use crate::fusion::{self, FusionMode};
 use crate::linalg::{Cov, State, Vec2};
 use crate::model::TransitionModel;
-use crate::nbo::{PeerPlan, Plan, Problem, TargetBelief};
+use crate::nbo::{PeerPlan, Problem, TargetBelief};
 use crate::network::Fate;
 use crate::planner::{self, LinkPolicy, Planner, Solution};
 use crate::rng::{self, Stream};
@@ -159,7 +159,7 @@ pub struct Agent {
     /// Per target, the steps in a row its estimate has gone without a fix
     /// or a track (`tracker.delete-after`).
     unupdated: Vec<u64>,
-    plan: Option<Plan>,
+    plan: Option<GlobalPlan>,
     planner: Box<dyn Planner>,
     planner_rng: Stream,
     /// The run's seed: the link model's draws are keyed by it.
@@ -684,7 +684,11 @@ impl Agent {
             lost,
             unheard,
         };
-        self.step.view = View::without(self.n, unheard);
+        let state = &self.peers.state;
+        let me = (self.id, self.me.position);
+        self.step.view = View::nearest(self.n, self.id, unheard, |j| {
+            if j == me.0 { me.1 } else { state[j].position }
+        });
         self.step.impaired = self.impair(k, active);
         self.step.links
     }
