@@ -51,3 +51,41 @@ fn sixteen_agents_over_processes_match_in_process() {
         );
     }
 }
+
+/// 65 UAVs, one past a `u64`'s bits (launch/swarm-64.toml and one UAV
+/// more): every set of agents is wider than a word, and each agent plans
+/// among itself and its 63 nearest peers (every UAV hears all 64 others).
+/// Over real processes and iceoryx2 the traces are the in-process ones,
+/// and no agent is lost.
+#[test]
+fn sixty_five_agents_over_processes_match_in_process() {
+    let dir = e2e::fresh_dir("swarm65-launch");
+    let launch = dir.join("swarm-65.toml");
+    let text = fs::read_to_string(e2e::workspace().join("launch/swarm-64.toml")).unwrap();
+    fs::write(
+        &launch,
+        text.replace("scenario = \"swarm-64\"", "scenario = \"swarm-65\"")
+            + "\n[[uavs]]\nid = 64\nposition = [-700.0, 300.0]\n",
+    )
+    .unwrap();
+    let launch = launch.to_str().unwrap();
+    let sets = [&["--set", STEPS][..], &e2e::PATIENT].concat();
+    let multi = e2e::run_launch(launch, "swarm65-multi", &sets, false);
+    let inproc = e2e::run_launch(
+        launch,
+        "swarm65-in",
+        &[&sets[..], &["--in-process"]].concat(),
+        false,
+    );
+    assert!(e2e::summary(&multi).lost_agents.is_empty());
+    for name in (0..65)
+        .map(|i| format!("agent-{i}.jsonl"))
+        .chain(["truth.jsonl".to_string()])
+    {
+        assert!(
+            fs::read(multi.join(&name)).unwrap() == fs::read(inproc.join(&name)).unwrap(),
+            "{name}: in-process differs from multi-process"
+        );
+    }
+    assert_eq!(e2e::agent_trace(&multi, 64).len(), 3);
+}
