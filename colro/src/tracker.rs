@@ -489,25 +489,7 @@ impl Tracker {
         };
         fate.into_iter()
             .zip(detections)
-            .map(|(f, x)| {
-                f.unwrap_or_else(|| {
-                    let id = self.next_id;
-                    self.next_id += 1;
-                    self.tracks.push(Track {
-                        id,
-                        g: start(x),
-                        status,
-                        slot: None,
-                        age: 0,
-                        hits: 0,
-                        quiet: 0,
-                        hit: true,
-                        score,
-                        best: score,
-                    });
-                    Fate::Started(id)
-                })
-            })
+            .map(|(f, x)| f.unwrap_or_else(|| Fate::Started(self.start(start(x), status, score))))
             .collect()
     }
 
@@ -550,24 +532,29 @@ impl Tracker {
             .zip(theirs)
             .map(|(f, x)| {
                 f.unwrap_or_else(|| {
-                    let id = self.next_id;
-                    self.next_id += 1;
-                    self.tracks.push(Track {
-                        id,
-                        g: *x,
-                        status: Status::Confirmed,
-                        slot: None,
-                        age: 0,
-                        hits: 0,
-                        quiet: 0,
-                        hit: true,
-                        score: SCORE_CONFIRM,
-                        best: SCORE_CONFIRM,
-                    });
-                    Taken::Started(id)
+                    Taken::Started(self.start(*x, Status::Confirmed, SCORE_CONFIRM))
                 })
             })
             .collect()
+    }
+
+    /// A new track at `g`, updated at this step, with the next local id.
+    fn start(&mut self, g: Gaussian, status: Status, score: f64) -> u32 {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.tracks.push(Track {
+            id,
+            g,
+            status,
+            slot: None,
+            age: 0,
+            hits: 0,
+            quiet: 0,
+            hit: true,
+            score,
+            best: score,
+        });
+        id
     }
 
     /// The step is over: count it for every track, confirm, delete, give
