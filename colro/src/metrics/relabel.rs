@@ -42,7 +42,7 @@ pub struct TrackingStats {
 }
 
 /// Every agent's records as the metrics read them: with unknown
-/// association ([`Settings::launch`]'s `sensor.association`) relabelled by
+/// association (`sensor.association`) relabelled by
 /// [`relabel`], with what each matching counted; `None` with known
 /// association (the records are read as written).
 pub fn labelled(
