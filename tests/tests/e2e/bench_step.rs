@@ -118,8 +118,8 @@ fn bench_step_gives_consistent_rows_and_leaves_nothing_behind() {
 fn bench_step_refuses_bad_arguments_with_exit_2() {
     for args in [
         ["--agents", "0"],
-        // Link requests travel as a u64 bitmask: 64 UAVs at most.
-        ["--agents", "65"],
+        // MAX_AGENTS: 1,024 UAVs at most.
+        ["--agents", "1025"],
         ["--agents", "three"],
         // Fewer than 3 steps leave no ordinary step to measure.
         ["--steps", "2"],

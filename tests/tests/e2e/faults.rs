@@ -749,7 +749,7 @@ fn bad_launch_files_fail_before_any_process_starts() {
     let dir = fresh_dir("badfiles");
     let base = fs::read_to_string(workspace().join(LAUNCH)).unwrap();
     let uav = |id: u32| format!("\n[[uavs]]\nid = {id}\nposition = [0.0, 0.0]\n");
-    let many: String = (3..65).map(uav).collect();
+    let many: String = (3..1025).map(uav).collect();
     // (what, file text, words the error must contain)
     let cases: Vec<(&str, String, Vec<&str>)> = vec![
         (
@@ -772,7 +772,7 @@ fn bad_launch_files_fail_before_any_process_starts() {
             base.split("[[uavs]]").next().unwrap().to_string(),
             vec!["uavs"],
         ),
-        ("too many uavs", format!("{base}{many}"), vec!["uavs", "64"]),
+        ("too many uavs", format!("{base}{many}"), vec!["uavs", "1024"]),
         (
             "p above 1",
             base.replace("p = 0.2", "p = 1.5"),
