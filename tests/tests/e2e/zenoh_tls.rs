@@ -323,7 +323,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
         });
         e2e::interrupt(run);
         assert_eq!(
-            spoofed_in(&e2e::agent_trace(&out, 0)),
+            spoofed_in(&e2e::interrupted_jsonl(&out.join("agent-0.jsonl"))),
             100,
             "the marker was not heard once a put without TLS"
         );
@@ -389,7 +389,7 @@ fn a_forged_share_is_heard_without_tls_and_refused_or_denied_with_it() {
     // certificate, and the access control never reads a payload: so
     // every trace is byte for byte the clean run's, as far as it went.
     assert_eq!(
-        spoofed_in(&e2e::agent_trace(&out, 0)),
+        spoofed_in(&e2e::interrupted_jsonl(&out.join("agent-0.jsonl"))),
         0,
         "a forged share reached agent 0"
     );
